@@ -1,0 +1,111 @@
+//! The memory layout shared by the CPU reference and the WGSL passes.
+//!
+//! Every struct here has a twin of the same name and field names in `shaders/common.wgsl`;
+//! `tests/layout.rs` parses that file with naga and proves sizes and offsets agree. A WGSL
+//! `vec3<f32>` is 16-byte aligned, so each `[f32; 3]` is followed by one 4-byte scalar.
+
+use bytemuck::{Pod, Zeroable};
+
+/// One particle: position x, velocity v and mass m of the seed's (x, v, F, m). The force lives
+/// in its own buffer because it is rebuilt at every stage.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Particle {
+    /// Metres.
+    pub position: [f32; 3],
+    /// 1/m in 1/kg; 0 for a pinned particle (infinite mass, never moves).
+    pub inv_mass: f32,
+    /// Metres per second.
+    pub velocity: [f32; 3],
+    /// Kilograms (the mass a pinned particle was given; forces use it, motion does not).
+    pub mass: f32,
+}
+
+/// The integrator's saved state: y0 = (x, v) at the start of a step, or the weighted sum of
+/// stage derivatives (dx, dv) for RK4.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct State {
+    pub position: [f32; 3],
+    pub pad0: f32,
+    pub velocity: [f32; 3],
+    pub pad1: f32,
+}
+
+/// A radial gravity source, precomputed for the kernels.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Attractor {
+    /// Centre S, metres.
+    pub center: [f32; 3],
+    /// G * M, m^3/s^2.
+    pub gm: f32,
+    /// Squared minimum distance: no force when |S - x|^2 <= this.
+    pub min_distance2: f32,
+    /// Squared Plummer softening eps^2 (0: the plain inverse-square law).
+    pub softening2: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+}
+
+/// A collision plane N . (X - P) = 0 with N a unit vector pointing outside.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Plane {
+    pub point: [f32; 3],
+    /// Coefficient of restitution r in [0, 1].
+    pub restitution: f32,
+    pub normal: [f32; 3],
+    /// Friction coefficient k_f >= 0.
+    pub friction: f32,
+}
+
+/// One spring as seen from one of its two particles, in that particle's CSR row.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SpringEntry {
+    /// The particle at the other end.
+    pub other: u32,
+    /// Spring constant k_s, N/m.
+    pub ks: f32,
+    /// Damping constant k_d, N s/m.
+    pub kd: f32,
+    /// Rest length d_0, metres.
+    pub rest_length: f32,
+}
+
+/// Per-scene constants, one uniform for every pass.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Params {
+    /// Homogeneous gravity g, m/s^2 (zero when the scene has none).
+    pub gravity: [f32; 3],
+    /// Seconds per step.
+    pub dt: f32,
+    /// Drag's environment velocity V, m/s.
+    pub wind: [f32; 3],
+    /// Drag coefficient k_d, kg/s.
+    pub drag_kd: f32,
+    pub particle_count: u32,
+    pub attractor_count: u32,
+    pub plane_count: u32,
+    /// Rest speed base 4 |g| dt, m/s: a contact slower than rest_speed / (1 - min(r, 0.95))
+    /// stops instead of bouncing.
+    pub rest_speed: f32,
+}
+
+/// What the finite check found: the first step with a non-finite particle and the lowest id
+/// in that step. `u32::MAX` in `step` means nothing was found.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
+pub struct Status {
+    pub step: u32,
+    pub particle: u32,
+}
+
+impl Status {
+    pub const CLEAR: Status = Status {
+        step: u32::MAX,
+        particle: u32::MAX,
+    };
+}

@@ -1,0 +1,242 @@
+//! The `motes` command line: run, check (and, as they land, plan, parity, bench, render).
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use motes::cpu::CpuEngine;
+use motes::{output, scene_file, Engine, Plan, Scene};
+
+#[derive(Parser)]
+#[command(name = "motes", version, about = "A headless GPU particle-dynamics engine with a CPU reference", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BackendChoice {
+    /// The GPU when an adapter is available, else the CPU (said on stderr).
+    Auto,
+    /// The CPU reference engine.
+    Cpu,
+    /// The GPU engine; an error when no adapter is available.
+    Gpu,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene and optionally write its final state or trajectory as CSV.
+    Run {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Steps to run [default: the scene's simulation.steps].
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Which engine runs the scene.
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
+        /// Write CSV here: the final state (id,x,y,z,vx,vy,vz), or with --every the trajectory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write the trajectory every K steps and at the end (step,t,id,x,y,z,vx,vy,vz); needs --out.
+        #[arg(long, value_name = "K")]
+        every: Option<u64>,
+    },
+    /// Validate a scene and print what it contains.
+    Check {
+        /// Scene file (TOML).
+        scene: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Run {
+            scene,
+            steps,
+            backend,
+            out,
+            every,
+        } => run(&scene, steps, backend, out.as_deref(), every),
+        Command::Check { scene } => check(&scene),
+    }
+}
+
+fn load(path: &Path) -> Result<Scene> {
+    Ok(scene_file::load(path)?)
+}
+
+fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>> {
+    match backend {
+        BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuEngine::new(scene))),
+        BackendChoice::Gpu => {
+            anyhow::bail!("the GPU engine is not available yet in this build; use `--backend cpu`")
+        }
+    }
+}
+
+fn run(
+    path: &Path,
+    steps: Option<u64>,
+    backend: BackendChoice,
+    out: Option<&Path>,
+    every: Option<u64>,
+) -> Result<()> {
+    let scene = load(path)?;
+    let steps = steps.unwrap_or(scene.steps);
+    if let Some(k) = every {
+        if k == 0 {
+            return Err(motes::Error::Option {
+                option: "--every".into(),
+                value: "0".into(),
+                allowed: "must be >= 1".into(),
+            }
+            .into());
+        }
+        if out.is_none() {
+            return Err(motes::Error::Option {
+                option: "--every".into(),
+                value: k.to_string(),
+                allowed: "needs --out FILE to write the trajectory to".into(),
+            }
+            .into());
+        }
+    }
+    let mut engine = make_engine(&scene, backend)?;
+    let mut writer = match out {
+        Some(p) => Some((
+            p,
+            BufWriter::new(
+                std::fs::File::create(p)
+                    .with_context(|| format!("cannot create {}", p.display()))?,
+            ),
+        )),
+        None => None,
+    };
+    let start = Instant::now();
+    match (every, writer.as_mut()) {
+        (Some(k), Some((p, w))) => {
+            let io = |e| motes::Error::Write {
+                path: p.to_path_buf(),
+                source: e,
+            };
+            writeln!(w, "{}", output::TRAJECTORY_HEADER).map_err(io)?;
+            output::write_trajectory_rows(w, 0, 0.0, &engine.particles()?).map_err(io)?;
+            let mut done = 0;
+            while done < steps {
+                let n = k.min(steps - done);
+                engine.step(n)?;
+                done += n;
+                let t = done as f64 * scene.dt as f64;
+                output::write_trajectory_rows(w, done, t, &engine.particles()?).map_err(io)?;
+            }
+        }
+        _ => engine.step(steps)?,
+    }
+    let wall = start.elapsed();
+    if let Some((p, mut w)) = writer {
+        if every.is_none() {
+            output::write_state(&mut w, &engine.particles()?)
+                .and_then(|_| w.flush())
+                .map_err(|e| motes::Error::Write {
+                    path: p.to_path_buf(),
+                    source: e,
+                })?;
+        } else {
+            w.flush().map_err(|e| motes::Error::Write {
+                path: p.to_path_buf(),
+                source: e,
+            })?;
+        }
+    }
+    eprintln!(
+        "motes: {} particles, {} steps, {:.6} s simulated, {:.3} s wall, backend {}",
+        scene.particle_count(),
+        steps,
+        steps as f64 * scene.dt as f64,
+        wall.as_secs_f64(),
+        engine.backend()
+    );
+    Ok(())
+}
+
+fn check(path: &Path) -> Result<()> {
+    let scene = load(path)?;
+    let pinned = scene.particles.iter().filter(|p| p.pinned).count();
+    println!("{}: ok", path.display());
+    println!(
+        "  simulation: dt = {} s, steps = {}, integrator = {}, seed = {}",
+        scene.dt,
+        scene.steps,
+        scene.integrator.name(),
+        scene.seed
+    );
+    println!(
+        "  particles: {} ({} pinned)",
+        scene.particle_count(),
+        pinned
+    );
+    println!("  springs: {}", scene.springs.len());
+    let mut forces = Vec::new();
+    if let Some(g) = scene.gravity {
+        forces.push(format!("gravity g = {:?}", g.to_array()));
+    }
+    for a in &scene.attractors {
+        forces.push(format!(
+            "attractor at {:?} (G M = {})",
+            a.center.to_array(),
+            a.g_const * a.mass
+        ));
+    }
+    if let Some(d) = scene.drag {
+        forces.push(format!(
+            "drag kd = {}, wind = {:?}",
+            d.kd,
+            d.wind.to_array()
+        ));
+    }
+    if !scene.springs.is_empty() {
+        forces.push(format!("{} damped springs", scene.springs.len()));
+    }
+    println!(
+        "  forces: {}",
+        if forces.is_empty() {
+            "none".to_string()
+        } else {
+            forces.join("; ")
+        }
+    );
+    if scene.planes.is_empty() {
+        println!("  colliders: none");
+    }
+    for (k, p) in scene.planes.iter().enumerate() {
+        println!(
+            "  plane {k}: point {:?}, normal {:?}, restitution {}, friction {}",
+            p.point.to_array(),
+            p.normal.to_array(),
+            p.restitution,
+            p.friction
+        );
+    }
+    println!(
+        "  passes per step: {}",
+        Plan::for_scene(&scene).passes.len()
+    );
+    Ok(())
+}

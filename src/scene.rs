@@ -1,0 +1,600 @@
+//! The one validated description of a simulation: particles, springs, force fields and
+//! colliders. A `Scene` comes from a TOML file (`scene_file`) or from Rust code through
+//! [`SceneBuilder`]; both paths end in [`SceneBuilder::build`], which is the only validator.
+//! A field that is `None` or empty is an effect the scene does not have, and the [`Plan`]
+//! schedules no work for it.
+//!
+//! [`Plan`]: crate::plan::Plan
+
+use glam::Vec3;
+
+use crate::error::{Error, Result};
+use crate::layout;
+
+/// How the ODE y' = f(y, t), y = (x, v), f = (v, F/m) is advanced one step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// Explicit Euler: x += dt v, v += dt a. First order, one force evaluation.
+    Euler,
+    /// Semi-implicit Euler: v += dt a, then x += dt v. First order, one force evaluation,
+    /// energy-stable for oscillators.
+    SymplecticEuler,
+    /// Explicit midpoint. Second order, two force evaluations.
+    Midpoint,
+    /// Classic Runge-Kutta. Fourth order, four force evaluations.
+    Rk4,
+}
+
+impl Integrator {
+    pub const ALL: [Integrator; 4] = [
+        Integrator::Euler,
+        Integrator::SymplecticEuler,
+        Integrator::Midpoint,
+        Integrator::Rk4,
+    ];
+
+    /// The name used in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Euler => "euler",
+            Integrator::SymplecticEuler => "symplectic_euler",
+            Integrator::Midpoint => "midpoint",
+            Integrator::Rk4 => "rk4",
+        }
+    }
+
+    /// Force evaluations per step.
+    pub fn stages(self) -> u32 {
+        match self {
+            Integrator::Euler | Integrator::SymplecticEuler => 1,
+            Integrator::Midpoint => 2,
+            Integrator::Rk4 => 4,
+        }
+    }
+
+    /// Global order of accuracy.
+    pub fn order(self) -> u32 {
+        match self {
+            Integrator::Euler | Integrator::SymplecticEuler => 1,
+            Integrator::Midpoint => 2,
+            Integrator::Rk4 => 4,
+        }
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Integrator::ALL
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| format!("unknown integrator `{s}`: expected one of euler, symplectic_euler, midpoint, rk4"))
+    }
+}
+
+/// One particle's initial state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleInit {
+    /// Metres.
+    pub position: Vec3,
+    /// Metres per second (forced to zero for a pinned particle).
+    pub velocity: Vec3,
+    /// Kilograms, > 0.
+    pub mass: f32,
+    /// Pinned: infinite mass, never moves.
+    pub pinned: bool,
+}
+
+impl ParticleInit {
+    pub fn new(position: Vec3, mass: f32) -> Self {
+        ParticleInit {
+            position,
+            velocity: Vec3::ZERO,
+            mass,
+            pinned: false,
+        }
+    }
+    pub fn with_velocity(mut self, velocity: Vec3) -> Self {
+        self.velocity = velocity;
+        self
+    }
+    pub fn pinned(mut self) -> Self {
+        self.pinned = true;
+        self
+    }
+}
+
+/// A damped spring between two particles, F_i = -(ks(|d| - d0) + kd d'.d/|d|) d/|d|.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spring {
+    /// Global particle ids.
+    pub a: u32,
+    pub b: u32,
+    /// Spring constant, N/m, >= 0.
+    pub ks: f32,
+    /// Damping constant, N s/m, >= 0.
+    pub kd: f32,
+    /// Rest length d0, metres, >= 0; `None` in the builder means the initial distance.
+    pub rest_length: Option<f32>,
+}
+
+impl Spring {
+    pub fn new(a: u32, b: u32, ks: f32, kd: f32) -> Self {
+        Spring {
+            a,
+            b,
+            ks,
+            kd,
+            rest_length: None,
+        }
+    }
+    pub fn with_rest_length(mut self, rest_length: f32) -> Self {
+        self.rest_length = Some(rest_length);
+        self
+    }
+}
+
+/// Radial gravity toward `center`: F = G M m (S - x) / |S - x|^3.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Attractor {
+    pub center: Vec3,
+    /// M, kilograms, > 0.
+    pub mass: f32,
+    /// G, > 0 (default 1).
+    pub g_const: f32,
+    /// No force when |S - x| <= this (the seed's rule), metres, >= 0 (default 0).
+    pub min_distance: f32,
+    /// Plummer softening eps, metres, >= 0 (default 0: the plain law).
+    pub softening: f32,
+}
+
+impl Attractor {
+    pub fn new(center: Vec3, mass: f32) -> Self {
+        Attractor {
+            center,
+            mass,
+            g_const: 1.0,
+            min_distance: 0.0,
+            softening: 0.0,
+        }
+    }
+}
+
+/// Viscous drag F = kd (V - v).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Drag {
+    /// kg/s, >= 0.
+    pub kd: f32,
+    /// Environment velocity V, m/s.
+    pub wind: Vec3,
+}
+
+/// A collider N . (X - P) = 0; N points outside.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    pub point: Vec3,
+    /// Unit after `build` (normalised there); must not be zero.
+    pub normal: Vec3,
+    /// Coefficient of restitution r in [0, 1] (default 0.5).
+    pub restitution: f32,
+    /// Friction coefficient k_f >= 0 (default 0).
+    pub friction: f32,
+}
+
+impl Plane {
+    pub fn new(point: Vec3, normal: Vec3) -> Self {
+        Plane {
+            point,
+            normal,
+            restitution: 0.5,
+            friction: 0.0,
+        }
+    }
+    pub fn with_restitution(mut self, r: f32) -> Self {
+        self.restitution = r;
+        self
+    }
+    pub fn with_friction(mut self, kf: f32) -> Self {
+        self.friction = kf;
+        self
+    }
+}
+
+/// A validated simulation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// Seconds per step, > 0.
+    pub dt: f32,
+    /// Default run length of `motes run`.
+    pub steps: u64,
+    pub integrator: Integrator,
+    /// Seed of generated particle groups.
+    pub seed: u64,
+    pub particles: Vec<ParticleInit>,
+    /// Springs with their rest length resolved.
+    pub springs: Vec<ResolvedSpring>,
+    /// Homogeneous gravity g, m/s^2.
+    pub gravity: Option<Vec3>,
+    pub attractors: Vec<Attractor>,
+    pub drag: Option<Drag>,
+    pub planes: Vec<Plane>,
+}
+
+/// A spring whose rest length is known.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ResolvedSpring {
+    pub a: u32,
+    pub b: u32,
+    pub ks: f32,
+    pub kd: f32,
+    pub rest_length: f32,
+}
+
+/// Builds a [`Scene`] from Rust code; `build` validates everything.
+#[derive(Clone, Debug)]
+pub struct SceneBuilder {
+    dt: f32,
+    steps: u64,
+    integrator: Integrator,
+    seed: u64,
+    particles: Vec<ParticleInit>,
+    springs: Vec<Spring>,
+    gravity: Option<Vec3>,
+    attractors: Vec<Attractor>,
+    drag: Option<Drag>,
+    planes: Vec<Plane>,
+}
+
+impl Default for SceneBuilder {
+    fn default() -> Self {
+        SceneBuilder {
+            dt: 1e-3,
+            steps: 1000,
+            integrator: Integrator::Rk4,
+            seed: 0,
+            particles: Vec::new(),
+            springs: Vec::new(),
+            gravity: None,
+            attractors: Vec::new(),
+            drag: None,
+            planes: Vec::new(),
+        }
+    }
+}
+
+impl Scene {
+    pub fn builder() -> SceneBuilder {
+        SceneBuilder::default()
+    }
+
+    pub fn particle_count(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// The particles as the engines store them: pinned ones with inverse mass 0 and zero
+    /// velocity.
+    pub fn initial_particles(&self) -> Vec<layout::Particle> {
+        self.particles
+            .iter()
+            .map(|p| layout::Particle {
+                position: p.position.to_array(),
+                inv_mass: if p.pinned { 0.0 } else { 1.0 / p.mass },
+                velocity: if p.pinned {
+                    [0.0; 3]
+                } else {
+                    p.velocity.to_array()
+                },
+                mass: p.mass,
+            })
+            .collect()
+    }
+
+    /// Base of the rest speed: a contact whose inward normal speed is below
+    /// `rest_speed() / (1 - min(r, 0.95))` stops instead of bouncing. Each bounce of a particle
+    /// that should be resting injects up to about 2 |g| dt (late detection, and explicit Euler's
+    /// lag), so its bounces settle at about c |g| dt / (1 - r) with c <= 4 for every integrator;
+    /// zeroing below that ends the endless micro-bounce at r |g| dt.
+    pub fn rest_speed(&self) -> f32 {
+        4.0 * self.gravity.map_or(0.0, |g| g.length()) * self.dt
+    }
+
+    /// The per-scene uniform.
+    pub fn params(&self) -> layout::Params {
+        let drag = self.drag.unwrap_or(Drag {
+            kd: 0.0,
+            wind: Vec3::ZERO,
+        });
+        layout::Params {
+            gravity: self.gravity.unwrap_or(Vec3::ZERO).to_array(),
+            dt: self.dt,
+            wind: drag.wind.to_array(),
+            drag_kd: drag.kd,
+            particle_count: self.particles.len() as u32,
+            attractor_count: self.attractors.len() as u32,
+            plane_count: self.planes.len() as u32,
+            rest_speed: self.rest_speed(),
+        }
+    }
+
+    pub fn layout_attractors(&self) -> Vec<layout::Attractor> {
+        self.attractors
+            .iter()
+            .map(|a| layout::Attractor {
+                center: a.center.to_array(),
+                gm: a.g_const * a.mass,
+                min_distance2: a.min_distance * a.min_distance,
+                softening2: a.softening * a.softening,
+                pad0: 0.0,
+                pad1: 0.0,
+            })
+            .collect()
+    }
+
+    pub fn layout_planes(&self) -> Vec<layout::Plane> {
+        self.planes
+            .iter()
+            .map(|p| layout::Plane {
+                point: p.point.to_array(),
+                restitution: p.restitution,
+                normal: p.normal.to_array(),
+                friction: p.friction,
+            })
+            .collect()
+    }
+
+    /// Springs as a CSR adjacency: particle i's springs are
+    /// `entries[offsets[i]..offsets[i + 1]]`, in the order the scene lists them. Each spring
+    /// appears in both of its particles' rows, so each particle gathers its own spring forces
+    /// with no atomics and a fixed summation order.
+    pub fn spring_csr(&self) -> (Vec<u32>, Vec<layout::SpringEntry>) {
+        let n = self.particles.len();
+        let mut offsets = vec![0u32; n + 1];
+        for s in &self.springs {
+            offsets[s.a as usize + 1] += 1;
+            offsets[s.b as usize + 1] += 1;
+        }
+        for i in 0..n {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut fill = offsets.clone();
+        let mut entries = vec![layout::SpringEntry::default(); 2 * self.springs.len()];
+        for s in &self.springs {
+            for (me, other) in [(s.a, s.b), (s.b, s.a)] {
+                let slot = &mut fill[me as usize];
+                entries[*slot as usize] = layout::SpringEntry {
+                    other,
+                    ks: s.ks,
+                    kd: s.kd,
+                    rest_length: s.rest_length,
+                };
+                *slot += 1;
+            }
+        }
+        (offsets, entries)
+    }
+
+    /// Axis-aligned bounds of the initial positions.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.particles.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(p.position), hi.max(p.position)),
+        )
+    }
+}
+
+pub(crate) fn check_finite(key: &str, v: f32) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, v, "must be a finite number"))
+    }
+}
+
+pub(crate) fn check_finite3(key: &str, v: Vec3) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            key,
+            format!("{:?}", v.to_array()),
+            "every component must be a finite number",
+        ))
+    }
+}
+
+pub(crate) fn check_positive(key: &str, v: f32) -> Result<()> {
+    check_finite(key, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, v, "must be > 0"))
+    }
+}
+
+pub(crate) fn check_non_negative(key: &str, v: f32) -> Result<()> {
+    check_finite(key, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, v, "must be >= 0"))
+    }
+}
+
+pub(crate) fn check_unit_interval(key: &str, v: f32) -> Result<()> {
+    check_finite(key, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, v, "must be in [0, 1]"))
+    }
+}
+
+impl SceneBuilder {
+    /// Seconds per step, > 0 (default 0.001).
+    pub fn dt(mut self, dt: f32) -> Self {
+        self.dt = dt;
+        self
+    }
+    /// Default run length (default 1000).
+    pub fn steps(mut self, steps: u64) -> Self {
+        self.steps = steps;
+        self
+    }
+    /// Default rk4.
+    pub fn integrator(mut self, integrator: Integrator) -> Self {
+        self.integrator = integrator;
+        self
+    }
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// Adds a particle; its id is the number of particles added before it.
+    pub fn particle(mut self, p: ParticleInit) -> Self {
+        self.particles.push(p);
+        self
+    }
+    pub fn particles(mut self, ps: impl IntoIterator<Item = ParticleInit>) -> Self {
+        self.particles.extend(ps);
+        self
+    }
+    /// The id the next added particle will get.
+    pub fn next_id(&self) -> u32 {
+        self.particles.len() as u32
+    }
+    pub fn spring(mut self, s: Spring) -> Self {
+        self.springs.push(s);
+        self
+    }
+    pub fn gravity(mut self, g: Vec3) -> Self {
+        self.gravity = Some(g);
+        self
+    }
+    pub fn attractor(mut self, a: Attractor) -> Self {
+        self.attractors.push(a);
+        self
+    }
+    pub fn drag(mut self, kd: f32, wind: Vec3) -> Self {
+        self.drag = Some(Drag { kd, wind });
+        self
+    }
+    pub fn plane(mut self, p: Plane) -> Self {
+        self.planes.push(p);
+        self
+    }
+
+    /// Validates every value and resolves defaults (spring rest lengths, unit normals).
+    pub fn build(self) -> Result<Scene> {
+        check_positive("simulation.dt", self.dt)?;
+        if self.particles.is_empty() {
+            return Err(Error::invalid(
+                "particles",
+                "[]",
+                "a scene needs at least one particle",
+            ));
+        }
+        if self.particles.len() > u32::MAX as usize / 2 {
+            return Err(Error::invalid(
+                "particles",
+                self.particles.len(),
+                format!("at most {} particles", u32::MAX / 2),
+            ));
+        }
+        for (i, p) in self.particles.iter().enumerate() {
+            check_finite3(&format!("particle {i} position"), p.position)?;
+            check_finite3(&format!("particle {i} velocity"), p.velocity)?;
+            check_positive(&format!("particle {i} mass"), p.mass)?;
+        }
+        let n = self.particles.len() as u64;
+        let mut springs = Vec::with_capacity(self.springs.len());
+        for (k, s) in self.springs.iter().enumerate() {
+            let key = format!("springs[{k}]");
+            for id in [s.a, s.b] {
+                if u64::from(id) >= n {
+                    return Err(Error::invalid(
+                        format!("{key} particle id"),
+                        id,
+                        format!("must name an existing particle, 0..={}", n - 1),
+                    ));
+                }
+            }
+            if s.a == s.b {
+                return Err(Error::invalid(
+                    format!("{key} pair"),
+                    format!("[{}, {}]", s.a, s.b),
+                    "a spring needs two different particles",
+                ));
+            }
+            check_non_negative(&format!("{key}.ks"), s.ks)?;
+            check_non_negative(&format!("{key}.kd"), s.kd)?;
+            let rest_length = match s.rest_length {
+                Some(r) => {
+                    check_non_negative(&format!("{key}.rest_length"), r)?;
+                    r
+                }
+                None => self.particles[s.a as usize]
+                    .position
+                    .distance(self.particles[s.b as usize].position),
+            };
+            springs.push(ResolvedSpring {
+                a: s.a,
+                b: s.b,
+                ks: s.ks,
+                kd: s.kd,
+                rest_length,
+            });
+        }
+        if let Some(g) = self.gravity {
+            check_finite3("gravity.g", g)?;
+        }
+        for (k, a) in self.attractors.iter().enumerate() {
+            check_finite3(&format!("attractors[{k}].center"), a.center)?;
+            check_positive(&format!("attractors[{k}].mass"), a.mass)?;
+            check_positive(&format!("attractors[{k}].G"), a.g_const)?;
+            check_non_negative(&format!("attractors[{k}].min_distance"), a.min_distance)?;
+            check_non_negative(&format!("attractors[{k}].softening"), a.softening)?;
+            check_finite(&format!("attractors[{k}].G * mass"), a.g_const * a.mass)?;
+        }
+        if let Some(d) = self.drag {
+            check_non_negative("drag.kd", d.kd)?;
+            check_finite3("drag.wind", d.wind)?;
+        }
+        let mut planes = self.planes;
+        for (k, p) in planes.iter_mut().enumerate() {
+            check_finite3(&format!("planes[{k}].point"), p.point)?;
+            check_finite3(&format!("planes[{k}].normal"), p.normal)?;
+            let len = p.normal.length();
+            if !(len > 1e-20 && len.is_finite()) {
+                return Err(Error::invalid(
+                    format!("planes[{k}].normal"),
+                    format!("{:?}", p.normal.to_array()),
+                    "must be a non-zero vector (it is normalised by the engine)",
+                ));
+            }
+            p.normal /= len;
+            check_unit_interval(&format!("planes[{k}].restitution"), p.restitution)?;
+            check_non_negative(&format!("planes[{k}].friction"), p.friction)?;
+        }
+        let particles = self
+            .particles
+            .into_iter()
+            .map(|p| ParticleInit {
+                velocity: if p.pinned { Vec3::ZERO } else { p.velocity },
+                ..p
+            })
+            .collect();
+        Ok(Scene {
+            dt: self.dt,
+            steps: self.steps,
+            integrator: self.integrator,
+            seed: self.seed,
+            particles,
+            springs,
+            gravity: self.gravity,
+            attractors: self.attractors,
+            drag: self.drag,
+            planes,
+        })
+    }
+}

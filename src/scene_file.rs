@@ -1,0 +1,511 @@
+//! Scene files: TOML in, a validated [`Scene`] out. The serde structs mirror the file format
+//! one to one and reject unknown keys; group-level checks (counts, pins, lattices) happen here
+//! with the file's own key names, then [`SceneBuilder::build`] validates the rest.
+
+use std::path::Path;
+
+use glam::Vec3;
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+use crate::scene::{
+    check_finite3, check_non_negative, check_positive, Attractor, Integrator, ParticleInit, Plane,
+    Scene, SceneBuilder, Spring,
+};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    simulation: SimulationFile,
+    #[serde(default)]
+    particles: Vec<GroupFile>,
+    #[serde(default)]
+    springs: Vec<SpringsFile>,
+    gravity: Option<GravityFile>,
+    #[serde(default)]
+    attractors: Vec<AttractorFile>,
+    drag: Option<DragFile>,
+    #[serde(default)]
+    planes: Vec<PlaneFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimulationFile {
+    dt: f32,
+    steps: Option<i64>,
+    integrator: Option<Integrator>,
+    seed: Option<i64>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum MassFile {
+    One(f32),
+    Many(Vec<f32>),
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum PinFile {
+    Index(i64),
+    Cell([i64; 2]),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GroupFile {
+    positions: Option<Vec<[f32; 3]>>,
+    velocities: Option<Vec<[f32; 3]>>,
+    #[serde(rename = "box")]
+    box_: Option<BoxFile>,
+    grid: Option<GridFile>,
+    mass: MassFile,
+    velocity: Option<[f32; 3]>,
+    #[serde(default)]
+    pinned: Vec<PinFile>,
+    springs: Option<LatticeSpringsFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxFile {
+    min: [f32; 3],
+    max: [f32; 3],
+    count: i64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridFile {
+    origin: [f32; 3],
+    u: [f32; 3],
+    v: [f32; 3],
+    nu: i64,
+    nv: i64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LatticeSpringsFile {
+    ks: f32,
+    kd: f32,
+    #[serde(default = "yes")]
+    structural: bool,
+    #[serde(default)]
+    shear: bool,
+    #[serde(default)]
+    bend: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpringsFile {
+    pairs: Vec<[i64; 2]>,
+    ks: f32,
+    kd: f32,
+    rest_length: Option<f32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GravityFile {
+    g: Option<[f32; 3]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AttractorFile {
+    center: [f32; 3],
+    mass: f32,
+    #[serde(rename = "G")]
+    g_const: Option<f32>,
+    min_distance: Option<f32>,
+    softening: Option<f32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DragFile {
+    kd: f32,
+    wind: Option<[f32; 3]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlaneFile {
+    point: [f32; 3],
+    normal: [f32; 3],
+    restitution: Option<f32>,
+    friction: Option<f32>,
+}
+
+/// Reads and validates a scene file.
+pub fn load(path: &Path) -> Result<Scene> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&text, &path.display().to_string())
+}
+
+/// Parses scene TOML; `origin` names the source in error messages.
+pub fn parse(text: &str, origin: &str) -> Result<Scene> {
+    let file: SceneFile = toml::from_str(text).map_err(|e| {
+        let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
+        Error::Syntax {
+            path: origin.to_string(),
+            line,
+            column,
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    build(file)
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+fn count(key: &str, v: i64, max: i64) -> Result<usize> {
+    if (1..=max).contains(&v) {
+        Ok(v as usize)
+    } else {
+        Err(Error::invalid(key, v, format!("must be in 1..={max}")))
+    }
+}
+
+/// Splitmix64: a tiny, version-proof generator, so that a seed means the same particles forever.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    fn next_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+}
+
+const MAX_PARTICLES: i64 = 1 << 30;
+
+fn build(file: SceneFile) -> Result<Scene> {
+    let sim = file.simulation;
+    let mut b = Scene::builder().dt(sim.dt);
+    check_positive("simulation.dt", sim.dt)?;
+    if let Some(steps) = sim.steps {
+        if steps < 0 {
+            return Err(Error::invalid("simulation.steps", steps, "must be >= 0"));
+        }
+        b = b.steps(steps as u64);
+    }
+    if let Some(i) = sim.integrator {
+        b = b.integrator(i);
+    }
+    let seed = match sim.seed {
+        Some(s) if s < 0 => return Err(Error::invalid("simulation.seed", s, "must be >= 0")),
+        Some(s) => s as u64,
+        None => 0,
+    };
+    b = b.seed(seed);
+
+    if file.particles.is_empty() {
+        return Err(Error::invalid(
+            "particles",
+            "(none)",
+            "a scene needs at least one [[particles]] group",
+        ));
+    }
+    for (g, group) in file.particles.into_iter().enumerate() {
+        b = add_group(b, g, group, seed)?;
+    }
+
+    for (k, s) in file.springs.into_iter().enumerate() {
+        let key = format!("springs[{k}]");
+        if s.pairs.is_empty() {
+            return Err(Error::invalid(
+                format!("{key}.pairs"),
+                "[]",
+                "needs at least one [a, b] pair",
+            ));
+        }
+        check_non_negative(&format!("{key}.ks"), s.ks)?;
+        check_non_negative(&format!("{key}.kd"), s.kd)?;
+        if let Some(r) = s.rest_length {
+            check_non_negative(&format!("{key}.rest_length"), r)?;
+        }
+        let n = b.next_id() as i64;
+        for (p, [i, j]) in s.pairs.into_iter().enumerate() {
+            for id in [i, j] {
+                if !(0..n).contains(&id) {
+                    return Err(Error::invalid(
+                        format!("{key}.pairs[{p}]"),
+                        format!("[{i}, {j}]"),
+                        format!("particle id {id} does not exist; ids are 0..={}", n - 1),
+                    ));
+                }
+            }
+            if i == j {
+                return Err(Error::invalid(
+                    format!("{key}.pairs[{p}]"),
+                    format!("[{i}, {j}]"),
+                    "a spring needs two different particles",
+                ));
+            }
+            let mut spring = Spring::new(i as u32, j as u32, s.ks, s.kd);
+            spring.rest_length = s.rest_length;
+            b = b.spring(spring);
+        }
+    }
+    if let Some(g) = file.gravity {
+        b = b.gravity(g.g.map_or(Vec3::new(0.0, -9.81, 0.0), Vec3::from_array));
+    }
+    for a in file.attractors {
+        let mut att = Attractor::new(Vec3::from_array(a.center), a.mass);
+        att.g_const = a.g_const.unwrap_or(1.0);
+        att.min_distance = a.min_distance.unwrap_or(0.0);
+        att.softening = a.softening.unwrap_or(0.0);
+        b = b.attractor(att);
+    }
+    if let Some(d) = file.drag {
+        b = b.drag(d.kd, d.wind.map_or(Vec3::ZERO, Vec3::from_array));
+    }
+    for p in file.planes {
+        let mut plane = Plane::new(Vec3::from_array(p.point), Vec3::from_array(p.normal));
+        if let Some(r) = p.restitution {
+            plane.restitution = r;
+        }
+        if let Some(f) = p.friction {
+            plane.friction = f;
+        }
+        b = b.plane(plane);
+    }
+    b.build()
+}
+
+fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Result<SceneBuilder> {
+    let key = format!("particles[{g}]");
+    let kinds = [
+        group.positions.is_some(),
+        group.box_.is_some(),
+        group.grid.is_some(),
+    ];
+    if kinds.iter().filter(|k| **k).count() != 1 {
+        return Err(Error::invalid(
+            &key,
+            "(group)",
+            "give exactly one of `positions`, `box` or `grid`",
+        ));
+    }
+    if group.springs.is_some() && group.grid.is_none() {
+        return Err(Error::invalid(
+            format!("{key}.springs"),
+            "(table)",
+            "lattice springs need a `grid` group; use [[springs]] for explicit pairs",
+        ));
+    }
+    if group.velocities.is_some() && group.positions.is_none() {
+        return Err(Error::invalid(
+            format!("{key}.velocities"),
+            "(list)",
+            "per-particle velocities need `positions`; use `velocity` for a whole group",
+        ));
+    }
+    if group.velocities.is_some() && group.velocity.is_some() {
+        return Err(Error::invalid(
+            format!("{key}.velocity"),
+            "(vector)",
+            "give `velocity` or `velocities`, not both",
+        ));
+    }
+    let velocity = Vec3::from_array(group.velocity.unwrap_or([0.0; 3]));
+    check_finite3(&format!("{key}.velocity"), velocity)?;
+
+    // Positions, and the lattice shape for grid groups.
+    let mut lattice = None;
+    let positions: Vec<Vec3> = if let Some(ps) = group.positions {
+        ps.into_iter().map(Vec3::from_array).collect()
+    } else if let Some(bx) = group.box_ {
+        let n = count(&format!("{key}.box.count"), bx.count, MAX_PARTICLES)?;
+        let (lo, hi) = (Vec3::from_array(bx.min), Vec3::from_array(bx.max));
+        check_finite3(&format!("{key}.box.min"), lo)?;
+        check_finite3(&format!("{key}.box.max"), hi)?;
+        if !lo.cmple(hi).all() {
+            return Err(Error::invalid(
+                format!("{key}.box.max"),
+                format!("{:?}", bx.max),
+                format!("every component must be >= box.min {:?}", bx.min),
+            ));
+        }
+        let mut rng = SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        (0..n)
+            .map(|_| {
+                let t = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                lo + (hi - lo) * t
+            })
+            .collect()
+    } else {
+        let grid = group.grid.expect("one kind is present");
+        let nu = count(&format!("{key}.grid.nu"), grid.nu, MAX_PARTICLES)?;
+        let nv = count(&format!("{key}.grid.nv"), grid.nv, MAX_PARTICLES)?;
+        if (nu as i64) * (nv as i64) > MAX_PARTICLES {
+            return Err(Error::invalid(
+                format!("{key}.grid"),
+                format!("nu * nv = {}", nu * nv),
+                format!("at most {MAX_PARTICLES} particles"),
+            ));
+        }
+        let (o, u, v) = (
+            Vec3::from_array(grid.origin),
+            Vec3::from_array(grid.u),
+            Vec3::from_array(grid.v),
+        );
+        check_finite3(&format!("{key}.grid.origin"), o)?;
+        check_finite3(&format!("{key}.grid.u"), u)?;
+        check_finite3(&format!("{key}.grid.v"), v)?;
+        lattice = Some((nu, nv));
+        (0..nv)
+            .flat_map(|j| (0..nu).map(move |i| o + u * i as f32 + v * j as f32))
+            .collect()
+    };
+    let n = positions.len();
+    if n == 0 {
+        return Err(Error::invalid(
+            format!("{key}.positions"),
+            "[]",
+            "a group needs at least one particle",
+        ));
+    }
+    for (i, p) in positions.iter().enumerate() {
+        check_finite3(&format!("{key}.positions[{i}]"), *p)?;
+    }
+    let velocities: Vec<Vec3> = match group.velocities {
+        Some(vs) => {
+            if vs.len() != n {
+                return Err(Error::invalid(
+                    format!("{key}.velocities"),
+                    format!("{} entries", vs.len()),
+                    format!("must have one entry per position ({n})"),
+                ));
+            }
+            let vs: Vec<Vec3> = vs.into_iter().map(Vec3::from_array).collect();
+            for (i, v) in vs.iter().enumerate() {
+                check_finite3(&format!("{key}.velocities[{i}]"), *v)?;
+            }
+            vs
+        }
+        None => vec![velocity; n],
+    };
+    let masses: Vec<f32> = match group.mass {
+        MassFile::One(m) => {
+            check_positive(&format!("{key}.mass"), m)?;
+            vec![m; n]
+        }
+        MassFile::Many(ms) => {
+            if ms.len() != n {
+                return Err(Error::invalid(
+                    format!("{key}.mass"),
+                    format!("{} entries", ms.len()),
+                    format!("must be one number or one per particle ({n})"),
+                ));
+            }
+            for (i, m) in ms.iter().enumerate() {
+                check_positive(&format!("{key}.mass[{i}]"), *m)?;
+            }
+            ms
+        }
+    };
+    let mut pinned = vec![false; n];
+    for (k, pin) in group.pinned.iter().enumerate() {
+        let pkey = format!("{key}.pinned[{k}]");
+        let index = match (pin, lattice) {
+            (PinFile::Index(i), None) => {
+                if !(0..n as i64).contains(i) {
+                    return Err(Error::invalid(
+                        pkey,
+                        i,
+                        format!("must be an index within the group, 0..={}", n - 1),
+                    ));
+                }
+                *i as usize
+            }
+            (PinFile::Cell([i, j]), Some((nu, nv))) => {
+                if !(0..nu as i64).contains(i) || !(0..nv as i64).contains(j) {
+                    return Err(Error::invalid(
+                        pkey,
+                        format!("[{i}, {j}]"),
+                        format!("lattice pins must lie in [0, {}] x [0, {}]", nu - 1, nv - 1),
+                    ));
+                }
+                *j as usize * nu + *i as usize
+            }
+            (PinFile::Index(i), Some(_)) => {
+                return Err(Error::invalid(
+                    pkey,
+                    i,
+                    "a grid group pins lattice coordinates [i, j]",
+                ))
+            }
+            (PinFile::Cell([i, j]), None) => {
+                return Err(Error::invalid(
+                    pkey,
+                    format!("[{i}, {j}]"),
+                    "lattice coordinates need a `grid` group; pin by index here",
+                ))
+            }
+        };
+        pinned[index] = true;
+    }
+
+    let base = b.next_id();
+    for i in 0..n {
+        let mut p = ParticleInit::new(positions[i], masses[i]).with_velocity(velocities[i]);
+        p.pinned = pinned[i];
+        b = b.particle(p);
+    }
+    if let (Some(ls), Some((nu, nv))) = (group.springs, lattice) {
+        check_non_negative(&format!("{key}.springs.ks"), ls.ks)?;
+        check_non_negative(&format!("{key}.springs.kd"), ls.kd)?;
+        let id = |i: usize, j: usize| base + (j * nu + i) as u32;
+        let link = |b: SceneBuilder, i0: usize, j0: usize, i1: usize, j1: usize| {
+            b.spring(Spring::new(id(i0, j0), id(i1, j1), ls.ks, ls.kd))
+        };
+        for j in 0..nv {
+            for i in 0..nu {
+                if ls.structural {
+                    if i + 1 < nu {
+                        b = link(b, i, j, i + 1, j);
+                    }
+                    if j + 1 < nv {
+                        b = link(b, i, j, i, j + 1);
+                    }
+                }
+                if ls.shear && i + 1 < nu && j + 1 < nv {
+                    b = link(b, i, j, i + 1, j + 1);
+                    b = link(b, i + 1, j, i, j + 1);
+                }
+                if ls.bend {
+                    if i + 2 < nu {
+                        b = link(b, i, j, i + 2, j);
+                    }
+                    if j + 2 < nv {
+                        b = link(b, i, j, i, j + 2);
+                    }
+                }
+            }
+        }
+    }
+    Ok(b)
+}
