@@ -9,10 +9,10 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The scene file could not be read.
-    #[error("cannot read scene file {path}: {source}")]
+    #[error("cannot read scene file {path}: {reason}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        reason: std::io::Error,
     },
     /// TOML syntax, an unknown key or a value of the wrong type, with its position.
     #[error("{path}:{line}:{column}: {message}")]
@@ -54,10 +54,10 @@ pub enum Error {
     #[error("GPU error: {0}")]
     Gpu(String),
     /// Writing output failed.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {reason}")]
     Write {
         path: PathBuf,
-        source: std::io::Error,
+        reason: std::io::Error,
     },
     /// An image could not be encoded or decoded.
     #[error("image error for {path}: {message}")]

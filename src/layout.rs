@@ -95,17 +95,33 @@ pub struct Params {
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id
-/// in that step. `u32::MAX` in `step` means nothing was found.
+/// in that step (WGSL: `atomic<u32>` for the first two). `u32::MAX` in `step` means nothing was found.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
 pub struct Status {
     pub step: u32,
     pub particle: u32,
+    /// Step number of the first step in the current submission (written before each one).
+    pub base_step: u32,
+    pub pad0: u32,
 }
 
 impl Status {
     pub const CLEAR: Status = Status {
         step: u32::MAX,
         particle: u32::MAX,
+        base_step: 0,
+        pad0: 0,
     };
+}
+
+/// Which step of a submission a `check_finite` dispatch belongs to; one per 256-byte slot of
+/// a uniform buffer, selected with a dynamic offset.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct StepIndex {
+    pub index: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
 }

@@ -5,11 +5,13 @@
 pub mod cpu;
 pub mod engine;
 pub mod error;
+pub mod gpu;
 pub mod layout;
 pub mod output;
 pub mod plan;
 pub mod scene;
 pub mod scene_file;
+pub mod shaders;
 
 pub use engine::Engine;
 pub use error::{Error, Result};

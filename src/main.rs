@@ -79,7 +79,11 @@ fn dispatch(cli: Cli) -> Result<()> {
 }
 
 fn load(path: &Path) -> Result<Scene> {
-    Ok(scene_file::load(path)?)
+    scene_file::load(path).map_err(|e| match e {
+        // These two already name the file.
+        motes::Error::Read { .. } | motes::Error::Syntax { .. } => e.into(),
+        e => anyhow::Error::new(e).context(path.display().to_string()),
+    })
 }
 
 fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>> {
@@ -134,8 +138,14 @@ fn run(
         (Some(k), Some((p, w))) => {
             let io = |e| motes::Error::Write {
                 path: p.to_path_buf(),
-                source: e,
+                reason: e,
             };
+            // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.
+            let dt_decimal: f64 = scene
+                .dt
+                .to_string()
+                .parse()
+                .expect("an f32 prints as a valid f64");
             writeln!(w, "{}", output::TRAJECTORY_HEADER).map_err(io)?;
             output::write_trajectory_rows(w, 0, 0.0, &engine.particles()?).map_err(io)?;
             let mut done = 0;
@@ -143,7 +153,7 @@ fn run(
                 let n = k.min(steps - done);
                 engine.step(n)?;
                 done += n;
-                let t = done as f64 * scene.dt as f64;
+                let t = done as f64 * dt_decimal;
                 output::write_trajectory_rows(w, done, t, &engine.particles()?).map_err(io)?;
             }
         }
@@ -156,12 +166,12 @@ fn run(
                 .and_then(|_| w.flush())
                 .map_err(|e| motes::Error::Write {
                     path: p.to_path_buf(),
-                    source: e,
+                    reason: e,
                 })?;
         } else {
             w.flush().map_err(|e| motes::Error::Write {
                 path: p.to_path_buf(),
-                source: e,
+                reason: e,
             })?;
         }
     }

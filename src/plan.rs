@@ -85,7 +85,37 @@ impl Buffer {
     }
 }
 
+/// How a pass binds a buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Access {
+    Uniform,
+    /// A uniform bound with a dynamic offset (one slot per step of a submission).
+    DynamicUniform,
+    Read,
+    ReadWrite,
+}
+
 impl Pass {
+    /// How this pass binds `buffer` (one of `self.buffers()`).
+    pub fn access(self, buffer: Buffer) -> Access {
+        match (self, buffer) {
+            (_, Buffer::Params) => Access::Uniform,
+            (_, Buffer::StepIndex) => Access::DynamicUniform,
+            (Pass::Integrate(_) | Pass::ResolvePlaneCollisions, Buffer::Particles) => {
+                Access::ReadWrite
+            }
+            (_, Buffer::Particles) => Access::Read,
+            (Pass::Integrate(_), Buffer::Forces) => Access::Read,
+            (_, Buffer::Forces | Buffer::Base | Buffer::Accum | Buffer::Status) => {
+                Access::ReadWrite
+            }
+            (
+                _,
+                Buffer::Attractors | Buffer::Planes | Buffer::SpringOffsets | Buffer::SpringEntries,
+            ) => Access::Read,
+        }
+    }
+
     /// Shader file stem, CPU function name and pipeline label suffix.
     pub fn name(self) -> &'static str {
         match self {

@@ -39,14 +39,20 @@ struct SimulationFile {
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "`mass` must be a number (kg), or a list with one number per particle"
+)]
 enum MassFile {
     One(f32),
     Many(Vec<f32>),
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "each `pinned` entry must be a particle index, or lattice coordinates [i, j] in a grid group"
+)]
 enum PinFile {
     Index(i64),
     Cell([i64; 2]),
@@ -146,9 +152,9 @@ struct PlaneFile {
 
 /// Reads and validates a scene file.
 pub fn load(path: &Path) -> Result<Scene> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+    let text = std::fs::read_to_string(path).map_err(|reason| Error::Read {
         path: path.to_path_buf(),
-        source,
+        reason,
     })?;
     parse(&text, &path.display().to_string())
 }

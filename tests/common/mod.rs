@@ -41,3 +41,32 @@ pub fn trajectory(engine: &mut dyn Engine, steps: u64, mut f: impl FnMut(u64, &[
         f(s, &state);
     }
 }
+
+static GPU: std::sync::OnceLock<Option<motes::gpu::GpuContext>> = std::sync::OnceLock::new();
+
+/// The shared GPU context of this test binary, or `None` after saying loudly that GPU tests
+/// are skipped. With `MOTES_REQUIRE_GPU=1` (CI) a missing adapter fails the test instead.
+pub fn gpu_context() -> Option<motes::gpu::GpuContext> {
+    GPU.get_or_init(|| match motes::gpu::GpuContext::new() {
+        Ok(ctx) => {
+            eprintln!("GPU tests run on {}", ctx.describe());
+            Some(ctx)
+        }
+        Err(e) => {
+            if std::env::var("MOTES_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("MOTES_REQUIRE_GPU=1 but no GPU adapter: {e}");
+            }
+            eprintln!(
+                "SKIPPED GPU TEST: no GPU adapter ({e}); set MOTES_REQUIRE_GPU=1 to fail instead"
+            );
+            None
+        }
+    })
+    .clone()
+}
+
+/// A GPU engine factory (call only after `gpu_context()` returned `Some`).
+pub fn gpu(scene: &Scene) -> Box<dyn Engine> {
+    let ctx = gpu_context().expect("gpu_context() checked first");
+    Box::new(motes::gpu::GpuEngine::new(&ctx, scene).expect("GPU engine"))
+}

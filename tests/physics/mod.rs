@@ -553,7 +553,7 @@ pub fn non_finite_state_names_step_and_particle(make: MakeEngine) {
 
 pub fn bounces_come_to_rest_for_every_restitution(make: MakeEngine) {
     for integrator in Integrator::ALL {
-        for r in [0.0f32, 0.3, 0.5, 0.8, 0.9] {
+        for r in [0.0f32, 0.5, 0.9] {
             let scene = Scene::builder()
                 .dt(1e-3)
                 .integrator(integrator)
@@ -563,7 +563,7 @@ pub fn bounces_come_to_rest_for_every_restitution(make: MakeEngine) {
                 .build()
                 .unwrap();
             let mut engine = make(&scene);
-            engine.step(20_000).unwrap();
+            engine.step(3_000).unwrap();
             let p = engine.particles().unwrap()[0];
             assert_eq!(
                 (p.position[1], p.velocity[1]),

@@ -1,0 +1,74 @@
+// Shared definitions, prepended to every pass. Each struct is the twin of the Rust struct of
+// the same name in src/layout.rs (tests/layout.rs proves sizes and offsets agree). Binding
+// numbers are fixed per buffer (`Buffer::binding` in src/plan.rs); every pass binds params.
+
+const WORKGROUP_SIZE: u32 = 64u;
+
+struct Particle {
+    position: vec3<f32>,
+    inv_mass: f32,
+    velocity: vec3<f32>,
+    mass: f32,
+}
+
+struct State {
+    position: vec3<f32>,
+    pad0: f32,
+    velocity: vec3<f32>,
+    pad1: f32,
+}
+
+struct Attractor {
+    center: vec3<f32>,
+    gm: f32,
+    min_distance2: f32,
+    softening2: f32,
+    pad0: f32,
+    pad1: f32,
+}
+
+struct Plane {
+    point: vec3<f32>,
+    restitution: f32,
+    normal: vec3<f32>,
+    friction: f32,
+}
+
+struct SpringEntry {
+    other: u32,
+    ks: f32,
+    kd: f32,
+    rest_length: f32,
+}
+
+struct Params {
+    gravity: vec3<f32>,
+    dt: f32,
+    wind: vec3<f32>,
+    drag_kd: f32,
+    particle_count: u32,
+    attractor_count: u32,
+    plane_count: u32,
+    rest_speed: f32,
+}
+
+struct Status {
+    step: atomic<u32>,
+    particle: atomic<u32>,
+    base_step: u32,
+    pad0: u32,
+}
+
+struct StepIndex {
+    index: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+
+// One thread per particle; dispatches wider than 65535 workgroups fold into y.
+fn particle_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+}

@@ -1,0 +1,50 @@
+//! The WGSL sources: one file per pass under `shaders/`, each composed with
+//! `shaders/common.wgsl` (the shared structs and the `params` binding) before compiling.
+
+use crate::plan::Pass;
+
+pub const COMMON: &str = include_str!("../shaders/common.wgsl");
+
+/// Every pass file, by stem (= `Pass::name`).
+pub const PASSES: &[(&str, &str)] = &[
+    ("clear_forces", include_str!("../shaders/clear_forces.wgsl")),
+    (
+        "accumulate_gravity",
+        include_str!("../shaders/accumulate_gravity.wgsl"),
+    ),
+    (
+        "accumulate_attractors",
+        include_str!("../shaders/accumulate_attractors.wgsl"),
+    ),
+    (
+        "accumulate_drag",
+        include_str!("../shaders/accumulate_drag.wgsl"),
+    ),
+    (
+        "accumulate_springs",
+        include_str!("../shaders/accumulate_springs.wgsl"),
+    ),
+    (
+        "apply_plane_contact",
+        include_str!("../shaders/apply_plane_contact.wgsl"),
+    ),
+    ("integrate", include_str!("../shaders/integrate.wgsl")),
+    (
+        "resolve_plane_collisions",
+        include_str!("../shaders/resolve_plane_collisions.wgsl"),
+    ),
+    ("check_finite", include_str!("../shaders/check_finite.wgsl")),
+];
+
+/// `common.wgsl` followed by the named pass file.
+pub fn compose_named(stem: &str) -> Option<String> {
+    PASSES
+        .iter()
+        .find(|(name, _)| *name == stem)
+        .map(|(_, src)| format!("{COMMON}\n{src}"))
+}
+
+/// The composed module of a pass.
+pub fn compose(pass: Pass) -> String {
+    compose_named(pass.name()).expect("every pass has a shader file")
+}
