@@ -8,6 +8,7 @@ pub mod error;
 pub mod gpu;
 pub mod layout;
 pub mod output;
+pub mod parity;
 pub mod plan;
 pub mod scene;
 pub mod scene_file;

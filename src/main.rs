@@ -1,5 +1,6 @@
 //! The `motes` command line: run, check (and, as they land, plan, parity, bench, render).
 
+use std::fmt::Write as _;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -9,6 +10,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use motes::cpu::CpuEngine;
+use motes::gpu::{GpuContext, GpuEngine};
+use motes::plan::Buffer;
 use motes::{output, scene_file, Engine, Plan, Scene};
 
 #[derive(Parser)]
@@ -20,7 +23,7 @@ struct Cli {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BackendChoice {
-    /// The GPU when an adapter is available, else the CPU (said on stderr).
+    /// The GPU when an adapter is available and the scene fits, else the CPU (said on stderr).
     Auto,
     /// The CPU reference engine.
     Cpu,
@@ -52,6 +55,43 @@ enum Command {
         /// Scene file (TOML).
         scene: PathBuf,
     },
+    /// Print the plan: each pass of one step, its workgroups and the buffers it binds.
+    Plan {
+        /// Scene file (TOML).
+        scene: PathBuf,
+    },
+    /// Compare the GPU engine with the CPU reference in lockstep; non-zero exit on disagreement.
+    Parity {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Lockstep steps to compare (also the free-running drift length).
+        #[arg(long, default_value_t = 200)]
+        steps: u64,
+        /// Run the CPU alone this many steps first, to compare mid-run (contacts, friction).
+        #[arg(long, default_value_t = 0)]
+        from: u64,
+    },
+    /// Time the stepping alone (no pipeline creation, upload or readback) in particle-steps/s.
+    Bench {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Timed steps [default: the scene's simulation.steps].
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Untimed steps first (shader compilation, caches).
+        #[arg(long, default_value_t = 10)]
+        warmup: u64,
+        /// Which engines to time.
+        #[arg(long, value_enum, default_value_t = BenchBackend::Both)]
+        backend: BenchBackend,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BenchBackend {
+    Cpu,
+    Gpu,
+    Both,
 }
 
 fn main() -> ExitCode {
@@ -75,6 +115,23 @@ fn dispatch(cli: Cli) -> Result<()> {
             every,
         } => run(&scene, steps, backend, out.as_deref(), every),
         Command::Check { scene } => check(&scene),
+        Command::Plan { scene } => plan(&scene),
+        Command::Parity { scene, steps, from } => parity(&scene, from, steps),
+        Command::Bench {
+            scene,
+            steps,
+            warmup,
+            backend,
+        } => bench(&scene, steps, warmup, backend),
+    }
+}
+
+/// Writes results to stdout; a closed pipe (`motes plan x | head`) is not an error.
+fn emit(text: String) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
     }
 }
 
@@ -86,13 +143,104 @@ fn load(path: &Path) -> Result<Scene> {
     })
 }
 
+fn gpu_engine(scene: &Scene) -> motes::Result<GpuEngine> {
+    GpuEngine::new(&GpuContext::new()?, scene)
+}
+
 fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>> {
     match backend {
-        BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuEngine::new(scene))),
-        BackendChoice::Gpu => {
-            anyhow::bail!("the GPU engine is not available yet in this build; use `--backend cpu`")
-        }
+        BackendChoice::Cpu => Ok(Box::new(CpuEngine::new(scene))),
+        BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene)?)),
+        BackendChoice::Auto => match gpu_engine(scene) {
+            Ok(engine) => Ok(Box::new(engine)),
+            Err(e) => {
+                eprintln!("motes: {e}\nmotes: falling back to the CPU engine");
+                Ok(Box::new(CpuEngine::new(scene)))
+            }
+        },
     }
+}
+
+fn plan(path: &Path) -> Result<()> {
+    let mut o = String::new();
+    let scene = load(path)?;
+    let plan = Plan::for_scene(&scene);
+    write!(o, "{plan}")?;
+    writeln!(o, "buffers:")?;
+    let (_, entries) = scene.spring_csr();
+    let n = scene.particle_count();
+    for b in plan.buffers() {
+        let (count, size) = match b {
+            Buffer::Params => (1, std::mem::size_of::<motes::layout::Params>()),
+            Buffer::Particles | Buffer::Base | Buffer::Accum => (n, 32),
+            Buffer::Forces => (n, 16),
+            Buffer::Attractors => (scene.attractors.len(), 32),
+            Buffer::Planes => (scene.planes.len(), 32),
+            Buffer::SpringOffsets => (n + 1, 4),
+            Buffer::SpringEntries => (entries.len(), 16),
+            Buffer::Status => (1, 16),
+            Buffer::StepIndex => (motes::gpu::STEPS_PER_SUBMIT as usize, 16),
+        };
+        writeln!(
+            o,
+            "  {:>2} {:<16} {count} x {size} bytes",
+            b.binding(),
+            b.name()
+        )?;
+    }
+    emit(o)
+}
+
+fn parity(path: &Path, from: u64, steps: u64) -> Result<()> {
+    let scene = load(path)?;
+    let ctx = GpuContext::new()?;
+    let report = motes::parity::run(&ctx, &scene, from, steps, motes::parity::POLICY)?;
+    emit(format!("{}: {report}\n", path.display()))?;
+    if report.passed() {
+        Ok(())
+    } else {
+        anyhow::bail!(
+            "{}: the GPU disagrees with the CPU reference in {} components beyond the tolerance",
+            path.display(),
+            report.failures
+        )
+    }
+}
+
+fn bench(path: &Path, steps: Option<u64>, warmup: u64, backend: BenchBackend) -> Result<()> {
+    let scene = load(path)?;
+    let steps = steps.unwrap_or(scene.steps).max(1);
+    let mut engines: Vec<Box<dyn Engine>> = Vec::new();
+    if backend != BenchBackend::Gpu {
+        engines.push(Box::new(CpuEngine::new(&scene)));
+    }
+    if backend != BenchBackend::Cpu {
+        engines.push(Box::new(gpu_engine(&scene)?));
+    }
+    emit(format!(
+        "bench: {}, {} particles, {} springs, {} integrator, {} steps after {} warm-up\n",
+        path.display(),
+        scene.particle_count(),
+        scene.springs.len(),
+        scene.integrator.name(),
+        steps,
+        warmup
+    ))?;
+    for mut engine in engines {
+        engine.step(warmup)?;
+        // `step` returns only once the GPU has finished (it reads the finite-check status).
+        let start = Instant::now();
+        engine.step(steps)?;
+        let secs = start.elapsed().as_secs_f64();
+        emit(format!(
+            "  {:<60} {:>9.3} s  {:>12.4e} particle-steps/s  {:>9.3} ms/step\n",
+            engine.backend(),
+            secs,
+            scene.particle_count() as f64 * steps as f64 / secs,
+            1e3 * secs / steps as f64
+        ))?;
+    }
+    Ok(())
 }
 
 fn run(
@@ -187,22 +335,25 @@ fn run(
 }
 
 fn check(path: &Path) -> Result<()> {
+    let mut o = String::new();
     let scene = load(path)?;
     let pinned = scene.particles.iter().filter(|p| p.pinned).count();
-    println!("{}: ok", path.display());
-    println!(
+    writeln!(o, "{}: ok", path.display())?;
+    writeln!(
+        o,
         "  simulation: dt = {} s, steps = {}, integrator = {}, seed = {}",
         scene.dt,
         scene.steps,
         scene.integrator.name(),
         scene.seed
-    );
-    println!(
+    )?;
+    writeln!(
+        o,
         "  particles: {} ({} pinned)",
         scene.particle_count(),
         pinned
-    );
-    println!("  springs: {}", scene.springs.len());
+    )?;
+    writeln!(o, "  springs: {}", scene.springs.len())?;
     let mut forces = Vec::new();
     if let Some(g) = scene.gravity {
         forces.push(format!("gravity g = {:?}", g.to_array()));
@@ -224,29 +375,32 @@ fn check(path: &Path) -> Result<()> {
     if !scene.springs.is_empty() {
         forces.push(format!("{} damped springs", scene.springs.len()));
     }
-    println!(
+    writeln!(
+        o,
         "  forces: {}",
         if forces.is_empty() {
             "none".to_string()
         } else {
             forces.join("; ")
         }
-    );
+    )?;
     if scene.planes.is_empty() {
-        println!("  colliders: none");
+        writeln!(o, "  colliders: none")?;
     }
     for (k, p) in scene.planes.iter().enumerate() {
-        println!(
+        writeln!(
+            o,
             "  plane {k}: point {:?}, normal {:?}, restitution {}, friction {}",
             p.point.to_array(),
             p.normal.to_array(),
             p.restitution,
             p.friction
-        );
+        )?;
     }
-    println!(
+    writeln!(
+        o,
         "  passes per step: {}",
         Plan::for_scene(&scene).passes.len()
-    );
-    Ok(())
+    )?;
+    emit(o)
 }

@@ -1,0 +1,302 @@
+//! CPU-vs-GPU parity in lockstep. At every step both engines start from the same state (the
+//! CPU's, uploaded), take one step, and each component of the result must satisfy
+//! `|gpu - cpu| <= atol + rtol * scale`, where `scale` is the sum of the magnitudes of what went
+//! into that value (the net force is a bad scale: forces cancel at rest). Free-running drift is
+//! reported beside it, since a bounce one step apart makes trajectories diverge for good.
+
+use glam::Vec3;
+
+use crate::cpu::CpuEngine;
+use crate::engine::Engine;
+use crate::error::Result;
+use crate::gpu::{GpuContext, GpuEngine};
+use crate::layout::Particle;
+use crate::scene::Scene;
+
+/// The comparison policy. README states these numbers; do not widen them to pass a case.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Policy {
+    /// Absolute slack, in metres (positions) or metres per second (velocities).
+    pub atol: f32,
+    /// Relative slack, times the magnitude scale.
+    pub rtol: f32,
+}
+
+/// 1e-9 absolute, 16 ulps (of 1.0) relative to the magnitude scale: a step is some tens of
+/// f32 operations whose results may honestly differ by an ulp or two between engines
+/// (operation order, fused multiply-add, WGSL's sqrt and division accuracy), but errors of
+/// that size are relative to the operands, which `scale` sums.
+pub const POLICY: Policy = Policy {
+    atol: 1e-9,
+    rtol: 16.0 * f32::EPSILON,
+};
+
+/// Sum of the magnitudes of every force term that goes into each particle's F, at `state`.
+pub fn force_scale(scene: &Scene, state: &[Particle]) -> Vec<f32> {
+    let (offsets, entries) = scene.spring_csr();
+    state
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let x = Vec3::from_array(p.position);
+            let v = Vec3::from_array(p.velocity);
+            let mut s = 0.0f32;
+            if let Some(g) = scene.gravity {
+                s += p.mass * g.length();
+            }
+            for a in &scene.attractors {
+                let r2 = (a.center - x).length_squared() + a.softening * a.softening;
+                if r2 > 0.0 {
+                    s += a.g_const * a.mass * p.mass / r2;
+                }
+            }
+            if let Some(d) = scene.drag {
+                s += d.kd * (d.wind.length() + v.length());
+            }
+            for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
+                let o = &state[e.other as usize];
+                let len = x.distance(Vec3::from_array(o.position));
+                s += e.ks * (len + e.rest_length)
+                    + e.kd * (v - Vec3::from_array(o.velocity)).length();
+            }
+            let touching = scene
+                .planes
+                .iter()
+                .filter(|pl| pl.normal.dot(x - pl.point) <= 0.0)
+                .map(|pl| pl.friction)
+                .fold(None, |acc: Option<f32>, kf| {
+                    Some(acc.unwrap_or(0.0) + 1.0 + kf)
+                });
+            if let Some(k) = touching {
+                // Cancelling the pressing force and friction re-add up to (1 + k_f) times it.
+                s *= 1.0 + k;
+            }
+            s
+        })
+        .collect()
+}
+
+/// Where the comparison came closest to (or beyond) its tolerance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Worst {
+    pub step: u64,
+    pub particle: u32,
+    /// `position.x` ... `velocity.z`.
+    pub field: &'static str,
+    pub cpu: f32,
+    pub gpu: f32,
+    pub diff: f32,
+    pub allowed: f32,
+}
+
+impl Worst {
+    /// diff / allowed: <= 1 passes.
+    pub fn ratio(&self) -> f32 {
+        self.diff / self.allowed
+    }
+}
+
+const FIELDS: [&str; 6] = [
+    "position.x",
+    "position.y",
+    "position.z",
+    "velocity.x",
+    "velocity.y",
+    "velocity.z",
+];
+
+/// Compares one lockstep step. `start` is the common state both engines stepped from.
+pub fn compare_step(
+    policy: Policy,
+    dt: f32,
+    step: u64,
+    start: &[Particle],
+    forces: &[f32],
+    cpu: &[Particle],
+    gpu: &[Particle],
+) -> StepComparison {
+    let mut worst: Option<Worst> = None;
+    let mut failures = 0;
+    let mut identical = 0;
+    for i in 0..start.len() {
+        let (s, c, g) = (&start[i], &cpu[i], &gpu[i]);
+        let v0 = Vec3::from_array(s.velocity).length();
+        let v1 = Vec3::from_array(c.velocity).length();
+        let dv = dt * s.inv_mass * forces[i];
+        let x_scale = Vec3::from_array(s.position).length() + dt * (v0 + v1) + dt * dv;
+        let v_scale = v0 + v1 + dv;
+        for (k, field) in FIELDS.iter().enumerate() {
+            let (cv, gv, scale) = if k < 3 {
+                (c.position[k], g.position[k], x_scale)
+            } else {
+                (c.velocity[k - 3], g.velocity[k - 3], v_scale)
+            };
+            let allowed = policy.atol + policy.rtol * scale;
+            if cv.to_bits() == gv.to_bits() {
+                identical += 1;
+            }
+            let diff = if cv == gv { 0.0 } else { (gv - cv).abs() };
+            let diff = if diff.is_nan() { f32::INFINITY } else { diff };
+            if diff > allowed {
+                failures += 1;
+            }
+            if worst.as_ref().is_none_or(|w| diff / allowed > w.ratio()) {
+                worst = Some(Worst {
+                    step,
+                    particle: i as u32,
+                    field,
+                    cpu: cv,
+                    gpu: gv,
+                    diff,
+                    allowed,
+                });
+            }
+        }
+    }
+    StepComparison {
+        worst,
+        failures,
+        identical,
+        compared: 6 * start.len(),
+    }
+}
+
+/// The outcome of [`compare_step`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepComparison {
+    /// The component closest to (or furthest beyond) its tolerance.
+    pub worst: Option<Worst>,
+    pub failures: usize,
+    pub identical: usize,
+    pub compared: usize,
+}
+
+/// What `motes parity` measured.
+#[derive(Clone, Debug)]
+pub struct Report {
+    pub steps: u64,
+    pub particles: usize,
+    pub adapter: String,
+    pub policy: Policy,
+    /// Worst component over all lockstep steps.
+    pub worst: Option<Worst>,
+    /// Components beyond tolerance, over all steps.
+    pub failures: usize,
+    /// Components compared, and how many of them were bit-identical.
+    pub compared: usize,
+    pub identical: usize,
+    /// The CPU ran this many steps alone before the lockstep window.
+    pub from: u64,
+    /// Largest |x_gpu - x_cpu| and |v_gpu - v_cpu| after running both freely for `steps`.
+    pub drift_position: f32,
+    pub drift_velocity: f32,
+    pub drift_particle: u32,
+}
+
+impl Report {
+    pub fn passed(&self) -> bool {
+        self.failures == 0
+    }
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "parity: {} particles, {} lockstep steps on {}, policy |gpu - cpu| <= {:e} + {:e} * scale",
+            self.particles, self.steps, self.adapter, self.policy.atol, self.policy.rtol
+        )?;
+        match &self.worst {
+            Some(w) => writeln!(
+                f,
+                "  worst: step {}, particle {}, {}: cpu {} gpu {} diff {:e} allowed {:e} ({:.1}% of tolerance)",
+                w.step,
+                w.particle,
+                w.field,
+                w.cpu,
+                w.gpu,
+                w.diff,
+                w.allowed,
+                100.0 * w.ratio()
+            )?,
+            None => writeln!(f, "  worst: (no steps compared)")?,
+        }
+        writeln!(
+            f,
+            "  components: {} compared from step {}, {} bit-identical, {} beyond tolerance",
+            self.compared, self.from, self.identical, self.failures
+        )?;
+        writeln!(
+            f,
+            "  free-running drift after {} steps: position {:e} m, velocity {:e} m/s (particle {})",
+            self.steps, self.drift_position, self.drift_velocity, self.drift_particle
+        )?;
+        write!(f, "  {}", if self.passed() { "PASS" } else { "FAIL" })
+    }
+}
+
+/// Runs the CPU alone for `from` steps, then compares `steps` steps in lockstep; then measures
+/// the free-running drift of both engines over `steps` steps from the scene's start.
+pub fn run(
+    ctx: &GpuContext,
+    scene: &Scene,
+    from: u64,
+    steps: u64,
+    policy: Policy,
+) -> Result<Report> {
+    let mut cpu = CpuEngine::new(scene);
+    let mut gpu = GpuEngine::new(ctx, scene)?;
+    cpu.step(from)?;
+    let (mut worst, mut failures, mut compared, mut identical): (
+        Option<Worst>,
+        usize,
+        usize,
+        usize,
+    ) = (None, 0, 0, 0);
+    for step in from + 1..=from + steps {
+        let start = cpu.state().to_vec();
+        gpu.set_particles(&start)?;
+        let scale = force_scale(scene, &start);
+        cpu.step(1)?;
+        gpu.step(1)?;
+        let g = gpu.particles()?;
+        let c = compare_step(policy, scene.dt, step, &start, &scale, cpu.state(), &g);
+        failures += c.failures;
+        compared += c.compared;
+        identical += c.identical;
+        if let Some(w) = c.worst {
+            if worst.as_ref().is_none_or(|old| w.ratio() > old.ratio()) {
+                worst = Some(w);
+            }
+        }
+    }
+    let mut free_cpu = CpuEngine::new(scene);
+    let mut free_gpu = GpuEngine::new(ctx, scene)?;
+    free_cpu.step(steps)?;
+    free_gpu.step(steps)?;
+    let g = free_gpu.particles()?;
+    let (mut drift_position, mut drift_velocity, mut drift_particle) = (0f32, 0f32, 0u32);
+    for (i, (c, g)) in free_cpu.state().iter().zip(&g).enumerate() {
+        let dx = Vec3::from_array(c.position).distance(Vec3::from_array(g.position));
+        let dv = Vec3::from_array(c.velocity).distance(Vec3::from_array(g.velocity));
+        if dx > drift_position {
+            drift_particle = i as u32;
+        }
+        drift_position = drift_position.max(dx);
+        drift_velocity = drift_velocity.max(dv);
+    }
+    Ok(Report {
+        steps,
+        particles: scene.particle_count(),
+        adapter: ctx.describe(),
+        policy,
+        worst,
+        failures,
+        compared,
+        identical,
+        from,
+        drift_position,
+        drift_velocity,
+        drift_particle,
+    })
+}
