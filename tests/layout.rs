@@ -1,0 +1,763 @@
+//! The Rust side of the engine and the WGSL side agree: struct layouts (`src/layout.rs` against
+//! `shaders/common.wgsl`), the workgroup size, that every shader file parses and validates, and
+//! that every planned pass finds its entry point with exactly the bindings the plan gives it.
+//! CPU-only: everything here goes through naga, no device is needed.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+use std::mem::{align_of, offset_of, size_of};
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use motes::plan::{Access, Buffer, Stage, WORKGROUP_SIZE};
+use motes::scene::{Attractor, ParticleInit, Plane, Spring};
+use motes::shaders::{compose_named, COMMON, PASSES};
+use motes::{Integrator, Pass, Plan, Scene};
+use naga::proc::Layouter;
+use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
+use naga::{AddressSpace, Module, ShaderStage, StorageAccess, TypeInner};
+
+/// Parses and validates one WGSL source; the error names `name` and carries naga's
+/// diagnostic rendered against `source`.
+fn validate(name: &str, source: &str) -> Result<(Module, ModuleInfo), String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| {
+        format!(
+            "{name}: parse error\n{}",
+            e.emit_to_string_with_path(source, name)
+        )
+    })?;
+    let info = Validator::new(ValidationFlags::all(), Capabilities::default())
+        .validate(&module)
+        .map_err(|e| {
+            format!(
+                "{name}: validation error\n{}",
+                e.emit_to_string_with_path(source, name)
+            )
+        })?;
+    Ok((module, info))
+}
+
+/// `common.wgsl` followed by a pass file's text, as `motes::shaders::compose_named` does.
+fn compose(file_text: &str) -> String {
+    format!("{COMMON}\n{file_text}")
+}
+
+fn shader_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders")
+}
+
+/// Every `*.wgsl` file under `shaders/` except `common.wgsl`: (file name, stem, text).
+fn shader_files() -> Vec<(String, String, String)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(shader_dir()).expect("read shaders/") {
+        let path = entry.expect("read shaders/ entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+            continue;
+        }
+        let file = path.file_name().unwrap().to_string_lossy().into_owned();
+        if file == "common.wgsl" {
+            continue;
+        }
+        let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(&path).expect("read shader file");
+        out.push((file, stem, text));
+    }
+    out.sort();
+    out
+}
+
+fn module_of(stem: &str) -> (Module, ModuleInfo) {
+    let source = compose_named(stem).unwrap_or_else(|| panic!("no pass file for {stem}"));
+    validate(&format!("{stem}.wgsl"), &source).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// One Rust struct of `motes::layout`: its size, alignment and (field, offset, size) in order.
+struct RustStruct {
+    name: &'static str,
+    size: usize,
+    align: usize,
+    fields: Vec<(&'static str, usize, usize)>,
+}
+
+/// Lists the fields of `motes::layout::$t` with their `offset_of!` and size. The destructuring
+/// pattern has no `..`, so the list must name every field; the offsets are checked to increase
+/// in list order, so (with `repr(C)`) the list is also in declaration order.
+macro_rules! rust_struct {
+    ($t:ident { $($f:ident),* $(,)? }) => {{
+        let value: motes::layout::$t = bytemuck::Zeroable::zeroed();
+        let motes::layout::$t { $($f),* } = value;
+        RustStruct {
+            name: stringify!($t),
+            size: size_of::<motes::layout::$t>(),
+            align: align_of::<motes::layout::$t>(),
+            fields: vec![$((
+                stringify!($f),
+                offset_of!(motes::layout::$t, $f),
+                std::mem::size_of_val(&$f),
+            )),*],
+        }
+    }};
+}
+
+/// The Rust twins of the WGSL structs in `common.wgsl`.
+fn rust_structs() -> Vec<RustStruct> {
+    vec![
+        rust_struct!(Particle {
+            position,
+            inv_mass,
+            velocity,
+            mass
+        }),
+        rust_struct!(State {
+            position,
+            pad0,
+            velocity,
+            pad1
+        }),
+        rust_struct!(Attractor {
+            center,
+            gm,
+            min_distance2,
+            softening2,
+            pad0,
+            pad1
+        }),
+        rust_struct!(Plane {
+            point,
+            restitution,
+            normal,
+            friction
+        }),
+        rust_struct!(SpringEntry {
+            other,
+            ks,
+            kd,
+            rest_length
+        }),
+        rust_struct!(Params {
+            gravity,
+            dt,
+            wind,
+            drag_kd,
+            particle_count,
+            attractor_count,
+            plane_count,
+            rest_speed
+        }),
+        rust_struct!(Status {
+            step,
+            particle,
+            base_step,
+            pad0
+        }),
+        rust_struct!(StepIndex {
+            index,
+            pad0,
+            pad1,
+            pad2
+        }),
+    ]
+}
+
+/// Every disagreement between `rust` and the structs of the WGSL source `common`.
+fn layout_mismatches(common: &str, rust: &[RustStruct]) -> Vec<String> {
+    let uniform = ["Params", "StepIndex"];
+    let atomics = [("Status", "step"), ("Status", "particle")];
+
+    let (module, _) = match validate("common.wgsl", common) {
+        Ok(m) => m,
+        Err(e) => return vec![e],
+    };
+    let mut layouter = Layouter::default();
+    if let Err(e) = layouter.update(module.to_ctx()) {
+        return vec![format!("common.wgsl: layout error {e}")];
+    }
+
+    let mut errors = Vec::new();
+    for r in rust {
+        let offsets: Vec<usize> = r.fields.iter().map(|f| f.1).collect();
+        if !offsets.windows(2).all(|w| w[0] < w[1]) {
+            errors.push(format!(
+                "{}: Rust field list is not in declaration order: {:?}",
+                r.name, r.fields
+            ));
+        }
+        let found = module
+            .types
+            .iter()
+            .find(|(_, ty)| ty.name.as_deref() == Some(r.name));
+        let Some((handle, ty)) = found else {
+            errors.push(format!("{}: no WGSL struct of that name", r.name));
+            continue;
+        };
+        let TypeInner::Struct { members, span } = &ty.inner else {
+            errors.push(format!("{}: WGSL type is not a struct", r.name));
+            continue;
+        };
+        let wgsl_names: Vec<&str> = members
+            .iter()
+            .map(|m| m.name.as_deref().unwrap_or("<unnamed>"))
+            .collect();
+        let rust_names: Vec<&str> = r.fields.iter().map(|f| f.0).collect();
+        if wgsl_names != rust_names {
+            errors.push(format!(
+                "{}: member names differ: WGSL {wgsl_names:?}, Rust {rust_names:?}",
+                r.name
+            ));
+        }
+        for (m, &(field, offset, size)) in members.iter().zip(&r.fields) {
+            let wgsl_name = m.name.as_deref().unwrap_or("<unnamed>");
+            // `Type.field`, or `Type.wgsl_member/rust_field` where the names disagree.
+            let name = if wgsl_name == field {
+                field.to_string()
+            } else {
+                format!("{wgsl_name}/{field}")
+            };
+            if m.offset as usize != offset {
+                errors.push(format!(
+                    "{}.{name}: WGSL offset {} != Rust offset_of!({}, {field}) = {offset}",
+                    r.name, m.offset, r.name
+                ));
+            }
+            let wgsl_size = layouter[m.ty].size as usize;
+            if wgsl_size != size {
+                errors.push(format!(
+                    "{}.{name}: WGSL member size {wgsl_size} != Rust field size {size}",
+                    r.name
+                ));
+            }
+            let is_atomic = matches!(module.types[m.ty].inner, TypeInner::Atomic(_));
+            let should_be_atomic = atomics.contains(&(r.name, wgsl_name));
+            if is_atomic != should_be_atomic {
+                errors.push(format!(
+                    "{}.{name}: WGSL atomic = {is_atomic}, expected {should_be_atomic}",
+                    r.name
+                ));
+            }
+            if should_be_atomic && (wgsl_size != 4 || size != 4) {
+                errors.push(format!(
+                    "{}.{name}: atomic<u32> must be 4 bytes (WGSL {wgsl_size}, Rust {size})",
+                    r.name
+                ));
+            }
+        }
+        if *span as usize != r.size {
+            errors.push(format!(
+                "{}: WGSL span {span} != size_of = {}",
+                r.name, r.size
+            ));
+        }
+        let layout = layouter[handle];
+        if layout.size != *span {
+            errors.push(format!(
+                "{}: Layouter size {} != struct span {span}",
+                r.name, layout.size
+            ));
+        }
+        let wgsl_align = layout.alignment.round_up(1) as usize;
+        // Rust aligns these structs to 4, WGSL to 16 when they hold a vec3: the types agree as
+        // array elements exactly when the Rust size is already a multiple of the WGSL
+        // alignment (then both strides equal the size).
+        if !r.size.is_multiple_of(wgsl_align) {
+            errors.push(format!(
+                "{}: Rust size {} is not a multiple of the WGSL alignment {wgsl_align}",
+                r.name, r.size
+            ));
+        }
+        if layout.to_stride() as usize != r.size {
+            errors.push(format!(
+                "{}: WGSL array stride {} != Rust size {} (the Rust array stride)",
+                r.name,
+                layout.to_stride(),
+                r.size
+            ));
+        }
+        if !wgsl_align.is_multiple_of(r.align) {
+            errors.push(format!(
+                "{}: Rust alignment {} does not divide the WGSL alignment {wgsl_align}",
+                r.name, r.align
+            ));
+        }
+        // WGSL's uniform address space rounds a struct's size up to 16 (and the engine
+        // writes the Rust value into 16-byte-granular slots): both sides must already be.
+        if uniform.contains(&r.name) && (!r.size.is_multiple_of(16) || !span.is_multiple_of(16)) {
+            errors.push(format!(
+                "{}: a uniform struct's size must be a multiple of 16, is {span} in WGSL \
+                 and {} in Rust",
+                r.name, r.size
+            ));
+        }
+    }
+    errors
+}
+
+#[test]
+fn rust_and_wgsl_structs_agree() {
+    let errors = layout_mismatches(COMMON, &rust_structs());
+    assert!(
+        errors.is_empty(),
+        "layout mismatches:\n{}",
+        errors.join("\n")
+    );
+}
+
+/// The layout check itself can fail: mutated copies of `common.wgsl` are caught.
+#[test]
+fn broken_layout_is_reported() {
+    // Swapped members: the names and offsets disagree.
+    let swapped = COMMON.replacen(
+        "    gravity: vec3<f32>,\n    dt: f32,",
+        "    dt: f32,\n    gravity: vec3<f32>,",
+        1,
+    );
+    assert_ne!(swapped, COMMON, "the mutation must apply");
+    let errors = layout_mismatches(&swapped, &rust_structs());
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("Params: member names differ")),
+        "{errors:?}"
+    );
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("Params.gravity/dt: WGSL offset 16")),
+        "{errors:?}"
+    );
+    assert!(
+        errors.iter().any(|e| e.starts_with("Params: WGSL span 64")),
+        "{errors:?}"
+    );
+
+    // A uniform struct without its padding: size and the 16-byte rule.
+    let unpadded = COMMON.replacen(
+        "    index: u32,\n    pad0: u32,\n    pad1: u32,\n    pad2: u32,",
+        "    index: u32,",
+        1,
+    );
+    assert_ne!(unpadded, COMMON, "the mutation must apply");
+    let errors = layout_mismatches(&unpadded, &rust_structs());
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("StepIndex: WGSL span 4")),
+        "{errors:?}"
+    );
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("StepIndex: a uniform struct's size")),
+        "{errors:?}"
+    );
+
+    // A vec3 where the Rust side has a scalar: the member size is caught.
+    let widened = COMMON.replacen("    gm: f32,", "    gm: vec3<f32>,", 1);
+    assert_ne!(widened, COMMON, "the mutation must apply");
+    let errors = layout_mismatches(&widened, &rust_structs());
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("Attractor.gm: WGSL member size")),
+        "{errors:?}"
+    );
+}
+
+/// The value of the WGSL `const WORKGROUP_SIZE`.
+fn wgsl_workgroup_size(module: &Module) -> u32 {
+    let (_, constant) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some("WORKGROUP_SIZE"))
+        .expect("common.wgsl declares const WORKGROUP_SIZE");
+    match module.global_expressions[constant.init] {
+        naga::Expression::Literal(naga::Literal::U32(n)) => n,
+        naga::Expression::Literal(naga::Literal::I32(n)) => n as u32,
+        naga::Expression::Literal(naga::Literal::AbstractInt(n)) => n as u32,
+        ref other => panic!("WORKGROUP_SIZE is not an integer literal: {other:?}"),
+    }
+}
+
+#[test]
+fn workgroup_size_matches() {
+    let (common, _) = validate("common.wgsl", COMMON).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        wgsl_workgroup_size(&common),
+        WORKGROUP_SIZE,
+        "WGSL const WORKGROUP_SIZE != motes::plan::WORKGROUP_SIZE"
+    );
+    let mut errors = Vec::new();
+    let mut compute_entry_points = 0;
+    for (stem, _) in PASSES {
+        let (module, _) = module_of(stem);
+        for ep in &module.entry_points {
+            if ep.stage != ShaderStage::Compute {
+                continue;
+            }
+            compute_entry_points += 1;
+            if ep.workgroup_size != [WORKGROUP_SIZE, 1, 1] {
+                errors.push(format!(
+                    "{stem}.wgsl: {} has workgroup_size {:?}, expected [{WORKGROUP_SIZE}, 1, 1]",
+                    ep.name, ep.workgroup_size
+                ));
+            }
+            if ep.workgroup_size_overrides.is_some() {
+                errors.push(format!(
+                    "{stem}.wgsl: {} has an override-sized workgroup",
+                    ep.name
+                ));
+            }
+        }
+    }
+    assert!(compute_entry_points >= PASSES.len());
+    assert!(errors.is_empty(), "{}", errors.join("\n"));
+}
+
+/// Whether a file declares a compute entry point: from naga when it parses, else from its text.
+fn declares_compute(text: &str) -> bool {
+    match naga::front::wgsl::parse_str(&compose(text)) {
+        Ok(module) => module
+            .entry_points
+            .iter()
+            .any(|ep| ep.stage == ShaderStage::Compute),
+        Err(_) => text.contains("@compute"),
+    }
+}
+
+#[test]
+fn every_shader_validates() {
+    let files = shader_files();
+    assert!(!files.is_empty(), "no shader files found");
+    let mut failures = Vec::new();
+    for (file, _, text) in &files {
+        if let Err(e) = validate(file, &compose(text)) {
+            failures.push(format!(
+                "{e}(line numbers are in the composed source: common.wgsl is lines 1-{}, \
+                 {file} starts at line {})",
+                COMMON.lines().count(),
+                COMMON.lines().count() + 2
+            ));
+        }
+    }
+
+    let on_disk: BTreeSet<&str> = files.iter().map(|(_, stem, _)| stem.as_str()).collect();
+    let listed: BTreeSet<&str> = PASSES.iter().map(|(stem, _)| *stem).collect();
+    for stem in &listed {
+        if !on_disk.contains(stem) {
+            failures.push(format!(
+                "motes::shaders::PASSES lists {stem} but shaders/{stem}.wgsl does not exist"
+            ));
+        }
+    }
+    for (file, stem, text) in &files {
+        if !listed.contains(stem.as_str()) && declares_compute(text) {
+            failures.push(format!(
+                "shaders/{file} declares a compute entry point but is not in motes::shaders::PASSES"
+            ));
+        }
+    }
+    for (stem, text) in PASSES {
+        if let Some((_, _, disk)) = files.iter().find(|(_, s, _)| s == stem) {
+            if disk != text {
+                failures.push(format!(
+                    "shaders/{stem}.wgsl differs from the text compiled into motes::shaders::PASSES"
+                ));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} shader problem(s):\n{}",
+        failures.len(),
+        failures.join("\n\n")
+    );
+}
+
+#[test]
+fn broken_shader_is_reported() {
+    let undefined_call = "
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn broken(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let x = no_such_function(gid.x);
+}
+";
+    let err = validate("broken_pass.wgsl", &compose(undefined_call))
+        .expect_err("a call to an undefined function must not validate");
+    assert!(err.contains("broken_pass.wgsl"), "{err}");
+    assert!(err.contains("no_such_function"), "{err}");
+
+    // Parses, but the validator rejects it: a uniform `array<f32>` (runtime-sized, stride 4)
+    // breaks the uniform address space's rules.
+    let bad_uniform = "
+@group(0) @binding(3) var<uniform> values: array<f32>;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn broken(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let x = values[gid.x];
+}
+";
+    let err = validate("bad_uniform.wgsl", &compose(bad_uniform))
+        .expect_err("a runtime-sized uniform must not validate");
+    assert!(err.contains("bad_uniform.wgsl"), "{err}");
+
+    // And a good one passes, so the helper does not reject everything.
+    let good = "
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn fine(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+}
+";
+    validate("good_pass.wgsl", &compose(good)).unwrap_or_else(|e| panic!("{e}"));
+}
+
+/// Scenes that between them plan every pass with every integrator.
+fn scenes() -> Vec<(String, Scene)> {
+    let mut out = Vec::new();
+    for integrator in Integrator::ALL {
+        let full = Scene::builder()
+            .particle(ParticleInit::new(Vec3::new(0.0, 1.0, 0.0), 1.0))
+            .particle(ParticleInit::new(Vec3::new(1.0, 1.0, 0.0), 2.0))
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .attractor(Attractor::new(Vec3::new(0.0, 10.0, 0.0), 1.0e6))
+            .drag(0.1, Vec3::new(1.0, 0.0, 0.0))
+            .spring(Spring::new(0, 1, 10.0, 0.5))
+            .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+            .integrator(integrator)
+            .build()
+            .expect("full scene builds");
+        out.push((format!("full {}", integrator.name()), full));
+        let bare = Scene::builder()
+            .particle(ParticleInit::new(Vec3::ZERO, 1.0))
+            .integrator(integrator)
+            .build()
+            .expect("bare scene builds");
+        out.push((format!("bare {}", integrator.name()), bare));
+    }
+    out
+}
+
+fn expected_space_ok(access: Access, space: AddressSpace) -> bool {
+    match (access, space) {
+        (Access::Uniform | Access::DynamicUniform, AddressSpace::Uniform) => true,
+        (Access::Read, AddressSpace::Storage { access }) => {
+            access.contains(StorageAccess::LOAD) && !access.contains(StorageAccess::STORE)
+        }
+        (Access::ReadWrite, AddressSpace::Storage { access }) => {
+            access.contains(StorageAccess::STORE)
+        }
+        _ => false,
+    }
+}
+
+/// Everything wrong with how `module` serves `pass`: a missing entry point, a binding the
+/// entry point uses that the plan does not bind or the reverse (usage is naga's per-entry-point
+/// global usage, which includes the functions it calls), or an address space or access mode
+/// that disagrees with `pass.access`.
+fn pass_mismatches(label: &str, module: &Module, info: &ModuleInfo, pass: Pass) -> Vec<String> {
+    let mut errors = Vec::new();
+    let entry = pass.entry_point();
+    let Some(index) = module.entry_points.iter().position(|ep| ep.name == entry) else {
+        return vec![format!(
+            "[{label}] {}.wgsl has no entry point {entry}",
+            pass.name()
+        )];
+    };
+    if module.entry_points[index].stage != ShaderStage::Compute {
+        errors.push(format!("[{label}] {entry} is not a compute entry point"));
+    }
+    let ep_info = info.get_entry_point(index);
+
+    let mut used: BTreeMap<u32, (String, AddressSpace)> = BTreeMap::new();
+    for (handle, global) in module.global_variables.iter() {
+        if ep_info[handle].is_empty() {
+            continue;
+        }
+        let name = global.name.clone().unwrap_or_default();
+        match global.binding {
+            Some(ref b) if b.group == 0 => {
+                used.insert(b.binding, (name, global.space));
+            }
+            Some(ref b) => errors.push(format!(
+                "[{label}] {entry} uses {name} in group {} (only group 0 is bound)",
+                b.group
+            )),
+            None => {}
+        }
+    }
+
+    let expected: BTreeMap<u32, Buffer> =
+        pass.buffers().iter().map(|b| (b.binding(), *b)).collect();
+    let used_set: BTreeSet<u32> = used.keys().copied().collect();
+    let expected_set: BTreeSet<u32> = expected.keys().copied().collect();
+    if used_set != expected_set {
+        let mut msg =
+            format!("[{label}] {entry}: uses bindings {used_set:?}, plan binds {expected_set:?}");
+        for b in used_set.difference(&expected_set) {
+            let _ = write!(msg, "; uses unplanned @binding({b}) {}", used[b].0);
+        }
+        for b in expected_set.difference(&used_set) {
+            let _ = write!(
+                msg,
+                "; plan binds {} (@binding({b})) but the entry point never uses it",
+                expected[b].name()
+            );
+        }
+        errors.push(msg);
+    }
+    for (binding, buffer) in &expected {
+        let Some((name, space)) = used.get(binding) else {
+            continue;
+        };
+        if name != buffer.name() {
+            errors.push(format!(
+                "[{label}] {entry}: @binding({binding}) is named {name}, Buffer::{buffer:?} is {}",
+                buffer.name()
+            ));
+        }
+        let access = pass.access(*buffer);
+        if !expected_space_ok(access, *space) {
+            errors.push(format!(
+                "[{label}] {entry}: {} (@binding({binding})) is {space:?} in WGSL, plan says {access:?}",
+                buffer.name()
+            ));
+        }
+    }
+    errors
+}
+
+#[test]
+fn every_planned_entry_point_exists_with_its_bindings() {
+    let mut modules: BTreeMap<&str, (Module, ModuleInfo)> = BTreeMap::new();
+    let mut planned = BTreeSet::new();
+    let mut integrators_seen = BTreeSet::new();
+    let mut errors = Vec::new();
+
+    for (scene_name, scene) in scenes() {
+        for &pass in &Plan::for_scene(&scene).passes {
+            if let Pass::Integrate(stage) = pass {
+                integrators_seen.insert(stage.integrator.name());
+            }
+            if !planned.insert((pass.name(), pass.entry_point())) {
+                continue;
+            }
+            let (module, info) = modules
+                .entry(pass.name())
+                .or_insert_with(|| module_of(pass.name()));
+            errors.extend(pass_mismatches(&scene_name, module, info, pass));
+        }
+    }
+
+    for integrator in Integrator::ALL {
+        assert!(
+            integrators_seen.contains(integrator.name()),
+            "the test scenes never plan integrator {}",
+            integrator.name()
+        );
+    }
+    // Coverage the other way: every compute entry point of every pass file is planned by
+    // some scene, so none is dead code and none escaped the checks above.
+    for (stem, _) in PASSES {
+        let (module, _) = modules.entry(stem).or_insert_with(|| module_of(stem));
+        for ep in &module.entry_points {
+            if ep.stage == ShaderStage::Compute && !planned.contains(&(*stem, ep.name.clone())) {
+                errors.push(format!(
+                    "{stem}.wgsl: compute entry point {} is never planned by the test scenes",
+                    ep.name
+                ));
+            }
+        }
+    }
+    assert!(
+        errors.is_empty(),
+        "{} entry point/binding mismatch(es):\n{}",
+        errors.len(),
+        errors.join("\n")
+    );
+}
+
+/// The binding check itself can fail: mutated pass files are caught.
+#[test]
+fn broken_bindings_are_reported() {
+    let source = |stem: &str| {
+        PASSES
+            .iter()
+            .find(|(name, _)| *name == stem)
+            .map(|(_, text)| *text)
+            .unwrap()
+    };
+    let euler = Pass::Integrate(Stage {
+        integrator: Integrator::Euler,
+        index: 0,
+    });
+
+    // forces declared read_write where the plan binds it read-only.
+    let rw_forces = source("integrate").replacen(
+        "var<storage, read> forces",
+        "var<storage, read_write> forces",
+        1,
+    );
+    assert_ne!(rw_forces, source("integrate"), "the mutation must apply");
+    let (module, info) = validate("integrate.wgsl", &compose(&rw_forces)).unwrap();
+    let errors = pass_mismatches("mutated", &module, &info, euler);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("forces (@binding(2)) is Storage") && e.contains("plan says Read")),
+        "{errors:?}"
+    );
+
+    // An entry point that reads particles although the plan does not bind them.
+    let reads_particles =
+        source("accumulate_gravity").replacen("fn accumulate_gravity(", "fn clear_forces(", 1);
+    assert_ne!(reads_particles, source("accumulate_gravity"));
+    let (module, info) = validate("clear_forces.wgsl", &compose(&reads_particles)).unwrap();
+    let errors = pass_mismatches("mutated", &module, &info, Pass::ClearForces);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("uses unplanned @binding(1) particles")),
+        "{errors:?}"
+    );
+
+    // A planned buffer the entry point never touches: midpoint stage 1 without `base`.
+    let midpoint_1 = Pass::Integrate(Stage {
+        integrator: Integrator::Midpoint,
+        index: 1,
+    });
+    let no_base = source("integrate").replacen(
+        "    let b = base[s.i];\n    store(s.i, b.position + dt * s.v, b.velocity + dt * s.a);",
+        "    store(s.i, s.x + dt * s.v, s.v + dt * s.a);",
+        1,
+    );
+    assert_ne!(no_base, source("integrate"), "the mutation must apply");
+    let (module, info) = validate("integrate.wgsl", &compose(&no_base)).unwrap();
+    let errors = pass_mismatches("mutated", &module, &info, midpoint_1);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("plan binds base (@binding(7)) but the entry point never uses it")),
+        "{errors:?}"
+    );
+
+    // A missing entry point.
+    let (module, info) = module_of("integrate");
+    assert!(pass_mismatches("unmutated", &module, &info, midpoint_1).is_empty());
+    let rk4_4 = Pass::Integrate(Stage {
+        integrator: Integrator::Rk4,
+        index: 4,
+    });
+    let errors = pass_mismatches("rk4 stage 4", &module, &info, rk4_4);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("has no entry point integrate_rk4_4")),
+        "{errors:?}"
+    );
+    let (module, info) = module_of("clear_forces");
+    let errors = pass_mismatches("as check_finite", &module, &info, Pass::CheckFinite);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("has no entry point check_finite")),
+        "{errors:?}"
+    );
+}

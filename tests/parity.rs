@@ -1,0 +1,560 @@
+//! CPU against GPU: lockstep parity of every example scene under every integrator, each pass
+//! alone on identical input (so a wrong term points at its pass), determinism, and a
+//! self-test that the comparator fails on a result perturbed beyond its tolerance.
+
+mod common;
+
+use glam::Vec3;
+use motes::cpu::CpuEngine;
+use motes::gpu::GpuEngine;
+use motes::layout::{Particle, State};
+use motes::parity::{self, compare_step, force_scale, POLICY};
+use motes::plan::{Buffer, Pass, Stage};
+use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
+use motes::{Engine, Plan, Scene, SceneBuilder};
+
+use common::gpu_context;
+
+/// A small deterministic generator for test states.
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+    fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.next()
+    }
+    fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
+        Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
+    }
+}
+
+const N: usize = 300;
+
+/// Particles around the ground plane: some above, some on it (y = 0 exactly), some inside;
+/// every tenth pinned.
+fn particles(rng: &mut Lcg) -> SceneBuilder {
+    let mut b = Scene::builder().dt(2e-3);
+    for i in 0..N {
+        let mut x = rng.vec(-1.0, 1.0);
+        if i % 7 == 0 {
+            x.y = 0.0;
+        }
+        let mut p = ParticleInit::new(x, rng.range(0.2, 2.0)).with_velocity(rng.vec(-3.0, 3.0));
+        if i % 3 == 0 {
+            p.velocity *= 0.002;
+        }
+        p.pinned = i % 10 == 9;
+        b = b.particle(p);
+    }
+    b
+}
+
+fn planes(b: SceneBuilder) -> SceneBuilder {
+    b.gravity(Vec3::new(0.0, -9.81, 0.0))
+        .plane(
+            Plane::new(Vec3::ZERO, Vec3::Y)
+                .with_restitution(0.6)
+                .with_friction(0.4),
+        )
+        .plane(
+            Plane::new(Vec3::new(0.5, 0.0, 0.0), Vec3::new(-1.0, 0.3, 0.1))
+                .with_restitution(0.2)
+                .with_friction(1.5),
+        )
+}
+
+fn random_forces(rng: &mut Lcg) -> Vec<[f32; 4]> {
+    (0..N)
+        .map(|_| {
+            let f = rng.vec(-5.0, 5.0) + Vec3::new(0.0, -4.0, 0.0);
+            [f.x, f.y, f.z, 0.0]
+        })
+        .collect()
+}
+
+fn random_states(rng: &mut Lcg) -> Vec<State> {
+    (0..N)
+        .map(|_| State {
+            position: rng.vec(-1.0, 1.0).to_array(),
+            pad0: 0.0,
+            velocity: rng.vec(-2.0, 2.0).to_array(),
+            pad1: 0.0,
+        })
+        .collect()
+}
+
+fn mag(v: &[f32]) -> f32 {
+    v.iter().map(|c| c * c).sum::<f32>().sqrt()
+}
+
+/// Every component within `atol + rtol * scale[i]` of the CPU's, or a message naming the
+/// worst particle and component.
+fn compare(
+    label: &str,
+    stride: usize,
+    cpu: &[f32],
+    gpu: &[f32],
+    scale: &[f32],
+) -> Result<(), String> {
+    assert_eq!(cpu.len(), gpu.len());
+    let mut worst = (0f32, 0usize);
+    for (k, (c, g)) in cpu.iter().zip(gpu).enumerate() {
+        let allowed = POLICY.atol + POLICY.rtol * scale[k / stride];
+        let diff = if c == g { 0.0 } else { (g - c).abs() };
+        let ratio = if diff.is_nan() {
+            f32::INFINITY
+        } else {
+            diff / allowed
+        };
+        if ratio > worst.0 {
+            worst = (ratio, k);
+        }
+    }
+    let (ratio, k) = worst;
+    if ratio > 1.0 {
+        Err(format!(
+            "{label}: particle {} component {}: cpu {} gpu {} ({ratio:.1} x the tolerance)",
+            k / stride,
+            k % stride,
+            cpu[k],
+            gpu[k]
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn flat_forces(f: &[[f32; 4]]) -> Vec<f32> {
+    f.iter().flat_map(|v| v[..3].to_vec()).collect()
+}
+
+fn flat_particles(p: &[Particle]) -> Vec<f32> {
+    p.iter()
+        .flat_map(|p| [p.position.as_slice(), p.velocity.as_slice()].concat())
+        .collect()
+}
+
+fn flat_states(s: &[State]) -> Vec<f32> {
+    s.iter()
+        .flat_map(|s| [s.position.as_slice(), s.velocity.as_slice()].concat())
+        .collect()
+}
+
+/// Runs one force pass on both engines from the same particles and input forces and compares
+/// the force buffers; scale = |F_in| + the magnitudes the scene's terms add, times the
+/// re-adding factor of cancelled contact forces.
+fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
+    let Some(ctx) = gpu_context() else { return };
+    assert!(
+        Plan::for_scene(scene).passes.contains(&pass),
+        "{pass} is in the plan"
+    );
+    let state = scene.initial_particles();
+    let forces = random_forces(rng);
+    let mut cpu = CpuEngine::new(scene);
+    let mut gpu = GpuEngine::new(&ctx, scene).unwrap();
+    cpu.set_forces(&forces);
+    gpu.write(Buffer::Forces, &forces).unwrap();
+    cpu.run_pass(pass);
+    gpu.run_pass(pass).unwrap();
+    let gpu_forces: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
+    let terms = force_scale(scene, &state);
+    let scale: Vec<f32> = (0..N)
+        .map(|i| {
+            let x = Vec3::from_array(state[i].position);
+            let touching: f32 = scene
+                .planes
+                .iter()
+                .filter(|p| p.normal.dot(x - p.point) <= 0.0)
+                .map(|p| 1.0 + p.friction)
+                .sum();
+            (mag(&forces[i][..3]) + terms[i]) * (1.0 + touching)
+        })
+        .collect();
+    compare(
+        pass.name(),
+        3,
+        &flat_forces(cpu.forces()),
+        &flat_forces(&gpu_forces[..N]),
+        &scale,
+    )
+    .unwrap();
+}
+
+#[test]
+fn parity_clear_forces() {
+    let mut rng = Lcg(1);
+    let scene = particles(&mut rng).build().unwrap();
+    force_pass_parity(&scene, Pass::ClearForces, &mut rng);
+}
+
+#[test]
+fn parity_accumulate_gravity() {
+    let mut rng = Lcg(2);
+    let scene = particles(&mut rng)
+        .gravity(Vec3::new(0.3, -9.81, 0.1))
+        .build()
+        .unwrap();
+    force_pass_parity(&scene, Pass::AccumulateGravity, &mut rng);
+}
+
+#[test]
+fn parity_accumulate_attractors() {
+    let mut rng = Lcg(3);
+    let mut soft = Attractor::new(Vec3::new(0.2, 0.1, -0.3), 40.0);
+    soft.softening = 0.2;
+    let mut hard = Attractor::new(Vec3::new(-0.5, 0.5, 0.5), 5.0);
+    hard.g_const = 2.0;
+    hard.min_distance = 0.3;
+    let scene = particles(&mut rng)
+        .attractor(soft)
+        .attractor(hard)
+        .build()
+        .unwrap();
+    force_pass_parity(&scene, Pass::AccumulateAttractors, &mut rng);
+}
+
+#[test]
+fn parity_accumulate_drag() {
+    let mut rng = Lcg(4);
+    let scene = particles(&mut rng)
+        .drag(0.7, Vec3::new(1.0, 0.0, -2.0))
+        .build()
+        .unwrap();
+    force_pass_parity(&scene, Pass::AccumulateDrag, &mut rng);
+}
+
+#[test]
+fn parity_accumulate_springs() {
+    let mut rng = Lcg(5);
+    let mut b = particles(&mut rng);
+    for k in 0..600u32 {
+        let a = k % N as u32;
+        let c = (a + 1 + (rng.next() * (N as f32 - 2.0)) as u32) % N as u32;
+        let mut s = Spring::new(a, c, rng.range(10.0, 500.0), rng.range(0.0, 2.0));
+        if k % 5 == 0 {
+            s = s.with_rest_length(rng.range(0.0, 1.5));
+        }
+        b = b.spring(s);
+    }
+    // A coincident pair: zero length, no force.
+    b = b
+        .particle(ParticleInit::new(Vec3::splat(0.25), 1.0))
+        .particle(ParticleInit::new(Vec3::splat(0.25), 1.0));
+    let scene = b.spring(Spring::new(N as u32, N as u32 + 1, 100.0, 1.0).with_rest_length(0.5));
+    let scene = scene.build().unwrap();
+    // The pass must cover the extra two particles too.
+    let Some(ctx) = gpu_context() else { return };
+    let mut cpu = CpuEngine::new(&scene);
+    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    cpu.run_pass(Pass::ClearForces);
+    cpu.run_pass(Pass::AccumulateSprings);
+    gpu.run_pass(Pass::ClearForces).unwrap();
+    gpu.run_pass(Pass::AccumulateSprings).unwrap();
+    let g: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
+    let scale = force_scale(&scene, &scene.initial_particles());
+    compare(
+        "accumulate_springs",
+        3,
+        &flat_forces(cpu.forces()),
+        &flat_forces(&g),
+        &scale,
+    )
+    .unwrap();
+    assert_eq!(g[N], [0.0; 4], "coincident particles get no force");
+    // Newton's third law: the spring forces sum to zero (up to roundoff of their magnitudes).
+    let total: Vec3 = g.iter().map(|f| Vec3::new(f[0], f[1], f[2])).sum();
+    let magnitudes: f32 = scale.iter().sum();
+    assert!(
+        total.length() <= 8.0 * f32::EPSILON * magnitudes,
+        "net spring force {total}"
+    );
+}
+
+#[test]
+fn parity_apply_plane_contact() {
+    let mut rng = Lcg(6);
+    let scene = planes(particles(&mut rng)).build().unwrap();
+    force_pass_parity(&scene, Pass::ApplyPlaneContact, &mut rng);
+}
+
+#[test]
+fn parity_integrate_every_stage() {
+    let Some(ctx) = gpu_context() else { return };
+    for integrator in Integrator::ALL {
+        for index in 0..integrator.stages() {
+            let stage = Stage { integrator, index };
+            let mut rng = Lcg(7 + index as u64);
+            let scene = particles(&mut rng).integrator(integrator).build().unwrap();
+            let state = scene.initial_particles();
+            let forces = random_forces(&mut rng);
+            let (base, accum) = (random_states(&mut rng), random_states(&mut rng));
+            let mut cpu = CpuEngine::new(&scene);
+            let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+            cpu.set_forces(&forces);
+            gpu.write(Buffer::Forces, &forces).unwrap();
+            if integrator.stages() > 1 {
+                cpu.set_scratch(&base, &accum);
+                gpu.write(Buffer::Base, &base).unwrap();
+                if integrator == Integrator::Rk4 {
+                    gpu.write(Buffer::Accum, &accum).unwrap();
+                }
+            }
+            cpu.run_pass(Pass::Integrate(stage));
+            gpu.run_pass(Pass::Integrate(stage)).unwrap();
+            let dt = scene.dt;
+            let scale: Vec<f32> = (0..N)
+                .map(|i| {
+                    let a = mag(&forces[i][..3]) * state[i].inv_mass;
+                    mag(&state[i].position)
+                        + mag(&state[i].velocity)
+                        + mag(&base[i].position)
+                        + mag(&base[i].velocity)
+                        + mag(&accum[i].position)
+                        + mag(&accum[i].velocity)
+                        + dt * (a + mag(&state[i].velocity))
+                        + 2.0 * a
+                })
+                .collect();
+            let label = stage.entry_point();
+            let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
+            compare(
+                &label,
+                6,
+                &flat_particles(cpu.state()),
+                &flat_particles(&g),
+                &scale,
+            )
+            .unwrap();
+            for (i, p) in g.iter().enumerate() {
+                if p.inv_mass == 0.0 {
+                    assert_eq!(*p, state[i], "{label}: pinned particle {i} written");
+                }
+            }
+            if integrator.stages() > 1 {
+                let (cb, ca) = cpu.scratch();
+                let gb: Vec<State> = gpu.read(Buffer::Base).unwrap();
+                compare(&label, 6, &flat_states(cb), &flat_states(&gb), &scale).unwrap();
+                if integrator == Integrator::Rk4 {
+                    let ga: Vec<State> = gpu.read(Buffer::Accum).unwrap();
+                    compare(&label, 6, &flat_states(ca), &flat_states(&ga), &scale).unwrap();
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn parity_resolve_plane_collisions() {
+    let Some(ctx) = gpu_context() else { return };
+    let mut rng = Lcg(8);
+    let scene = planes(particles(&mut rng)).build().unwrap();
+    let state = scene.initial_particles();
+    let mut cpu = CpuEngine::new(&scene);
+    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    cpu.run_pass(Pass::ResolvePlaneCollisions);
+    gpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
+    let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
+    let reach: f32 = scene.planes.iter().map(|p| p.point.length()).sum();
+    let scale: Vec<f32> = state
+        .iter()
+        .map(|p| 2.0 * (mag(&p.position) + reach) + 4.0 * mag(&p.velocity))
+        .collect();
+    compare(
+        "resolve_plane_collisions",
+        6,
+        &flat_particles(cpu.state()),
+        &flat_particles(&g),
+        &scale,
+    )
+    .unwrap();
+    let inside = state
+        .iter()
+        .filter(|p| p.position[1] < 0.0 && p.inv_mass != 0.0)
+        .count();
+    assert!(inside > 10, "the case has penetrating particles ({inside})");
+    for p in &g {
+        if p.inv_mass != 0.0 {
+            assert!(p.position[1] >= 0.0, "put back on the ground: {p:?}");
+        }
+    }
+}
+
+#[test]
+fn parity_check_finite() {
+    let Some(ctx) = gpu_context() else { return };
+    let mut rng = Lcg(9);
+    let scene = particles(&mut rng).build().unwrap();
+    for (id, bad) in [
+        (17usize, f32::NAN),
+        (200, f32::INFINITY),
+        (5, f32::NEG_INFINITY),
+    ] {
+        let mut state = scene.initial_particles();
+        state[id].velocity[1] = bad;
+        state[250].position[2] = f32::NAN;
+        let mut cpu = CpuEngine::new(&scene);
+        let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+        cpu.set_particles(&state).unwrap();
+        gpu.set_particles(&state).unwrap();
+        let c = cpu.step(1).unwrap_err();
+        let g = gpu.step(1).unwrap_err();
+        for e in [c, g] {
+            match e {
+                motes::Error::NonFinite { step, particle, .. } => {
+                    assert_eq!((step, particle), (1, id as u32))
+                }
+                other => panic!("expected NonFinite, got {other}"),
+            }
+        }
+    }
+}
+
+fn example_scenes() -> Vec<(String, Scene)> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenes");
+    let mut out: Vec<(String, Scene)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| {
+            (
+                p.display().to_string(),
+                motes::scene_file::load(&p).unwrap(),
+            )
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    assert!(out.len() >= 4, "the example scenes are there");
+    out
+}
+
+fn touching(scene: &Scene, state: &[Particle]) -> usize {
+    state
+        .iter()
+        .filter(|p| {
+            let x = Vec3::from_array(p.position);
+            scene
+                .planes
+                .iter()
+                .any(|pl| pl.normal.dot(x - pl.point) <= 1e-6)
+        })
+        .count()
+}
+
+/// The first step from half the run on at which some particle touches a plane (half the run
+/// for a scene without planes), so that the late window compares contact and friction.
+fn late_window(scene: &Scene) -> u64 {
+    let mut cpu = CpuEngine::new(scene);
+    cpu.step(scene.steps / 2).unwrap();
+    if scene.planes.is_empty() {
+        return scene.steps / 2;
+    }
+    for extra in 0..scene.steps {
+        if touching(scene, cpu.state()) > 0 {
+            return scene.steps / 2 + extra;
+        }
+        cpu.step(1).unwrap();
+    }
+    panic!("no particle ever touches a plane");
+}
+
+#[test]
+fn parity_example_scenes_every_integrator_lockstep() {
+    let Some(ctx) = gpu_context() else { return };
+    for (name, scene) in example_scenes() {
+        for integrator in Integrator::ALL {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            // From the start, and late in the run where particles bounce, slide and rest.
+            for from in [0, late_window(&scene)] {
+                let report = parity::run(&ctx, &scene, from, 25, POLICY).unwrap();
+                assert!(report.passed(), "{name} {}: {report}", integrator.name());
+                assert_eq!(report.compared, 25 * 6 * scene.particle_count());
+            }
+        }
+    }
+}
+
+#[test]
+fn late_windows_exercise_contact() {
+    for (name, scene) in example_scenes() {
+        if scene.planes.is_empty() {
+            continue;
+        }
+        let from = late_window(&scene);
+        let mut cpu = CpuEngine::new(&scene);
+        cpu.step(from).unwrap();
+        assert!(
+            touching(&scene, cpu.state()) > 0,
+            "{name}: contact at step {from}"
+        );
+        assert!(from < scene.steps, "{name}: contact within the scene's run");
+    }
+}
+
+#[test]
+fn gpu_runs_are_bit_identical() {
+    let Some(ctx) = gpu_context() else { return };
+    for (name, scene) in example_scenes() {
+        let run = || {
+            let mut e = GpuEngine::new(&ctx, &scene).unwrap();
+            e.step(150).unwrap();
+            bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
+        };
+        assert!(run() == run(), "{name}: two GPU runs differ");
+    }
+}
+
+#[test]
+fn comparator_fails_beyond_tolerance() {
+    let scene = planes(particles(&mut Lcg(10))).build().unwrap();
+    let start = scene.initial_particles();
+    let mut cpu = CpuEngine::new(&scene);
+    cpu.step(1).unwrap();
+    let end = cpu.state().to_vec();
+    let scale = force_scale(&scene, &start);
+    let same = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &end);
+    assert_eq!((same.failures, same.identical), (0, same.compared));
+    let id = (0..N).find(|i| start[*i].inv_mass != 0.0).unwrap();
+    // Find the allowed difference for velocity.y of that particle, then step a few ulps past it.
+    let probe = {
+        let mut g = end.clone();
+        g[id].velocity[1] = f32::INFINITY;
+        compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &g)
+            .worst
+            .unwrap()
+    };
+    assert_eq!((probe.particle, probe.field), (id as u32, "velocity.y"));
+    let mut just_inside = end.clone();
+    just_inside[id].velocity[1] = end[id].velocity[1] + 0.99 * probe.allowed;
+    let inside = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &just_inside);
+    assert_eq!(inside.failures, 0, "within tolerance passes");
+    let mut beyond = end.clone();
+    let mut v = end[id].velocity[1] + probe.allowed;
+    for _ in 0..4 {
+        v = v.next_up();
+    }
+    beyond[id].velocity[1] = v;
+    let out = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &beyond);
+    assert_eq!(out.failures, 1, "a few ulps beyond the tolerance fails");
+    assert_eq!(out.worst.unwrap().particle, id as u32);
+    let mut nan = end.clone();
+    nan[id].position[0] = f32::NAN;
+    assert_eq!(
+        compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &nan).failures,
+        1,
+        "NaN fails"
+    );
+    // And the per-pass comparator.
+    let c = vec![1.0f32, 2.0, 3.0];
+    let mut g = c.clone();
+    g[1] = 2.0 + (POLICY.atol + POLICY.rtol * 2.0) * 1.5;
+    assert!(compare("self-test", 3, &c, &g, &[2.0]).is_err());
+    assert!(compare("self-test", 3, &c, &c, &[2.0]).is_ok());
+}

@@ -1,0 +1,185 @@
+//! The plan holds exactly the passes a scene's effects need, in order.
+
+use glam::Vec3;
+use motes::plan::{Buffer, Pass, Stage};
+use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
+use motes::{Plan, Scene, SceneBuilder};
+
+fn two() -> SceneBuilder {
+    Scene::builder()
+        .particle(ParticleInit::new(Vec3::ZERO, 1.0))
+        .particle(ParticleInit::new(Vec3::X, 1.0))
+}
+
+fn integrate(integrator: Integrator, index: u32) -> Pass {
+    Pass::Integrate(Stage { integrator, index })
+}
+
+#[test]
+fn gravity_only_is_clear_gravity_integrate() {
+    let scene = two()
+        .integrator(Integrator::SymplecticEuler)
+        .gravity(Vec3::NEG_Y)
+        .build()
+        .unwrap();
+    let plan = Plan::for_scene(&scene);
+    assert_eq!(
+        plan.passes,
+        vec![
+            Pass::ClearForces,
+            Pass::AccumulateGravity,
+            integrate(Integrator::SymplecticEuler, 0),
+            Pass::CheckFinite,
+        ]
+    );
+    for absent in [
+        Pass::AccumulateSprings,
+        Pass::AccumulateDrag,
+        Pass::ApplyPlaneContact,
+        Pass::ResolvePlaneCollisions,
+        Pass::AccumulateAttractors,
+    ] {
+        assert!(!plan.passes.contains(&absent), "{absent} dispatched");
+    }
+    assert_eq!(
+        plan.buffers(),
+        vec![
+            Buffer::Params,
+            Buffer::Particles,
+            Buffer::Forces,
+            Buffer::Status,
+            Buffer::StepIndex
+        ]
+    );
+}
+
+#[test]
+fn every_effect_adds_its_pass_in_order() {
+    let scene = two()
+        .integrator(Integrator::Euler)
+        .gravity(Vec3::NEG_Y)
+        .attractor(Attractor::new(Vec3::ONE, 1.0))
+        .drag(0.1, Vec3::ZERO)
+        .spring(Spring::new(0, 1, 10.0, 0.1))
+        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+        .build()
+        .unwrap();
+    assert_eq!(
+        Plan::for_scene(&scene).passes,
+        vec![
+            Pass::ClearForces,
+            Pass::AccumulateGravity,
+            Pass::AccumulateAttractors,
+            Pass::AccumulateDrag,
+            Pass::AccumulateSprings,
+            Pass::ApplyPlaneContact,
+            integrate(Integrator::Euler, 0),
+            Pass::ResolvePlaneCollisions,
+            Pass::CheckFinite,
+        ]
+    );
+}
+
+#[test]
+fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
+    for integrator in Integrator::ALL {
+        let scene = two()
+            .integrator(integrator)
+            .drag(0.5, Vec3::X)
+            .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+            .build()
+            .unwrap();
+        let mut expected = Vec::new();
+        for index in 0..integrator.stages() {
+            expected.extend([
+                Pass::ClearForces,
+                Pass::AccumulateDrag,
+                Pass::ApplyPlaneContact,
+            ]);
+            expected.push(integrate(integrator, index));
+        }
+        expected.extend([Pass::ResolvePlaneCollisions, Pass::CheckFinite]);
+        let plan = Plan::for_scene(&scene);
+        assert_eq!(plan.passes, expected, "{}", integrator.name());
+        assert_eq!(plan.uses(Buffer::Base), integrator.stages() > 1);
+        assert_eq!(plan.uses(Buffer::Accum), integrator == Integrator::Rk4);
+    }
+}
+
+#[test]
+fn no_springs_no_spring_buffers_no_planes_no_plane_buffer() {
+    let scene = two().gravity(Vec3::NEG_Y).build().unwrap();
+    let plan = Plan::for_scene(&scene);
+    for b in [
+        Buffer::SpringOffsets,
+        Buffer::SpringEntries,
+        Buffer::Planes,
+        Buffer::Attractors,
+    ] {
+        assert!(!plan.uses(b), "{} bound without its effect", b.name());
+    }
+    let springs = two().spring(Spring::new(0, 1, 1.0, 0.0)).build().unwrap();
+    let plan = Plan::for_scene(&springs);
+    assert!(plan.uses(Buffer::SpringOffsets) && plan.uses(Buffer::SpringEntries));
+}
+
+#[test]
+fn example_scene_plans() {
+    let load = |name: &str| {
+        let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
+        Plan::for_scene(&motes::scene_file::load(std::path::Path::new(&path)).unwrap())
+    };
+    let rain = load("rain.toml");
+    assert_eq!(
+        rain.passes,
+        vec![
+            Pass::ClearForces,
+            Pass::AccumulateGravity,
+            Pass::AccumulateDrag,
+            Pass::ApplyPlaneContact,
+            integrate(Integrator::SymplecticEuler, 0),
+            Pass::ResolvePlaneCollisions,
+            Pass::CheckFinite,
+        ]
+    );
+    let orbit = load("orbit.toml");
+    assert_eq!(
+        orbit.distinct_passes().len(),
+        2 + 4 + 1,
+        "clear, attractors, 4 rk4 stages, check"
+    );
+    assert!(!orbit.passes.contains(&Pass::AccumulateGravity));
+    let cloth = load("cloth.toml");
+    assert_eq!(
+        cloth
+            .passes
+            .iter()
+            .filter(|p| **p == Pass::AccumulateSprings)
+            .count(),
+        4
+    );
+}
+
+#[test]
+fn workgroups_cover_every_particle_within_dimension_limits() {
+    use motes::plan::{MAX_GROUPS_PER_DIM, WORKGROUP_SIZE};
+    for n in [1u32, 63, 64, 65, 1_000_000, 10_000_000, 100_000_000] {
+        let plan = Plan {
+            passes: vec![],
+            particle_count: n,
+        };
+        let (x, y) = plan.workgroups();
+        assert!(
+            x <= MAX_GROUPS_PER_DIM && y <= MAX_GROUPS_PER_DIM,
+            "n = {n}: {x} x {y}"
+        );
+        assert!(
+            x as u64 * y as u64 * WORKGROUP_SIZE as u64 >= n as u64,
+            "n = {n} covered"
+        );
+        assert!(
+            (x as u64 * (y as u64 - 1)) * (WORKGROUP_SIZE as u64) < n as u64,
+            "no empty row"
+        );
+    }
+}
