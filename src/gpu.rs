@@ -12,8 +12,8 @@ use wgpu::util::DeviceExt;
 
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::layout::{self, Particle, State, Status, StepIndex};
-use crate::plan::{Access, Buffer, Pass, Plan};
+use crate::layout::{Particle, State, Status, StepIndex};
+use crate::plan::{Access, Buffer, Counts, Pass, Plan};
 use crate::scene::Scene;
 use crate::shaders;
 
@@ -107,7 +107,7 @@ impl GpuContext {
             &self.limits,
             &self.describe(),
             &Plan::for_scene(scene),
-            scene.springs.len() as u64,
+            &Counts::of(scene),
         )
     }
 
@@ -164,11 +164,15 @@ impl GpuContext {
 }
 
 /// The pure limit check behind [`GpuContext::check_fits`], testable with any `Limits`.
-pub fn check_limits(limits: &wgpu::Limits, adapter: &str, plan: &Plan, springs: u64) -> Result<()> {
-    let n = plan.particle_count as u64;
-    let too_big = |what: &str, needed: u64, limit: u64| Error::DeviceLimit {
+pub fn check_limits(
+    limits: &wgpu::Limits,
+    adapter: &str,
+    plan: &Plan,
+    counts: &Counts,
+) -> Result<()> {
+    let too_big = |what: String, needed: u64, limit: u64| Error::DeviceLimit {
         adapter: adapter.to_string(),
-        what: what.to_string(),
+        what,
         needed,
         limit,
     };
@@ -176,10 +180,14 @@ pub fn check_limits(limits: &wgpu::Limits, adapter: &str, plan: &Plan, springs: 
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size);
     for b in plan.buffers() {
-        let size = buffer_size(b, n, springs, 1, 1);
+        let size = b.element_count(counts) * b.element_size();
         if b != Buffer::Params && b != Buffer::StepIndex && size > binding_limit {
             return Err(too_big(
-                &format!("the `{}` storage buffer ({n} particles) in bytes", b.name()),
+                format!(
+                    "the `{}` storage buffer ({} particles) in bytes",
+                    b.name(),
+                    counts.particles
+                ),
                 size,
                 binding_limit,
             ));
@@ -189,7 +197,7 @@ pub fn check_limits(limits: &wgpu::Limits, adapter: &str, plan: &Plan, springs: 
     let max_groups = limits.max_compute_workgroups_per_dimension;
     if x > max_groups || y > max_groups {
         return Err(too_big(
-            "workgroups per dispatch dimension",
+            "workgroups per dispatch dimension".into(),
             x.max(y) as u64,
             max_groups as u64,
         ));
@@ -207,27 +215,12 @@ pub fn check_limits(limits: &wgpu::Limits, adapter: &str, plan: &Plan, springs: 
         .unwrap_or(0) as u32;
     if storage > limits.max_storage_buffers_per_shader_stage {
         return Err(too_big(
-            "storage buffers in one pass",
+            "storage buffers in one pass".into(),
             storage as u64,
             limits.max_storage_buffers_per_shader_stage as u64,
         ));
     }
     Ok(())
-}
-
-fn buffer_size(b: Buffer, n: u64, springs: u64, attractors: u64, planes: u64) -> u64 {
-    let size = match b {
-        Buffer::Params => std::mem::size_of::<layout::Params>() as u64,
-        Buffer::Particles | Buffer::Base | Buffer::Accum => n * 32,
-        Buffer::Forces => n * 16,
-        Buffer::Attractors => attractors * 32,
-        Buffer::Planes => planes * 32,
-        Buffer::SpringOffsets => (n + 1) * 4,
-        Buffer::SpringEntries => 2 * springs * 16,
-        Buffer::Status => std::mem::size_of::<Status>() as u64,
-        Buffer::StepIndex => 0,
-    };
-    size.max(16)
 }
 
 struct Pipeline {

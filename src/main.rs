@@ -11,7 +11,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use motes::cpu::CpuEngine;
 use motes::gpu::{GpuContext, GpuEngine};
-use motes::plan::Buffer;
+use motes::plan::Counts;
 use motes::{output, scene_file, Engine, Plan, Scene};
 
 #[derive(Parser)]
@@ -167,25 +167,15 @@ fn plan(path: &Path) -> Result<()> {
     let plan = Plan::for_scene(&scene);
     write!(o, "{plan}")?;
     writeln!(o, "buffers:")?;
-    let (_, entries) = scene.spring_csr();
-    let n = scene.particle_count();
+    let counts = Counts::of(&scene);
     for b in plan.buffers() {
-        let (count, size) = match b {
-            Buffer::Params => (1, std::mem::size_of::<motes::layout::Params>()),
-            Buffer::Particles | Buffer::Base | Buffer::Accum => (n, 32),
-            Buffer::Forces => (n, 16),
-            Buffer::Attractors => (scene.attractors.len(), 32),
-            Buffer::Planes => (scene.planes.len(), 32),
-            Buffer::SpringOffsets => (n + 1, 4),
-            Buffer::SpringEntries => (entries.len(), 16),
-            Buffer::Status => (1, 16),
-            Buffer::StepIndex => (motes::gpu::STEPS_PER_SUBMIT as usize, 16),
-        };
         writeln!(
             o,
-            "  {:>2} {:<16} {count} x {size} bytes",
+            "  {:>2} {:<16} {} x {} bytes",
             b.binding(),
-            b.name()
+            b.name(),
+            b.element_count(&counts),
+            b.element_size()
         )?;
     }
     emit(o)

@@ -68,6 +68,37 @@ impl Buffer {
     pub fn binding(self) -> u32 {
         self as u32
     }
+    /// Bytes per element (the `layout` struct it holds).
+    pub fn element_size(self) -> u64 {
+        use crate::layout;
+        use std::mem::size_of;
+        (match self {
+            Buffer::Params => size_of::<layout::Params>(),
+            Buffer::Particles => size_of::<layout::Particle>(),
+            Buffer::Forces => size_of::<[f32; 4]>(),
+            Buffer::Attractors => size_of::<layout::Attractor>(),
+            Buffer::Planes => size_of::<layout::Plane>(),
+            Buffer::SpringOffsets => size_of::<u32>(),
+            Buffer::SpringEntries => size_of::<layout::SpringEntry>(),
+            Buffer::Base | Buffer::Accum => size_of::<layout::State>(),
+            Buffer::Status => size_of::<layout::Status>(),
+            Buffer::StepIndex => size_of::<layout::StepIndex>(),
+        }) as u64
+    }
+
+    /// Elements this buffer holds for a scene of these sizes.
+    pub fn element_count(self, counts: &Counts) -> u64 {
+        match self {
+            Buffer::Params | Buffer::Status => 1,
+            Buffer::Particles | Buffer::Forces | Buffer::Base | Buffer::Accum => counts.particles,
+            Buffer::Attractors => counts.attractors,
+            Buffer::Planes => counts.planes,
+            Buffer::SpringOffsets => counts.particles + 1,
+            Buffer::SpringEntries => 2 * counts.springs,
+            Buffer::StepIndex => crate::gpu::STEPS_PER_SUBMIT as u64,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Buffer::Params => "params",
@@ -81,6 +112,26 @@ impl Buffer {
             Buffer::Accum => "accum",
             Buffer::Status => "status",
             Buffer::StepIndex => "step_index",
+        }
+    }
+}
+
+/// The sizes of a scene that buffer sizes depend on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub particles: u64,
+    pub springs: u64,
+    pub attractors: u64,
+    pub planes: u64,
+}
+
+impl Counts {
+    pub fn of(scene: &Scene) -> Counts {
+        Counts {
+            particles: scene.particle_count() as u64,
+            springs: scene.springs.len() as u64,
+            attractors: scene.attractors.len() as u64,
+            planes: scene.planes.len() as u64,
         }
     }
 }

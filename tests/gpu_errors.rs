@@ -5,6 +5,7 @@ mod common;
 
 use glam::Vec3;
 use motes::gpu::{check_limits, GpuContext};
+use motes::plan::Counts;
 use motes::scene::{ParticleInit, Spring};
 use motes::{Error, Plan, Scene};
 
@@ -21,9 +22,21 @@ fn too_large_scene_names_buffer_size_and_limit() {
     let mut limits = wgpu::Limits::downlevel_defaults();
     limits.max_storage_buffer_binding_size = 32 * 1000;
     let small = scene(1000);
-    check_limits(&limits, "test adapter", &Plan::for_scene(&small), 1).unwrap();
+    check_limits(
+        &limits,
+        "test adapter",
+        &Plan::for_scene(&small),
+        &Counts::of(&small),
+    )
+    .unwrap();
     let big = scene(1001);
-    let err = check_limits(&limits, "test adapter", &Plan::for_scene(&big), 1).unwrap_err();
+    let err = check_limits(
+        &limits,
+        "test adapter",
+        &Plan::for_scene(&big),
+        &Counts::of(&big),
+    )
+    .unwrap_err();
     match &err {
         Error::DeviceLimit {
             what,
@@ -51,12 +64,16 @@ fn ten_million_particles_checked_against_real_limits_without_allocating() {
         particle_count: 10_000_000,
     };
     let defaults = wgpu::Limits::default();
-    let err = check_limits(&defaults, "defaults", &plan, 0).unwrap_err();
+    let counts = Counts {
+        particles: 10_000_000,
+        ..Counts::default()
+    };
+    let err = check_limits(&defaults, "defaults", &plan, &counts).unwrap_err();
     assert!(matches!(err, Error::DeviceLimit { .. }), "{err}");
     let mut roomy = defaults.clone();
     roomy.max_storage_buffer_binding_size = 1 << 30;
     roomy.max_buffer_size = 1 << 30;
-    check_limits(&roomy, "roomy", &plan, 0).unwrap();
+    check_limits(&roomy, "roomy", &plan, &counts).unwrap();
 }
 
 #[test]
