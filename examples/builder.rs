@@ -15,7 +15,11 @@ fn main() -> motes::Result<()> {
         .integrator(Integrator::Rk4)
         .gravity(Vec3::new(0.0, -9.81, 0.0))
         .drag(0.01, Vec3::ZERO)
-        .plane(Plane::new(Vec3::ZERO, Vec3::Y).with_restitution(0.3).with_friction(0.5));
+        .plane(
+            Plane::new(Vec3::ZERO, Vec3::Y)
+                .with_restitution(0.3)
+                .with_friction(0.5),
+        );
     // A horizontal chain at height 1.5 m, pinned at its first bead.
     for i in 0..11 {
         let bead = ParticleInit::new(Vec3::new(0.15 * i as f32, 1.5, 0.0), 0.05);
@@ -26,13 +30,14 @@ fn main() -> motes::Result<()> {
     }
     let scene = builder.build()?;
 
-    let mut engine: Box<dyn Engine> = match GpuContext::new().and_then(|ctx| GpuEngine::new(&ctx, &scene)) {
-        Ok(gpu) => Box::new(gpu),
-        Err(e) => {
-            eprintln!("{e}; using the CPU engine");
-            Box::new(CpuEngine::new(&scene))
-        }
-    };
+    let mut engine: Box<dyn Engine> =
+        match GpuContext::new().and_then(|ctx| GpuEngine::new(&ctx, &scene)) {
+            Ok(gpu) => Box::new(gpu),
+            Err(e) => {
+                eprintln!("{e}; using the CPU engine");
+                Box::new(CpuEngine::new(&scene))
+            }
+        };
     engine.step(2000)?;
     println!("after 2 s on {}:", engine.backend());
     for (id, p) in engine.particles()?.iter().enumerate() {

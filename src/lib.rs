@@ -10,6 +10,7 @@ pub mod layout;
 pub mod output;
 pub mod parity;
 pub mod plan;
+pub mod render;
 pub mod scene;
 pub mod scene_file;
 pub mod shaders;

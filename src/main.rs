@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use motes::cpu::CpuEngine;
 use motes::gpu::{GpuContext, GpuEngine};
 use motes::plan::Counts;
+use motes::render::{self, Camera, ColorMode, RenderOptions};
 use motes::{output, scene_file, Engine, Plan, Scene};
 
 #[derive(Parser)]
@@ -85,6 +86,57 @@ enum Command {
         #[arg(long, value_enum, default_value_t = BenchBackend::Both)]
         backend: BenchBackend,
     },
+    /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
+    Render {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Directory for the frames (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Frames to write; frame 0 is the initial state.
+        #[arg(long, default_value_t = render::DEFAULT_FRAMES)]
+        frames: u32,
+        /// Steps between frames [default: the scene's simulation.steps spread over the frames].
+        #[arg(long, value_name = "K")]
+        steps_per_frame: Option<u64>,
+        /// Image size [default: 1280x720].
+        #[arg(long, value_name = "WxH", value_parser = size_arg)]
+        size: Option<(u32, u32)>,
+        /// Camera as "eye=x,y,z;target=x,y,z[;up=x,y,z][;fov=degrees]" [default: a three-quarter
+        /// view from above framing the scene's motion].
+        #[arg(long, value_parser = camera_arg)]
+        camera: Option<Camera>,
+        /// What particle colour shows.
+        #[arg(long, value_enum, default_value_t = ColorMode::Speed)]
+        color: ColorMode,
+        /// Top of the colour map: m/s for speed, metres for height [default: from a preview run].
+        #[arg(long)]
+        color_max: Option<f32>,
+        /// Particle disc diameter in pixels [default: from the particle count and image size].
+        #[arg(long, value_name = "P")]
+        point_size: Option<f32>,
+        /// Also write DIR/sheet.png, a contact sheet of a few frames.
+        #[arg(long)]
+        sheet: bool,
+        /// Which engine runs and draws the scene (cpu: the CPU splatter).
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
+    },
+    /// Lay a few frames of DIR side by side into DIR/sheet.png.
+    Sheet {
+        /// A directory of frame_NNNN.png files from `motes render`.
+        dir: PathBuf,
+    },
+}
+
+/// `--size WxH`.
+fn size_arg(s: &str) -> motes::Result<(u32, u32)> {
+    render::parse_size(s)
+}
+
+/// `--camera "eye=x,y,z;target=x,y,z[;up=x,y,z][;fov=degrees]"`.
+fn camera_arg(s: &str) -> motes::Result<Camera> {
+    s.parse()
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -123,6 +175,40 @@ fn dispatch(cli: Cli) -> Result<()> {
             warmup,
             backend,
         } => bench(&scene, steps, warmup, backend),
+        Command::Render {
+            scene,
+            out,
+            frames,
+            steps_per_frame,
+            size,
+            camera,
+            color,
+            color_max,
+            point_size,
+            sheet,
+            backend,
+        } => {
+            let defaults = RenderOptions::default();
+            let (width, height) = size.unwrap_or((defaults.width, defaults.height));
+            let opts = RenderOptions {
+                frames,
+                steps_per_frame,
+                width,
+                height,
+                camera,
+                color,
+                color_max,
+                point_size,
+                sheet,
+                ..defaults
+            };
+            render_frames(&scene, &out, &opts, backend)
+        }
+        Command::Sheet { dir } => {
+            let sheet = render::sheet_from_dir(&dir)?;
+            eprintln!("motes: wrote {}", sheet.display());
+            Ok(())
+        }
     }
 }
 
@@ -159,6 +245,59 @@ fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>>
             }
         },
     }
+}
+
+fn render_frames(
+    path: &Path,
+    out: &Path,
+    opts: &RenderOptions,
+    backend: BackendChoice,
+) -> Result<()> {
+    let scene = load(path)?;
+    opts.validate()?;
+    let start = Instant::now();
+    let gpu = match backend {
+        BackendChoice::Cpu => None,
+        BackendChoice::Gpu => Some(gpu_engine(&scene)?),
+        BackendChoice::Auto => match gpu_engine(&scene) {
+            Ok(engine) => Some(engine),
+            Err(e) => {
+                eprintln!("motes: {e}\nmotes: falling back to the CPU engine and splatter");
+                None
+            }
+        },
+    };
+    let (rendered, name) = match gpu {
+        Some(mut engine) => {
+            let name = engine.backend();
+            (render::render_gpu(&mut engine, &scene, opts, out)?, name)
+        }
+        None => {
+            let mut engine = CpuEngine::new(&scene);
+            (
+                render::render_cpu(&mut engine, &scene, opts, out)?,
+                "cpu".to_string(),
+            )
+        }
+    };
+    let (first, last) = (rendered.frames.first(), rendered.frames.last());
+    eprintln!(
+        "motes: wrote {} frames of {}x{} to {} ({} .. {}), {} steps per frame, {:.3} s wall, backend {}",
+        rendered.frames.len(),
+        opts.width,
+        opts.height,
+        out.display(),
+        first.map_or(String::new(), |p| p.display().to_string()),
+        last.map_or(String::new(), |p| p.display().to_string()),
+        rendered.steps_per_frame,
+        start.elapsed().as_secs_f64(),
+        name
+    );
+    if let Some(sheet) = rendered.sheet {
+        eprintln!("motes: contact sheet {}", sheet.display());
+    }
+    eprintln!("motes: camera \"{}\"", rendered.view.camera);
+    Ok(())
 }
 
 fn plan(path: &Path) -> Result<()> {

@@ -68,6 +68,7 @@ struct GroupFile {
     grid: Option<GridFile>,
     mass: MassFile,
     velocity: Option<[f32; 3]>,
+    velocity_spread: Option<[f32; 3]>,
     #[serde(default)]
     pinned: Vec<PinFile>,
     springs: Option<LatticeSpringsFile>,
@@ -338,6 +339,25 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
     }
     let velocity = Vec3::from_array(group.velocity.unwrap_or([0.0; 3]));
     check_finite3(&format!("{key}.velocity"), velocity)?;
+    let spread = Vec3::from_array(group.velocity_spread.unwrap_or([0.0; 3]));
+    if group.velocity_spread.is_some() {
+        if group.box_.is_none() {
+            return Err(Error::invalid(
+                format!("{key}.velocity_spread"),
+                format!("{:?}", spread.to_array()),
+                "only a `box` group draws random velocities",
+            ));
+        }
+        check_finite3(&format!("{key}.velocity_spread"), spread)?;
+        if !spread.cmpge(Vec3::ZERO).all() {
+            return Err(Error::invalid(
+                format!("{key}.velocity_spread"),
+                format!("{:?}", spread.to_array()),
+                "every component must be >= 0",
+            ));
+        }
+    }
+    let mut random_velocities = Vec::new();
 
     // Positions, and the lattice shape for grid groups.
     let mut lattice = None;
@@ -356,12 +376,14 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             ));
         }
         let mut rng = SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
-        (0..n)
-            .map(|_| {
-                let t = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
-                lo + (hi - lo) * t
-            })
-            .collect()
+        let mut unit = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let positions = (0..n).map(|_| lo + (hi - lo) * unit()).collect();
+        if spread != Vec3::ZERO {
+            random_velocities = (0..n)
+                .map(|_| velocity + spread * (2.0 * unit() - Vec3::ONE))
+                .collect();
+        }
+        positions
     } else {
         let grid = group.grid.expect("one kind is present");
         let nu = count(&format!("{key}.grid.nu"), grid.nu, MAX_PARTICLES)?;
@@ -412,6 +434,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             }
             vs
         }
+        None if !random_velocities.is_empty() => random_velocities,
         None => vec![velocity; n],
     };
     let masses: Vec<f32> = match group.mass {

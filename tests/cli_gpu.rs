@@ -95,3 +95,89 @@ fn bench_smoke_run_times_both_engines() {
     assert!(rates.iter().all(|r| *r > 0.0 && r.is_finite()), "{out}");
     assert!(out.contains("  cpu ") && out.contains("  gpu: "), "{out}");
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("motes-cli-render-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn render_writes_frames_and_sheet_on_each_backend() {
+    let backends: &[&str] = if common::gpu_context().is_some() {
+        &["cpu", "gpu"]
+    } else {
+        &["cpu"]
+    };
+    for backend in backends {
+        let dir = temp_dir(backend);
+        let d = dir.to_str().unwrap();
+        let args = [
+            "render",
+            &scene("cloth.toml"),
+            "--out",
+            d,
+            "--frames",
+            "3",
+            "--steps-per-frame",
+            "20",
+            "--size",
+            "96x64",
+            "--sheet",
+            "--backend",
+            backend,
+        ];
+        let (ok, out, err) = motes(&args);
+        assert!(ok, "{err}");
+        assert!(
+            out.is_empty(),
+            "results go to files, messages to stderr: {out}"
+        );
+        assert!(
+            err.contains("wrote 3 frames of 96x64") && err.contains("contact sheet"),
+            "{err}"
+        );
+        assert!(
+            !err.contains('\u{2588}') && !err.contains("frames/s"),
+            "no progress bar off a terminal: {err}"
+        );
+        for f in 0..3 {
+            let img = image::open(dir.join(format!("frame_{f:04}.png"))).unwrap();
+            assert_eq!((img.width(), img.height()), (96, 64));
+        }
+        assert!(dir.join("sheet.png").exists());
+        std::fs::remove_file(dir.join("sheet.png")).unwrap();
+        let (ok, _, err) = motes(&["sheet", d]);
+        assert!(ok && dir.join("sheet.png").exists(), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn render_rejects_bad_options_clearly() {
+    let dir = temp_dir("bad");
+    let d = dir.to_str().unwrap();
+    for (option, value, needle) in [
+        ("--size", "0x10", "--size"),
+        ("--size", "wide", "--size"),
+        ("--frames", "0", "--frames"),
+        ("--point-size", "-2", "--point-size"),
+        ("--camera", "eye=1,2;target=0,0,0", "eye"),
+    ] {
+        let arg = format!("{option}={value}");
+        let (ok, _, err) = motes(&[
+            "render",
+            &scene("orbit.toml"),
+            "--out",
+            d,
+            "--backend",
+            "cpu",
+            &arg,
+        ]);
+        assert!(!ok, "{option} {value} accepted");
+        assert!(
+            err.contains(needle) && !err.contains("panicked"),
+            "{option} {value}: {err}"
+        );
+    }
+}

@@ -497,3 +497,41 @@ fn builder_rejects_bad_values_naming_their_key() {
         .expect("valid scene");
     assert_eq!(scene.planes[0].restitution, 1.0);
 }
+
+#[test]
+fn velocity_spread_outside_a_box_group_or_negative_is_rejected() {
+    let grid = "[simulation]\ndt = 0.01\n[[particles]]\ngrid = { origin = [0.0, 0.0, 0.0], u = [1.0, 0.0, 0.0], v = [0.0, 0.0, 1.0], nu = 2, nv = 2 }\nmass = 1.0\nvelocity_spread = [1.0, 1.0, 1.0]\n";
+    let e = motes::scene_file::parse(grid, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`particles[0].velocity_spread`") && e.contains("box"),
+        "{e}"
+    );
+    let negative = "[simulation]\ndt = 0.01\n[[particles]]\nbox = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0], count = 3 }\nmass = 1.0\nvelocity_spread = [1.0, -1.0, 1.0]\n";
+    let e = motes::scene_file::parse(negative, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`particles[0].velocity_spread`") && e.contains(">= 0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn velocity_spread_draws_velocities_within_the_spread_from_the_seed() {
+    let text = "[simulation]\ndt = 0.01\nseed = 3\n[[particles]]\nbox = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0], count = 500 }\nmass = 1.0\nvelocity = [0.0, 5.0, 0.0]\nvelocity_spread = [1.0, 0.5, 0.0]\n";
+    let a = motes::scene_file::parse(text, "s.toml").unwrap();
+    let b = motes::scene_file::parse(text, "s.toml").unwrap();
+    assert_eq!(a, b, "same seed, same particles");
+    let vs: Vec<glam::Vec3> = a.particles.iter().map(|p| p.velocity).collect();
+    assert!(vs
+        .iter()
+        .all(|v| v.x.abs() <= 1.0 && (v.y - 5.0).abs() <= 0.5 && v.z == 0.0));
+    let mean_x = vs.iter().map(|v| v.x).sum::<f32>() / vs.len() as f32;
+    assert!(mean_x.abs() < 0.1, "centred on `velocity`: mean {mean_x}");
+    assert!(
+        vs.iter().any(|v| v.x > 0.8) && vs.iter().any(|v| v.x < -0.8),
+        "spans the spread"
+    );
+}

@@ -1,0 +1,405 @@
+//! The GPU renderer: three render pipelines over the engine's own particle buffer, drawing
+//! into an offscreen `Rgba8Unorm` texture that is copied into a row-padded readback buffer.
+
+use wgpu::util::DeviceExt;
+
+use super::{Geometry, RenderUniforms, View, BACKGROUND, SHADER};
+use crate::error::{Error, Result};
+use crate::gpu::{GpuContext, GpuEngine};
+use crate::plan::Buffer;
+use crate::scene::Scene;
+use crate::shaders::COMMON;
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const UNIFORMS: u32 = 16;
+const PARTICLES: u32 = 17;
+const SPRINGS: u32 = 18;
+
+struct Draw {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+/// Everything one render needs, made once.
+pub(super) struct GpuRenderer {
+    ctx: GpuContext,
+    width: u32,
+    height: u32,
+    padded_row: u32,
+    target: wgpu::Texture,
+    target_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    particle_count: u32,
+    points: Draw,
+    springs: Option<(Draw, u32)>,
+    grid: Option<(Draw, wgpu::Buffer, u32)>,
+    markers: Option<(Draw, wgpu::Buffer, u32)>,
+}
+
+fn layout_entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        // Storage is read by the vertex stage only; the uniforms by both.
+        visibility: match ty {
+            wgpu::BufferBindingType::Uniform => {
+                wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT
+            }
+            _ => wgpu::ShaderStages::VERTEX,
+        },
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+const UNIFORM: wgpu::BufferBindingType = wgpu::BufferBindingType::Uniform;
+const READ: wgpu::BufferBindingType = wgpu::BufferBindingType::Storage { read_only: true };
+
+/// `bytes` rounded up to the 256-byte row alignment of texture-to-buffer copies.
+pub(crate) fn padded_row_bytes(width: u32) -> u32 {
+    let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    (width * 4).div_ceil(align) * align
+}
+
+impl GpuRenderer {
+    pub(super) fn new(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<GpuRenderer> {
+        let ctx = engine.context().clone();
+        let device = &ctx.device;
+        let (width, height) = (view.width, view.height);
+        let max_dim = ctx.limits.max_texture_dimension_2d;
+        if width > max_dim || height > max_dim {
+            return Err(Error::DeviceLimit {
+                adapter: ctx.describe(),
+                what: "the image width or height in pixels".into(),
+                needed: width.max(height) as u64,
+                limit: max_dim as u64,
+            });
+        }
+        let storage_needed = if scene.springs.is_empty() { 1 } else { 2 };
+        if ctx.limits.max_storage_buffers_per_shader_stage < storage_needed {
+            return Err(Error::DeviceLimit {
+                adapter: ctx.describe(),
+                what: "storage buffers read by the render's vertex shader".into(),
+                needed: storage_needed as u64,
+                limit: ctx.limits.max_storage_buffers_per_shader_stage as u64,
+            });
+        }
+        let particles = engine
+            .buffer(Buffer::Particles)
+            .ok_or_else(|| Error::Gpu("the engine has no particle buffer".into()))?;
+        let particle_count = engine.plan().particle_count;
+
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("motes.render"),
+            source: wgpu::ShaderSource::Wgsl(format!("{COMMON}\n{SHADER}").into()),
+        });
+        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("motes.render.uniforms"),
+            contents: bytemuck::bytes_of(&RenderUniforms::new(view, particle_count)),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("motes.render.target"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
+        let padded_row = padded_row_bytes(width);
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("motes.render.readback"),
+            size: padded_row as u64 * height as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        let make = |label: &str,
+                    entries: &[(u32, wgpu::BufferBindingType, &wgpu::Buffer)],
+                    vs: &str,
+                    fs: &str,
+                    topology: wgpu::PrimitiveTopology,
+                    vertex_buffers: &[Option<wgpu::VertexBufferLayout>]|
+         -> Draw {
+            let layout_entries: Vec<_> = entries
+                .iter()
+                .map(|(b, ty, _)| layout_entry(*b, *ty))
+                .collect();
+            let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(label),
+                entries: &layout_entries,
+            });
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(&bgl)],
+                immediate_size: 0,
+            });
+            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: vertex_buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            let group_entries: Vec<_> = entries
+                .iter()
+                .map(|(b, _, buffer)| wgpu::BindGroupEntry {
+                    binding: *b,
+                    resource: buffer.as_entire_binding(),
+                })
+                .collect();
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &bgl,
+                entries: &group_entries,
+            });
+            Draw {
+                pipeline,
+                bind_group,
+            }
+        };
+
+        let points = make(
+            "motes.render.points",
+            &[(UNIFORMS, UNIFORM, &uniforms), (PARTICLES, READ, particles)],
+            "vs_point",
+            "fs_point",
+            wgpu::PrimitiveTopology::TriangleList,
+            &[],
+        );
+        let geometry = Geometry::new(scene, view);
+        let springs = if geometry.springs.is_empty() {
+            None
+        } else {
+            let pairs = &geometry.springs;
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("motes.render.springs"),
+                contents: bytemuck::cast_slice(pairs),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
+            let draw = make(
+                "motes.render.springs",
+                &[
+                    (UNIFORMS, UNIFORM, &uniforms),
+                    (PARTICLES, READ, particles),
+                    (SPRINGS, READ, &buffer),
+                ],
+                "vs_spring",
+                "fs_line",
+                wgpu::PrimitiveTopology::LineList,
+                &[],
+            );
+            Some((draw, 2 * pairs.len() as u32))
+        };
+        let float4 = [wgpu::VertexAttribute {
+            format: wgpu::VertexFormat::Float32x4,
+            offset: 0,
+            shader_location: 0,
+        }];
+        let grid_vertices = &geometry.grid;
+        let grid = if grid_vertices.is_empty() {
+            None
+        } else {
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("motes.render.grid"),
+                contents: bytemuck::cast_slice(grid_vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let draw = make(
+                "motes.render.grid",
+                &[(UNIFORMS, UNIFORM, &uniforms)],
+                "vs_grid",
+                "fs_line",
+                wgpu::PrimitiveTopology::LineList,
+                &[Some(wgpu::VertexBufferLayout {
+                    array_stride: 16,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &float4,
+                })],
+            );
+            Some((draw, buffer, grid_vertices.len() as u32))
+        };
+        let markers = if geometry.markers.is_empty() {
+            None
+        } else {
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("motes.render.markers"),
+                contents: bytemuck::cast_slice(&geometry.markers),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let draw = make(
+                "motes.render.markers",
+                &[(UNIFORMS, UNIFORM, &uniforms)],
+                "vs_marker",
+                "fs_marker",
+                wgpu::PrimitiveTopology::TriangleList,
+                &[Some(wgpu::VertexBufferLayout {
+                    array_stride: 16,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &float4,
+                })],
+            );
+            Some((draw, buffer, geometry.markers.len() as u32))
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!(
+                "building the render pipelines on `{}`: {e}",
+                ctx.describe()
+            )));
+        }
+        Ok(GpuRenderer {
+            ctx,
+            width,
+            height,
+            padded_row,
+            target,
+            target_view,
+            readback,
+            particle_count,
+            points,
+            springs,
+            grid,
+            markers,
+        })
+    }
+
+    /// Records the render pass and the copy of the image into the readback buffer.
+    fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        let bg = |c: u8| c as f64 / 255.0;
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("motes.render"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.target_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: bg(BACKGROUND[0]),
+                            g: bg(BACKGROUND[1]),
+                            b: bg(BACKGROUND[2]),
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            if let Some((draw, buffer, count)) = &self.grid {
+                pass.set_pipeline(&draw.pipeline);
+                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.set_vertex_buffer(0, buffer.slice(..));
+                pass.draw(0..*count, 0..1);
+            }
+            if let Some((draw, buffer, count)) = &self.markers {
+                pass.set_pipeline(&draw.pipeline);
+                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.set_vertex_buffer(0, buffer.slice(..));
+                pass.draw(0..6, 0..*count);
+            }
+            if let Some((draw, count)) = &self.springs {
+                pass.set_pipeline(&draw.pipeline);
+                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.draw(0..*count, 0..1);
+            }
+            pass.set_pipeline(&self.points.pipeline);
+            pass.set_bind_group(0, &self.points.bind_group, &[]);
+            pass.draw(0..6, 0..self.particle_count);
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.target,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+
+    /// Draws the particle buffer as it is after everything submitted so far and returns the
+    /// image (the one wait of a frame).
+    pub(super) fn frame(&self) -> Result<image::RgbaImage> {
+        let device = &self.ctx.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("motes.render.frame"),
+        });
+        self.encode(&mut encoder);
+        self.ctx.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| Error::Gpu(format!("waiting for a rendered frame: {e}")))?;
+        rx.recv()
+            .map_err(|_| Error::Gpu("the frame readback never completed".into()))?
+            .map_err(|e| Error::Gpu(format!("mapping the frame readback buffer: {e}")))?;
+        let row = self.width as usize * 4;
+        let mut pixels = Vec::with_capacity(row * self.height as usize);
+        {
+            let mapped = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu(format!("reading the frame readback buffer: {e}")))?;
+            for r in mapped.chunks_exact(self.padded_row as usize) {
+                pixels.extend_from_slice(&r[..row]);
+            }
+        }
+        self.readback.unmap();
+        self.ctx.take_errors()?;
+        image::RgbaImage::from_raw(self.width, self.height, pixels)
+            .ok_or_else(|| Error::Gpu("the frame readback has the wrong size".into()))
+    }
+}
