@@ -10,7 +10,7 @@ use crate::cpu::CpuEngine;
 use crate::engine::Engine;
 use crate::error::Result;
 use crate::gpu::{GpuContext, GpuEngine};
-use crate::layout::Particle;
+use crate::layout::{Particle, SpringEntry};
 use crate::scene::Scene;
 
 /// The comparison policy. README states these numbers; do not widen them to pass a case.
@@ -33,47 +33,65 @@ pub const POLICY: Policy = Policy {
 
 /// Sum of the magnitudes of every force term that goes into each particle's F, at `state`.
 pub fn force_scale(scene: &Scene, state: &[Particle]) -> Vec<f32> {
-    let (offsets, entries) = scene.spring_csr();
-    state
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let x = Vec3::from_array(p.position);
-            let v = Vec3::from_array(p.velocity);
-            let mut s = 0.0f32;
-            if let Some(g) = scene.gravity {
-                s += p.mass * g.length();
-            }
-            for a in &scene.attractors {
-                let r2 = (a.center - x).length_squared() + a.softening * a.softening;
-                if r2 > 0.0 {
-                    s += a.g_const * a.mass * p.mass / r2;
+    ForceScale::new(scene).of(state)
+}
+
+/// [`force_scale`] with the scene's spring adjacency built once, for use at every step.
+pub struct ForceScale<'a> {
+    scene: &'a Scene,
+    offsets: Vec<u32>,
+    entries: Vec<SpringEntry>,
+}
+
+impl<'a> ForceScale<'a> {
+    pub fn new(scene: &'a Scene) -> Self {
+        let (offsets, entries) = scene.spring_csr();
+        ForceScale {
+            scene,
+            offsets,
+            entries,
+        }
+    }
+
+    pub fn of(&self, state: &[Particle]) -> Vec<f32> {
+        let scene = self.scene;
+        state
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let x = Vec3::from_array(p.position);
+                let v = Vec3::from_array(p.velocity);
+                let mut s = 0.0f32;
+                if let Some(g) = scene.gravity {
+                    s += p.mass * g.length();
                 }
-            }
-            if let Some(d) = scene.drag {
-                s += d.kd * (d.wind.length() + v.length());
-            }
-            for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
-                let o = &state[e.other as usize];
-                let len = x.distance(Vec3::from_array(o.position));
-                s += e.ks * (len + e.rest_length)
-                    + e.kd * (v - Vec3::from_array(o.velocity)).length();
-            }
-            let touching = scene
-                .planes
-                .iter()
-                .filter(|pl| pl.normal.dot(x - pl.point) <= 0.0)
-                .map(|pl| pl.friction)
-                .fold(None, |acc: Option<f32>, kf| {
-                    Some(acc.unwrap_or(0.0) + 1.0 + kf)
-                });
-            if let Some(k) = touching {
-                // Cancelling the pressing force and friction re-add up to (1 + k_f) times it.
-                s *= 1.0 + k;
-            }
-            s
-        })
-        .collect()
+                for a in &scene.attractors {
+                    let r2 = (a.center - x).length_squared() + a.softening * a.softening;
+                    if r2 > 0.0 {
+                        s += a.g_const * a.mass * p.mass / r2;
+                    }
+                }
+                if let Some(d) = scene.drag {
+                    s += d.kd * (d.wind.length() + v.length());
+                }
+                for e in &self.entries[self.offsets[i] as usize..self.offsets[i + 1] as usize] {
+                    let o = &state[e.other as usize];
+                    let len = x.distance(Vec3::from_array(o.position));
+                    s += e.ks * (len + e.rest_length)
+                        + e.kd * (v - Vec3::from_array(o.velocity)).length();
+                }
+                // Cancelling the pressing force and friction re-add up to (1 + k_f) times it per
+                // plane touched.
+                let touching: f32 = scene
+                    .planes
+                    .iter()
+                    .filter(|pl| pl.normal.dot(x - pl.point) <= 0.0)
+                    .map(|pl| 1.0 + pl.friction)
+                    .sum();
+                s * (1.0 + touching)
+            })
+            .collect()
+    }
 }
 
 /// Where the comparison came closest to (or beyond) its tolerance.
@@ -247,6 +265,7 @@ pub fn run(
     let mut cpu = CpuEngine::new(scene);
     let mut gpu = GpuEngine::new(ctx, scene)?;
     cpu.step(from)?;
+    let scales = ForceScale::new(scene);
     let (mut worst, mut failures, mut compared, mut identical): (
         Option<Worst>,
         usize,
@@ -256,7 +275,7 @@ pub fn run(
     for step in from + 1..=from + steps {
         let start = cpu.state().to_vec();
         gpu.set_particles(&start)?;
-        let scale = force_scale(scene, &start);
+        let scale = scales.of(&start);
         cpu.step(1)?;
         gpu.step(1)?;
         let g = gpu.particles()?;
