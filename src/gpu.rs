@@ -17,8 +17,9 @@ use crate::plan::{Access, Buffer, Counts, Pass, Plan};
 use crate::scene::Scene;
 use crate::shaders;
 
-/// Steps recorded into one submission.
-pub const STEPS_PER_SUBMIT: u32 = 64;
+/// Steps recorded into one submission (one 256-byte step-index slot each). Longer runs are
+/// split into submissions queued back to back, with no wait or readback between them.
+pub const STEPS_PER_SUBMIT: u32 = 256;
 
 /// A headless device: adapter, device and queue, with the adapter's own limits.
 #[derive(Clone)]
