@@ -4,8 +4,8 @@
 //! cargo run --release --example builder
 
 use glam::Vec3;
-use motes::cpu::CpuEngine;
-use motes::gpu::{GpuContext, GpuEngine};
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::scene::{Integrator, ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
 

@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use motes::cpu::CpuEngine;
-use motes::gpu::{GpuContext, GpuEngine};
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::render::{render_cpu, render_gpu, RenderOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -39,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     for path in paths {
         let name = path.file_stem().unwrap().to_string_lossy().to_string();
-        let scene = motes::scene_file::load(&path)?;
+        let scene = motes::scene::file::load(&path)?;
         let dir = out.join(&name);
         let start = Instant::now();
         let rendered = match &ctx {

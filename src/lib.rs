@@ -1,19 +1,22 @@
 //! motes: a headless particle-dynamics engine. A [`Scene`] describes particles, forces and
 //! colliders; [`Plan::for_scene`] decides the passes of one step; the CPU reference engine
-//! ([`cpu::CpuEngine`]) and the GPU engine walk that plan.
+//! ([`engine::cpu::CpuEngine`]) and the GPU engine ([`engine::gpu::GpuEngine`]) walk that plan.
+//!
+//! * [`scene`]: the one validated description of a simulation, and its TOML file format;
+//! * [`plan`]: the passes of a step (the one place that decides what runs);
+//! * [`layout`]: the Pod structs shared with WGSL;
+//! * [`engine`]: the [`Engine`] trait and its CPU and GPU implementations;
+//! * [`study`]: what motes measures about a run (parity);
+//! * [`render`]: offscreen PNG frames and contact sheets.
 
-pub mod cpu;
 pub mod engine;
 pub mod error;
-pub mod gpu;
 pub mod layout;
 pub mod output;
-pub mod parity;
 pub mod plan;
 pub mod render;
 pub mod scene;
-pub mod scene_file;
-pub mod shaders;
+pub mod study;
 
 pub use engine::Engine;
 pub use error::{Error, Result};

@@ -11,6 +11,10 @@ pub const WORKGROUP_SIZE: u32 = 64;
 /// The most workgroups per dispatch dimension that every wgpu backend allows.
 pub const MAX_GROUPS_PER_DIM: u32 = 65_535;
 
+/// Steps recorded into one GPU submission (one 256-byte step-index slot each). Longer runs are
+/// split into submissions queued back to back, with no wait or readback between them.
+pub const STEPS_PER_SUBMIT: u32 = 256;
+
 /// One stage of an integrator: the force passes before it evaluate f(y) at the stage's state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Stage {
@@ -95,7 +99,7 @@ impl Buffer {
             Buffer::Planes => counts.planes,
             Buffer::SpringOffsets => counts.particles + 1,
             Buffer::SpringEntries => 2 * counts.springs,
-            Buffer::StepIndex => crate::gpu::STEPS_PER_SUBMIT as u64,
+            Buffer::StepIndex => STEPS_PER_SUBMIT as u64,
         }
     }
 

@@ -45,10 +45,10 @@ use std::path::{Path, PathBuf};
 use glam::{Mat4, Vec3};
 use image::RgbaImage;
 
-use crate::cpu::CpuEngine;
+use crate::engine::cpu::CpuEngine;
+use crate::engine::gpu::GpuEngine;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::gpu::GpuEngine;
 use crate::layout::Particle;
 use crate::scene::Scene;
 
@@ -61,7 +61,7 @@ pub use sheet::{
 use camera::project_clip;
 
 /// The render shader, composed after `common.wgsl` like every compute pass.
-pub const SHADER: &str = include_str!("../shaders/render_scene.wgsl");
+pub const SHADER: &str = include_str!("../shaders/render/render_scene.wgsl");
 
 /// Frames rendered when `--frames` is not given.
 pub const DEFAULT_FRAMES: u32 = 60;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use motes::cpu::CpuEngine;
+use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::{Engine, Scene};
 
@@ -187,7 +187,7 @@ fn run_writes_final_state_equal_to_the_library() {
 
     let (header, rows) = read_csv(&out);
     assert_eq!(header, "id,x,y,z,vx,vy,vz");
-    let scene = motes::scene_file::load(&scene_path).expect("valid scene");
+    let scene = motes::scene::file::load(&scene_path).expect("valid scene");
     let expected = library_state(&scene, steps);
     assert_eq!(rows.len(), 3);
     assert_eq!(rows.len(), expected.len());
@@ -259,7 +259,7 @@ fn check_trajectory(steps: u64, every: u64, expected_steps: &[u64]) {
     ]);
     assert_ok(&o);
 
-    let scene = motes::scene_file::load(&scene_path).expect("valid scene");
+    let scene = motes::scene::file::load(&scene_path).expect("valid scene");
     let n = scene.particle_count();
     let (header, rows) = read_csv(&out);
     assert_eq!(header, "step,t,id,x,y,z,vx,vy,vz");
@@ -323,7 +323,7 @@ fn run_defaults_to_the_scene_steps() {
     let o = motes(&["run", s(&scene_path), "--backend", "cpu", "--out", s(&out)]);
     assert_ok(&o);
     assert!(stderr(&o).contains("200 steps"), "{}", stderr(&o));
-    let scene = motes::scene_file::load(&scene_path).expect("valid scene");
+    let scene = motes::scene::file::load(&scene_path).expect("valid scene");
     let expected = library_state(&scene, 200);
     let (_, rows) = read_csv(&out);
     for (i, (row, p)) in rows.iter().zip(&expected).enumerate() {
@@ -541,7 +541,7 @@ fn example_scenes_run_and_stay_finite() {
     let dir = TempDir::new();
     for scene_path in &scenes {
         let name = scene_path.file_stem().unwrap().to_string_lossy();
-        let scene = motes::scene_file::load(scene_path)
+        let scene = motes::scene::file::load(scene_path)
             .unwrap_or_else(|e| panic!("{}: {e}", scene_path.display()));
 
         let o = motes(&["check", s(scene_path)]);

@@ -4,7 +4,7 @@
 mod common;
 
 use glam::Vec3;
-use motes::gpu::{check_limits, GpuContext};
+use motes::engine::gpu::{check_limits, GpuContext};
 use motes::plan::Counts;
 use motes::scene::{ParticleInit, Spring};
 use motes::{Error, Plan, Scene};

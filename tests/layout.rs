@@ -9,9 +9,9 @@ use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
+use motes::engine::shaders::{compose_named, COMMON, PASSES};
 use motes::plan::{Access, Buffer, Stage, WORKGROUP_SIZE};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
-use motes::shaders::{compose_named, COMMON, PASSES};
 use motes::{Integrator, Pass, Plan, Scene};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
@@ -37,7 +37,7 @@ fn validate(name: &str, source: &str) -> Result<(Module, ModuleInfo), String> {
     Ok((module, info))
 }
 
-/// `common.wgsl` followed by a pass file's text, as `motes::shaders::compose_named` does.
+/// `common.wgsl` followed by a pass file's text, as `motes::engine::shaders::compose_named` does.
 fn compose(file_text: &str) -> String {
     format!("{COMMON}\n{file_text}")
 }
@@ -46,15 +46,28 @@ fn shader_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders")
 }
 
-/// Every `*.wgsl` file under `shaders/` except `common.wgsl`: (file name, stem, text).
+/// Every `*.wgsl` file under `shaders/` (recursively) except `common.wgsl`: (path relative to
+/// `shaders/`, stem, text).
 fn shader_files() -> Vec<(String, String, String)> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(shader_dir()).expect("read shaders/") {
-        let path = entry.expect("read shaders/ entry").path();
-        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
-            continue;
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).expect("read shaders/") {
+            let path = entry.expect("read shaders/ entry").path();
+            if path.is_dir() {
+                walk(&path, out);
+            } else if path.extension().and_then(|e| e.to_str()) == Some("wgsl") {
+                out.push(path);
+            }
         }
-        let file = path.file_name().unwrap().to_string_lossy().into_owned();
+    }
+    let mut paths = Vec::new();
+    walk(&shader_dir(), &mut paths);
+    let mut out = Vec::new();
+    for path in paths {
+        let file = path
+            .strip_prefix(shader_dir())
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
         if file == "common.wgsl" {
             continue;
         }
@@ -444,14 +457,14 @@ fn every_shader_validates() {
     for stem in &listed {
         if !on_disk.contains(stem) {
             failures.push(format!(
-                "motes::shaders::PASSES lists {stem} but shaders/{stem}.wgsl does not exist"
+                "motes::engine::shaders::PASSES lists {stem} but no shaders/**/{stem}.wgsl exists"
             ));
         }
     }
     for (file, stem, text) in &files {
         if !listed.contains(stem.as_str()) && declares_compute(text) {
             failures.push(format!(
-                "shaders/{file} declares a compute entry point but is not in motes::shaders::PASSES"
+                "shaders/{file} declares a compute entry point but is not in motes::engine::shaders::PASSES"
             ));
         }
     }
@@ -459,7 +472,7 @@ fn every_shader_validates() {
         if let Some((_, _, disk)) = files.iter().find(|(_, s, _)| s == stem) {
             if disk != text {
                 failures.push(format!(
-                    "shaders/{stem}.wgsl differs from the text compiled into motes::shaders::PASSES"
+                    "shaders/**/{stem}.wgsl differs from the text compiled into motes::engine::shaders::PASSES"
                 ));
             }
         }

@@ -5,12 +5,12 @@
 mod common;
 
 use glam::Vec3;
-use motes::cpu::CpuEngine;
-use motes::gpu::GpuEngine;
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::GpuEngine;
 use motes::layout::{Particle, State};
-use motes::parity::{self, compare_step, force_scale, POLICY};
 use motes::plan::{Buffer, Pass, Stage};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
+use motes::study::parity::{self, compare_step, force_scale, POLICY};
 use motes::{Engine, Plan, Scene, SceneBuilder};
 
 use common::gpu_context;
@@ -425,7 +425,7 @@ fn example_scenes() -> Vec<(String, Scene)> {
         .map(|p| {
             (
                 p.display().to_string(),
-                motes::scene_file::load(&p).unwrap(),
+                motes::scene::file::load(&p).unwrap(),
             )
         })
         .collect();

@@ -127,7 +127,7 @@ fn no_springs_no_spring_buffers_no_planes_no_plane_buffer() {
 fn example_scene_plans() {
     let load = |name: &str| {
         let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
-        Plan::for_scene(&motes::scene_file::load(std::path::Path::new(&path)).unwrap())
+        Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
     };
     let rain = load("rain.toml");
     assert_eq!(

@@ -9,8 +9,8 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 use image::RgbaImage;
-use motes::cpu::CpuEngine;
-use motes::gpu::GpuEngine;
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::GpuEngine;
 use motes::render::{
     contact_sheet, list_frames, parse_size, render_cpu, render_gpu, render_image_cpu,
     render_image_gpu, sheet_from_dir, Camera, ColorMode, RenderOptions, View, BACKGROUND,

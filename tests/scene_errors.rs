@@ -22,7 +22,7 @@ fn with(extra: &str) -> String {
 
 /// Parses `text`, which must fail.
 fn parse_err(text: &str) -> Error {
-    match motes::scene_file::parse(text, "bad.toml") {
+    match motes::scene::file::parse(text, "bad.toml") {
         Ok(_) => panic!("scene should be rejected:\n{text}"),
         Err(e) => e,
     }
@@ -75,7 +75,7 @@ fn assert_syntax(text: &str, line: usize, column: usize) -> String {
 
 #[test]
 fn base_scene_is_valid() {
-    let scene = motes::scene_file::parse(BASE, "bad.toml").expect("BASE is a valid scene");
+    let scene = motes::scene::file::parse(BASE, "bad.toml").expect("BASE is a valid scene");
     assert_eq!(scene.particle_count(), 2);
 }
 
@@ -501,7 +501,7 @@ fn builder_rejects_bad_values_naming_their_key() {
 #[test]
 fn velocity_spread_outside_a_box_group_or_negative_is_rejected() {
     let grid = "[simulation]\ndt = 0.01\n[[particles]]\ngrid = { origin = [0.0, 0.0, 0.0], u = [1.0, 0.0, 0.0], v = [0.0, 0.0, 1.0], nu = 2, nv = 2 }\nmass = 1.0\nvelocity_spread = [1.0, 1.0, 1.0]\n";
-    let e = motes::scene_file::parse(grid, "bad.toml")
+    let e = motes::scene::file::parse(grid, "bad.toml")
         .unwrap_err()
         .to_string();
     assert!(
@@ -509,7 +509,7 @@ fn velocity_spread_outside_a_box_group_or_negative_is_rejected() {
         "{e}"
     );
     let negative = "[simulation]\ndt = 0.01\n[[particles]]\nbox = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0], count = 3 }\nmass = 1.0\nvelocity_spread = [1.0, -1.0, 1.0]\n";
-    let e = motes::scene_file::parse(negative, "bad.toml")
+    let e = motes::scene::file::parse(negative, "bad.toml")
         .unwrap_err()
         .to_string();
     assert!(
@@ -521,8 +521,8 @@ fn velocity_spread_outside_a_box_group_or_negative_is_rejected() {
 #[test]
 fn velocity_spread_draws_velocities_within_the_spread_from_the_seed() {
     let text = "[simulation]\ndt = 0.01\nseed = 3\n[[particles]]\nbox = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0], count = 500 }\nmass = 1.0\nvelocity = [0.0, 5.0, 0.0]\nvelocity_spread = [1.0, 0.5, 0.0]\n";
-    let a = motes::scene_file::parse(text, "s.toml").unwrap();
-    let b = motes::scene_file::parse(text, "s.toml").unwrap();
+    let a = motes::scene::file::parse(text, "s.toml").unwrap();
+    let b = motes::scene::file::parse(text, "s.toml").unwrap();
     assert_eq!(a, b, "same seed, same particles");
     let vs: Vec<glam::Vec3> = a.particles.iter().map(|p| p.velocity).collect();
     assert!(vs

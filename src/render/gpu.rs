@@ -4,11 +4,11 @@
 use wgpu::util::DeviceExt;
 
 use super::{Geometry, RenderUniforms, View, BACKGROUND, SHADER};
+use crate::engine::gpu::{GpuContext, GpuEngine};
+use crate::engine::shaders::COMMON;
 use crate::error::{Error, Result};
-use crate::gpu::{GpuContext, GpuEngine};
 use crate::plan::Buffer;
 use crate::scene::Scene;
-use crate::shaders::COMMON;
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const UNIFORMS: u32 = 16;

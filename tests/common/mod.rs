@@ -1,7 +1,7 @@
 //! Shared test helpers: engine factories and the numerics that tolerances are derived from.
 #![allow(dead_code)]
 
-use motes::cpu::CpuEngine;
+use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::{Engine, Scene};
 
@@ -42,12 +42,13 @@ pub fn trajectory(engine: &mut dyn Engine, steps: u64, mut f: impl FnMut(u64, &[
     }
 }
 
-static GPU: std::sync::OnceLock<Option<motes::gpu::GpuContext>> = std::sync::OnceLock::new();
+static GPU: std::sync::OnceLock<Option<motes::engine::gpu::GpuContext>> =
+    std::sync::OnceLock::new();
 
 /// The shared GPU context of this test binary, or `None` after saying loudly that GPU tests
 /// are skipped. With `MOTES_REQUIRE_GPU=1` (CI) a missing adapter fails the test instead.
-pub fn gpu_context() -> Option<motes::gpu::GpuContext> {
-    GPU.get_or_init(|| match motes::gpu::GpuContext::new() {
+pub fn gpu_context() -> Option<motes::engine::gpu::GpuContext> {
+    GPU.get_or_init(|| match motes::engine::gpu::GpuContext::new() {
         Ok(ctx) => {
             eprintln!("GPU tests run on {}", ctx.describe());
             Some(ctx)
@@ -68,5 +69,5 @@ pub fn gpu_context() -> Option<motes::gpu::GpuContext> {
 /// A GPU engine factory (call only after `gpu_context()` returned `Some`).
 pub fn gpu(scene: &Scene) -> Box<dyn Engine> {
     let ctx = gpu_context().expect("gpu_context() checked first");
-    Box::new(motes::gpu::GpuEngine::new(&ctx, scene).expect("GPU engine"))
+    Box::new(motes::engine::gpu::GpuEngine::new(&ctx, scene).expect("GPU engine"))
 }

@@ -492,7 +492,7 @@ pub fn pinned_particles_never_move(make: MakeEngine) {
         normal = [0.0, 1.0, 0.0]
         friction = 0.2
     "#;
-    let scene = motes::scene_file::parse(text, "pinned.toml").unwrap();
+    let scene = motes::scene::file::parse(text, "pinned.toml").unwrap();
     let before = scene.initial_particles();
     let mut engine = make(&scene);
     engine.step(800).unwrap();

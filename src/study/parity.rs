@@ -6,10 +6,10 @@
 
 use glam::Vec3;
 
-use crate::cpu::CpuEngine;
+use crate::engine::cpu::CpuEngine;
+use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
-use crate::gpu::{GpuContext, GpuEngine};
 use crate::layout::{Particle, SpringEntry};
 use crate::scene::Scene;
 

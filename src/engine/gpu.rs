@@ -10,16 +10,14 @@ use std::sync::{Arc, Mutex};
 
 use wgpu::util::DeviceExt;
 
+use crate::engine::shaders;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::layout::{Particle, State, Status, StepIndex};
 use crate::plan::{Access, Buffer, Counts, Pass, Plan};
 use crate::scene::Scene;
-use crate::shaders;
 
-/// Steps recorded into one submission (one 256-byte step-index slot each). Longer runs are
-/// split into submissions queued back to back, with no wait or readback between them.
-pub const STEPS_PER_SUBMIT: u32 = 256;
+pub use crate::plan::STEPS_PER_SUBMIT;
 
 /// A headless device: adapter, device and queue, with the adapter's own limits.
 #[derive(Clone)]

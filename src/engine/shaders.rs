@@ -3,37 +3,46 @@
 
 use crate::plan::Pass;
 
-pub const COMMON: &str = include_str!("../shaders/common.wgsl");
+pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
 
 /// Every pass file, by stem (= `Pass::name`).
 pub const PASSES: &[(&str, &str)] = &[
-    ("clear_forces", include_str!("../shaders/clear_forces.wgsl")),
+    (
+        "clear_forces",
+        include_str!("../../shaders/terms/clear_forces.wgsl"),
+    ),
     (
         "accumulate_gravity",
-        include_str!("../shaders/accumulate_gravity.wgsl"),
+        include_str!("../../shaders/terms/accumulate_gravity.wgsl"),
     ),
     (
         "accumulate_attractors",
-        include_str!("../shaders/accumulate_attractors.wgsl"),
+        include_str!("../../shaders/terms/accumulate_attractors.wgsl"),
     ),
     (
         "accumulate_drag",
-        include_str!("../shaders/accumulate_drag.wgsl"),
+        include_str!("../../shaders/terms/accumulate_drag.wgsl"),
     ),
     (
         "accumulate_springs",
-        include_str!("../shaders/accumulate_springs.wgsl"),
+        include_str!("../../shaders/terms/accumulate_springs.wgsl"),
     ),
     (
         "apply_plane_contact",
-        include_str!("../shaders/apply_plane_contact.wgsl"),
+        include_str!("../../shaders/terms/apply_plane_contact.wgsl"),
     ),
-    ("integrate", include_str!("../shaders/integrate.wgsl")),
+    (
+        "integrate",
+        include_str!("../../shaders/integrators/integrate.wgsl"),
+    ),
     (
         "resolve_plane_collisions",
-        include_str!("../shaders/resolve_plane_collisions.wgsl"),
+        include_str!("../../shaders/collide/resolve_plane_collisions.wgsl"),
     ),
-    ("check_finite", include_str!("../shaders/check_finite.wgsl")),
+    (
+        "check_finite",
+        include_str!("../../shaders/check_finite.wgsl"),
+    ),
 ];
 
 /// `common.wgsl` followed by the named pass file.

@@ -1,0 +1,81 @@
+//! `motes check`: validate a scene and print what it contains.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Result;
+
+use motes::Plan;
+
+use super::{emit, load};
+
+pub fn check(path: &Path) -> Result<()> {
+    let mut o = String::new();
+    let scene = load(path)?;
+    let pinned = scene.particles.iter().filter(|p| p.pinned).count();
+    writeln!(o, "{}: ok", path.display())?;
+    writeln!(
+        o,
+        "  simulation: dt = {} s, steps = {}, integrator = {}, seed = {}",
+        scene.dt,
+        scene.steps,
+        scene.integrator.name(),
+        scene.seed
+    )?;
+    writeln!(
+        o,
+        "  particles: {} ({} pinned)",
+        scene.particle_count(),
+        pinned
+    )?;
+    writeln!(o, "  springs: {}", scene.springs.len())?;
+    let mut forces = Vec::new();
+    if let Some(g) = scene.gravity {
+        forces.push(format!("gravity g = {:?}", g.to_array()));
+    }
+    for a in &scene.attractors {
+        forces.push(format!(
+            "attractor at {:?} (G M = {})",
+            a.center.to_array(),
+            a.g_const * a.mass
+        ));
+    }
+    if let Some(d) = scene.drag {
+        forces.push(format!(
+            "drag kd = {}, wind = {:?}",
+            d.kd,
+            d.wind.to_array()
+        ));
+    }
+    if !scene.springs.is_empty() {
+        forces.push(format!("{} damped springs", scene.springs.len()));
+    }
+    writeln!(
+        o,
+        "  forces: {}",
+        if forces.is_empty() {
+            "none".to_string()
+        } else {
+            forces.join("; ")
+        }
+    )?;
+    if scene.planes.is_empty() {
+        writeln!(o, "  colliders: none")?;
+    }
+    for (k, p) in scene.planes.iter().enumerate() {
+        writeln!(
+            o,
+            "  plane {k}: point {:?}, normal {:?}, restitution {}, friction {}",
+            p.point.to_array(),
+            p.normal.to_array(),
+            p.restitution,
+            p.friction
+        )?;
+    }
+    writeln!(
+        o,
+        "  passes per step: {}",
+        Plan::for_scene(&scene).passes.len()
+    )?;
+    emit(o)
+}

@@ -1,0 +1,72 @@
+//! The commands of the `motes` binary, one file each; `main.rs` only parses and dispatches.
+//! Shared here: loading a scene with its file named in errors, choosing an engine, and
+//! writing results to stdout.
+
+pub mod bench;
+pub mod check;
+pub mod parity;
+pub mod plan;
+pub mod render;
+pub mod run;
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::Result;
+use clap::ValueEnum;
+
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::{GpuContext, GpuEngine};
+use motes::{Engine, Scene};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendChoice {
+    /// The GPU when an adapter is available and the scene fits, else the CPU (said on stderr).
+    Auto,
+    /// The CPU reference engine.
+    Cpu,
+    /// The GPU engine; an error when no adapter is available.
+    Gpu,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BenchBackend {
+    Cpu,
+    Gpu,
+    Both,
+}
+
+/// Writes results to stdout; a closed pipe (`motes plan x | head`) is not an error.
+pub fn emit(text: String) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+pub fn load(path: &Path) -> Result<Scene> {
+    motes::scene::file::load(path).map_err(|e| match e {
+        // These two already name the file.
+        motes::Error::Read { .. } | motes::Error::Syntax { .. } => e.into(),
+        e => anyhow::Error::new(e).context(path.display().to_string()),
+    })
+}
+
+pub fn gpu_engine(scene: &Scene) -> motes::Result<GpuEngine> {
+    GpuEngine::new(&GpuContext::new()?, scene)
+}
+
+pub fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>> {
+    match backend {
+        BackendChoice::Cpu => Ok(Box::new(CpuEngine::new(scene))),
+        BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene)?)),
+        BackendChoice::Auto => match gpu_engine(scene) {
+            Ok(engine) => Ok(Box::new(engine)),
+            Err(e) => {
+                eprintln!("motes: {e}\nmotes: falling back to the CPU engine");
+                Ok(Box::new(CpuEngine::new(scene)))
+            }
+        },
+    }
+}

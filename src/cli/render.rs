@@ -1,0 +1,65 @@
+//! `motes render`: PNG frames of the running scene, on the GPU or the CPU splatter.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+
+use motes::engine::cpu::CpuEngine;
+use motes::render::{self, RenderOptions};
+use motes::Engine;
+
+use super::{gpu_engine, load, BackendChoice};
+
+pub fn render_frames(
+    path: &Path,
+    out: &Path,
+    opts: &RenderOptions,
+    backend: BackendChoice,
+) -> Result<()> {
+    let scene = load(path)?;
+    opts.validate()?;
+    let start = Instant::now();
+    let gpu = match backend {
+        BackendChoice::Cpu => None,
+        BackendChoice::Gpu => Some(gpu_engine(&scene)?),
+        BackendChoice::Auto => match gpu_engine(&scene) {
+            Ok(engine) => Some(engine),
+            Err(e) => {
+                eprintln!("motes: {e}\nmotes: falling back to the CPU engine and splatter");
+                None
+            }
+        },
+    };
+    let (rendered, name) = match gpu {
+        Some(mut engine) => {
+            let name = engine.backend();
+            (render::render_gpu(&mut engine, &scene, opts, out)?, name)
+        }
+        None => {
+            let mut engine = CpuEngine::new(&scene);
+            (
+                render::render_cpu(&mut engine, &scene, opts, out)?,
+                "cpu".to_string(),
+            )
+        }
+    };
+    let (first, last) = (rendered.frames.first(), rendered.frames.last());
+    eprintln!(
+        "motes: wrote {} frames of {}x{} to {} ({} .. {}), {} steps per frame, {:.3} s wall, backend {}",
+        rendered.frames.len(),
+        opts.width,
+        opts.height,
+        out.display(),
+        first.map_or(String::new(), |p| p.display().to_string()),
+        last.map_or(String::new(), |p| p.display().to_string()),
+        rendered.steps_per_frame,
+        start.elapsed().as_secs_f64(),
+        name
+    );
+    if let Some(sheet) = rendered.sheet {
+        eprintln!("motes: contact sheet {}", sheet.display());
+    }
+    eprintln!("motes: camera \"{}\"", rendered.view.camera);
+    Ok(())
+}

@@ -1,0 +1,102 @@
+//! `motes run`: step a scene and write its final state or trajectory as CSV.
+
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use motes::output;
+
+use super::{load, make_engine, BackendChoice};
+
+pub fn run(
+    path: &Path,
+    steps: Option<u64>,
+    backend: BackendChoice,
+    out: Option<&Path>,
+    every: Option<u64>,
+) -> Result<()> {
+    let scene = load(path)?;
+    let steps = steps.unwrap_or(scene.steps);
+    if let Some(k) = every {
+        if k == 0 {
+            return Err(motes::Error::Option {
+                option: "--every".into(),
+                value: "0".into(),
+                allowed: "must be >= 1".into(),
+            }
+            .into());
+        }
+        if out.is_none() {
+            return Err(motes::Error::Option {
+                option: "--every".into(),
+                value: k.to_string(),
+                allowed: "needs --out FILE to write the trajectory to".into(),
+            }
+            .into());
+        }
+    }
+    let mut engine = make_engine(&scene, backend)?;
+    let mut writer = match out {
+        Some(p) => Some((
+            p,
+            BufWriter::new(
+                std::fs::File::create(p)
+                    .with_context(|| format!("cannot create {}", p.display()))?,
+            ),
+        )),
+        None => None,
+    };
+    let start = Instant::now();
+    match (every, writer.as_mut()) {
+        (Some(k), Some((p, w))) => {
+            let io = |e| motes::Error::Write {
+                path: p.to_path_buf(),
+                reason: e,
+            };
+            // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.
+            let dt_decimal: f64 = scene
+                .dt
+                .to_string()
+                .parse()
+                .expect("an f32 prints as a valid f64");
+            writeln!(w, "{}", output::TRAJECTORY_HEADER).map_err(io)?;
+            output::write_trajectory_rows(w, 0, 0.0, &engine.particles()?).map_err(io)?;
+            let mut done = 0;
+            while done < steps {
+                let n = k.min(steps - done);
+                engine.step(n)?;
+                done += n;
+                let t = done as f64 * dt_decimal;
+                output::write_trajectory_rows(w, done, t, &engine.particles()?).map_err(io)?;
+            }
+        }
+        _ => engine.step(steps)?,
+    }
+    let wall = start.elapsed();
+    if let Some((p, mut w)) = writer {
+        if every.is_none() {
+            output::write_state(&mut w, &engine.particles()?)
+                .and_then(|_| w.flush())
+                .map_err(|e| motes::Error::Write {
+                    path: p.to_path_buf(),
+                    reason: e,
+                })?;
+        } else {
+            w.flush().map_err(|e| motes::Error::Write {
+                path: p.to_path_buf(),
+                reason: e,
+            })?;
+        }
+    }
+    eprintln!(
+        "motes: {} particles, {} steps, {:.6} s simulated, {:.3} s wall, backend {}",
+        scene.particle_count(),
+        steps,
+        steps as f64 * scene.dt as f64,
+        wall.as_secs_f64(),
+        engine.backend()
+    );
+    Ok(())
+}
