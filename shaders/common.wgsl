@@ -28,10 +28,12 @@ struct Attractor {
 }
 
 struct Plane {
-    point: vec3<f32>,
-    restitution: f32,
     normal: vec3<f32>,
+    offset: f32,
+    restitution: f32,
     friction: f32,
+    pad0: f32,
+    pad1: f32,
 }
 
 struct SpringEntry {
@@ -67,6 +69,22 @@ struct StepIndex {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
+
+// Contact band in units of EPSILON * (|x|_1 + |c|) (layout::CONTACT_BAND: why it is needed).
+const CONTACT_BAND: f32 = 4.0;
+const F32_EPSILON: f32 = 1.1920929e-7;
+
+// Signed distance N.x - c of x from the plane, > 0 outside (layout::Plane::depth).
+fn plane_depth(plane: Plane, x: vec3<f32>) -> f32 {
+    let n = plane.normal;
+    return n.x * x.x + n.y * x.y + n.z * x.z - plane.offset;
+}
+
+// A particle at x touches the plane: its depth is within the contact band (layout::Plane::touches).
+fn plane_touches(plane: Plane, x: vec3<f32>) -> bool {
+    let band = CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + abs(plane.offset));
+    return plane_depth(plane, x) <= band;
+}
 
 // One thread per particle; dispatches wider than 65535 workgroups fold into y.
 fn particle_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {

@@ -48,16 +48,49 @@ pub struct Attractor {
     pub pad1: f32,
 }
 
-/// A collision plane N . (X - P) = 0 with N a unit vector pointing outside.
+/// Contact band of a plane, in units of f32::EPSILON times the scale |x|_1 + |c|: a particle
+/// touches a plane when N.x - c <= CONTACT_BAND * EPSILON * (|x|_1 + |c|). Putting a particle
+/// back onto a tilted plane leaves N.x - c a few ulps of that scale away from zero (each
+/// coordinate is rounded on its own); the seed's exact rule N.(x - P) <= 0 then misses the
+/// contact in about half the steps, and the particle free-falls in them (no friction, no
+/// cancelled normal force). `tests/physics` measures the residual at under 2 EPSILON of the
+/// scale; 4 leaves room for the GPU's own rounding.
+pub const CONTACT_BAND: f32 = 4.0;
+
+/// A collision plane N . x = c (the seed's N . (X - P) = 0 with c = N . P, computed in f64 so
+/// a far-away P costs no precision) with N a unit vector pointing outside.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Plane {
-    pub point: [f32; 3],
+    /// Unit normal N, pointing outside.
+    pub normal: [f32; 3],
+    /// c = N . P, metres.
+    pub offset: f32,
     /// Coefficient of restitution r in [0, 1].
     pub restitution: f32,
-    pub normal: [f32; 3],
     /// Friction coefficient k_f >= 0.
     pub friction: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+}
+
+impl Plane {
+    /// Signed distance N.x - c of `x` from the plane (> 0 outside). Twin of `plane_depth` in
+    /// `shaders/common.wgsl`, in the same order of operations.
+    pub fn depth(&self, x: [f32; 3]) -> f32 {
+        let n = self.normal;
+        n[0] * x[0] + n[1] * x[1] + n[2] * x[2] - self.offset
+    }
+
+    /// The contact band at `x` (see [`CONTACT_BAND`]). Twin of `plane_band` in WGSL.
+    pub fn band(&self, x: [f32; 3]) -> f32 {
+        CONTACT_BAND * f32::EPSILON * (x[0].abs() + x[1].abs() + x[2].abs() + self.offset.abs())
+    }
+
+    /// A particle at `x` touches the plane: depth within the contact band.
+    pub fn touches(&self, x: [f32; 3]) -> bool {
+        self.depth(x) <= self.band(x)
+    }
 }
 
 /// One spring as seen from one of its two particles, in that particle's CSR row.

@@ -70,3 +70,55 @@ fn non_finite_state_names_step_and_particle_cpu() {
 fn bounces_come_to_rest_for_every_restitution_cpu() {
     physics::bounces_come_to_rest_for_every_restitution(cpu);
 }
+
+#[test]
+fn incline_slide_accelerates_at_g_sin_minus_kf_cos_cpu() {
+    physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu);
+}
+
+#[test]
+fn incline_launch_stops_at_friction_distance_cpu() {
+    physics::incline_launch_stops_at_friction_distance(cpu);
+}
+
+#[test]
+fn incline_resting_particle_stays_put_cpu() {
+    physics::incline_resting_particle_stays_put(cpu);
+}
+
+/// The contact band covers what putting a particle back onto a plane leaves behind: over many
+/// random planes (normals of every orientation, offsets near and far) and points a step's
+/// travel from them (up to 1% of their scale, in and out), N.x - c after x -= (N.x - c) N stays
+/// within half of `CONTACT_BAND` EPSILON (|x|_1 + |c|).
+#[test]
+fn contact_band_covers_the_projection_residual() {
+    use motes::layout::{Plane, CONTACT_BAND};
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let mut worst = 0f32;
+    for k in 0..200_000 {
+        let n = glam::Vec3::new(next(), next(), next()).normalize();
+        let scale = [1.0f32, 10.0, 1000.0][k % 3];
+        let plane = Plane {
+            normal: n.to_array(),
+            offset: next() * scale,
+            ..Default::default()
+        };
+        let p = glam::Vec3::new(next(), next(), next()) * scale;
+        let p = p - plane.depth(p.to_array()) * n;
+        let x = p + n * (0.01 * scale * next());
+        let on = x - plane.depth(x.to_array()) * n;
+        let unit = f32::EPSILON * (on.x.abs() + on.y.abs() + on.z.abs() + plane.offset.abs());
+        worst = worst.max(plane.depth(on.to_array()).abs() / unit);
+    }
+    eprintln!("worst residual after projection: {worst} EPSILON (|x|_1 + |c|)");
+    assert!(
+        worst <= CONTACT_BAND / 2.0,
+        "projection leaves {worst} EPSILON, the band is {CONTACT_BAND}"
+    );
+}

@@ -33,4 +33,7 @@ gpu_test!(
     pinned_particles_never_move,
     zero_length_spring_adds_no_force,
     non_finite_state_names_step_and_particle,
+    incline_slide_accelerates_at_g_sin_minus_kf_cos,
+    incline_launch_stops_at_friction_distance,
+    incline_resting_particle_stays_put,
 );

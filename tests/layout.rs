@@ -136,10 +136,12 @@ fn rust_structs() -> Vec<RustStruct> {
             pad1
         }),
         rust_struct!(Plane {
-            point,
-            restitution,
             normal,
-            friction
+            offset,
+            restitution,
+            friction,
+            pad0,
+            pad1
         }),
         rust_struct!(SpringEntry {
             other,

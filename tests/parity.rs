@@ -169,9 +169,9 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
         .map(|i| {
             let x = Vec3::from_array(state[i].position);
             let touching: f32 = scene
-                .planes
+                .layout_planes()
                 .iter()
-                .filter(|p| p.normal.dot(x - p.point) <= 0.0)
+                .filter(|p| p.touches(x.to_array()))
                 .map(|p| 1.0 + p.friction)
                 .sum();
             (mag(&forces[i][..3]) + terms[i]) * (1.0 + touching)
@@ -442,7 +442,7 @@ fn touching(scene: &Scene, state: &[Particle]) -> usize {
             scene
                 .planes
                 .iter()
-                .any(|pl| pl.normal.dot(x - pl.point) <= 1e-6)
+                .any(|pl| pl.layout().touches(x.to_array()) || pl.normal.dot(x - pl.point) <= 1e-6)
         })
         .count()
 }

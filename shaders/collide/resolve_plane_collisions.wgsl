@@ -1,6 +1,6 @@
-// For each plane a particle is in (N.(x - P) <= 0): reflect an inward normal velocity,
+// For each plane a particle touches (plane_touches): reflect an inward normal velocity,
 // v += -(1 + r)(N.v)N, or zero it below the plane's rest speed, then put the particle back on
-// the plane (cpu::resolve_plane_collisions).
+// the plane, x -= (N.x - c) N (cpu::resolve_plane_collisions).
 
 @group(0) @binding(1) var<storage, read_write> particles: array<Particle>;
 @group(0) @binding(4) var<storage, read> planes: array<Plane>;
@@ -20,8 +20,7 @@ fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @buil
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
         let n = plane.normal;
-        let depth = dot(n, x - plane.point);
-        if depth <= 0.0 {
+        if plane_touches(plane, x) {
             let vn = dot(n, v);
             if vn < 0.0 {
                 let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
@@ -31,7 +30,7 @@ fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @buil
                     v -= (1.0 + plane.restitution) * vn * n;
                 }
             }
-            x -= depth * n;
+            x -= plane_depth(plane, x) * n;
         }
     }
     particles[i].position = x;

@@ -1,6 +1,10 @@
-// For each plane a particle touches (N.(x - P) <= 0) and presses into (N.F < 0): friction
-// k_f (N.F) v_par/|v_par|, limited to m |v_par| / dt so it cannot reverse the motion within a
-// step, then the normal component of F is cancelled (cpu::apply_plane_contact).
+// For each plane a particle touches (plane_touches: N.x - c within the contact band) and
+// presses into (N.F < 0): Coulomb friction with one coefficient, then the normal component of
+// F is cancelled (cpu::apply_plane_contact). F_stop = -(F_t + m v_par / dt) would stop the
+// tangential motion within the step; it is applied whole when |F_stop| <= k_f |N.F| (sticking),
+// else the sliding friction k_f (N.F) v_par/|v_par| (against F_t when v_par = 0). An outward
+// normal velocity v_n > 0 reduces the cancelled force by up to m v_n / dt (the plane does not
+// hold a particle that leaves it, and stops rounding noise in v_n within a step).
 
 @group(0) @binding(1) var<storage, read> particles: array<Particle>;
 @group(0) @binding(2) var<storage, read_write> forces: array<vec4<f32>>;
@@ -13,23 +17,32 @@ fn apply_plane_contact(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(n
         return;
     }
     let p = particles[i];
-    let x = p.position;
     let v = p.velocity;
     var total = forces[i].xyz;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
-        let n = plane.normal;
-        if dot(n, x - plane.point) <= 0.0 {
+        if plane_touches(plane, p.position) {
+            let n = plane.normal;
             let fn_ = dot(n, total);
             if fn_ < 0.0 {
-                let v_par = v - dot(n, v) * n;
+                let tangential = total - fn_ * n;
+                let v_n = dot(n, v);
+                let v_par = v - v_n * n;
+                let stop = -(tangential + (p.mass / params.dt) * v_par);
+                let limit = plane.friction * -fn_;
+                let stop_len = sqrt(dot(stop, stop));
                 let speed = sqrt(dot(v_par, v_par));
-                if speed > 0.0 {
-                    let stop = speed * p.mass / params.dt;
-                    let magnitude = min(plane.friction * -fn_, stop);
-                    total -= (magnitude / speed) * v_par;
+                if stop_len <= limit {
+                    total += stop;
+                } else if speed > 0.0 {
+                    total -= (limit / speed) * v_par;
+                } else {
+                    total += (limit / stop_len) * stop;
                 }
                 total -= fn_ * n;
+                if v_n > 0.0 {
+                    total -= min((p.mass / params.dt) * v_n, -fn_) * n;
+                }
             }
         }
     }

@@ -92,9 +92,17 @@ pub fn accumulate_springs(
     }
 }
 
-/// For each plane the particle touches (N.(x - P) <= 0) and presses into (N.F < 0): friction
-/// F_f = k_f (N.F) v_par/|v_par|, limited so that it cannot reverse the tangential motion
-/// within one step (|F_f| <= m |v_par| / dt), then the normal component of F is cancelled.
+/// For each plane the particle touches ([`Plane::touches`]: N.x - c within the contact band)
+/// and presses into (N.F < 0): Coulomb friction with the seed's one coefficient, then the
+/// normal component of F is cancelled. The friction that would stop the tangential motion
+/// within one step is F_stop = -(F_t + m v_par / dt), F_t the tangential force. When
+/// |F_stop| <= k_f |N.F| it is applied whole (the particle sticks: a box on a slope shallower
+/// than its friction angle stays put, and a sliding one stops instead of reversing); otherwise
+/// the seed's sliding friction k_f (N.F) v_par/|v_par| acts (against F_t when v_par = 0).
+/// The plane pushes back only as far as the particle does not leave it: with an outward normal
+/// velocity v_n > 0 the cancelled force is reduced by up to m v_n / dt, so that rounding noise
+/// in v_n (which projection onto the plane never removes) is stopped within a step, while a
+/// particle leaving faster (a bounce) feels the whole pressing force.
 pub fn apply_plane_contact(
     params: &Params,
     planes: &[Plane],
@@ -102,22 +110,31 @@ pub fn apply_plane_contact(
     forces: &mut [[f32; 4]],
 ) {
     for (p, f) in particles.iter().zip(forces) {
-        let x = v3(p.position);
         let v = v3(p.velocity);
         let mut total = force(f);
         for plane in planes {
-            let n = v3(plane.normal);
-            if n.dot(x - v3(plane.point)) <= 0.0 {
+            if plane.touches(p.position) {
+                let n = v3(plane.normal);
                 let fn_ = n.dot(total);
                 if fn_ < 0.0 {
-                    let v_par = v - n.dot(v) * n;
+                    let tangential = total - fn_ * n;
+                    let v_n = n.dot(v);
+                    let v_par = v - v_n * n;
+                    let stop = -(tangential + (p.mass / params.dt) * v_par);
+                    let limit = plane.friction * -fn_;
+                    let stop_len = stop.dot(stop).sqrt();
                     let speed = v_par.dot(v_par).sqrt();
-                    if speed > 0.0 {
-                        let stop = speed * p.mass / params.dt;
-                        let magnitude = (plane.friction * -fn_).min(stop);
-                        total -= (magnitude / speed) * v_par;
+                    if stop_len <= limit {
+                        total += stop;
+                    } else if speed > 0.0 {
+                        total -= (limit / speed) * v_par;
+                    } else {
+                        total += (limit / stop_len) * stop;
                     }
                     total -= fn_ * n;
+                    if v_n > 0.0 {
+                        total -= ((p.mass / params.dt) * v_n).min(-fn_) * n;
+                    }
                 }
             }
         }
@@ -188,10 +205,9 @@ fn state(x: Vec3, v: Vec3) -> State {
     }
 }
 
-/// For each plane a particle is in (N.(x - P) <= 0): if it moves inward (N.v < 0) reflect the
-/// normal velocity, v += -(1 + r)(N.v)N, or zero it when slower than the plane's rest speed
-/// (`Scene::rest_speed`); then put
-/// it back on the plane.
+/// For each plane a particle touches ([`Plane::touches`]): if it moves inward (N.v < 0)
+/// reflect the normal velocity, v += -(1 + r)(N.v)N, or zero it when slower than the plane's
+/// rest speed (`Scene::rest_speed`); then put it back on the plane (x -= (N.x - c) N).
 pub fn resolve_plane_collisions(params: &Params, planes: &[Plane], particles: &mut [Particle]) {
     for p in particles.iter_mut() {
         if p.inv_mass == 0.0 {
@@ -200,9 +216,8 @@ pub fn resolve_plane_collisions(params: &Params, planes: &[Plane], particles: &m
         let mut x = v3(p.position);
         let mut v = v3(p.velocity);
         for plane in planes {
-            let n = v3(plane.normal);
-            let depth = n.dot(x - v3(plane.point));
-            if depth <= 0.0 {
+            if plane.touches(x.to_array()) {
+                let n = v3(plane.normal);
                 let vn = n.dot(v);
                 if vn < 0.0 {
                     let rest = params.rest_speed / (1.0 - plane.restitution.min(0.95));
@@ -212,7 +227,7 @@ pub fn resolve_plane_collisions(params: &Params, planes: &[Plane], particles: &m
                         v -= (1.0 + plane.restitution) * vn * n;
                     }
                 }
-                x -= depth * n;
+                x -= plane.depth(x.to_array()) * n;
             }
         }
         p.position = x.to_array();

@@ -201,6 +201,24 @@ impl Plane {
         self.friction = kf;
         self
     }
+
+    /// c = N . P, in f64 and rounded once, so that a plane through the origin's neighbourhood
+    /// given by a far-away point P loses nothing to the cancellation in N . (x - P).
+    pub fn offset(&self) -> f32 {
+        self.normal.as_dvec3().dot(self.point.as_dvec3()) as f32
+    }
+
+    /// The plane as the engines store it (N . x = c).
+    pub fn layout(&self) -> layout::Plane {
+        layout::Plane {
+            normal: self.normal.to_array(),
+            offset: self.offset(),
+            restitution: self.restitution,
+            friction: self.friction,
+            pad0: 0.0,
+            pad1: 0.0,
+        }
+    }
 }
 
 /// A validated simulation.
@@ -334,15 +352,7 @@ impl Scene {
     }
 
     pub fn layout_planes(&self) -> Vec<layout::Plane> {
-        self.planes
-            .iter()
-            .map(|p| layout::Plane {
-                point: p.point.to_array(),
-                restitution: p.restitution,
-                normal: p.normal.to_array(),
-                friction: p.friction,
-            })
-            .collect()
+        self.planes.iter().map(Plane::layout).collect()
     }
 
     /// Springs as a CSR adjacency: particle i's springs are

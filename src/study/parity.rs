@@ -10,7 +10,7 @@ use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
-use crate::layout::{Particle, SpringEntry};
+use crate::layout::{Particle, Plane, SpringEntry};
 use crate::scene::Scene;
 
 /// The comparison policy. README states these numbers; do not widen them to pass a case.
@@ -41,6 +41,7 @@ pub struct ForceScale<'a> {
     scene: &'a Scene,
     offsets: Vec<u32>,
     entries: Vec<SpringEntry>,
+    planes: Vec<Plane>,
 }
 
 impl<'a> ForceScale<'a> {
@@ -50,6 +51,7 @@ impl<'a> ForceScale<'a> {
             scene,
             offsets,
             entries,
+            planes: scene.layout_planes(),
         }
     }
 
@@ -82,10 +84,10 @@ impl<'a> ForceScale<'a> {
                 }
                 // Cancelling the pressing force and friction re-add up to (1 + k_f) times it per
                 // plane touched.
-                let touching: f32 = scene
+                let touching: f32 = self
                     .planes
                     .iter()
-                    .filter(|pl| pl.normal.dot(x - pl.point) <= 0.0)
+                    .filter(|pl| pl.touches(p.position))
                     .map(|pl| 1.0 + pl.friction)
                     .sum();
                 s * (1.0 + touching)

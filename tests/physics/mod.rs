@@ -574,3 +574,225 @@ pub fn bounces_come_to_rest_for_every_restitution(make: MakeEngine) {
         }
     }
 }
+
+/// A plane tilted by `theta` from horizontal (its downhill direction at azimuth `phi`), given
+/// through `point` with its normal scaled by `normal_scale` (the engine normalises it), and a
+/// start position `x0` on it.
+#[derive(Clone, Copy, Debug)]
+pub struct Incline {
+    pub name: &'static str,
+    pub theta: f32,
+    pub phi: f32,
+    /// The point the plane is given through, relative to `x0`.
+    pub point_offset: Vec3,
+    pub normal_scale: f32,
+    /// Where the particle starts (on the plane, up to rounding).
+    pub x0: Vec3,
+}
+
+impl Incline {
+    pub fn normal(&self) -> Vec3 {
+        let (t, p) = (self.theta as f64, self.phi as f64);
+        glam::DVec3::new(t.sin() * p.cos(), t.cos(), t.sin() * p.sin()).as_vec3()
+    }
+    /// Unit vector down the slope (gravity's direction in the plane).
+    pub fn downhill(&self) -> Vec3 {
+        let n = self.normal().as_dvec3();
+        let g = glam::DVec3::new(0.0, -1.0, 0.0);
+        (g - g.dot(n) * n).normalize().as_vec3()
+    }
+    pub fn plane(&self, restitution: f32, friction: f32) -> Plane {
+        Plane::new(
+            self.x0 + self.point_offset,
+            self.normal() * self.normal_scale,
+        )
+        .with_restitution(restitution)
+        .with_friction(friction)
+    }
+    /// The orientations every incline test runs on: through the origin, through a point far
+    /// from the origin (the plane still passes by the particle), far from the origin itself,
+    /// and with normals of length 2 and 0.001.
+    pub fn variants(theta: f32) -> Vec<Incline> {
+        let base = Incline {
+            name: "through the origin",
+            theta,
+            phi: 0.7,
+            point_offset: Vec3::ZERO,
+            normal_scale: 1.0,
+            x0: Vec3::ZERO,
+        };
+        let along = |i: &Incline, s: f32| {
+            let n = i.normal();
+            let t1 = n.cross(Vec3::new(0.3, 0.1, 1.0)).normalize();
+            t1 * s
+        };
+        vec![
+            base,
+            Incline {
+                name: "through a point 1000 m away",
+                point_offset: along(&base, 1000.0),
+                ..base
+            },
+            Incline {
+                name: "100 m from the origin",
+                x0: glam::DVec3::new(60.0, -40.0, 70.0).as_vec3(),
+                phi: 2.1,
+                ..base
+            },
+            Incline {
+                name: "normal of length 2",
+                normal_scale: 2.0,
+                phi: -1.3,
+                x0: Vec3::new(0.3, 0.2, -0.4),
+                ..base
+            },
+            Incline {
+                name: "normal of length 0.001",
+                normal_scale: 0.001,
+                phi: 3.0,
+                x0: Vec3::new(-0.5, 1.0, 0.25),
+                ..base
+            },
+        ]
+    }
+}
+
+/// The particle starts on the plane as the engine stores it (its f32 point and normal round
+/// the plane a little away from `x0`): `x0` projected in f64.
+fn incline_scene(incline: &Incline, integrator: Integrator, dt: f32, v0: Vec3, kf: f32) -> Scene {
+    let plane = incline.plane(0.3, kf);
+    let stored = Scene::builder()
+        .particle(ParticleInit::new(incline.x0, 1.0))
+        .plane(plane)
+        .build()
+        .unwrap()
+        .layout_planes()[0];
+    let n = Vec3::from_array(stored.normal).as_dvec3();
+    let x = incline.x0.as_dvec3();
+    let start = (x - (n.dot(x) - stored.offset as f64) * n).as_vec3();
+    Scene::builder()
+        .dt(dt)
+        .integrator(integrator)
+        .particle(ParticleInit::new(start, 0.7).with_velocity(v0))
+        .gravity(down())
+        .plane(plane)
+        .build()
+        .unwrap()
+}
+
+/// Released at rest on a 30 degree incline with k_f = 0.2 < tan 30: slides with
+/// a = g (sin t - k_f cos t) (3.206 m/s^2), on every plane orientation and integrator.
+pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
+    let (theta, kf, dt, steps) = (30f32.to_radians(), 0.2f32, 1e-3f32, 500u64);
+    let exact = G * (theta.sin() - kf * theta.cos());
+    let t = steps as f32 * dt;
+    for incline in Incline::variants(theta) {
+        for integrator in Integrator::ALL {
+            let scene = incline_scene(&incline, integrator, dt, Vec3::ZERO, kf);
+            let mut engine = make(&scene);
+            engine.step(steps).unwrap();
+            let p = engine.particles().unwrap()[0];
+            let x = Vec3::from_array(p.position);
+            let x0 = Vec3::from_array(scene.initial_particles()[0].position);
+            let s = (x - x0).dot(incline.downhill());
+            // x_n = a dt^2 n (n - 1) / 2 for explicit Euler's lag: 1/n = 0.2% relative at most.
+            let a = 2.0 * s / (t * t);
+            assert!(
+                (a - exact).abs() <= 0.01 * exact,
+                "{} {}: slid with a = {a} m/s^2, expected g (sin t - k_f cos t) = {exact}",
+                incline.name,
+                integrator.name()
+            );
+            let speed = Vec3::from_array(p.velocity).dot(incline.downhill());
+            assert!(
+                (speed - exact * t).abs() <= 0.01 * exact * t,
+                "{} {}: speed {speed} after {t} s, expected {}",
+                incline.name,
+                integrator.name(),
+                exact * t
+            );
+            let depth = scene.planes[0].layout().depth(p.position);
+            assert!(
+                depth.abs() <= scene.planes[0].layout().band(p.position),
+                "{} {}: left the plane by {depth} m",
+                incline.name,
+                integrator.name()
+            );
+        }
+    }
+}
+
+/// Launched down a 10 degree incline (tan t < k_f = 0.5) at v0 = 2 m/s: stops after
+/// v0^2 / (2 g (k_f cos t - sin t)) within v0 dt, never reverses, and stays stopped.
+pub fn incline_launch_stops_at_friction_distance(make: MakeEngine) {
+    let (theta, kf, dt, v0) = (10f32.to_radians(), 0.5f32, 1e-3f32, 2.0f32);
+    let decel = G * (kf * theta.cos() - theta.sin());
+    let distance = v0 * v0 / (2.0 * decel);
+    let t_stop = v0 / decel;
+    let chunk = 25u64;
+    let chunks = (1.5 * t_stop / dt) as u64 / chunk + 4;
+    for incline in Incline::variants(theta) {
+        for integrator in Integrator::ALL {
+            let d = incline.downhill();
+            let scene = incline_scene(&incline, integrator, dt, d * v0, kf);
+            let mut engine = make(&scene);
+            let x0 = Vec3::from_array(scene.initial_particles()[0].position);
+            let mut prev = 0f32;
+            for c in 1..=chunks {
+                engine.step(chunk).unwrap();
+                let p = engine.particles().unwrap()[0];
+                let s = (Vec3::from_array(p.position) - x0).dot(d);
+                assert!(
+                    s >= prev - 1e-6 * (1.0 + incline.x0.length()),
+                    "{} {}: moved back uphill at step {}",
+                    incline.name,
+                    integrator.name(),
+                    c * chunk
+                );
+                prev = s;
+            }
+            let p = engine.particles().unwrap()[0];
+            let s = (Vec3::from_array(p.position) - x0).dot(d);
+            let tol = v0 * dt + roundoff_floor(chunks * chunk, distance + incline.x0.length());
+            assert!(
+                (s - distance).abs() <= tol,
+                "{} {}: stopped after {s} m, expected v0^2 / (2 g (k_f cos t - sin t)) = {distance} (tolerance {tol})",
+                incline.name,
+                integrator.name()
+            );
+            let speed = Vec3::from_array(p.velocity).length();
+            assert!(
+                speed <= 1e-6,
+                "{} {}: still moving at {speed} m/s",
+                incline.name,
+                integrator.name()
+            );
+        }
+    }
+}
+
+/// At rest on a 15 degree incline with k_f = 0.5 > tan 15: static friction holds it, within
+/// 1e-6 m over 10,000 steps, on every orientation whose particle sits near the origin (an f32
+/// position 100 m out is itself only good to 8e-6 m).
+pub fn incline_resting_particle_stays_put(make: MakeEngine) {
+    let (theta, kf, dt) = (15f32.to_radians(), 0.5f32, 1e-3f32);
+    for incline in Incline::variants(theta) {
+        if incline.x0.length() > 10.0 {
+            continue;
+        }
+        for integrator in Integrator::ALL {
+            let scene = incline_scene(&incline, integrator, dt, Vec3::ZERO, kf);
+            let start = Vec3::from_array(scene.initial_particles()[0].position);
+            let mut engine = make(&scene);
+            engine.step(10_000).unwrap();
+            let p = engine.particles().unwrap()[0];
+            let moved = (Vec3::from_array(p.position) - start).length();
+            assert!(
+                moved <= 1e-6,
+                "{} {}: a particle at rest on a slope shallower than its friction angle moved {moved} m in 10,000 steps",
+                incline.name,
+                integrator.name()
+            );
+        }
+    }
+}
