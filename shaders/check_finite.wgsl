@@ -1,8 +1,8 @@
 // Flags the first step with a non-finite position or velocity and the lowest particle id in
 // that step (cpu::check_finite). Tested by exponent bits, since `x != x` may be optimised away.
+// `status` is declared in common.wgsl, since the passes that write particles read it.
 
 @group(0) @binding(1) var<storage, read> particles: array<Particle>;
-@group(0) @binding(9) var<storage, read_write> status: Status;
 @group(0) @binding(10) var<uniform> step_index: StepIndex;
 
 fn non_finite(v: vec3<f32>) -> bool {

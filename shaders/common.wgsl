@@ -69,6 +69,13 @@ struct StepIndex {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
+// What the finite check found; the passes that write particles stop once a step went
+// non-finite (`halted`), so the particle buffer keeps that step's state for the report.
+@group(0) @binding(9) var<storage, read_write> status: Status;
+
+fn halted() -> bool {
+    return atomicLoad(&status.step) != 0xffffffffu;
+}
 
 // Contact band in units of EPSILON * (|x|_1 + |c|) (layout::CONTACT_BAND: why it is needed).
 const CONTACT_BAND: f32 = 4.0;

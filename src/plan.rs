@@ -208,14 +208,16 @@ impl Pass {
             Pass::AccumulateAttractors => &[Params, Particles, Forces, Attractors],
             Pass::AccumulateSprings => &[Params, Particles, Forces, SpringOffsets, SpringEntries],
             Pass::ApplyPlaneContact => &[Params, Particles, Forces, Planes],
+            // The passes that write particles read `status` and do nothing once a step has gone
+            // non-finite, so the state stays at that step (as the CPU engine's does).
             Pass::Integrate(s) => match (s.integrator, s.index) {
                 (Integrator::Euler | Integrator::SymplecticEuler, _) => {
-                    &[Params, Particles, Forces]
+                    &[Params, Particles, Forces, Status]
                 }
-                (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base],
-                (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum],
+                (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Status],
+                (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Status],
             },
-            Pass::ResolvePlaneCollisions => &[Params, Particles, Planes],
+            Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Status],
             Pass::CheckFinite => &[Params, Particles, Status, StepIndex],
         }
     }

@@ -122,3 +122,18 @@ fn contact_band_covers_the_projection_residual() {
         "projection leaves {worst} EPSILON, the band is {CONTACT_BAND}"
     );
 }
+
+#[test]
+fn non_finite_report_shows_the_failing_steps_state_cpu() {
+    physics::non_finite_report_shows_the_failing_steps_state(cpu);
+}
+
+#[test]
+fn non_finite_detected_after_the_first_submission_cpu() {
+    physics::non_finite_detected_after_the_first_submission(cpu);
+}
+
+#[test]
+fn non_finite_first_step_then_lowest_id_cpu() {
+    physics::non_finite_first_step_then_lowest_id(cpu);
+}

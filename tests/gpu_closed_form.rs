@@ -36,4 +36,7 @@ gpu_test!(
     incline_slide_accelerates_at_g_sin_minus_kf_cos,
     incline_launch_stops_at_friction_distance,
     incline_resting_particle_stays_put,
+    non_finite_report_shows_the_failing_steps_state,
+    non_finite_detected_after_the_first_submission,
+    non_finite_first_step_then_lowest_id,
 );

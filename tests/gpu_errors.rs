@@ -21,6 +21,8 @@ fn scene(n: usize) -> Scene {
 fn too_large_scene_names_buffer_size_and_limit() {
     let mut limits = wgpu::Limits::downlevel_defaults();
     limits.max_storage_buffer_binding_size = 32 * 1000;
+    // WebGPU's default (downlevel's 4 is below RK4's integrate pass).
+    limits.max_storage_buffers_per_shader_stage = 8;
     let small = scene(1000);
     check_limits(
         &limits,
@@ -111,7 +113,7 @@ fn auto_falls_back_to_cpu_and_gpu_fails_clearly_without_adapter() {
     let stderr = String::from_utf8_lossy(&auto.stderr);
     assert!(auto.status.success(), "{stderr}");
     assert!(
-        stderr.contains("falling back to the CPU engine"),
+        stderr.contains("found no GPU adapter; falling back to the CPU engine"),
         "{stderr}"
     );
     assert!(stderr.contains("backend cpu"), "{stderr}");
@@ -137,4 +139,52 @@ fn gpu_backend_runs_and_names_the_adapter() {
         stderr.contains(&format!("backend gpu: {}", ctx.describe())),
         "{stderr}"
     );
+}
+
+/// `auto` on this machine does what `choose_auto` decides for its adapters: here (software
+/// adapters only) the CPU engine, with one line naming what it passed over; on a machine with
+/// a GPU, that GPU.
+#[test]
+fn auto_follows_the_decision_for_this_machines_adapters() {
+    let infos = motes::engine::gpu::adapter_infos();
+    let choice = motes::engine::gpu::choose_auto(&infos);
+    let path = format!("{}/examples/scenes/orbit.toml", env!("CARGO_MANIFEST_DIR"));
+    let out = motes(&["run", &path, "--steps", "5", "--backend", "auto"], &[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    match choice {
+        motes::engine::gpu::AutoChoice::Gpu(i) => {
+            assert!(
+                stderr.contains(&format!("backend gpu: {}", infos[i].name)),
+                "{stderr}"
+            )
+        }
+        motes::engine::gpu::AutoChoice::Cpu { .. } => {
+            let note = choice.note().unwrap();
+            assert_eq!(stderr.lines().filter(|l| *l == note).count(), 1, "{stderr}");
+            assert!(stderr.contains("backend cpu"), "{stderr}");
+        }
+    }
+}
+
+/// With `XDG_RUNTIME_DIR` unset (a headless machine), no Mesa complaint reaches the output:
+/// motes points the variable at a private directory before it probes for adapters.
+#[test]
+fn no_mesa_complaint_without_xdg_runtime_dir() {
+    let path = format!("{}/examples/scenes/orbit.toml", env!("CARGO_MANIFEST_DIR"));
+    for backend in ["auto", "gpu", "cpu"] {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_motes"));
+        cmd.args(["run", &path, "--steps", "3", "--backend", backend]);
+        cmd.env_remove("XDG_RUNTIME_DIR");
+        let out = cmd.output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if backend == "gpu" && common::gpu_context().is_none() {
+            continue;
+        }
+        assert!(out.status.success(), "{backend}: {stderr}");
+        assert!(
+            !stderr.contains("XDG_RUNTIME_DIR") && !stderr.lines().any(|l| l.starts_with("error")),
+            "{backend}: {stderr}"
+        );
+    }
 }

@@ -12,7 +12,7 @@ fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @buil
         return;
     }
     let p = particles[i];
-    if p.inv_mass == 0.0 {
+    if p.inv_mass == 0.0 || halted() {
         return;
     }
     var x = p.position;

@@ -1,6 +1,6 @@
 // One entry point per integrator stage over y = (x, v), f(y) = (v, F/m); the force passes
 // before each stage evaluated F at the stage's state (cpu::integrate). Pinned particles
-// (inverse mass 0) are never written.
+// (inverse mass 0) are never written, and nothing is once a step went non-finite (`halted`).
 
 @group(0) @binding(1) var<storage, read_write> particles: array<Particle>;
 @group(0) @binding(2) var<storage, read> forces: array<vec4<f32>>;
@@ -17,7 +17,7 @@ struct Stage {
 
 fn load(gid: vec3<u32>, groups: vec3<u32>) -> Stage {
     let i = particle_index(gid, groups);
-    if i >= params.particle_count {
+    if i >= params.particle_count || halted() {
         return Stage(i, vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), false);
     }
     let p = particles[i];

@@ -61,12 +61,25 @@ pub fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engi
     match backend {
         BackendChoice::Cpu => Ok(Box::new(CpuEngine::new(scene))),
         BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene)?)),
-        BackendChoice::Auto => match gpu_engine(scene) {
-            Ok(engine) => Ok(Box::new(engine)),
-            Err(e) => {
-                eprintln!("motes: {e}\nmotes: falling back to the CPU engine");
-                Ok(Box::new(CpuEngine::new(scene)))
-            }
-        },
+        BackendChoice::Auto => Ok(match auto_gpu_engine(scene) {
+            Some(engine) => Box::new(engine),
+            None => Box::new(CpuEngine::new(scene)),
+        }),
+    }
+}
+
+/// `--backend auto`: a GPU engine on a hardware adapter that the scene fits, else `None`
+/// (the CPU engine), with one line on stderr saying which adapter was passed over and why.
+pub fn auto_gpu_engine(scene: &Scene) -> Option<GpuEngine> {
+    let made = GpuContext::auto().and_then(|ctx| match ctx {
+        Some(ctx) => GpuEngine::new(&ctx, scene).map(Some),
+        None => Ok(None),
+    });
+    match made {
+        Ok(engine) => engine,
+        Err(e) => {
+            eprintln!("motes: {e}; falling back to the CPU engine");
+            None
+        }
     }
 }

@@ -9,7 +9,7 @@ use motes::engine::cpu::CpuEngine;
 use motes::render::{self, RenderOptions};
 use motes::Engine;
 
-use super::{gpu_engine, load, BackendChoice};
+use super::{auto_gpu_engine, gpu_engine, load, BackendChoice};
 
 pub fn render_frames(
     path: &Path,
@@ -23,13 +23,7 @@ pub fn render_frames(
     let gpu = match backend {
         BackendChoice::Cpu => None,
         BackendChoice::Gpu => Some(gpu_engine(&scene)?),
-        BackendChoice::Auto => match gpu_engine(&scene) {
-            Ok(engine) => Some(engine),
-            Err(e) => {
-                eprintln!("motes: {e}\nmotes: falling back to the CPU engine and splatter");
-                None
-            }
-        },
+        BackendChoice::Auto => auto_gpu_engine(&scene),
     };
     let (rendered, name) = match gpu {
         Some(mut engine) => {

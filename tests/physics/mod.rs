@@ -796,3 +796,130 @@ pub fn incline_resting_particle_stays_put(make: MakeEngine) {
         }
     }
 }
+
+/// The error of a run that goes non-finite: (step, particle, position, velocity).
+fn non_finite_report(
+    make: MakeEngine,
+    scene: &Scene,
+    steps: u64,
+) -> (u64, u32, [f32; 3], [f32; 3]) {
+    let mut engine = make(scene);
+    match engine.step(steps) {
+        Err(Error::NonFinite {
+            step,
+            particle,
+            position,
+            velocity,
+        }) => {
+            assert_eq!(
+                engine.steps_done(),
+                step,
+                "steps_done stops at the failing step"
+            );
+            (step, particle, position, velocity)
+        }
+        other => panic!("expected a non-finite error, got {other:?}"),
+    }
+}
+
+/// Two components agree: the same kind of non-finite value, or finite and within `rel`.
+fn same_value(a: f32, b: f32, rel: f32) -> bool {
+    if a.is_nan() || b.is_nan() {
+        a.is_nan() && b.is_nan()
+    } else if a.is_infinite() || b.is_infinite() {
+        a == b
+    } else {
+        (a - b).abs() <= rel * a.abs().max(b.abs())
+    }
+}
+
+/// A spring with h omega = 100 under explicit Euler grows about 100-fold per step: it
+/// overflows mid-batch, and the steps after it turn inf into NaN. The error names the step,
+/// the particle and the state *at that step*, the same as the CPU reference reports (to the
+/// relative rounding 30 amplifying steps can leave: 1e-4).
+pub fn non_finite_report_shows_the_failing_steps_state(make: MakeEngine) {
+    let (m, dt) = (1.0f32, 0.1f32);
+    let ks = 0.5 * m * (100.0f32 / dt).powi(2);
+    let scene = Scene::builder()
+        .dt(dt)
+        .integrator(Integrator::Euler)
+        .particle(ParticleInit::new(Vec3::ZERO, m))
+        .particle(ParticleInit::new(Vec3::new(0.0, 0.0, 1.5), m))
+        .particle(ParticleInit::new(Vec3::new(3.0, 0.0, 0.0), m))
+        .spring(Spring::new(0, 1, ks, 0.0).with_rest_length(1.0))
+        .build()
+        .unwrap();
+    let expected = non_finite_report(crate::common::cpu, &scene, 60);
+    let got = non_finite_report(make, &scene, 60);
+    assert!(
+        expected.0 > 3 && expected.0 < 60,
+        "fails mid-batch: {expected:?}"
+    );
+    assert_eq!(
+        (got.0, got.1),
+        (expected.0, expected.1),
+        "step and particle"
+    );
+    let finite_seen = expected.2.iter().chain(&expected.3).any(|c| c.is_finite());
+    assert!(
+        finite_seen,
+        "the failing step still has finite components: {expected:?}"
+    );
+    for k in 0..3 {
+        assert!(
+            same_value(got.2[k], expected.2[k], 1e-4) && same_value(got.3[k], expected.3[k], 1e-4),
+            "state at the failing step: got {got:?}, the CPU reference reports {expected:?}"
+        );
+    }
+}
+
+/// Particle 2 runs past f32::MAX only at step 300, in the second 256-step submission.
+pub fn non_finite_detected_after_the_first_submission(make: MakeEngine) {
+    let v = 1.0e35f32;
+    let x0 = f32::MAX - 299.5 * v;
+    // The step at which x0 + k v (f32 arithmetic, as the engines do it) overflows.
+    let mut x = x0;
+    let mut expected = 0u64;
+    for k in 1..=1000u64 {
+        x += v;
+        if x.is_infinite() {
+            expected = k;
+            break;
+        }
+    }
+    assert!(
+        expected > 256,
+        "overflows after the first submission ({expected})"
+    );
+    let scene = Scene::builder()
+        .dt(1.0)
+        .integrator(Integrator::SymplecticEuler)
+        .particle(ParticleInit::new(Vec3::ZERO, 1.0))
+        .particle(ParticleInit::new(Vec3::ONE, 1.0))
+        .particle(ParticleInit::new(Vec3::new(x0, 0.0, 0.0), 1.0).with_velocity(Vec3::X * v))
+        .build()
+        .unwrap();
+    let (step, particle, position, velocity) = non_finite_report(make, &scene, 600);
+    assert_eq!((step, particle), (expected, 2));
+    assert_eq!(position[0], f32::INFINITY);
+    assert_eq!(velocity, [v, 0.0, 0.0]);
+}
+
+/// Particle 5 goes non-finite at step 12, particle 3 at step 10 and particle 4 also at step
+/// 10: the first step wins, and within it the lowest id.
+pub fn non_finite_first_step_then_lowest_id(make: MakeEngine) {
+    let v = 1.0e37f32;
+    let at = |k: f32| f32::MAX - (k - 0.5) * v;
+    let mut b = Scene::builder().dt(1.0).integrator(Integrator::Euler);
+    for _ in 0..3 {
+        b = b.particle(ParticleInit::new(Vec3::ZERO, 1.0));
+    }
+    for k in [10.0f32, 10.0, 12.0] {
+        b = b.particle(
+            ParticleInit::new(Vec3::new(0.0, at(k), 0.0), 1.0).with_velocity(Vec3::Y * v),
+        );
+    }
+    let scene = b.build().unwrap();
+    let (step, particle, _, _) = non_finite_report(make, &scene, 40);
+    assert_eq!((step, particle), (10, 3));
+}
