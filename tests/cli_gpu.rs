@@ -181,3 +181,44 @@ fn render_rejects_bad_options_clearly() {
         );
     }
 }
+
+/// README: `motes run SCENE --out` writes the same CSV from the CPU and the GPU engine. On
+/// lavapipe (Vulkan) every example scene's full run is byte-identical: the same f32
+/// operations in the same order, rounded the same way. Another adapter may round its sqrt or
+/// division differently (WGSL allows it), so there the claim checked is the parity policy's:
+/// lockstep parity of the scene passes (`motes parity`).
+#[test]
+fn cpu_and_gpu_write_the_same_csv() {
+    let Some(ctx) = common::gpu_context() else {
+        return;
+    };
+    let lavapipe = ctx.info.backend == wgpu::Backend::Vulkan && ctx.info.name.contains("llvmpipe");
+    let dir = std::env::temp_dir().join(format!("motes-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in ["cloth.toml", "fountain.toml", "orbit.toml", "rain.toml"] {
+        if !lavapipe {
+            let (ok, out, err) = motes(&["parity", &scene(name), "--steps", "20"]);
+            assert!(ok && out.contains("PASS"), "{name}: {out}{err}");
+            continue;
+        }
+        let mut csv = Vec::new();
+        for backend in ["cpu", "gpu"] {
+            let path = dir.join(format!("{name}.{backend}.csv"));
+            let (ok, _, err) = motes(&[
+                "run",
+                &scene(name),
+                "--backend",
+                backend,
+                "--out",
+                path.to_str().unwrap(),
+            ]);
+            assert!(ok, "{name} {backend}: {err}");
+            csv.push(std::fs::read(&path).unwrap());
+        }
+        assert!(
+            csv[0] == csv[1],
+            "{name}: the CPU and GPU CSV differ on lavapipe"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -17,8 +17,13 @@ fn integrators_converge_at_their_order_cpu() {
 }
 
 #[test]
-fn two_mass_spring_oscillates_at_its_period_cpu() {
-    physics::two_mass_spring_oscillates_at_its_period(cpu);
+fn spring_pair_matches_the_damped_oscillator_cpu() {
+    physics::spring_pair_matches_the_damped_oscillator(cpu);
+}
+
+#[test]
+fn spring_pair_period_is_the_methods_period_cpu() {
+    physics::spring_pair_period_is_the_methods_period(cpu);
 }
 
 #[test]
@@ -136,4 +141,79 @@ fn non_finite_detected_after_the_first_submission_cpu() {
 #[test]
 fn non_finite_first_step_then_lowest_id_cpu() {
     physics::non_finite_first_step_then_lowest_id(cpu);
+}
+
+#[test]
+fn spring_network_conserves_momentum_cpu() {
+    physics::spring_network_conserves_momentum(cpu);
+}
+
+#[test]
+fn friction_stops_in_one_step_or_decays_geometrically_cpu() {
+    physics::friction_stops_in_one_step_or_decays_geometrically(cpu);
+}
+
+#[test]
+fn restitution_cap_keeps_real_bounces_cpu() {
+    physics::restitution_cap_keeps_real_bounces(cpu);
+}
+
+/// One step under a constant force pins each update formula bit for bit on the reference
+/// engine (the GPU engine is held to it by the parity tests): the values below are the
+/// textbook formulas written out in f32 in the engine's order of operations, with
+/// a = (m g) (1/m) as the engine forms it.
+#[test]
+fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
+    use glam::Vec3;
+    use motes::scene::ParticleInit;
+    use motes::{Engine, Integrator, Scene};
+    let (x0, v0, m, dt) = (
+        Vec3::new(0.25, 1.5, -0.75),
+        Vec3::new(1.25, 0.5, -2.0),
+        0.7f32,
+        1.0f32 / 64.0 + 1e-4,
+    );
+    let g = Vec3::new(0.3, -9.81, 0.2);
+    let a = (m * g) * (1.0 / m);
+    let (half, sixth) = (0.5 * dt, dt / 6.0);
+    for integrator in Integrator::ALL {
+        let (x1, v1) = match integrator {
+            Integrator::Euler => (x0 + dt * v0, v0 + dt * a),
+            Integrator::SymplecticEuler => {
+                let v1 = v0 + dt * a;
+                (x0 + dt * v1, v1)
+            }
+            Integrator::Midpoint => {
+                let vh = v0 + half * a;
+                (x0 + dt * vh, v0 + dt * a)
+            }
+            Integrator::Rk4 => {
+                let (mut acc_x, mut acc_v) = (v0, a);
+                let v_1 = v0 + half * a;
+                acc_x += 2.0 * v_1;
+                acc_v += 2.0 * a;
+                let v_2 = v0 + half * a;
+                acc_x += 2.0 * v_2;
+                acc_v += 2.0 * a;
+                let v_3 = v0 + dt * a;
+                (x0 + sixth * (acc_x + v_3), v0 + sixth * (acc_v + a))
+            }
+        };
+        let scene = Scene::builder()
+            .dt(dt)
+            .integrator(integrator)
+            .particle(ParticleInit::new(x0, m).with_velocity(v0))
+            .gravity(g)
+            .build()
+            .unwrap();
+        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        engine.step(1).unwrap();
+        let p = engine.state()[0];
+        assert_eq!(
+            (p.position, p.velocity),
+            (x1.to_array(), v1.to_array()),
+            "{}: one step is not the method's formula",
+            integrator.name()
+        );
+    }
 }

@@ -22,7 +22,8 @@ macro_rules! gpu_test {
 gpu_test!(
     projectile_with_linear_drag,
     integrators_converge_at_their_order,
-    two_mass_spring_oscillates_at_its_period,
+    spring_pair_matches_the_damped_oscillator,
+    spring_pair_period_is_the_methods_period,
     circular_orbit_returns_after_one_period,
     softened_and_min_distance_attractor,
     bounce_apex_is_r_squared_drop_height,
@@ -39,4 +40,54 @@ gpu_test!(
     non_finite_report_shows_the_failing_steps_state,
     non_finite_detected_after_the_first_submission,
     non_finite_first_step_then_lowest_id,
+    spring_network_conserves_momentum,
+    friction_stops_in_one_step_or_decays_geometrically,
+    restitution_cap_keeps_real_bounces,
 );
+
+/// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds
+/// into y (`Plan::workgroups`), and every particle, the last ones included, takes its step.
+/// 4,194,304 particles is the most lavapipe's and llvmpipe's 128 MiB storage bindings hold.
+#[test]
+fn dispatch_folds_above_65535_workgroups() {
+    use glam::Vec3;
+    use motes::scene::ParticleInit;
+    use motes::{Engine, Integrator, Plan, Scene};
+    let Some(ctx) = gpu_context() else {
+        return;
+    };
+    let n = 4_194_304u32;
+    assert!(n > 64 * 65_535);
+    let binding = ctx.limits.max_storage_buffer_binding_size as u64;
+    assert!(
+        n as u64 * 32 <= binding,
+        "the adapter's {binding}-byte bindings cannot hold the test's particles"
+    );
+    let g = Vec3::new(0.0, -9.81, 0.0);
+    let dt = 0.01f32;
+    let scene =
+        Scene::builder()
+            .dt(dt)
+            .integrator(Integrator::SymplecticEuler)
+            .particles((0..n).map(|i| {
+                ParticleInit::new(Vec3::new((i % 2048) as f32, (i / 2048) as f32, 0.0), 1.0)
+            }))
+            .gravity(g)
+            .build()
+            .unwrap();
+    let (x, y) = Plan::for_scene(&scene).workgroups();
+    assert!(y > 1 && x <= 65_535, "folded: {x} x {y}");
+    let mut engine = gpu(&scene);
+    engine.step(1).unwrap();
+    let state = engine.particles().unwrap();
+    let a = g * 1.0;
+    let v1 = dt * a;
+    for (i, p) in state.iter().enumerate() {
+        let x0 = Vec3::new((i % 2048) as f32, (i / 2048) as f32, 0.0);
+        let expected = x0 + dt * v1;
+        assert!(
+            p.velocity == v1.to_array() && p.position == expected.to_array(),
+            "particle {i} of {n} did not take its step: {p:?}"
+        );
+    }
+}

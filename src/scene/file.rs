@@ -189,19 +189,24 @@ fn count(key: &str, v: i64, max: i64) -> Result<usize> {
     }
 }
 
-/// Splitmix64: a tiny, version-proof generator, so that a seed means the same particles forever.
-struct SplitMix64(u64);
+/// Splitmix64 (Steele, Lea and Flood; Vigna's `splitmix64.c`): a tiny, version-proof
+/// generator, so that a seed means the same particles forever. A `box` group `g` of a scene
+/// with seed `s` draws from the stream seeded `s ^ (g * 0xD1B54A32D192ED03)`: each particle
+/// takes x, y, z in turn, each `min + (max - min) * u` with `u = (next >> 40) / 2^24`, then (with
+/// `velocity_spread`) the velocities the same way. `tests/scene_errors.rs` pins the generator
+/// to the reference implementation's output and the mapping to fixed particles.
+pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
     }
-    /// Uniform in [0, 1).
-    fn next_f32(&mut self) -> f32 {
+    /// Uniform in [0, 1): the top 24 bits.
+    pub fn next_f32(&mut self) -> f32 {
         (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
     }
 }

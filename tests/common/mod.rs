@@ -1,6 +1,9 @@
 //! Shared test helpers: engine factories and the numerics that tolerances are derived from.
 #![allow(dead_code)]
 
+pub mod linear;
+pub mod reference;
+
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::{Engine, Scene};
@@ -14,23 +17,13 @@ pub fn cpu(scene: &Scene) -> Box<dyn Engine> {
     Box::new(CpuEngine::new(scene))
 }
 
-/// Global error bound of a p-th order method over a time T: T * dt^p * M, where M bounds the
-/// (p+1)-th time derivative of the solution, plus a worst-case f32 roundoff floor of a few
-/// ulps of `scale` per step.
-pub fn truncation_tolerance(
-    order: u32,
-    dt: f32,
-    t_end: f32,
-    derivative_bound: f32,
-    steps: u64,
-    scale: f32,
-) -> f32 {
-    t_end * dt.powi(order as i32) * derivative_bound + roundoff_floor(steps, scale)
-}
-
-/// Four unit roundoffs of `scale` per step, summed linearly over the run.
-pub fn roundoff_floor(steps: u64, scale: f32) -> f32 {
-    4.0 * EPS * scale * steps as f32
+/// The worst-case f32 rounding of a run of a stable problem: each step rounds every updated
+/// component once at the scale of its value (one unit roundoff of `scale`, which the caller
+/// makes the largest |x| the run reaches plus a few h |v| for the increments), and the errors
+/// add up linearly (they do not grow on a stable problem; on average they would add like a
+/// random walk, sqrt(steps) times smaller).
+pub fn rounding_floor(steps: u64, scale: f64) -> f64 {
+    steps as f64 * EPS as f64 * scale
 }
 
 /// Steps one at a time, calling `f` after each step with the step number and state.
@@ -42,28 +35,62 @@ pub fn trajectory(engine: &mut dyn Engine, steps: u64, mut f: impl FnMut(u64, &[
     }
 }
 
-static GPU: std::sync::OnceLock<Option<motes::engine::gpu::GpuContext>> =
+static GPU: std::sync::OnceLock<Result<motes::engine::gpu::GpuContext, String>> =
     std::sync::OnceLock::new();
 
-/// The shared GPU context of this test binary, or `None` after saying loudly that GPU tests
-/// are skipped. With `MOTES_REQUIRE_GPU=1` (CI) a missing adapter fails the test instead.
+/// `MOTES_REQUIRE_GPU` set to anything but an empty string, `0`, `false`, `no` or `off`
+/// (case-insensitive) makes a missing adapter a failure.
+pub fn gpu_required() -> bool {
+    std::env::var("MOTES_REQUIRE_GPU").is_ok_and(|v| {
+        !matches!(
+            v.trim().to_ascii_lowercase().as_str(),
+            "" | "0" | "false" | "no" | "off"
+        )
+    })
+}
+
+/// The shared GPU context of this test binary, or `None` after saying that this test is
+/// skipped. With `MOTES_REQUIRE_GPU=1` (CI) a missing adapter fails the test instead.
+///
+/// The skip is written straight to the process's stderr, past the test harness's capture, so
+/// that `cargo test` shows one `SKIPPED GPU TEST <name>` line per skipped test (it reports
+/// them as passed, which is all a stable test harness allows).
 pub fn gpu_context() -> Option<motes::engine::gpu::GpuContext> {
-    GPU.get_or_init(|| match motes::engine::gpu::GpuContext::new() {
-        Ok(ctx) => {
-            eprintln!("GPU tests run on {}", ctx.describe());
-            Some(ctx)
-        }
+    let ctx = GPU.get_or_init(|| {
+        motes::engine::gpu::GpuContext::new()
+            .map(|ctx| {
+                eprintln!("GPU tests run on {}", ctx.describe());
+                ctx
+            })
+            .map_err(|e| e.to_string())
+    });
+    match ctx {
+        Ok(ctx) => Some(ctx.clone()),
         Err(e) => {
-            if std::env::var("MOTES_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("MOTES_REQUIRE_GPU=1 but no GPU adapter: {e}");
+            if gpu_required() {
+                panic!("MOTES_REQUIRE_GPU is set but there is no GPU adapter: {e}");
             }
-            eprintln!(
-                "SKIPPED GPU TEST: no GPU adapter ({e}); set MOTES_REQUIRE_GPU=1 to fail instead"
-            );
+            static SAID: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+            let name = std::thread::current()
+                .name()
+                .unwrap_or("(unnamed test)")
+                .to_string();
+            let mut said = SAID.lock().unwrap();
+            if !said.contains(&name) {
+                use std::io::Write;
+                let mut err = std::io::stderr().lock();
+                if said.is_empty() {
+                    let _ = writeln!(err, "no GPU adapter: {e}");
+                }
+                let _ = writeln!(
+                    err,
+                    "SKIPPED GPU TEST {name} (no GPU adapter; MOTES_REQUIRE_GPU=1 fails instead)"
+                );
+                said.push(name);
+            }
             None
         }
-    })
-    .clone()
+    }
 }
 
 /// A GPU engine factory (call only after `gpu_context()` returned `Some`).

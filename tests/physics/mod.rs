@@ -1,13 +1,15 @@
 //! Closed-form and invariant checks, each over an engine factory (CPU or GPU).
-//! Tolerances are global error bounds of the integrator's order (see
-//! `common::truncation_tolerance`), never fitted to a run.
+//! Tolerances are derived, never fitted to a run: where the problem is linear, the method's
+//! exact error on it (`common::linear`); where it is not, the method's exact-arithmetic
+//! trajectory (`common::reference`) checked against its theory; in both cases plus the f32
+//! rounding floor of `common::rounding_floor`, written next to the assertion.
 #![allow(dead_code)]
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::{Error, Scene};
 
-use crate::common::{roundoff_floor, trajectory, truncation_tolerance, MakeEngine};
+use crate::common::{linear, reference, rounding_floor, trajectory, MakeEngine};
 
 const G: f32 = 9.81;
 
@@ -53,50 +55,105 @@ fn projectile_scene(integrator: Integrator, dt: f32, m: f32, kd: f32, x0: Vec3, 
         .unwrap()
 }
 
+/// Steps per integrator for the linear closed-form tests, chosen so that each method's own
+/// error stands far above the f32 rounding floor (a bound is only tight where it measures
+/// what it bounds): 1e-2 s for the first-order methods, 2e-2 s for midpoint, 0.1 s for RK4.
+pub fn linear_test_dt(integrator: Integrator) -> f32 {
+    match integrator.order() {
+        1 => 1e-2,
+        2 => 2e-2,
+        _ => 0.1,
+    }
+}
+
+/// One axis of a run checked against its linear closed form: the engine's value must lie
+/// within the method's own error (exact, from `common::linear`) plus the rounding floor of the
+/// closed form, and within the rounding floor of the method's exact-arithmetic solution (which
+/// pins the update formula itself). Returns measured / bound for the report.
+#[allow(clippy::too_many_arguments)]
+fn check_linear_axis(
+    what: &str,
+    integrator: Integrator,
+    h: f32,
+    n: u64,
+    a: &linear::M3,
+    (x0, v0): (f32, f32),
+    (x, v): (f32, f32),
+    (x_scale, v_scale): (f64, f64),
+) -> f64 {
+    let (h64, x0, v0) = (h as f64, x0 as f64, v0 as f64);
+    let (xm, vm) = linear::method_solution(integrator, h64, n, a, x0, v0);
+    let (xe, ve) = linear::exact_solution(a, n as f64 * h64, x0, v0);
+    // A rounding error made at step k is carried to the end by M^(n - k): scale the floor by
+    // the largest power's norm (1 for a decaying problem, more where a method amplifies).
+    let growth = linear::max_power_norm(&linear::step_matrix(integrator, h64, a), n);
+    let floor_x = growth * rounding_floor(n, x_scale + 8.0 * h64 * v_scale);
+    let floor_v = growth * rounding_floor(n, v_scale * 8.0);
+    let mut worst = 0f64;
+    for (name, got, method, exact, floor) in [
+        ("position", x as f64, xm, xe, floor_x),
+        ("velocity", v as f64, vm, ve, floor_v),
+    ] {
+        let bound = (method - exact).abs() + floor;
+        let err = (got - exact).abs();
+        assert!(
+            err <= bound,
+            "{what} {}: {name} error {err:e} against the closed form exceeds the method's own error {:e} + rounding {floor:e}",
+            integrator.name(),
+            (method - exact).abs()
+        );
+        assert!(
+            (got - method).abs() <= floor,
+            "{what} {}: {name} {got} is {:e} from the method's exact-arithmetic value {method} (rounding floor {floor:e}): the update formula differs",
+            integrator.name(),
+            (got - method).abs()
+        );
+        worst = worst.max(err / bound);
+    }
+    worst
+}
+
+/// m dv/dt = m g + kd (V - v) with wind V: each axis is x' = v, v' = -v/tau + (g + V/tau),
+/// tau = m/kd, so v relaxes to v_inf = V + g tau.
 pub fn projectile_with_linear_drag(make: MakeEngine) {
-    let (m, kd) = (2.0f32, 1.0f32);
-    let tau = m / kd;
-    let (x0, v0) = (Vec3::new(0.0, 1.0, 0.0), Vec3::new(3.0, 5.0, -1.0));
-    let (dt, steps) = (1e-3f32, 1000u64);
-    let t_end = dt * steps as f32;
+    let (m, kd) = (2.0f32, 1.6f32);
+    let tau = (m / kd) as f64;
+    let wind = Vec3::new(3.0, 0.5, -2.0);
+    let (x0, v0) = (Vec3::new(0.5, 1.0, -0.25), Vec3::new(3.0, 5.0, -1.0));
     for integrator in Integrator::ALL {
-        let scene = projectile_scene(integrator, dt, m, kd, x0, v0);
+        let dt = linear_test_dt(integrator);
+        let steps = (1.0 / dt).round() as u64;
+        let scene = Scene::builder()
+            .dt(dt)
+            .integrator(integrator)
+            .particle(ParticleInit::new(x0, m).with_velocity(v0))
+            .gravity(down())
+            .drag(kd, wind)
+            .build()
+            .unwrap();
         let mut engine = make(&scene);
         engine.step(steps).unwrap();
         let p = engine.particles().unwrap()[0];
-        let (x, v) = projectile_exact(x0, v0, down(), tau as f64, t_end as f64);
-        // |d^{p+1} x / dt^{p+1}| <= |v0 - v_inf| / tau^p; errors grow at most like e^{T/tau}.
-        let p_ord = integrator.order() as i32;
-        let dv = (v0 - down() * tau).length();
-        let growth = (t_end / tau).exp();
-        let tol_x = growth
-            * truncation_tolerance(
-                integrator.order(),
+        let mut worst = 0f64;
+        for axis in 0..3 {
+            let b = down()[axis] as f64 + wind[axis] as f64 / tau;
+            let a = linear::system(0.0, -1.0 / tau, b);
+            let v_inf = (wind[axis] as f64 + down()[axis] as f64 * tau).abs();
+            let v_scale = (v0[axis] as f64).abs().max(v_inf);
+            let x_scale = (x0[axis] as f64).abs() + v_scale;
+            worst = worst.max(check_linear_axis(
+                "projectile with drag and wind",
+                integrator,
                 dt,
-                t_end,
-                dv / tau.powi(p_ord),
                 steps,
-                5.0,
-            );
-        let tol_v = growth
-            * truncation_tolerance(
-                integrator.order(),
-                dt,
-                t_end,
-                dv / tau.powi(p_ord + 1),
-                steps,
-                20.0,
-            );
-        let ex = (Vec3::from_array(p.position) - x).length();
-        let ev = (Vec3::from_array(p.velocity) - v).length();
-        assert!(
-            ex <= tol_x,
-            "{}: position error {ex} > {tol_x}",
-            integrator.name()
-        );
-        assert!(
-            ev <= tol_v,
-            "{}: velocity error {ev} > {tol_v}",
+                &a,
+                (x0[axis], v0[axis]),
+                (p.position[axis], p.velocity[axis]),
+                (x_scale, v_scale),
+            ));
+        }
+        eprintln!(
+            "projectile {}: worst error / bound {worst:.3}",
             integrator.name()
         );
     }
@@ -131,13 +188,90 @@ pub fn integrators_converge_at_their_order(make: MakeEngine) {
     }
 }
 
-pub fn two_mass_spring_oscillates_at_its_period(make: MakeEngine) {
+/// Two equal masses on one spring along x, started symmetric: the separation s obeys
+/// s'' = -(2 ks/m)(s - d0) - (2 kd/m) s', a damped oscillator with omega0 = sqrt(2 ks/m) = 10
+/// rad/s and zeta = kd / (m omega0). Undamped, under-, critically and over-damped, every
+/// integrator, against the closed form with each method's own error.
+pub fn spring_pair_matches_the_damped_oscillator(make: MakeEngine) {
+    let (m, ks, rest, s0, w0) = (1.0f32, 50.0f32, 1.0f32, 1.2f32, 0.5f32);
+    let omega0 = (2.0 * ks / m).sqrt() as f64;
+    for zeta in [0.0f32, 0.2, 1.0, 3.0] {
+        let kd = zeta * m * omega0 as f32;
+        let a = linear::system(
+            -2.0 * (ks / m) as f64,
+            -2.0 * (kd / m) as f64,
+            2.0 * (ks / m) as f64 * rest as f64,
+        );
+        // The fastest rate of the system: omega0 (zeta <= 1) or omega0 (zeta + sqrt(zeta^2 - 1)).
+        let rate = omega0 * (zeta as f64 + ((zeta * zeta) as f64 - 1.0).max(0.0).sqrt()).max(1.0);
+        for integrator in Integrator::ALL {
+            // Within every method's stability region (h rate <= 1), else the test dt.
+            let dt = linear_test_dt(integrator).min((1.0 / rate) as f32);
+            // Two seconds undamped; damped, 0.4 s (four time constants of the critical case),
+            // while there is still motion to get wrong.
+            let t_end = if zeta == 0.0 { 2.0 } else { 0.4 };
+            let steps = (t_end / dt).round() as u64;
+            let scene =
+                Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(
+                        ParticleInit::new(Vec3::new(-s0 / 2.0, 0.0, 0.0), m)
+                            .with_velocity(Vec3::new(-w0 / 2.0, 0.0, 0.0)),
+                    )
+                    .particle(
+                        ParticleInit::new(Vec3::new(s0 / 2.0, 0.0, 0.0), m)
+                            .with_velocity(Vec3::new(w0 / 2.0, 0.0, 0.0)),
+                    )
+                    .spring(Spring::new(0, 1, ks, kd).with_rest_length(rest))
+                    .build()
+                    .unwrap();
+            // The largest separation and speed the method reaches in the run (it may grow).
+            let (mut x_scale, mut v_scale) = (0f64, 0f64);
+            for k in 0..=steps {
+                let (x, v) =
+                    linear::method_solution(integrator, dt as f64, k, &a, s0 as f64, w0 as f64);
+                x_scale = x_scale.max(x.abs());
+                v_scale = v_scale.max(v.abs());
+            }
+            // Checked after every step, so that a fast transient (the over-damped pair's fast
+            // mode) is compared while it lasts, not only after it has decayed.
+            let mut engine = make(&scene);
+            let mut worst = 0f64;
+            trajectory(engine.as_mut(), steps, |k, p| {
+                let s = p[1].position[0] - p[0].position[0];
+                let w = p[1].velocity[0] - p[0].velocity[0];
+                worst = worst.max(check_linear_axis(
+                    &format!("spring pair zeta = {zeta} at step {k}"),
+                    integrator,
+                    dt,
+                    k,
+                    &a,
+                    (s0, w0),
+                    (s, w),
+                    (x_scale, v_scale),
+                ));
+            });
+            eprintln!(
+                "spring pair zeta = {zeta} {}: worst error / bound {worst:.3}",
+                integrator.name()
+            );
+        }
+    }
+}
+
+/// The measured period of the undamped pair (upward zero crossings of s - d0, linearly
+/// interpolated) is each method's own period 2 pi h / theta, theta the argument of its step
+/// matrix's eigenvalues; the exact 2 pi sqrt(m / 2 ks) differs from it by the method's period
+/// error.
+pub fn spring_pair_period_is_the_methods_period(make: MakeEngine) {
     let (m, ks, rest, s0) = (1.0f32, 50.0f32, 1.0f32, 1.2f32);
-    let omega = (2.0 * ks / m).sqrt();
-    let period = 2.0 * std::f32::consts::PI * (m / (2.0 * ks)).sqrt();
-    let amplitude = s0 - rest;
+    let omega = (2.0 * ks / m).sqrt() as f64;
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let amplitude = (s0 - rest) as f64;
     let dt = 1e-3f32;
-    let steps = (3.0 * period / dt) as u64;
+    let steps = (3.0 * period / dt as f64) as u64;
+    let a = linear::system(-omega * omega, 0.0, omega * omega * rest as f64);
     for integrator in Integrator::ALL {
         let scene = Scene::builder()
             .dt(dt)
@@ -148,114 +282,151 @@ pub fn two_mass_spring_oscillates_at_its_period(make: MakeEngine) {
             .build()
             .unwrap();
         let mut engine = make(&scene);
-        let t_end = steps as f32 * dt;
-        // The separation's (p+1)-th derivative is bounded by A omega^{p+1}.
-        let p = integrator.order() as i32;
-        let tol = truncation_tolerance(
-            integrator.order(),
-            dt,
-            t_end,
-            amplitude * omega.powi(p + 1),
-            steps,
-            s0,
-        );
-        let mut worst = 0f32;
         let mut crossings = Vec::new();
-        let mut prev = amplitude;
-        let mut worst_momentum = 0f32;
+        let mut prev = amplitude as f32;
         trajectory(engine.as_mut(), steps, |s, state| {
-            let sep = state[1].position[0] - state[0].position[0];
-            let t = s as f64 * dt as f64;
-            let exact = rest as f64 + amplitude as f64 * (omega as f64 * t).cos();
-            worst = worst.max((sep as f64 - exact).abs() as f32);
-            let u = sep - rest;
+            let u = (state[1].position[0] - state[0].position[0]) - rest;
             if prev < 0.0 && u >= 0.0 {
-                // Upward zero crossing, linearly interpolated within the step.
-                crossings.push((s as f32 - 1.0 + (-prev / (u - prev))) * dt);
+                crossings.push((s as f64 - 1.0 + (-prev / (u - prev)) as f64) * dt as f64);
             }
             prev = u;
-            worst_momentum =
-                worst_momentum.max((state[0].velocity[0] + state[1].velocity[0]).abs());
         });
         assert!(
-            worst <= tol,
-            "{}: separation error {worst} > {tol}",
-            integrator.name()
-        );
-        assert!(
             crossings.len() >= 2,
-            "{}: only {} crossings",
+            "{}: {} crossings",
             integrator.name(),
             crossings.len()
         );
         let measured = crossings[crossings.len() - 1] - crossings[crossings.len() - 2];
-        // Interpolation error is O(dt^2 omega); the method's period error is (omega dt)^p / omega.
-        let period_tol = dt + period * (omega * dt).powi(p);
-        assert!(
-            (measured - period).abs() <= period_tol,
-            "{}: period {measured} vs 2 pi sqrt(m / 2ks) = {period} (tolerance {period_tol})",
-            integrator.name()
+        let theta = linear::rotation_angle(&linear::step_matrix(integrator, dt as f64, &a));
+        let method_period = 2.0 * std::f64::consts::PI * dt as f64 / theta;
+        // Linear interpolation of a sinusoid of angular frequency omega' between samples h apart
+        // misplaces its zero by at most omega'^2 h^3 / 8, at each of the two crossings. The
+        // crossing times also carry the rounding of the positions: what one period's steps add
+        // to s (a unit roundoff of s0 per step; uncorrelated from step to step, so it adds up
+        // like a random walk, taken at 4 sigma: 4 sqrt(n) u s0; the worst case n u s0 would be
+        // 6x wider), over the slope A omega.
+        let w = theta / dt as f64;
+        let interpolation = 2.0 * w * w * (dt as f64).powi(3) / 8.0;
+        let per_period = period / dt as f64;
+        let rounding =
+            4.0 * per_period.sqrt() * crate::common::EPS as f64 * s0 as f64 / (amplitude * omega);
+        let bound = (method_period - period).abs() + interpolation + rounding;
+        let err = (measured - period).abs();
+        eprintln!(
+            "period {}: error {err:e} s, bound {bound:e} s (method's own {:e})",
+            integrator.name(),
+            (method_period - period).abs()
         );
-        assert_eq!(
-            worst_momentum,
-            0.0,
-            "{}: F_j = -F_i keeps momentum exactly zero",
+        assert!(
+            err <= bound,
+            "{}: period {measured} vs 2 pi sqrt(m / 2ks) = {period}: error {err:e} > the method's period error {:e} + interpolation {interpolation:e} + rounding {rounding:e}",
+            integrator.name(),
+            (method_period - period).abs()
+        );
+        assert!(
+            (measured - method_period).abs() <= interpolation + rounding,
+            "{}: period {measured} is not the method's own 2 pi h / theta = {method_period}",
             integrator.name()
         );
     }
 }
 
+/// A circular orbit of radius 2 m around an attractor with G = 0.25 and M = 400 (so G M = 100:
+/// the force must use G times M, not M alone), for one period, on every integrator. The bound
+/// is the method's own error on this orbit (its exact-arithmetic trajectory from
+/// `common::reference`, against the exact rotation) plus f32 rounding, and that own error is in
+/// turn checked against the method's theory: explicit Euler and midpoint spiral out, RK4 loses
+/// a little phase, and symplectic Euler's error stays second order (see below).
 pub fn circular_orbit_returns_after_one_period(make: MakeEngine) {
-    let (gm, r) = (100.0f32, 2.0f32);
+    let (g_const, mass, r) = (0.25f32, 400.0f32, 2.0f64);
+    let gm = (g_const * mass) as f64;
     let v = (gm / r).sqrt();
     let omega = v / r;
-    let period = 2.0 * std::f32::consts::PI / omega;
-    let dt = 1e-3f32;
-    let steps = (period / dt).round() as u64;
-    let t = steps as f64 * dt as f64;
-    let x0 = Vec3::new(r, 0.0, 0.0);
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let x0 = DVec3::new(r, 0.0, 0.0);
+    let v0 = DVec3::new(0.0, 0.0, v);
     for integrator in Integrator::ALL {
+        let h = linear_test_dt(integrator) as f64;
+        let steps = (period / h).round() as u64;
+        let t = steps as f64 * h;
+        let mut att = Attractor::new(Vec3::ZERO, mass);
+        att.g_const = g_const;
         let scene = Scene::builder()
-            .dt(dt)
+            .dt(h as f32)
             .integrator(integrator)
-            .particle(ParticleInit::new(x0, 1.0).with_velocity(Vec3::new(0.0, 0.0, v)))
-            .attractor(Attractor::new(Vec3::ZERO, gm))
+            .particle(ParticleInit::new(x0.as_vec3(), 1.0).with_velocity(v0.as_vec3()))
+            .attractor(att)
             .build()
             .unwrap();
         let mut engine = make(&scene);
         engine.step(steps).unwrap();
-        let x = position(engine.as_mut(), 0);
-        let w = omega as f64 * t;
-        let exact = Vec3::new(
-            (r as f64 * w.cos()) as f32,
-            0.0,
-            (r as f64 * w.sin()) as f32,
+        let got = Vec3::from_array(engine.particles().unwrap()[0].position).as_dvec3();
+        let reference = reference::run(integrator, h, steps, x0, v0, |x, _| {
+            -gm * x / x.length().powi(3)
+        });
+        let method = reference.last().unwrap().0;
+        let exact = DVec3::new(r * (omega * t).cos(), 0.0, r * (omega * t).sin());
+        let own = (method - exact).length();
+        // f32 rounding: a unit roundoff of r per step; on an orbit an energy error also shifts
+        // the period (Kepler's third law), so an error made at step k grows by (3/2) omega t
+        // by the end: n u r (1 + 3/2 omega T), the worst case.
+        let floor = rounding_floor(steps, r) * (1.0 + 1.5 * omega * t);
+        let err = (got - exact).length();
+        eprintln!(
+            "orbit {}: h omega = {:.3}, error {err:e} m, method's own {own:e} m, rounding floor {floor:e} m, engine - method {:e} m",
+            integrator.name(),
+            h * omega,
+            (got - method).length()
         );
-        // Kepler orbits are anisochronous: an O((omega dt)^p) energy error per revolution turns
-        // into a phase error that grows with (omega T)^2, so the bound is r (omega dt)^p (omega T)^2,
-        // with a factor 2 for the method's constant.
-        let p = integrator.order() as i32;
-        let wt = omega * period;
-        let tol = 2.0 * r * (omega * dt).powi(p) * wt * wt + roundoff_floor(steps, r);
-        let err = (x - exact).length();
         assert!(
-            err <= tol,
-            "{}: orbit error {err} > {tol}",
+            err <= own + floor,
+            "{}: orbit error {err:e} m exceeds the method's own {own:e} m + rounding {floor:e} m",
             integrator.name()
         );
-        // Back at the start: within one step's travel of x0, plus the method's error.
         assert!(
-            (x - x0).length() <= v * dt + tol,
-            "{}: ended at {x}",
+            (got - method).length() <= floor,
+            "{}: the engine ended {:e} m from this method's exact-arithmetic orbit (rounding floor {floor:e}): it follows another update",
+            integrator.name(),
+            (got - method).length()
+        );
+        assert!(
+            got.y.abs() <= floor,
+            "{}: stays in its plane",
             integrator.name()
         );
-        assert!(x.y.abs() <= roundoff_floor(steps, r), "stays in its plane");
+        // The method's own error against its theory. Symplectic Euler's positions are those of
+        // velocity Verlet started with v0 + h/2 a(x0): a radial kick of h omega v / 2, and
+        // Verlet's discrete circle needs a tangential speed v (1 - (h omega)^2 / 8). Both put
+        // it on an orbit of higher energy whose period is longer by 3/8 (h omega)^2 each
+        // (Kepler's third law), while Verlet's rotation per step runs ahead by (h omega)^2 / 24:
+        // after one period it lags by 2 pi r (17/24) (h omega)^2, to leading order.
+        let hw = h * omega;
+        if integrator == Integrator::SymplecticEuler {
+            let theory = 2.0 * std::f64::consts::PI * r * (17.0 / 24.0) * hw * hw;
+            assert!(
+                (own - theory).abs() <= 0.1 * theory,
+                "symplectic Euler's own orbit error {own:e} m is not its second-order lag {theory:e} m"
+            );
+        } else {
+            // Global error r (h omega)^p per unit of omega t, growing with (omega T)^2 on an
+            // anisochronous orbit (an energy error shifts the period), constant 2.
+            let p = integrator.order() as i32;
+            let theory = 2.0 * r * hw.powi(p) * (omega * t).powi(2);
+            assert!(
+                own <= theory,
+                "{}: own error {own:e} m > {theory:e} m",
+                integrator.name()
+            );
+        }
     }
 }
 
 pub fn softened_and_min_distance_attractor(make: MakeEngine) {
+    // G = 2 and M = 25: the force is G M m, so G and M must both enter.
     let (gm, eps, dt) = (50.0f32, 0.5f32, 1e-3f32);
-    let mut att = Attractor::new(Vec3::ZERO, gm);
+    let mut att = Attractor::new(Vec3::ZERO, 25.0);
+    att.g_const = 2.0;
     att.softening = eps;
     att.min_distance = 0.1;
     let inside = Vec3::new(0.05, 0.0, 0.0);
@@ -288,63 +459,138 @@ pub fn softened_and_min_distance_attractor(make: MakeEngine) {
     );
 }
 
-/// Drops from `h`, returns the apex height after the first bounce.
-fn apex_after_first_bounce(
-    make: MakeEngine,
+/// The first bounce of a particle dropped from height `h0` above a plane with restitution `r`,
+/// in one dimension along the plane's normal under gravity `g_n` toward it, as the method and
+/// the engine's response do it in exact arithmetic: the method's stages, with the contact of
+/// every stage (a stage state on or below the plane has the pressing force cancelled, less
+/// up to m v_n / h when it moves out), and after the step in which it crossed,
+/// v_n -> -r v_n (or 0 below the rest speed) and back onto the plane.
+/// Returns (the apex after the bounce, the impact speed at detection, the step of the bounce,
+/// the step of the apex).
+fn method_bounce(
     integrator: Integrator,
-    h: f32,
-    r: f32,
-    dt: f32,
-) -> f32 {
-    let scene = Scene::builder()
-        .dt(dt)
-        .integrator(integrator)
-        .particle(ParticleInit::new(Vec3::new(0.0, h, 0.0), 1.0))
-        .gravity(down())
-        .plane(ground(r, 0.0))
-        .build()
-        .unwrap();
-    let mut engine = make(&scene);
-    let mut bounced = false;
-    let mut apex = 0f32;
-    let max_steps = (3.0 * (2.0 * h / G).sqrt() / dt) as u64;
-    for _ in 0..max_steps {
-        engine.step(1).unwrap();
-        let p = engine.particles().unwrap()[0];
-        assert!(p.position[1] >= 0.0, "never below the plane");
-        if !bounced && p.velocity[1] > 0.0 {
-            bounced = true;
-        }
-        if bounced {
-            apex = apex.max(p.position[1]);
-            if p.velocity[1] <= 0.0 {
-                return apex;
-            }
-        }
-    }
-    panic!("{}: no apex after the first bounce", integrator.name());
-}
-
-pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
-    let (h, r, dt) = (1.0f32, 0.5f32, 1e-3f32);
-    let v_impact = (2.0 * G * h).sqrt();
-    let t_fall = v_impact / G;
-    for integrator in Integrator::ALL {
-        let apex = apex_after_first_bounce(make, integrator, h, r, dt);
-        // Detected up to one step's travel deep (and put back): r^2 v dt. First-order methods
-        // also misplace the free flight by O(g t dt) on the way down and up.
-        let flight = if integrator.order() == 1 {
-            2.0 * G * t_fall * dt
+    h: f64,
+    g_n: f64,
+    h0: f64,
+    r: f64,
+    rest: f64,
+) -> (f64, f64, u64, u64) {
+    let gravity = |y: DVec3, v: DVec3| {
+        let a = if y.y > 0.0 {
+            -g_n
+        } else if v.y > 0.0 {
+            -(v.y / h).min(g_n)
         } else {
             0.0
         };
-        let tol = r * r * v_impact * dt + flight + G * dt * dt + roundoff_floor(2000, h);
-        assert!(
-            (apex - r * r * h).abs() <= tol,
-            "{}: apex {apex} vs r^2 h = {} (tolerance {tol})",
-            integrator.name(),
-            r * r * h
-        );
+        DVec3::new(0.0, a, 0.0)
+    };
+    let (mut y, mut v) = (DVec3::new(0.0, h0, 0.0), DVec3::ZERO);
+    let mut impact = None;
+    let (mut apex, mut apex_step) = (0f64, 0u64);
+    for k in 1..100_000 {
+        (y, v) = reference::step(integrator, h, y, v, &gravity);
+        if impact.is_none() && y.y <= 0.0 {
+            let vn = v.y;
+            impact = Some((-vn, k));
+            v.y = if -vn < rest { 0.0 } else { -r * vn };
+            y.y = 0.0;
+        } else if let Some((speed, bounce)) = impact {
+            if y.y > apex {
+                (apex, apex_step) = (y.y, k);
+            }
+            if v.y <= 0.0 {
+                return (apex, speed, bounce, apex_step);
+            }
+        }
+    }
+    panic!("no apex");
+}
+
+/// A drop onto a plane: the apex after the first bounce is r^2 h, for r = 0.3, 0.5 and 0.9
+/// (r = 0.5 alone cannot tell r from 1 - r), on the ground and on 20 degree planes whose normals
+/// are given with lengths 2 and 0.001, with every integrator. The bound is what the method and
+/// the response do in exact arithmetic (`method_bounce`: the crossing is seen up to a step's
+/// travel deep, the speed gained there is kept, the apex is sampled at whole steps) plus
+/// rounding; that in turn lies within r^2 v dt of r^2 h, plus the first-order methods' free
+/// flight error g t dt and the sampling's g dt^2 / 8.
+pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
+    let (h0, dt) = (1.0f64, 1e-3f32);
+    let planes = [
+        ("ground", 0f32, 1.0f32),
+        ("20 degrees, |N| = 2", 20f32.to_radians(), 2.0),
+        ("20 degrees, |N| = 0.001", 20f32.to_radians(), 0.001),
+    ];
+    for (name, tilt, normal_scale) in planes {
+        let n = Vec3::new(tilt.sin(), tilt.cos(), 0.0);
+        let g_n = (G * tilt.cos()) as f64;
+        for r in [0.3f32, 0.5, 0.9] {
+            for integrator in Integrator::ALL {
+                let start = (n * h0 as f32).as_dvec3();
+                let scene = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(ParticleInit::new(start.as_vec3(), 1.0))
+                    .gravity(down())
+                    .plane(Plane::new(Vec3::ZERO, n * normal_scale).with_restitution(r))
+                    .build()
+                    .unwrap();
+                let rest = (scene.rest_speed() / (1.0 - r.min(0.95))) as f64;
+                let (model, v_impact, bounce, apex_step) =
+                    method_bounce(integrator, dt as f64, g_n, h0, r as f64, rest);
+                let expected = (r * r) as f64 * h0;
+                let t_fall = (2.0 * h0 / g_n).sqrt();
+                let flight = if integrator.order() == 1 {
+                    2.0 * g_n * t_fall * dt as f64
+                } else {
+                    0.0
+                };
+                let physics = (r * r) as f64 * v_impact * dt as f64
+                    + flight
+                    + g_n * (dt as f64).powi(2) / 8.0;
+                assert!(
+                    (model - expected).abs() <= physics,
+                    "{name} r = {r} {}: the method's apex {model} is not within {physics} of r^2 h = {expected}",
+                    integrator.name()
+                );
+                // Up to just before the bounce in one go, then step by step past the apex.
+                let mut engine = make(&scene);
+                engine.step(bounce - 2).unwrap();
+                let height =
+                    |p: &motes::layout::Particle| Vec3::from_array(p.position).dot(n) as f64;
+                let (mut apex, mut bounced) = (f64::NEG_INFINITY, false);
+                let max_steps = apex_step + 3;
+                for _ in bounce - 2..max_steps {
+                    engine.step(1).unwrap();
+                    let p = engine.particles().unwrap()[0];
+                    assert!(
+                        height(&p) >= -1e-6,
+                        "{name} r = {r} {}: below the plane",
+                        integrator.name()
+                    );
+                    bounced |= Vec3::from_array(p.velocity).dot(n) > 0.0;
+                    if bounced {
+                        apex = apex.max(height(&p));
+                    }
+                }
+                assert!(
+                    bounced,
+                    "{name} r = {r} {}: never bounced",
+                    integrator.name()
+                );
+                let floor = rounding_floor(max_steps, 2.0 * h0);
+                eprintln!(
+                    "apex {name} r = {r} {}: engine {apex}, method {model}, r^2 h {expected}, |engine - r^2 h| / bound {:.3}",
+                    integrator.name(),
+                    (apex - expected).abs() / ((model - expected).abs() + floor)
+                );
+                assert!(
+                    (apex - model).abs() <= floor,
+                    "{name} r = {r} {}: apex {apex} vs the method's {model} (rounding floor {floor:e}): the response differs from v -> -r v",
+                    integrator.name()
+                );
+            }
+        }
     }
 }
 
@@ -453,7 +699,7 @@ pub fn sliding_particle_stops_at_friction_distance(make: MakeEngine) {
             }
         });
         let p = engine.particles().unwrap()[0];
-        let tol = v0 * dt + roundoff_floor(steps, distance);
+        let tol = v0 * dt + 4.0 * rounding_floor(steps, distance as f64) as f32;
         assert!(
             (p.position[0] - distance).abs() <= tol,
             "{}: slid {} vs v0^2 / (2 kf g) = {distance} (tolerance {tol})",
@@ -753,7 +999,10 @@ pub fn incline_launch_stops_at_friction_distance(make: MakeEngine) {
             }
             let p = engine.particles().unwrap()[0];
             let s = (Vec3::from_array(p.position) - x0).dot(d);
-            let tol = v0 * dt + roundoff_floor(chunks * chunk, distance + incline.x0.length());
+            let tol = v0 * dt
+                + 4.0
+                    * rounding_floor(chunks * chunk, (distance + incline.x0.length()) as f64)
+                        as f32;
             assert!(
                 (s - distance).abs() <= tol,
                 "{} {}: stopped after {s} m, expected v0^2 / (2 g (k_f cos t - sin t)) = {distance} (tolerance {tol})",
@@ -922,4 +1171,181 @@ pub fn non_finite_first_step_then_lowest_id(make: MakeEngine) {
     let scene = b.build().unwrap();
     let (step, particle, _, _) = non_finite_report(make, &scene, 40);
     assert_eq!((step, particle), (10, 3));
+}
+
+/// An asymmetric 3-D network: 9 particles of masses from 0.3 to 3 kg, 16 springs of different
+/// stiffness, damping and rest length, random velocities, no external force. Total momentum is
+/// conserved to rounding under every integrator (each spring force is computed so that
+/// F_j = -F_i exactly; what is left is the rounding of each particle's own update, one unit
+/// roundoff of m |v| per component per step). Symplectic Euler also conserves angular
+/// momentum about the origin to rounding (springs are central forces, and
+/// x1 x p1 = x0 x p1 = x0 x p0 + h x0 x F(x0) sums to L0); the other methods only to their
+/// truncation error.
+pub fn spring_network_conserves_momentum(make: MakeEngine) {
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut b = Scene::builder().dt(1e-3);
+    let n = 9u32;
+    for _ in 0..n {
+        let x = Vec3::new(next(), next(), next()) * 2.0 - Vec3::ONE;
+        let v = Vec3::new(next(), next(), next()) * 2.0 - Vec3::ONE;
+        b = b.particle(ParticleInit::new(x, 0.3 + 2.7 * next()).with_velocity(v));
+    }
+    for k in 0..16u32 {
+        let i = k % n;
+        let j = (i + 1 + (next() * (n - 1) as f32) as u32 % (n - 1)) % n;
+        let mut spring = Spring::new(i, j, 20.0 + 200.0 * next(), 0.5 * next());
+        if k % 3 == 0 {
+            spring = spring.with_rest_length(0.2 + next());
+        }
+        b = b.spring(spring);
+    }
+    let base = b.build().unwrap();
+    let momentum = |ps: &[motes::layout::Particle]| {
+        ps.iter()
+            .fold((DVec3::ZERO, DVec3::ZERO, 0f64), |(p, l, scale), q| {
+                let m = q.mass as f64;
+                let x = Vec3::from_array(q.position).as_dvec3();
+                let v = Vec3::from_array(q.velocity).as_dvec3();
+                (p + m * v, l + m * x.cross(v), scale + m * v.length())
+            })
+    };
+    let steps = 300u64;
+    for integrator in Integrator::ALL {
+        let mut scene = base.clone();
+        scene.integrator = integrator;
+        let mut engine = make(&scene);
+        let mut prev = scene.initial_particles();
+        let (mut worst_p, mut worst_l) = (0f64, 0f64);
+        trajectory(engine.as_mut(), steps, |k, state| {
+            let (p0, l0, _) = momentum(&prev);
+            let (p1, l1, _) = momentum(state);
+            // One step rounds each component of each particle's new velocity once, at the
+            // scale of that component (the stages' own roundings are at the scale of h |a|),
+            // and each new position once at |x| <= 2 m (for L = sum m x x v): two unit
+            // roundoffs of sum m |v|_1 bound the change of P, four that of L.
+            let scale: f64 = state
+                .iter()
+                .map(|q| q.mass as f64 * q.velocity.iter().map(|c| c.abs() as f64).sum::<f64>())
+                .sum();
+            let bound = 2.0 * crate::common::EPS as f64 * scale;
+            worst_p = worst_p.max((p1 - p0).length() / bound);
+            assert!(
+                (p1 - p0).length() <= bound,
+                "{} step {k}: total momentum changed by {:e} in one step (bound {bound:e})",
+                integrator.name(),
+                (p1 - p0).length()
+            );
+            if integrator == Integrator::SymplecticEuler {
+                worst_l = worst_l.max((l1 - l0).length() / (2.0 * bound));
+                assert!(
+                    (l1 - l0).length() <= 2.0 * bound,
+                    "{} step {k}: angular momentum changed by {:e} in one step (bound {:e})",
+                    integrator.name(),
+                    (l1 - l0).length(),
+                    2.0 * bound
+                );
+            }
+            prev = state.to_vec();
+        });
+        eprintln!(
+            "momentum {}: worst one-step change / bound: P {worst_p:.3}, L {worst_l:.3}",
+            integrator.name()
+        );
+    }
+}
+
+/// README: friction stops a slow slide within one step with explicit and symplectic Euler, and
+/// with midpoint and RK4 scales the tangential speed by exactly 0.5 and 0.375 per step (their
+/// stages see v, v/2, 3v/4 and v/4 and each stops its own stage's speed).
+pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
+    let (dt, kf) = (1e-3f32, 0.5f32);
+    // Slower than k_f g dt: the sticking friction stops it within the step.
+    let v0 = 0.5 * kf * G * dt;
+    for integrator in Integrator::ALL {
+        let scene = Scene::builder()
+            .dt(dt)
+            .integrator(integrator)
+            .particle(ParticleInit::new(Vec3::ZERO, 0.5).with_velocity(Vec3::new(v0, 0.0, 0.0)))
+            .gravity(down())
+            .plane(ground(0.0, kf))
+            .build()
+            .unwrap();
+        let mut engine = make(&scene);
+        let mut v = v0;
+        let factor = match integrator {
+            Integrator::Midpoint => 0.5,
+            Integrator::Rk4 => 0.375,
+            _ => 0.0,
+        };
+        for step in 1..=4 {
+            engine.step(1).unwrap();
+            let p = engine.particles().unwrap()[0];
+            let expected = v * factor;
+            // A few roundings of v per step.
+            assert!(
+                (p.velocity[0] - expected).abs() <= 4.0 * f32::EPSILON * v0,
+                "{} step {step}: speed {} after {v}, expected x {factor} = {expected}",
+                integrator.name(),
+                p.velocity[0]
+            );
+            assert!(p.velocity[0] >= 0.0, "never reverses");
+            v = p.velocity[0];
+        }
+    }
+}
+
+/// README: restitution is capped at 0.95 in the rest speed, so that a nearly elastic plane
+/// still bounces: with r = 1 the rest speed is 4 |g| dt / 0.05 = 0.785 m/s at dt = 1 ms, the
+/// speed of a 3.1 cm drop. A drop from 6 cm bounces back to about 6 cm; one from 2 cm comes to
+/// rest at once.
+pub fn restitution_cap_keeps_real_bounces(make: MakeEngine) {
+    let dt = 1e-3f32;
+    for integrator in Integrator::ALL {
+        for (h, bounces) in [(0.06f32, true), (0.02, false)] {
+            let scene = Scene::builder()
+                .dt(dt)
+                .integrator(integrator)
+                .particle(ParticleInit::new(Vec3::new(0.0, h, 0.0), 1.0))
+                .gravity(down())
+                .plane(ground(1.0, 0.0))
+                .build()
+                .unwrap();
+            let rest = scene.rest_speed() / (1.0 - 0.95);
+            assert!((rest - 0.7848).abs() < 1e-3, "rest speed {rest}");
+            let mut engine = make(&scene);
+            let t_fall = (2.0 * h / G).sqrt();
+            let fall = (t_fall / dt) as u64 + 3;
+            engine.step(fall).unwrap();
+            let p = engine.particles().unwrap()[0];
+            if bounces {
+                assert!(
+                    p.velocity[1] > 0.9 * (2.0 * G * h).sqrt(),
+                    "{} h = {h}: bounced up at {}",
+                    integrator.name(),
+                    p.velocity[1]
+                );
+                engine.step(fall - 6).unwrap();
+                let p = engine.particles().unwrap()[0];
+                assert!(
+                    p.position[1] > 0.9 * h,
+                    "{} h = {h}: rose to {}",
+                    integrator.name(),
+                    p.position[1]
+                );
+            } else {
+                assert_eq!(
+                    (p.position[1], p.velocity[1]),
+                    (0.0, 0.0),
+                    "{} h = {h}: at rest",
+                    integrator.name()
+                );
+            }
+        }
+    }
 }
