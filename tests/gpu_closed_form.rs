@@ -52,13 +52,13 @@ gpu_test!(
 fn dispatch_folds_above_65535_workgroups() {
     use glam::Vec3;
     use motes::scene::ParticleInit;
-    use motes::{Engine, Integrator, Plan, Scene};
+    use motes::{Integrator, Plan, Scene};
     let Some(ctx) = gpu_context() else {
         return;
     };
     let n = 4_194_304u32;
     assert!(n > 64 * 65_535);
-    let binding = ctx.limits.max_storage_buffer_binding_size as u64;
+    let binding = ctx.limits.max_storage_buffer_binding_size;
     assert!(
         n as u64 * 32 <= binding,
         "the adapter's {binding}-byte bindings cannot hold the test's particles"

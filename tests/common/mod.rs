@@ -58,10 +58,7 @@ pub fn gpu_required() -> bool {
 pub fn gpu_context() -> Option<motes::engine::gpu::GpuContext> {
     let ctx = GPU.get_or_init(|| {
         motes::engine::gpu::GpuContext::new()
-            .map(|ctx| {
-                eprintln!("GPU tests run on {}", ctx.describe());
-                ctx
-            })
+            .inspect(|ctx| eprintln!("GPU tests run on {}", ctx.describe()))
             .map_err(|e| e.to_string())
     });
     match ctx {
