@@ -5,7 +5,8 @@
 //   markers (vs_marker + fs_marker): each attractor's centre as a small ring, one instance each;
 //   springs (vs_spring + fs_line):  one line per spring, endpoints read from `springs`;
 //   points  (vs_point  + fs_point): one instanced quad per particle, a round anti-aliased disc.
-// Every formula here has a twin in src/render/cpu.rs (the CPU splatter): keep them in step.
+// Every formula here has a twin in src/render/cpu.rs (the CPU splatter) or, for colours,
+// src/render/color.rs: keep them in step.
 
 struct RenderUniforms {
     view_proj: mat4x4<f32>,

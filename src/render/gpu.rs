@@ -1,9 +1,11 @@
 //! The GPU renderer: three render pipelines over the engine's own particle buffer, drawing
 //! into an offscreen `Rgba8Unorm` texture that is copied into a row-padded readback buffer.
 
+use image::RgbaImage;
 use wgpu::util::DeviceExt;
 
-use super::{Geometry, RenderUniforms, View, BACKGROUND, SHADER};
+use super::{Geometry, View, BACKGROUND, SHADER};
+use super::{GRID_COLOR, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::shaders::COMMON;
 use crate::error::{Error, Result};
@@ -14,6 +16,57 @@ const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const UNIFORMS: u32 = 16;
 const PARTICLES: u32 = 17;
 const SPRINGS: u32 = 18;
+
+/// The uniform block of the render shader (twin of `RenderUniforms`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct RenderUniforms {
+    view_proj: [[f32; 4]; 4],
+    up: [f32; 3],
+    point_radius: f32,
+    viewport: [f32; 2],
+    color_lo: f32,
+    color_hi: f32,
+    uniform_color: [f32; 4],
+    grid_color: [f32; 4],
+    color_mode: u32,
+    particle_count: u32,
+    point_alpha: f32,
+    spring_alpha: f32,
+    marker_color: [f32; 4],
+    marker_radius: f32,
+    mass_ref: f32,
+    pad: [f32; 2],
+}
+
+impl RenderUniforms {
+    fn new(view: &View, particle_count: u32) -> RenderUniforms {
+        RenderUniforms {
+            view_proj: view.view_proj().to_cols_array_2d(),
+            up: view.up.to_array(),
+            point_radius: view.point_size * 0.5,
+            viewport: [view.width as f32, view.height as f32],
+            color_lo: view.color_range.0,
+            color_hi: view.color_range.1,
+            uniform_color: [UNIFORM_COLOR[0], UNIFORM_COLOR[1], UNIFORM_COLOR[2], 1.0],
+            grid_color: GRID_COLOR,
+            color_mode: view.color.code(),
+            particle_count,
+            point_alpha: POINT_ALPHA,
+            spring_alpha: SPRING_ALPHA,
+            marker_color: MARKER_COLOR,
+            marker_radius: view.marker_radius(),
+            mass_ref: view.mass_ref,
+            pad: [0.0; 2],
+        }
+    }
+}
+
+/// One image of the GPU engine's current state (waits for the steps submitted so far).
+pub fn render_image_gpu(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<RgbaImage> {
+    let renderer = GpuRenderer::new(engine, scene, view)?;
+    renderer.frame()
+}
 
 struct Draw {
     pipeline: wgpu::RenderPipeline,
