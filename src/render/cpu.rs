@@ -52,7 +52,9 @@ pub(super) fn splat(particles: &[Particle], geometry: &Geometry, view: &View) ->
     let vp = view.view_proj();
     let n = particles.len();
     let grid_rgb = [GRID_COLOR[0], GRID_COLOR[1], GRID_COLOR[2]];
-    for pair in geometry.grid.chunks_exact(2) {
+    let layers = view.layers;
+    let grid: &[[f32; 4]] = if layers.grid { &geometry.grid } else { &[] };
+    for pair in grid.chunks_exact(2) {
         let a = Vec4::from(pair[0]);
         let b = Vec4::from(pair[1]);
         line(
@@ -65,7 +67,12 @@ pub(super) fn splat(particles: &[Particle], geometry: &Geometry, view: &View) ->
     }
     let marker_rgb = [MARKER_COLOR[0], MARKER_COLOR[1], MARKER_COLOR[2]];
     let mr = view.marker_radius();
-    for m in &geometry.markers {
+    let markers: &[[f32; 4]] = if layers.markers {
+        &geometry.markers
+    } else {
+        &[]
+    };
+    for m in markers {
         let Some((cx, cy)) = project_clip(vp * Vec4::from(*m), w as f32, h as f32) else {
             continue;
         };
@@ -80,7 +87,12 @@ pub(super) fn splat(particles: &[Particle], geometry: &Geometry, view: &View) ->
         .enumerate()
         .map(|(id, p)| particle_color(view, n, id, p))
         .collect();
-    for &[a, b] in &geometry.springs {
+    let springs: &[[u32; 2]] = if layers.springs {
+        &geometry.springs
+    } else {
+        &[]
+    };
+    for &[a, b] in springs {
         let (a, b) = (a as usize, b as usize);
         if a >= n || b >= n {
             continue;
@@ -98,7 +110,8 @@ pub(super) fn splat(particles: &[Particle], geometry: &Geometry, view: &View) ->
             (colors[b], SPRING_ALPHA),
         );
     }
-    for (p, color) in particles.iter().zip(&colors) {
+    let discs = if layers.particles { particles } else { &[] };
+    for (p, color) in discs.iter().zip(&colors) {
         let r = view.point_radius(p.mass);
         let rr = r.max(0.5);
         let pos = Vec3::from(p.position);

@@ -84,6 +84,7 @@ pub(super) struct GpuRenderer {
     readback: wgpu::Buffer,
     particle_count: u32,
     points: Draw,
+    draw_points: bool,
     springs: Option<(Draw, u32)>,
     grid: Option<(Draw, wgpu::Buffer, u32)>,
     markers: Option<(Draw, wgpu::Buffer, u32)>,
@@ -253,7 +254,7 @@ impl GpuRenderer {
             &[],
         );
         let geometry = Geometry::new(scene, view);
-        let springs = if geometry.springs.is_empty() {
+        let springs = if geometry.springs.is_empty() || !view.layers.springs {
             None
         } else {
             let pairs = &geometry.springs;
@@ -282,7 +283,7 @@ impl GpuRenderer {
             shader_location: 0,
         }];
         let grid_vertices = &geometry.grid;
-        let grid = if grid_vertices.is_empty() {
+        let grid = if grid_vertices.is_empty() || !view.layers.grid {
             None
         } else {
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -304,7 +305,7 @@ impl GpuRenderer {
             );
             Some((draw, buffer, grid_vertices.len() as u32))
         };
-        let markers = if geometry.markers.is_empty() {
+        let markers = if geometry.markers.is_empty() || !view.layers.markers {
             None
         } else {
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -342,6 +343,7 @@ impl GpuRenderer {
             readback,
             particle_count,
             points,
+            draw_points: view.layers.particles,
             springs,
             grid,
             markers,
@@ -390,9 +392,11 @@ impl GpuRenderer {
                 pass.set_bind_group(0, &draw.bind_group, &[]);
                 pass.draw(0..*count, 0..1);
             }
-            pass.set_pipeline(&self.points.pipeline);
-            pass.set_bind_group(0, &self.points.bind_group, &[]);
-            pass.draw(0..6, 0..self.particle_count);
+            if self.draw_points {
+                pass.set_pipeline(&self.points.pipeline);
+                pass.set_bind_group(0, &self.points.bind_group, &[]);
+                pass.draw(0..6, 0..self.particle_count);
+            }
         }
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {

@@ -57,7 +57,7 @@ pub use options::{parse_size, ColorMode, RenderOptions, DEFAULT_FRAMES, DEFAULT_
 pub use sheet::{
     contact_sheet, sheet_frames, sheet_from_dir, SHEET_COLUMNS, SHEET_FRAMES, SHEET_TILE_WIDTH,
 };
-pub use view::{auto_point_size, preview, Envelope, View, PREVIEW_FRAMING_POINTS};
+pub use view::{auto_point_size, preview, Envelope, Layers, View, PREVIEW_FRAMING_POINTS};
 
 use camera::project_clip;
 use color::particle_color;

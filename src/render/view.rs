@@ -28,6 +28,44 @@ pub struct View {
     pub mass_ref: f32,
     /// The box the plane grids are sized to.
     pub extent: (Vec3, Vec3),
+    /// What is drawn (everything, unless a test looks at one part alone).
+    pub layers: Layers,
+}
+
+/// The parts of an image, each drawn by its own pipeline and rasterised its own way (discs
+/// and markers as screen-aligned squares, lines as thin quads): all on by default; tests turn
+/// parts off to compare one at a time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layers {
+    /// The planes' grid lines.
+    pub grid: bool,
+    /// The rings at attractor centres.
+    pub markers: bool,
+    /// One line per spring.
+    pub springs: bool,
+    /// The particles' discs.
+    pub particles: bool,
+}
+
+impl Layers {
+    pub const ALL: Layers = Layers {
+        grid: true,
+        markers: true,
+        springs: true,
+        particles: true,
+    };
+    pub const NONE: Layers = Layers {
+        grid: false,
+        markers: false,
+        springs: false,
+        particles: false,
+    };
+}
+
+impl Default for Layers {
+    fn default() -> Self {
+        Layers::ALL
+    }
 }
 
 impl View {
@@ -86,6 +124,7 @@ impl View {
             }),
             mass_ref: median_mass(scene),
             extent: (envelope.min, envelope.max),
+            layers: Layers::ALL,
         })
     }
 
@@ -103,6 +142,7 @@ impl View {
             point_size: auto_point_size(scene.particle_count(), width, height),
             mass_ref: median_mass(scene),
             extent: (min, max),
+            layers: Layers::ALL,
         }
     }
 
