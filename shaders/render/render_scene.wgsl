@@ -1,10 +1,14 @@
 // Offscreen rendering of a running simulation (src/render/gpu.rs), composed after common.wgsl
 // like a compute pass. The particle buffer is the engine's own storage buffer, read in the
 // vertex stage, so no particle state goes through the CPU. Three pipelines share this module:
-//   grid    (vs_grid   + fs_line):  the scene's planes as faint lines from a vertex buffer;
+//   grid    (vs_grid   + fs_line):  the scene's planes as faint lines, one instance per line
+//                                    segment from a vertex buffer of endpoint pairs;
 //   markers (vs_marker + fs_marker): each attractor's centre as a small ring, one instance each;
 //   springs (vs_spring + fs_line):  one line per spring, endpoints read from `springs`;
 //   points  (vs_point  + fs_point): one instanced quad per particle, a round anti-aliased disc.
+// Every line is a quad (two triangles, `line_width` pixels wide, butt ends) built by
+// `line_vertex`, never a LineList primitive: line rasterisation differs between backends (GL
+// drivers use the diamond-exit rule, Vulkan rectangles), triangles follow one rule everywhere.
 // Every formula here has a twin in src/render/cpu.rs (the CPU splatter) or, for colours,
 // src/render/color.rs: keep them in step.
 
@@ -34,8 +38,9 @@ struct RenderUniforms {
     marker_radius: f32,
     // The mass whose disc is `point_radius` (the median); others scale by the cube root.
     mass_ref: f32,
-    pad1: f32,
-    pad2: f32,
+    // Width in pixels of spring and grid lines.
+    line_width: f32,
+    pad: f32,
 }
 
 @group(0) @binding(16) var<uniform> view: RenderUniforms;
@@ -193,23 +198,104 @@ struct LineOut {
     @location(0) color: vec4<f32>,
 }
 
-@vertex
-fn vs_spring(@builtin(vertex_index) vi: u32) -> LineOut {
-    let ends = springs[vi / 2u];
-    let id = select(ends.x, ends.y, (vi & 1u) == 1u);
+// The six corners of a line quad's two triangles, as (end, side): end 0 is the segment's start,
+// 1 its end; side -1 or +1 is the offset along the screen-space normal. The triangles are
+// (a-, a+, b+) and (a-, b+, b-).
+fn line_corner(vi: u32) -> vec2<f32> {
+    var corners = array<vec2<f32>, 6>(
+        vec2<f32>(0.0, -1.0),
+        vec2<f32>(0.0, 1.0),
+        vec2<f32>(1.0, 1.0),
+        vec2<f32>(0.0, -1.0),
+        vec2<f32>(1.0, 1.0),
+        vec2<f32>(1.0, -1.0),
+    );
+    return corners[vi];
+}
+
+// Clip space to pixels: x to the right, y down.
+fn clip_to_pixels(c: vec4<f32>) -> vec2<f32> {
+    return vec2<f32>((c.x / c.w + 1.0) * 0.5 * view.viewport.x, (1.0 - c.y / c.w) * 0.5 * view.viewport.y);
+}
+
+// Corner `vi` of the quad of the segment from clip-space `a` to `b`, coloured `color_a` to
+// `color_b` (twin of `LineQuad::new` in cpu.rs):
+// 1. the segment is clipped to the depth range 0 <= z <= w in clip space (colours with it);
+// 2. both ends are projected to pixels;
+// 3. each corner is its end offset by half the line width along the screen-space normal;
+// 4. the corner goes back to clip space as its pixel position in NDC times its end's w, so
+//    the colour is interpolated perspective-correctly along the segment. z is w / 2, inside
+//    the depth range whatever the end's depth (there is no depth buffer).
+// A segment wholly outside the depth range, or of zero length on screen, is culled.
+fn line_vertex(vi: u32, a: vec4<f32>, b: vec4<f32>, color_a: vec4<f32>, color_b: vec4<f32>) -> LineOut {
     var out: LineOut;
-    out.position = view.view_proj * vec4<f32>(particles[id].position, 1.0);
-    out.color = vec4<f32>(particle_color(id), view.spring_alpha);
+    out.position = CULLED;
+    out.color = vec4<f32>(0.0);
+    var t0 = 0.0;
+    var t1 = 1.0;
+    // z >= 0, then w - z >= 0: f(t) = f(a) + t (f(b) - f(a)).
+    let fa = vec2<f32>(a.z, a.w - a.z);
+    let fb = vec2<f32>(b.z, b.w - b.z);
+    for (var k = 0u; k < 2u; k++) {
+        if fa[k] < 0.0 && fb[k] < 0.0 {
+            return out;
+        }
+        if fa[k] < 0.0 {
+            t0 = max(t0, fa[k] / (fa[k] - fb[k]));
+        } else if fb[k] < 0.0 {
+            t1 = min(t1, fa[k] / (fa[k] - fb[k]));
+        }
+    }
+    if !(t1 > t0) {
+        return out;
+    }
+    let ca = a * (1.0 - t0) + b * t0;
+    let cb = a * (1.0 - t1) + b * t1;
+    if !(ca.w > 0.0 && cb.w > 0.0) {
+        return out;
+    }
+    let pa = clip_to_pixels(ca);
+    let pb = clip_to_pixels(cb);
+    let d = pb - pa;
+    let len = sqrt(d.x * d.x + d.y * d.y);
+    // Also false for a NaN length (non-finite ends).
+    if !(len > 0.0 && len < 3.0e38) {
+        return out;
+    }
+    let normal = vec2<f32>(-d.y, d.x) * (0.5 * view.line_width / len);
+    let corner = line_corner(vi);
+    let at_b = corner.x > 0.5;
+    let p = select(pa, pb, at_b) + normal * corner.y;
+    let w = select(ca.w, cb.w, at_b);
+    let ndc = vec2<f32>(p.x / view.viewport.x * 2.0 - 1.0, 1.0 - p.y / view.viewport.y * 2.0);
+    out.position = vec4<f32>(ndc * w, 0.5 * w, w);
+    let t = select(t0, t1, at_b);
+    out.color = color_a * (1.0 - t) + color_b * t;
     return out;
 }
 
 @vertex
-fn vs_grid(@location(0) vertex: vec4<f32>) -> LineOut {
-    var out: LineOut;
-    out.position = view.view_proj * vec4<f32>(vertex.xyz, 1.0);
-    // w: the fade toward the grid's edge.
-    out.color = vec4<f32>(view.grid_color.rgb, view.grid_color.a * vertex.w);
-    return out;
+fn vs_spring(@builtin(vertex_index) vi: u32, @builtin(instance_index) spring: u32) -> LineOut {
+    let ends = springs[spring];
+    let a = view.view_proj * vec4<f32>(particles[ends.x].position, 1.0);
+    let b = view.view_proj * vec4<f32>(particles[ends.y].position, 1.0);
+    let color_a = vec4<f32>(particle_color(ends.x), view.spring_alpha);
+    let color_b = vec4<f32>(particle_color(ends.y), view.spring_alpha);
+    return line_vertex(vi, a, b, color_a, color_b);
+}
+
+// One instance per grid segment: its two ends as [x, y, z, fade], fade toward the grid's edge.
+@vertex
+fn vs_grid(
+    @builtin(vertex_index) vi: u32,
+    @location(0) end_a: vec4<f32>,
+    @location(1) end_b: vec4<f32>,
+) -> LineOut {
+    let a = view.view_proj * vec4<f32>(end_a.xyz, 1.0);
+    let b = view.view_proj * vec4<f32>(end_b.xyz, 1.0);
+    let color_a = vec4<f32>(view.grid_color.rgb, view.grid_color.a * end_a.w);
+    let color_b = vec4<f32>(view.grid_color.rgb, view.grid_color.a * end_b.w);
+    return line_vertex(vi, a, b, color_a, color_b);
 }
 
 @fragment

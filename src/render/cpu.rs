@@ -1,14 +1,15 @@
 //! The CPU splatter: the render shader's drawing done on the CPU, for `--backend cpu` and
 //! machines without an adapter. Same projection, colours, disc shape, opacities and draw order
-//! (grid, markers, springs, particles); lines are one-pixel-wide rectangles (the rasterisation
-//! of Vulkan's strict lines, which lavapipe and most GPUs use), blending is in 8-bit sRGB like
-//! an `Rgba8Unorm` target.
+//! (grid, markers, springs, particles), blending in 8-bit sRGB like an `Rgba8Unorm` target.
+//! Lines are the GPU's line quads, rasterised as the GPU rasterises triangles (corners snapped
+//! to 1/256 pixel, pixel centres inside, top-left rule), so the two agree by construction on
+//! every backend rather than imitating one backend's line rule.
 
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use image::RgbaImage;
 
 use super::{particle_color, project_clip, Geometry, View, BACKGROUND};
-use super::{GRID_COLOR, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA};
+use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA};
 use crate::layout::Particle;
 use crate::scene::Scene;
 
@@ -161,92 +162,195 @@ fn disc(canvas: &mut Canvas, cx: f32, cy: f32, reach: f32, ink: impl Fn(f32, f32
     }
 }
 
+/// `a` to `b` at t, as the shader writes it: `a (1 - t) + b t` (exact at both ends).
 fn mix_ink(a: Ink, b: Ink, t: f32) -> Ink {
-    let c = |i: usize| a.0[i] + (b.0[i] - a.0[i]) * t;
-    ([c(0), c(1), c(2)], a.1 + (b.1 - a.1) * t)
+    let c = |i: usize| a.0[i] * (1.0 - t) + b.0[i] * t;
+    ([c(0), c(1), c(2)], a.1 * (1.0 - t) + b.1 * t)
 }
 
-/// A one-pixel-wide line between two clip-space points, clipped to the depth range [0, w] like
-/// the GPU's clipper, colour and opacity interpolated along it.
+/// Sub-pixel precision of the rasteriser imitated: vertex positions snap to 1/256 pixel before
+/// the coverage test (llvmpipe and lavapipe use 8 bits, as most GPUs do).
+const SUBPIXEL: f32 = 256.0;
+
+/// The quad of one line, built as the shader's `line_vertex` builds it, formula for formula.
+struct LineQuad {
+    /// Corners in pixels, in the shader's order: a-, a+, b+, b- (a, b: the clipped ends; -, +:
+    /// the side of the segment). Its two triangles are (a-, a+, b+) and (a-, b+, b-).
+    corners: [Vec2; 4],
+    /// The clipped ends in pixels.
+    a: Vec2,
+    b: Vec2,
+    /// 1 / w at the clipped ends.
+    inv_w: [f32; 2],
+    /// Colour and opacity at the clipped ends.
+    ink: [Ink; 2],
+}
+
+impl LineQuad {
+    /// The quad of the segment from clip-space `a` to `b` in a `width` x `height` image:
+    /// clipped to the depth range 0 <= z <= w in clip space, projected to pixels, each end
+    /// offset by half of [`LINE_WIDTH`] along the screen-space normal. `None` where the shader
+    /// culls: wholly outside the depth range, or of zero (or non-finite) length on screen.
+    fn new(a: Vec4, b: Vec4, ink_a: Ink, ink_b: Ink, width: f32, height: f32) -> Option<Self> {
+        // z >= 0, then w - z >= 0: f(t) = f(a) + t (f(b) - f(a)).
+        let (mut t0, mut t1) = (0.0f32, 1.0f32);
+        for (fa, fb) in [(a.z, b.z), (a.w - a.z, b.w - b.z)] {
+            if fa < 0.0 && fb < 0.0 {
+                return None;
+            }
+            if fa < 0.0 {
+                t0 = t0.max(fa / (fa - fb));
+            } else if fb < 0.0 {
+                t1 = t1.min(fa / (fa - fb));
+            }
+        }
+        // Culls unless t1 > t0 (so also for NaN), as the shader's `!(t1 > t0)` does.
+        if t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        let ca = a * (1.0 - t0) + b * t0;
+        let cb = a * (1.0 - t1) + b * t1;
+        if !(ca.w > 0.0 && cb.w > 0.0) {
+            return None;
+        }
+        let to_px = |c: Vec4| {
+            Vec2::new(
+                (c.x / c.w + 1.0) * 0.5 * width,
+                (1.0 - c.y / c.w) * 0.5 * height,
+            )
+        };
+        let (pa, pb) = (to_px(ca), to_px(cb));
+        let d = pb - pa;
+        let len = (d.x * d.x + d.y * d.y).sqrt();
+        if !(len > 0.0 && len < 3.0e38) {
+            return None;
+        }
+        let normal = Vec2::new(-d.y, d.x) * (0.5 * LINE_WIDTH / len);
+        Some(LineQuad {
+            corners: [pa - normal, pa + normal, pb + normal, pb - normal],
+            a: pa,
+            b: pb,
+            inv_w: [ca.w.recip(), cb.w.recip()],
+            ink: [mix_ink(ink_a, ink_b, t0), mix_ink(ink_a, ink_b, t1)],
+        })
+    }
+
+    /// The colour and opacity at pixel centre `p`: perspective-correct along the segment, as
+    /// the GPU interpolates the corners' outputs (across the quad they vary along it only).
+    fn ink_at(&self, p: Vec2) -> Ink {
+        let d = self.b - self.a;
+        let s = ((p - self.a).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+        let [inv_wa, inv_wb] = self.inv_w;
+        let t = s * inv_wb / ((1.0 - s) * inv_wa + s * inv_wb);
+        mix_ink(self.ink[0], self.ink[1], t)
+    }
+}
+
+/// A triangle in snapped sub-pixel coordinates, wound so that its inside is where every edge
+/// function is positive.
+struct Triangle {
+    v: [[i64; 2]; 3],
+}
+
+impl Triangle {
+    /// `None` for a triangle of zero area (the GPU draws nothing of it).
+    fn new(v: [[i64; 2]; 3]) -> Option<Triangle> {
+        let area = edge(v[0], v[1], v[2]);
+        match area.cmp(&0) {
+            std::cmp::Ordering::Equal => None,
+            std::cmp::Ordering::Greater => Some(Triangle { v }),
+            std::cmp::Ordering::Less => Some(Triangle {
+                v: [v[0], v[2], v[1]],
+            }),
+        }
+    }
+
+    /// Whether the point `p` (sub-pixel units) is covered: strictly inside, or on a top or left
+    /// edge (the fill convention of D3D, Vulkan and GL implementations alike, so that a pixel
+    /// centre on the edge two triangles share is drawn once).
+    fn covers(&self, p: [i64; 2]) -> bool {
+        (0..3).all(|k| {
+            let (a, b) = (self.v[k], self.v[(k + 1) % 3]);
+            let e = edge(a, b, p);
+            // x right, y down, inside to the left of a -> b in these coordinates: a left edge
+            // goes up (its inside is to its right on screen), a top edge goes right.
+            let top_left = b[1] < a[1] || (b[1] == a[1] && b[0] > a[0]);
+            e > 0 || (e == 0 && top_left)
+        })
+    }
+}
+
+/// Twice the signed area of (a, b, p): positive when p is on the inside of edge a -> b of a
+/// positively wound triangle. Exact (i128) for any snapped coordinates.
+fn edge(a: [i64; 2], b: [i64; 2], p: [i64; 2]) -> i128 {
+    let d = |u: i64, v: i64| u as i128 - v as i128;
+    d(b[0], a[0]) * d(p[1], a[1]) - d(b[1], a[1]) * d(p[0], a[0])
+}
+
+/// A line between two clip-space points, colour and opacity interpolated along it, drawn as the
+/// GPU draws it: the quad of [`LineQuad::new`], its corners snapped to the sub-pixel grid, its
+/// two triangles each filling the pixels whose centres they cover (top-left rule).
 fn line(canvas: &mut Canvas, a: Vec4, b: Vec4, ink_a: Ink, ink_b: Ink) {
-    // Clip against z >= 0 and z <= w: f(t) = f(a) + t (f(b) - f(a)) >= 0.
-    let (mut t0, mut t1) = (0.0f32, 1.0f32);
-    for (fa, fb) in [(a.z, b.z), (a.w - a.z, b.w - b.z)] {
-        if fa < 0.0 && fb < 0.0 {
-            return;
-        }
-        if fa < 0.0 {
-            t0 = t0.max(fa / (fa - fb));
-        } else if fb < 0.0 {
-            t1 = t1.min(fa / (fa - fb));
-        }
-    }
-    if t1 <= t0 {
+    let (w, h) = (canvas.width, canvas.height);
+    let Some(quad) = LineQuad::new(a, b, ink_a, ink_b, w as f32, h as f32) else {
         return;
-    }
-    let (clip_a, clip_b) = (a.lerp(b, t0), a.lerp(b, t1));
-    let (ink_a, ink_b) = (mix_ink(ink_a, ink_b, t0), mix_ink(ink_a, ink_b, t1));
-    let (w, h) = (canvas.width as f32, canvas.height as f32);
-    let to_px = |c: Vec4| ((c.x / c.w + 1.0) * 0.5 * w, (1.0 - c.y / c.w) * 0.5 * h);
-    if clip_a.w <= 0.0 || clip_b.w <= 0.0 {
-        return;
-    }
-    let (inv_wa, inv_wb) = (clip_a.w.recip(), clip_b.w.recip());
-    let (x0, y0) = to_px(clip_a);
-    let (x1, y1) = to_px(clip_b);
-    let (dx, dy) = (x1 - x0, y1 - y0);
-    if !(dx.is_finite() && dy.is_finite()) {
-        return;
-    }
-    let len = dx.hypot(dy);
-    if len == 0.0 {
-        return;
-    }
-    // Rasterised like the GPU's (strict) lines: a rectangle one pixel wide centred on the
-    // segment, ends square at the endpoints; a pixel is drawn when its centre is inside.
-    // Walk the major axis one pixel centre at a time and fill the minor-axis interval there.
-    let x_major = dx.abs() >= dy.abs();
-    // Swap to (major, minor) coordinates.
-    let (a0, b0, da, db, limit_a, limit_b) = if x_major {
-        (x0, y0, dx, dy, w, h)
-    } else {
-        (y0, x0, dy, dx, h, w)
     };
-    let (ua, ub) = (da / len, db / len);
-    // The rectangle's corners along the major axis bound the centres to visit.
-    let reach_a = 0.5 * ub.abs();
-    let lo = (a0.min(a0 + da) - reach_a - 0.5).ceil().max(0.0);
-    let hi = (a0.max(a0 + da) + reach_a - 0.5).floor().min(limit_a - 1.0);
-    let mut i = lo;
-    while i <= hi {
-        let ca = i + 0.5 - a0;
-        // Minor offsets q (from b0) with 0 <= ca ua + q ub <= len and |q ua - ca ub| <= 1/2;
-        // |ua| >= 1/sqrt 2, so the second always bounds q.
-        let mid = ca * ub / ua;
-        let half = 0.5 / ua.abs();
-        let (mut q0, mut q1) = (mid - half, mid + half);
-        if ub != 0.0 {
-            let (e0, e1) = ((-ca * ua) / ub, (len - ca * ua) / ub);
-            q0 = q0.max(e0.min(e1));
-            q1 = q1.min(e0.max(e1));
-        } else if !(0.0..=len).contains(&(ca * ua)) {
-            i += 1.0;
+    // Clamped (2^42 pixels away) so that differences and products stay exact in i64 and
+    // i128; a corner that far off screen is beyond any rasteriser's range anyway.
+    const FAR: i64 = 1 << 50;
+    let snap = |v: f32| ((v * SUBPIXEL).round_ties_even() as i64).clamp(-FAR, FAR);
+    let q = quad.corners.map(|c| [snap(c.x), snap(c.y)]);
+    let triangles: Vec<Triangle> = [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+        .into_iter()
+        .filter_map(Triangle::new)
+        .collect();
+    if triangles.is_empty() {
+        return;
+    }
+    let unit = SUBPIXEL as i64;
+    let half = unit / 2;
+    // Pixel j's centre is at j * unit + half.
+    let (ymin, ymax) = q.iter().fold((i64::MAX, i64::MIN), |(lo, hi), c| {
+        (lo.min(c[1]), hi.max(c[1]))
+    });
+    let first_row = (ymin - half).div_euclid(unit).max(0);
+    let last_row = (ymax - half).div_euclid(unit).min(h as i64 - 1);
+    for row in first_row..=last_row {
+        let yc = row * unit + half;
+        // Where the row's centre line crosses the quad's outline, widened by a pixel each way
+        // (the exact test below decides).
+        let (mut xmin, mut xmax) = (f64::MAX, f64::MIN);
+        for k in 0..4 {
+            let (p, r) = (q[k], q[(k + 1) % 4]);
+            let (py, ry) = (p[1] - yc, r[1] - yc);
+            if (py > 0 && ry > 0) || (py < 0 && ry < 0) {
+                continue;
+            }
+            if py == ry {
+                xmin = xmin.min(p[0].min(r[0]) as f64);
+                xmax = xmax.max(p[0].max(r[0]) as f64);
+            } else {
+                let x = p[0] as f64 + (r[0] - p[0]) as f64 * (-py as f64) / (ry - py) as f64;
+                xmin = xmin.min(x);
+                xmax = xmax.max(x);
+            }
+        }
+        if xmin > xmax {
             continue;
         }
-        // Half-open, [q0, q1): a centre exactly on the far edge is left out (the top-left rule).
-        let first = (b0 + q0 - 0.5).ceil().max(0.0);
-        let last = ((b0 + q1 - 0.5).ceil() - 1.0).min(limit_b - 1.0);
-        let mut j = first;
-        while j <= last {
-            let cb = j + 0.5 - b0;
-            let t = ((ca * ua + cb * ub) / len).clamp(0.0, 1.0);
-            // Perspective-correct, like the GPU's interpolation of vertex outputs.
-            let t = t * inv_wb / ((1.0 - t) * inv_wa + t * inv_wb);
-            let (rgb, alpha) = mix_ink(ink_a, ink_b, t);
-            let (x, y) = if x_major { (i, j) } else { (j, i) };
-            canvas.blend(x as i64, y as i64, rgb, alpha);
-            j += 1.0;
+        let unit_f = unit as f64;
+        let first = (((xmin - half as f64) / unit_f).floor() - 1.0).max(0.0) as i64;
+        let last = (((xmax - half as f64) / unit_f).ceil() + 1.0).min(w as f64 - 1.0) as i64;
+        for col in first..=last {
+            let centre = [col * unit + half, yc];
+            let hits = triangles.iter().filter(|t| t.covers(centre)).count();
+            if hits == 0 {
+                continue;
+            }
+            let (rgb, alpha) = quad.ink_at(Vec2::new(col as f32 + 0.5, row as f32 + 0.5));
+            for _ in 0..hits {
+                canvas.blend(col, row, rgb, alpha);
+            }
         }
-        i += 1.0;
     }
 }

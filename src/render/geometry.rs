@@ -6,11 +6,19 @@ use glam::Vec3;
 use super::{View, FRAMING_ELEVATION};
 use crate::scene::Scene;
 
+/// Width in pixels of spring and plane grid lines. Both renderers draw a line as a quad this
+/// wide around the projected segment, ends cut square at the endpoints (no caps, so the
+/// segments of a grid line join without overlapping); a pixel is drawn when its centre is
+/// inside. One pixel reads as a thin line at every image size and lights about one pixel per
+/// pixel of length, like the one-pixel lines it replaces.
+pub const LINE_WIDTH: f32 = 1.0;
+
 /// The fixed geometry of a render besides the particles, built once.
 pub(crate) struct Geometry {
     /// Spring endpoints as pairs of particle ids.
     pub springs: Vec<[u32; 2]>,
-    /// Plane grids as a line list, `[x, y, z, fade]` per vertex.
+    /// Plane grids as a line list, `[x, y, z, fade]` per vertex: vertices 2k and 2k + 1 are
+    /// the ends of segment k (one quad instance on the GPU).
     pub grid: Vec<[f32; 4]>,
     /// Attractor centres, `[x, y, z, 1]` each.
     pub markers: Vec<[f32; 4]>,

@@ -1,11 +1,13 @@
-//! The GPU renderer: three render pipelines over the engine's own particle buffer, drawing
-//! into an offscreen `Rgba8Unorm` texture that is copied into a row-padded readback buffer.
+//! The GPU renderer: four render pipelines (grid, markers, springs, particles) over the
+//! engine's own particle buffer, drawing into an offscreen `Rgba8Unorm` texture that is copied
+//! into a row-padded readback buffer. Everything is drawn as instanced triangles, six vertices
+//! per instance: lines too, as quads (see `line_vertex` in the shader).
 
 use image::RgbaImage;
 use wgpu::util::DeviceExt;
 
 use super::{Geometry, View, BACKGROUND, SHADER};
-use super::{GRID_COLOR, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
+use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::shaders::COMMON;
 use crate::error::{Error, Result};
@@ -36,7 +38,8 @@ struct RenderUniforms {
     marker_color: [f32; 4],
     marker_radius: f32,
     mass_ref: f32,
-    pad: [f32; 2],
+    line_width: f32,
+    pad: f32,
 }
 
 impl RenderUniforms {
@@ -57,7 +60,8 @@ impl RenderUniforms {
             marker_color: MARKER_COLOR,
             marker_radius: view.marker_radius(),
             mass_ref: view.mass_ref,
-            pad: [0.0; 2],
+            line_width: LINE_WIDTH,
+            pad: 0.0,
         }
     }
 }
@@ -272,18 +276,31 @@ impl GpuRenderer {
                 ],
                 "vs_spring",
                 "fs_line",
-                wgpu::PrimitiveTopology::LineList,
+                wgpu::PrimitiveTopology::TriangleList,
                 &[],
             );
-            Some((draw, 2 * pairs.len() as u32))
+            Some((draw, pairs.len() as u32))
         };
         let float4 = [wgpu::VertexAttribute {
             format: wgpu::VertexFormat::Float32x4,
             offset: 0,
             shader_location: 0,
         }];
+        // A grid segment's two ends, [x, y, z, fade] each.
+        let segment_ends = [
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 0,
+                shader_location: 0,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 16,
+                shader_location: 1,
+            },
+        ];
         let grid_vertices = &geometry.grid;
-        let grid = if grid_vertices.is_empty() || !view.layers.grid {
+        let grid = if grid_vertices.len() < 2 || !view.layers.grid {
             None
         } else {
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -296,14 +313,14 @@ impl GpuRenderer {
                 &[(UNIFORMS, UNIFORM, &uniforms)],
                 "vs_grid",
                 "fs_line",
-                wgpu::PrimitiveTopology::LineList,
+                wgpu::PrimitiveTopology::TriangleList,
                 &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 16,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &float4,
+                    array_stride: 32,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &segment_ends,
                 })],
             );
-            Some((draw, buffer, grid_vertices.len() as u32))
+            Some((draw, buffer, grid_vertices.len() as u32 / 2))
         };
         let markers = if geometry.markers.is_empty() || !view.layers.markers {
             None
@@ -379,7 +396,7 @@ impl GpuRenderer {
                 pass.set_pipeline(&draw.pipeline);
                 pass.set_bind_group(0, &draw.bind_group, &[]);
                 pass.set_vertex_buffer(0, buffer.slice(..));
-                pass.draw(0..*count, 0..1);
+                pass.draw(0..6, 0..*count);
             }
             if let Some((draw, buffer, count)) = &self.markers {
                 pass.set_pipeline(&draw.pipeline);
@@ -390,7 +407,7 @@ impl GpuRenderer {
             if let Some((draw, count)) = &self.springs {
                 pass.set_pipeline(&draw.pipeline);
                 pass.set_bind_group(0, &draw.bind_group, &[]);
-                pass.draw(0..*count, 0..1);
+                pass.draw(0..6, 0..*count);
             }
             if self.draw_points {
                 pass.set_pipeline(&self.points.pipeline);

@@ -9,13 +9,17 @@
 //!   engine's particle storage buffer directly; the steps between two frames are submitted
 //!   without waiting and only the finished image is copied back (rows padded to 256 bytes);
 //! * on the CPU ([`render_cpu`]) by a small splatter ([`render_image_cpu`]) with the same
-//!   camera, colours, disc shape and draw order; the two agree pixel for pixel except at the
-//!   edges of lines and discs.
+//!   camera, colours, disc shape, line quads and draw order; the two agree pixel for pixel
+//!   except for a few faint pixels, a unit of 8-bit blend rounding apart, and the odd pixel
+//!   whose centre is within float rounding of an edge (`tests/render.rs` measures both).
 //!
 //! Draw order (no depth buffer, everything alpha-blended over a dark background): the scene's
 //! planes as a faint grid, a small ring at each attractor's centre, then springs as thin lines
 //! coloured by their end particles, then the particles as round anti-aliased discs, in id
-//! order.
+//! order. Lines (grid and springs) are quads [`LINE_WIDTH`] pixels wide, never the backend's
+//! line primitive, whose rasterisation differs between backends: GL drivers such as Mesa's
+//! use the diamond-exit rule, Vulkan implementations rectangles. [`View::layers`] can leave
+//! parts out (the tests compare each part alone).
 //!
 //! **Default camera.** A three-quarter view from above ([`Camera::framing_points`]: 35 degrees
 //! around, 28 degrees down, 40 degree field of view) of the scene's *motion envelope*: its
@@ -51,7 +55,7 @@ pub use color::{
 };
 pub use cpu::render_image_cpu;
 pub use frames::{frame_path, list_frames, render_cpu, render_gpu, Rendered};
-pub use geometry::grid_lines;
+pub use geometry::{grid_lines, LINE_WIDTH};
 pub use gpu::render_image_gpu;
 pub use options::{parse_size, ColorMode, RenderOptions, DEFAULT_FRAMES, DEFAULT_SIZE, MAX_SIZE};
 pub use sheet::{
