@@ -1,7 +1,9 @@
 //! Offscreen rendering: frames of the asked size and count that decode, particles land where
 //! the camera projects them, rows survive the 256-byte copy alignment, and the GPU render and
-//! the CPU splatter light the same pixels. GPU tests print `SKIPPED GPU TEST` without an
-//! adapter (and fail with `MOTES_REQUIRE_GPU=1`).
+//! the CPU splatter light the same pixels in the same colours: discs, spring lines and plane
+//! grid lines each alone (they rasterise differently) and all together. The comparators are
+//! tested too: a colour-rotated or one-pixel-shifted image must fail them. GPU tests print
+//! `SKIPPED GPU TEST` without an adapter (and fail with `MOTES_REQUIRE_GPU=1`).
 
 mod common;
 
@@ -13,7 +15,7 @@ use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::render::{
     contact_sheet, list_frames, parse_size, render_cpu, render_gpu, render_image_cpu,
-    render_image_gpu, sheet_from_dir, Camera, ColorMode, RenderOptions, View, BACKGROUND,
+    render_image_gpu, sheet_from_dir, Camera, ColorMode, Layers, RenderOptions, View, BACKGROUND,
 };
 use motes::scene::{ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
@@ -79,6 +81,71 @@ fn sheet_scene() -> Scene {
         }
     }
     b.build().expect("valid scene")
+}
+
+/// An 8 x 8 sheet with structural and shear springs, particles of seven masses (discs of
+/// several sizes), over a floor and beside a tilted wall (two grids, each cut away where it
+/// passes behind the other): every part of an image, several ways.
+fn parts_scene() -> Scene {
+    let n = 8u32;
+    let mut b = Scene::builder()
+        .dt(0.002)
+        .steps(10)
+        .gravity(Vec3::new(0.0, -9.81, 0.0))
+        .plane(Plane::new(Vec3::new(0.0, -0.5, 0.0), Vec3::Y))
+        .plane(Plane::new(
+            Vec3::new(1.1, 0.0, 0.0),
+            Vec3::new(-1.0, 0.4, 0.2),
+        ));
+    let step = 1.5 / (n - 1) as f32;
+    for j in 0..n {
+        for i in 0..n {
+            let lift = 0.04 * ((i * 7 + j * 3) % 5) as f32;
+            let p = Vec3::new(i as f32 * step - 0.75, 0.3 + lift, j as f32 * step - 0.75);
+            let init = ParticleInit::new(p, 0.01 * (1 + (i * 13 + j * 5) % 7) as f32);
+            b = b.particle(if j == 0 { init.pinned() } else { init });
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let id = j * n + i;
+            if i + 1 < n {
+                b = b.spring(Spring::new(id, id + 1, 50.0, 0.01));
+            }
+            if j + 1 < n {
+                b = b.spring(Spring::new(id, id + n, 50.0, 0.01));
+            }
+            if i + 1 < n && j + 1 < n {
+                b = b.spring(Spring::new(id, id + n + 1, 50.0, 0.01));
+            }
+        }
+    }
+    b.build().expect("valid scene")
+}
+
+/// Cameras for the part-by-part comparisons: the default three-quarter framing of the scene's
+/// box; a low one close to the floor, where the grid's lines crowd toward the horizon and the
+/// springs cross at grazing angles; and one among the particles, so that springs pass behind
+/// it and are clipped at the near plane.
+fn part_cameras() -> [Camera; 3] {
+    let framed = Camera::framing(
+        Vec3::new(-1.0, -0.5, -1.0),
+        Vec3::new(1.0, 0.5, 1.0),
+        4.0 / 3.0,
+    );
+    let low = Camera {
+        eye: Vec3::new(-1.6, -0.2, 2.0),
+        target: Vec3::new(0.2, -0.1, 0.0),
+        up: Vec3::Y,
+        fov_y_degrees: 50.0,
+    };
+    let inside = Camera {
+        eye: Vec3::new(0.05, 0.33, 0.1),
+        target: Vec3::new(-0.3, 0.1, -1.0),
+        up: Vec3::Y,
+        fov_y_degrees: 60.0,
+    };
+    [framed, low, inside]
 }
 
 fn background() -> [u8; 3] {
@@ -154,7 +221,7 @@ fn check_projection(image: &RgbaImage, view: &View) {
         far.2
     );
     // Lit pixels are few and near the points: nothing smeared across the image.
-    let lit_count = lit(image, 24).iter().filter(|l| **l).count();
+    let lit_count = lit(image, LIT).iter().filter(|l| **l).count();
     let disc = std::f32::consts::PI * (view.point_size * 0.5 + 1.0).powi(2);
     assert!(
         lit_count as f32 <= projected.len() as f32 * disc,
@@ -189,7 +256,7 @@ fn check_frames(frames: &[PathBuf], count: usize, size: (u32, u32)) {
         let image = image::open(f).expect("a decodable PNG").to_rgba8();
         assert_eq!(image.dimensions(), size, "{}", f.display());
         assert!(
-            lit(&image, 24).iter().any(|l| *l),
+            lit(&image, LIT).iter().any(|l| *l),
             "{} is blank",
             f.display()
         );
@@ -235,28 +302,352 @@ fn gpu_image_with_unaligned_rows() {
             check_projection(&image, &view);
             // And it matches the CPU splatter row for row.
             let cpu = render_image_cpu(&scene.initial_particles(), &scene, &view);
-            assert_lit_agree(&image, &cpu, "333 px wide");
+            assert_agree(&image, &cpu, DISCS, "333 px wide");
         }
     }
 }
 
-fn assert_lit_agree(gpu: &RgbaImage, cpu: &RgbaImage, what: &str) {
-    let a = lit(gpu, 24);
-    let b = lit(cpu, 24);
-    let lit_gpu = a.iter().filter(|l| **l).count();
-    let lit_cpu = b.iter().filter(|l| **l).count();
-    let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
-    let allowed = (lit_gpu.max(lit_cpu) / 50).max(30);
-    eprintln!("{what}: gpu {lit_gpu} lit, cpu {lit_cpu} lit, {differ} differ (allowed {allowed})");
-    assert!(lit_gpu > 0 && lit_cpu > 0, "{what}: blank image");
+/// A pixel is lit when its channels differ from the background by more than this in sum.
+const LIT: u32 = 24;
+
+/// How many pixels may be lit in only one of the GPU and CPU images, for a part drawn alone
+/// (or for everything at once): a fraction of the lit pixels, at least a few.
+#[derive(Clone, Copy, Debug)]
+struct Allowance {
+    what: &'static str,
+    fraction: f64,
+    at_least: usize,
+}
+
+impl Allowance {
+    fn pixels(&self, lit: usize) -> usize {
+        ((lit as f64 * self.fraction).ceil() as usize).max(self.at_least)
+    }
+}
+
+// Measured on llvmpipe (LLVM 15) through GL and through Vulkan (lavapipe), which light the
+// same pixels in every image of this file: the largest share of pixels lit in only one of the
+// GPU and CPU images, over the scenes, cameras, sizes and colour modes below, was
+//   discs      0.21% (3 of 1463 lit; 3 of 412 = 0.73% in the small image of the inside camera)
+//   springs    0.04% (1 of 2689; most images 0)
+//   grid       0.48% (25 of 5167)
+//   everything 0.33% (26 of 7822)
+// Each allowance is about twice that share (0.1% for springs), and never fewer pixels than
+// twice the most seen in a small image (6 for discs, 2 for springs; 6 for the grid and for
+// everything, where the share is larger anyway). Such pixels are faint ones whose ink is at LIT give or take one unit of 8-bit blend rounding (a disc's
+// anti-aliased rim; the grid where its faded lines crowd toward the horizon), and now and then
+// one whose centre lies within float rounding of a quad's edge, where the GPU's corners and the
+// CPU's, equal to a few ulps, fall either side.
+const DISCS: Allowance = Allowance {
+    what: "discs",
+    fraction: 0.004,
+    at_least: 6,
+};
+const SPRINGS: Allowance = Allowance {
+    what: "springs",
+    fraction: 0.001,
+    at_least: 2,
+};
+const GRID: Allowance = Allowance {
+    what: "grid",
+    fraction: 0.01,
+    at_least: 6,
+};
+const EVERYTHING: Allowance = Allowance {
+    what: "everything",
+    fraction: 0.007,
+    at_least: 6,
+};
+
+/// Two pixels lit in both images have the same colour when their channels differ by at most
+/// this in sum. Measured: 99% of the pixels lit in both are within 3 in every image here (7 in
+/// the worst view tried while choosing, ten faint grid lines crossing at the horizon, each
+/// rounded by a unit), and all within 5 except where a line's coverage differs as above. 12
+/// leaves room for a unit of rounding per channel per layer of three overlapping layers, and
+/// stays below what rotating the channels does to the faintest lit pixel (a grid pixel at
+/// LIT changes by about 15; discs and springs by far more).
+const SAME_COLOR: i32 = 12;
+/// The share of the pixels lit in both that must have the same colour.
+const SAME_COLOR_SHARE: f64 = 0.99;
+
+/// How a GPU image and a CPU image of the same state compare.
+#[derive(Clone, Debug)]
+struct Agreement {
+    lit_gpu: usize,
+    lit_cpu: usize,
+    /// Pixels lit in only one of the two.
+    only_one: usize,
+    /// Pixels lit in both.
+    both: usize,
+    /// Pixels lit in both whose colours are within SAME_COLOR.
+    same_color: usize,
+    /// The largest colour difference among the pixels lit in both.
+    worst_color: i32,
+    /// The colour difference that 99% of the pixels lit in both are within.
+    color_p99: i32,
+}
+
+fn agreement(gpu: &RgbaImage, cpu: &RgbaImage) -> Agreement {
+    assert_eq!(gpu.dimensions(), cpu.dimensions());
+    let mut a = Agreement {
+        lit_gpu: 0,
+        lit_cpu: 0,
+        only_one: 0,
+        both: 0,
+        same_color: 0,
+        worst_color: 0,
+        color_p99: 0,
+    };
+    // Colour differences (sums over three channels) of the pixels lit in both, counted.
+    let mut histogram = vec![0usize; 3 * 255 + 1];
+    for (y, row) in gpu.rows().enumerate() {
+        for (x, pg) in row.enumerate() {
+            let (g, c) = (
+                ink(gpu, x as u32, y as u32) > LIT,
+                ink(cpu, x as u32, y as u32) > LIT,
+            );
+            a.lit_gpu += g as usize;
+            a.lit_cpu += c as usize;
+            a.only_one += (g != c) as usize;
+            if g && c {
+                let pc = cpu.get_pixel(x as u32, y as u32);
+                let d: i32 = (0..3).map(|k| (pg[k] as i32 - pc[k] as i32).abs()).sum();
+                a.both += 1;
+                a.same_color += (d <= SAME_COLOR) as usize;
+                a.worst_color = a.worst_color.max(d);
+                histogram[d as usize] += 1;
+            }
+        }
+    }
+    let mut seen = 0;
+    for (d, count) in histogram.iter().enumerate() {
+        seen += count;
+        if seen as f64 >= 0.99 * a.both as f64 {
+            a.color_p99 = d as i32;
+            break;
+        }
+    }
+    a
+}
+
+impl Agreement {
+    /// The lit comparator: few pixels lit in only one image.
+    fn lit_check(&self, allowance: Allowance) -> Result<(), String> {
+        let allowed = allowance.pixels(self.lit_gpu.max(self.lit_cpu));
+        if self.lit_gpu == 0 || self.lit_cpu == 0 {
+            return Err(format!(
+                "a blank image: GPU {} lit, CPU {} lit",
+                self.lit_gpu, self.lit_cpu
+            ));
+        }
+        if self.only_one > allowed {
+            return Err(format!(
+                "{} pixels lit in only one of the GPU ({} lit) and CPU ({} lit) renders, allowed {allowed} for {}",
+                self.only_one, self.lit_gpu, self.lit_cpu, allowance.what
+            ));
+        }
+        Ok(())
+    }
+
+    /// The colour comparator: the pixels lit in both images have the same colour.
+    fn color_check(&self) -> Result<(), String> {
+        if self.both == 0 {
+            return Err("no pixel lit in both images".into());
+        }
+        if (self.same_color as f64) < SAME_COLOR_SHARE * self.both as f64 {
+            return Err(format!(
+                "only {} of the {} pixels lit in both images are within {SAME_COLOR} of each other (worst {})",
+                self.same_color, self.both, self.worst_color
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The GPU and CPU images light the same pixels, in the same colours.
+fn assert_agree(gpu: &RgbaImage, cpu: &RgbaImage, allowance: Allowance, what: &str) {
+    let a = agreement(gpu, cpu);
+    let share = |n: usize, of: usize| 100.0 * n as f64 / of.max(1) as f64;
+    eprintln!(
+        "{what}: GPU {} lit, CPU {} lit, {} in only one ({:.3}%, allowed {}); {} lit in both, {:.2}% within {SAME_COLOR} (99% within {}, worst {})",
+        a.lit_gpu,
+        a.lit_cpu,
+        a.only_one,
+        share(a.only_one, a.lit_gpu.max(a.lit_cpu)),
+        allowance.pixels(a.lit_gpu.max(a.lit_cpu)),
+        a.both,
+        share(a.same_color, a.both),
+        a.color_p99,
+        a.worst_color
+    );
+    if let Err(e) = a.lit_check(allowance).and_then(|_| a.color_check()) {
+        panic!("{what}: {e}");
+    }
+}
+
+/// `image` with its channels rotated (R <- G <- B <- R).
+fn rotate_channels(image: &RgbaImage) -> RgbaImage {
+    let mut out = image.clone();
+    for p in out.pixels_mut() {
+        p.0 = [p[1], p[2], p[0], p[3]];
+    }
+    out
+}
+
+/// `image` moved by (dx, dy) pixels, background coming in at the edge.
+fn shift(image: &RgbaImage, dx: i64, dy: i64) -> RgbaImage {
+    let bg = background();
+    let mut out = RgbaImage::from_pixel(
+        image.width(),
+        image.height(),
+        image::Rgba([bg[0], bg[1], bg[2], 255]),
+    );
+    for (x, y, p) in image.enumerate_pixels() {
+        let (tx, ty) = (x as i64 + dx, y as i64 + dy);
+        if tx >= 0 && ty >= 0 && tx < image.width() as i64 && ty < image.height() as i64 {
+            out.put_pixel(tx as u32, ty as u32, *p);
+        }
+    }
+    out
+}
+
+/// The comparators reject `image` with its colours rotated (colour check) and moved by one
+/// pixel either way (lit check) when compared with `reference`.
+fn assert_comparators_reject(image: &RgbaImage, reference: &RgbaImage, allowance: Allowance) {
+    let rotated = agreement(&rotate_channels(image), reference);
     assert!(
-        differ <= allowed,
-        "{what}: {differ} pixels lit in only one of the GPU ({lit_gpu} lit) and CPU ({lit_cpu} lit) renders, allowed {allowed}"
+        rotated.color_check().is_err(),
+        "{}: rotated colours pass the colour check: {rotated:?}",
+        allowance.what
+    );
+    for (dx, dy) in [(1, 0), (0, 1), (-1, 0), (0, -1)] {
+        let moved = agreement(&shift(image, dx, dy), reference);
+        assert!(
+            moved.lit_check(allowance).is_err(),
+            "{}: an image moved by ({dx}, {dy}) passes the lit check: {moved:?}",
+            allowance.what
+        );
+    }
+}
+
+/// Each part alone (and all together): the parts scene after a few steps from both cameras at
+/// two sizes, one odd, drawn by the GPU and by the CPU splatter.
+fn compare_part(layers: Layers, allowance: Allowance) {
+    let Some(ctx) = common::gpu_context() else {
+        return;
+    };
+    let scene = parts_scene();
+    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    gpu.step(10).unwrap();
+    let state = gpu.particles().unwrap();
+    for (c, camera) in part_cameras().into_iter().enumerate() {
+        for (w, h) in [(320, 240), (333, 211)] {
+            let mut view = View::with_camera(&scene, camera, w, h);
+            if c == 2 {
+                let vp = view.view_proj();
+                let depth = |id: u32| (vp * Vec3::from(state[id as usize].position).extend(1.0)).z;
+                assert!(
+                    scene
+                        .springs
+                        .iter()
+                        .any(|s| (depth(s.a) < 0.0) != (depth(s.b) < 0.0)),
+                    "the inside camera clips no spring at the near plane"
+                );
+            }
+            view.layers = layers;
+            view.extent = (Vec3::new(-1.0, -0.5, -1.0), Vec3::new(1.0, 0.5, 1.0));
+            let g = render_image_gpu(&gpu, &scene, &view).unwrap();
+            let cpu = render_image_cpu(&state, &scene, &view);
+            let what = format!("{} camera {c} {w}x{h}", allowance.what);
+            assert_agree(&g, &cpu, allowance, &what);
+            assert_comparators_reject(&g, &cpu, allowance);
+        }
+    }
+}
+
+#[test]
+fn gpu_and_cpu_agree_on_discs() {
+    compare_part(
+        Layers {
+            particles: true,
+            ..Layers::NONE
+        },
+        DISCS,
     );
 }
 
+#[test]
+fn gpu_and_cpu_agree_on_spring_lines() {
+    compare_part(
+        Layers {
+            springs: true,
+            ..Layers::NONE
+        },
+        SPRINGS,
+    );
+}
+
+#[test]
+fn gpu_and_cpu_agree_on_grid_lines() {
+    compare_part(
+        Layers {
+            grid: true,
+            ..Layers::NONE
+        },
+        GRID,
+    );
+}
+
+#[test]
+fn gpu_and_cpu_agree_on_everything() {
+    compare_part(Layers::ALL, EVERYTHING);
+}
+
+/// The comparators can fail: against the CPU image of each part itself, which they accept, a
+/// colour-rotated copy fails the colour check and a copy moved by one pixel the lit check.
+#[test]
+fn comparators_reject_rotated_colours_and_moved_images() {
+    let scene = parts_scene();
+    let state = scene.initial_particles();
+    for (layers, allowance) in [
+        (
+            Layers {
+                particles: true,
+                ..Layers::NONE
+            },
+            DISCS,
+        ),
+        (
+            Layers {
+                springs: true,
+                ..Layers::NONE
+            },
+            SPRINGS,
+        ),
+        (
+            Layers {
+                grid: true,
+                ..Layers::NONE
+            },
+            GRID,
+        ),
+        (Layers::ALL, EVERYTHING),
+    ] {
+        for camera in part_cameras() {
+            let mut view = View::with_camera(&scene, camera, 320, 240);
+            view.layers = layers;
+            view.extent = (Vec3::new(-1.0, -0.5, -1.0), Vec3::new(1.0, 0.5, 1.0));
+            let image = render_image_cpu(&state, &scene, &view);
+            let same = agreement(&image, &image);
+            assert!(same.lit_check(allowance).is_ok() && same.color_check().is_ok());
+            assert_eq!((same.only_one, same.same_color), (0, same.both));
+            assert_comparators_reject(&image, &image, allowance);
+        }
+    }
+}
+
 /// The same state drawn by the GPU and by the CPU splatter, with springs, a plane grid and
-/// every colour mode.
+/// every colour mode (each colour mode colours the discs and springs differently).
 #[test]
 fn gpu_and_cpu_light_the_same_pixels() {
     let Some(ctx) = common::gpu_context() else {
@@ -288,21 +679,8 @@ fn gpu_and_cpu_light_the_same_pixels() {
         view.extent = (Vec3::new(-1.0, -0.5, -1.0), Vec3::new(1.0, 0.5, 1.0));
         let g = render_image_gpu(&gpu, &scene, &view).unwrap();
         let c = render_image_cpu(&state, &scene, &view);
-        assert_lit_agree(&g, &c, color.name());
-        // Colours agree too where both are lit well inside a disc.
-        let mut close = 0;
-        let mut total = 0;
-        for (pg, pc) in g.pixels().zip(c.pixels()) {
-            let d: i32 = (0..3).map(|k| (pg[k] as i32 - pc[k] as i32).abs()).sum();
-            total += 1;
-            if d <= 12 {
-                close += 1;
-            }
-        }
-        assert!(
-            close as f64 >= 0.97 * total as f64,
-            "{color}: only {close} of {total} pixels within 12 of each other"
-        );
+        assert_agree(&g, &c, EVERYTHING, color.name());
+        assert_comparators_reject(&g, &c, EVERYTHING);
     }
 }
 
@@ -352,7 +730,7 @@ fn gpu_render_writes_frames_and_sheet() {
     // The last frame is the engine's final state, as the CPU splatter draws it.
     let last = image::open(&rendered.frames[2]).unwrap().to_rgba8();
     let cpu = render_image_cpu(&engine.particles().unwrap(), &scene, &rendered.view);
-    assert_lit_agree(&last, &cpu, "last frame");
+    assert_agree(&last, &cpu, EVERYTHING, "last frame");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
