@@ -266,8 +266,10 @@ impl Triangle {
     }
 
     /// Whether the point `p` (sub-pixel units) is covered: strictly inside, or on a top or left
-    /// edge (the fill convention of D3D, Vulkan and GL implementations alike, so that a pixel
-    /// centre on the edge two triangles share is drawn once).
+    /// edge, so that a pixel centre on the edge two triangles share is drawn once. (Top-left is
+    /// the convention of D3D and of Vulkan implementations; GL leaves it to the driver. A centre
+    /// exactly on an outer edge of a line quad is rare; llvmpipe through GL and through Vulkan
+    /// give the same counts of differing pixels in `tests/render.rs`.)
     fn covers(&self, p: [i64; 2]) -> bool {
         (0..3).all(|k| {
             let (a, b) = (self.v[k], self.v[(k + 1) % 3]);
