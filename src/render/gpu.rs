@@ -1,9 +1,13 @@
-//! The GPU renderer: three render pipelines over the engine's own particle buffer, drawing
-//! into an offscreen `Rgba8Unorm` texture that is copied into a row-padded readback buffer.
+//! The GPU renderer: four render pipelines (grid, markers, springs, particles) over the
+//! engine's own particle buffer, drawing into an offscreen `Rgba8Unorm` texture that is copied
+//! into a row-padded readback buffer. Everything is drawn as instanced triangles, six vertices
+//! per instance: lines too, as quads (see `line_vertex` in the shader).
 
+use image::RgbaImage;
 use wgpu::util::DeviceExt;
 
-use super::{Geometry, RenderUniforms, View, BACKGROUND, SHADER};
+use super::{Geometry, View, BACKGROUND, SHADER};
+use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::shaders::COMMON;
 use crate::error::{Error, Result};
@@ -14,6 +18,59 @@ const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const UNIFORMS: u32 = 16;
 const PARTICLES: u32 = 17;
 const SPRINGS: u32 = 18;
+
+/// The uniform block of the render shader (twin of `RenderUniforms`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct RenderUniforms {
+    view_proj: [[f32; 4]; 4],
+    up: [f32; 3],
+    point_radius: f32,
+    viewport: [f32; 2],
+    color_lo: f32,
+    color_hi: f32,
+    uniform_color: [f32; 4],
+    grid_color: [f32; 4],
+    color_mode: u32,
+    particle_count: u32,
+    point_alpha: f32,
+    spring_alpha: f32,
+    marker_color: [f32; 4],
+    marker_radius: f32,
+    mass_ref: f32,
+    line_width: f32,
+    pad: f32,
+}
+
+impl RenderUniforms {
+    fn new(view: &View, particle_count: u32) -> RenderUniforms {
+        RenderUniforms {
+            view_proj: view.view_proj().to_cols_array_2d(),
+            up: view.up.to_array(),
+            point_radius: view.point_size * 0.5,
+            viewport: [view.width as f32, view.height as f32],
+            color_lo: view.color_range.0,
+            color_hi: view.color_range.1,
+            uniform_color: [UNIFORM_COLOR[0], UNIFORM_COLOR[1], UNIFORM_COLOR[2], 1.0],
+            grid_color: GRID_COLOR,
+            color_mode: view.color.code(),
+            particle_count,
+            point_alpha: POINT_ALPHA,
+            spring_alpha: SPRING_ALPHA,
+            marker_color: MARKER_COLOR,
+            marker_radius: view.marker_radius(),
+            mass_ref: view.mass_ref,
+            line_width: LINE_WIDTH,
+            pad: 0.0,
+        }
+    }
+}
+
+/// One image of the GPU engine's current state (waits for the steps submitted so far).
+pub fn render_image_gpu(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<RgbaImage> {
+    let renderer = GpuRenderer::new(engine, scene, view)?;
+    renderer.frame()
+}
 
 struct Draw {
     pipeline: wgpu::RenderPipeline,
@@ -31,6 +88,7 @@ pub(super) struct GpuRenderer {
     readback: wgpu::Buffer,
     particle_count: u32,
     points: Draw,
+    draw_points: bool,
     springs: Option<(Draw, u32)>,
     grid: Option<(Draw, wgpu::Buffer, u32)>,
     markers: Option<(Draw, wgpu::Buffer, u32)>,
@@ -200,7 +258,7 @@ impl GpuRenderer {
             &[],
         );
         let geometry = Geometry::new(scene, view);
-        let springs = if geometry.springs.is_empty() {
+        let springs = if geometry.springs.is_empty() || !view.layers.springs {
             None
         } else {
             let pairs = &geometry.springs;
@@ -218,18 +276,31 @@ impl GpuRenderer {
                 ],
                 "vs_spring",
                 "fs_line",
-                wgpu::PrimitiveTopology::LineList,
+                wgpu::PrimitiveTopology::TriangleList,
                 &[],
             );
-            Some((draw, 2 * pairs.len() as u32))
+            Some((draw, pairs.len() as u32))
         };
         let float4 = [wgpu::VertexAttribute {
             format: wgpu::VertexFormat::Float32x4,
             offset: 0,
             shader_location: 0,
         }];
+        // A grid segment's two ends, [x, y, z, fade] each.
+        let segment_ends = [
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 0,
+                shader_location: 0,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 16,
+                shader_location: 1,
+            },
+        ];
         let grid_vertices = &geometry.grid;
-        let grid = if grid_vertices.is_empty() {
+        let grid = if grid_vertices.len() < 2 || !view.layers.grid {
             None
         } else {
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -242,16 +313,16 @@ impl GpuRenderer {
                 &[(UNIFORMS, UNIFORM, &uniforms)],
                 "vs_grid",
                 "fs_line",
-                wgpu::PrimitiveTopology::LineList,
+                wgpu::PrimitiveTopology::TriangleList,
                 &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 16,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &float4,
+                    array_stride: 32,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &segment_ends,
                 })],
             );
-            Some((draw, buffer, grid_vertices.len() as u32))
+            Some((draw, buffer, grid_vertices.len() as u32 / 2))
         };
-        let markers = if geometry.markers.is_empty() {
+        let markers = if geometry.markers.is_empty() || !view.layers.markers {
             None
         } else {
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -289,6 +360,7 @@ impl GpuRenderer {
             readback,
             particle_count,
             points,
+            draw_points: view.layers.particles,
             springs,
             grid,
             markers,
@@ -324,7 +396,7 @@ impl GpuRenderer {
                 pass.set_pipeline(&draw.pipeline);
                 pass.set_bind_group(0, &draw.bind_group, &[]);
                 pass.set_vertex_buffer(0, buffer.slice(..));
-                pass.draw(0..*count, 0..1);
+                pass.draw(0..6, 0..*count);
             }
             if let Some((draw, buffer, count)) = &self.markers {
                 pass.set_pipeline(&draw.pipeline);
@@ -335,11 +407,13 @@ impl GpuRenderer {
             if let Some((draw, count)) = &self.springs {
                 pass.set_pipeline(&draw.pipeline);
                 pass.set_bind_group(0, &draw.bind_group, &[]);
-                pass.draw(0..*count, 0..1);
+                pass.draw(0..6, 0..*count);
             }
-            pass.set_pipeline(&self.points.pipeline);
-            pass.set_bind_group(0, &self.points.bind_group, &[]);
-            pass.draw(0..6, 0..self.particle_count);
+            if self.draw_points {
+                pass.set_pipeline(&self.points.pipeline);
+                pass.set_bind_group(0, &self.points.bind_group, &[]);
+                pass.draw(0..6, 0..self.particle_count);
+            }
         }
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
