@@ -87,10 +87,14 @@ fn plane_depth(plane: Plane, x: vec3<f32>) -> f32 {
     return n.x * x.x + n.y * x.y + n.z * x.z - plane.offset;
 }
 
+// The contact band at x (layout::Plane::band).
+fn plane_band(plane: Plane, x: vec3<f32>) -> f32 {
+    return CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + abs(plane.offset));
+}
+
 // A particle at x touches the plane: its depth is within the contact band (layout::Plane::touches).
 fn plane_touches(plane: Plane, x: vec3<f32>) -> bool {
-    let band = CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + abs(plane.offset));
-    return plane_depth(plane, x) <= band;
+    return plane_depth(plane, x) <= plane_band(plane, x);
 }
 
 // One thread per particle; dispatches wider than 65535 workgroups fold into y.

@@ -3,49 +3,69 @@
 //! Every struct here has a twin of the same name and field names in `shaders/common.wgsl`;
 //! `tests/layout.rs` parses that file with naga and proves sizes and offsets agree. A WGSL
 //! `vec3<f32>` is 16-byte aligned, so each `[f32; 3]` is followed by one 4-byte scalar.
+//!
+//! The structs are generic over the float type so that the CPU engine can run the same code
+//! in f64 (`Particle<f64>` and so on); the default, f32, is the one the GPU shares, and only
+//! it is `Pod`.
 
 use bytemuck::{Pod, Zeroable};
+
+use crate::real::Real;
+
+/// `Pod` for the f32 instance of a generic `repr(C)` struct whose fields are all 4 bytes.
+macro_rules! pod_f32 {
+    ($($name:ident),*) => {
+        $(
+            // SAFETY: repr(C), every field is f32, u32 or an array of f32: no padding, and
+            // every bit pattern is valid.
+            unsafe impl Zeroable for $name<f32> {}
+            unsafe impl Pod for $name<f32> {}
+        )*
+    };
+}
+
+pod_f32!(Particle, State, Attractor, Plane, SpringEntry, Params);
 
 /// One particle: position x, velocity v and mass m of the seed's (x, v, F, m). The force lives
 /// in its own buffer because it is rebuilt at every stage.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct Particle {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Particle<T = f32> {
     /// Metres.
-    pub position: [f32; 3],
+    pub position: [T; 3],
     /// 1/m in 1/kg; 0 for a pinned particle (infinite mass, never moves).
-    pub inv_mass: f32,
+    pub inv_mass: T,
     /// Metres per second.
-    pub velocity: [f32; 3],
+    pub velocity: [T; 3],
     /// Kilograms (the mass a pinned particle was given; forces use it, motion does not).
-    pub mass: f32,
+    pub mass: T,
 }
 
 /// The integrator's saved state: y0 = (x, v) at the start of a step, or the weighted sum of
 /// stage derivatives (dx, dv) for RK4.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct State {
-    pub position: [f32; 3],
-    pub pad0: f32,
-    pub velocity: [f32; 3],
-    pub pad1: f32,
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct State<T = f32> {
+    pub position: [T; 3],
+    pub pad0: T,
+    pub velocity: [T; 3],
+    pub pad1: T,
 }
 
 /// A radial gravity source, precomputed for the kernels.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct Attractor {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Attractor<T = f32> {
     /// Centre S, metres.
-    pub center: [f32; 3],
+    pub center: [T; 3],
     /// G * M, m^3/s^2.
-    pub gm: f32,
+    pub gm: T,
     /// Squared minimum distance: no force when |S - x|^2 <= this.
-    pub min_distance2: f32,
+    pub min_distance2: T,
     /// Squared Plummer softening eps^2 (0: the plain inverse-square law).
-    pub softening2: f32,
-    pub pad0: f32,
-    pub pad1: f32,
+    pub softening2: T,
+    pub pad0: T,
+    pub pad1: T,
 }
 
 /// Contact band of a plane, in units of f32::EPSILON times the scale |x|_1 + |c|: a particle
@@ -60,71 +80,168 @@ pub const CONTACT_BAND: f32 = 4.0;
 /// A collision plane N . x = c (the seed's N . (X - P) = 0 with c = N . P, computed in f64 so
 /// a far-away P costs no precision) with N a unit vector pointing outside.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct Plane {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Plane<T = f32> {
     /// Unit normal N, pointing outside.
-    pub normal: [f32; 3],
+    pub normal: [T; 3],
     /// c = N . P, metres.
-    pub offset: f32,
+    pub offset: T,
     /// Coefficient of restitution r in [0, 1].
-    pub restitution: f32,
+    pub restitution: T,
     /// Friction coefficient k_f >= 0.
-    pub friction: f32,
-    pub pad0: f32,
-    pub pad1: f32,
+    pub friction: T,
+    pub pad0: T,
+    pub pad1: T,
 }
 
-impl Plane {
+impl<T: Real> Plane<T> {
     /// Signed distance N.x - c of `x` from the plane (> 0 outside). Twin of `plane_depth` in
     /// `shaders/common.wgsl`, in the same order of operations.
-    pub fn depth(&self, x: [f32; 3]) -> f32 {
+    pub fn depth(&self, x: [T; 3]) -> T {
         let n = self.normal;
         n[0] * x[0] + n[1] * x[1] + n[2] * x[2] - self.offset
     }
 
-    /// The contact band at `x` (see [`CONTACT_BAND`]). Twin of `plane_band` in WGSL.
-    pub fn band(&self, x: [f32; 3]) -> f32 {
-        CONTACT_BAND * f32::EPSILON * (x[0].abs() + x[1].abs() + x[2].abs() + self.offset.abs())
+    /// The contact band at `x` (see [`CONTACT_BAND`]), in units of the float type's own
+    /// epsilon. Twin of the band in `plane_touches` in WGSL.
+    pub fn band(&self, x: [T; 3]) -> T {
+        T::from_f32(CONTACT_BAND)
+            * T::EPSILON
+            * (x[0].abs() + x[1].abs() + x[2].abs() + self.offset.abs())
     }
 
     /// A particle at `x` touches the plane: depth within the contact band.
-    pub fn touches(&self, x: [f32; 3]) -> bool {
+    pub fn touches(&self, x: [T; 3]) -> bool {
         self.depth(x) <= self.band(x)
+    }
+}
+
+/// Converts a layout struct between float types (exact from f32 to f64).
+pub trait CastReal {
+    type As<U: Real>;
+    fn cast<U: Real>(&self) -> Self::As<U>;
+}
+
+fn c3<T: Real, U: Real>(a: [T; 3]) -> [U; 3] {
+    a.map(|v| U::from_f64(v.to_f64()))
+}
+
+fn c<T: Real, U: Real>(v: T) -> U {
+    U::from_f64(v.to_f64())
+}
+
+impl<T: Real> CastReal for Particle<T> {
+    type As<U: Real> = Particle<U>;
+    fn cast<U: Real>(&self) -> Particle<U> {
+        Particle {
+            position: c3(self.position),
+            inv_mass: c(self.inv_mass),
+            velocity: c3(self.velocity),
+            mass: c(self.mass),
+        }
+    }
+}
+
+impl<T: Real> CastReal for State<T> {
+    type As<U: Real> = State<U>;
+    fn cast<U: Real>(&self) -> State<U> {
+        State {
+            position: c3(self.position),
+            pad0: U::ZERO,
+            velocity: c3(self.velocity),
+            pad1: U::ZERO,
+        }
+    }
+}
+
+impl<T: Real> CastReal for Attractor<T> {
+    type As<U: Real> = Attractor<U>;
+    fn cast<U: Real>(&self) -> Attractor<U> {
+        Attractor {
+            center: c3(self.center),
+            gm: c(self.gm),
+            min_distance2: c(self.min_distance2),
+            softening2: c(self.softening2),
+            pad0: U::ZERO,
+            pad1: U::ZERO,
+        }
+    }
+}
+
+impl<T: Real> CastReal for Plane<T> {
+    type As<U: Real> = Plane<U>;
+    fn cast<U: Real>(&self) -> Plane<U> {
+        Plane {
+            normal: c3(self.normal),
+            offset: c(self.offset),
+            restitution: c(self.restitution),
+            friction: c(self.friction),
+            pad0: U::ZERO,
+            pad1: U::ZERO,
+        }
+    }
+}
+
+impl<T: Real> CastReal for SpringEntry<T> {
+    type As<U: Real> = SpringEntry<U>;
+    fn cast<U: Real>(&self) -> SpringEntry<U> {
+        SpringEntry {
+            other: self.other,
+            ks: c(self.ks),
+            kd: c(self.kd),
+            rest_length: c(self.rest_length),
+        }
+    }
+}
+
+impl<T: Real> CastReal for Params<T> {
+    type As<U: Real> = Params<U>;
+    fn cast<U: Real>(&self) -> Params<U> {
+        Params {
+            gravity: c3(self.gravity),
+            dt: c(self.dt),
+            wind: c3(self.wind),
+            drag_kd: c(self.drag_kd),
+            particle_count: self.particle_count,
+            attractor_count: self.attractor_count,
+            plane_count: self.plane_count,
+            rest_speed: c(self.rest_speed),
+        }
     }
 }
 
 /// One spring as seen from one of its two particles, in that particle's CSR row.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct SpringEntry {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpringEntry<T = f32> {
     /// The particle at the other end.
     pub other: u32,
     /// Spring constant k_s, N/m.
-    pub ks: f32,
+    pub ks: T,
     /// Damping constant k_d, N s/m.
-    pub kd: f32,
+    pub kd: T,
     /// Rest length d_0, metres.
-    pub rest_length: f32,
+    pub rest_length: T,
 }
 
 /// Per-scene constants, one uniform for every pass.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct Params {
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Params<T = f32> {
     /// Homogeneous gravity g, m/s^2 (zero when the scene has none).
-    pub gravity: [f32; 3],
+    pub gravity: [T; 3],
     /// Seconds per step.
-    pub dt: f32,
+    pub dt: T,
     /// Drag's environment velocity V, m/s.
-    pub wind: [f32; 3],
+    pub wind: [T; 3],
     /// Drag coefficient k_d, kg/s.
-    pub drag_kd: f32,
+    pub drag_kd: T,
     pub particle_count: u32,
     pub attractor_count: u32,
     pub plane_count: u32,
     /// Rest speed base 4 |g| dt, m/s: a contact slower than rest_speed / (1 - min(r, 0.95))
     /// stops instead of bouncing.
-    pub rest_speed: f32,
+    pub rest_speed: T,
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id

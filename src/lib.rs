@@ -14,6 +14,7 @@ pub mod error;
 pub mod layout;
 pub mod output;
 pub mod plan;
+pub mod real;
 pub mod render;
 pub mod scene;
 pub mod study;

@@ -234,6 +234,8 @@ impl fmt::Display for Pass {
 pub struct Plan {
     pub passes: Vec<Pass>,
     pub particle_count: u32,
+    /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved).
+    pub substeps: u32,
 }
 
 impl Plan {
@@ -271,7 +273,27 @@ impl Plan {
         Plan {
             passes,
             particle_count: scene.particle_count() as u32,
+            substeps: 1,
         }
+    }
+
+    /// A plan of exactly these passes (for tests and tools; scenes use [`Plan::for_scene`]).
+    pub fn with_passes(passes: Vec<Pass>, particle_count: u32) -> Plan {
+        Plan {
+            passes,
+            particle_count,
+            substeps: 1,
+        }
+    }
+
+    /// The uniform the passes see: the scene's, with the sub-step as `dt`.
+    pub fn params(&self, scene: &Scene) -> crate::layout::Params {
+        let mut params = scene.params();
+        if self.substeps > 1 {
+            params.dt = scene.dt / self.substeps as f32;
+            params.rest_speed = scene.rest_speed_for(params.dt);
+        }
+        params
     }
 
     /// The distinct passes (one pipeline each), in first-use order.

@@ -61,10 +61,10 @@ fn too_large_scene_names_buffer_size_and_limit() {
 #[test]
 fn ten_million_particles_checked_against_real_limits_without_allocating() {
     // The plan of a 10M-particle scene (no particles are made): 320 MB of particle state.
-    let plan = Plan {
-        passes: vec![motes::Pass::ClearForces, motes::Pass::CheckFinite],
-        particle_count: 10_000_000,
-    };
+    let plan = Plan::with_passes(
+        vec![motes::Pass::ClearForces, motes::Pass::CheckFinite],
+        10_000_000,
+    );
     let defaults = wgpu::Limits::default();
     let counts = Counts {
         particles: 10_000_000,

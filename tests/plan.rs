@@ -164,10 +164,7 @@ fn example_scene_plans() {
 fn workgroups_cover_every_particle_within_dimension_limits() {
     use motes::plan::{MAX_GROUPS_PER_DIM, WORKGROUP_SIZE};
     for n in [1u32, 63, 64, 65, 1_000_000, 10_000_000, 100_000_000] {
-        let plan = Plan {
-            passes: vec![],
-            particle_count: n,
-        };
+        let plan = Plan::with_passes(vec![], n);
         let (x, y) = plan.workgroups();
         assert!(
             x <= MAX_GROUPS_PER_DIM && y <= MAX_GROUPS_PER_DIM,

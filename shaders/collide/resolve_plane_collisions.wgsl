@@ -1,9 +1,37 @@
-// For each plane a particle touches (plane_touches): reflect an inward normal velocity,
-// v += -(1 + r)(N.v)N, or zero it below the plane's rest speed, then put the particle back on
-// the plane, x -= (N.x - c) N (cpu::resolve_plane_collisions).
+// After the step, for each plane a particle touches (plane_touches): reflect an inward normal
+// velocity with restitution about the speed it had when it crossed the plane,
+// v_c = sqrt(v_n^2 - 2 g_n s) (s: how far past the plane the step took it), or zero it below
+// the plane's rest speed; then put the particle back on the plane, x -= (N.x - c) N. Later
+// rounds settle a particle that one wall pushed into another onto the line where they meet,
+// and take the lift out of its speed (cpu::resolve_plane_collisions, cpu::resolve_particle).
 
 @group(0) @binding(1) var<storage, read_write> particles: array<Particle>;
 @group(0) @binding(4) var<storage, read> planes: array<Plane>;
+
+const RESOLVE_ROUNDS: u32 = 4u;
+
+// cpu::respond: reflect v's normal component about one plane (energy-corrected by gravity g).
+fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
+    let n = plane.normal;
+    let vn = dot(n, v);
+    if vn >= 0.0 {
+        return v;
+    }
+    let s = max(-depth, 0.0);
+    let g_n = -dot(g, n);
+    let lift = 2.0 * g_n * s;
+    var crossing: f32;
+    if lift == 0.0 {
+        crossing = -vn;
+    } else {
+        crossing = sqrt(max(vn * vn - lift, 0.0));
+    }
+    let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
+    if crossing < rest {
+        return v - vn * n;
+    }
+    return v - vn * n + (plane.restitution * crossing) * n;
+}
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -15,23 +43,67 @@ fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @buil
     if p.inv_mass == 0.0 || halted() {
         return;
     }
+    let g = params.gravity;
     var x = p.position;
     var v = p.velocity;
+    var last = 0xffffffffu;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
-        let n = plane.normal;
         if plane_touches(plane, x) {
-            let vn = dot(n, v);
-            if vn < 0.0 {
-                let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
-                if -vn < rest {
-                    v -= vn * n;
-                } else {
-                    v -= (1.0 + plane.restitution) * vn * n;
+            let depth = plane_depth(plane, x);
+            v = respond(g, plane, depth, v);
+            x -= depth * plane.normal;
+            last = k;
+        }
+    }
+    for (var round = 1u; round < RESOLVE_ROUNDS; round++) {
+        var j = 0xffffffffu;
+        var depth = 0.0;
+        for (var k = 0u; k < params.plane_count; k++) {
+            let d = plane_depth(planes[k], x);
+            if d < -plane_band(planes[k], x) && (j == 0xffffffffu || d < depth) {
+                j = k;
+                depth = d;
+            }
+        }
+        if j == 0xffffffffu {
+            break;
+        }
+        let pj = planes[j];
+        let nj = pj.normal;
+        let before = x;
+        let no_gravity = vec3<f32>(0.0);
+        if last == 0xffffffffu || last == j {
+            v = respond(no_gravity, pj, depth, v);
+            x -= depth * nj;
+        } else {
+            let pi = planes[last];
+            let ni = pi.normal;
+            let cos = dot(ni, nj);
+            let det = 1.0 - cos * cos;
+            v = respond(no_gravity, pj, depth, v);
+            if det <= 1e-6 {
+                x -= depth * nj;
+            } else {
+                let di = plane_depth(pi, x);
+                let a = (di - cos * depth) / det;
+                let b = (depth - cos * di) / det;
+                x -= a * ni + b * nj;
+                if dot(ni, v) < 0.0 {
+                    var line = cross(ni, nj);
+                    line = line / sqrt(dot(line, line));
+                    v = dot(line, v) * line;
                 }
             }
-            x -= plane_depth(plane, x) * n;
         }
+        let lift = -dot(g, x - before);
+        let speed2 = dot(v, v);
+        if lift > 0.0 && speed2 > 0.0 {
+            let half_speed2 = 0.5 * speed2;
+            let keep = sqrt(max((half_speed2 - lift) / half_speed2, 0.0));
+            v = keep * v;
+        }
+        last = j;
     }
     particles[i].position = x;
     particles[i].velocity = v;

@@ -316,7 +316,12 @@ impl Scene {
     /// lag), so its bounces settle at about c |g| dt / (1 - r) with c <= 4 for every integrator;
     /// zeroing below that ends the endless micro-bounce at r |g| dt.
     pub fn rest_speed(&self) -> f32 {
-        4.0 * self.gravity.map_or(0.0, |g| g.length()) * self.dt
+        self.rest_speed_for(self.dt)
+    }
+
+    /// [`Scene::rest_speed`] for a step of `dt` (a sub-step).
+    pub fn rest_speed_for(&self, dt: f32) -> f32 {
+        4.0 * self.gravity.map_or(0.0, |g| g.length()) * dt
     }
 
     /// The per-scene uniform.

@@ -463,8 +463,9 @@ pub fn softened_and_min_distance_attractor(make: MakeEngine) {
 /// in one dimension along the plane's normal under gravity `g_n` toward it, as the method and
 /// the engine's response do it in exact arithmetic: the method's stages, with the contact of
 /// every stage (a stage state on or below the plane has the pressing force cancelled, less
-/// up to m v_n / h when it moves out), and after the step in which it crossed,
-/// v_n -> -r v_n (or 0 below the rest speed) and back onto the plane.
+/// up to m v_n / h when it moves out), and after the step in which it crossed, the normal
+/// speed it had at the plane, sqrt(v_n^2 - 2 g_n s) for a step that took it s past it,
+/// reflected with r (or 0 below the rest speed), and back onto the plane.
 /// Returns (the apex after the bounce, the impact speed at detection, the step of the bounce,
 /// the step of the apex).
 fn method_bounce(
@@ -492,8 +493,9 @@ fn method_bounce(
         (y, v) = reference::step(integrator, h, y, v, &gravity);
         if impact.is_none() && y.y <= 0.0 {
             let vn = v.y;
+            let crossing = (vn * vn - 2.0 * g_n * -y.y).max(0.0).sqrt();
             impact = Some((-vn, k));
-            v.y = if -vn < rest { 0.0 } else { -r * vn };
+            v.y = if crossing < rest { 0.0 } else { r * crossing };
             y.y = 0.0;
         } else if let Some((speed, bounce)) = impact {
             if y.y > apex {
@@ -511,9 +513,10 @@ fn method_bounce(
 /// (r = 0.5 alone cannot tell r from 1 - r), on the ground and on 20 degree planes whose normals
 /// are given with lengths 2 and 0.001, with every integrator. The bound is what the method and
 /// the response do in exact arithmetic (`method_bounce`: the crossing is seen up to a step's
-/// travel deep, the speed gained there is kept, the apex is sampled at whole steps) plus
-/// rounding; that in turn lies within r^2 v dt of r^2 h, plus the first-order methods' free
-/// flight error g t dt and the sampling's g dt^2 / 8.
+/// travel deep and reflected with the speed it had at the plane, and the apex is sampled at
+/// whole steps) plus rounding. That in turn is r^2 h to within the sampling's g dt^2 / 8 for
+/// the methods exact in free flight (midpoint, RK4); the first-order ones add their free-flight
+/// energy error, up to r^2 v dt, and their position error g t dt.
 pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
     let (h0, dt) = (1.0f64, 1e-3f32);
     let planes = [

@@ -1,0 +1,187 @@
+//! The CPU reference engine: the scene's plan walked pass by pass with the functions of
+//! [`passes`], each the twin of a WGSL pass in the same order of operations, over the same
+//! `layout` structs. It never calls into the GPU path; its value is that it is obvious.
+//!
+//! The engine is generic over its float type: `CpuEngine` (f32) is the reference the GPU is
+//! checked against, and `CpuEngine<f64>` runs the very same passes in double precision as the
+//! accuracy reference of `motes accuracy`.
+
+pub mod passes;
+
+pub use passes::*;
+
+use crate::engine::Engine;
+use crate::error::{Error, Result};
+use crate::layout::{Attractor, CastReal, Params, Particle, Plane, SpringEntry, State};
+use crate::plan::{Pass, Plan};
+use crate::real::Real;
+use crate::scene::Scene;
+
+/// True for NaN and +-infinity, by the exponent bits (as the shader tests them).
+pub fn is_non_finite(x: f32) -> bool {
+    x.is_non_finite()
+}
+
+/// The reference engine: the scene's data in `layout` form and a cursor in time.
+pub struct CpuEngine<T: Real = f32> {
+    plan: Plan,
+    params: Params<T>,
+    attractors: Vec<Attractor<T>>,
+    planes: Vec<Plane<T>>,
+    spring_offsets: Vec<u32>,
+    spring_entries: Vec<SpringEntry<T>>,
+    particles: Vec<Particle<T>>,
+    forces: Vec<Force<T>>,
+    base: Vec<State<T>>,
+    accum: Vec<State<T>>,
+    step: u64,
+}
+
+impl CpuEngine {
+    /// The f32 reference engine for `scene`.
+    pub fn new(scene: &Scene) -> CpuEngine {
+        CpuEngine::<f32>::in_precision(scene)
+    }
+}
+
+impl<T: Real> CpuEngine<T> {
+    /// The engine for `scene` computing in `T` (the scene's f32 values converted exactly).
+    pub fn in_precision(scene: &Scene) -> CpuEngine<T> {
+        let n = scene.particle_count();
+        let (spring_offsets, spring_entries) = scene.spring_csr();
+        let plan = Plan::for_scene(scene);
+        CpuEngine {
+            params: plan.params(scene).cast(),
+            plan,
+            attractors: scene.layout_attractors().iter().map(|a| a.cast()).collect(),
+            planes: scene.layout_planes().iter().map(|p| p.cast()).collect(),
+            spring_offsets,
+            spring_entries: spring_entries.iter().map(|e| e.cast()).collect(),
+            particles: scene.initial_particles().iter().map(|p| p.cast()).collect(),
+            forces: vec![[T::ZERO; 4]; n],
+            base: vec![State::default(); n],
+            accum: vec![State::default(); n],
+            step: 0,
+        }
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// The particles as they are now (no copy).
+    pub fn state(&self) -> &[Particle<T>] {
+        &self.particles
+    }
+
+    /// The force buffer as the last pass left it.
+    pub fn forces(&self) -> &[Force<T>] {
+        &self.forces
+    }
+
+    /// Runs one pass on the current buffers.
+    pub fn run_pass(&mut self, pass: Pass) {
+        match pass {
+            Pass::ClearForces => clear_forces(&mut self.forces),
+            Pass::AccumulateGravity => {
+                accumulate_gravity(&self.params, &self.particles, &mut self.forces)
+            }
+            Pass::AccumulateAttractors => {
+                accumulate_attractors(&self.attractors, &self.particles, &mut self.forces)
+            }
+            Pass::AccumulateDrag => {
+                accumulate_drag(&self.params, &self.particles, &mut self.forces)
+            }
+            Pass::AccumulateSprings => accumulate_springs(
+                &self.spring_offsets,
+                &self.spring_entries,
+                &self.particles,
+                &mut self.forces,
+            ),
+            Pass::ApplyPlaneContact => apply_plane_contact(
+                &self.params,
+                &self.planes,
+                &self.particles,
+                &mut self.forces,
+            ),
+            Pass::Integrate(stage) => integrate(
+                stage,
+                &self.params,
+                &mut self.particles,
+                &self.forces,
+                &mut self.base,
+                &mut self.accum,
+            ),
+            Pass::ResolvePlaneCollisions => {
+                resolve_plane_collisions(&self.params, &self.planes, &mut self.particles)
+            }
+            // The step loop checks after every step; as a lone pass it changes nothing.
+            Pass::CheckFinite => {}
+        }
+    }
+
+    /// Overwrites the force buffer (for single-pass parity tests).
+    pub fn set_forces(&mut self, forces: &[Force<T>]) {
+        self.forces.copy_from_slice(forces);
+    }
+
+    /// Overwrites the integrator scratch (for single-pass parity tests).
+    pub fn set_scratch(&mut self, base: &[State<T>], accum: &[State<T>]) {
+        self.base.copy_from_slice(base);
+        self.accum.copy_from_slice(accum);
+    }
+
+    pub fn scratch(&self) -> (&[State<T>], &[State<T>]) {
+        (&self.base, &self.accum)
+    }
+
+    /// Replaces the state in `T` (the engine's own precision).
+    pub fn set_state(&mut self, particles: &[Particle<T>]) {
+        self.particles.copy_from_slice(particles);
+    }
+}
+
+impl<T: Real> Engine for CpuEngine<T> {
+    fn backend(&self) -> String {
+        if T::NAME == "f32" {
+            "cpu".to_string()
+        } else {
+            format!("cpu ({})", T::NAME)
+        }
+    }
+
+    fn step(&mut self, steps: u64) -> Result<()> {
+        for _ in 0..steps {
+            for i in 0..self.plan.passes.len() {
+                let pass = self.plan.passes[i];
+                self.run_pass(pass);
+            }
+            self.step += 1;
+            if let Some(id) = check_finite(&self.particles) {
+                let p: Particle = self.particles[id as usize].cast();
+                return Err(Error::NonFinite {
+                    step: self.step,
+                    particle: id,
+                    position: p.position,
+                    velocity: p.velocity,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn particles(&mut self) -> Result<Vec<Particle>> {
+        Ok(self.particles.iter().map(|p| p.cast()).collect())
+    }
+
+    fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
+        for (mine, p) in self.particles.iter_mut().zip(particles) {
+            *mine = p.cast();
+        }
+        Ok(())
+    }
+
+    fn steps_done(&self) -> u64 {
+        self.step
+    }
+}

@@ -1,0 +1,399 @@
+//! The reference passes: the seed's model written to be read, one function per pass, each in
+//! the same order of operations as its WGSL twin in `shaders/**/<name>.wgsl`, over the same
+//! `layout` structs. Generic over the float type: in f32 they round as the shaders do, in f64
+//! they are the accuracy reference of the same physics.
+
+use crate::layout::{Attractor, Params, Particle, Plane, SpringEntry, State};
+use crate::plan::Stage;
+use crate::real::{Real, V3};
+use crate::scene::Integrator;
+
+/// A force as the buffer holds it (`vec4`, w unused).
+pub type Force<T> = [T; 4];
+
+pub(crate) fn v3<T: Real>(a: [T; 3]) -> V3<T> {
+    V3::from_array(a)
+}
+
+pub(crate) fn force<T: Real>(f: &Force<T>) -> V3<T> {
+    V3::new(f[0], f[1], f[2])
+}
+
+pub(crate) fn set_force<T: Real>(f: &mut Force<T>, v: V3<T>) {
+    *f = [v.x, v.y, v.z, T::ZERO];
+}
+
+/// F = 0 for every particle.
+pub fn clear_forces<T: Real>(forces: &mut [Force<T>]) {
+    forces.fill([T::ZERO; 4]);
+}
+
+/// F += m g.
+pub fn accumulate_gravity<T: Real>(
+    params: &Params<T>,
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    let g = v3(params.gravity);
+    for (p, f) in particles.iter().zip(forces) {
+        set_force(f, force(f) + p.mass * g);
+    }
+}
+
+/// F += G M m (S - x) / |S - x|^3, or the Plummer form (|S - x|^2 + eps^2)^(3/2) when
+/// softened; nothing within the minimum distance.
+pub fn accumulate_attractors<T: Real>(
+    attractors: &[Attractor<T>],
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    for (p, f) in particles.iter().zip(forces) {
+        let mut total = force(f);
+        for a in attractors {
+            let r = v3(a.center) - v3(p.position);
+            let r2 = r.dot(r);
+            if r2 > a.min_distance2 {
+                let s2 = r2 + a.softening2;
+                let inv = T::ONE / (s2 * s2.sqrt());
+                total += (a.gm * p.mass * inv) * r;
+            }
+        }
+        set_force(f, total);
+    }
+}
+
+/// F += kd (V - v).
+pub fn accumulate_drag<T: Real>(
+    params: &Params<T>,
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    let wind = v3(params.wind);
+    for (p, f) in particles.iter().zip(forces) {
+        set_force(f, force(f) + params.drag_kd * (wind - v3(p.velocity)));
+    }
+}
+
+/// The damped Hooke force on `me` from one spring to `other`,
+/// -(ks (|d| - d0) + kd d'.d/|d|) d/|d| with d = x_me - x_other, d' = v_me - v_other; seen from
+/// the other end the same formula gives exactly its negation. A zero-length spring gives none.
+pub fn spring_force<T: Real>(e: &SpringEntry<T>, me: &Particle<T>, other: &Particle<T>) -> V3<T> {
+    let d = v3(me.position) - v3(other.position);
+    let len = d.dot(d).sqrt();
+    if len > T::ZERO {
+        let dir = d / len;
+        let ddot = v3(me.velocity) - v3(other.velocity);
+        let magnitude = e.ks * (len - e.rest_length) + e.kd * ddot.dot(dir);
+        -(magnitude * dir)
+    } else {
+        V3::zero()
+    }
+}
+
+/// Each particle gathers the force of each of its springs from its CSR row, in row order.
+pub fn accumulate_springs<T: Real>(
+    offsets: &[u32],
+    entries: &[SpringEntry<T>],
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    for (i, f) in forces.iter_mut().enumerate() {
+        let me = &particles[i];
+        let mut total = force(f);
+        for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
+            total += spring_force(e, me, &particles[e.other as usize]);
+        }
+        set_force(f, total);
+    }
+}
+
+/// For each plane the particle touches ([`Plane::touches`]: N.x - c within the contact band)
+/// and presses into (N.F < 0): Coulomb friction with the seed's one coefficient, then the
+/// normal component of F is cancelled. The friction that would stop the tangential motion
+/// within one step is F_stop = -(F_t + m v_par / dt), F_t the tangential force. When
+/// |F_stop| <= k_f |N.F| it is applied whole (the particle sticks: a box on a slope shallower
+/// than its friction angle stays put, and a sliding one stops instead of reversing); otherwise
+/// the seed's sliding friction k_f (N.F) v_par/|v_par| acts (against F_t when v_par = 0).
+/// The plane pushes back only as far as the particle does not leave it: with an outward normal
+/// velocity v_n > 0 the cancelled force is reduced by up to m v_n / dt, so that rounding noise
+/// in v_n (which projection onto the plane never removes) is stopped within a step, while a
+/// particle leaving faster (a bounce) feels the whole pressing force.
+pub fn apply_plane_contact<T: Real>(
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    for (p, f) in particles.iter().zip(forces) {
+        let mut total = force(f);
+        for plane in planes {
+            total = plane_contact_force(params, plane, p, total);
+        }
+        set_force(f, total);
+    }
+}
+
+/// One plane's contact on one particle's accumulated force (see [`apply_plane_contact`]).
+pub fn plane_contact_force<T: Real>(
+    params: &Params<T>,
+    plane: &Plane<T>,
+    p: &Particle<T>,
+    mut total: V3<T>,
+) -> V3<T> {
+    if !plane.touches(p.position) {
+        return total;
+    }
+    let n = v3(plane.normal);
+    let v = v3(p.velocity);
+    let fn_ = n.dot(total);
+    if fn_ < T::ZERO {
+        let tangential = total - fn_ * n;
+        let v_n = n.dot(v);
+        let v_par = v - v_n * n;
+        let stop = -(tangential + (p.mass / params.dt) * v_par);
+        let limit = plane.friction * -fn_;
+        let stop_len = stop.dot(stop).sqrt();
+        let speed = v_par.dot(v_par).sqrt();
+        if stop_len <= limit {
+            total += stop;
+        } else if speed > T::ZERO {
+            total -= (limit / speed) * v_par;
+        } else {
+            total += (limit / stop_len) * stop;
+        }
+        total -= fn_ * n;
+        if v_n > T::ZERO {
+            total -= ((p.mass / params.dt) * v_n).min(-fn_) * n;
+        }
+    }
+    total
+}
+
+fn state<T: Real>(x: V3<T>, v: V3<T>) -> State<T> {
+    State {
+        position: x.to_array(),
+        pad0: T::ZERO,
+        velocity: v.to_array(),
+        pad1: T::ZERO,
+    }
+}
+
+/// One integrator stage: a = F/m, then the stage's update of (x, v). Pinned particles
+/// (inverse mass 0) are never written.
+pub fn integrate<T: Real>(
+    stage: Stage,
+    params: &Params<T>,
+    particles: &mut [Particle<T>],
+    forces: &[Force<T>],
+    base: &mut [State<T>],
+    accum: &mut [State<T>],
+) {
+    for (i, p) in particles.iter_mut().enumerate() {
+        if p.inv_mass == T::ZERO {
+            continue;
+        }
+        let (x, v) = integrate_particle(
+            stage,
+            params.dt,
+            v3(p.position),
+            v3(p.velocity),
+            force(&forces[i]) * p.inv_mass,
+            &mut base[i],
+            &mut accum[i],
+        );
+        p.position = x.to_array();
+        p.velocity = v.to_array();
+    }
+}
+
+/// One particle's stage update (see [`integrate`]); the twin of `integrate.wgsl`'s entry
+/// points.
+pub fn integrate_particle<T: Real>(
+    stage: Stage,
+    dt: T,
+    x: V3<T>,
+    v: V3<T>,
+    a: V3<T>,
+    base: &mut State<T>,
+    accum: &mut State<T>,
+) -> (V3<T>, V3<T>) {
+    let half = T::from_f32(0.5) * dt;
+    let sixth = dt / T::from_f32(6.0);
+    let two = T::from_f32(2.0);
+    match (stage.integrator, stage.index) {
+        (Integrator::Euler, _) => (x + dt * v, v + dt * a),
+        (Integrator::SymplecticEuler, _) => {
+            let nv = v + dt * a;
+            (x + dt * nv, nv)
+        }
+        (Integrator::Midpoint, 0) => {
+            *base = state(x, v);
+            (x + half * v, v + half * a)
+        }
+        (Integrator::Midpoint, _) => (v3(base.position) + dt * v, v3(base.velocity) + dt * a),
+        (Integrator::Rk4, 0) => {
+            *base = state(x, v);
+            *accum = state(v, a);
+            (x + half * v, v + half * a)
+        }
+        (Integrator::Rk4, 1 | 2) => {
+            *accum = state(v3(accum.position) + two * v, v3(accum.velocity) + two * a);
+            let h = if stage.index == 1 { half } else { dt };
+            (v3(base.position) + h * v, v3(base.velocity) + h * a)
+        }
+        (Integrator::Rk4, _) => (
+            v3(base.position) + sixth * (v3(accum.position) + v),
+            v3(base.velocity) + sixth * (v3(accum.velocity) + a),
+        ),
+    }
+}
+
+/// Rounds of [`resolve_plane_collisions`]: the first visits every plane once; the later ones
+/// settle particles that putting back onto one plane pushed into another (a narrow wedge).
+pub const RESOLVE_ROUNDS: u32 = 4;
+
+/// After the step, for each plane a particle touches ([`Plane::touches`]):
+///
+/// * if it moves inward (N.v < 0), the normal velocity is reflected with the plane's
+///   restitution r: v_n -> r v_c, where v_c = sqrt(v_n^2 - 2 g_n s) is the normal speed it had
+///   when it crossed the plane, s = -(N.x - c) how far past it the step carried it and g_n =
+///   -g.N gravity's pull toward the plane. Reflecting the speed at the detection depth instead
+///   (the seed's -(1 + r)(N.v)N, taken literally after the step) would add m g_n s of energy
+///   at every bounce, as the particle is then lifted back by s; with r = 1 the ball would gain
+///   height bounce after bounce. Below the plane's rest speed (`Scene::rest_speed`), v_n is
+///   zeroed instead;
+/// * it is put back onto the plane, x -= (N.x - c) N.
+///
+/// One pass over the planes settles a particle against planes at right angles (a box), but in
+/// a wedge putting it back onto one wall pushes it into the other. Later rounds
+/// ([`RESOLVE_ROUNDS`] in all) take the plane it is still inside together with the one it was
+/// last put onto, and put it onto the line where both meet (the closest point that satisfies
+/// both); a velocity still heading into the first is then slid along that line, inelastically.
+/// Where no point satisfies every plane (walls that leave no room), the last projection stands
+/// and the particle is left on the last plane handled.
+pub fn resolve_plane_collisions<T: Real>(
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    particles: &mut [Particle<T>],
+) {
+    let g = v3(params.gravity);
+    for p in particles.iter_mut() {
+        if p.inv_mass == T::ZERO {
+            continue;
+        }
+        let (x, v) = resolve_particle(params.rest_speed, g, planes, v3(p.position), v3(p.velocity));
+        p.position = x.to_array();
+        p.velocity = v.to_array();
+    }
+}
+
+/// Reflects v's normal component about one plane with the energy correction of
+/// [`resolve_plane_collisions`] (or zeroes it below the rest speed).
+fn respond<T: Real>(rest_speed: T, g: V3<T>, plane: &Plane<T>, depth: T, v: V3<T>) -> V3<T> {
+    let n = v3(plane.normal);
+    let vn = n.dot(v);
+    if vn >= T::ZERO {
+        return v;
+    }
+    let s = (-depth).max(T::ZERO);
+    let g_n = -g.dot(n);
+    let lift = T::from_f32(2.0) * g_n * s;
+    let crossing = if lift == T::ZERO {
+        -vn
+    } else {
+        (vn * vn - lift).max(T::ZERO).sqrt()
+    };
+    let rest = rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)));
+    if crossing < rest {
+        v - vn * n
+    } else {
+        v - vn * n + (plane.restitution * crossing) * n
+    }
+}
+
+/// One particle's collision response (see [`resolve_plane_collisions`]).
+pub fn resolve_particle<T: Real>(
+    rest_speed: T,
+    g: V3<T>,
+    planes: &[Plane<T>],
+    mut x: V3<T>,
+    mut v: V3<T>,
+) -> (V3<T>, V3<T>) {
+    let mut last = usize::MAX;
+    for (k, plane) in planes.iter().enumerate() {
+        if plane.touches(x.to_array()) {
+            let depth = plane.depth(x.to_array());
+            v = respond(rest_speed, g, plane, depth, v);
+            x -= depth * v3(plane.normal);
+            last = k;
+        }
+    }
+    for _ in 1..RESOLVE_ROUNDS {
+        // The plane the particle is deepest inside, beyond its contact band.
+        let mut worst: Option<(usize, T)> = None;
+        for (k, plane) in planes.iter().enumerate() {
+            let depth = plane.depth(x.to_array());
+            if depth < -plane.band(x.to_array()) && worst.is_none_or(|(_, d)| depth < d) {
+                worst = Some((k, depth));
+            }
+        }
+        let Some((j, depth)) = worst else {
+            break;
+        };
+        let pj = &planes[j];
+        let nj = v3(pj.normal);
+        let before = x;
+        // Plain reflections here: the lift these rounds cause is paid for below, as a whole.
+        let no_gravity = V3::zero();
+        if last == usize::MAX || last == j {
+            v = respond(rest_speed, no_gravity, pj, depth, v);
+            x -= depth * nj;
+        } else {
+            // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
+            // n_i.x' = c_i and n_j.x' = c_j (their normals are unit).
+            let pi = &planes[last];
+            let ni = v3(pi.normal);
+            let cos = ni.dot(nj);
+            let det = T::ONE - cos * cos;
+            v = respond(rest_speed, no_gravity, pj, depth, v);
+            if det <= T::from_f32(1e-6) {
+                x -= depth * nj;
+            } else {
+                let di = pi.depth(x.to_array());
+                let a = (di - cos * depth) / det;
+                let b = (depth - cos * di) / det;
+                x -= a * ni + b * nj;
+                if ni.dot(v) < T::ZERO {
+                    let line = ni.cross(nj);
+                    let line = line / line.length();
+                    v = line.dot(v) * line;
+                }
+            }
+        }
+        // The potential energy these rounds added (a lift against gravity) comes out of the
+        // kinetic energy, so that the resolution never adds energy.
+        let lift = -g.dot(x - before);
+        let speed2 = v.dot(v);
+        if lift > T::ZERO && speed2 > T::ZERO {
+            let half_speed2 = T::from_f32(0.5) * speed2;
+            let keep = ((half_speed2 - lift) / half_speed2).max(T::ZERO).sqrt();
+            v = keep * v;
+        }
+        last = j;
+    }
+    (x, v)
+}
+
+/// The lowest id whose position or velocity is not finite (by the exponent bits, as the
+/// shader tests them).
+pub fn check_finite<T: Real>(particles: &[Particle<T>]) -> Option<u32> {
+    particles
+        .iter()
+        .position(|p| {
+            p.position
+                .iter()
+                .chain(&p.velocity)
+                .any(|c| c.is_non_finite())
+        })
+        .map(|i| i as u32)
+}
