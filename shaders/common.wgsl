@@ -52,12 +52,42 @@ struct Params {
     attractor_count: u32,
     plane_count: u32,
     rest_speed: f32,
+    cg_tolerance: f32,
+    cg_max_iterations: u32,
+    partial_count: u32,
+    pad0: u32,
 }
 
 struct Status {
     step: atomic<u32>,
     particle: atomic<u32>,
     base_step: u32,
+    // 0: a non-finite value; 1: implicit_euler's solve did not converge (layout::Status).
+    reason: u32,
+}
+
+// One particle's vectors of implicit_euler's conjugate-gradient solve.
+struct CgRow {
+    dv: vec4<f32>,
+    r: vec4<f32>,
+    p: vec4<f32>,
+    q: vec4<f32>,
+    pinv: vec4<f32>,
+}
+
+// The solve's scalars and the run's totals.
+struct SolveState {
+    bb: f32,
+    rz: f32,
+    alpha: f32,
+    beta: f32,
+    rr: f32,
+    iterations: u32,
+    converged: u32,
+    solves: u32,
+    total_iterations: u32,
+    max_iterations: u32,
+    failed_residual: f32,
     pad0: u32,
 }
 

@@ -39,6 +39,16 @@ pub enum Error {
         position: [f32; 3],
         velocity: [f32; 3],
     },
+    /// `implicit_euler`'s conjugate-gradient solve did not reach its tolerance.
+    #[error(
+        "the implicit solve at step {step} did not converge: relative residual {residual:.3e} after {iterations} iterations, tolerance {tolerance:e} (raise simulation.cg_max_iterations, loosen simulation.cg_tolerance, or use a smaller dt)"
+    )]
+    Solve {
+        step: u64,
+        iterations: u32,
+        residual: f64,
+        tolerance: f32,
+    },
     /// No usable GPU adapter.
     #[error("no GPU adapter found ({0}); on headless Linux install the Mesa Vulkan driver (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers`), or use `--backend cpu`")]
     NoAdapter(String),

@@ -206,6 +206,10 @@ impl<T: Real> CastReal for Params<T> {
             attractor_count: self.attractor_count,
             plane_count: self.plane_count,
             rest_speed: c(self.rest_speed),
+            cg_tolerance: c(self.cg_tolerance),
+            cg_max_iterations: self.cg_max_iterations,
+            partial_count: self.partial_count,
+            pad0: 0,
         }
     }
 }
@@ -242,6 +246,13 @@ pub struct Params<T = f32> {
     /// Rest speed base 4 |g| dt, m/s: a contact slower than rest_speed / (1 - min(r, 0.95))
     /// stops instead of bouncing.
     pub rest_speed: T,
+    /// `implicit_euler`: the relative residual |r| / |b| the solve stops at.
+    pub cg_tolerance: T,
+    /// `implicit_euler`: iterations per solve before it is an error.
+    pub cg_max_iterations: u32,
+    /// Workgroups of a per-particle dispatch (x times y), one partial sum each.
+    pub partial_count: u32,
+    pub pad0: u32,
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id
@@ -253,7 +264,8 @@ pub struct Status {
     pub particle: u32,
     /// Step number of the first step in the current submission (written before each one).
     pub base_step: u32,
-    pub pad0: u32,
+    /// Why the run stopped at `step`: [`Status::NON_FINITE`] or [`Status::SOLVE`].
+    pub reason: u32,
 }
 
 impl Status {
@@ -261,8 +273,58 @@ impl Status {
         step: u32::MAX,
         particle: u32::MAX,
         base_step: 0,
-        pad0: 0,
+        reason: 0,
     };
+    /// A position or velocity went non-finite.
+    pub const NON_FINITE: u32 = 0;
+    /// `implicit_euler`'s solve did not converge.
+    pub const SOLVE: u32 = 1;
+}
+
+/// One particle's vectors of `implicit_euler`'s conjugate-gradient solve (w unused in each).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CgRow {
+    /// The solution dv, m/s.
+    pub dv: [f32; 4],
+    /// The residual r = b - A dv.
+    pub r: [f32; 4],
+    /// The search direction p.
+    pub p: [f32; 4],
+    /// The product q = A p.
+    pub q: [f32; 4],
+    /// The Jacobi preconditioner 1 / diag(A) (0 for a pinned particle).
+    pub pinv: [f32; 4],
+}
+
+/// The scalars of `implicit_euler`'s conjugate-gradient solve, and the run's totals (WGSL
+/// twin in `shaders/solve/implicit_euler.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SolveState {
+    /// |b|^2 of this step's right-hand side.
+    pub bb: f32,
+    /// r.z of the current iteration.
+    pub rz: f32,
+    /// alpha = r.z / p.q.
+    pub alpha: f32,
+    /// beta = (r.z)' / r.z.
+    pub beta: f32,
+    /// |r|^2 after the last iteration.
+    pub rr: f32,
+    /// Iterations this step.
+    pub iterations: u32,
+    /// 1 once |r| <= tolerance |b| (the later iterations of the step do nothing).
+    pub converged: u32,
+    /// Steps solved in this run.
+    pub solves: u32,
+    /// Iterations summed over the run.
+    pub total_iterations: u32,
+    /// The most iterations one step took.
+    pub max_iterations: u32,
+    /// The relative residual |r| / |b| the first unconverged solve stopped at.
+    pub failed_residual: f32,
+    pub pad0: u32,
 }
 
 /// Which step of a submission a `check_finite` dispatch belongs to; one per 256-byte slot of

@@ -4,16 +4,34 @@
 
 use std::fmt;
 
-use crate::scene::{Integrator, Scene};
+use crate::scene::{Integrator, Scene, Solver, Substeps};
 
-/// Threads per workgroup of every compute pass (`@workgroup_size` in the shaders).
+/// Threads per workgroup of every compute pass (`@workgroup_size` in the shaders), except the
+/// single-workgroup reductions.
 pub const WORKGROUP_SIZE: u32 = 64;
+/// Threads of the single workgroup that reduces partial sums (`REDUCE_SIZE` in WGSL).
+pub const REDUCE_SIZE: u32 = 256;
+/// The most particles `implicit_euler` solves in one workgroup (`cg_solve_small`; 256 groups of
+/// 64, the size of its shared partial sums).
+pub const SMALL_SOLVE_PARTICLES: u32 = 16_384;
 /// The most workgroups per dispatch dimension that every wgpu backend allows.
 pub const MAX_GROUPS_PER_DIM: u32 = 65_535;
 
 /// Steps recorded into one GPU submission (one 256-byte step-index slot each). Longer runs are
 /// split into submissions queued back to back, with no wait or readback between them.
 pub const STEPS_PER_SUBMIT: u32 = 256;
+
+/// Workgroups (x, y) of a dispatch over `particles`: one thread per particle, split over y
+/// when x would exceed the per-dimension limit.
+pub fn dispatch_groups(particles: u32) -> (u32, u32) {
+    let groups = particles.div_ceil(WORKGROUP_SIZE).max(1);
+    if groups <= MAX_GROUPS_PER_DIM {
+        (groups, 1)
+    } else {
+        let y = groups.div_ceil(MAX_GROUPS_PER_DIM);
+        (groups.div_ceil(y), y)
+    }
+}
 
 /// One stage of an integrator: the force passes before it evaluate f(y) at the stage's state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -26,11 +44,10 @@ pub struct Stage {
 impl Stage {
     /// The WGSL entry point in `shaders/integrate.wgsl`.
     pub fn entry_point(self) -> String {
-        match self.integrator {
-            Integrator::Euler | Integrator::SymplecticEuler => {
-                format!("integrate_{}", self.integrator.name())
-            }
-            _ => format!("integrate_{}_{}", self.integrator.name(), self.index),
+        if self.integrator.stages() == 1 {
+            format!("integrate_{}", self.integrator.name())
+        } else {
+            format!("integrate_{}_{}", self.integrator.name(), self.index)
         }
     }
 }
@@ -50,6 +67,32 @@ pub enum Pass {
     ResolvePlaneCollisions,
     /// Flags the first non-finite position or velocity.
     CheckFinite,
+    /// `implicit_euler`'s solve for dv, (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), by
+    /// Jacobi-preconditioned conjugate gradients. One entry in the plan; on the GPU it is the
+    /// kernels of [`Pass::solve_kernels`] (`shaders/solve/implicit_euler.wgsl`).
+    SolveImplicit,
+    /// r = b = h (f0 + h df/dx v0), the preconditioner 1 / diag(A), and each workgroup's
+    /// partial sums of b.b and r.z.
+    ImplicitRhs,
+    /// |b|^2 and r.z from the partial sums; the iteration count and flags reset.
+    CgStart,
+    /// q = A p, and each workgroup's partial sum of p.q.
+    CgApply,
+    /// alpha = (r.z) / (p.q), the partial sums reduced in a fixed order.
+    CgAlpha,
+    /// dv += alpha p, r -= alpha q, z = r / diag(A), and partial sums of r.r and r.z.
+    CgUpdate,
+    /// beta = (r.z)' / (r.z), the convergence test |r| <= tol |b|, the iteration count.
+    CgBeta,
+    /// p = z + beta p (p = z and dv = 0 before the first iteration).
+    CgDirection,
+    /// The step's iteration count into the run's totals; a solve that did not converge stops
+    /// the run with its step and residual.
+    CgFinish,
+    /// The whole of CG (cg_start, then every iteration) in one workgroup, for scenes of up to
+    /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
+    /// kernels it replaces, without a dispatch per iteration.
+    CgSolveSmall,
 }
 
 /// A buffer a pass binds; the binding number is the same in every shader.
@@ -66,6 +109,13 @@ pub enum Buffer {
     Accum,
     Status,
     StepIndex,
+    /// CG's per-particle vectors: the solution dv, residual r, direction p, product q = A p
+    /// and the Jacobi preconditioner 1 / diag(A) (`layout::CgRow`).
+    Cg,
+    /// One partial sum per workgroup (vec4), reduced by the single-workgroup passes.
+    Partials,
+    /// The solve's scalars and the run's iteration totals (`layout::SolveState`).
+    Solve,
 }
 
 impl Buffer {
@@ -87,14 +137,23 @@ impl Buffer {
             Buffer::Base | Buffer::Accum => size_of::<layout::State>(),
             Buffer::Status => size_of::<layout::Status>(),
             Buffer::StepIndex => size_of::<layout::StepIndex>(),
+            Buffer::Cg => size_of::<layout::CgRow>(),
+            Buffer::Partials => size_of::<[f32; 4]>(),
+            Buffer::Solve => size_of::<layout::SolveState>(),
         }) as u64
     }
 
     /// Elements this buffer holds for a scene of these sizes.
     pub fn element_count(self, counts: &Counts) -> u64 {
         match self {
-            Buffer::Params | Buffer::Status => 1,
-            Buffer::Particles | Buffer::Forces | Buffer::Base | Buffer::Accum => counts.particles,
+            Buffer::Params | Buffer::Status | Buffer::Solve => 1,
+            Buffer::Particles | Buffer::Forces | Buffer::Base | Buffer::Accum | Buffer::Cg => {
+                counts.particles
+            }
+            Buffer::Partials => {
+                let (x, y) = dispatch_groups(counts.particles.min(u32::MAX as u64) as u32);
+                x as u64 * y as u64
+            }
             Buffer::Attractors => counts.attractors,
             Buffer::Planes => counts.planes,
             Buffer::SpringOffsets => counts.particles + 1,
@@ -116,6 +175,9 @@ impl Buffer {
             Buffer::Accum => "accum",
             Buffer::Status => "status",
             Buffer::StepIndex => "step_index",
+            Buffer::Cg => "cg",
+            Buffer::Partials => "partials",
+            Buffer::Solve => "solve",
         }
     }
 }
@@ -161,9 +223,18 @@ impl Pass {
             }
             (_, Buffer::Particles) => Access::Read,
             (Pass::Integrate(_), Buffer::Forces) => Access::Read,
-            (_, Buffer::Forces | Buffer::Base | Buffer::Accum | Buffer::Status) => {
-                Access::ReadWrite
-            }
+            (Pass::ImplicitRhs, Buffer::Forces) => Access::Read,
+            (Pass::Integrate(_), Buffer::Cg) => Access::Read,
+            (
+                _,
+                Buffer::Forces
+                | Buffer::Base
+                | Buffer::Accum
+                | Buffer::Status
+                | Buffer::Cg
+                | Buffer::Partials
+                | Buffer::Solve,
+            ) => Access::ReadWrite,
             (
                 _,
                 Buffer::Attractors | Buffer::Planes | Buffer::SpringOffsets | Buffer::SpringEntries,
@@ -183,7 +254,64 @@ impl Pass {
             Pass::Integrate(_) => "integrate",
             Pass::ResolvePlaneCollisions => "resolve_plane_collisions",
             Pass::CheckFinite => "check_finite",
+            Pass::SolveImplicit => "solve_implicit",
+            Pass::ImplicitRhs => "implicit_rhs",
+            Pass::CgStart => "cg_start",
+            Pass::CgApply => "cg_apply",
+            Pass::CgAlpha => "cg_alpha",
+            Pass::CgUpdate => "cg_update",
+            Pass::CgBeta => "cg_beta",
+            Pass::CgDirection => "cg_direction",
+            Pass::CgFinish => "cg_finish",
+            Pass::CgSolveSmall => "cg_solve_small",
         }
+    }
+
+    /// The shader file the pass's entry point lives in (its stem): one file per pass, except
+    /// the solve's kernels, which share `solve/implicit_euler.wgsl`.
+    pub fn shader(self) -> &'static str {
+        match self {
+            Pass::SolveImplicit
+            | Pass::ImplicitRhs
+            | Pass::CgStart
+            | Pass::CgApply
+            | Pass::CgAlpha
+            | Pass::CgUpdate
+            | Pass::CgBeta
+            | Pass::CgDirection
+            | Pass::CgFinish
+            | Pass::CgSolveSmall => "implicit_euler",
+            other => other.name(),
+        }
+    }
+
+    /// The kernels `SolveImplicit` runs: the right-hand side, then CG whole in one workgroup
+    /// for a small scene; else CG's start, up to `max_iterations` rounds of CG kernels (each
+    /// does nothing once converged); then the bookkeeping.
+    pub fn solve_kernels(max_iterations: u32, particles: u32) -> Vec<Pass> {
+        if particles <= SMALL_SOLVE_PARTICLES {
+            return vec![Pass::ImplicitRhs, Pass::CgSolveSmall, Pass::CgFinish];
+        }
+        let mut out = vec![Pass::ImplicitRhs, Pass::CgStart, Pass::CgDirection];
+        for _ in 0..max_iterations {
+            out.extend([
+                Pass::CgApply,
+                Pass::CgAlpha,
+                Pass::CgUpdate,
+                Pass::CgBeta,
+                Pass::CgDirection,
+            ]);
+        }
+        out.push(Pass::CgFinish);
+        out
+    }
+
+    /// A reduction over the partial sums, run by one workgroup.
+    pub fn single_workgroup(self) -> bool {
+        matches!(
+            self,
+            Pass::CgStart | Pass::CgAlpha | Pass::CgBeta | Pass::CgFinish | Pass::CgSolveSmall
+        )
     }
 
     /// The WGSL entry point.
@@ -216,9 +344,44 @@ impl Pass {
                 }
                 (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Status],
                 (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Status],
+                (Integrator::ImplicitEuler, _) => &[Params, Particles, Status, Cg],
             },
             Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Status],
             Pass::CheckFinite => &[Params, Particles, Status, StepIndex],
+            Pass::SolveImplicit => &[],
+            Pass::ImplicitRhs => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+            ],
+            Pass::CgStart => &[Params, Partials, Solve],
+            Pass::CgApply => &[
+                Params,
+                Particles,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+                Solve,
+            ],
+            Pass::CgAlpha => &[Params, Partials, Solve],
+            Pass::CgUpdate => &[Params, Cg, Partials, Solve],
+            Pass::CgBeta => &[Params, Partials, Solve],
+            Pass::CgDirection => &[Params, Cg, Solve],
+            Pass::CgFinish => &[Status, StepIndex, Solve],
+            Pass::CgSolveSmall => &[
+                Params,
+                Particles,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+                Solve,
+            ],
         }
     }
 }
@@ -234,13 +397,17 @@ impl fmt::Display for Pass {
 pub struct Plan {
     pub passes: Vec<Pass>,
     pub particle_count: u32,
-    /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved).
+    /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved: `auto`
+    /// becomes the smallest count the stability advisor finds stable).
     pub substeps: u32,
+    /// The CG settings of `implicit_euler`'s solve.
+    pub solver: Solver,
 }
 
 impl Plan {
     /// Exactly the work the scene's effects need: a force pass per effect present, repeated
-    /// before each integrator stage, then the collision response only when there are planes.
+    /// before each integrator stage, then the collision response only when there are planes;
+    /// all of it once per sub-step, and the finite check once per step.
     pub fn for_scene(scene: &Scene) -> Plan {
         let mut forces = vec![Pass::ClearForces];
         if scene.gravity.is_some() {
@@ -258,22 +425,34 @@ impl Plan {
         if !scene.planes.is_empty() {
             forces.push(Pass::ApplyPlaneContact);
         }
-        let mut passes = Vec::new();
+        let mut substep = Vec::new();
         for index in 0..scene.integrator.stages() {
-            passes.extend_from_slice(&forces);
-            passes.push(Pass::Integrate(Stage {
+            substep.extend_from_slice(&forces);
+            if scene.integrator == Integrator::ImplicitEuler {
+                substep.push(Pass::SolveImplicit);
+            }
+            substep.push(Pass::Integrate(Stage {
                 integrator: scene.integrator,
                 index,
             }));
         }
         if !scene.planes.is_empty() {
-            passes.push(Pass::ResolvePlaneCollisions);
+            substep.push(Pass::ResolvePlaneCollisions);
+        }
+        let substeps = match scene.substeps {
+            Substeps::Fixed(n) => n.max(1),
+            Substeps::Auto => crate::study::stability::advise(scene).auto_substeps(scene),
+        };
+        let mut passes = Vec::with_capacity(substep.len() * substeps as usize + 1);
+        for _ in 0..substeps {
+            passes.extend_from_slice(&substep);
         }
         passes.push(Pass::CheckFinite);
         Plan {
             passes,
             particle_count: scene.particle_count() as u32,
-            substeps: 1,
+            substeps,
+            solver: scene.solver,
         }
     }
 
@@ -283,6 +462,7 @@ impl Plan {
             passes,
             particle_count,
             substeps: 1,
+            solver: Solver::default(),
         }
     }
 
@@ -296,12 +476,28 @@ impl Plan {
         params
     }
 
-    /// The distinct passes (one pipeline each), in first-use order.
+    /// The GPU's dispatches of one step: the passes, with `SolveImplicit` expanded into its
+    /// kernels.
+    pub fn dispatches(&self) -> Vec<Pass> {
+        let mut out = Vec::with_capacity(self.passes.len());
+        for p in &self.passes {
+            match p {
+                Pass::SolveImplicit => out.extend(Pass::solve_kernels(
+                    self.solver.cg_max_iterations,
+                    self.particle_count,
+                )),
+                other => out.push(*other),
+            }
+        }
+        out
+    }
+
+    /// The distinct dispatched passes (one pipeline each), in first-use order.
     pub fn distinct_passes(&self) -> Vec<Pass> {
         let mut out: Vec<Pass> = Vec::new();
-        for p in &self.passes {
-            if !out.contains(p) {
-                out.push(*p);
+        for p in self.dispatches() {
+            if !out.contains(&p) {
+                out.push(p);
             }
         }
         out
@@ -310,7 +506,7 @@ impl Plan {
     /// Every buffer some pass binds.
     pub fn buffers(&self) -> Vec<Buffer> {
         let mut out: Vec<Buffer> = self
-            .passes
+            .distinct_passes()
             .iter()
             .flat_map(|p| p.buffers().iter().copied())
             .collect();
@@ -320,19 +516,15 @@ impl Plan {
     }
 
     pub fn uses(&self, buffer: Buffer) -> bool {
-        self.passes.iter().any(|p| p.buffers().contains(&buffer))
+        self.distinct_passes()
+            .iter()
+            .any(|p| p.buffers().contains(&buffer))
     }
 
-    /// Workgroups (x, y) of every dispatch: one thread per particle, split over y when x
-    /// would exceed the per-dimension limit.
+    /// Workgroups (x, y) of every per-particle dispatch: one thread per particle, split over
+    /// y when x would exceed the per-dimension limit.
     pub fn workgroups(&self) -> (u32, u32) {
-        let groups = self.particle_count.div_ceil(WORKGROUP_SIZE).max(1);
-        if groups <= MAX_GROUPS_PER_DIM {
-            (groups, 1)
-        } else {
-            let y = groups.div_ceil(MAX_GROUPS_PER_DIM);
-            (groups.div_ceil(y), y)
-        }
+        dispatch_groups(self.particle_count)
     }
 }
 
@@ -348,17 +540,60 @@ impl fmt::Display for Plan {
             y,
             WORKGROUP_SIZE
         )?;
-        for (i, p) in self.passes.iter().enumerate() {
-            let names: Vec<&str> = p.buffers().iter().map(|b| b.name()).collect();
+        if self.substeps > 1 {
             writeln!(
                 f,
-                "  {:>2}. {:<32} workgroups {}x{}  binds {}",
-                i + 1,
-                p.entry_point(),
-                x,
-                y,
-                names.join(", ")
+                "  each step is {} sub-steps of dt / {}",
+                self.substeps, self.substeps
             )?;
+        }
+        let line = |f: &mut fmt::Formatter<'_>, i: String, p: Pass| {
+            let names: Vec<&str> = p.buffers().iter().map(|b| b.name()).collect();
+            let (gx, gy) = if p.single_workgroup() { (1, 1) } else { (x, y) };
+            writeln!(
+                f,
+                "  {:>4} {:<32} workgroups {}x{}  binds {}",
+                i,
+                p.entry_point(),
+                gx,
+                gy,
+                names.join(", ")
+            )
+        };
+        for (i, p) in self.passes.iter().enumerate() {
+            if *p == Pass::SolveImplicit {
+                writeln!(
+                    f,
+                    "  {:>3}. solve_implicit: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
+                    i + 1,
+                    self.solver.cg_max_iterations,
+                    self.solver.cg_tolerance
+                )?;
+                let kernels =
+                    Pass::solve_kernels(self.solver.cg_max_iterations, self.particle_count);
+                if kernels.contains(&Pass::CgSolveSmall) {
+                    for k in kernels {
+                        line(f, "-".into(), k)?;
+                    }
+                } else {
+                    for k in [Pass::ImplicitRhs, Pass::CgStart, Pass::CgDirection] {
+                        line(f, "-".into(), k)?;
+                    }
+                    writeln!(f, "       then each iteration:")?;
+                    for k in [
+                        Pass::CgApply,
+                        Pass::CgAlpha,
+                        Pass::CgUpdate,
+                        Pass::CgBeta,
+                        Pass::CgDirection,
+                    ] {
+                        line(f, "*".into(), k)?;
+                    }
+                    line(f, "-".into(), Pass::CgFinish)?;
+                }
+            } else {
+                line(f, format!("{}.", i + 1), *p)?;
+            }
         }
         Ok(())
     }

@@ -133,6 +133,13 @@ impl<T: Real> V3<T> {
     pub fn abs_sum(self) -> T {
         self.x.abs() + self.y.abs() + self.z.abs()
     }
+    pub fn splat(v: T) -> Self {
+        V3::new(v, v, v)
+    }
+    /// Componentwise product.
+    pub fn mul_elem(self, o: Self) -> Self {
+        V3::new(self.x * o.x, self.y * o.y, self.z * o.z)
+    }
     pub fn cross(self, o: Self) -> Self {
         V3::new(
             self.y * o.z - self.z * o.y,

@@ -198,6 +198,18 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
                 let v_3 = v0 + dt * a;
                 (x0 + sixth * (acc_x + v_3), v0 + sixth * (acc_v + a))
             }
+            // With no springs or drag the system is M dv = h f0 (f0 = m g), and one CG
+            // iteration from dv = 0 solves it: z = p = b / m, q = m p, alpha = (b.z) / (p.q),
+            // dv = alpha p (the tree sums of a single particle are its own values).
+            Integrator::ImplicitEuler => {
+                let b = dt * (m * g);
+                let pinv = 1.0 / m;
+                let p = b * pinv;
+                let q = m * p;
+                let alpha = b.dot(b * pinv) / p.dot(q);
+                let v1 = v0 + alpha * p;
+                (x0 + dt * v1, v1)
+            }
         };
         let scene = Scene::builder()
             .dt(dt)

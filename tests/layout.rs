@@ -157,13 +157,32 @@ fn rust_structs() -> Vec<RustStruct> {
             particle_count,
             attractor_count,
             plane_count,
-            rest_speed
+            rest_speed,
+            cg_tolerance,
+            cg_max_iterations,
+            partial_count,
+            pad0
+        }),
+        rust_struct!(CgRow { dv, r, p, q, pinv }),
+        rust_struct!(SolveState {
+            bb,
+            rz,
+            alpha,
+            beta,
+            rr,
+            iterations,
+            converged,
+            solves,
+            total_iterations,
+            max_iterations,
+            failed_residual,
+            pad0
         }),
         rust_struct!(Status {
             step,
             particle,
             base_step,
-            pad0
+            reason
         }),
         rust_struct!(StepIndex {
             index,
@@ -340,7 +359,7 @@ fn broken_layout_is_reported() {
         "{errors:?}"
     );
     assert!(
-        errors.iter().any(|e| e.starts_with("Params: WGSL span 64")),
+        errors.iter().any(|e| e.starts_with("Params: WGSL span 80")),
         "{errors:?}"
     );
 
@@ -409,9 +428,23 @@ fn workgroup_size_matches() {
                 continue;
             }
             compute_entry_points += 1;
-            if ep.workgroup_size != [WORKGROUP_SIZE, 1, 1] {
+            // The single-workgroup reductions run REDUCE_SIZE threads; the rest one per particle.
+            let single = [
+                "cg_start",
+                "cg_alpha",
+                "cg_beta",
+                "cg_finish",
+                "cg_solve_small",
+            ]
+            .contains(&ep.name.as_str());
+            let expected = if single {
+                motes::plan::REDUCE_SIZE
+            } else {
+                WORKGROUP_SIZE
+            };
+            if ep.workgroup_size != [expected, 1, 1] {
                 errors.push(format!(
-                    "{stem}.wgsl: {} has workgroup_size {:?}, expected [{WORKGROUP_SIZE}, 1, 1]",
+                    "{stem}.wgsl: {} has workgroup_size {:?}, expected [{expected}, 1, 1]",
                     ep.name, ep.workgroup_size
                 ));
             }
@@ -547,6 +580,15 @@ fn scenes() -> Vec<(String, Scene)> {
             .expect("bare scene builds");
         out.push((format!("bare {}", integrator.name()), bare));
     }
+    // Past plan::SMALL_SOLVE_PARTICLES the implicit solve runs as one kernel per CG step.
+    let n = motes::plan::SMALL_SOLVE_PARTICLES + 1;
+    let large = Scene::builder()
+        .particles((0..n).map(|i| ParticleInit::new(Vec3::new(i as f32, 0.0, 0.0), 1.0)))
+        .spring(Spring::new(0, 1, 10.0, 0.5))
+        .integrator(Integrator::ImplicitEuler)
+        .build()
+        .expect("large scene builds");
+    out.push(("large implicit_euler".into(), large));
     out
 }
 
@@ -647,16 +689,16 @@ fn every_planned_entry_point_exists_with_its_bindings() {
     let mut errors = Vec::new();
 
     for (scene_name, scene) in scenes() {
-        for &pass in &Plan::for_scene(&scene).passes {
+        for pass in Plan::for_scene(&scene).dispatches() {
             if let Pass::Integrate(stage) = pass {
                 integrators_seen.insert(stage.integrator.name());
             }
-            if !planned.insert((pass.name(), pass.entry_point())) {
+            if !planned.insert((pass.shader(), pass.entry_point())) {
                 continue;
             }
             let (module, info) = modules
-                .entry(pass.name())
-                .or_insert_with(|| module_of(pass.name()));
+                .entry(pass.shader())
+                .or_insert_with(|| module_of(pass.shader()));
             errors.extend(pass_mismatches(&scene_name, module, info, pass));
         }
     }

@@ -161,7 +161,7 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
     let mut gpu = GpuEngine::new(&ctx, scene).unwrap();
     cpu.set_forces(&forces);
     gpu.write(Buffer::Forces, &forces).unwrap();
-    cpu.run_pass(pass);
+    cpu.run_pass(pass).unwrap();
     gpu.run_pass(pass).unwrap();
     let gpu_forces: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
     let terms = force_scale(scene, &state);
@@ -253,8 +253,8 @@ fn parity_accumulate_springs() {
     let Some(ctx) = gpu_context() else { return };
     let mut cpu = CpuEngine::new(&scene);
     let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
-    cpu.run_pass(Pass::ClearForces);
-    cpu.run_pass(Pass::AccumulateSprings);
+    cpu.run_pass(Pass::ClearForces).unwrap();
+    cpu.run_pass(Pass::AccumulateSprings).unwrap();
     gpu.run_pass(Pass::ClearForces).unwrap();
     gpu.run_pass(Pass::AccumulateSprings).unwrap();
     let g: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
@@ -306,7 +306,19 @@ fn parity_integrate_every_stage() {
                     gpu.write(Buffer::Accum, &accum).unwrap();
                 }
             }
-            cpu.run_pass(Pass::Integrate(stage));
+            if integrator == Integrator::ImplicitEuler {
+                // The solve's dv (random here) is what the implicit stage applies.
+                cpu.set_dv(&forces);
+                let rows: Vec<motes::layout::CgRow> = forces
+                    .iter()
+                    .map(|f| motes::layout::CgRow {
+                        dv: *f,
+                        ..Default::default()
+                    })
+                    .collect();
+                gpu.write(Buffer::Cg, &rows).unwrap();
+            }
+            cpu.run_pass(Pass::Integrate(stage)).unwrap();
             gpu.run_pass(Pass::Integrate(stage)).unwrap();
             let dt = scene.dt;
             let scale: Vec<f32> = (0..N)
@@ -320,6 +332,7 @@ fn parity_integrate_every_stage() {
                         + mag(&accum[i].velocity)
                         + dt * (a + mag(&state[i].velocity))
                         + 2.0 * a
+                        + (1.0 + dt) * mag(&forces[i][..3])
                 })
                 .collect();
             let label = stage.entry_point();
@@ -358,7 +371,7 @@ fn parity_resolve_plane_collisions() {
     let state = scene.initial_particles();
     let mut cpu = CpuEngine::new(&scene);
     let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
-    cpu.run_pass(Pass::ResolvePlaneCollisions);
+    cpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     gpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
     let reach: f32 = scene.planes.iter().map(|p| p.point.length()).sum();

@@ -6,6 +6,7 @@
 @group(0) @binding(2) var<storage, read> forces: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> base: array<State>;
 @group(0) @binding(8) var<storage, read_write> accum: array<State>;
+@group(0) @binding(11) var<storage, read> cg: array<CgRow>;
 
 struct Stage {
     i: u32,
@@ -123,4 +124,19 @@ fn integrate_rk4_3(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_w
     let b = base[s.i];
     let acc = accum[s.i];
     store(s.i, b.position + sixth * (acc.position + s.v), b.velocity + sixth * (acc.velocity + s.a));
+}
+
+// implicit_euler: v1 = v0 + dv (the solve's), x1 = x0 + h v1 (cpu::integrate_implicit).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn integrate_implicit_euler(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+    if i >= params.particle_count || halted() {
+        return;
+    }
+    let p = particles[i];
+    if p.inv_mass == 0.0 {
+        return;
+    }
+    let v = p.velocity + cg[i].dv.xyz;
+    store(i, p.position + params.dt * v, v);
 }

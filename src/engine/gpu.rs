@@ -13,7 +13,7 @@ use wgpu::util::DeviceExt;
 use crate::engine::shaders;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::layout::{Particle, State, Status, StepIndex};
+use crate::layout::{Particle, SolveState, State, Status, StepIndex};
 use crate::plan::{Access, Buffer, Counts, Pass, Plan};
 use crate::scene::Scene;
 
@@ -373,7 +373,7 @@ pub struct GpuEngine {
     plan: Plan,
     buffers: BTreeMap<Buffer, wgpu::Buffer>,
     pipelines: Vec<Pipeline>,
-    /// `plan.passes` as indices into `pipelines`.
+    /// `plan.dispatches()` as indices into `pipelines`.
     sequence: Vec<usize>,
     step_stride: u64,
     step: u64,
@@ -397,15 +397,18 @@ impl GpuEngine {
                 | wgpu::BufferUsages::COPY_DST;
             let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
             let label = format!("motes.{}", b.name());
+            // An empty table (no springs in an implicit scene) still needs a binding of one
+            // element: wgpu allows no zero-sized bindings.
+            let one = vec![0u8; b.element_size() as usize];
             let init = |contents: &[u8], usage| {
                 device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some(&label),
-                    contents,
+                    contents: if contents.is_empty() { &one } else { contents },
                     usage,
                 })
             };
             let buffer = match b {
-                Buffer::Params => init(bytemuck::bytes_of(&scene.params()), uniform),
+                Buffer::Params => init(bytemuck::bytes_of(&plan.params(scene)), uniform),
                 Buffer::Particles => {
                     init(bytemuck::cast_slice(&scene.initial_particles()), storage)
                 }
@@ -420,6 +423,11 @@ impl GpuEngine {
                 Buffer::SpringOffsets => init(bytemuck::cast_slice(&offsets), storage),
                 Buffer::SpringEntries => init(bytemuck::cast_slice(&entries), storage),
                 Buffer::Status => init(bytemuck::bytes_of(&Status::CLEAR), storage),
+                Buffer::Cg | Buffer::Partials => {
+                    let bytes = b.element_count(&Counts::of(scene)) * b.element_size();
+                    init(&vec![0u8; bytes as usize], storage)
+                }
+                Buffer::Solve => init(bytemuck::bytes_of(&SolveState::default()), storage),
                 Buffer::StepIndex => {
                     let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
                     for k in 0..STEPS_PER_SUBMIT {
@@ -439,9 +447,9 @@ impl GpuEngine {
         let mut modules = BTreeMap::new();
         let mut pipelines = Vec::new();
         for pass in plan.distinct_passes() {
-            let module = modules.entry(pass.name()).or_insert_with(|| {
+            let module = modules.entry(pass.shader()).or_insert_with(|| {
                 device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                    label: Some(&format!("motes.{}", pass.name())),
+                    label: Some(&format!("motes.{}", pass.shader())),
                     source: wgpu::ShaderSource::Wgsl(shaders::compose(pass).into()),
                 })
             });
@@ -515,7 +523,7 @@ impl GpuEngine {
             });
         }
         let sequence = plan
-            .passes
+            .dispatches()
             .iter()
             .map(|p| {
                 pipelines
@@ -552,9 +560,13 @@ impl GpuEngine {
     }
 
     fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, p: &Pipeline, step_slot: u32) {
-        let (x, y) = self.plan.workgroups();
+        let (x, y) = if p.pass.single_workgroup() {
+            (1, 1)
+        } else {
+            self.plan.workgroups()
+        };
         pass.set_pipeline(&p.pipeline);
-        if p.pass == Pass::CheckFinite {
+        if p.pass.buffers().contains(&Buffer::StepIndex) {
             pass.set_bind_group(
                 0,
                 &p.bind_group,
@@ -612,6 +624,17 @@ impl GpuEngine {
             std::mem::size_of::<Status>() as u64,
         )?;
         let status: Status = bytemuck::pod_read_unaligned(&bytes);
+        if status.step != u32::MAX && status.reason == Status::SOLVE {
+            // The step's integration did not run (`halted()`): the state is the step before.
+            self.step = status.step as u64 - 1;
+            let solve: SolveState = self.read_one(Buffer::Solve)?;
+            return Err(Error::Solve {
+                step: status.step as u64,
+                iterations: solve.iterations,
+                residual: solve.failed_residual as f64,
+                tolerance: self.plan.solver.cg_tolerance,
+            });
+        }
         if status.step != u32::MAX {
             // The passes that write particles stopped at the flagged step (`halted()` in the
             // shaders), so the buffer holds that step's state, as the CPU engine's does.
@@ -654,6 +677,17 @@ impl GpuEngine {
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
+    /// Reads the first element of a buffer.
+    pub fn read_one<T: bytemuck::Pod>(&self, b: Buffer) -> Result<T> {
+        let buffer = self.buffers.get(&b).ok_or_else(|| {
+            Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
+        })?;
+        let bytes = self
+            .ctx
+            .read_buffer(buffer, std::mem::size_of::<T>() as u64)?;
+        Ok(bytemuck::pod_read_unaligned(&bytes))
+    }
+
     /// Overwrites the start of a buffer.
     pub fn write<T: bytemuck::Pod>(&self, b: Buffer, data: &[T]) -> Result<()> {
         let buffer = self.buffers.get(&b).ok_or_else(|| {
@@ -688,5 +722,17 @@ impl Engine for GpuEngine {
 
     fn steps_done(&self) -> u64 {
         self.step
+    }
+
+    fn solve_stats(&mut self) -> Result<Option<crate::engine::cpu::SolveStats>> {
+        if !self.plan.uses(Buffer::Solve) {
+            return Ok(None);
+        }
+        let s: SolveState = self.read_one(Buffer::Solve)?;
+        Ok(Some(crate::engine::cpu::SolveStats {
+            solves: s.solves as u64,
+            total_iterations: s.total_iterations as u64,
+            max_iterations: s.max_iterations,
+        }))
     }
 }

@@ -22,4 +22,8 @@ pub trait Engine {
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()>;
     /// Steps taken so far.
     fn steps_done(&self) -> u64;
+    /// `implicit_euler`'s conjugate-gradient iterations so far (`None` for other integrators).
+    fn solve_stats(&mut self) -> Result<Option<cpu::SolveStats>> {
+        Ok(None)
+    }
 }

@@ -43,6 +43,10 @@ pub const PASSES: &[(&str, &str)] = &[
         "check_finite",
         include_str!("../../shaders/check_finite.wgsl"),
     ),
+    (
+        "implicit_euler",
+        include_str!("../../shaders/solve/implicit_euler.wgsl"),
+    ),
 ];
 
 /// `common.wgsl` followed by the named pass file.
@@ -53,7 +57,7 @@ pub fn compose_named(stem: &str) -> Option<String> {
         .map(|(_, src)| format!("{COMMON}\n{src}"))
 }
 
-/// The composed module of a pass.
+/// The composed module of a pass (the file its entry point lives in).
 pub fn compose(pass: Pass) -> String {
-    compose_named(pass.name()).expect("every pass has a shader file")
+    compose_named(pass.shader()).expect("every pass has a shader file")
 }

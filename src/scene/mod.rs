@@ -26,14 +26,19 @@ pub enum Integrator {
     Midpoint,
     /// Classic Runge-Kutta. Fourth order, four force evaluations.
     Rk4,
+    /// Linearised backward Euler (Baraff and Witkin, "Large Steps in Cloth Simulation", 1998):
+    /// (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), solved by conjugate gradients.
+    /// First order, one force evaluation plus the solve; unconditionally stable for springs.
+    ImplicitEuler,
 }
 
 impl Integrator {
-    pub const ALL: [Integrator; 4] = [
+    pub const ALL: [Integrator; 5] = [
         Integrator::Euler,
         Integrator::SymplecticEuler,
         Integrator::Midpoint,
         Integrator::Rk4,
+        Integrator::ImplicitEuler,
     ];
 
     /// The name used in scene files and on the command line.
@@ -43,13 +48,14 @@ impl Integrator {
             Integrator::SymplecticEuler => "symplectic_euler",
             Integrator::Midpoint => "midpoint",
             Integrator::Rk4 => "rk4",
+            Integrator::ImplicitEuler => "implicit_euler",
         }
     }
 
     /// Force evaluations per step.
     pub fn stages(self) -> u32 {
         match self {
-            Integrator::Euler | Integrator::SymplecticEuler => 1,
+            Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
             Integrator::Midpoint => 2,
             Integrator::Rk4 => 4,
         }
@@ -58,7 +64,7 @@ impl Integrator {
     /// Global order of accuracy.
     pub fn order(self) -> u32 {
         match self {
-            Integrator::Euler | Integrator::SymplecticEuler => 1,
+            Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
             Integrator::Midpoint => 2,
             Integrator::Rk4 => 4,
         }
@@ -71,7 +77,13 @@ impl std::str::FromStr for Integrator {
         Integrator::ALL
             .into_iter()
             .find(|i| i.name() == s)
-            .ok_or_else(|| format!("unknown integrator `{s}`: expected one of euler, symplectic_euler, midpoint, rk4"))
+            .ok_or_else(|| {
+                let names: Vec<&str> = Integrator::ALL.iter().map(|i| i.name()).collect();
+                format!(
+                    "unknown integrator `{s}`: expected one of {}",
+                    names.join(", ")
+                )
+            })
     }
 }
 
@@ -239,6 +251,46 @@ pub struct Scene {
     pub attractors: Vec<Attractor>,
     pub drag: Option<Drag>,
     pub planes: Vec<Plane>,
+    /// Equal sub-steps each step is split into.
+    pub substeps: Substeps,
+    /// The conjugate-gradient solve of `implicit_euler`.
+    pub solver: Solver,
+    /// Where each run of springs came from (`particles[0].springs`, `springs[1]`, ...), in
+    /// spring order, for messages.
+    pub spring_groups: Vec<SpringGroup>,
+}
+
+/// `[simulation] substeps`: each step is split into N equal sub-steps (outputs stay at whole
+/// steps), or `auto`: the smallest N that the stability advisor finds stable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Substeps {
+    Fixed(u32),
+    Auto,
+}
+
+/// The conjugate-gradient settings of `implicit_euler`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Solver {
+    /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
+    pub cg_tolerance: f32,
+    /// Iterations before a solve that has not converged is an error, >= 1 (default 100).
+    pub cg_max_iterations: u32,
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Solver {
+            cg_tolerance: 1e-5,
+            cg_max_iterations: 100,
+        }
+    }
+}
+
+/// A named run of springs: `springs[first..]` up to the next group's `first`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SpringGroup {
+    pub name: String,
+    pub first: usize,
 }
 
 /// A spring whose rest length is known.
@@ -264,6 +316,9 @@ pub struct SceneBuilder {
     attractors: Vec<Attractor>,
     drag: Option<Drag>,
     planes: Vec<Plane>,
+    substeps: Substeps,
+    solver: Solver,
+    spring_groups: Vec<SpringGroup>,
 }
 
 impl Default for SceneBuilder {
@@ -279,6 +334,9 @@ impl Default for SceneBuilder {
             attractors: Vec::new(),
             drag: None,
             planes: Vec::new(),
+            substeps: Substeps::Fixed(1),
+            solver: Solver::default(),
+            spring_groups: Vec::new(),
         }
     }
 }
@@ -339,6 +397,13 @@ impl Scene {
             attractor_count: self.attractors.len() as u32,
             plane_count: self.planes.len() as u32,
             rest_speed: self.rest_speed(),
+            cg_tolerance: self.solver.cg_tolerance,
+            cg_max_iterations: self.solver.cg_max_iterations,
+            partial_count: {
+                let (x, y) = crate::plan::dispatch_groups(self.particles.len() as u32);
+                x * y
+            },
+            pad0: 0,
         }
     }
 
@@ -389,6 +454,15 @@ impl Scene {
             }
         }
         (offsets, entries)
+    }
+
+    /// The name of the group spring `index` came from.
+    pub fn spring_group_of(&self, index: usize) -> &str {
+        self.spring_groups
+            .iter()
+            .rev()
+            .find(|g| g.first <= index)
+            .map_or("springs", |g| g.name.as_str())
     }
 
     /// Axis-aligned bounds of the initial positions.
@@ -484,6 +558,25 @@ impl SceneBuilder {
         self.springs.push(s);
         self
     }
+    /// Names the springs added from now on (in messages such as the stability advisor's);
+    /// default `springs`.
+    pub fn spring_group(mut self, name: impl Into<String>) -> Self {
+        self.spring_groups.push(SpringGroup {
+            name: name.into(),
+            first: self.springs.len(),
+        });
+        self
+    }
+    /// Sub-steps per step (default 1).
+    pub fn substeps(mut self, substeps: Substeps) -> Self {
+        self.substeps = substeps;
+        self
+    }
+    /// The conjugate-gradient settings of `implicit_euler`.
+    pub fn solver(mut self, solver: Solver) -> Self {
+        self.solver = solver;
+        self
+    }
     pub fn gravity(mut self, g: Vec3) -> Self {
         self.gravity = Some(g);
         self
@@ -504,6 +597,21 @@ impl SceneBuilder {
     /// Validates every value and resolves defaults (spring rest lengths, unit normals).
     pub fn build(self) -> Result<Scene> {
         check_positive("simulation.dt", self.dt)?;
+        if self.substeps == Substeps::Fixed(0) {
+            return Err(Error::invalid(
+                "simulation.substeps",
+                0,
+                "must be an integer >= 1, or \"auto\"",
+            ));
+        }
+        check_positive("simulation.cg_tolerance", self.solver.cg_tolerance)?;
+        if self.solver.cg_max_iterations == 0 {
+            return Err(Error::invalid(
+                "simulation.cg_max_iterations",
+                0,
+                "must be an integer >= 1",
+            ));
+        }
         if self.particles.is_empty() {
             return Err(Error::invalid(
                 "particles",
@@ -612,6 +720,21 @@ impl SceneBuilder {
             attractors: self.attractors,
             drag: self.drag,
             planes,
+            substeps: self.substeps,
+            solver: self.solver,
+            spring_groups: {
+                let mut groups = self.spring_groups;
+                if groups.first().is_none_or(|g| g.first > 0) {
+                    groups.insert(
+                        0,
+                        SpringGroup {
+                            name: "springs".into(),
+                            first: 0,
+                        },
+                    );
+                }
+                groups
+            },
         })
     }
 }

@@ -1,4 +1,5 @@
-//! What motes measures about a run: CPU-vs-GPU parity (and, as they land, accuracy and
-//! stability studies).
+//! What motes measures about a run: CPU-vs-GPU parity ([`parity`]) and stability ([`stability`]:
+//! the advisor's predicted time-step limits, and blow-up time steps measured by bisection).
 
 pub mod parity;
+pub mod stability;

@@ -106,6 +106,16 @@ pub fn step_matrix(integrator: Integrator, h: f64, a: &M3) -> M3 {
         // y1 = y0 + h f(y0 + h/2 f(y0)) and classic RK4: the Taylor polynomials of exp(hA).
         Integrator::Midpoint => taylor(2),
         Integrator::Rk4 => taylor(4),
+        // Backward Euler, which Baraff and Witkin's linearisation is exactly on a linear
+        // problem: v1 = v0 + h (k x1 + d v1 + b) with x1 = x0 + h v1, so
+        // v1 = (h k x0 + v0 + h b) / (1 - h d - h^2 k).
+        Integrator::ImplicitEuler => {
+            let (k, d, b) = (a[1][0], a[1][1], a[1][2]);
+            let den = 1.0 - h * d - h * h * k;
+            let v_row = [h * k / den, 1.0 / den, h * b / den];
+            let x_row = [1.0 + h * v_row[0], h * v_row[1], h * v_row[2]];
+            [x_row, v_row, [0.0, 0.0, 1.0]]
+        }
         other => panic!("no step matrix for {}", other.name()),
     }
 }

@@ -18,7 +18,9 @@ pub fn step(
     #[allow(unreachable_patterns)]
     match integrator {
         Integrator::Euler => (x + h * v, v + h * a(x, v)),
-        Integrator::SymplecticEuler => {
+        // Without springs or drag (the problems this reference serves: an orbit, a bounce)
+        // implicit Euler's linearised solve is M dv = h f0: symplectic Euler.
+        Integrator::SymplecticEuler | Integrator::ImplicitEuler => {
             let v1 = v + h * a(x, v);
             (x + h * v1, v1)
         }

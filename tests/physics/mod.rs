@@ -402,7 +402,10 @@ pub fn circular_orbit_returns_after_one_period(make: MakeEngine) {
         // (Kepler's third law), while Verlet's rotation per step runs ahead by (h omega)^2 / 24:
         // after one period it lags by 2 pi r (17/24) (h omega)^2, to leading order.
         let hw = h * omega;
-        if integrator == Integrator::SymplecticEuler {
+        if matches!(
+            integrator,
+            Integrator::SymplecticEuler | Integrator::ImplicitEuler
+        ) {
             let theory = 2.0 * std::f64::consts::PI * r * (17.0 / 24.0) * hw * hw;
             assert!(
                 (own - theory).abs() <= 0.1 * theory,
@@ -556,31 +559,31 @@ pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
                     "{name} r = {r} {}: the method's apex {model} is not within {physics} of r^2 h = {expected}",
                     integrator.name()
                 );
-                // Up to just before the bounce in one go, then step by step past the apex.
+                // Just past the bounce in one go (it must have bounced), then step by step
+                // through the steps around the method's apex.
                 let mut engine = make(&scene);
-                engine.step(bounce - 2).unwrap();
                 let height =
                     |p: &motes::layout::Particle| Vec3::from_array(p.position).dot(n) as f64;
-                let (mut apex, mut bounced) = (f64::NEG_INFINITY, false);
-                let max_steps = apex_step + 3;
-                for _ in bounce - 2..max_steps {
-                    engine.step(1).unwrap();
-                    let p = engine.particles().unwrap()[0];
-                    assert!(
-                        height(&p) >= -1e-6,
-                        "{name} r = {r} {}: below the plane",
-                        integrator.name()
-                    );
-                    bounced |= Vec3::from_array(p.velocity).dot(n) > 0.0;
-                    if bounced {
-                        apex = apex.max(height(&p));
-                    }
-                }
+                engine.step(bounce + 1).unwrap();
+                let p = engine.particles().unwrap()[0];
                 assert!(
-                    bounced,
-                    "{name} r = {r} {}: never bounced",
+                    height(&p) >= -1e-6,
+                    "{name} r = {r} {}: below the plane",
                     integrator.name()
                 );
+                assert!(
+                    Vec3::from_array(p.velocity).dot(n) > 0.0,
+                    "{name} r = {r} {}: did not bounce at step {bounce}",
+                    integrator.name()
+                );
+                let near = apex_step.saturating_sub(4).max(bounce + 1);
+                engine.step(near - (bounce + 1)).unwrap();
+                let mut apex = f64::NEG_INFINITY;
+                for _ in near..apex_step + 4 {
+                    engine.step(1).unwrap();
+                    apex = apex.max(height(&engine.particles().unwrap()[0]));
+                }
+                let max_steps = apex_step + 4;
                 let floor = rounding_floor(max_steps, 2.0 * h0);
                 eprintln!(
                     "apex {name} r = {r} {}: engine {apex}, method {model}, r^2 h {expected}, |engine - r^2 h| / bound {:.3}",

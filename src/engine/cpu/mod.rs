@@ -7,8 +7,11 @@
 //! accuracy reference of `motes accuracy`.
 
 pub mod passes;
+pub mod solve;
 
 pub use passes::*;
+
+use solve::ImplicitSolve;
 
 use crate::engine::Engine;
 use crate::error::{Error, Result};
@@ -34,7 +37,28 @@ pub struct CpuEngine<T: Real = f32> {
     forces: Vec<Force<T>>,
     base: Vec<State<T>>,
     accum: Vec<State<T>>,
+    solve: ImplicitSolve<T>,
+    stats: SolveStats,
     step: u64,
+}
+
+/// `implicit_euler`'s conjugate-gradient work over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Solves (one per step or sub-step).
+    pub solves: u64,
+    pub total_iterations: u64,
+    pub max_iterations: u32,
+}
+
+impl SolveStats {
+    pub fn mean_iterations(&self) -> f64 {
+        if self.solves == 0 {
+            0.0
+        } else {
+            self.total_iterations as f64 / self.solves as f64
+        }
+    }
 }
 
 impl CpuEngine {
@@ -61,6 +85,12 @@ impl<T: Real> CpuEngine<T> {
             forces: vec![[T::ZERO; 4]; n],
             base: vec![State::default(); n],
             accum: vec![State::default(); n],
+            solve: if scene.integrator == crate::scene::Integrator::ImplicitEuler {
+                ImplicitSolve::new(n)
+            } else {
+                ImplicitSolve::default()
+            },
+            stats: SolveStats::default(),
             step: 0,
         }
     }
@@ -79,8 +109,8 @@ impl<T: Real> CpuEngine<T> {
         &self.forces
     }
 
-    /// Runs one pass on the current buffers.
-    pub fn run_pass(&mut self, pass: Pass) {
+    /// Runs one pass on the current buffers; `SolveImplicit` fails when CG does not converge.
+    pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
         match pass {
             Pass::ClearForces => clear_forces(&mut self.forces),
             Pass::AccumulateGravity => {
@@ -104,6 +134,11 @@ impl<T: Real> CpuEngine<T> {
                 &self.particles,
                 &mut self.forces,
             ),
+            Pass::Integrate(stage)
+                if stage.integrator == crate::scene::Integrator::ImplicitEuler =>
+            {
+                integrate_implicit(&self.params, &mut self.particles, &self.solve.dv)
+            }
             Pass::Integrate(stage) => integrate(
                 stage,
                 &self.params,
@@ -117,7 +152,46 @@ impl<T: Real> CpuEngine<T> {
             }
             // The step loop checks after every step; as a lone pass it changes nothing.
             Pass::CheckFinite => {}
+            Pass::SolveImplicit => {
+                let outcome = self.solve.solve(
+                    &self.plan.solver,
+                    self.params.dt,
+                    self.params.drag_kd,
+                    &self.particles,
+                    &self.forces,
+                    &self.spring_offsets,
+                    &self.spring_entries,
+                );
+                self.stats.solves += 1;
+                self.stats.total_iterations += outcome.iterations as u64;
+                self.stats.max_iterations = self.stats.max_iterations.max(outcome.iterations);
+                if !outcome.converged {
+                    return Err(Error::Solve {
+                        step: self.step + 1,
+                        iterations: outcome.iterations,
+                        residual: outcome.residual,
+                        tolerance: self.plan.solver.cg_tolerance,
+                    });
+                }
+            }
+            Pass::ImplicitRhs
+            | Pass::CgStart
+            | Pass::CgApply
+            | Pass::CgAlpha
+            | Pass::CgUpdate
+            | Pass::CgBeta
+            | Pass::CgDirection
+            | Pass::CgFinish
+            | Pass::CgSolveSmall => {
+                unreachable!("the CPU runs the solve as one pass (SolveImplicit)")
+            }
         }
+        Ok(())
+    }
+
+    /// `implicit_euler`'s iterations so far.
+    pub fn solve_stats(&self) -> SolveStats {
+        self.stats
     }
 
     /// Overwrites the force buffer (for single-pass parity tests).
@@ -133,6 +207,16 @@ impl<T: Real> CpuEngine<T> {
 
     pub fn scratch(&self) -> (&[State<T>], &[State<T>]) {
         (&self.base, &self.accum)
+    }
+
+    /// Overwrites `implicit_euler`'s dv (for single-pass parity tests; vec4 as on the GPU).
+    pub fn set_dv(&mut self, dv: &[Force<T>]) {
+        self.solve.dv = dv.iter().map(force).collect();
+    }
+
+    /// `implicit_euler`'s last solution dv.
+    pub fn dv(&self) -> &[crate::real::V3<T>] {
+        &self.solve.dv
     }
 
     /// Replaces the state in `T` (the engine's own precision).
@@ -154,7 +238,7 @@ impl<T: Real> Engine for CpuEngine<T> {
         for _ in 0..steps {
             for i in 0..self.plan.passes.len() {
                 let pass = self.plan.passes[i];
-                self.run_pass(pass);
+                self.run_pass(pass)?;
             }
             self.step += 1;
             if let Some(id) = check_finite(&self.particles) {
@@ -183,5 +267,9 @@ impl<T: Real> Engine for CpuEngine<T> {
 
     fn steps_done(&self) -> u64 {
         self.step
+    }
+
+    fn solve_stats(&mut self) -> Result<Option<SolveStats>> {
+        Ok((self.stats.solves > 0).then_some(self.stats))
     }
 }

@@ -245,6 +245,26 @@ pub fn integrate_particle<T: Real>(
             v3(base.position) + sixth * (v3(accum.position) + v),
             v3(base.velocity) + sixth * (v3(accum.velocity) + a),
         ),
+        (Integrator::ImplicitEuler, _) => {
+            unreachable!("implicit_euler integrates with the solve's dv (integrate_implicit)")
+        }
+    }
+}
+
+/// `implicit_euler`'s update with the solve's dv: v1 = v0 + dv, x1 = x0 + h v1. Pinned
+/// particles are never written.
+pub fn integrate_implicit<T: Real>(
+    params: &Params<T>,
+    particles: &mut [Particle<T>],
+    dv: &[V3<T>],
+) {
+    for (p, dv) in particles.iter_mut().zip(dv) {
+        if p.inv_mass == T::ZERO {
+            continue;
+        }
+        let v = v3(p.velocity) + *dv;
+        p.position = (v3(p.position) + params.dt * v).to_array();
+        p.velocity = v.to_array();
     }
 }
 

@@ -1,0 +1,385 @@
+// implicit_euler's solve (cpu::solve, kernel for kernel): Baraff and Witkin's linearised
+// backward Euler, (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), by Jacobi-preconditioned
+// conjugate gradients, matrix-free over the CSR spring rows. For a spring with n = d / |d|,
+// phi = max(0, 1 - d0 / |d|): S u = k_s [n (n.u) + phi (u - n (n.u))], and
+// (A p)_a = (m_a + h k_drag) p_a + sum h k_d n (n.u) + h^2 S u, u = p_a - p_b.
+//
+// Dot products are reduced in a fixed order, with no float atomics: each 64-wide group of
+// particles is summed by a halving tree into one partial sum, and one 256-wide workgroup adds
+// the partial sums t, t + 256, ... per thread and halves again (cpu::solve::tree_sum). The
+// scalars live in `solve`, so a step needs no readback. A scene of up to
+// plan::SMALL_SOLVE_PARTICLES runs all of CG in one workgroup (cg_solve_small); a larger one
+// runs it as kernels, one dispatch each per iteration, which do nothing once converged. Both
+// do the same arithmetic in the same order.
+
+@group(0) @binding(1) var<storage, read> particles: array<Particle>;
+@group(0) @binding(2) var<storage, read> forces: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> spring_offsets: array<u32>;
+@group(0) @binding(6) var<storage, read> spring_entries: array<SpringEntry>;
+@group(0) @binding(10) var<uniform> step_index: StepIndex;
+@group(0) @binding(11) var<storage, read_write> cg: array<CgRow>;
+@group(0) @binding(12) var<storage, read_write> partials: array<vec4<f32>>;
+@group(0) @binding(13) var<storage, read_write> solve: SolveState;
+
+const REDUCE_SIZE: u32 = 256u; // plan::REDUCE_SIZE
+const SMALL_GROUPS: u32 = 256u; // plan::SMALL_SOLVE_PARTICLES / WORKGROUP_SIZE
+
+var<workgroup> shared2: array<vec2<f32>, 64>;
+var<workgroup> wide: array<vec2<f32>, 256>;
+var<workgroup> group_sums: array<vec2<f32>, 256>;
+var<workgroup> done: u32;
+
+// The workgroup's linear index, the same as cpu::solve::tree_sum's group number.
+fn group_index(wid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return wid.x + wid.y * groups.x;
+}
+
+// Whether the step's solve has converged, as a value uniform over the workgroup.
+fn converged_uniform(t: u32) -> bool {
+    if t == 0u {
+        done = solve.converged;
+    }
+    return workgroupUniformLoad(&done) != 0u;
+}
+
+// This workgroup's halving-tree sum of `value`, written to partials[g].xy by thread 0.
+fn partial_sum(t: u32, g: u32, value: vec2<f32>) {
+    shared2[t] = value;
+    workgroupBarrier();
+    for (var stride = WORKGROUP_SIZE / 2u; stride > 0u; stride = stride / 2u) {
+        if t < stride {
+            shared2[t] = shared2[t] + shared2[t + stride];
+        }
+        workgroupBarrier();
+    }
+    if t == 0u {
+        partials[g] = vec4<f32>(shared2[0], 0.0, 0.0);
+    }
+}
+
+// The halving tree over `wide` after thread t put its strided sum there; the sum, uniform
+// over the workgroup.
+fn wide_tree(t: u32) -> vec2<f32> {
+    workgroupBarrier();
+    for (var stride = REDUCE_SIZE / 2u; stride > 0u; stride = stride / 2u) {
+        if t < stride {
+            wide[t] = wide[t] + wide[t + stride];
+        }
+        workgroupBarrier();
+    }
+    return workgroupUniformLoad(&wide[0]);
+}
+
+// The sum of every workgroup's partial (xy), by the 256 threads of one workgroup.
+fn reduce_partials(t: u32) -> vec2<f32> {
+    var acc = vec2<f32>(0.0);
+    for (var k = t; k < params.partial_count; k += REDUCE_SIZE) {
+        acc = acc + partials[k].xy;
+    }
+    wide[t] = acc;
+    return wide_tree(t);
+}
+
+struct Geometry {
+    n: vec3<f32>,
+    phi: f32,
+    ok: bool,
+}
+
+fn spring_geometry(me: Particle, other: Particle, e: SpringEntry) -> Geometry {
+    let d = me.position - other.position;
+    let len = sqrt(dot(d, d));
+    if len > 0.0 {
+        return Geometry(d / len, max(1.0 - e.rest_length / len, 0.0), true);
+    }
+    return Geometry(vec3<f32>(0.0), 0.0, false);
+}
+
+// r = b for particle i, the preconditioner, and (b.b, r.z); zero for a pinned particle.
+fn rhs_of(i: u32) -> vec2<f32> {
+    let h = params.dt;
+    let h2 = h * h;
+    let me = particles[i];
+    if me.inv_mass == 0.0 {
+        cg[i].r = vec4<f32>(0.0);
+        cg[i].pinv = vec4<f32>(0.0);
+        return vec2<f32>(0.0);
+    }
+    let va = me.velocity;
+    var b = h * forces[i].xyz;
+    var diag = vec3<f32>(me.mass + h * params.drag_kd);
+    let end = spring_offsets[i + 1u];
+    for (var k = spring_offsets[i]; k < end; k++) {
+        let e = spring_entries[k];
+        let other = particles[e.other];
+        let geo = spring_geometry(me, other, e);
+        if geo.ok {
+            let u = va - other.velocity;
+            let nn = dot(geo.n, u) * geo.n;
+            let su = nn + geo.phi * (u - nn);
+            b -= (h2 * e.ks) * su;
+            let n2 = geo.n * geo.n;
+            diag += (h * e.kd) * n2 + (h2 * e.ks) * (n2 + geo.phi * (vec3<f32>(1.0) - n2));
+        }
+    }
+    cg[i].r = vec4<f32>(b, 0.0);
+    let pinv = vec3<f32>(1.0 / diag.x, 1.0 / diag.y, 1.0 / diag.z);
+    cg[i].pinv = vec4<f32>(pinv, 0.0);
+    return vec2<f32>(dot(b, b), dot(b, b * pinv));
+}
+
+// q = A p for particle i (written to cg[i].q), and p.q.
+fn apply_of(i: u32) -> f32 {
+    let h = params.dt;
+    let h2 = h * h;
+    let me = particles[i];
+    if me.inv_mass == 0.0 {
+        cg[i].q = vec4<f32>(0.0);
+        return 0.0;
+    }
+    let pa = cg[i].p.xyz;
+    var q = (me.mass + h * params.drag_kd) * pa;
+    let end = spring_offsets[i + 1u];
+    for (var k = spring_offsets[i]; k < end; k++) {
+        let e = spring_entries[k];
+        let other = particles[e.other];
+        let geo = spring_geometry(me, other, e);
+        if geo.ok {
+            let u = pa - cg[e.other].p.xyz;
+            let nn = dot(geo.n, u) * geo.n;
+            let su = nn + geo.phi * (u - nn);
+            q += (h * e.kd) * nn + (h2 * e.ks) * su;
+        }
+    }
+    cg[i].q = vec4<f32>(q, 0.0);
+    return dot(pa, q);
+}
+
+// dv += alpha p, r -= alpha q for particle i, and (r.r, r.z).
+fn update_of(i: u32, alpha: f32) -> vec2<f32> {
+    let row = cg[i];
+    cg[i].dv = vec4<f32>(row.dv.xyz + alpha * row.p.xyz, 0.0);
+    let r = row.r.xyz - alpha * row.q.xyz;
+    cg[i].r = vec4<f32>(r, 0.0);
+    return vec2<f32>(dot(r, r), dot(r, r * row.pinv.xyz));
+}
+
+// p = z + beta p for particle i (p = z and dv = 0 when `first`).
+fn direction_of(i: u32, first: bool, beta: f32) {
+    let row = cg[i];
+    let z = row.r.xyz * row.pinv.xyz;
+    if first {
+        cg[i].p = vec4<f32>(z, 0.0);
+        cg[i].dv = vec4<f32>(0.0);
+    } else {
+        cg[i].p = vec4<f32>(z + beta * row.p.xyz, 0.0);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn implicit_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+    var sums = vec2<f32>(0.0);
+    if i < params.particle_count {
+        sums = rhs_of(i);
+    }
+    partial_sum(lid.x, group_index(wid, groups), sums);
+}
+
+@compute @workgroup_size(256)
+fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let total = reduce_partials(lid.x);
+    if lid.x == 0u {
+        solve.bb = total.x;
+        solve.rz = total.y;
+        solve.rr = total.x;
+        solve.alpha = 0.0;
+        solve.beta = 0.0;
+        solve.iterations = 0u;
+        solve.converged = select(0u, 1u, total.x == 0.0);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn cg_direction(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+    if i >= params.particle_count {
+        return;
+    }
+    if solve.iterations == 0u {
+        direction_of(i, true, 0.0);
+    } else if solve.converged == 0u {
+        direction_of(i, false, solve.beta);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn cg_apply(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let i = particle_index(gid, groups);
+    var pq = 0.0;
+    if i < params.particle_count {
+        pq = apply_of(i);
+    }
+    partial_sum(lid.x, group_index(wid, groups), vec2<f32>(pq, 0.0));
+}
+
+@compute @workgroup_size(256)
+fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let pq = reduce_partials(lid.x).x;
+    if lid.x == 0u {
+        if pq <= 0.0 {
+            solve.converged = 1u;
+        } else {
+            solve.alpha = solve.rz / pq;
+        }
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn cg_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let i = particle_index(gid, groups);
+    var sums = vec2<f32>(0.0);
+    if i < params.particle_count {
+        sums = update_of(i, solve.alpha);
+    }
+    partial_sum(lid.x, group_index(wid, groups), sums);
+}
+
+@compute @workgroup_size(256)
+fn cg_beta(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let total = reduce_partials(lid.x);
+    if lid.x == 0u {
+        let rr = total.x;
+        solve.iterations += 1u;
+        solve.rr = rr;
+        let tol = params.cg_tolerance;
+        if rr <= tol * tol * solve.bb {
+            solve.converged = 1u;
+        } else {
+            solve.beta = total.y / solve.rz;
+            solve.rz = total.y;
+        }
+    }
+}
+
+@compute @workgroup_size(256)
+fn cg_finish(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if lid.x != 0u {
+        return;
+    }
+    solve.solves += 1u;
+    solve.total_iterations += solve.iterations;
+    solve.max_iterations = max(solve.max_iterations, solve.iterations);
+    if solve.converged == 0u {
+        let step = status.base_step + step_index.index;
+        let first = atomicMin(&status.step, step);
+        if first > step {
+            status.reason = 1u;
+            solve.failed_residual = sqrt(solve.rr / solve.bb);
+        }
+    }
+}
+
+// The 64-wide groups' partial sums of `kind` (0: p.q after q = A p; 1: (r.r, r.z) after the
+// update with `alpha`), each by its own halving tree as partial_sum does, four groups at a time
+// across the 256 threads; then their 256-wide reduction as reduce_partials does.
+fn small_pass(t: u32, kind: u32, alpha: f32) -> vec2<f32> {
+    let groups = (params.particle_count + WORKGROUP_SIZE - 1u) / WORKGROUP_SIZE;
+    let lane = t % WORKGROUP_SIZE;
+    let sub = t / WORKGROUP_SIZE;
+    for (var first = 0u; first < groups; first += 4u) {
+        let g = first + sub;
+        let i = g * WORKGROUP_SIZE + lane;
+        var value = vec2<f32>(0.0);
+        if g < groups && i < params.particle_count {
+            if kind == 0u {
+                value = vec2<f32>(apply_of(i), 0.0);
+            } else {
+                value = update_of(i, alpha);
+            }
+        }
+        wide[t] = value;
+        workgroupBarrier();
+        for (var stride = WORKGROUP_SIZE / 2u; stride > 0u; stride = stride / 2u) {
+            if lane < stride {
+                wide[t] = wide[t] + wide[t + stride];
+            }
+            workgroupBarrier();
+        }
+        if lane == 0u && g < groups {
+            group_sums[g] = wide[t];
+        }
+        workgroupBarrier();
+    }
+    var acc = vec2<f32>(0.0);
+    for (var k = t; k < groups; k += REDUCE_SIZE) {
+        acc = acc + group_sums[k];
+    }
+    wide[t] = acc;
+    return wide_tree(t);
+}
+
+// All of CG for a scene of up to SMALL_GROUPS * 64 particles in one workgroup: cg_start, then
+// per iteration cg_apply + cg_alpha, cg_update + cg_beta and cg_direction, with barriers for
+// the steps that read other particles' values.
+@compute @workgroup_size(256)
+fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let t = lid.x;
+    let n = params.particle_count;
+    let start = reduce_partials(t);
+    let bb = start.x;
+    var rz = start.y;
+    var rr = bb;
+    var iterations = 0u;
+    var converged = bb == 0.0;
+    for (var i = t; i < n; i += REDUCE_SIZE) {
+        direction_of(i, true, 0.0);
+    }
+    storageBarrier();
+    let tol = params.cg_tolerance;
+    for (var it = 0u; it < params.cg_max_iterations; it++) {
+        if converged {
+            break;
+        }
+        let pq = small_pass(t, 0u, 0.0).x;
+        if pq <= 0.0 {
+            converged = true;
+            break;
+        }
+        let alpha = rz / pq;
+        storageBarrier();
+        let sums = small_pass(t, 1u, alpha);
+        iterations += 1u;
+        rr = sums.x;
+        if rr <= tol * tol * bb {
+            converged = true;
+            break;
+        }
+        let beta = sums.y / rz;
+        rz = sums.y;
+        storageBarrier();
+        for (var i = t; i < n; i += REDUCE_SIZE) {
+            direction_of(i, false, beta);
+        }
+        storageBarrier();
+    }
+    if t == 0u {
+        solve.bb = bb;
+        solve.rz = rz;
+        solve.rr = rr;
+        solve.iterations = iterations;
+        solve.converged = select(0u, 1u, converged);
+    }
+}

@@ -1,0 +1,457 @@
+//! The stability advisor: before stepping, from the scene alone, how stiff it is and the
+//! largest time step each integrator can take; and, to prove it against reality, the measured
+//! blow-up time step of a scene found by bisection ([`blow_up_dt`]).
+//!
+//! **Rates.** Each free particle i (w = 1/m; pinned: w = 0, and ignored) gets an angular
+//! frequency bound and a damping rate:
+//!
+//! * Omega_i^2 = 2 w_i sum over its springs of k_s max(1, |1 - d0/L|) (L the spring's initial
+//!   length, so that a spring starting far from rest counts as stiffer), plus omega_a^2 of every
+//!   attractor. By Gershgorin's theorem the largest eigenvalue of M^-1 K, the spring network's
+//!   highest angular frequency squared, is at most the largest row sum: 2 w_i sum k_s for a
+//!   particle's own row and its neighbours' (equal masses); so Omega = max_i Omega_i bounds the
+//!   network's highest frequency (the 12 x 12 jelly of k = 400 structural and 200 shear with
+//!   m = 1: 69.3 rad/s against an exact 48.4).
+//! * C_i = w_i (2 sum of k_d at i + k_drag), the same bound for the damping matrix.
+//! * An attractor acts like a spring of angular frequency sqrt(G M / r^3) at the closest
+//!   distance it acts, r = max(min_distance, softening); with both 0 a particle passing the
+//!   centre meets an unbounded force and is ejected, and no time step is safe.
+//!
+//! **Limits.** For the damped oscillator u'' + C u' + Omega^2 u = 0 (eigenvalues
+//! -C/2 +- sqrt(C^2/4 - Omega^2)):
+//!
+//! * symplectic Euler: the one-step matrix has trace 2 - h C - h^2 Omega^2 and determinant
+//!   1 - h C; it is stable while h^2 Omega^2 + 2 h C < 4, so
+//!   h < (-C + sqrt(C^2 + 4 Omega^2)) / Omega^2 (2 / C without springs);
+//! * explicit Euler, midpoint and RK4: stable while their amplification polynomial R (the
+//!   Taylor polynomial of exp of degree 1, 2 and 4) has |R(h lambda)| <= 1 at both eigenvalues;
+//!   the largest such h is found numerically. Undamped, RK4 gets h Omega < 2 sqrt 2 = 2.83,
+//!   and explicit Euler and midpoint get nothing: |R(i y)| > 1 for every y > 0, so they are
+//!   unstable on any undamped oscillation and stable only with enough damping (explicit Euler
+//!   h < 2 zeta / omega for an under-damped spring);
+//! * implicit Euler: unconditionally stable (its amplification 1 / (1 - h lambda) is below 1
+//!   in the whole left half-plane).
+//!
+//! The scene's limit for an integrator is the smallest over its particles.
+
+use std::collections::HashMap;
+use std::fmt;
+
+use crate::scene::{Integrator, Scene};
+
+/// The largest stable time step of one integrator for a scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Limit {
+    /// Stable for dt below this many seconds.
+    Dt(f64),
+    /// No dt is stable (an undamped oscillation under explicit Euler or midpoint).
+    Never,
+    /// Stable at every dt.
+    Unconditional,
+    /// Nothing in the scene limits dt (no springs, drag or attractors).
+    None,
+    /// An attractor without softening or minimum distance: a particle passing its centre is
+    /// ejected at any dt.
+    Unbounded,
+}
+
+impl Limit {
+    /// Whether a step of `dt` seconds is within the limit.
+    pub fn allows(self, dt: f64) -> bool {
+        match self {
+            Limit::Dt(h) => dt < h,
+            Limit::Never | Limit::Unbounded => false,
+            Limit::Unconditional | Limit::None => true,
+        }
+    }
+}
+
+impl fmt::Display for Limit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Limit::Dt(h) => write!(f, "{h:.3e} s"),
+            Limit::Never => f.write_str("none (unstable on undamped oscillation)"),
+            Limit::Unconditional => f.write_str("any (unconditionally stable)"),
+            Limit::None => f.write_str("any (nothing stiff in the scene)"),
+            Limit::Unbounded => f.write_str("none (an attractor's force is unbounded)"),
+        }
+    }
+}
+
+/// The stiffest particle: the one with the largest Omega_i.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stiffest {
+    pub particle: u32,
+    /// Omega_i, rad/s.
+    pub omega: f64,
+    /// C_i, 1/s.
+    pub damping: f64,
+    /// The spring group of its stiffest spring (`particles[0].springs`, `springs[1]`), if the
+    /// stiffness comes from springs.
+    pub group: Option<String>,
+}
+
+/// One attractor's rate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AttractorRate {
+    pub index: usize,
+    /// sqrt(G M / r^3) at r = max(min_distance, softening); `None` when both are 0.
+    pub omega: Option<f64>,
+    pub r: f64,
+}
+
+/// What the advisor found for a scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Advice {
+    pub stiffest: Option<Stiffest>,
+    /// max k_drag / m, 1/s.
+    pub drag_rate: Option<f64>,
+    pub attractors: Vec<AttractorRate>,
+    /// The distinct (Omega_i, C_i) of the free particles.
+    rates: Vec<(f64, f64)>,
+}
+
+/// The advisor for `scene` (no stepping).
+pub fn advise(scene: &Scene) -> Advice {
+    let n = scene.particle_count();
+    let w: Vec<f64> = scene
+        .particles
+        .iter()
+        .map(|p| if p.pinned { 0.0 } else { 1.0 / p.mass as f64 })
+        .collect();
+    let mut ks_sum = vec![0f64; n];
+    let mut kd_sum = vec![0f64; n];
+    // The stiffest spring at each particle (w k_s factor), for naming its group.
+    let mut strongest: Vec<Option<(f64, usize)>> = vec![None; n];
+    for (k, s) in scene.springs.iter().enumerate() {
+        let (a, b) = (s.a as usize, s.b as usize);
+        let length = scene.particles[a]
+            .position
+            .distance(scene.particles[b].position) as f64;
+        let factor = if length > 0.0 {
+            (1.0 - s.rest_length as f64 / length).abs().max(1.0)
+        } else {
+            1.0
+        };
+        let ks = s.ks as f64 * factor;
+        for i in [a, b] {
+            ks_sum[i] += ks;
+            kd_sum[i] += s.kd as f64;
+            if strongest[i].is_none_or(|(best, _)| ks > best) {
+                strongest[i] = Some((ks, k));
+            }
+        }
+    }
+    let attractors: Vec<AttractorRate> = scene
+        .attractors
+        .iter()
+        .enumerate()
+        .map(|(index, a)| {
+            let r = (a.min_distance.max(a.softening)) as f64;
+            let gm = a.g_const as f64 * a.mass as f64;
+            AttractorRate {
+                index,
+                omega: (r > 0.0).then(|| (gm / (r * r * r)).sqrt()),
+                r,
+            }
+        })
+        .collect();
+    let attractor_omega2: f64 = attractors
+        .iter()
+        .map(|a| a.omega.map_or(0.0, |o| o * o))
+        .sum();
+    let kdrag = scene.drag.map_or(0.0, |d| d.kd as f64);
+    let mut stiffest: Option<Stiffest> = None;
+    let mut distinct: HashMap<(u64, u64), ()> = HashMap::new();
+    let mut drag_rate: Option<f64> = None;
+    for i in 0..n {
+        if w[i] == 0.0 {
+            continue;
+        }
+        let omega = (2.0 * w[i] * ks_sum[i] + attractor_omega2).sqrt();
+        let damping = w[i] * (2.0 * kd_sum[i] + kdrag);
+        if kdrag > 0.0 {
+            drag_rate = Some(drag_rate.unwrap_or(0.0).max(kdrag * w[i]));
+        }
+        if omega > 0.0 && stiffest.as_ref().is_none_or(|s| omega > s.omega) {
+            stiffest = Some(Stiffest {
+                particle: i as u32,
+                omega,
+                damping,
+                group: strongest[i].map(|(_, k)| scene.spring_group_of(k).to_string()),
+            });
+        }
+        // Distinct rates, rounded conservatively (omega up, damping down) to 4 significant
+        // digits when there are many, so that the numeric limits stay cheap.
+        let key = if distinct.len() < 4096 {
+            (omega.to_bits(), damping.to_bits())
+        } else {
+            (
+                round_sig(omega, 4, true).to_bits(),
+                round_sig(damping, 4, false).to_bits(),
+            )
+        };
+        distinct.insert(key, ());
+    }
+    let mut rates: Vec<(f64, f64)> = distinct
+        .into_keys()
+        .map(|(o, c)| (f64::from_bits(o), f64::from_bits(c)))
+        .collect();
+    rates.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    Advice {
+        stiffest,
+        drag_rate,
+        attractors,
+        rates,
+    }
+}
+
+fn round_sig(x: f64, digits: i32, up: bool) -> f64 {
+    if x == 0.0 {
+        return 0.0;
+    }
+    let scale = 10f64.powi(digits - 1 - x.abs().log10().floor() as i32);
+    if up {
+        (x * scale).ceil() / scale
+    } else {
+        (x * scale).floor() / scale
+    }
+}
+
+/// |R(z)|^2 - 1 for the degree-`p` Taylor polynomial of exp at z = (re, im).
+fn growth(p: u32, re: f64, im: f64) -> f64 {
+    // sum_{k <= p} z^k / k!
+    let (mut tr, mut ti) = (1.0, 0.0);
+    let (mut sr, mut si) = (1.0, 0.0);
+    for k in 1..=p {
+        let (nr, ni) = (tr * re - ti * im, tr * im + ti * re);
+        tr = nr / k as f64;
+        ti = ni / k as f64;
+        sr += tr;
+        si += ti;
+    }
+    sr * sr + si * si - 1.0
+}
+
+/// The largest h for which |R(h lambda)| <= 1 for every h' in (0, h], for the eigenvalues of
+/// u'' + C u' + Omega^2 u = 0 and the degree-`p` Taylor polynomial; `None` if no h > 0 is.
+fn explicit_limit(p: u32, omega: f64, c: f64) -> Option<f64> {
+    let disc = c * c / 4.0 - omega * omega;
+    let eigen: Vec<(f64, f64)> = if disc >= 0.0 {
+        vec![(-c / 2.0 - disc.sqrt(), 0.0), (-c / 2.0 + disc.sqrt(), 0.0)]
+    } else {
+        vec![(-c / 2.0, (-disc).sqrt())]
+    };
+    let mut best = f64::INFINITY;
+    for (re, im) in eigen {
+        let size = (re * re + im * im).sqrt();
+        if size == 0.0 {
+            continue;
+        }
+        let unstable = |h: f64| growth(p, h * re, h * im) > 0.0;
+        // March out in |h lambda| from 1e-8 to 10 (every explicit region lies within |z| < 4),
+        // 0.1% at a time, to the first unstable h; then bisect.
+        let (mut lo, mut found) = (0.0, None);
+        let mut z = 1e-8;
+        while z < 10.0 {
+            let h = z / size;
+            if unstable(h) {
+                found = Some(h);
+                break;
+            }
+            lo = h;
+            z *= 1.001;
+        }
+        let Some(mut hi) = found else {
+            continue;
+        };
+        if lo == 0.0 {
+            return None;
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if unstable(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        best = best.min(lo);
+    }
+    Some(best)
+}
+
+fn rate_limit(integrator: Integrator, omega: f64, c: f64) -> Option<f64> {
+    match integrator {
+        Integrator::SymplecticEuler => Some(if omega > 0.0 {
+            (-c + (c * c + 4.0 * omega * omega).sqrt()) / (omega * omega)
+        } else if c > 0.0 {
+            2.0 / c
+        } else {
+            f64::INFINITY
+        }),
+        Integrator::Euler => explicit_limit(1, omega, c),
+        Integrator::Midpoint => explicit_limit(2, omega, c),
+        Integrator::Rk4 => explicit_limit(4, omega, c),
+        Integrator::ImplicitEuler => Some(f64::INFINITY),
+    }
+}
+
+impl Advice {
+    /// The largest stable dt of `integrator` for the scene.
+    pub fn limit(&self, integrator: Integrator) -> Limit {
+        if integrator == Integrator::ImplicitEuler {
+            return Limit::Unconditional;
+        }
+        if self.attractors.iter().any(|a| a.omega.is_none()) {
+            return Limit::Unbounded;
+        }
+        let mut best = f64::INFINITY;
+        for &(omega, c) in &self.rates {
+            match rate_limit(integrator, omega, c) {
+                Some(h) => best = best.min(h),
+                None => return Limit::Never,
+            }
+        }
+        if best.is_finite() {
+            Limit::Dt(best)
+        } else {
+            Limit::None
+        }
+    }
+
+    /// The smallest number of sub-steps that makes the scene's dt stable for its integrator
+    /// (1 when nothing can: an unbounded attractor, or an undamped oscillation under an
+    /// integrator that no dt makes stable; the warning says so).
+    pub fn auto_substeps(&self, scene: &Scene) -> u32 {
+        match self.limit(scene.integrator) {
+            Limit::Dt(h) => {
+                let n = (scene.dt as f64 / h).floor() + 1.0;
+                n.clamp(1.0, u32::MAX as f64) as u32
+            }
+            _ => 1,
+        }
+    }
+
+    /// The warning for running `scene` with `substeps` sub-steps per step, if its integrator's
+    /// bound is exceeded: one line naming the stiffest element and the fixes.
+    pub fn warning(&self, scene: &Scene, substeps: u32) -> Option<String> {
+        let h = scene.dt as f64 / substeps as f64;
+        let limit = self.limit(scene.integrator);
+        if limit.allows(h) {
+            return None;
+        }
+        let step = if substeps > 1 {
+            format!("a sub-step of {h:.3e} s (dt {} / {substeps})", scene.dt)
+        } else {
+            format!("dt = {} s", scene.dt)
+        };
+        let what = self.stiffest_text(h);
+        Some(match limit {
+            Limit::Dt(limit) => {
+                let n = (scene.dt as f64 / limit).floor() + 1.0;
+                format!(
+                    "{step} exceeds {}'s stable step {limit:.3e} s for this scene ({what}): use dt <= {limit:.3e}, integrator = \"implicit_euler\", or substeps = {n} (or \"auto\")",
+                    scene.integrator.name()
+                )
+            }
+            Limit::Never => format!(
+                "{} is unstable on this scene at any dt ({what}: an undamped oscillation); use integrator = \"symplectic_euler\", \"rk4\" or \"implicit_euler\", or more damping",
+                scene.integrator.name()
+            ),
+            Limit::Unbounded => {
+                let a = self.attractors.iter().find(|a| a.omega.is_none()).unwrap();
+                let gm = scene.attractors[a.index].g_const as f64
+                    * scene.attractors[a.index].mass as f64;
+                let eps = (100.0 * gm * h * h).cbrt();
+                format!(
+                    "attractors[{}] has no softening and no min_distance: a particle passing its centre meets an unbounded force and will be ejected; set softening >= (100 G M dt^2)^(1/3) = {eps:.3e} m",
+                    a.index
+                )
+            }
+            Limit::Unconditional | Limit::None => unreachable!("allows every dt"),
+        })
+    }
+
+    fn stiffest_text(&self, h: f64) -> String {
+        match &self.stiffest {
+            Some(s) => format!(
+                "stiffest: particle {}{}, omega <= {:.4} rad/s, h omega = {:.3}",
+                s.particle,
+                s.group
+                    .as_ref()
+                    .map_or(String::new(), |g| format!(" of {g}")),
+                s.omega,
+                h * s.omega
+            ),
+            None => match self.drag_rate {
+                Some(r) => format!("drag rate k_d / m = {r:.4} 1/s, h k_d / m = {:.3}", h * r),
+                None => "nothing stiff".into(),
+            },
+        }
+    }
+
+    /// The advisor's report for `motes check`.
+    pub fn report(&self, scene: &Scene, substeps: u32) -> String {
+        let h = scene.dt as f64 / substeps as f64;
+        let mut out = String::new();
+        out.push_str(&format!(
+            "  stability: dt = {} s{}, {}\n",
+            scene.dt,
+            if substeps > 1 {
+                format!(" in {substeps} sub-steps of {h:.3e} s")
+            } else {
+                String::new()
+            },
+            scene.integrator.name()
+        ));
+        match &self.stiffest {
+            Some(s) => out.push_str(&format!(
+                "    stiffest: particle {}{}: omega <= {:.4} rad/s (h omega = {:.4}), damping rate {:.4} 1/s\n",
+                s.particle,
+                s.group.as_ref().map_or(String::new(), |g| format!(" of {g}")),
+                s.omega,
+                h * s.omega,
+                s.damping
+            )),
+            None => out.push_str("    stiffest: no springs or attractors\n"),
+        }
+        if let Some(r) = self.drag_rate {
+            out.push_str(&format!(
+                "    drag: rate k_d / m <= {r:.4} 1/s (h k_d / m = {:.4})\n",
+                h * r
+            ));
+        }
+        for a in &self.attractors {
+            match a.omega {
+                Some(o) => out.push_str(&format!(
+                    "    attractors[{}]: omega = sqrt(G M / r^3) = {o:.4} rad/s at r = {} m\n",
+                    a.index, a.r
+                )),
+                None => out.push_str(&format!(
+                    "    attractors[{}]: no softening or min_distance: a particle passing the centre will be ejected\n",
+                    a.index
+                )),
+            }
+        }
+        out.push_str("    largest stable dt:");
+        for integrator in Integrator::ALL {
+            out.push_str(&format!(
+                " {} {};",
+                integrator.name(),
+                self.limit(integrator)
+            ));
+        }
+        out.pop();
+        out.push('\n');
+        match self.warning(scene, substeps) {
+            Some(w) => out.push_str(&format!("    verdict: UNSTABLE: {w}\n")),
+            None => out.push_str(&format!(
+                "    verdict: stable ({} allows {})\n",
+                scene.integrator.name(),
+                self.limit(scene.integrator)
+            )),
+        }
+        out
+    }
+}
