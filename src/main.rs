@@ -36,6 +36,10 @@ enum Command {
         /// Write the trajectory every K steps and at the end (step,t,id,x,y,z,vx,vy,vz); needs --out.
         #[arg(long, value_name = "K")]
         every: Option<u64>,
+        /// Make the stability advisor's warning (dt beyond the integrator's stable step) an
+        /// error instead.
+        #[arg(long)]
+        strict: bool,
     },
     /// Validate a scene and print what it contains.
     Check {
@@ -71,6 +75,10 @@ enum Command {
         /// Which engines to time.
         #[arg(long, value_enum, default_value_t = BenchBackend::Both)]
         backend: BenchBackend,
+        /// Make the stability advisor's warning (dt beyond the integrator's stable step) an
+        /// error instead.
+        #[arg(long)]
+        strict: bool,
     },
     /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
     Render {
@@ -107,6 +115,10 @@ enum Command {
         /// Which engine runs and draws the scene (cpu: the CPU splatter).
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
+        /// Make the stability advisor's warning (dt beyond the integrator's stable step) an
+        /// error instead.
+        #[arg(long)]
+        strict: bool,
     },
     /// Lay a few frames of DIR side by side into DIR/sheet.png.
     Sheet {
@@ -144,7 +156,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             backend,
             out,
             every,
-        } => cli::run::run(&scene, steps, backend, out.as_deref(), every),
+            strict,
+        } => cli::run::run(&scene, steps, backend, out.as_deref(), every, strict),
         Command::Check { scene } => cli::check::check(&scene),
         Command::Plan { scene } => cli::plan::plan(&scene),
         Command::Parity { scene, steps, from } => cli::parity::parity(&scene, from, steps),
@@ -153,7 +166,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             steps,
             warmup,
             backend,
-        } => cli::bench::bench(&scene, steps, warmup, backend),
+            strict,
+        } => cli::bench::bench(&scene, steps, warmup, backend, strict),
         Command::Render {
             scene,
             out,
@@ -166,6 +180,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             point_size,
             sheet,
             backend,
+            strict,
         } => {
             let defaults = RenderOptions::default();
             let (width, height) = size.unwrap_or((defaults.width, defaults.height));
@@ -181,7 +196,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 sheet,
                 ..defaults
             };
-            cli::render::render_frames(&scene, &out, &opts, backend)
+            cli::render::render_frames(&scene, &out, &opts, backend, strict)
         }
         Command::Sheet { dir } => {
             let sheet = render::sheet_from_dir(&dir)?;

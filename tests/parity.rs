@@ -532,21 +532,21 @@ fn comparator_fails_beyond_tolerance() {
     cpu.step(1).unwrap();
     let end = cpu.state().to_vec();
     let scale = force_scale(&scene, &start);
-    let same = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &end);
+    let same = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &end);
     assert_eq!((same.failures, same.identical), (0, same.compared));
     let id = (0..N).find(|i| start[*i].inv_mass != 0.0).unwrap();
     // Find the allowed difference for velocity.y of that particle, then step a few ulps past it.
     let probe = {
         let mut g = end.clone();
         g[id].velocity[1] = f32::INFINITY;
-        compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &g)
+        compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &g)
             .worst
             .unwrap()
     };
     assert_eq!((probe.particle, probe.field), (id as u32, "velocity.y"));
     let mut just_inside = end.clone();
     just_inside[id].velocity[1] = end[id].velocity[1] + 0.99 * probe.allowed;
-    let inside = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &just_inside);
+    let inside = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &just_inside);
     assert_eq!(inside.failures, 0, "within tolerance passes");
     let mut beyond = end.clone();
     let mut v = end[id].velocity[1] + probe.allowed;
@@ -554,13 +554,13 @@ fn comparator_fails_beyond_tolerance() {
         v = v.next_up();
     }
     beyond[id].velocity[1] = v;
-    let out = compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &beyond);
+    let out = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &beyond);
     assert_eq!(out.failures, 1, "a few ulps beyond the tolerance fails");
     assert_eq!(out.worst.unwrap().particle, id as u32);
     let mut nan = end.clone();
     nan[id].position[0] = f32::NAN;
     assert_eq!(
-        compare_step(POLICY, scene.dt, 1, &start, &scale, &end, &nan).failures,
+        compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &nan).failures,
         1,
         "NaN fails"
     );
@@ -570,4 +570,95 @@ fn comparator_fails_beyond_tolerance() {
     g[1] = 2.0 + (POLICY.atol + POLICY.rtol * 2.0) * 1.5;
     assert!(compare("self-test", 3, &c, &g, &[2.0]).is_err());
     assert!(compare("self-test", 3, &c, &c, &[2.0]).is_ok());
+}
+
+/// `implicit_euler`'s solve alone, CPU against GPU, on a random 3-D spring network with
+/// unequal masses, damping, drag and pinned particles, from random velocities and forces: the
+/// one-workgroup kernel (300 particles) and the kernel-per-CG-step path (past
+/// `SMALL_SOLVE_PARTICLES`) take the same number of iterations and give the same dv, to the
+/// parity policy widened by the solve's own tolerance (README: a CG solution is only fixed to
+/// |r| <= tol |b|, so two that round differently may differ by up to 2 tol |b| / m_min per
+/// component).
+#[test]
+fn parity_solve_implicit() {
+    let Some(ctx) = gpu_context() else { return };
+    for n in [N, motes::plan::SMALL_SOLVE_PARTICLES as usize + 700] {
+        let mut rng = Lcg(11 + n as u64);
+        let mut b = Scene::builder()
+            .dt(1.0 / 60.0)
+            .integrator(Integrator::ImplicitEuler)
+            .drag(0.3, Vec3::ZERO);
+        for i in 0..n {
+            let mut p =
+                ParticleInit::new(rng.vec(-1.0, 1.0) * (n as f32).cbrt(), rng.range(0.2, 2.0))
+                    .with_velocity(rng.vec(-1.0, 1.0));
+            p.pinned = i % 37 == 5;
+            b = b.particle(p);
+        }
+        for k in 0..2 * n as u32 {
+            let a = k % n as u32;
+            let c = (a + 1 + (rng.next() * 6.0) as u32) % n as u32;
+            let mut s = Spring::new(a, c, rng.range(100.0, 1e4), rng.range(0.0, 2.0));
+            if k % 3 == 0 {
+                s = s.with_rest_length(rng.range(0.0, 2.0));
+            }
+            b = b.spring(s);
+        }
+        let scene = b.build().unwrap();
+        let forces: Vec<[f32; 4]> = (0..n)
+            .map(|_| {
+                let f = rng.vec(-5.0, 5.0);
+                [f.x, f.y, f.z, 0.0]
+            })
+            .collect();
+        let mut cpu = CpuEngine::new(&scene);
+        let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+        cpu.set_forces(&forces);
+        gpu.write(Buffer::Forces, &forces).unwrap();
+        cpu.run_pass(Pass::SolveImplicit).unwrap();
+        gpu.run_pass(Pass::SolveImplicit).unwrap();
+        let rows: Vec<motes::layout::CgRow> = gpu.read(Buffer::Cg).unwrap();
+        let solve: motes::layout::SolveState = gpu.read_one(Buffer::Solve).unwrap();
+        let stats = cpu.solve_stats();
+        assert!(
+            solve.converged == 1 && stats.max_iterations > 3,
+            "{n}: a real solve"
+        );
+        let h = scene.dt;
+        let b_norm: f32 = forces
+            .iter()
+            .map(|f| mag(&f[..3]) * h)
+            .map(|x| x * x)
+            .sum::<f32>()
+            .sqrt();
+        let m_min = scene
+            .particles
+            .iter()
+            .map(|p| p.mass)
+            .fold(f32::MAX, f32::min);
+        let widen = 2.0 * scene.solver.cg_tolerance * b_norm / m_min;
+        let cpu_dv: Vec<f32> = cpu.dv().iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+        let gpu_dv: Vec<f32> = rows.iter().flat_map(|r| r.dv[..3].to_vec()).collect();
+        let scale: Vec<f32> = cpu
+            .dv()
+            .iter()
+            .map(|v| v.length() + widen / POLICY.rtol)
+            .collect();
+        compare("solve_implicit dv", 3, &cpu_dv, &gpu_dv, &scale).unwrap();
+        eprintln!(
+            "solve {n}: {} iterations on both (gpu {}), dv bit-identical in {} of {} components",
+            stats.max_iterations,
+            solve.iterations,
+            cpu_dv
+                .iter()
+                .zip(&gpu_dv)
+                .filter(|(a, b)| a.to_bits() == b.to_bits())
+                .count(),
+            cpu_dv.len()
+        );
+        assert_eq!(
+            solve.iterations, stats.max_iterations,
+            "{n}: the same iterations"
+        );
+    }
 }

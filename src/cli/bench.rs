@@ -8,10 +8,17 @@ use anyhow::Result;
 use motes::engine::cpu::CpuEngine;
 use motes::Engine;
 
-use super::{emit, gpu_engine, load, BenchBackend};
+use super::{emit, gpu_engine, load, stability_gate, BenchBackend};
 
-pub fn bench(path: &Path, steps: Option<u64>, warmup: u64, backend: BenchBackend) -> Result<()> {
+pub fn bench(
+    path: &Path,
+    steps: Option<u64>,
+    warmup: u64,
+    backend: BenchBackend,
+    strict: bool,
+) -> Result<()> {
     let scene = load(path)?;
+    stability_gate(&scene, strict)?;
     let steps = steps.unwrap_or(scene.steps).max(1);
     let mut engines: Vec<Box<dyn Engine>> = Vec::new();
     if backend != BenchBackend::Gpu {

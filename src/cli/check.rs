@@ -72,10 +72,8 @@ pub fn check(path: &Path) -> Result<()> {
             p.friction
         )?;
     }
-    writeln!(
-        o,
-        "  passes per step: {}",
-        Plan::for_scene(&scene).passes.len()
-    )?;
+    let plan = Plan::for_scene(&scene);
+    writeln!(o, "  passes per step: {}", plan.passes.len())?;
+    o.push_str(&motes::study::stability::advise(&scene).report(&scene, plan.substeps));
     emit(o)
 }

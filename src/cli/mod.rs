@@ -53,6 +53,27 @@ pub fn load(path: &Path) -> Result<Scene> {
     })
 }
 
+/// Before stepping: the stability advisor's one warning line when the scene's dt exceeds its
+/// integrator's stable step (an error with `--strict`), and the sub-step count `auto` chose.
+pub fn stability_gate(scene: &Scene, strict: bool) -> Result<()> {
+    let plan = motes::Plan::for_scene(scene);
+    let advice = motes::study::stability::advise(scene);
+    if scene.substeps == motes::scene::Substeps::Auto {
+        eprintln!(
+            "motes: substeps = \"auto\": {} sub-steps of {:.3e} s per step",
+            plan.substeps,
+            scene.dt as f64 / plan.substeps as f64
+        );
+    }
+    if let Some(warning) = advice.warning(scene, plan.substeps) {
+        if strict {
+            anyhow::bail!("{warning} (--strict)");
+        }
+        eprintln!("motes: warning: {warning}");
+    }
+    Ok(())
+}
+
 pub fn gpu_engine(scene: &Scene) -> motes::Result<GpuEngine> {
     GpuEngine::new(&GpuContext::new()?, scene)
 }

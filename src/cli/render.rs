@@ -9,15 +9,17 @@ use motes::engine::cpu::CpuEngine;
 use motes::render::{self, RenderOptions};
 use motes::Engine;
 
-use super::{auto_gpu_engine, gpu_engine, load, BackendChoice};
+use super::{auto_gpu_engine, gpu_engine, load, stability_gate, BackendChoice};
 
 pub fn render_frames(
     path: &Path,
     out: &Path,
     opts: &RenderOptions,
     backend: BackendChoice,
+    strict: bool,
 ) -> Result<()> {
     let scene = load(path)?;
+    stability_gate(&scene, strict)?;
     opts.validate()?;
     let start = Instant::now();
     let gpu = match backend {

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 
 use motes::output;
 
-use super::{load, make_engine, BackendChoice};
+use super::{load, make_engine, stability_gate, BackendChoice};
 
 pub fn run(
     path: &Path,
@@ -16,8 +16,10 @@ pub fn run(
     backend: BackendChoice,
     out: Option<&Path>,
     every: Option<u64>,
+    strict: bool,
 ) -> Result<()> {
     let scene = load(path)?;
+    stability_gate(&scene, strict)?;
     let steps = steps.unwrap_or(scene.steps);
     if let Some(k) = every {
         if k == 0 {
@@ -98,5 +100,14 @@ pub fn run(
         wall.as_secs_f64(),
         engine.backend()
     );
+    if let Some(stats) = engine.solve_stats()? {
+        eprintln!(
+            "motes: implicit solve: {} solves, {:.1} CG iterations on average, {} at most (tolerance {:e})",
+            stats.solves,
+            stats.mean_iterations(),
+            stats.max_iterations,
+            scene.solver.cg_tolerance
+        );
+    }
     Ok(())
 }

@@ -653,15 +653,25 @@ impl GpuEngine {
     /// Runs one pass alone on the current buffers (for per-pass parity tests); the pass must
     /// be in the plan.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
-        let p = self
-            .pipelines
-            .iter()
-            .find(|p| p.pass == pass)
-            .ok_or_else(|| Error::Gpu(format!("pass {pass} is not in this scene's plan")))?;
+        let kernels = match pass {
+            Pass::SolveImplicit => {
+                Pass::solve_kernels(self.plan.solver.cg_max_iterations, self.plan.particle_count)
+            }
+            other => vec![other],
+        };
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut cpass = encoder.begin_compute_pass(&Default::default());
-            self.dispatch(&mut cpass, p, 0);
+            for kernel in kernels {
+                let p = self
+                    .pipelines
+                    .iter()
+                    .find(|p| p.pass == kernel)
+                    .ok_or_else(|| {
+                        Error::Gpu(format!("pass {kernel} is not in this scene's plan"))
+                    })?;
+                self.dispatch(&mut cpass, p, 0);
+            }
         }
         self.ctx.queue.submit([encoder.finish()]);
         self.ctx.wait()?;

@@ -10,7 +10,7 @@ use serde::Deserialize;
 use crate::error::{Error, Result};
 use crate::scene::{
     check_finite3, check_non_negative, check_positive, Attractor, Integrator, ParticleInit, Plane,
-    Scene, SceneBuilder, Spring,
+    Scene, SceneBuilder, Solver, Spring, Substeps,
 };
 
 #[derive(Deserialize)]
@@ -36,6 +36,19 @@ struct SimulationFile {
     steps: Option<i64>,
     integrator: Option<Integrator>,
     seed: Option<i64>,
+    substeps: Option<SubstepsFile>,
+    cg_tolerance: Option<f32>,
+    cg_max_iterations: Option<i64>,
+}
+
+#[derive(Deserialize)]
+#[serde(
+    untagged,
+    expecting = "`substeps` must be a whole number of sub-steps (>= 1) or \"auto\""
+)]
+enum SubstepsFile {
+    Count(i64),
+    Word(String),
 }
 
 #[derive(Deserialize)]
@@ -232,6 +245,43 @@ fn build(file: SceneFile) -> Result<Scene> {
         None => 0,
     };
     b = b.seed(seed);
+    match sim.substeps {
+        None => {}
+        Some(SubstepsFile::Count(n)) => {
+            if !(1..=1_000_000).contains(&n) {
+                return Err(Error::invalid(
+                    "simulation.substeps",
+                    n,
+                    "must be an integer in 1..=1000000, or \"auto\"",
+                ));
+            }
+            b = b.substeps(Substeps::Fixed(n as u32));
+        }
+        Some(SubstepsFile::Word(w)) if w == "auto" => b = b.substeps(Substeps::Auto),
+        Some(SubstepsFile::Word(w)) => {
+            return Err(Error::invalid(
+                "simulation.substeps",
+                format!("\"{w}\""),
+                "must be an integer >= 1, or \"auto\"",
+            ))
+        }
+    }
+    let mut solver = Solver::default();
+    if let Some(t) = sim.cg_tolerance {
+        check_positive("simulation.cg_tolerance", t)?;
+        solver.cg_tolerance = t;
+    }
+    if let Some(n) = sim.cg_max_iterations {
+        if !(1..=100_000).contains(&n) {
+            return Err(Error::invalid(
+                "simulation.cg_max_iterations",
+                n,
+                "must be an integer in 1..=100000",
+            ));
+        }
+        solver.cg_max_iterations = n as u32;
+    }
+    b = b.solver(solver);
 
     if file.particles.is_empty() {
         return Err(Error::invalid(
@@ -246,6 +296,7 @@ fn build(file: SceneFile) -> Result<Scene> {
 
     for (k, s) in file.springs.into_iter().enumerate() {
         let key = format!("springs[{k}]");
+        b = b.spring_group(key.clone());
         if s.pairs.is_empty() {
             return Err(Error::invalid(
                 format!("{key}.pairs"),
@@ -510,6 +561,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         b = b.particle(p);
     }
     if let (Some(ls), Some((nu, nv))) = (group.springs, lattice) {
+        b = b.spring_group(format!("{key}.springs"));
         check_non_negative(&format!("{key}.springs.ks"), ls.ks)?;
         check_non_negative(&format!("{key}.springs.kd"), ls.kd)?;
         let id = |i: usize, j: usize| base + (j * nu + i) as u32;

@@ -126,12 +126,17 @@ const FIELDS: [&str; 6] = [
 ];
 
 /// Compares one lockstep step. `start` is the common state both engines stepped from.
+/// `solve_slack` widens the velocity tolerance (and the position's by dt times it) for a step
+/// whose `implicit_euler` solve only fixes dv to its CG tolerance: two solutions with
+/// |r| <= tol |b| differ by at most 2 tol |b| / m_min in any component ([`solve_slack`]).
+#[allow(clippy::too_many_arguments)]
 pub fn compare_step(
     policy: Policy,
     dt: f32,
     step: u64,
     start: &[Particle],
     forces: &[f32],
+    solve_slack: f32,
     cpu: &[Particle],
     gpu: &[Particle],
 ) -> StepComparison {
@@ -151,7 +156,8 @@ pub fn compare_step(
             } else {
                 (c.velocity[k - 3], g.velocity[k - 3], v_scale)
             };
-            let allowed = policy.atol + policy.rtol * scale;
+            let slack = if k < 3 { dt * solve_slack } else { solve_slack };
+            let allowed = policy.atol + policy.rtol * scale + slack;
             if cv.to_bits() == gv.to_bits() {
                 identical += 1;
             }
@@ -179,6 +185,21 @@ pub fn compare_step(
         identical,
         compared: 6 * start.len(),
     }
+}
+
+/// The velocity slack of a step whose implicit solves had right-hand sides up to `b_norm`:
+/// 2 tol |b| / m_min (A's smallest eigenvalue is at least the smallest mass).
+pub fn solve_slack(scene: &Scene, b_norm: f64) -> f32 {
+    if b_norm == 0.0 {
+        return 0.0;
+    }
+    let m_min = scene
+        .particles
+        .iter()
+        .filter(|p| !p.pinned)
+        .map(|p| p.mass)
+        .fold(f32::MAX, f32::min);
+    (2.0 * scene.solver.cg_tolerance as f64 * b_norm / m_min as f64) as f32
 }
 
 /// The outcome of [`compare_step`].
@@ -281,7 +302,17 @@ pub fn run(
         cpu.step(1)?;
         gpu.step(1)?;
         let g = gpu.particles()?;
-        let c = compare_step(policy, scene.dt, step, &start, &scale, cpu.state(), &g);
+        let slack = solve_slack(scene, cpu.last_solve_norm());
+        let c = compare_step(
+            policy,
+            scene.dt,
+            step,
+            &start,
+            &scale,
+            slack,
+            cpu.state(),
+            &g,
+        );
         failures += c.failures;
         compared += c.compared;
         identical += c.identical;

@@ -218,19 +218,40 @@ fn round_sig(x: f64, digits: i32, up: bool) -> f64 {
     }
 }
 
-/// |R(z)|^2 - 1 for the degree-`p` Taylor polynomial of exp at z = (re, im).
-fn growth(p: u32, re: f64, im: f64) -> f64 {
-    // sum_{k <= p} z^k / k!
-    let (mut tr, mut ti) = (1.0, 0.0);
-    let (mut sr, mut si) = (1.0, 0.0);
-    for k in 1..=p {
-        let (nr, ni) = (tr * re - ti * im, tr * im + ti * re);
-        tr = nr / k as f64;
-        ti = ni / k as f64;
-        sr += tr;
-        si += ti;
+/// |R(h lambda)|^2 - 1 as a polynomial in h, for R the degree-`p` Taylor polynomial of exp:
+/// with a_k = lambda^k / k!, |R|^2 = sum_{j,k} a_j conj(a_k) h^(j+k), whose constant term is 1.
+/// Returns the coefficients of h^1 .. h^(2p). Forming them separately avoids the cancellation
+/// that evaluating |R|^2 - 1 directly suffers for small h (RK4's undamped margin, y^6 / 72,
+/// is below f64's resolution of 1 for h omega < 0.003); a coefficient that cancels to within
+/// rounding of its terms is taken as exactly 0.
+fn growth_polynomial(p: u32, re: f64, im: f64) -> Vec<f64> {
+    let mut a = vec![(1.0f64, 0.0f64)];
+    for k in 1..=p as usize {
+        let (pr, pi) = a[k - 1];
+        a.push((
+            (pr * re - pi * im) / k as f64,
+            (pr * im + pi * re) / k as f64,
+        ));
     }
-    sr * sr + si * si - 1.0
+    (1..=2 * p as usize)
+        .map(|m| {
+            let (mut sum, mut size) = (0.0f64, 0.0f64);
+            for j in 0..=m.min(p as usize) {
+                let k = m - j;
+                if k > p as usize {
+                    continue;
+                }
+                let term = a[j].0 * a[k].0 + a[j].1 * a[k].1;
+                sum += term;
+                size += term.abs();
+            }
+            if sum.abs() <= 1e-12 * size {
+                0.0
+            } else {
+                sum
+            }
+        })
+        .collect()
 }
 
 /// The largest h for which |R(h lambda)| <= 1 for every h' in (0, h], for the eigenvalues of
@@ -248,14 +269,29 @@ fn explicit_limit(p: u32, omega: f64, c: f64) -> Option<f64> {
         if size == 0.0 {
             continue;
         }
-        let unstable = |h: f64| growth(p, h * re, h * im) > 0.0;
-        // March out in |h lambda| from 1e-8 to 10 (every explicit region lies within |z| < 4),
-        // 0.1% at a time, to the first unstable h; then bisect.
+        let coefficients = growth_polynomial(p, re, im);
+        // Growth divided by h^m0, m0 the lowest non-zero power: its sign for small h is that
+        // coefficient's.
+        let Some(m0) = coefficients.iter().position(|c| *c != 0.0) else {
+            continue;
+        };
+        if coefficients[m0] > 0.0 {
+            return None;
+        }
+        let g = |h: f64| -> f64 {
+            coefficients[m0..]
+                .iter()
+                .enumerate()
+                .map(|(k, c)| c * h.powi(k as i32))
+                .sum()
+        };
+        // March out in |h lambda| up to 10 (every explicit region lies within |z| < 4), 0.1%
+        // at a time, to the first h where it grows; then bisect.
         let (mut lo, mut found) = (0.0, None);
-        let mut z = 1e-8;
+        let mut z = 1e-6;
         while z < 10.0 {
             let h = z / size;
-            if unstable(h) {
+            if g(h) > 0.0 {
                 found = Some(h);
                 break;
             }
@@ -265,12 +301,9 @@ fn explicit_limit(p: u32, omega: f64, c: f64) -> Option<f64> {
         let Some(mut hi) = found else {
             continue;
         };
-        if lo == 0.0 {
-            return None;
-        }
-        for _ in 0..60 {
+        for _ in 0..80 {
             let mid = 0.5 * (lo + hi);
-            if unstable(mid) {
+            if g(mid) > 0.0 {
                 hi = mid;
             } else {
                 lo = mid;

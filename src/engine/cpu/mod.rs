@@ -39,6 +39,8 @@ pub struct CpuEngine<T: Real = f32> {
     accum: Vec<State<T>>,
     solve: ImplicitSolve<T>,
     stats: SolveStats,
+    /// The largest |b| of the solves of the last `step` call.
+    last_b_norm: f64,
     step: u64,
 }
 
@@ -91,6 +93,7 @@ impl<T: Real> CpuEngine<T> {
                 ImplicitSolve::default()
             },
             stats: SolveStats::default(),
+            last_b_norm: 0.0,
             step: 0,
         }
     }
@@ -163,6 +166,7 @@ impl<T: Real> CpuEngine<T> {
                     &self.spring_entries,
                 );
                 self.stats.solves += 1;
+                self.last_b_norm = self.last_b_norm.max(outcome.b_norm);
                 self.stats.total_iterations += outcome.iterations as u64;
                 self.stats.max_iterations = self.stats.max_iterations.max(outcome.iterations);
                 if !outcome.converged {
@@ -187,6 +191,13 @@ impl<T: Real> CpuEngine<T> {
             }
         }
         Ok(())
+    }
+
+    /// The largest right-hand-side norm |b| of `implicit_euler`'s solves in the last `step`
+    /// call (0 for other integrators): how far apart two solutions that both meet the
+    /// tolerance can be (parity widens its tolerance by it).
+    pub fn last_solve_norm(&self) -> f64 {
+        self.last_b_norm
     }
 
     /// `implicit_euler`'s iterations so far.
@@ -214,6 +225,11 @@ impl<T: Real> CpuEngine<T> {
         self.solve.dv = dv.iter().map(force).collect();
     }
 
+    /// `implicit_euler`'s solve (its vectors after the last step).
+    pub fn implicit_solve(&self) -> &ImplicitSolve<T> {
+        &self.solve
+    }
+
     /// `implicit_euler`'s last solution dv.
     pub fn dv(&self) -> &[crate::real::V3<T>] {
         &self.solve.dv
@@ -235,6 +251,7 @@ impl<T: Real> Engine for CpuEngine<T> {
     }
 
     fn step(&mut self, steps: u64) -> Result<()> {
+        self.last_b_norm = 0.0;
         for _ in 0..steps {
             for i in 0..self.plan.passes.len() {
                 let pass = self.plan.passes[i];

@@ -83,6 +83,8 @@ pub struct SolveOutcome {
     pub converged: bool,
     /// |r| / |b| at the end (0 when b = 0).
     pub residual: f64,
+    /// |b|, the right-hand side's norm.
+    pub b_norm: f64,
 }
 
 /// The solve's vectors, kept between steps so that no step allocates.
@@ -112,6 +114,15 @@ fn spring_geometry<T: Real>(
 }
 
 impl<T: Real> ImplicitSolve<T> {
+    /// The residual r after the last solve (b - A dv).
+    pub fn residual(&self) -> &[V3<T>] {
+        &self.r
+    }
+    /// The Jacobi preconditioner 1 / diag(A) of the last solve.
+    pub fn preconditioner(&self) -> &[V3<T>] {
+        &self.pinv
+    }
+
     pub fn new(n: usize) -> Self {
         ImplicitSolve {
             dv: vec![V3::zero(); n],
@@ -238,6 +249,7 @@ impl<T: Real> ImplicitSolve<T> {
             } else {
                 0.0
             },
+            b_norm: bb.to_f64().sqrt(),
         }
     }
 }
