@@ -1,6 +1,8 @@
-// Shared definitions, prepended to every pass. Each struct is the twin of the Rust struct of
-// the same name in src/layout.rs (tests/layout.rs proves sizes and offsets agree). Binding
-// numbers are fixed per buffer (`Buffer::binding` in src/plan.rs); every pass binds params.
+// Shared definitions, first in every module. Each struct is the twin of the Rust struct of the
+// same name in src/layout.rs (tests/layout.rs proves sizes and offsets agree). The bindings are
+// not here: the kernel generator (src/engine/gpu/kernels.rs) declares each module's from the
+// plan (`Buffer::binding`, `Pass::access`), so that the term functions below it can be
+// composed into per-pass and fused kernels alike.
 
 const WORKGROUP_SIZE: u32 = 64u;
 
@@ -98,14 +100,14 @@ struct StepIndex {
     pad2: u32,
 }
 
-@group(0) @binding(0) var<uniform> params: Params;
-// What the finite check found; the passes that write particles stop once a step went
-// non-finite (`halted`), so the particle buffer keeps that step's state for the report.
-@group(0) @binding(9) var<storage, read_write> status: Status;
-
-fn halted() -> bool {
-    return atomicLoad(&status.step) != 0xffffffffu;
+// A particle's new (x, v), as the stage and collision functions return it.
+struct StageOut {
+    x: vec3<f32>,
+    v: vec3<f32>,
 }
+
+// Rounds of the plane resolution in a crease (cpu::RESOLVE_ROUNDS).
+const RESOLVE_ROUNDS: u32 = 4u;
 
 // Contact band in units of EPSILON * (|x|_1 + |c|) (layout::CONTACT_BAND: why it is needed).
 const CONTACT_BAND: f32 = 4.0;

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use cli::{BackendChoice, BenchBackend};
+use cli::{BackendChoice, BenchBackend, KernelsChoice};
 use motes::render::{self, Camera, ColorMode, RenderOptions};
 
 #[derive(Parser)]
@@ -40,6 +40,9 @@ enum Command {
         /// error instead.
         #[arg(long)]
         strict: bool,
+        /// How the passes of a step are grouped into kernels, on either engine.
+        #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
+        kernels: KernelsChoice,
     },
     /// Validate a scene and print what it contains.
     Check {
@@ -50,6 +53,9 @@ enum Command {
     Plan {
         /// Scene file (TOML).
         scene: PathBuf,
+        /// How the passes of a step are grouped into kernels, on either engine.
+        #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
+        kernels: KernelsChoice,
     },
     /// Compare the GPU engine with the CPU reference in lockstep; non-zero exit on disagreement.
     Parity {
@@ -61,6 +67,9 @@ enum Command {
         /// Run the CPU alone this many steps first, to compare mid-run (contacts, friction).
         #[arg(long, default_value_t = 0)]
         from: u64,
+        /// How the passes of a step are grouped into kernels, on either engine.
+        #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
+        kernels: KernelsChoice,
     },
     /// Time the stepping alone (no pipeline creation, upload or readback) in particle-steps/s.
     Bench {
@@ -79,6 +88,9 @@ enum Command {
         /// error instead.
         #[arg(long)]
         strict: bool,
+        /// How the passes of a step are grouped into kernels, on either engine.
+        #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
+        kernels: KernelsChoice,
     },
     /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
     Render {
@@ -119,6 +131,9 @@ enum Command {
         /// error instead.
         #[arg(long)]
         strict: bool,
+        /// How the passes of a step are grouped into kernels, on either engine.
+        #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
+        kernels: KernelsChoice,
     },
     /// Lay a few frames of DIR side by side into DIR/sheet.png.
     Sheet {
@@ -157,17 +172,32 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             out,
             every,
             strict,
-        } => cli::run::run(&scene, steps, backend, out.as_deref(), every, strict),
+            kernels,
+        } => cli::run::run(
+            &scene,
+            steps,
+            backend,
+            out.as_deref(),
+            every,
+            strict,
+            kernels,
+        ),
         Command::Check { scene } => cli::check::check(&scene),
-        Command::Plan { scene } => cli::plan::plan(&scene),
-        Command::Parity { scene, steps, from } => cli::parity::parity(&scene, from, steps),
+        Command::Plan { scene, kernels } => cli::plan::plan(&scene, kernels),
+        Command::Parity {
+            scene,
+            steps,
+            from,
+            kernels,
+        } => cli::parity::parity(&scene, from, steps, kernels),
         Command::Bench {
             scene,
             steps,
             warmup,
             backend,
             strict,
-        } => cli::bench::bench(&scene, steps, warmup, backend, strict),
+            kernels,
+        } => cli::bench::bench(&scene, steps, warmup, backend, strict, kernels),
         Command::Render {
             scene,
             out,
@@ -181,6 +211,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             sheet,
             backend,
             strict,
+            kernels,
         } => {
             let defaults = RenderOptions::default();
             let (width, height) = size.unwrap_or((defaults.width, defaults.height));
@@ -196,7 +227,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 sheet,
                 ..defaults
             };
-            cli::render::render_frames(&scene, &out, &opts, backend, strict)
+            cli::render::render_frames(&scene, &out, &opts, backend, strict, kernels)
         }
         Command::Sheet { dir } => {
             let sheet = render::sheet_from_dir(&dir)?;

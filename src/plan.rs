@@ -52,6 +52,129 @@ impl Stage {
     }
 }
 
+/// The force terms of a stage, as a set (in the plan's order when evaluated).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct Terms(u8);
+
+impl Terms {
+    pub const GRAVITY: Terms = Terms(1);
+    pub const ATTRACTORS: Terms = Terms(2);
+    pub const DRAG: Terms = Terms(4);
+    pub const SPRINGS: Terms = Terms(8);
+    pub const CONTACT: Terms = Terms(16);
+    /// Every term, in the order a stage evaluates them.
+    pub const ORDER: [(Terms, Pass); 5] = [
+        (Terms::GRAVITY, Pass::AccumulateGravity),
+        (Terms::ATTRACTORS, Pass::AccumulateAttractors),
+        (Terms::DRAG, Pass::AccumulateDrag),
+        (Terms::SPRINGS, Pass::AccumulateSprings),
+        (Terms::CONTACT, Pass::ApplyPlaneContact),
+    ];
+    pub fn contains(self, t: Terms) -> bool {
+        self.0 & t.0 == t.0
+    }
+    pub fn with(self, t: Terms) -> Terms {
+        Terms(self.0 | t.0)
+    }
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    /// The term a force pass evaluates.
+    pub fn of(pass: Pass) -> Option<Terms> {
+        Terms::ORDER
+            .iter()
+            .find(|(_, p)| *p == pass)
+            .map(|(t, _)| *t)
+    }
+    /// The passes of these terms, in order.
+    pub fn passes(self) -> Vec<Pass> {
+        Terms::ORDER
+            .iter()
+            .filter(|(t, _)| self.contains(*t))
+            .map(|(_, p)| *p)
+            .collect()
+    }
+}
+
+/// One generated kernel doing several passes of a stage in one sweep over the particles: the
+/// stage's force terms (summed in a register, from zero), the stage's update, and after the last
+/// stage of a sub-step the collision response and after the last of a step the finite check.
+/// A kernel whose terms read other particles (springs) reads the stage's input from
+/// `particles` and writes `particles_out`, so no particle sees a neighbour's updated state; one
+/// without such terms updates in place. With no stage (`implicit_euler`) it writes the forces
+/// for the solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Fused {
+    pub terms: Terms,
+    pub stage: Option<Stage>,
+    pub resolve: bool,
+    pub check: bool,
+}
+
+impl Fused {
+    /// Reads the stage's input from `particles` and writes `particles_out`.
+    pub fn ping_pong(self) -> bool {
+        self.stage.is_some() && self.terms.contains(Terms::SPRINGS)
+    }
+
+    /// `fused_<stage>[_resolve][_check]`, or `fused_forces`.
+    pub fn entry_point(self) -> String {
+        let mut name = match self.stage {
+            Some(s) => format!("fused_{}", s.entry_point().trim_start_matches("integrate_")),
+            None => "fused_forces".into(),
+        };
+        if self.resolve {
+            name.push_str("_resolve");
+        }
+        if self.check {
+            name.push_str("_check");
+        }
+        name
+    }
+
+    /// The passes it does, in order.
+    pub fn passes(self) -> Vec<Pass> {
+        let mut out = Vec::new();
+        if self
+            .stage
+            .is_none_or(|s| s.integrator != Integrator::ImplicitEuler)
+        {
+            out.push(Pass::ClearForces);
+        }
+        out.extend(self.terms.passes());
+        if let Some(s) = self.stage {
+            out.push(Pass::Integrate(s));
+        }
+        if self.resolve {
+            out.push(Pass::ResolvePlaneCollisions);
+        }
+        if self.check {
+            out.push(Pass::CheckFinite);
+        }
+        out
+    }
+
+    fn buffers(self) -> Vec<Buffer> {
+        use Buffer::*;
+        let mut out = vec![Params, Particles];
+        for p in self.passes() {
+            for b in p.fixed_buffers() {
+                if !out.contains(b) && *b != Forces {
+                    out.push(*b);
+                }
+            }
+        }
+        if self.stage.is_none() {
+            out.push(Forces);
+        }
+        if self.ping_pong() {
+            out.push(ParticlesOut);
+        }
+        out.sort();
+        out
+    }
+}
+
 /// A compute pass over all particles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Pass {
@@ -89,6 +212,8 @@ pub enum Pass {
     /// The step's iteration count into the run's totals; a solve that did not converge stops
     /// the run with its step and residual.
     CgFinish,
+    /// One generated kernel for several passes of a stage ([`Fused`]).
+    Fused(Fused),
     /// The whole of CG (cg_start, then every iteration) in one workgroup, for scenes of up to
     /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
     /// kernels it replaces, without a dispatch per iteration.
@@ -116,6 +241,9 @@ pub enum Buffer {
     Partials,
     /// The solve's scalars and the run's iteration totals (`layout::SolveState`).
     Solve,
+    /// The particles a fused stage kernel writes while it reads the stage's input from
+    /// `particles` (a second particle buffer; the two swap roles kernel by kernel).
+    ParticlesOut,
 }
 
 impl Buffer {
@@ -128,7 +256,7 @@ impl Buffer {
         use std::mem::size_of;
         (match self {
             Buffer::Params => size_of::<layout::Params>(),
-            Buffer::Particles => size_of::<layout::Particle>(),
+            Buffer::Particles | Buffer::ParticlesOut => size_of::<layout::Particle>(),
             Buffer::Forces => size_of::<[f32; 4]>(),
             Buffer::Attractors => size_of::<layout::Attractor>(),
             Buffer::Planes => size_of::<layout::Plane>(),
@@ -147,9 +275,12 @@ impl Buffer {
     pub fn element_count(self, counts: &Counts) -> u64 {
         match self {
             Buffer::Params | Buffer::Status | Buffer::Solve => 1,
-            Buffer::Particles | Buffer::Forces | Buffer::Base | Buffer::Accum | Buffer::Cg => {
-                counts.particles
-            }
+            Buffer::Particles
+            | Buffer::ParticlesOut
+            | Buffer::Forces
+            | Buffer::Base
+            | Buffer::Accum
+            | Buffer::Cg => counts.particles,
             Buffer::Partials => {
                 let (x, y) = dispatch_groups(counts.particles.min(u32::MAX as u64) as u32);
                 x as u64 * y as u64
@@ -178,6 +309,7 @@ impl Buffer {
             Buffer::Cg => "cg",
             Buffer::Partials => "partials",
             Buffer::Solve => "solve",
+            Buffer::ParticlesOut => "particles_out",
         }
     }
 }
@@ -218,6 +350,10 @@ impl Pass {
         match (self, buffer) {
             (_, Buffer::Params) => Access::Uniform,
             (_, Buffer::StepIndex) => Access::DynamicUniform,
+            (Pass::Fused(f), Buffer::Particles) if f.stage.is_some() && !f.ping_pong() => {
+                Access::ReadWrite
+            }
+            (_, Buffer::ParticlesOut) => Access::ReadWrite,
             (Pass::Integrate(_) | Pass::ResolvePlaneCollisions, Buffer::Particles) => {
                 Access::ReadWrite
             }
@@ -264,6 +400,7 @@ impl Pass {
             Pass::CgDirection => "cg_direction",
             Pass::CgFinish => "cg_finish",
             Pass::CgSolveSmall => "cg_solve_small",
+            Pass::Fused(_) => "fused",
         }
     }
 
@@ -281,6 +418,7 @@ impl Pass {
             | Pass::CgDirection
             | Pass::CgFinish
             | Pass::CgSolveSmall => "implicit_euler",
+            Pass::Fused(_) => "fused",
             other => other.name(),
         }
     }
@@ -318,6 +456,7 @@ impl Pass {
     pub fn entry_point(self) -> String {
         match self {
             Pass::Integrate(stage) => stage.entry_point(),
+            Pass::Fused(f) => f.entry_point(),
             other => other.name().to_string(),
         }
     }
@@ -328,9 +467,17 @@ impl Pass {
     }
 
     /// The buffers this pass binds, in binding order.
-    pub fn buffers(self) -> &'static [Buffer] {
+    pub fn buffers(self) -> Vec<Buffer> {
+        if let Pass::Fused(f) = self {
+            return f.buffers();
+        }
+        self.fixed_buffers().to_vec()
+    }
+
+    fn fixed_buffers(self) -> &'static [Buffer] {
         use Buffer::*;
         match self {
+            Pass::Fused(_) => unreachable!("a fused kernel's buffers depend on its terms"),
             Pass::ClearForces => &[Params, Forces],
             Pass::AccumulateGravity | Pass::AccumulateDrag => &[Params, Particles, Forces],
             Pass::AccumulateAttractors => &[Params, Particles, Forces, Attractors],
@@ -392,6 +539,26 @@ impl fmt::Display for Pass {
     }
 }
 
+/// Which kernels the GPU runs for a plan's passes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Kernels {
+    /// One generated kernel per integrator stage ([`Fused`]): the default.
+    #[default]
+    Fused,
+    /// One kernel per pass, the plan's passes one by one (`--kernels per_pass`): a second
+    /// reference for the fused kernels.
+    PerPass,
+}
+
+impl Kernels {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernels::Fused => "fused",
+            Kernels::PerPass => "per_pass",
+        }
+    }
+}
+
 /// The passes of one step, in order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
@@ -402,6 +569,8 @@ pub struct Plan {
     pub substeps: u32,
     /// The CG settings of `implicit_euler`'s solve.
     pub solver: Solver,
+    /// How the GPU groups the passes into kernels.
+    pub kernels: Kernels,
 }
 
 impl Plan {
@@ -453,7 +622,14 @@ impl Plan {
             particle_count: scene.particle_count() as u32,
             substeps,
             solver: scene.solver,
+            kernels: Kernels::Fused,
         }
+    }
+
+    /// The same plan with its passes grouped into `kernels` on the GPU.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Plan {
+        self.kernels = kernels;
+        self
     }
 
     /// A plan of exactly these passes (for tests and tools; scenes use [`Plan::for_scene`]).
@@ -463,6 +639,7 @@ impl Plan {
             particle_count,
             substeps: 1,
             solver: Solver::default(),
+            kernels: Kernels::PerPass,
         }
     }
 
@@ -476,17 +653,68 @@ impl Plan {
         params
     }
 
-    /// The GPU's dispatches of one step: the passes, with `SolveImplicit` expanded into its
-    /// kernels.
+    /// The GPU's dispatches of one step. Per pass: the passes, with `SolveImplicit` expanded into
+    /// its kernels. Fused: [`Plan::fused_passes`], the solve likewise expanded.
     pub fn dispatches(&self) -> Vec<Pass> {
-        let mut out = Vec::with_capacity(self.passes.len());
-        for p in &self.passes {
+        let passes = match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        };
+        let mut out = Vec::with_capacity(passes.len());
+        for p in passes {
             match p {
                 Pass::SolveImplicit => out.extend(Pass::solve_kernels(
                     self.solver.cg_max_iterations,
                     self.particle_count,
                 )),
-                other => out.push(*other),
+                other => out.push(other),
+            }
+        }
+        out
+    }
+
+    /// The step's passes with each stage's passes grouped into one [`Fused`] kernel: its force
+    /// terms and its update, the collision response and the finite check joining the stage
+    /// that precedes them; `SolveImplicit` stays between its stage's forces and update.
+    pub fn fused_passes(&self) -> Vec<Pass> {
+        let mut out = Vec::with_capacity(self.passes.len());
+        let mut terms = Terms::default();
+        for p in &self.passes {
+            match *p {
+                Pass::ClearForces => terms = Terms::default(),
+                Pass::SolveImplicit => {
+                    out.push(Pass::Fused(Fused {
+                        terms,
+                        stage: None,
+                        resolve: false,
+                        check: false,
+                    }));
+                    out.push(Pass::SolveImplicit);
+                    terms = Terms::default();
+                }
+                Pass::Integrate(stage) => {
+                    out.push(Pass::Fused(Fused {
+                        terms,
+                        stage: Some(stage),
+                        resolve: false,
+                        check: false,
+                    }));
+                    terms = Terms::default();
+                }
+                Pass::ResolvePlaneCollisions | Pass::CheckFinite => match out.last_mut() {
+                    Some(Pass::Fused(f)) if f.stage.is_some() => {
+                        if *p == Pass::CheckFinite {
+                            f.check = true;
+                        } else {
+                            f.resolve = true;
+                        }
+                    }
+                    _ => out.push(*p),
+                },
+                other => match Terms::of(other) {
+                    Some(t) => terms = terms.with(t),
+                    None => out.push(other),
+                },
             }
         }
         out
@@ -508,7 +736,7 @@ impl Plan {
         let mut out: Vec<Buffer> = self
             .distinct_passes()
             .iter()
-            .flat_map(|p| p.buffers().iter().copied())
+            .flat_map(|p| p.buffers())
             .collect();
         out.sort();
         out.dedup();
@@ -531,14 +759,31 @@ impl Plan {
 impl fmt::Display for Plan {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (x, y) = self.workgroups();
+        let listed = match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        };
         writeln!(
             f,
-            "plan: {} passes per step over {} particles, workgroups {}x{} of {} threads",
+            "plan: {} passes per step over {} particles, workgroups {}x{} of {} threads, {}",
             self.passes.len(),
             self.particle_count,
             x,
             y,
-            WORKGROUP_SIZE
+            WORKGROUP_SIZE,
+            match self.kernels {
+                Kernels::PerPass => "one kernel per pass (--kernels per_pass)".to_string(),
+                Kernels::Fused => {
+                    let n = listed
+                        .iter()
+                        .filter(|p| !matches!(p, Pass::SolveImplicit))
+                        .count();
+                    format!(
+                        "run as {n} kernel{} (--kernels fused)",
+                        if n == 1 { "" } else { "s" }
+                    )
+                }
+            }
         )?;
         if self.substeps > 1 {
             writeln!(
@@ -560,7 +805,22 @@ impl fmt::Display for Plan {
                 names.join(", ")
             )
         };
-        for (i, p) in self.passes.iter().enumerate() {
+        for (i, p) in listed.iter().enumerate() {
+            if let Pass::Fused(k) = p {
+                line(f, format!("{}.", i + 1), *p)?;
+                let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                writeln!(
+                    f,
+                    "         does {}{}",
+                    does.join(", "),
+                    if k.ping_pong() {
+                        " (reads particles, writes particles_out: springs read the stage's input)"
+                    } else {
+                        " (in place)"
+                    }
+                )?;
+                continue;
+            }
             if *p == Pass::SolveImplicit {
                 writeln!(
                     f,

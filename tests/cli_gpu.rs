@@ -20,7 +20,17 @@ fn scene(name: &str) -> String {
 
 #[test]
 fn plan_prints_passes_workgroups_and_buffers() {
+    // Fused (the default): one kernel doing the seven passes, with no force buffer.
     let (ok, out, err) = motes(&["plan", &scene("rain.toml")]);
+    assert!(ok, "{err}");
+    assert!(out.contains("run as 1 kernel (--kernels fused)"), "{out}");
+    assert!(
+        out.contains("fused_symplectic_euler_resolve_check")
+            && out.contains("does clear_forces, accumulate_gravity, accumulate_drag, apply_plane_contact, integrate_symplectic_euler, resolve_plane_collisions, check_finite (in place)"),
+        "{out}"
+    );
+    assert!(!out.contains("forces  "), "{out}");
+    let (ok, out, err) = motes(&["plan", &scene("rain.toml"), "--kernels", "per_pass"]);
     assert!(ok, "{err}");
     assert!(
         out.contains("7 passes per step over 20000 particles"),

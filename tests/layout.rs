@@ -1,6 +1,7 @@
 //! The Rust side of the engine and the WGSL side agree: struct layouts (`src/layout.rs` against
-//! `shaders/common.wgsl`), the workgroup size, that every shader file parses and validates, and
-//! that every planned pass finds its entry point with exactly the bindings the plan gives it.
+//! `shaders/common.wgsl`), the workgroup size, that every shader file and every generated kernel
+//! module (per pass and fused, for every scene shape the tests plan) parses and validates, and
+//! that every planned kernel finds its entry point with exactly the bindings the plan gives it.
 //! CPU-only: everything here goes through naga, no device is needed.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -9,8 +10,8 @@ use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
-use motes::engine::shaders::{compose_named, COMMON, PASSES};
-use motes::plan::{Access, Buffer, Stage, WORKGROUP_SIZE};
+use motes::engine::gpu::kernels::{self, COMMON, FILES};
+use motes::plan::{Access, Buffer, Kernels, Stage, WORKGROUP_SIZE};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
 use motes::{Integrator, Pass, Plan, Scene};
 use naga::proc::Layouter;
@@ -37,9 +38,9 @@ fn validate(name: &str, source: &str) -> Result<(Module, ModuleInfo), String> {
     Ok((module, info))
 }
 
-/// `common.wgsl` followed by a pass file's text, as `motes::engine::shaders::compose_named` does.
-fn compose(file_text: &str) -> String {
-    format!("{COMMON}\n{file_text}")
+/// `common.wgsl` followed by a text.
+fn compose(text: &str) -> String {
+    format!("{COMMON}\n{text}")
 }
 
 fn shader_dir() -> PathBuf {
@@ -79,9 +80,26 @@ fn shader_files() -> Vec<(String, String, String)> {
     out
 }
 
-fn module_of(stem: &str) -> (Module, ModuleInfo) {
-    let source = compose_named(stem).unwrap_or_else(|| panic!("no pass file for {stem}"));
-    validate(&format!("{stem}.wgsl"), &source).unwrap_or_else(|e| panic!("{e}"))
+/// A pass's generated module, validated.
+fn module_of(pass: Pass) -> (Module, ModuleInfo) {
+    let source = kernels::module(pass);
+    validate(&format!("{}.wgsl", pass.entry_point()), &source).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every distinct kernel the test scenes plan, in both kernel modes, with the scene that
+/// planned it first.
+fn planned_kernels() -> Vec<(String, Pass)> {
+    let mut out: Vec<(String, Pass)> = Vec::new();
+    for (name, scene) in scenes() {
+        for kernels in [Kernels::Fused, Kernels::PerPass] {
+            for pass in Plan::for_scene(&scene).with_kernels(kernels).dispatches() {
+                if !out.iter().any(|(_, p)| *p == pass) {
+                    out.push((format!("{name} {}", kernels.name()), pass));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// One Rust struct of `motes::layout`: its size, alignment and (field, offset, size) in order.
@@ -420,55 +438,71 @@ fn workgroup_size_matches() {
         "WGSL const WORKGROUP_SIZE != motes::plan::WORKGROUP_SIZE"
     );
     let mut errors = Vec::new();
-    let mut compute_entry_points = 0;
-    for (stem, _) in PASSES {
-        let (module, _) = module_of(stem);
-        for ep in &module.entry_points {
-            if ep.stage != ShaderStage::Compute {
-                continue;
-            }
-            compute_entry_points += 1;
-            // The single-workgroup reductions run REDUCE_SIZE threads; the rest one per particle.
-            let single = [
-                "cg_start",
-                "cg_alpha",
-                "cg_beta",
-                "cg_finish",
-                "cg_solve_small",
-            ]
-            .contains(&ep.name.as_str());
-            let expected = if single {
-                motes::plan::REDUCE_SIZE
-            } else {
-                WORKGROUP_SIZE
-            };
-            if ep.workgroup_size != [expected, 1, 1] {
-                errors.push(format!(
-                    "{stem}.wgsl: {} has workgroup_size {:?}, expected [{expected}, 1, 1]",
-                    ep.name, ep.workgroup_size
-                ));
-            }
-            if ep.workgroup_size_overrides.is_some() {
-                errors.push(format!(
-                    "{stem}.wgsl: {} has an override-sized workgroup",
-                    ep.name
-                ));
-            }
+    for (_, pass) in planned_kernels() {
+        let (module, _) = module_of(pass);
+        let entry = pass.entry_point();
+        let Some(ep) = module.entry_points.iter().find(|ep| ep.name == entry) else {
+            continue;
+        };
+        // The single-workgroup reductions run REDUCE_SIZE threads; the rest one per particle.
+        let expected = if pass.single_workgroup() {
+            motes::plan::REDUCE_SIZE
+        } else {
+            WORKGROUP_SIZE
+        };
+        if ep.workgroup_size != [expected, 1, 1] {
+            errors.push(format!(
+                "{entry} has workgroup_size {:?}, expected [{expected}, 1, 1]",
+                ep.workgroup_size
+            ));
+        }
+        if ep.workgroup_size_overrides.is_some() {
+            errors.push(format!("{entry} has an override-sized workgroup"));
         }
     }
-    assert!(compute_entry_points >= PASSES.len());
     assert!(errors.is_empty(), "{}", errors.join("\n"));
 }
 
-/// Whether a file declares a compute entry point: from naga when it parses, else from its text.
-fn declares_compute(text: &str) -> bool {
-    match naga::front::wgsl::parse_str(&compose(text)) {
-        Ok(module) => module
-            .entry_points
-            .iter()
-            .any(|ep| ep.stage == ShaderStage::Compute),
-        Err(_) => text.contains("@compute"),
+/// Every buffer declared, with the access the files need, and `halted`: a module in which any
+/// shader file's functions can be checked alone.
+fn everything_declared() -> String {
+    let mut out = String::new();
+    let mut declared = BTreeMap::new();
+    for f in FILES {
+        for (b, access) in f.uses {
+            declared.insert(*b, *access);
+        }
     }
+    declared.insert(Buffer::Params, Access::Uniform);
+    for (b, access) in declared {
+        let space = match access {
+            Access::Uniform | Access::DynamicUniform => "uniform".to_string(),
+            Access::Read => "storage, read".to_string(),
+            Access::ReadWrite => "storage, read_write".to_string(),
+        };
+        let ty = match b {
+            Buffer::Params => "Params",
+            Buffer::Particles | Buffer::ParticlesOut => "array<Particle>",
+            Buffer::Forces | Buffer::Partials => "array<vec4<f32>>",
+            Buffer::Attractors => "array<Attractor>",
+            Buffer::Planes => "array<Plane>",
+            Buffer::SpringOffsets => "array<u32>",
+            Buffer::SpringEntries => "array<SpringEntry>",
+            Buffer::Base | Buffer::Accum => "array<State>",
+            Buffer::Status => "Status",
+            Buffer::StepIndex => "StepIndex",
+            Buffer::Cg => "array<CgRow>",
+            Buffer::Solve => "SolveState",
+        };
+        let _ = writeln!(
+            out,
+            "@group(0) @binding({}) var<{space}> {}: {ty};",
+            b.binding(),
+            b.name()
+        );
+    }
+    out.push_str("fn halted() -> bool { return atomicLoad(&status.step) != 0xffffffffu; }\n");
+    out
 }
 
 #[test]
@@ -476,40 +510,49 @@ fn every_shader_validates() {
     let files = shader_files();
     assert!(!files.is_empty(), "no shader files found");
     let mut failures = Vec::new();
+    // Each file alone, with every buffer declared.
+    let header = everything_declared();
     for (file, _, text) in &files {
-        if let Err(e) = validate(file, &compose(text)) {
-            failures.push(format!(
-                "{e}(line numbers are in the composed source: common.wgsl is lines 1-{}, \
-                 {file} starts at line {})",
-                COMMON.lines().count(),
-                COMMON.lines().count() + 2
-            ));
-        }
-    }
-
-    let on_disk: BTreeSet<&str> = files.iter().map(|(_, stem, _)| stem.as_str()).collect();
-    let listed: BTreeSet<&str> = PASSES.iter().map(|(stem, _)| *stem).collect();
-    for stem in &listed {
-        if !on_disk.contains(stem) {
-            failures.push(format!(
-                "motes::engine::shaders::PASSES lists {stem} but no shaders/**/{stem}.wgsl exists"
-            ));
-        }
-    }
-    for (file, stem, text) in &files {
-        if !listed.contains(stem.as_str()) && declares_compute(text) {
-            failures.push(format!(
-                "shaders/{file} declares a compute entry point but is not in motes::engine::shaders::PASSES"
-            ));
-        }
-    }
-    for (stem, text) in PASSES {
-        if let Some((_, _, disk)) = files.iter().find(|(_, s, _)| s == stem) {
-            if disk != text {
-                failures.push(format!(
-                    "shaders/**/{stem}.wgsl differs from the text compiled into motes::engine::shaders::PASSES"
-                ));
+        if file.starts_with("render/") {
+            // The render shader declares its own bindings.
+            if let Err(e) = validate(file, &compose(text)) {
+                failures.push(e);
             }
+            continue;
+        }
+        let source = compose(&format!("{header}\n{text}"));
+        if let Err(e) = validate(file, &source) {
+            failures.push(e);
+        }
+    }
+    // Every file is one the generator knows, with the text it compiles in.
+    for (file, _, text) in &files {
+        if file.starts_with("render/") {
+            continue;
+        }
+        match FILES.iter().find(|f| f.path == file.as_str()) {
+            None => failures.push(format!("shaders/{file} is not in kernels::FILES")),
+            Some(f) if f.source != text => failures.push(format!(
+                "shaders/{file} differs from its text in kernels::FILES"
+            )),
+            _ => {}
+        }
+    }
+    for f in FILES {
+        if !files.iter().any(|(file, _, _)| file == f.path) {
+            failures.push(format!(
+                "kernels::FILES lists shaders/{} which does not exist",
+                f.path
+            ));
+        }
+    }
+    // Every generated module the test scenes plan, per pass and fused.
+    for (scene, pass) in planned_kernels() {
+        if let Err(e) = validate(
+            &format!("{} ({scene})", pass.entry_point()),
+            &kernels::module(pass),
+        ) {
+            failures.push(e);
         }
     }
     assert!(
@@ -683,26 +726,20 @@ fn pass_mismatches(label: &str, module: &Module, info: &ModuleInfo, pass: Pass) 
 
 #[test]
 fn every_planned_entry_point_exists_with_its_bindings() {
-    let mut modules: BTreeMap<&str, (Module, ModuleInfo)> = BTreeMap::new();
-    let mut planned = BTreeSet::new();
     let mut integrators_seen = BTreeSet::new();
+    let mut fused_seen = 0;
     let mut errors = Vec::new();
-
-    for (scene_name, scene) in scenes() {
-        for pass in Plan::for_scene(&scene).dispatches() {
-            if let Pass::Integrate(stage) = pass {
+    for (scene_name, pass) in planned_kernels() {
+        match pass {
+            Pass::Integrate(stage) => {
                 integrators_seen.insert(stage.integrator.name());
             }
-            if !planned.insert((pass.shader(), pass.entry_point())) {
-                continue;
-            }
-            let (module, info) = modules
-                .entry(pass.shader())
-                .or_insert_with(|| module_of(pass.shader()));
-            errors.extend(pass_mismatches(&scene_name, module, info, pass));
+            Pass::Fused(_) => fused_seen += 1,
+            _ => {}
         }
+        let (module, info) = module_of(pass);
+        errors.extend(pass_mismatches(&scene_name, &module, &info, pass));
     }
-
     for integrator in Integrator::ALL {
         assert!(
             integrators_seen.contains(integrator.name()),
@@ -710,15 +747,26 @@ fn every_planned_entry_point_exists_with_its_bindings() {
             integrator.name()
         );
     }
-    // Coverage the other way: every compute entry point of every pass file is planned by
-    // some scene, so none is dead code and none escaped the checks above.
-    for (stem, _) in PASSES {
-        let (module, _) = modules.entry(stem).or_insert_with(|| module_of(stem));
+    assert!(fused_seen > 10, "only {fused_seen} fused kernels planned");
+    // Coverage the other way: every compute entry point written in a file (the solve's) is
+    // planned by some scene, so none is dead code and none escaped the checks above.
+    let planned: BTreeSet<String> = planned_kernels()
+        .iter()
+        .map(|(_, p)| p.entry_point())
+        .collect();
+    for f in FILES {
+        let Ok(module) = naga::front::wgsl::parse_str(&compose(&format!(
+            "{}\n{}",
+            everything_declared(),
+            f.source
+        ))) else {
+            continue;
+        };
         for ep in &module.entry_points {
-            if ep.stage == ShaderStage::Compute && !planned.contains(&(*stem, ep.name.clone())) {
+            if ep.stage == ShaderStage::Compute && !planned.contains(&ep.name) {
                 errors.push(format!(
-                    "{stem}.wgsl: compute entry point {} is never planned by the test scenes",
-                    ep.name
+                    "{}: compute entry point {} is never planned by the test scenes",
+                    f.path, ep.name
                 ));
             }
         }
@@ -731,29 +779,23 @@ fn every_planned_entry_point_exists_with_its_bindings() {
     );
 }
 
-/// The binding check itself can fail: mutated pass files are caught.
+/// The binding check itself can fail: mutated generated modules are caught.
 #[test]
 fn broken_bindings_are_reported() {
-    let source = |stem: &str| {
-        PASSES
-            .iter()
-            .find(|(name, _)| *name == stem)
-            .map(|(_, text)| *text)
-            .unwrap()
-    };
     let euler = Pass::Integrate(Stage {
         integrator: Integrator::Euler,
         index: 0,
     });
 
     // forces declared read_write where the plan binds it read-only.
-    let rw_forces = source("integrate").replacen(
+    let source = kernels::module(euler);
+    let rw_forces = source.replacen(
         "var<storage, read> forces",
         "var<storage, read_write> forces",
         1,
     );
-    assert_ne!(rw_forces, source("integrate"), "the mutation must apply");
-    let (module, info) = validate("integrate.wgsl", &compose(&rw_forces)).unwrap();
+    assert_ne!(rw_forces, source, "the mutation must apply");
+    let (module, info) = validate("integrate.wgsl", &rw_forces).unwrap();
     let errors = pass_mismatches("mutated", &module, &info, euler);
     assert!(
         errors
@@ -763,10 +805,20 @@ fn broken_bindings_are_reported() {
     );
 
     // An entry point that reads particles although the plan does not bind them.
-    let reads_particles =
-        source("accumulate_gravity").replacen("fn accumulate_gravity(", "fn clear_forces(", 1);
-    assert_ne!(reads_particles, source("accumulate_gravity"));
-    let (module, info) = validate("clear_forces.wgsl", &compose(&reads_particles)).unwrap();
+    let source = kernels::module(Pass::ClearForces);
+    let reads_particles = source
+        .replacen(
+            "forces[i] = vec4<f32>(cleared_force(), 0.0);",
+            "forces[i] = vec4<f32>(cleared_force() + particles[i].velocity, 0.0);",
+            1,
+        )
+        .replacen(
+            "// ---- bindings",
+            "@group(0) @binding(1) var<storage, read> particles: array<Particle>;\n// ---- bindings",
+            1,
+        );
+    assert_ne!(reads_particles, source, "the mutation must apply");
+    let (module, info) = validate("clear_forces.wgsl", &reads_particles).unwrap();
     let errors = pass_mismatches("mutated", &module, &info, Pass::ClearForces);
     assert!(
         errors
@@ -780,13 +832,14 @@ fn broken_bindings_are_reported() {
         integrator: Integrator::Midpoint,
         index: 1,
     });
-    let no_base = source("integrate").replacen(
-        "    let b = base[s.i];\n    store(s.i, b.position + dt * s.v, b.velocity + dt * s.a);",
-        "    store(s.i, s.x + dt * s.v, s.v + dt * s.a);",
+    let source = kernels::module(midpoint_1);
+    let no_base = source.replacen(
+        "    let b = base[i];\n    return StageOut(b.position + dt * v, b.velocity + dt * a);",
+        "    return StageOut(x + dt * v, v + dt * a);",
         1,
     );
-    assert_ne!(no_base, source("integrate"), "the mutation must apply");
-    let (module, info) = validate("integrate.wgsl", &compose(&no_base)).unwrap();
+    assert_ne!(no_base, source, "the mutation must apply");
+    let (module, info) = validate("integrate.wgsl", &no_base).unwrap();
     let errors = pass_mismatches("mutated", &module, &info, midpoint_1);
     assert!(
         errors
@@ -796,7 +849,7 @@ fn broken_bindings_are_reported() {
     );
 
     // A missing entry point.
-    let (module, info) = module_of("integrate");
+    let (module, info) = module_of(midpoint_1);
     assert!(pass_mismatches("unmutated", &module, &info, midpoint_1).is_empty());
     let rk4_4 = Pass::Integrate(Stage {
         integrator: Integrator::Rk4,
@@ -809,7 +862,7 @@ fn broken_bindings_are_reported() {
             .any(|e| e.contains("has no entry point integrate_rk4_4")),
         "{errors:?}"
     );
-    let (module, info) = module_of("clear_forces");
+    let (module, info) = module_of(Pass::ClearForces);
     let errors = pass_mismatches("as check_finite", &module, &info, Pass::CheckFinite);
     assert!(
         errors

@@ -8,7 +8,7 @@ use glam::Vec3;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::layout::{Particle, State};
-use motes::plan::{Buffer, Pass, Stage};
+use motes::plan::{Buffer, Kernels, Pass, Stage};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::study::parity::{self, compare_step, force_scale, POLICY};
 use motes::{Engine, Plan, Scene, SceneBuilder};
@@ -158,7 +158,7 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
     let state = scene.initial_particles();
     let forces = random_forces(rng);
     let mut cpu = CpuEngine::new(scene);
-    let mut gpu = GpuEngine::new(&ctx, scene).unwrap();
+    let mut gpu = GpuEngine::with_kernels(&ctx, scene, Kernels::PerPass).unwrap();
     cpu.set_forces(&forces);
     gpu.write(Buffer::Forces, &forces).unwrap();
     cpu.run_pass(pass).unwrap();
@@ -252,7 +252,7 @@ fn parity_accumulate_springs() {
     // The pass must cover the extra two particles too.
     let Some(ctx) = gpu_context() else { return };
     let mut cpu = CpuEngine::new(&scene);
-    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ClearForces).unwrap();
     cpu.run_pass(Pass::AccumulateSprings).unwrap();
     gpu.run_pass(Pass::ClearForces).unwrap();
@@ -296,7 +296,7 @@ fn parity_integrate_every_stage() {
             let forces = random_forces(&mut rng);
             let (base, accum) = (random_states(&mut rng), random_states(&mut rng));
             let mut cpu = CpuEngine::new(&scene);
-            let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+            let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
             cpu.set_forces(&forces);
             gpu.write(Buffer::Forces, &forces).unwrap();
             if integrator.stages() > 1 {
@@ -370,7 +370,7 @@ fn parity_resolve_plane_collisions() {
     let scene = planes(particles(&mut rng)).build().unwrap();
     let state = scene.initial_particles();
     let mut cpu = CpuEngine::new(&scene);
-    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     gpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
@@ -413,7 +413,7 @@ fn parity_check_finite() {
         state[id].velocity[1] = bad;
         state[250].position[2] = f32::NAN;
         let mut cpu = CpuEngine::new(&scene);
-        let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
         cpu.set_particles(&state).unwrap();
         gpu.set_particles(&state).unwrap();
         let c = cpu.step(1).unwrap_err();
@@ -612,7 +612,7 @@ fn parity_solve_implicit() {
             })
             .collect();
         let mut cpu = CpuEngine::new(&scene);
-        let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
         cpu.set_forces(&forces);
         gpu.write(Buffer::Forces, &forces).unwrap();
         cpu.run_pass(Pass::SolveImplicit).unwrap();
@@ -660,5 +660,107 @@ fn parity_solve_implicit() {
             solve.iterations, stats.max_iterations,
             "{n}: the same iterations"
         );
+    }
+}
+
+/// The fused kernels against the per-pass ones (the second reference): every example scene
+/// under every integrator, stepped in lockstep from the same state, agrees within the parity
+/// policy; the report says how many components were bit-identical (README: on lavapipe all of
+/// them, since the fused kernels run the same functions in the same order; a compiler may
+/// contract a multiply and an add differently once they sit in one kernel).
+#[test]
+fn fused_and_per_pass_kernels_agree() {
+    let Some(ctx) = gpu_context() else { return };
+    for (name, scene) in example_scenes() {
+        for integrator in Integrator::ALL {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            let mut fused = GpuEngine::with_kernels(&ctx, &scene, Kernels::Fused).unwrap();
+            let mut per_pass = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+            let scales = parity::ForceScale::new(&scene);
+            let (mut identical, mut compared) = (0, 0);
+            // From the start and mid-run (with contact), 20 lockstep steps each.
+            let mut reference = CpuEngine::new(&scene);
+            for from in [0u64, late_window(&scene)] {
+                reference
+                    .step(from.saturating_sub(reference.steps_done()))
+                    .unwrap();
+                let mut state = reference.state().to_vec();
+                for step in 0..20 {
+                    fused.set_particles(&state).unwrap();
+                    per_pass.set_particles(&state).unwrap();
+                    fused.step(1).unwrap();
+                    per_pass.step(1).unwrap();
+                    let (a, b) = (fused.particles().unwrap(), per_pass.particles().unwrap());
+                    let scale = scales.of(&state);
+                    let c = compare_step(POLICY, scene.dt, step, &state, &scale, 0.0, &b, &a);
+                    assert_eq!(
+                        c.failures,
+                        0,
+                        "{name} {}: fused and per-pass disagree: {:?}",
+                        integrator.name(),
+                        c.worst
+                    );
+                    identical += c.identical;
+                    compared += c.compared;
+                    state = b;
+                }
+            }
+            eprintln!(
+                "{name} {}: fused = per-pass in {identical} of {compared} components",
+                integrator.name()
+            );
+        }
+    }
+}
+
+/// The CPU engine's fused kernels, spread over every core, against its serial per-pass
+/// reference: bit for bit, on every example scene under every integrator and on a 50,000
+/// particle spring network (many rayon tasks), since only the distribution over threads
+/// differs.
+#[test]
+fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
+    let mut scenes = example_scenes();
+    let mut rng = Lcg(21);
+    let n = 50_000u32;
+    let mut b = planes(Scene::builder().dt(1e-3));
+    for _ in 0..n {
+        b = b.particle(
+            ParticleInit::new(rng.vec(-1.0, 1.0) * 20.0, rng.range(0.5, 2.0))
+                .with_velocity(rng.vec(-1.0, 1.0)),
+        );
+    }
+    for k in 0..n {
+        b = b.spring(Spring::new(
+            k,
+            (k + 1 + (rng.next() * 50.0) as u32) % n,
+            50.0,
+            0.1,
+        ));
+    }
+    scenes.push((
+        "50,000-particle network".into(),
+        b.drag(0.1, Vec3::ZERO).build().unwrap(),
+    ));
+    for (name, scene) in scenes {
+        for integrator in Integrator::ALL {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            let steps = if scene.particle_count() > 10_000 {
+                20
+            } else {
+                200
+            };
+            let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+            serial.step(steps).unwrap();
+            fused.step(steps).unwrap();
+            assert!(
+                bytemuck::cast_slice::<Particle, u8>(serial.state())
+                    == bytemuck::cast_slice::<Particle, u8>(fused.state()),
+                "{name} {}: the fused CPU kernels differ from the serial reference",
+                integrator.name()
+            );
+        }
     }
 }

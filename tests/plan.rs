@@ -1,7 +1,7 @@
 //! The plan holds exactly the passes a scene's effects need, in order.
 
 use glam::Vec3;
-use motes::plan::{Buffer, Pass, Stage};
+use motes::plan::{Buffer, Fused, Kernels, Pass, Stage, Terms};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::{Plan, Scene, SceneBuilder};
 
@@ -41,8 +41,10 @@ fn gravity_only_is_clear_gravity_integrate() {
     ] {
         assert!(!plan.passes.contains(&absent), "{absent} dispatched");
     }
+    // One kernel per pass needs the force buffer between them; the fused kernel sums the
+    // force in a register and needs none.
     assert_eq!(
-        plan.buffers(),
+        plan.clone().with_kernels(Kernels::PerPass).buffers(),
         vec![
             Buffer::Params,
             Buffer::Particles,
@@ -50,6 +52,27 @@ fn gravity_only_is_clear_gravity_integrate() {
             Buffer::Status,
             Buffer::StepIndex
         ]
+    );
+    assert_eq!(
+        plan.buffers(),
+        vec![
+            Buffer::Params,
+            Buffer::Particles,
+            Buffer::Status,
+            Buffer::StepIndex
+        ]
+    );
+    assert_eq!(
+        plan.dispatches(),
+        vec![Pass::Fused(Fused {
+            terms: Terms::GRAVITY,
+            stage: Some(Stage {
+                integrator: Integrator::SymplecticEuler,
+                index: 0
+            }),
+            resolve: false,
+            check: true,
+        })]
     );
 }
 
@@ -96,6 +119,9 @@ fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
                 Pass::AccumulateDrag,
                 Pass::ApplyPlaneContact,
             ]);
+            if integrator == Integrator::ImplicitEuler {
+                expected.push(Pass::SolveImplicit);
+            }
             expected.push(integrate(integrator, index));
         }
         expected.extend([Pass::ResolvePlaneCollisions, Pass::CheckFinite]);
@@ -144,9 +170,18 @@ fn example_scene_plans() {
     );
     let orbit = load("orbit.toml");
     assert_eq!(
-        orbit.distinct_passes().len(),
+        orbit
+            .clone()
+            .with_kernels(Kernels::PerPass)
+            .distinct_passes()
+            .len(),
         2 + 4 + 1,
         "clear, attractors, 4 rk4 stages, check"
+    );
+    assert_eq!(
+        orbit.distinct_passes().len(),
+        4,
+        "one fused kernel per rk4 stage"
     );
     assert!(!orbit.passes.contains(&Pass::AccumulateGravity));
     let cloth = load("cloth.toml");
@@ -179,4 +214,59 @@ fn workgroups_cover_every_particle_within_dimension_limits() {
             "no empty row"
         );
     }
+}
+
+/// Fused kernels: one per stage, the collision response and the finite check joining the last;
+/// in place where no term reads another particle, from one particle buffer into the other
+/// where springs do; `implicit_euler`'s forces and update on either side of its solve.
+#[test]
+fn fused_kernels_group_each_stage() {
+    let load = |name: &str| {
+        let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
+        Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
+    };
+    let rain = load("rain.toml");
+    let kernels = rain.dispatches();
+    assert_eq!(kernels.len(), 1, "{kernels:?}");
+    let Pass::Fused(f) = kernels[0] else { panic!() };
+    assert!(f.resolve && f.check && !f.ping_pong());
+    assert_eq!(
+        f.terms,
+        Terms::GRAVITY.with(Terms::DRAG).with(Terms::CONTACT)
+    );
+    assert!(!rain.uses(Buffer::Forces) && !rain.uses(Buffer::ParticlesOut));
+
+    let cloth = load("cloth.toml");
+    let kernels = cloth.dispatches();
+    assert_eq!(kernels.len(), 4);
+    for (k, pass) in kernels.iter().enumerate() {
+        let Pass::Fused(f) = *pass else { panic!() };
+        assert!(f.ping_pong(), "springs read the stage's input");
+        assert_eq!((f.resolve, f.check), (k == 3, k == 3));
+        assert_eq!(f.stage.unwrap().index, k as u32);
+    }
+    assert!(cloth.uses(Buffer::ParticlesOut) && !cloth.uses(Buffer::Forces));
+
+    let implicit = two()
+        .integrator(Integrator::ImplicitEuler)
+        .gravity(Vec3::NEG_Y)
+        .spring(Spring::new(0, 1, 10.0, 0.1))
+        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+        .build()
+        .unwrap();
+    let plan = Plan::for_scene(&implicit);
+    let kernels = plan.dispatches();
+    let Pass::Fused(forces) = kernels[0] else {
+        panic!()
+    };
+    assert!(forces.stage.is_none() && forces.terms.contains(Terms::SPRINGS));
+    assert_eq!(kernels[1], Pass::ImplicitRhs);
+    let Pass::Fused(update) = *kernels.last().unwrap() else {
+        panic!()
+    };
+    assert!(update.resolve && update.check && update.terms.is_empty() && !update.ping_pong());
+    assert_eq!(
+        plan.fused_passes(),
+        vec![kernels[0], Pass::SolveImplicit, *kernels.last().unwrap()]
+    );
 }

@@ -5,11 +5,6 @@
 // rounds settle a particle that one wall pushed into another onto the line where they meet,
 // and take the lift out of its speed (cpu::resolve_plane_collisions, cpu::resolve_particle).
 
-@group(0) @binding(1) var<storage, read_write> particles: array<Particle>;
-@group(0) @binding(4) var<storage, read> planes: array<Plane>;
-
-const RESOLVE_ROUNDS: u32 = 4u;
-
 // cpu::respond: reflect v's normal component about one plane (energy-corrected by gravity g).
 fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
     let n = plane.normal;
@@ -33,19 +28,11 @@ fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
     return v - vn * n + (plane.restitution * crossing) * n;
 }
 
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = particle_index(gid, groups);
-    if i >= params.particle_count {
-        return;
-    }
-    let p = particles[i];
-    if p.inv_mass == 0.0 || halted() {
-        return;
-    }
+// One particle's response to every plane after the step (cpu::resolve_particle).
+fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     let g = params.gravity;
-    var x = p.position;
-    var v = p.velocity;
+    var x = x_in;
+    var v = v_in;
     var last = 0xffffffffu;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
@@ -105,6 +92,5 @@ fn resolve_plane_collisions(@builtin(global_invocation_id) gid: vec3<u32>, @buil
         }
         last = j;
     }
-    particles[i].position = x;
-    particles[i].velocity = v;
+    return StageOut(x, v);
 }

@@ -12,15 +12,6 @@
 // runs it as kernels, one dispatch each per iteration, which do nothing once converged. Both
 // do the same arithmetic in the same order.
 
-@group(0) @binding(1) var<storage, read> particles: array<Particle>;
-@group(0) @binding(2) var<storage, read> forces: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> spring_offsets: array<u32>;
-@group(0) @binding(6) var<storage, read> spring_entries: array<SpringEntry>;
-@group(0) @binding(10) var<uniform> step_index: StepIndex;
-@group(0) @binding(11) var<storage, read_write> cg: array<CgRow>;
-@group(0) @binding(12) var<storage, read_write> partials: array<vec4<f32>>;
-@group(0) @binding(13) var<storage, read_write> solve: SolveState;
-
 const REDUCE_SIZE: u32 = 256u; // plan::REDUCE_SIZE
 const SMALL_GROUPS: u32 = 256u; // plan::SMALL_SOLVE_PARTICLES / WORKGROUP_SIZE
 

@@ -6,45 +6,77 @@
 // normal velocity v_n > 0 reduces the cancelled force by up to m v_n / dt (the plane does not
 // hold a particle that leaves it, and stops rounding noise in v_n within a step).
 
-@group(0) @binding(1) var<storage, read> particles: array<Particle>;
-@group(0) @binding(2) var<storage, read_write> forces: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> planes: array<Plane>;
-
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn apply_plane_contact(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = particle_index(gid, groups);
-    if i >= params.particle_count {
-        return;
+// One plane's contact on the accumulated force (cpu::plane_contact_force).
+fn plane_contact_force(plane: Plane, p: Particle, total_in: vec3<f32>) -> vec3<f32> {
+    var total = total_in;
+    if !plane_touches(plane, p.position) {
+        return total;
     }
-    let p = particles[i];
+    let n = plane.normal;
     let v = p.velocity;
-    var total = forces[i].xyz;
-    for (var k = 0u; k < params.plane_count; k++) {
-        let plane = planes[k];
-        if plane_touches(plane, p.position) {
-            let n = plane.normal;
-            let fn_ = dot(n, total);
-            if fn_ < 0.0 {
-                let tangential = total - fn_ * n;
-                let v_n = dot(n, v);
-                let v_par = v - v_n * n;
-                let stop = -(tangential + (p.mass / params.dt) * v_par);
-                let limit = plane.friction * -fn_;
-                let stop_len = sqrt(dot(stop, stop));
-                let speed = sqrt(dot(v_par, v_par));
-                if stop_len <= limit {
-                    total += stop;
-                } else if speed > 0.0 {
-                    total -= (limit / speed) * v_par;
-                } else {
-                    total += (limit / stop_len) * stop;
-                }
-                total -= fn_ * n;
-                if v_n > 0.0 {
-                    total -= min((p.mass / params.dt) * v_n, -fn_) * n;
-                }
-            }
+    let fn_ = dot(n, total);
+    if fn_ < 0.0 {
+        let tangential = total - fn_ * n;
+        let v_n = dot(n, v);
+        let v_par = v - v_n * n;
+        let stop = -(tangential + (p.mass / params.dt) * v_par);
+        let limit = plane.friction * -fn_;
+        let stop_len = sqrt(dot(stop, stop));
+        let speed = sqrt(dot(v_par, v_par));
+        if stop_len <= limit {
+            total += stop;
+        } else if speed > 0.0 {
+            total -= (limit / speed) * v_par;
+        } else {
+            total += (limit / stop_len) * stop;
+        }
+        total -= fn_ * n;
+        if v_n > 0.0 {
+            total -= min((p.mass / params.dt) * v_n, -fn_) * n;
         }
     }
-    forces[i] = vec4<f32>(total, 0.0);
+    return total;
+}
+
+// Every plane's contact on one particle's force, with the crease rounds (cpu::contact_force).
+fn contact_force(p: Particle, total_in: vec3<f32>) -> vec3<f32> {
+    var total = total_in;
+    var last = 0xffffffffu;
+    for (var k = 0u; k < params.plane_count; k++) {
+        let plane = planes[k];
+        if plane_touches(plane, p.position) && dot(plane.normal, total) < 0.0 {
+            last = k;
+        }
+        total = plane_contact_force(plane, p, total);
+    }
+    for (var round = 1u; round < RESOLVE_ROUNDS; round++) {
+        var j = 0xffffffffu;
+        var worst = 0.0;
+        for (var k = 0u; k < params.plane_count; k++) {
+            let plane = planes[k];
+            let fn_ = dot(plane.normal, total);
+            if k != last && plane_touches(plane, p.position) && fn_ < 0.0 && (j == 0xffffffffu || fn_ < worst) {
+                j = k;
+                worst = fn_;
+            }
+        }
+        if j == 0xffffffffu {
+            break;
+        }
+        let nj = planes[j].normal;
+        if last == 0xffffffffu {
+            total -= worst * nj;
+        } else {
+            let line = cross(planes[last].normal, nj);
+            let len = sqrt(dot(line, line));
+            if len > 1e-3 {
+                let unit = line / len;
+                total = dot(unit, total) * unit;
+            } else {
+                total -= worst * nj;
+            }
+        }
+        last = j;
+    }
+    return total;
 }

@@ -5,10 +5,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use motes::engine::cpu::CpuEngine;
 use motes::Engine;
 
-use super::{emit, gpu_engine, load, stability_gate, BenchBackend};
+use super::{cpu_engine, emit, gpu_engine, load, stability_gate, BenchBackend, KernelsChoice};
 
 pub fn bench(
     path: &Path,
@@ -16,16 +15,17 @@ pub fn bench(
     warmup: u64,
     backend: BenchBackend,
     strict: bool,
+    kernels: KernelsChoice,
 ) -> Result<()> {
     let scene = load(path)?;
     stability_gate(&scene, strict)?;
     let steps = steps.unwrap_or(scene.steps).max(1);
     let mut engines: Vec<Box<dyn Engine>> = Vec::new();
     if backend != BenchBackend::Gpu {
-        engines.push(Box::new(CpuEngine::new(&scene)));
+        engines.push(Box::new(cpu_engine(&scene, kernels)));
     }
     if backend != BenchBackend::Cpu {
-        engines.push(Box::new(gpu_engine(&scene)?));
+        engines.push(Box::new(gpu_engine(&scene, kernels)?));
     }
     emit(format!(
         "bench: {}, {} particles, {} springs, {} integrator, {} steps after {} warm-up\n",

@@ -17,6 +17,7 @@ use clap::ValueEnum;
 
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
+use motes::plan::Kernels;
 use motes::{Engine, Scene};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -74,26 +75,57 @@ pub fn stability_gate(scene: &Scene, strict: bool) -> Result<()> {
     Ok(())
 }
 
-pub fn gpu_engine(scene: &Scene) -> motes::Result<GpuEngine> {
-    GpuEngine::new(&GpuContext::new()?, scene)
+/// `--kernels`: how the passes of a step are grouped into kernels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum KernelsChoice {
+    /// One kernel per integrator stage, the force terms, contact and update in one sweep (and
+    /// on the CPU, spread over every core).
+    #[default]
+    Fused,
+    /// One kernel per pass, the plan's passes one by one (on the CPU, the serial reference):
+    /// the second reference for the fused kernels.
+    #[value(name = "per_pass")]
+    PerPass,
 }
 
-pub fn make_engine(scene: &Scene, backend: BackendChoice) -> Result<Box<dyn Engine>> {
+impl KernelsChoice {
+    pub fn kernels(self) -> Kernels {
+        match self {
+            KernelsChoice::Fused => Kernels::Fused,
+            KernelsChoice::PerPass => Kernels::PerPass,
+        }
+    }
+}
+
+pub fn gpu_engine(scene: &Scene, kernels: KernelsChoice) -> motes::Result<GpuEngine> {
+    GpuEngine::with_kernels(&GpuContext::new()?, scene, kernels.kernels())
+}
+
+/// The CPU engine with its kernels grouped as asked.
+pub fn cpu_engine(scene: &Scene, kernels: KernelsChoice) -> CpuEngine {
+    CpuEngine::with_kernels(scene, kernels.kernels())
+}
+
+pub fn make_engine(
+    scene: &Scene,
+    backend: BackendChoice,
+    kernels: KernelsChoice,
+) -> Result<Box<dyn Engine>> {
     match backend {
-        BackendChoice::Cpu => Ok(Box::new(CpuEngine::new(scene))),
-        BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene)?)),
-        BackendChoice::Auto => Ok(match auto_gpu_engine(scene) {
+        BackendChoice::Cpu => Ok(Box::new(cpu_engine(scene, kernels))),
+        BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene, kernels)?)),
+        BackendChoice::Auto => Ok(match auto_gpu_engine(scene, kernels) {
             Some(engine) => Box::new(engine),
-            None => Box::new(CpuEngine::new(scene)),
+            None => Box::new(cpu_engine(scene, kernels)),
         }),
     }
 }
 
 /// `--backend auto`: a GPU engine on a hardware adapter that the scene fits, else `None`
 /// (the CPU engine), with one line on stderr saying which adapter was passed over and why.
-pub fn auto_gpu_engine(scene: &Scene) -> Option<GpuEngine> {
+pub fn auto_gpu_engine(scene: &Scene, kernels: KernelsChoice) -> Option<GpuEngine> {
     let made = GpuContext::auto().and_then(|ctx| match ctx {
-        Some(ctx) => GpuEngine::new(&ctx, scene).map(Some),
+        Some(ctx) => GpuEngine::with_kernels(&ctx, scene, kernels.kernels()).map(Some),
         None => Ok(None),
     });
     match made {

@@ -6,13 +6,19 @@ use anyhow::Result;
 
 use motes::engine::gpu::GpuContext;
 
-use super::{emit, load};
+use super::{emit, load, KernelsChoice};
 
-pub fn parity(path: &Path, from: u64, steps: u64) -> Result<()> {
+pub fn parity(path: &Path, from: u64, steps: u64, kernels: KernelsChoice) -> Result<()> {
     let scene = load(path)?;
     let ctx = GpuContext::new()?;
-    let report =
-        motes::study::parity::run(&ctx, &scene, from, steps, motes::study::parity::POLICY)?;
+    let report = motes::study::parity::run_with(
+        &ctx,
+        &scene,
+        from,
+        steps,
+        motes::study::parity::POLICY,
+        kernels.kernels(),
+    )?;
     emit(format!("{}: {report}\n", path.display()))?;
     if report.passed() {
         Ok(())

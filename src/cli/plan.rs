@@ -8,12 +8,12 @@ use anyhow::Result;
 use motes::plan::Counts;
 use motes::Plan;
 
-use super::{emit, load};
+use super::{emit, load, KernelsChoice};
 
-pub fn plan(path: &Path) -> Result<()> {
+pub fn plan(path: &Path, kernels: KernelsChoice) -> Result<()> {
     let mut o = String::new();
     let scene = load(path)?;
-    let plan = Plan::for_scene(&scene);
+    let plan = Plan::for_scene(&scene).with_kernels(kernels.kernels());
     write!(o, "{plan}")?;
     writeln!(o, "buffers:")?;
     let counts = Counts::of(&scene);

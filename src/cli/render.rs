@@ -5,11 +5,12 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use motes::engine::cpu::CpuEngine;
 use motes::render::{self, RenderOptions};
 use motes::Engine;
 
-use super::{auto_gpu_engine, gpu_engine, load, stability_gate, BackendChoice};
+use super::{
+    auto_gpu_engine, cpu_engine, gpu_engine, load, stability_gate, BackendChoice, KernelsChoice,
+};
 
 pub fn render_frames(
     path: &Path,
@@ -17,6 +18,7 @@ pub fn render_frames(
     opts: &RenderOptions,
     backend: BackendChoice,
     strict: bool,
+    kernels: KernelsChoice,
 ) -> Result<()> {
     let scene = load(path)?;
     stability_gate(&scene, strict)?;
@@ -24,8 +26,8 @@ pub fn render_frames(
     let start = Instant::now();
     let gpu = match backend {
         BackendChoice::Cpu => None,
-        BackendChoice::Gpu => Some(gpu_engine(&scene)?),
-        BackendChoice::Auto => auto_gpu_engine(&scene),
+        BackendChoice::Gpu => Some(gpu_engine(&scene, kernels)?),
+        BackendChoice::Auto => auto_gpu_engine(&scene, kernels),
     };
     let (rendered, name) = match gpu {
         Some(mut engine) => {
@@ -33,7 +35,7 @@ pub fn render_frames(
             (render::render_gpu(&mut engine, &scene, opts, out)?, name)
         }
         None => {
-            let mut engine = CpuEngine::new(&scene);
+            let mut engine = cpu_engine(&scene, kernels);
             (
                 render::render_cpu(&mut engine, &scene, opts, out)?,
                 "cpu".to_string(),

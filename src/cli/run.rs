@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 
 use motes::output;
 
-use super::{load, make_engine, stability_gate, BackendChoice};
+use super::{load, make_engine, stability_gate, BackendChoice, KernelsChoice};
 
 pub fn run(
     path: &Path,
@@ -17,6 +17,7 @@ pub fn run(
     out: Option<&Path>,
     every: Option<u64>,
     strict: bool,
+    kernels: KernelsChoice,
 ) -> Result<()> {
     let scene = load(path)?;
     stability_gate(&scene, strict)?;
@@ -39,7 +40,7 @@ pub fn run(
             .into());
         }
     }
-    let mut engine = make_engine(&scene, backend)?;
+    let mut engine = make_engine(&scene, backend, kernels)?;
     let mut writer = match out {
         Some(p) => Some((
             p,

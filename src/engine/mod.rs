@@ -1,10 +1,8 @@
 //! The seam between the two engines: anything that can advance a scene's particles. The CPU
-//! reference engine lives in [`cpu`], the GPU engine and its WGSL sources in [`gpu`] and
-//! [`shaders`].
+//! reference engine lives in [`cpu`], the GPU engine and its kernel generator in [`gpu`].
 
 pub mod cpu;
 pub mod gpu;
-pub mod shaders;
 
 use crate::error::Result;
 use crate::layout::Particle;

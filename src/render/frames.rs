@@ -45,7 +45,7 @@ pub fn render_gpu(
         if !first {
             engine.submit_steps(spf);
         }
-        let image = renderer.frame()?;
+        let image = renderer.frame(engine)?;
         engine.finish()?;
         Ok(image)
     })

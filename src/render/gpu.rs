@@ -8,10 +8,9 @@ use wgpu::util::DeviceExt;
 
 use super::{Geometry, View, BACKGROUND, SHADER};
 use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
+use crate::engine::gpu::kernels::COMMON;
 use crate::engine::gpu::{GpuContext, GpuEngine};
-use crate::engine::shaders::COMMON;
 use crate::error::{Error, Result};
-use crate::plan::Buffer;
 use crate::scene::Scene;
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -69,12 +68,14 @@ impl RenderUniforms {
 /// One image of the GPU engine's current state (waits for the steps submitted so far).
 pub fn render_image_gpu(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<RgbaImage> {
     let renderer = GpuRenderer::new(engine, scene, view)?;
-    renderer.frame()
+    renderer.frame(engine)
 }
 
 struct Draw {
     pipeline: wgpu::RenderPipeline,
-    bind_group: wgpu::BindGroup,
+    /// With the engine's current state in particle buffer 0 or 1 (the same group twice when
+    /// the draw reads no particles or the engine has one particle buffer).
+    bind_groups: [wgpu::BindGroup; 2],
 }
 
 /// Everything one render needs, made once.
@@ -145,9 +146,9 @@ impl GpuRenderer {
                 limit: ctx.limits.max_storage_buffers_per_shader_stage as u64,
             });
         }
-        let particles = engine
-            .buffer(Buffer::Particles)
-            .ok_or_else(|| Error::Gpu("the engine has no particle buffer".into()))?;
+        let ([first, second], _) = engine.particle_buffers();
+        let particles =
+            first.ok_or_else(|| Error::Gpu("the engine has no particle buffer".into()))?;
         let particle_count = engine.plan().particle_count;
 
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -231,21 +232,26 @@ impl GpuRenderer {
                 multiview_mask: None,
                 cache: None,
             });
-            let group_entries: Vec<_> = entries
-                .iter()
-                .map(|(b, _, buffer)| wgpu::BindGroupEntry {
-                    binding: *b,
-                    resource: buffer.as_entire_binding(),
+            let group = |particles: Option<&wgpu::Buffer>| {
+                let group_entries: Vec<_> = entries
+                    .iter()
+                    .map(|(b, _, buffer)| wgpu::BindGroupEntry {
+                        binding: *b,
+                        resource: match (*b, particles) {
+                            (PARTICLES, Some(other)) => other.as_entire_binding(),
+                            _ => buffer.as_entire_binding(),
+                        },
+                    })
+                    .collect();
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some(label),
+                    layout: &bgl,
+                    entries: &group_entries,
                 })
-                .collect();
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(label),
-                layout: &bgl,
-                entries: &group_entries,
-            });
+            };
             Draw {
                 pipeline,
-                bind_group,
+                bind_groups: [group(None), group(second)],
             }
         };
 
@@ -367,8 +373,9 @@ impl GpuRenderer {
         })
     }
 
-    /// Records the render pass and the copy of the image into the readback buffer.
-    fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+    /// Records the render pass and the copy of the image into the readback buffer, drawing
+    /// the particles of buffer `current`.
+    fn encode(&self, encoder: &mut wgpu::CommandEncoder, current: usize) {
         let bg = |c: u8| c as f64 / 255.0;
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -394,24 +401,24 @@ impl GpuRenderer {
             });
             if let Some((draw, buffer, count)) = &self.grid {
                 pass.set_pipeline(&draw.pipeline);
-                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.set_bind_group(0, &draw.bind_groups[current], &[]);
                 pass.set_vertex_buffer(0, buffer.slice(..));
                 pass.draw(0..6, 0..*count);
             }
             if let Some((draw, buffer, count)) = &self.markers {
                 pass.set_pipeline(&draw.pipeline);
-                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.set_bind_group(0, &draw.bind_groups[current], &[]);
                 pass.set_vertex_buffer(0, buffer.slice(..));
                 pass.draw(0..6, 0..*count);
             }
             if let Some((draw, count)) = &self.springs {
                 pass.set_pipeline(&draw.pipeline);
-                pass.set_bind_group(0, &draw.bind_group, &[]);
+                pass.set_bind_group(0, &draw.bind_groups[current], &[]);
                 pass.draw(0..6, 0..*count);
             }
             if self.draw_points {
                 pass.set_pipeline(&self.points.pipeline);
-                pass.set_bind_group(0, &self.points.bind_group, &[]);
+                pass.set_bind_group(0, &self.points.bind_groups[current], &[]);
                 pass.draw(0..6, 0..self.particle_count);
             }
         }
@@ -438,14 +445,15 @@ impl GpuRenderer {
         );
     }
 
-    /// Draws the particle buffer as it is after everything submitted so far and returns the
-    /// image (the one wait of a frame).
-    pub(super) fn frame(&self) -> Result<image::RgbaImage> {
+    /// Draws the engine's particles as they are after everything submitted so far and returns
+    /// the image (the one wait of a frame).
+    pub(super) fn frame(&self, engine: &GpuEngine) -> Result<image::RgbaImage> {
+        let (_, current) = engine.particle_buffers();
         let device = &self.ctx.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("motes.render.frame"),
         });
-        self.encode(&mut encoder);
+        self.encode(&mut encoder, current);
         self.ctx.queue.submit([encoder.finish()]);
         let slice = self.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();

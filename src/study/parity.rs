@@ -11,6 +11,7 @@ use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
 use crate::layout::{Particle, Plane, SpringEntry};
+use crate::plan::Kernels;
 use crate::scene::Scene;
 
 /// The comparison policy. README states these numbers; do not widen them to pass a case.
@@ -285,8 +286,21 @@ pub fn run(
     steps: u64,
     policy: Policy,
 ) -> Result<Report> {
+    run_with(ctx, scene, from, steps, policy, Kernels::Fused)
+}
+
+/// [`run`] with the GPU's passes grouped into `kernels` (the CPU side is always the serial
+/// per-pass reference).
+pub fn run_with(
+    ctx: &GpuContext,
+    scene: &Scene,
+    from: u64,
+    steps: u64,
+    policy: Policy,
+    kernels: Kernels,
+) -> Result<Report> {
     let mut cpu = CpuEngine::new(scene);
-    let mut gpu = GpuEngine::new(ctx, scene)?;
+    let mut gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
     cpu.step(from)?;
     let scales = ForceScale::new(scene);
     let (mut worst, mut failures, mut compared, mut identical): (
@@ -323,7 +337,7 @@ pub fn run(
         }
     }
     let mut free_cpu = CpuEngine::new(scene);
-    let mut free_gpu = GpuEngine::new(ctx, scene)?;
+    let mut free_gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
     free_cpu.step(steps)?;
     free_gpu.step(steps)?;
     let g = free_gpu.particles()?;

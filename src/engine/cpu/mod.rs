@@ -6,6 +6,7 @@
 //! checked against, and `CpuEngine<f64>` runs the very same passes in double precision as the
 //! accuracy reference of `motes accuracy`.
 
+pub mod fused;
 pub mod passes;
 pub mod solve;
 
@@ -16,7 +17,7 @@ use solve::ImplicitSolve;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::layout::{Attractor, CastReal, Params, Particle, Plane, SpringEntry, State};
-use crate::plan::{Pass, Plan};
+use crate::plan::{Kernels, Pass, Plan};
 use crate::real::Real;
 use crate::scene::Scene;
 
@@ -28,12 +29,16 @@ pub fn is_non_finite(x: f32) -> bool {
 /// The reference engine: the scene's data in `layout` form and a cursor in time.
 pub struct CpuEngine<T: Real = f32> {
     plan: Plan,
+    /// What a step runs: the plan's passes, or with fused kernels its `fused_passes`.
+    sequence: Vec<Pass>,
     params: Params<T>,
     attractors: Vec<Attractor<T>>,
     planes: Vec<Plane<T>>,
     spring_offsets: Vec<u32>,
     spring_entries: Vec<SpringEntry<T>>,
     particles: Vec<Particle<T>>,
+    /// The second particle buffer a fused kernel that reads other particles writes.
+    next: Vec<Particle<T>>,
     forces: Vec<Force<T>>,
     base: Vec<State<T>>,
     accum: Vec<State<T>>,
@@ -64,9 +69,21 @@ impl SolveStats {
 }
 
 impl CpuEngine {
-    /// The f32 reference engine for `scene`.
+    /// The f32 reference engine for `scene`: the plan's passes one by one, serially.
     pub fn new(scene: &Scene) -> CpuEngine {
         CpuEngine::<f32>::in_precision(scene)
+    }
+
+    /// The f32 engine with the passes grouped into `kernels`: `Fused` runs each stage as one
+    /// sweep spread over every core ([`fused`]), bit-identical to the per-pass reference.
+    pub fn with_kernels(scene: &Scene, kernels: Kernels) -> CpuEngine {
+        let mut engine = CpuEngine::new(scene);
+        engine.plan.kernels = kernels;
+        engine.sequence = match kernels {
+            Kernels::PerPass => engine.plan.passes.clone(),
+            Kernels::Fused => engine.plan.fused_passes(),
+        };
+        engine
     }
 }
 
@@ -75,15 +92,17 @@ impl<T: Real> CpuEngine<T> {
     pub fn in_precision(scene: &Scene) -> CpuEngine<T> {
         let n = scene.particle_count();
         let (spring_offsets, spring_entries) = scene.spring_csr();
-        let plan = Plan::for_scene(scene);
+        let plan = Plan::for_scene(scene).with_kernels(Kernels::PerPass);
         CpuEngine {
             params: plan.params(scene).cast(),
+            sequence: plan.passes.clone(),
             plan,
             attractors: scene.layout_attractors().iter().map(|a| a.cast()).collect(),
             planes: scene.layout_planes().iter().map(|p| p.cast()).collect(),
             spring_offsets,
             spring_entries: spring_entries.iter().map(|e| e.cast()).collect(),
             particles: scene.initial_particles().iter().map(|p| p.cast()).collect(),
+            next: Vec::new(),
             forces: vec![[T::ZERO; 4]; n],
             base: vec![State::default(); n],
             accum: vec![State::default(); n],
@@ -189,6 +208,7 @@ impl<T: Real> CpuEngine<T> {
             | Pass::CgSolveSmall => {
                 unreachable!("the CPU runs the solve as one pass (SolveImplicit)")
             }
+            Pass::Fused(k) => self.run_fused(k),
         }
         Ok(())
     }
@@ -198,6 +218,42 @@ impl<T: Real> CpuEngine<T> {
     /// tolerance can be (parity widens its tolerance by it).
     pub fn last_solve_norm(&self) -> f64 {
         self.last_b_norm
+    }
+
+    /// One fused kernel ([`fused`]).
+    fn run_fused(&mut self, k: crate::plan::Fused) {
+        let tables = fused::Tables {
+            params: &self.params,
+            attractors: &self.attractors,
+            planes: &self.planes,
+            offsets: &self.spring_offsets,
+            entries: &self.spring_entries,
+        };
+        if k.stage.is_none() {
+            fused::forces(&tables, k, &self.particles, &mut self.forces);
+        } else if k.ping_pong() {
+            self.next.resize(self.particles.len(), Particle::default());
+            fused::stage(
+                &tables,
+                k,
+                Some(&self.particles),
+                &mut self.next,
+                &mut self.base,
+                &mut self.accum,
+                &self.solve.dv,
+            );
+            std::mem::swap(&mut self.particles, &mut self.next);
+        } else {
+            fused::stage(
+                &tables,
+                k,
+                None,
+                &mut self.particles,
+                &mut self.base,
+                &mut self.accum,
+                &self.solve.dv,
+            );
+        }
     }
 
     /// `implicit_euler`'s iterations so far.
@@ -253,9 +309,12 @@ impl<T: Real> Engine for CpuEngine<T> {
     fn step(&mut self, steps: u64) -> Result<()> {
         self.last_b_norm = 0.0;
         for _ in 0..steps {
-            for i in 0..self.plan.passes.len() {
-                let pass = self.plan.passes[i];
-                self.run_pass(pass)?;
+            for i in 0..self.sequence.len() {
+                // The finite check runs after the step, below.
+                let pass = self.sequence[i];
+                if pass != Pass::CheckFinite {
+                    self.run_pass(pass)?;
+                }
             }
             self.step += 1;
             if let Some(id) = check_finite(&self.particles) {

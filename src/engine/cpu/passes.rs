@@ -34,10 +34,14 @@ pub fn accumulate_gravity<T: Real>(
     particles: &[Particle<T>],
     forces: &mut [Force<T>],
 ) {
-    let g = v3(params.gravity);
     for (p, f) in particles.iter().zip(forces) {
-        set_force(f, force(f) + p.mass * g);
+        set_force(f, gravity_force(params, p, force(f)));
     }
+}
+
+/// One particle's [`accumulate_gravity`] (`gravity_force` in WGSL).
+pub fn gravity_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
+    f + p.mass * v3(params.gravity)
 }
 
 /// F += G M m (S - x) / |S - x|^3, or the Plummer form (|S - x|^2 + eps^2)^(3/2) when
@@ -48,18 +52,23 @@ pub fn accumulate_attractors<T: Real>(
     forces: &mut [Force<T>],
 ) {
     for (p, f) in particles.iter().zip(forces) {
-        let mut total = force(f);
-        for a in attractors {
-            let r = v3(a.center) - v3(p.position);
-            let r2 = r.dot(r);
-            if r2 > a.min_distance2 {
-                let s2 = r2 + a.softening2;
-                let inv = T::ONE / (s2 * s2.sqrt());
-                total += (a.gm * p.mass * inv) * r;
-            }
-        }
-        set_force(f, total);
+        set_force(f, attractor_force(attractors, p, force(f)));
     }
+}
+
+/// One particle's [`accumulate_attractors`] (`attractor_force` in WGSL).
+pub fn attractor_force<T: Real>(attractors: &[Attractor<T>], p: &Particle<T>, f: V3<T>) -> V3<T> {
+    let mut total = f;
+    for a in attractors {
+        let r = v3(a.center) - v3(p.position);
+        let r2 = r.dot(r);
+        if r2 > a.min_distance2 {
+            let s2 = r2 + a.softening2;
+            let inv = T::ONE / (s2 * s2.sqrt());
+            total += (a.gm * p.mass * inv) * r;
+        }
+    }
+    total
 }
 
 /// F += kd (V - v).
@@ -68,10 +77,14 @@ pub fn accumulate_drag<T: Real>(
     particles: &[Particle<T>],
     forces: &mut [Force<T>],
 ) {
-    let wind = v3(params.wind);
     for (p, f) in particles.iter().zip(forces) {
-        set_force(f, force(f) + params.drag_kd * (wind - v3(p.velocity)));
+        set_force(f, drag_force(params, p, force(f)));
     }
+}
+
+/// One particle's [`accumulate_drag`] (`drag_force` in WGSL).
+pub fn drag_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
+    f + params.drag_kd * (v3(params.wind) - v3(p.velocity))
 }
 
 /// The damped Hooke force on `me` from one spring to `other`,
@@ -98,13 +111,25 @@ pub fn accumulate_springs<T: Real>(
     forces: &mut [Force<T>],
 ) {
     for (i, f) in forces.iter_mut().enumerate() {
-        let me = &particles[i];
-        let mut total = force(f);
-        for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
-            total += spring_force(e, me, &particles[e.other as usize]);
-        }
-        set_force(f, total);
+        set_force(f, springs_force(offsets, entries, particles, i, force(f)));
     }
+}
+
+/// One particle's [`accumulate_springs`] (`spring_force` in WGSL): its CSR row's springs, in
+/// order, the other ends read from `particles`.
+pub fn springs_force<T: Real>(
+    offsets: &[u32],
+    entries: &[SpringEntry<T>],
+    particles: &[Particle<T>],
+    i: usize,
+    f: V3<T>,
+) -> V3<T> {
+    let me = &particles[i];
+    let mut total = f;
+    for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
+        total += spring_force(e, me, &particles[e.other as usize]);
+    }
+    total
 }
 
 /// For each plane the particle touches ([`Plane::touches`]: N.x - c within the contact band)
@@ -125,12 +150,59 @@ pub fn apply_plane_contact<T: Real>(
     forces: &mut [Force<T>],
 ) {
     for (p, f) in particles.iter().zip(forces) {
-        let mut total = force(f);
-        for plane in planes {
-            total = plane_contact_force(params, plane, p, total);
-        }
-        set_force(f, total);
+        set_force(f, contact_force(params, planes, p, force(f)));
     }
+}
+
+/// Every plane's contact on one particle's force: one pass over the planes in order, then, in
+/// a crease (a particle pressed into two planes at an angle, where cancelling the force into
+/// one wall leaves it pressing into the other), later rounds: a touching plane other than the
+/// last one handled that the force still presses into has the force cut to the line where the
+/// two planes meet, which leaves no component into either (up to [`RESOLVE_ROUNDS`] in all).
+pub fn contact_force<T: Real>(
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    p: &Particle<T>,
+    mut total: V3<T>,
+) -> V3<T> {
+    let mut last = usize::MAX;
+    for (k, plane) in planes.iter().enumerate() {
+        if plane.touches(p.position) && v3(plane.normal).dot(total) < T::ZERO {
+            last = k;
+        }
+        total = plane_contact_force(params, plane, p, total);
+    }
+    for _ in 1..RESOLVE_ROUNDS {
+        let mut worst: Option<(usize, T)> = None;
+        for (k, plane) in planes.iter().enumerate() {
+            let fn_ = v3(plane.normal).dot(total);
+            if k != last
+                && plane.touches(p.position)
+                && fn_ < T::ZERO
+                && worst.is_none_or(|(_, w)| fn_ < w)
+            {
+                worst = Some((k, fn_));
+            }
+        }
+        let Some((j, fn_)) = worst else {
+            break;
+        };
+        let nj = v3(planes[j].normal);
+        if last == usize::MAX {
+            total -= fn_ * nj;
+        } else {
+            let line = v3(planes[last].normal).cross(nj);
+            let len = line.length();
+            if len > T::from_f32(1e-3) {
+                let line = line / len;
+                total = line.dot(total) * line;
+            } else {
+                total -= fn_ * nj;
+            }
+        }
+        last = j;
+    }
+    total
 }
 
 /// One plane's contact on one particle's accumulated force (see [`apply_plane_contact`]).

@@ -5,7 +5,9 @@
 //!
 //! Baraff and Witkin's linearised backward Euler: with h the (sub-)step,
 //!
-//!     (M - h df/dv - h^2 df/dx) dv = h (f0 + h (df/dx) v0),   v1 = v0 + dv,   x1 = x0 + h v1.
+//! ```text
+//! (M - h df/dv - h^2 df/dx) dv = h (f0 + h (df/dx) v0),   v1 = v0 + dv,   x1 = x0 + h v1
+//! ```
 //!
 //! For a spring from a to b with d = x_a - x_b, L = |d|, n = d / L:
 //! df_a/dx_a = -k_s [n n^T + phi (I - n n^T)] =: -S, phi = max(0, 1 - d0 / L) (clamped so that A

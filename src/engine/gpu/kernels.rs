@@ -1,0 +1,346 @@
+//! The WGSL of every kernel, composed from the shader files. The files under `shaders/` hold
+//! functions: one force term each (`terms/`), the integrator stages (`integrators/`), the
+//! collision response (`collide/`), the finite check, and the implicit solve (`solve/`, whose
+//! kernels are written there as entry points). None declares a binding. For each kernel the
+//! generator writes one module: `common.wgsl`, the bindings the kernel's passes need (numbers
+//! from [`Buffer::binding`], access from [`Pass::access`]), the files those passes use, and the
+//! entry point, either a pass alone (the per-pass path) or a stage's passes fused into one
+//! sweep ([`Fused`]). The files stay the one place a reader finds a term; the generator only
+//! composes them, so the per-pass and the fused kernels run the same functions.
+
+use std::collections::BTreeMap;
+
+use crate::plan::{Access, Buffer, Fused, Pass, Stage, Terms};
+use crate::scene::Integrator;
+
+/// `shaders/common.wgsl`: the shared structs and helpers, first in every module.
+pub const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+
+/// A shader file of functions and the buffers those functions use, with the access they need.
+#[derive(Clone, Copy, Debug)]
+pub struct ShaderFile {
+    /// The file stem, unique across `shaders/`.
+    pub stem: &'static str,
+    /// The path under `shaders/`.
+    pub path: &'static str,
+    pub source: &'static str,
+    pub uses: &'static [(Buffer, Access)],
+}
+
+macro_rules! file {
+    ($stem:literal, $path:literal, $uses:expr) => {
+        ShaderFile {
+            stem: $stem,
+            path: $path,
+            source: include_str!(concat!("../../../shaders/", $path)),
+            uses: $uses,
+        }
+    };
+}
+
+use Access::{Read, ReadWrite};
+
+/// Every shader file of the compute kernels.
+pub const FILES: &[ShaderFile] = &[
+    file!("clear_forces", "terms/clear_forces.wgsl", &[]),
+    file!("accumulate_gravity", "terms/accumulate_gravity.wgsl", &[]),
+    file!(
+        "accumulate_attractors",
+        "terms/accumulate_attractors.wgsl",
+        &[(Buffer::Attractors, Read)]
+    ),
+    file!("accumulate_drag", "terms/accumulate_drag.wgsl", &[]),
+    file!(
+        "accumulate_springs",
+        "terms/accumulate_springs.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::SpringOffsets, Read),
+            (Buffer::SpringEntries, Read)
+        ]
+    ),
+    file!(
+        "apply_plane_contact",
+        "terms/apply_plane_contact.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
+        "integrate",
+        "integrators/integrate.wgsl",
+        &[
+            (Buffer::Base, ReadWrite),
+            (Buffer::Accum, ReadWrite),
+            (Buffer::Cg, ReadWrite)
+        ]
+    ),
+    file!(
+        "resolve_plane_collisions",
+        "collide/resolve_plane_collisions.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
+        "check_finite",
+        "check_finite.wgsl",
+        &[
+            (Buffer::Status, ReadWrite),
+            (Buffer::StepIndex, Access::DynamicUniform)
+        ]
+    ),
+    file!(
+        "implicit_euler",
+        "solve/implicit_euler.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::Forces, Read),
+            (Buffer::SpringOffsets, Read),
+            (Buffer::SpringEntries, Read),
+            (Buffer::StepIndex, Access::DynamicUniform),
+            (Buffer::Cg, ReadWrite),
+            (Buffer::Partials, ReadWrite),
+            (Buffer::Solve, ReadWrite),
+            (Buffer::Status, ReadWrite)
+        ]
+    ),
+];
+
+/// The file with this stem.
+pub fn file(stem: &str) -> &'static ShaderFile {
+    FILES
+        .iter()
+        .find(|f| f.stem == stem)
+        .unwrap_or_else(|| panic!("no shader file {stem}"))
+}
+
+/// The files a kernel's passes use, in a fixed order.
+fn files_of(pass: Pass) -> Vec<&'static str> {
+    let mut out: Vec<&'static str> = match pass {
+        Pass::Fused(f) => f.passes().into_iter().flat_map(files_of).collect(),
+        Pass::Integrate(_) => vec!["integrate"],
+        // The collision response returns a `StageOut` like the stages.
+        Pass::ResolvePlaneCollisions => vec!["resolve_plane_collisions"],
+        Pass::SolveImplicit => vec![],
+        p if p.shader() == "implicit_euler" => vec!["implicit_euler"],
+        p => vec![p.shader()],
+    };
+    let mut seen = Vec::new();
+    out.retain(|f| {
+        let new = !seen.contains(f);
+        seen.push(*f);
+        new
+    });
+    out
+}
+
+/// The WGSL type of a buffer's binding and its variable name.
+fn binding_type(b: Buffer) -> &'static str {
+    match b {
+        Buffer::Params => "Params",
+        Buffer::Particles | Buffer::ParticlesOut => "array<Particle>",
+        Buffer::Forces | Buffer::Partials => "array<vec4<f32>>",
+        Buffer::Attractors => "array<Attractor>",
+        Buffer::Planes => "array<Plane>",
+        Buffer::SpringOffsets => "array<u32>",
+        Buffer::SpringEntries => "array<SpringEntry>",
+        Buffer::Base | Buffer::Accum => "array<State>",
+        Buffer::Status => "Status",
+        Buffer::StepIndex => "StepIndex",
+        Buffer::Cg => "array<CgRow>",
+        Buffer::Solve => "SolveState",
+    }
+}
+
+fn declaration(b: Buffer, access: Access) -> String {
+    let space = match access {
+        Access::Uniform | Access::DynamicUniform => "uniform".to_string(),
+        Access::Read => "storage, read".to_string(),
+        Access::ReadWrite => "storage, read_write".to_string(),
+    };
+    format!(
+        "@group(0) @binding({}) var<{space}> {}: {};\n",
+        b.binding(),
+        b.name(),
+        binding_type(b)
+    )
+}
+
+/// The composed module of a kernel.
+pub fn module(pass: Pass) -> String {
+    let files = files_of(pass);
+    // The bindings: those the pass binds, with its access, and those its files' functions
+    // name (declared with the access they need; an entry point that never calls them leaves
+    // them out of its interface).
+    let mut declared: BTreeMap<Buffer, Access> = BTreeMap::new();
+    for stem in &files {
+        for (b, access) in file(stem).uses {
+            declared.insert(*b, *access);
+        }
+    }
+    for b in pass.buffers() {
+        declared.insert(b, pass.access(b));
+    }
+    declared.insert(Buffer::Params, Access::Uniform);
+    let mut out = String::with_capacity(16 * 1024);
+    out.push_str(COMMON);
+    out.push_str("\n// ---- bindings of this kernel (generated from the plan) ----\n");
+    for (b, access) in &declared {
+        out.push_str(&declaration(*b, *access));
+    }
+    if declared.contains_key(&Buffer::Status) {
+        out.push_str(
+            "\n// Once a step went non-finite (or a solve failed), the kernels that write particles\n\
+             // stop, so the particle buffer keeps that step's state for the report.\n\
+             fn halted() -> bool {\n    return atomicLoad(&status.step) != 0xffffffffu;\n}\n",
+        );
+    }
+    for stem in &files {
+        let f = file(stem);
+        out.push_str(&format!("\n// ---- shaders/{} ----\n", f.path));
+        out.push_str(f.source);
+    }
+    if let Some(entry) = entry_point(pass) {
+        out.push_str("\n// ---- the kernel (generated) ----\n");
+        out.push_str(&entry);
+    }
+    out
+}
+
+/// The stage function of `integrate.wgsl` for a stage.
+fn stage_function(stage: Stage) -> String {
+    format!(
+        "stage_{}",
+        stage.entry_point().trim_start_matches("integrate_")
+    )
+}
+
+const HEADER: &str = "@compute @workgroup_size(WORKGROUP_SIZE)\nfn {name}(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {\n    let i = particle_index(gid, groups);\n    if i >= params.particle_count {\n        return;\n    }\n";
+
+fn kernel(name: &str, body: &str) -> String {
+    format!("{}{body}}}\n", HEADER.replace("{name}", name))
+}
+
+/// The force term call of a pass on `p` (a particle) and `f` (the force so far).
+fn term_call(pass: Pass) -> &'static str {
+    match pass {
+        Pass::AccumulateGravity => "gravity_force(p, f)",
+        Pass::AccumulateAttractors => "attractor_force(p, f)",
+        Pass::AccumulateDrag => "drag_force(p, f)",
+        Pass::AccumulateSprings => "spring_force(i, p, f)",
+        Pass::ApplyPlaneContact => "contact_force(p, f)",
+        other => unreachable!("{other} is not a force term"),
+    }
+}
+
+/// The stage update of `p` with force `f`, as `StageOut s`.
+fn stage_call(stage: Stage) -> String {
+    if stage.integrator == Integrator::ImplicitEuler {
+        format!("{}(i, p.position, p.velocity)", stage_function(stage))
+    } else {
+        format!(
+            "{}(i, p.position, p.velocity, f * p.inv_mass)",
+            stage_function(stage)
+        )
+    }
+}
+
+/// The generated entry point of a kernel, or `None` for one written in its file.
+fn entry_point(pass: Pass) -> Option<String> {
+    let name = pass.entry_point();
+    let term = |pass: Pass| {
+        format!(
+            "    let p = particles[i];\n    let f = forces[i].xyz;\n    forces[i] = vec4<f32>({}, 0.0);\n",
+            term_call(pass)
+        )
+    };
+    Some(match pass {
+        Pass::ClearForces => kernel(&name, "    forces[i] = vec4<f32>(cleared_force(), 0.0);\n"),
+        Pass::AccumulateGravity
+        | Pass::AccumulateAttractors
+        | Pass::AccumulateDrag
+        | Pass::AccumulateSprings
+        | Pass::ApplyPlaneContact => kernel(&name, &term(pass)),
+        Pass::Integrate(stage) => {
+            let force = if stage.integrator == Integrator::ImplicitEuler {
+                ""
+            } else {
+                "    let f = forces[i].xyz;\n"
+            };
+            kernel(
+                &name,
+                &format!(
+                    "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() {{\n        return;\n    }}\n{force}    let s = {};\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+                    stage_call(stage)
+                ),
+            )
+        }
+        Pass::ResolvePlaneCollisions => kernel(
+            &name,
+            "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() {\n        return;\n    }\n    let s = resolve_particle(p.position, p.velocity);\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+        ),
+        Pass::CheckFinite => kernel(&name, "    flag_non_finite(i, particles[i]);\n"),
+        Pass::Fused(f) => kernel(&name, &fused_body(f)),
+        _ => return None,
+    })
+}
+
+fn fused_body(f: Fused) -> String {
+    let mut b = String::new();
+    b.push_str("    let p = particles[i];\n");
+    let Some(stage) = f.stage else {
+        // The forces of the stage, for the implicit solve.
+        b.push_str("    var f = cleared_force();\n");
+        for pass in f.terms.passes() {
+            b.push_str(&format!("    f = {};\n", term_call(pass)));
+        }
+        b.push_str("    forces[i] = vec4<f32>(f, 0.0);\n");
+        return b;
+    };
+    let out = if f.ping_pong() {
+        "particles_out"
+    } else {
+        "particles"
+    };
+    if f.ping_pong() {
+        // The input must reach the output even where nothing changes it.
+        b.push_str("    if halted() {\n        particles_out[i] = p;\n        return;\n    }\n");
+    } else {
+        b.push_str("    if halted() {\n        return;\n    }\n");
+    }
+    if stage.integrator != Integrator::ImplicitEuler {
+        b.push_str("    var f = cleared_force();\n");
+        for pass in f.terms.passes() {
+            b.push_str(&format!("    f = {};\n", term_call(pass)));
+        }
+    }
+    b.push_str("    var next = p;\n    if p.inv_mass != 0.0 {\n");
+    b.push_str(&format!(
+        "        let s = {};\n        next.position = s.x;\n        next.velocity = s.v;\n",
+        stage_call(stage)
+    ));
+    if f.resolve {
+        b.push_str(
+            "        let r = resolve_particle(next.position, next.velocity);\n        next.position = r.x;\n        next.velocity = r.v;\n",
+        );
+    }
+    b.push_str("    }\n");
+    b.push_str(&format!("    {out}[i] = next;\n"));
+    if f.check {
+        b.push_str("    flag_non_finite(i, next);\n");
+    }
+    b
+}
+
+/// Every kernel the plans of these terms, stages and flags can ask for, per pass and fused:
+/// what `tests/layout.rs` validates.
+pub fn all_terms() -> Vec<Terms> {
+    (0u8..32)
+        .map(|bits| {
+            let mut t = Terms::default();
+            for (k, (term, _)) in Terms::ORDER.iter().enumerate() {
+                if bits & (1 << k) != 0 {
+                    t = t.with(*term);
+                }
+            }
+            t
+        })
+        .collect()
+}

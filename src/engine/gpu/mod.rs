@@ -1,0 +1,479 @@
+//! The GPU engine: the scene's plan as WGSL compute kernels over storage buffers.
+//!
+//! State is uploaded once and stays on the GPU; a step records the plan's dispatches in order
+//! ([`Plan::dispatches`]: one fused kernel per stage by default, or one kernel per pass),
+//! many steps go into one submission, and data comes back only when asked for
+//! ([`Engine::particles`], a parity comparison). Pipelines are built once, only for the
+//! kernels in the plan, each from its generated module ([`kernels`]) with an explicit bind
+//! group layout derived from [`Pass::buffers`].
+//!
+//! A fused stage kernel whose terms read other particles (springs) reads the stage's input
+//! from one particle buffer and writes the other; the two swap roles kernel by kernel, and the
+//! engine keeps track of which holds the current state.
+
+mod context;
+pub mod kernels;
+
+pub use context::*;
+
+use std::collections::HashMap;
+
+use wgpu::util::DeviceExt;
+
+use crate::engine::Engine;
+use crate::error::{Error, Result};
+use crate::layout::{Particle, SolveState, State, Status, StepIndex};
+use crate::plan::{Access, Buffer, Counts, Kernels, Pass, Plan};
+use crate::scene::Scene;
+
+pub use crate::plan::STEPS_PER_SUBMIT;
+
+struct Pipeline {
+    pass: Pass,
+    pipeline: wgpu::ComputePipeline,
+    /// The bind groups for the current state in particle buffer 0 and in buffer 1 (the same
+    /// group twice for a kernel that binds neither role's swap).
+    bind_groups: [wgpu::BindGroup; 2],
+    /// Whether the kernel swaps the particle buffers (reads one, writes the other).
+    swaps: bool,
+}
+
+/// The GPU engine for one scene.
+pub struct GpuEngine {
+    ctx: GpuContext,
+    plan: Plan,
+    buffers: HashMap<Buffer, wgpu::Buffer>,
+    /// The two particle buffers (the second only when some kernel swaps them).
+    particles: [Option<wgpu::Buffer>; 2],
+    pipelines: Vec<Pipeline>,
+    /// `plan.dispatches()` as indices into `pipelines`.
+    sequence: Vec<usize>,
+    /// Which particle buffer holds the current state.
+    current: usize,
+    step_stride: u64,
+    step: u64,
+}
+
+impl GpuEngine {
+    /// Uploads the scene and builds the plan's pipelines (fused kernels).
+    pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<GpuEngine> {
+        GpuEngine::with_kernels(ctx, scene, Kernels::Fused)
+    }
+
+    /// [`GpuEngine::new`] with the passes grouped into `kernels`.
+    pub fn with_kernels(ctx: &GpuContext, scene: &Scene, kernels: Kernels) -> Result<GpuEngine> {
+        let plan = Plan::for_scene(scene).with_kernels(kernels);
+        check_limits(&ctx.limits, &ctx.describe(), &plan, &Counts::of(scene))?;
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let n = scene.particle_count();
+        let step_stride = (ctx.limits.min_uniform_buffer_offset_alignment as u64).max(16);
+        let counts = Counts::of(scene);
+
+        let (offsets, entries) = scene.spring_csr();
+        let storage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST;
+        let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+        let mut buffers = HashMap::new();
+        let mut particles = [None, None];
+        for b in plan.buffers() {
+            let label = format!("motes.{}", b.name());
+            // An empty table (no springs in an implicit scene) still needs a binding of one
+            // element: wgpu allows no zero-sized bindings.
+            let one = vec![0u8; b.element_size() as usize];
+            let init = |contents: &[u8], usage| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(&label),
+                    contents: if contents.is_empty() { &one } else { contents },
+                    usage,
+                })
+            };
+            let zeros = || vec![0u8; (b.element_count(&counts) * b.element_size()) as usize];
+            let buffer = match b {
+                Buffer::Params => init(bytemuck::bytes_of(&plan.params(scene)), uniform),
+                Buffer::Particles | Buffer::ParticlesOut => {
+                    let slot = usize::from(b == Buffer::ParticlesOut);
+                    particles[slot] = Some(init(
+                        bytemuck::cast_slice(&scene.initial_particles()),
+                        storage,
+                    ));
+                    continue;
+                }
+                Buffer::Forces | Buffer::Cg | Buffer::Partials => init(&zeros(), storage),
+                Buffer::Base | Buffer::Accum => {
+                    init(bytemuck::cast_slice(&vec![State::default(); n]), storage)
+                }
+                Buffer::Attractors => {
+                    init(bytemuck::cast_slice(&scene.layout_attractors()), storage)
+                }
+                Buffer::Planes => init(bytemuck::cast_slice(&scene.layout_planes()), storage),
+                Buffer::SpringOffsets => init(bytemuck::cast_slice(&offsets), storage),
+                Buffer::SpringEntries => init(bytemuck::cast_slice(&entries), storage),
+                Buffer::Status => init(bytemuck::bytes_of(&Status::CLEAR), storage),
+                Buffer::Solve => init(bytemuck::bytes_of(&SolveState::default()), storage),
+                Buffer::StepIndex => {
+                    let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
+                    for k in 0..STEPS_PER_SUBMIT {
+                        let slot = StepIndex {
+                            index: k,
+                            ..Default::default()
+                        };
+                        let at = (k as u64 * step_stride) as usize;
+                        bytes[at..at + 16].copy_from_slice(bytemuck::bytes_of(&slot));
+                    }
+                    init(&bytes, uniform)
+                }
+            };
+            buffers.insert(b, buffer);
+        }
+
+        let mut modules: HashMap<String, wgpu::ShaderModule> = HashMap::new();
+        let mut pipelines = Vec::new();
+        for pass in plan.distinct_passes() {
+            let source = kernels::module(pass);
+            let module = modules.entry(source.clone()).or_insert_with(|| {
+                device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(&pass.label()),
+                    source: wgpu::ShaderSource::Wgsl(source.into()),
+                })
+            });
+            let bound = pass.buffers();
+            let layout_entries: Vec<wgpu::BindGroupLayoutEntry> = bound
+                .iter()
+                .map(|b| wgpu::BindGroupLayoutEntry {
+                    binding: b.binding(),
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: match pass.access(*b) {
+                            Access::Uniform | Access::DynamicUniform => {
+                                wgpu::BufferBindingType::Uniform
+                            }
+                            Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                            Access::ReadWrite => {
+                                wgpu::BufferBindingType::Storage { read_only: false }
+                            }
+                        },
+                        has_dynamic_offset: pass.access(*b) == Access::DynamicUniform,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                })
+                .collect();
+            let label = pass.label();
+            let bind_group_layout =
+                device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                    label: Some(&label),
+                    entries: &layout_entries,
+                });
+            let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(&label),
+                bind_group_layouts: &[Some(&bind_group_layout)],
+                immediate_size: 0,
+            });
+            let entry = pass.entry_point();
+            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(&label),
+                layout: Some(&pipeline_layout),
+                module,
+                entry_point: Some(&entry),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            // With the current state in particle buffer `current`: `particles` is that buffer,
+            // `particles_out` the other.
+            let group_for = |current: usize| {
+                let group_entries: Vec<wgpu::BindGroupEntry> = bound
+                    .iter()
+                    .map(|b| {
+                        let buffer = match b {
+                            Buffer::Particles => particles[current].as_ref(),
+                            Buffer::ParticlesOut => particles[1 - current].as_ref(),
+                            other => buffers.get(other),
+                        }
+                        .expect("every bound buffer exists");
+                        wgpu::BindGroupEntry {
+                            binding: b.binding(),
+                            resource: if *b == Buffer::StepIndex {
+                                wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                    buffer,
+                                    offset: 0,
+                                    size: wgpu::BufferSize::new(16),
+                                })
+                            } else {
+                                buffer.as_entire_binding()
+                            },
+                        }
+                    })
+                    .collect();
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some(&label),
+                    layout: &bind_group_layout,
+                    entries: &group_entries,
+                })
+            };
+            let swaps = bound.contains(&Buffer::ParticlesOut);
+            let bind_groups = if particles[1].is_some() {
+                [group_for(0), group_for(1)]
+            } else {
+                [group_for(0), group_for(0)]
+            };
+            pipelines.push(Pipeline {
+                pass,
+                pipeline,
+                bind_groups,
+                swaps,
+            });
+        }
+        let sequence: Vec<usize> = plan
+            .dispatches()
+            .iter()
+            .map(|p| {
+                pipelines
+                    .iter()
+                    .position(|q| q.pass == *p)
+                    .expect("every planned pass has a pipeline")
+            })
+            .collect();
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("building the plan's pipelines: {e}")));
+        }
+        Ok(GpuEngine {
+            ctx: ctx.clone(),
+            plan,
+            buffers,
+            particles,
+            pipelines,
+            sequence,
+            current: 0,
+            step_stride,
+            step: 0,
+        })
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// The GPU buffer behind `b`, if the plan uses it; `Particles` is the one holding the
+    /// current state (what a render reads).
+    pub fn buffer(&self, b: Buffer) -> Option<&wgpu::Buffer> {
+        match b {
+            Buffer::Particles => self.particles[self.current].as_ref(),
+            Buffer::ParticlesOut => self.particles[1 - self.current].as_ref(),
+            other => self.buffers.get(&other),
+        }
+    }
+
+    /// Both particle buffers, and which holds the current state (a render binds both).
+    pub fn particle_buffers(&self) -> ([Option<&wgpu::Buffer>; 2], usize) {
+        (
+            [self.particles[0].as_ref(), self.particles[1].as_ref()],
+            self.current,
+        )
+    }
+
+    fn dispatch(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        p: &Pipeline,
+        current: usize,
+        step_slot: u32,
+    ) {
+        let (x, y) = if p.pass.single_workgroup() {
+            (1, 1)
+        } else {
+            self.plan.workgroups()
+        };
+        pass.set_pipeline(&p.pipeline);
+        let group = &p.bind_groups[current];
+        if p.pass.buffers().contains(&Buffer::StepIndex) {
+            pass.set_bind_group(0, group, &[(step_slot as u64 * self.step_stride) as u32]);
+        } else {
+            pass.set_bind_group(0, group, &[]);
+        }
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Records `steps` (<= STEPS_PER_SUBMIT) whole steps into one encoder, from the current
+    /// particle buffer; returns the buffer holding the state after them.
+    fn encode_steps(&self, encoder: &mut wgpu::CommandEncoder, steps: u32) -> usize {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("motes.step"),
+            timestamp_writes: None,
+        });
+        let mut current = self.current;
+        for s in 0..steps {
+            for &i in &self.sequence {
+                let p = &self.pipelines[i];
+                self.dispatch(&mut pass, p, current, s);
+                if p.swaps {
+                    current = 1 - current;
+                }
+            }
+        }
+        current
+    }
+
+    /// Records and submits `steps` steps without waiting or checking (for rendering between
+    /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
+    pub fn submit_steps(&mut self, steps: u64) {
+        let mut done = 0;
+        while done < steps {
+            let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
+            let base = (self.step + 1).min(u32::MAX as u64) as u32;
+            self.ctx.queue.write_buffer(
+                &self.buffers[&Buffer::Status],
+                std::mem::offset_of!(Status, base_step) as u64,
+                bytemuck::bytes_of(&base),
+            );
+            let mut encoder =
+                self.ctx
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("motes.steps"),
+                    });
+            self.current = self.encode_steps(&mut encoder, batch);
+            self.ctx.queue.submit([encoder.finish()]);
+            done += batch as u64;
+            self.step += batch as u64;
+        }
+    }
+
+    /// Waits for the submitted steps and turns a flagged non-finite particle (or a failed
+    /// implicit solve) into an error.
+    pub fn finish(&mut self) -> Result<()> {
+        self.ctx.take_errors()?;
+        let status: Status = self.read_one(Buffer::Status)?;
+        if status.step == u32::MAX {
+            return Ok(());
+        }
+        // The kernels that write particles stopped at the flagged step (`halted()`); a fused
+        // kernel that swaps the particle buffers copies its input on, so the current buffer
+        // holds that step's state, as the CPU engine's does.
+        if status.reason == Status::SOLVE {
+            // The step's integration did not run: the state is the step before.
+            self.step = status.step as u64 - 1;
+            let solve: SolveState = self.read_one(Buffer::Solve)?;
+            return Err(Error::Solve {
+                step: status.step as u64,
+                iterations: solve.iterations,
+                residual: solve.failed_residual as f64,
+                tolerance: self.plan.solver.cg_tolerance,
+            });
+        }
+        self.step = status.step as u64;
+        let p = self.particles()?[status.particle as usize];
+        Err(Error::NonFinite {
+            step: status.step as u64,
+            particle: status.particle,
+            position: p.position,
+            velocity: p.velocity,
+        })
+    }
+
+    /// Runs one pass alone on the current buffers (for per-pass parity tests); the pass must
+    /// be in the plan. `SolveImplicit` runs its kernels.
+    pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
+        let kernels = match pass {
+            Pass::SolveImplicit => {
+                Pass::solve_kernels(self.plan.solver.cg_max_iterations, self.plan.particle_count)
+            }
+            other => vec![other],
+        };
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        let mut current = self.current;
+        {
+            let mut cpass = encoder.begin_compute_pass(&Default::default());
+            for kernel in kernels {
+                let p = self
+                    .pipelines
+                    .iter()
+                    .find(|p| p.pass == kernel)
+                    .ok_or_else(|| {
+                        Error::Gpu(format!("pass {kernel} is not in this scene's plan"))
+                    })?;
+                self.dispatch(&mut cpass, p, current, 0);
+                if p.swaps {
+                    current = 1 - current;
+                }
+            }
+        }
+        self.current = current;
+        self.ctx.queue.submit([encoder.finish()]);
+        self.ctx.wait()?;
+        self.ctx.take_errors()
+    }
+
+    /// Reads a whole buffer back as Pod values.
+    pub fn read<T: bytemuck::Pod>(&self, b: Buffer) -> Result<Vec<T>> {
+        let buffer = self.buffer(b).ok_or_else(|| {
+            Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
+        })?;
+        let bytes = self.ctx.read_buffer(buffer, buffer.size())?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// Reads the first element of a buffer.
+    pub fn read_one<T: bytemuck::Pod>(&self, b: Buffer) -> Result<T> {
+        let buffer = self.buffer(b).ok_or_else(|| {
+            Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
+        })?;
+        let bytes = self
+            .ctx
+            .read_buffer(buffer, std::mem::size_of::<T>() as u64)?;
+        Ok(bytemuck::pod_read_unaligned(&bytes))
+    }
+
+    /// Overwrites the start of a buffer (`Particles`: the current one).
+    pub fn write<T: bytemuck::Pod>(&self, b: Buffer, data: &[T]) -> Result<()> {
+        let buffer = self.buffer(b).ok_or_else(|| {
+            Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
+        })?;
+        self.ctx
+            .queue
+            .write_buffer(buffer, 0, bytemuck::cast_slice(data));
+        Ok(())
+    }
+}
+
+impl Engine for GpuEngine {
+    fn backend(&self) -> String {
+        format!("gpu: {}", self.ctx.describe())
+    }
+
+    fn step(&mut self, steps: u64) -> Result<()> {
+        self.submit_steps(steps);
+        self.finish()
+    }
+
+    fn particles(&mut self) -> Result<Vec<Particle>> {
+        let mut all: Vec<Particle> = self.read(Buffer::Particles)?;
+        all.truncate(self.plan.particle_count as usize);
+        Ok(all)
+    }
+
+    fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
+        self.write(Buffer::Particles, particles)
+    }
+
+    fn steps_done(&self) -> u64 {
+        self.step
+    }
+
+    fn solve_stats(&mut self) -> Result<Option<crate::engine::cpu::SolveStats>> {
+        if !self.plan.uses(Buffer::Solve) {
+            return Ok(None);
+        }
+        let s: SolveState = self.read_one(Buffer::Solve)?;
+        Ok(Some(crate::engine::cpu::SolveStats {
+            solves: s.solves as u64,
+            total_iterations: s.total_iterations as u64,
+            max_iterations: s.max_iterations,
+        }))
+    }
+}
