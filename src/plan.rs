@@ -348,7 +348,11 @@ impl Pass {
     /// How this pass binds `buffer` (one of `self.buffers()`).
     pub fn access(self, buffer: Buffer) -> Access {
         match (self, buffer) {
-            (_, Buffer::Params) => Access::Uniform,
+            // Read-only storage, not a uniform: Mesa 22's lavapipe inlines uniform values that
+            // bound loops (the plane and attractor loops, the CG iterations) and recompiles
+            // such a kernel at every dispatch (about 2 ms for a small kernel, 100 ms without a
+            // shader cache); storage loads are never inlined. Real GPUs read both from cache.
+            (_, Buffer::Params) => Access::Read,
             (_, Buffer::StepIndex) => Access::DynamicUniform,
             (Pass::Fused(f), Buffer::Particles) if f.stage.is_some() && !f.ping_pong() => {
                 Access::ReadWrite
@@ -649,6 +653,7 @@ impl Plan {
         if self.substeps > 1 {
             params.dt = scene.dt / self.substeps as f32;
             params.rest_speed = scene.rest_speed_for(params.dt);
+            params.velocity_lag = scene.integrator.velocity_lag() * params.dt;
         }
         params
     }

@@ -178,7 +178,7 @@ pub fn module(pass: Pass) -> String {
     for b in pass.buffers() {
         declared.insert(b, pass.access(b));
     }
-    declared.insert(Buffer::Params, Access::Uniform);
+    declared.insert(Buffer::Params, Pass::access(pass, Buffer::Params));
     let mut out = String::with_capacity(16 * 1024);
     out.push_str(COMMON);
     out.push_str("\n// ---- bindings of this kernel (generated from the plan) ----\n");

@@ -91,7 +91,7 @@ impl GpuEngine {
             };
             let zeros = || vec![0u8; (b.element_count(&counts) * b.element_size()) as usize];
             let buffer = match b {
-                Buffer::Params => init(bytemuck::bytes_of(&plan.params(scene)), uniform),
+                Buffer::Params => init(bytemuck::bytes_of(&plan.params(scene)), storage),
                 Buffer::Particles | Buffer::ParticlesOut => {
                     let slot = usize::from(b == Buffer::ParticlesOut);
                     particles[slot] = Some(init(
