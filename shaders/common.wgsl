@@ -57,7 +57,7 @@ struct Params {
     cg_tolerance: f32,
     cg_max_iterations: u32,
     partial_count: u32,
-    pad0: u32,
+    velocity_lag: f32,
 }
 
 struct Status {
@@ -124,9 +124,16 @@ fn plane_band(plane: Plane, x: vec3<f32>) -> f32 {
     return CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + abs(plane.offset));
 }
 
-// A particle at x touches the plane: its depth is within the contact band (layout::Plane::touches).
+// A particle at x touches the plane: on it (within the contact band) or past it
+// (layout::Plane::touches). The collision response acts on these.
 fn plane_touches(plane: Plane, x: vec3<f32>) -> bool {
     return plane_depth(plane, x) <= plane_band(plane, x);
+}
+
+// A particle at x rests on the plane: its depth is within the contact band on either side
+// (layout::Plane::in_contact). The contact force acts on these only.
+fn plane_in_contact(plane: Plane, x: vec3<f32>) -> bool {
+    return abs(plane_depth(plane, x)) <= plane_band(plane, x);
 }
 
 // One thread per particle; dispatches wider than 65535 workgroups fold into y.

@@ -110,9 +110,19 @@ impl<T: Real> Plane<T> {
             * (x[0].abs() + x[1].abs() + x[2].abs() + self.offset.abs())
     }
 
-    /// A particle at `x` touches the plane: depth within the contact band.
+    /// A particle at `x` touches the plane: on it (within the contact band) or past it. The
+    /// collision response acts on these.
     pub fn touches(&self, x: [T; 3]) -> bool {
         self.depth(x) <= self.band(x)
+    }
+
+    /// A particle at `x` rests on the plane: its depth is within the contact band on either
+    /// side. The contact force acts on these only: an integrator stage that a fast particle
+    /// takes past the plane is free flight (the crossing is the collision response's, after
+    /// the step), not contact; cancelling gravity there would take speed out of every bounce
+    /// of a multi-stage method.
+    pub fn in_contact(&self, x: [T; 3]) -> bool {
+        self.depth(x).abs() <= self.band(x)
     }
 }
 
@@ -209,7 +219,7 @@ impl<T: Real> CastReal for Params<T> {
             cg_tolerance: c(self.cg_tolerance),
             cg_max_iterations: self.cg_max_iterations,
             partial_count: self.partial_count,
-            pad0: 0,
+            velocity_lag: c(self.velocity_lag),
         }
     }
 }
@@ -252,7 +262,9 @@ pub struct Params<T = f32> {
     pub cg_max_iterations: u32,
     /// Workgroups of a per-particle dispatch (x times y), one partial sum each.
     pub partial_count: u32,
-    pub pad0: u32,
+    /// `Integrator::velocity_lag` times dt, seconds: the collision response reflects
+    /// v + velocity_lag g (the velocity that matches the position).
+    pub velocity_lag: T,
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id

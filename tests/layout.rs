@@ -179,7 +179,7 @@ fn rust_structs() -> Vec<RustStruct> {
             cg_tolerance,
             cg_max_iterations,
             partial_count,
-            pad0
+            velocity_lag
         }),
         rust_struct!(CgRow { dv, r, p, q, pinv }),
         rust_struct!(SolveState {
@@ -473,7 +473,7 @@ fn everything_declared() -> String {
             declared.insert(*b, *access);
         }
     }
-    declared.insert(Buffer::Params, Access::Uniform);
+    declared.insert(Buffer::Params, Pass::ClearForces.access(Buffer::Params));
     for (b, access) in declared {
         let space = match access {
             Access::Uniform | Access::DynamicUniform => "uniform".to_string(),

@@ -1,6 +1,7 @@
 // After the step, for each plane a particle touches (plane_touches): reflect an inward normal
 // velocity with restitution about the speed it had when it crossed the plane,
-// v_c = sqrt(v_n^2 - 2 g_n s) (s: how far past the plane the step took it), or zero it below
+// v_c = sqrt(u_n^2 - 2 g_n s) (s: how far past the plane the step took it; u = v + lag g, the
+// velocity that matches the position, Integrator::velocity_lag), adding the lag back, or zero it below
 // the plane's rest speed; then put the particle back on the plane, x -= (N.x - c) N. Later
 // rounds settle a particle that one wall pushed into another onto the line where they meet,
 // and take the lift out of its speed (cpu::resolve_plane_collisions, cpu::resolve_particle).
@@ -14,18 +15,21 @@ fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
     }
     let s = max(-depth, 0.0);
     let g_n = -dot(g, n);
+    // The velocity that matches the position (Integrator::velocity_lag).
+    let lag = params.velocity_lag * g_n;
+    let un = vn - lag;
     let lift = 2.0 * g_n * s;
     var crossing: f32;
     if lift == 0.0 {
-        crossing = -vn;
+        crossing = -un;
     } else {
-        crossing = sqrt(max(vn * vn - lift, 0.0));
+        crossing = sqrt(max(un * un - lift, 0.0));
     }
     let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
     if crossing < rest {
         return v - vn * n;
     }
-    return v - vn * n + (plane.restitution * crossing) * n;
+    return v - vn * n + (plane.restitution * crossing + lag) * n;
 }
 
 // One particle's response to every plane after the step (cpu::resolve_particle).
@@ -43,7 +47,8 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             last = k;
         }
     }
-    for (var round = 1u; round < RESOLVE_ROUNDS; round++) {
+    let rounds = select(1u, RESOLVE_ROUNDS, params.plane_count > 1u);
+    for (var round = 1u; round < rounds; round++) {
         var j = 0xffffffffu;
         var depth = 0.0;
         for (var k = 0u; k < params.plane_count; k++) {

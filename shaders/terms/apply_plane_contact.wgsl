@@ -1,4 +1,4 @@
-// For each plane a particle touches (plane_touches: N.x - c within the contact band) and
+// For each plane a particle rests on (plane_in_contact: N.x - c within the contact band) and
 // presses into (N.F < 0): Coulomb friction with one coefficient, then the normal component of
 // F is cancelled (cpu::apply_plane_contact). F_stop = -(F_t + m v_par / dt) would stop the
 // tangential motion within the step; it is applied whole when |F_stop| <= k_f |N.F| (sticking),
@@ -9,7 +9,7 @@
 // One plane's contact on the accumulated force (cpu::plane_contact_force).
 fn plane_contact_force(plane: Plane, p: Particle, total_in: vec3<f32>) -> vec3<f32> {
     var total = total_in;
-    if !plane_touches(plane, p.position) {
+    if !plane_in_contact(plane, p.position) {
         return total;
     }
     let n = plane.normal;
@@ -44,18 +44,20 @@ fn contact_force(p: Particle, total_in: vec3<f32>) -> vec3<f32> {
     var last = 0xffffffffu;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
-        if plane_touches(plane, p.position) && dot(plane.normal, total) < 0.0 {
+        if plane_in_contact(plane, p.position) && dot(plane.normal, total) < 0.0 {
             last = k;
         }
         total = plane_contact_force(plane, p, total);
     }
-    for (var round = 1u; round < RESOLVE_ROUNDS; round++) {
+    // The crease rounds need two planes (cpu::contact_force finds nothing to do with one).
+    let rounds = select(1u, RESOLVE_ROUNDS, params.plane_count > 1u);
+    for (var round = 1u; round < rounds; round++) {
         var j = 0xffffffffu;
         var worst = 0.0;
         for (var k = 0u; k < params.plane_count; k++) {
             let plane = planes[k];
             let fn_ = dot(plane.normal, total);
-            if k != last && plane_touches(plane, p.position) && fn_ < 0.0 && (j == 0xffffffffu || fn_ < worst) {
+            if k != last && plane_in_contact(plane, p.position) && fn_ < 0.0 && (j == 0xffffffffu || fn_ < worst) {
                 j = k;
                 worst = fn_;
             }

@@ -61,6 +61,20 @@ impl Integrator {
         }
     }
 
+    /// How far, in steps, the velocity a step leaves is behind the position's: the state
+    /// (x, v) after a step under constant acceleration a matches the continuous motion with
+    /// velocity v + lag h a. Symplectic (and implicit) Euler move x with the new velocity, as
+    /// leapfrog does with the half-step one (+1/2); explicit Euler with the old (-1/2); the
+    /// others are exact (0). The collision response reflects that velocity, so that a bounce
+    /// keeps the quantity the integrator conserves in free flight (E + lag h a.v).
+    pub fn velocity_lag(self) -> f32 {
+        match self {
+            Integrator::Euler => -0.5,
+            Integrator::SymplecticEuler | Integrator::ImplicitEuler => 0.5,
+            Integrator::Midpoint | Integrator::Rk4 => 0.0,
+        }
+    }
+
     /// Global order of accuracy.
     pub fn order(self) -> u32 {
         match self {
@@ -403,7 +417,7 @@ impl Scene {
                 let (x, y) = crate::plan::dispatch_groups(self.particles.len() as u32);
                 x * y
             },
-            pad0: 0,
+            velocity_lag: self.integrator.velocity_lag() * self.dt,
         }
     }
 

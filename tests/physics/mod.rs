@@ -480,7 +480,9 @@ fn method_bounce(
     rest: f64,
 ) -> (f64, f64, u64, u64) {
     let gravity = |y: DVec3, v: DVec3| {
-        let a = if y.y > 0.0 {
+        // Contact only on the plane (Plane::in_contact; the band is 0 in exact arithmetic): a
+        // stage past it is free flight.
+        let a = if y.y != 0.0 {
             -g_n
         } else if v.y > 0.0 {
             -(v.y / h).min(g_n)
@@ -495,10 +497,18 @@ fn method_bounce(
     for k in 1..100_000 {
         (y, v) = reference::step(integrator, h, y, v, &gravity);
         if impact.is_none() && y.y <= 0.0 {
+            // The response reflects the velocity that matches the position,
+            // v + lag h a (Integrator::velocity_lag), and adds the lag back.
             let vn = v.y;
-            let crossing = (vn * vn - 2.0 * g_n * -y.y).max(0.0).sqrt();
+            let lag = integrator.velocity_lag() as f64 * h * g_n;
+            let un = vn - lag;
+            let crossing = (un * un - 2.0 * g_n * -y.y).max(0.0).sqrt();
             impact = Some((-vn, k));
-            v.y = if crossing < rest { 0.0 } else { r * crossing };
+            v.y = if crossing < rest {
+                0.0
+            } else {
+                r * crossing + lag
+            };
             y.y = 0.0;
         } else if let Some((speed, bounce)) = impact {
             if y.y > apex {

@@ -94,7 +94,14 @@ pub fn stage<T: Real>(
                 )
             };
             if k.resolve {
-                (x, v) = resolve_particle(t.params.rest_speed, g, t.planes, x, v);
+                (x, v) = resolve_particle(
+                    t.params.rest_speed,
+                    t.params.velocity_lag,
+                    g,
+                    t.planes,
+                    x,
+                    v,
+                );
             }
             next.position = x.to_array();
             next.velocity = v.to_array();

@@ -132,7 +132,7 @@ pub fn springs_force<T: Real>(
     total
 }
 
-/// For each plane the particle touches ([`Plane::touches`]: N.x - c within the contact band)
+/// For each plane the particle rests on ([`Plane::in_contact`]: N.x - c within the contact band)
 /// and presses into (N.F < 0): Coulomb friction with the seed's one coefficient, then the
 /// normal component of F is cancelled. The friction that would stop the tangential motion
 /// within one step is F_stop = -(F_t + m v_par / dt), F_t the tangential force. When
@@ -167,7 +167,7 @@ pub fn contact_force<T: Real>(
 ) -> V3<T> {
     let mut last = usize::MAX;
     for (k, plane) in planes.iter().enumerate() {
-        if plane.touches(p.position) && v3(plane.normal).dot(total) < T::ZERO {
+        if plane.in_contact(p.position) && v3(plane.normal).dot(total) < T::ZERO {
             last = k;
         }
         total = plane_contact_force(params, plane, p, total);
@@ -177,7 +177,7 @@ pub fn contact_force<T: Real>(
         for (k, plane) in planes.iter().enumerate() {
             let fn_ = v3(plane.normal).dot(total);
             if k != last
-                && plane.touches(p.position)
+                && plane.in_contact(p.position)
                 && fn_ < T::ZERO
                 && worst.is_none_or(|(_, w)| fn_ < w)
             {
@@ -212,7 +212,7 @@ pub fn plane_contact_force<T: Real>(
     p: &Particle<T>,
     mut total: V3<T>,
 ) -> V3<T> {
-    if !plane.touches(p.position) {
+    if !plane.in_contact(p.position) {
         return total;
     }
     let n = v3(plane.normal);
@@ -352,8 +352,14 @@ pub const RESOLVE_ROUNDS: u32 = 4;
 ///   -g.N gravity's pull toward the plane. Reflecting the speed at the detection depth instead
 ///   (the seed's -(1 + r)(N.v)N, taken literally after the step) would add m g_n s of energy
 ///   at every bounce, as the particle is then lifted back by s; with r = 1 the ball would gain
-///   height bounce after bounce. Below the plane's rest speed (`Scene::rest_speed`), v_n is
-///   zeroed instead;
+///   height bounce after bounce. The velocity reflected is the one that matches the position,
+///   u = v + lag g with lag = `Params::velocity_lag` (`Integrator::velocity_lag`: symplectic
+///   Euler's v is half a step behind its x, explicit Euler's half a step ahead), and the lag
+///   is added back after: u_n -> r u_c, v_n = r u_c + lag g_n. An elastic bounce then keeps
+///   the energy the integrator conserves in free flight (E + lag h a.v), so the apex stays
+///   where it was instead of sinking (symplectic Euler) or climbing (explicit Euler) by
+///   h |v_n| a bounce. Below the plane's rest speed (`Scene::rest_speed`), v_n is zeroed
+///   instead;
 /// * it is put back onto the plane, x -= (N.x - c) N.
 ///
 /// One pass over the planes settles a particle against planes at right angles (a box), but in
@@ -373,7 +379,14 @@ pub fn resolve_plane_collisions<T: Real>(
         if p.inv_mass == T::ZERO {
             continue;
         }
-        let (x, v) = resolve_particle(params.rest_speed, g, planes, v3(p.position), v3(p.velocity));
+        let (x, v) = resolve_particle(
+            params.rest_speed,
+            params.velocity_lag,
+            g,
+            planes,
+            v3(p.position),
+            v3(p.velocity),
+        );
         p.position = x.to_array();
         p.velocity = v.to_array();
     }
@@ -381,7 +394,14 @@ pub fn resolve_plane_collisions<T: Real>(
 
 /// Reflects v's normal component about one plane with the energy correction of
 /// [`resolve_plane_collisions`] (or zeroes it below the rest speed).
-fn respond<T: Real>(rest_speed: T, g: V3<T>, plane: &Plane<T>, depth: T, v: V3<T>) -> V3<T> {
+fn respond<T: Real>(
+    rest_speed: T,
+    lag: T,
+    g: V3<T>,
+    plane: &Plane<T>,
+    depth: T,
+    v: V3<T>,
+) -> V3<T> {
     let n = v3(plane.normal);
     let vn = n.dot(v);
     if vn >= T::ZERO {
@@ -389,23 +409,28 @@ fn respond<T: Real>(rest_speed: T, g: V3<T>, plane: &Plane<T>, depth: T, v: V3<T
     }
     let s = (-depth).max(T::ZERO);
     let g_n = -g.dot(n);
+    // The velocity that matches the position (Integrator::velocity_lag): its normal part
+    // is reflected, and the lag added back.
+    let lag = lag * g_n;
+    let un = vn - lag;
     let lift = T::from_f32(2.0) * g_n * s;
     let crossing = if lift == T::ZERO {
-        -vn
+        -un
     } else {
-        (vn * vn - lift).max(T::ZERO).sqrt()
+        (un * un - lift).max(T::ZERO).sqrt()
     };
     let rest = rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)));
     if crossing < rest {
         v - vn * n
     } else {
-        v - vn * n + (plane.restitution * crossing) * n
+        v - vn * n + (plane.restitution * crossing + lag) * n
     }
 }
 
 /// One particle's collision response (see [`resolve_plane_collisions`]).
 pub fn resolve_particle<T: Real>(
     rest_speed: T,
+    lag: T,
     g: V3<T>,
     planes: &[Plane<T>],
     mut x: V3<T>,
@@ -415,7 +440,7 @@ pub fn resolve_particle<T: Real>(
     for (k, plane) in planes.iter().enumerate() {
         if plane.touches(x.to_array()) {
             let depth = plane.depth(x.to_array());
-            v = respond(rest_speed, g, plane, depth, v);
+            v = respond(rest_speed, lag, g, plane, depth, v);
             x -= depth * v3(plane.normal);
             last = k;
         }
@@ -438,7 +463,7 @@ pub fn resolve_particle<T: Real>(
         // Plain reflections here: the lift these rounds cause is paid for below, as a whole.
         let no_gravity = V3::zero();
         if last == usize::MAX || last == j {
-            v = respond(rest_speed, no_gravity, pj, depth, v);
+            v = respond(rest_speed, lag, no_gravity, pj, depth, v);
             x -= depth * nj;
         } else {
             // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
@@ -447,7 +472,7 @@ pub fn resolve_particle<T: Real>(
             let ni = v3(pi.normal);
             let cos = ni.dot(nj);
             let det = T::ONE - cos * cos;
-            v = respond(rest_speed, no_gravity, pj, depth, v);
+            v = respond(rest_speed, lag, no_gravity, pj, depth, v);
             if det <= T::from_f32(1e-6) {
                 x -= depth * nj;
             } else {
