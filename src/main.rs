@@ -48,6 +48,10 @@ enum Command {
     Check {
         /// Scene file (TOML).
         scene: PathBuf,
+        /// Also measure each integrator's blow-up dt by bisection on the CPU engine (runs of
+        /// this many steps), beside the advisor's limit.
+        #[arg(long, value_name = "STEPS", value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+        blow_up: Option<u64>,
     },
     /// Print the plan: each pass of one step, its workgroups and the buffers it binds.
     Plan {
@@ -182,7 +186,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             strict,
             kernels,
         ),
-        Command::Check { scene } => cli::check::check(&scene),
+        Command::Check { scene, blow_up } => cli::check::check(&scene, blow_up),
         Command::Plan { scene, kernels } => cli::plan::plan(&scene, kernels),
         Command::Parity {
             scene,

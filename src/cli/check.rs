@@ -9,7 +9,7 @@ use motes::Plan;
 
 use super::{emit, load};
 
-pub fn check(path: &Path) -> Result<()> {
+pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
     let mut o = String::new();
     let scene = load(path)?;
     let pinned = scene.particles.iter().filter(|p| p.pinned).count();
@@ -74,6 +74,38 @@ pub fn check(path: &Path) -> Result<()> {
     }
     let plan = Plan::for_scene(&scene);
     writeln!(o, "  passes per step: {}", plan.passes.len())?;
-    o.push_str(&motes::study::stability::advise(&scene).report(&scene, plan.substeps));
+    let advice = motes::study::stability::advise(&scene);
+    o.push_str(&advice.report(&scene, plan.substeps));
+    if let Some(steps) = blow_up {
+        writeln!(
+            o,
+            "  measured blow-up dt ({steps} steps, CPU engine, bisection to 1%):"
+        )?;
+        for integrator in motes::Integrator::ALL {
+            if integrator == motes::Integrator::ImplicitEuler {
+                continue;
+            }
+            let measured = motes::study::stability::blow_up_dt(&scene, integrator, steps);
+            let text = match measured {
+                Some(b) => format!(
+                    "stable at {:.4e} s, blows up at {:.4e} s",
+                    b.stable, b.unstable
+                ),
+                None => "no blow-up found within 2^20 of the start".to_string(),
+            };
+            let ratio = match (advice.limit(integrator), measured) {
+                (motes::study::stability::Limit::Dt(h), Some(b)) => {
+                    format!(" (measured / advised = {:.2})", b.unstable / h)
+                }
+                _ => String::new(),
+            };
+            writeln!(
+                o,
+                "    {}: advisor {}; {text}{ratio}",
+                integrator.name(),
+                advice.limit(integrator)
+            )?;
+        }
+    }
     emit(o)
 }

@@ -110,6 +110,9 @@ struct GridFile {
 struct LatticeSpringsFile {
     ks: f32,
     kd: f32,
+    /// k_s of the shear (diagonal) and bend (two-apart) springs; `ks` when absent.
+    shear_ks: Option<f32>,
+    bend_ks: Option<f32>,
     #[serde(default = "yes")]
     structural: bool,
     #[serde(default)]
@@ -397,11 +400,11 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
     check_finite3(&format!("{key}.velocity"), velocity)?;
     let spread = Vec3::from_array(group.velocity_spread.unwrap_or([0.0; 3]));
     if group.velocity_spread.is_some() {
-        if group.box_.is_none() {
+        if group.box_.is_none() && group.grid.is_none() {
             return Err(Error::invalid(
                 format!("{key}.velocity_spread"),
                 format!("{:?}", spread.to_array()),
-                "only a `box` group draws random velocities",
+                "only a `box` or `grid` group draws random velocities",
             ));
         }
         check_finite3(&format!("{key}.velocity_spread"), spread)?;
@@ -460,6 +463,14 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         check_finite3(&format!("{key}.grid.u"), u)?;
         check_finite3(&format!("{key}.grid.v"), v)?;
         lattice = Some((nu, nv));
+        if spread != Vec3::ZERO {
+            // The same stream as a box group's, velocities only (a grid draws no positions).
+            let mut rng = SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            let mut unit = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+            random_velocities = (0..nu * nv)
+                .map(|_| velocity + spread * (2.0 * unit() - Vec3::ONE))
+                .collect();
+        }
         (0..nv)
             .flat_map(|j| (0..nu).map(move |i| o + u * i as f32 + v * j as f32))
             .collect()
@@ -564,30 +575,34 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         b = b.spring_group(format!("{key}.springs"));
         check_non_negative(&format!("{key}.springs.ks"), ls.ks)?;
         check_non_negative(&format!("{key}.springs.kd"), ls.kd)?;
+        let shear_ks = ls.shear_ks.unwrap_or(ls.ks);
+        let bend_ks = ls.bend_ks.unwrap_or(ls.ks);
+        check_non_negative(&format!("{key}.springs.shear_ks"), shear_ks)?;
+        check_non_negative(&format!("{key}.springs.bend_ks"), bend_ks)?;
         let id = |i: usize, j: usize| base + (j * nu + i) as u32;
-        let link = |b: SceneBuilder, i0: usize, j0: usize, i1: usize, j1: usize| {
-            b.spring(Spring::new(id(i0, j0), id(i1, j1), ls.ks, ls.kd))
+        let link = |b: SceneBuilder, ks: f32, i0: usize, j0: usize, i1: usize, j1: usize| {
+            b.spring(Spring::new(id(i0, j0), id(i1, j1), ks, ls.kd))
         };
         for j in 0..nv {
             for i in 0..nu {
                 if ls.structural {
                     if i + 1 < nu {
-                        b = link(b, i, j, i + 1, j);
+                        b = link(b, ls.ks, i, j, i + 1, j);
                     }
                     if j + 1 < nv {
-                        b = link(b, i, j, i, j + 1);
+                        b = link(b, ls.ks, i, j, i, j + 1);
                     }
                 }
                 if ls.shear && i + 1 < nu && j + 1 < nv {
-                    b = link(b, i, j, i + 1, j + 1);
-                    b = link(b, i + 1, j, i, j + 1);
+                    b = link(b, shear_ks, i, j, i + 1, j + 1);
+                    b = link(b, shear_ks, i + 1, j, i, j + 1);
                 }
                 if ls.bend {
                     if i + 2 < nu {
-                        b = link(b, i, j, i + 2, j);
+                        b = link(b, bend_ks, i, j, i + 2, j);
                     }
                     if j + 2 < nv {
-                        b = link(b, i, j, i, j + 2);
+                        b = link(b, bend_ks, i, j, i, j + 2);
                     }
                 }
             }

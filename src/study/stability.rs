@@ -12,7 +12,16 @@
 //!   particle's own row and its neighbours' (equal masses); so Omega = max_i Omega_i bounds the
 //!   network's highest frequency (the 12 x 12 jelly of k = 400 structural and 200 shear with
 //!   m = 1: 69.3 rad/s against an exact 48.4).
-//! * C_i = w_i (2 sum of k_d at i + k_drag), the same bound for the damping matrix.
+//! * The limits use a tighter bound, the block form of Gershgorin's theorem (Feingold and
+//!   Varga): every eigenvalue lies within w_i (lambda_max(K_ii) + sum_j ||K_ij||) of 0 for some
+//!   i, with K_ii = sum k_s [n n^T + |e| (I - n n^T)] the particle's 3 x 3 block (e = 1 - d0/L)
+//!   and ||K_ij|| = k_s max(1, |e|): for the jelly 60 rad/s, where the scalar bound gives 69.3
+//!   and the exact value is 48.4 ([`Stiffest::omega_block`]).
+//! * C_i = w_i (2 sum of k_d at i + k_drag), the same bound for the damping matrix (printed);
+//!   the limits use the range the damping of the fastest mode can take: c_high, the block
+//!   bound w_i (lambda_max(sum k_d n n^T) + sum k_d + k_drag), and c_low, drag alone when a mode
+//!   can move across a spring's axis (springs off their rest length or loaded by gravity or an
+//!   attractor), else drag plus (k_d / k_s)_min Omega^2.
 //! * An attractor acts like a spring of angular frequency sqrt(G M / r^3) at the closest
 //!   distance it acts, r = max(min_distance, softening); with both 0 a particle passing the
 //!   centre meets an unbounded force and is ejected, and no time step is safe.
@@ -32,9 +41,12 @@
 //! * implicit Euler: unconditionally stable (its amplification 1 / (1 - h lambda) is below 1
 //!   in the whole left half-plane).
 //!
-//! The scene's limit for an integrator is the smallest over its particles.
+//! The scene's limit for an integrator is the smallest over its particles, each taken at both
+//! c_low and c_high (damping helps explicit Euler and midpoint and costs symplectic Euler).
 
 use std::collections::HashMap;
+
+use glam::DMat3;
 use std::fmt;
 
 use crate::scene::{Integrator, Scene};
@@ -82,8 +94,10 @@ impl fmt::Display for Limit {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stiffest {
     pub particle: u32,
-    /// Omega_i, rad/s.
+    /// Omega_i = sqrt(2 w_i sum k_s), rad/s.
     pub omega: f64,
+    /// The 3 x 3 block bound on the frequency, rad/s (at most `omega`); the limits use it.
+    pub omega_block: f64,
     /// C_i, 1/s.
     pub damping: f64,
     /// The spring group of its stiffest spring (`particles[0].springs`, `springs[1]`), if the
@@ -107,8 +121,9 @@ pub struct Advice {
     /// max k_drag / m, 1/s.
     pub drag_rate: Option<f64>,
     pub attractors: Vec<AttractorRate>,
-    /// The distinct (Omega_i, C_i) of the free particles.
-    rates: Vec<(f64, f64)>,
+    /// The distinct rates (omega, c_high, c_low) of the free particles: the 3 x 3 block bound on
+    /// the frequency, and bounds above and below on the damping of an oscillation at it.
+    rates: Vec<(f64, f64, f64)>,
 }
 
 /// The advisor for `scene` (no stepping).
@@ -121,22 +136,52 @@ pub fn advise(scene: &Scene) -> Advice {
         .collect();
     let mut ks_sum = vec![0f64; n];
     let mut kd_sum = vec![0f64; n];
+    // 3 x 3 blocks: the sum at each particle of k_s [n n^T + |e| (I - n n^T)] (e = 1 - d0/L,
+    // the geometric stiffness of a spring off its rest length) and of k_d n n^T.
+    let mut k_block = vec![DMat3::ZERO; n];
+    let mut d_block = vec![DMat3::ZERO; n];
+    // Whether some oscillation is damped only by drag: a spring off its rest length (or one
+    // that gravity or an attractor will stretch) is stiff across its axis, and its k_d acts
+    // along the axis only.
+    let loaded = !scene.springs.is_empty()
+        && (scene.gravity.is_some_and(|g| g != glam::Vec3::ZERO) || !scene.attractors.is_empty());
+    let mut transverse = loaded;
+    let mut ratio_min = f64::INFINITY;
     // The stiffest spring at each particle (w k_s factor), for naming its group.
     let mut strongest: Vec<Option<(f64, usize)>> = vec![None; n];
     for (k, s) in scene.springs.iter().enumerate() {
         let (a, b) = (s.a as usize, s.b as usize);
-        let length = scene.particles[a]
-            .position
-            .distance(scene.particles[b].position) as f64;
-        let factor = if length > 0.0 {
-            (1.0 - s.rest_length as f64 / length).abs().max(1.0)
+        let d = (scene.particles[a].position - scene.particles[b].position).as_dvec3();
+        let length = d.length();
+        let e = if length > 0.0 {
+            1.0 - s.rest_length as f64 / length
         } else {
-            1.0
+            0.0
         };
+        if e.abs() > 1e-6 || length == 0.0 {
+            transverse = true;
+        }
+        let factor = e.abs().max(1.0);
         let ks = s.ks as f64 * factor;
+        // A zero-length spring has no direction: count it as stiff every way.
+        let nn = if length > 0.0 {
+            let u = d / length;
+            DMat3::from_cols(u * u.x, u * u.y, u * u.z)
+        } else {
+            DMat3::IDENTITY
+        };
+        let kb = s.ks as f64 * (nn + e.abs() * (DMat3::IDENTITY - nn));
+        let db = s.kd as f64 * nn;
+        ratio_min = ratio_min.min(if s.ks > 0.0 {
+            s.kd as f64 / s.ks as f64
+        } else {
+            f64::INFINITY
+        });
         for i in [a, b] {
             ks_sum[i] += ks;
             kd_sum[i] += s.kd as f64;
+            k_block[i] += kb;
+            d_block[i] += db;
             if strongest[i].is_none_or(|(best, _)| ks > best) {
                 strongest[i] = Some((ks, k));
             }
@@ -162,7 +207,7 @@ pub fn advise(scene: &Scene) -> Advice {
         .sum();
     let kdrag = scene.drag.map_or(0.0, |d| d.kd as f64);
     let mut stiffest: Option<Stiffest> = None;
-    let mut distinct: HashMap<(u64, u64), ()> = HashMap::new();
+    let mut distinct: HashMap<(u64, u64, u64), ()> = HashMap::new();
     let mut drag_rate: Option<f64> = None;
     for i in 0..n {
         if w[i] == 0.0 {
@@ -170,6 +215,22 @@ pub fn advise(scene: &Scene) -> Advice {
         }
         let omega = (2.0 * w[i] * ks_sum[i] + attractor_omega2).sqrt();
         let damping = w[i] * (2.0 * kd_sum[i] + kdrag);
+        // Block Gershgorin (Feingold and Varga): every eigenvalue of M^-1 K lies within
+        // w_i (lambda_max(K_ii) + sum_j |K_ij|) of 0 for some i, and |K_ij| <= k_s max(1, |e|)
+        // for the spring between i and j; likewise for the damping matrix.
+        let omega_block =
+            (w[i] * (sym_max_eigenvalue(k_block[i]) + ks_sum[i]) + attractor_omega2).sqrt();
+        let c_high = w[i] * (sym_max_eigenvalue(d_block[i]) + kd_sum[i] + kdrag);
+        // The least damping an oscillation at omega_block can have: drag alone when some
+        // oscillation crosses a spring's axis; else spring damping proportional to stiffness
+        // (D >= (k_d / k_s)_min K) adds (k_d / k_s)_min omega^2.
+        let c_low = w[i] * kdrag
+            + if transverse || ks_sum[i] == 0.0 || !ratio_min.is_finite() {
+                0.0
+            } else {
+                ratio_min * (omega_block * omega_block - attractor_omega2)
+            };
+        let c_low = c_low.min(c_high);
         if kdrag > 0.0 {
             drag_rate = Some(drag_rate.unwrap_or(0.0).max(kdrag * w[i]));
         }
@@ -177,25 +238,27 @@ pub fn advise(scene: &Scene) -> Advice {
             stiffest = Some(Stiffest {
                 particle: i as u32,
                 omega,
+                omega_block,
                 damping,
                 group: strongest[i].map(|(_, k)| scene.spring_group_of(k).to_string()),
             });
         }
-        // Distinct rates, rounded conservatively (omega up, damping down) to 4 significant
-        // digits when there are many, so that the numeric limits stay cheap.
+        // Distinct rates, rounded conservatively (omega and c_high up, c_low down) to 4
+        // significant digits when there are many, so that the numeric limits stay cheap.
         let key = if distinct.len() < 4096 {
-            (omega.to_bits(), damping.to_bits())
+            (omega_block.to_bits(), c_high.to_bits(), c_low.to_bits())
         } else {
             (
-                round_sig(omega, 4, true).to_bits(),
-                round_sig(damping, 4, false).to_bits(),
+                round_sig(omega_block, 4, true).to_bits(),
+                round_sig(c_high, 4, true).to_bits(),
+                round_sig(c_low, 4, false).to_bits(),
             )
         };
         distinct.insert(key, ());
     }
-    let mut rates: Vec<(f64, f64)> = distinct
+    let mut rates: Vec<(f64, f64, f64)> = distinct
         .into_keys()
-        .map(|(o, c)| (f64::from_bits(o), f64::from_bits(c)))
+        .map(|(o, c, l)| (f64::from_bits(o), f64::from_bits(c), f64::from_bits(l)))
         .collect();
     rates.sort_by(|a, b| a.partial_cmp(b).unwrap());
     Advice {
@@ -340,10 +403,15 @@ impl Advice {
             return Limit::Unbounded;
         }
         let mut best = f64::INFINITY;
-        for &(omega, c) in &self.rates {
-            match rate_limit(integrator, omega, c) {
-                Some(h) => best = best.min(h),
-                None => return Limit::Never,
+        // An oscillation at omega damped anywhere between c_low and c_high: the integrator
+        // must be stable at both ends (damping shrinks explicit Euler's and midpoint's
+        // growth, and symplectic Euler's margin).
+        for &(omega, c_high, c_low) in &self.rates {
+            for c in [c_low, c_high] {
+                match rate_limit(integrator, omega, c) {
+                    Some(h) => best = best.min(h),
+                    None => return Limit::Never,
+                }
             }
         }
         if best.is_finite() {
@@ -440,11 +508,13 @@ impl Advice {
         ));
         match &self.stiffest {
             Some(s) => out.push_str(&format!(
-                "    stiffest: particle {}{}: omega <= {:.4} rad/s (h omega = {:.4}), damping rate {:.4} 1/s\n",
+                "    stiffest: particle {}{}: omega <= {:.4} rad/s (h omega = {:.4}; 3 x 3 blocks: omega <= {:.4}, h omega = {:.4}), damping rate {:.4} 1/s\n",
                 s.particle,
                 s.group.as_ref().map_or(String::new(), |g| format!(" of {g}")),
                 s.omega,
                 h * s.omega,
+                s.omega_block,
+                h * s.omega_block,
                 s.damping
             )),
             None => out.push_str("    stiffest: no springs or attractors\n"),
@@ -487,4 +557,118 @@ impl Advice {
         }
         out
     }
+}
+
+/// What [`blow_up_dt`] measured: the largest time step that survived and the smallest that
+/// blew up, within 1% of each other.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlowUp {
+    pub stable: f64,
+    pub unstable: f64,
+}
+
+/// Whether `scene` run at `dt` under `integrator` for `steps` steps blows up: goes non-finite,
+/// or carries a particle further from where it started than 100 times the scene's size (its
+/// bounding box's diagonal, at least 1 m). Runs on the CPU engine (f32, fused kernels over
+/// every core); the GPU engine takes the same steps (the parity tests).
+pub fn blows_up(scene: &Scene, integrator: Integrator, dt: f64, steps: u64) -> bool {
+    use crate::engine::cpu::CpuEngine;
+    use crate::engine::Engine;
+    use crate::plan::Kernels;
+    let mut s = scene.clone();
+    s.integrator = integrator;
+    s.dt = dt as f32;
+    s.substeps = crate::scene::Substeps::Fixed(1);
+    let start = s.initial_particles();
+    let (lo, hi) = start.iter().fold(
+        (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)),
+        |(lo, hi), p| {
+            let x = glam::Vec3::from_array(p.position);
+            (lo.min(x), hi.max(x))
+        },
+    );
+    let far = 100.0 * (hi - lo).length().max(1.0);
+    let mut engine = CpuEngine::with_kernels(&s, Kernels::Fused);
+    let chunk = 100u64;
+    let mut done = 0u64;
+    while done < steps {
+        let n = chunk.min(steps - done);
+        if engine.step(n).is_err() {
+            return true;
+        }
+        done += n;
+        let state = engine.particles().expect("the CPU engine reads back");
+        let escaped = state.iter().zip(&start).any(|(p, p0)| {
+            let d = glam::Vec3::from_array(p.position) - glam::Vec3::from_array(p0.position);
+            let moved = d.length();
+            moved.is_nan() || moved > far
+        });
+        if escaped {
+            return true;
+        }
+    }
+    false
+}
+
+/// The time step at which `scene` blows up under `integrator` within `steps` steps, by
+/// bisection (in log dt, to 1%) from the advisor's limit (or the scene's dt); `None` when it
+/// survived every dt up to 2^20 times the start, or blew up at every dt down to 2^-20 times it.
+pub fn blow_up_dt(scene: &Scene, integrator: Integrator, steps: u64) -> Option<BlowUp> {
+    let start = match advise(scene).limit(integrator) {
+        Limit::Dt(h) => h,
+        _ => scene.dt as f64,
+    };
+    let blows = |dt: f64| blows_up(scene, integrator, dt, steps);
+    let (mut stable, mut unstable);
+    if blows(start) {
+        unstable = start;
+        stable = start / 2.0;
+        let mut tries = 0;
+        while blows(stable) {
+            unstable = stable;
+            stable /= 2.0;
+            tries += 1;
+            if tries == 20 {
+                return None;
+            }
+        }
+    } else {
+        stable = start;
+        unstable = start * 2.0;
+        let mut tries = 0;
+        while !blows(unstable) {
+            stable = unstable;
+            unstable *= 2.0;
+            tries += 1;
+            if tries == 20 {
+                return None;
+            }
+        }
+    }
+    while unstable / stable > 1.01 {
+        let mid = (stable * unstable).sqrt();
+        if blows(mid) {
+            unstable = mid;
+        } else {
+            stable = mid;
+        }
+    }
+    Some(BlowUp { stable, unstable })
+}
+
+/// The largest eigenvalue of a symmetric 3 x 3 matrix (the trigonometric closed form).
+fn sym_max_eigenvalue(m: DMat3) -> f64 {
+    let (a, b, c) = (m.x_axis.x, m.y_axis.y, m.z_axis.z);
+    let (d, e, f) = (m.y_axis.x, m.z_axis.y, m.z_axis.x);
+    let p1 = d * d + e * e + f * f;
+    if p1 == 0.0 {
+        return a.max(b).max(c);
+    }
+    let q = (a + b + c) / 3.0;
+    let p2 = (a - q).powi(2) + (b - q).powi(2) + (c - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let bm = (m - DMat3::from_diagonal(glam::DVec3::splat(q))) * (1.0 / p);
+    let r = (bm.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    q + 2.0 * p * phi.cos()
 }
