@@ -524,6 +524,49 @@ fn gpu_runs_are_bit_identical() {
     }
 }
 
+/// `implicit_euler` runs are bit-identical run to run on both engines: the stiff curtain of
+/// `examples/hard/` (one-workgroup CG), and a chain beyond `SMALL_SOLVE_PARTICLES` (one
+/// kernel per CG step, partial sums reduced in a second fixed tree). The reductions have a
+/// fixed order and no atomics, so nothing may vary.
+#[test]
+fn implicit_runs_are_bit_identical() {
+    let cloth = motes::scene::file::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/hard/stiff_cloth.toml"
+    )))
+    .unwrap();
+    let n = motes::plan::SMALL_SOLVE_PARTICLES + 300;
+    let mut b = Scene::builder()
+        .dt(1.0 / 60.0)
+        .integrator(Integrator::ImplicitEuler)
+        .gravity(Vec3::new(0.0, -9.81, 0.0));
+    for i in 0..n {
+        let mut p = ParticleInit::new(Vec3::new(i as f32 * 0.01, 0.0, 0.0), 0.01);
+        p.pinned = i == 0;
+        b = b.particle(p);
+    }
+    for i in 1..n {
+        b = b.spring(Spring::new(i - 1, i, 1.0e4, 0.1));
+    }
+    let chain = b.build().unwrap();
+    let bytes = |e: &mut dyn Engine, steps: u64| {
+        e.step(steps).unwrap();
+        bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
+    };
+    for (name, scene, steps) in [("stiff cloth", &cloth, 60), ("long chain", &chain, 3)] {
+        let first = bytes(&mut CpuEngine::new(scene), steps);
+        assert!(
+            first == bytes(&mut CpuEngine::new(scene), steps),
+            "{name}: two CPU runs differ"
+        );
+        if let Some(ctx) = gpu_context() {
+            let first = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
+            let second = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
+            assert!(first == second, "{name}: two GPU runs differ");
+        }
+    }
+}
+
 #[test]
 fn comparator_fails_beyond_tolerance() {
     let scene = planes(particles(&mut Lcg(10))).build().unwrap();
