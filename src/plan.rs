@@ -345,6 +345,48 @@ pub enum Access {
 }
 
 impl Pass {
+    /// This kernel's memory traffic by a simple count (see [`Traffic`]).
+    pub fn traffic(self) -> Traffic {
+        let mut t = Traffic::default();
+        for b in self.buffers() {
+            let per_particle = matches!(
+                b,
+                Buffer::Particles
+                    | Buffer::ParticlesOut
+                    | Buffer::Forces
+                    | Buffer::Base
+                    | Buffer::Accum
+                    | Buffer::Cg
+                    | Buffer::SpringOffsets
+            );
+            let access = self.access(b);
+            if per_particle {
+                let size = b.element_size();
+                match access {
+                    Access::Read => t.particle_read += size,
+                    Access::ReadWrite => {
+                        // particles_out and the forces a fused kernel hands on are written
+                        // without being read first.
+                        if b == Buffer::ParticlesOut
+                            || (b == Buffer::Forces
+                                && matches!(self, Pass::Fused(_) | Pass::ClearForces))
+                        {
+                            t.particle_written += size;
+                        } else {
+                            t.particle_read += size;
+                            t.particle_written += size;
+                        }
+                    }
+                    _ => {}
+                }
+            } else if b == Buffer::SpringEntries {
+                // Two CSR entries per spring, and the particle at the other end of each.
+                t.spring_read += 2 * (b.element_size() + Buffer::Particles.element_size());
+            }
+        }
+        t
+    }
+
     /// How this pass binds `buffer` (one of `self.buffers()`).
     pub fn access(self, buffer: Buffer) -> Access {
         match (self, buffer) {
@@ -582,17 +624,20 @@ impl Plan {
     /// before each integrator stage, then the collision response only when there are planes;
     /// all of it once per sub-step, and the finite check once per step.
     pub fn for_scene(scene: &Scene) -> Plan {
+        // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
+        // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
+        // (`Scene::inert_sections`).
         let mut forces = vec![Pass::ClearForces];
-        if scene.gravity.is_some() {
+        if scene.acting_gravity().is_some() {
             forces.push(Pass::AccumulateGravity);
         }
         if !scene.attractors.is_empty() {
             forces.push(Pass::AccumulateAttractors);
         }
-        if scene.drag.is_some() {
+        if scene.acting_drag().is_some() {
             forces.push(Pass::AccumulateDrag);
         }
-        if !scene.springs.is_empty() {
+        if scene.springs_act() {
             forces.push(Pass::AccumulateSprings);
         }
         if !scene.planes.is_empty() {
@@ -759,6 +804,127 @@ impl Plan {
     pub fn workgroups(&self) -> (u32, u32) {
         dispatch_groups(self.particle_count)
     }
+
+    /// The kernels of one step as listed by `motes plan` (the implicit solve as one entry).
+    pub fn listed(&self) -> Vec<Pass> {
+        match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        }
+    }
+
+    /// The memory traffic of one step by a simple count ([`Pass::traffic`]), without the
+    /// implicit solve's CG iterations (their number varies; [`Plan::solve_traffic`] gives one).
+    pub fn traffic(&self) -> Traffic {
+        self.listed()
+            .iter()
+            .filter(|p| **p != Pass::SolveImplicit)
+            .map(|p| p.traffic())
+            .fold(Traffic::default(), std::ops::Add::add)
+    }
+
+    /// One CG iteration's traffic (`implicit_euler` only).
+    pub fn solve_traffic(&self) -> Option<Traffic> {
+        self.passes.contains(&Pass::SolveImplicit).then(|| {
+            [
+                Pass::CgApply,
+                Pass::CgAlpha,
+                Pass::CgUpdate,
+                Pass::CgBeta,
+                Pass::CgDirection,
+            ]
+            .iter()
+            .map(|p| p.traffic())
+            .fold(Traffic::default(), std::ops::Add::add)
+        })
+    }
+
+    /// The least a step of this scene must move: every particle's state read and written once,
+    /// and every spring read once (one CSR entry, and its CSR row offset per particle).
+    pub fn minimum_traffic(&self) -> Traffic {
+        let springs = self.uses(Buffer::SpringEntries);
+        Traffic {
+            particle_read: Buffer::Particles.element_size()
+                + if springs {
+                    Buffer::SpringOffsets.element_size()
+                } else {
+                    0
+                },
+            particle_written: Buffer::Particles.element_size(),
+            spring_read: if springs {
+                Buffer::SpringEntries.element_size()
+            } else {
+                0
+            },
+        }
+    }
+
+    /// The most particles a scene like this one (the same springs per particle) could have on
+    /// an adapter whose storage bindings hold at most `binding_limit` bytes, and the buffer
+    /// that decides it.
+    pub fn max_particles(&self, counts: &Counts, binding_limit: u64) -> (u64, Buffer) {
+        let mut best = (u64::MAX, Buffer::Particles);
+        for b in self.buffers() {
+            let per_particle = match b {
+                Buffer::SpringEntries if counts.particles > 0 => {
+                    (b.element_count(counts) * b.element_size()).div_ceil(counts.particles)
+                }
+                _ if b.element_count(&Counts {
+                    particles: 2,
+                    ..*counts
+                }) > b.element_count(&Counts {
+                    particles: 1,
+                    ..*counts
+                }) =>
+                {
+                    b.element_size()
+                }
+                _ => continue,
+            };
+            let n = binding_limit / per_particle.max(1);
+            if n < best.0 {
+                best = (n, b);
+            }
+        }
+        best
+    }
+}
+
+/// Bytes a kernel moves per particle and per spring, counted from the buffers it binds and
+/// their access: a per-particle buffer it reads costs its element once per particle, one it
+/// writes once more; a spring gather reads each CSR entry (two per spring) and the particle at
+/// its other end. Uniforms, planes, attractors and the status word are the same for every
+/// thread and are left out, and so are caches: this is the count a kernel would move with no
+/// reuse, which is what a memory-bound step costs on a GPU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Traffic {
+    pub particle_read: u64,
+    pub particle_written: u64,
+    pub spring_read: u64,
+}
+
+impl std::ops::Add for Traffic {
+    type Output = Traffic;
+    fn add(self, other: Traffic) -> Traffic {
+        Traffic {
+            particle_read: self.particle_read + other.particle_read,
+            particle_written: self.particle_written + other.particle_written,
+            spring_read: self.spring_read + other.spring_read,
+        }
+    }
+}
+
+impl Traffic {
+    /// Bytes for a scene of these sizes.
+    pub fn bytes(self, counts: &Counts) -> u64 {
+        (self.particle_read + self.particle_written) * counts.particles
+            + self.spring_read * counts.springs
+    }
+
+    /// Bytes per particle-step, springs spread over the particles.
+    pub fn per_particle(self, counts: &Counts) -> f64 {
+        self.bytes(counts) as f64 / counts.particles.max(1) as f64
+    }
 }
 
 impl fmt::Display for Plan {
@@ -800,14 +966,29 @@ impl fmt::Display for Plan {
         let line = |f: &mut fmt::Formatter<'_>, i: String, p: Pass| {
             let names: Vec<&str> = p.buffers().iter().map(|b| b.name()).collect();
             let (gx, gy) = if p.single_workgroup() { (1, 1) } else { (x, y) };
+            let t = p.traffic();
+            let traffic = if p == Pass::SolveImplicit {
+                String::new()
+            } else {
+                format!(
+                    "  moves {} B/particle{}",
+                    t.particle_read + t.particle_written,
+                    if t.spring_read > 0 {
+                        format!(" + {} B/spring", t.spring_read)
+                    } else {
+                        String::new()
+                    }
+                )
+            };
             writeln!(
                 f,
-                "  {:>4} {:<32} workgroups {}x{}  binds {}",
+                "  {:>4} {:<32} workgroups {}x{}  binds {}{}",
                 i,
                 p.entry_point(),
                 gx,
                 gy,
-                names.join(", ")
+                names.join(", "),
+                traffic
             )
         };
         for (i, p) in listed.iter().enumerate() {

@@ -270,3 +270,133 @@ fn fused_kernels_group_each_stage() {
         vec![kernels[0], Pass::SolveImplicit, *kernels.last().unwrap()]
     );
 }
+
+/// Sections present at zero strength are left out: `[gravity] g = 0`, `[drag] kd = 0` (with
+/// wind: kd (V - v) is still zero), springs with ks = kd = 0. Their passes and buffers go, and
+/// the run is bit for bit the run of the scene without them.
+#[test]
+fn inert_sections_are_pruned() {
+    let inert = two()
+        .particle(ParticleInit::new(Vec3::Y, 1.0).with_velocity(Vec3::new(0.3, 0.2, 0.1)))
+        .gravity(Vec3::ZERO)
+        .drag(0.0, Vec3::new(5.0, 0.0, 0.0))
+        .spring(Spring::new(0, 1, 0.0, 0.0))
+        .spring(Spring::new(1, 2, 0.0, 0.0))
+        .build()
+        .unwrap();
+    assert_eq!(
+        inert.inert_sections(),
+        vec![
+            "[gravity] g = 0",
+            "[drag] kd = 0",
+            "springs, all with ks = kd = 0"
+        ]
+    );
+    let plan = Plan::for_scene(&inert);
+    assert_eq!(
+        plan.passes,
+        vec![
+            Pass::ClearForces,
+            integrate(Integrator::Rk4, 0),
+            Pass::ClearForces,
+            integrate(Integrator::Rk4, 1),
+            Pass::ClearForces,
+            integrate(Integrator::Rk4, 2),
+            Pass::ClearForces,
+            integrate(Integrator::Rk4, 3),
+            Pass::CheckFinite,
+        ]
+    );
+    for b in [Buffer::SpringOffsets, Buffer::SpringEntries] {
+        assert!(!plan.buffers().contains(&b), "{b:?} allocated");
+    }
+    // One spring that acts keeps the spring pass; so does drag with kd > 0 and no wind.
+    let acting = two()
+        .drag(0.1, Vec3::ZERO)
+        .spring(Spring::new(0, 1, 0.0, 0.5))
+        .build()
+        .unwrap();
+    assert!(acting.inert_sections().is_empty());
+    let plan = Plan::for_scene(&acting);
+    assert!(plan.passes.contains(&Pass::AccumulateSprings));
+    assert!(plan.passes.contains(&Pass::AccumulateDrag));
+    // The pruned run equals the run of the bare scene, bit for bit.
+    let bare = two()
+        .particle(ParticleInit::new(Vec3::Y, 1.0).with_velocity(Vec3::new(0.3, 0.2, 0.1)))
+        .build()
+        .unwrap();
+    use motes::Engine;
+    let run = |s: &Scene| {
+        let mut e = motes::engine::cpu::CpuEngine::new(s);
+        e.step(100).unwrap();
+        e.particles().unwrap()
+    };
+    let (a, b) = (run(&inert), run(&bare));
+    assert_eq!(
+        bytemuck::cast_slice::<_, u8>(&a),
+        bytemuck::cast_slice::<_, u8>(&b)
+    );
+}
+
+/// The traffic model counts what each kernel binds: the rain step (gravity, drag, a plane,
+/// symplectic Euler) moves 384 B per particle as seven passes and 64 B fused, which is the
+/// least a step can move (a 32-byte particle read and written once). A spring costs two CSR
+/// entries and the particle at each other end. The largest scene for a 128 MiB binding is
+/// decided by the 32-byte particle buffer: 4,194,304 particles.
+#[test]
+fn traffic_model_and_largest_scene() {
+    use motes::plan::Counts;
+    let rain = motes::scene::file::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/scenes/rain.toml"
+    )))
+    .unwrap();
+    let counts = Counts::of(&rain);
+    let fused = Plan::for_scene(&rain);
+    let per_pass = fused.clone().with_kernels(Kernels::PerPass);
+    // clear 16 (write), gravity, drag, contact 32 + 2 x 16 each, integrate 32 x 2 + 16,
+    // resolve 32 x 2, check 32.
+    assert_eq!(per_pass.traffic().per_particle(&counts), 384.0);
+    assert_eq!(fused.traffic().per_particle(&counts), 64.0);
+    assert_eq!(fused.minimum_traffic().per_particle(&counts), 64.0);
+    assert_eq!(
+        fused.max_particles(&counts, 128 << 20),
+        (4_194_304, Buffer::Particles)
+    );
+    // Springs: a chain of 3 particles and 2 springs, fused symplectic Euler: read 32 + 4
+    // (the row offset), write 32 (to particles_out) per particle, and per spring 2 x (16 + 32).
+    let chain = two()
+        .particle(ParticleInit::new(Vec3::Y, 1.0))
+        .integrator(Integrator::SymplecticEuler)
+        .spring(Spring::new(0, 1, 10.0, 0.0))
+        .spring(Spring::new(1, 2, 10.0, 0.0))
+        .build()
+        .unwrap();
+    let t = Plan::for_scene(&chain).traffic();
+    assert_eq!(
+        (t.particle_read, t.particle_written, t.spring_read),
+        (36, 32, 96)
+    );
+    let counts = Counts::of(&chain);
+    assert_eq!(t.bytes(&counts), 3 * 68 + 2 * 96);
+    // Four CSR entries of 16 B for 3 particles are 22 B per particle, under the particles'
+    // 32: the particle buffers decide.
+    assert_eq!(
+        Plan::for_scene(&chain).max_particles(&counts, 1 << 20),
+        ((1 << 20) / 32, Buffer::Particles)
+    );
+    // The W2 cloth's lattice (structural + shear, about 4 springs a particle, 8 CSR entries of
+    // 16 B) is decided by its spring entries.
+    let cloth = motes::scene::file::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/scenes/cloth.toml"
+    )))
+    .unwrap();
+    let counts = Counts::of(&cloth);
+    let per_particle = (2 * counts.springs * 16).div_ceil(counts.particles);
+    assert!(per_particle > 32);
+    assert_eq!(
+        Plan::for_scene(&cloth).max_particles(&counts, 128 << 20),
+        ((128 << 20) / per_particle, Buffer::SpringEntries)
+    );
+}

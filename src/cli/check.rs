@@ -59,6 +59,9 @@ pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
             forces.join("; ")
         }
     )?;
+    for inert in scene.inert_sections() {
+        writeln!(o, "  no effect: {inert}; its pass is left out of the plan")?;
+    }
     if scene.planes.is_empty() {
         writeln!(o, "  colliders: none")?;
     }

@@ -382,6 +382,37 @@ impl Scene {
             .collect()
     }
 
+    /// `[gravity]` when it acts (g != 0).
+    pub fn acting_gravity(&self) -> Option<Vec3> {
+        self.gravity.filter(|g| *g != Vec3::ZERO)
+    }
+
+    /// `[drag]` when it acts: with kd = 0 the force kd (V - v) is zero whatever the wind.
+    pub fn acting_drag(&self) -> Option<Drag> {
+        self.drag.filter(|d| d.kd != 0.0)
+    }
+
+    /// Whether some spring has a force: one with ks = kd = 0 adds exactly nothing.
+    pub fn springs_act(&self) -> bool {
+        self.springs.iter().any(|s| s.ks != 0.0 || s.kd != 0.0)
+    }
+
+    /// Sections the scene has that have no effect, which the plan leaves out with their
+    /// passes and buffers (`motes check` lists them).
+    pub fn inert_sections(&self) -> Vec<&'static str> {
+        let mut out = Vec::new();
+        if self.gravity.is_some() && self.acting_gravity().is_none() {
+            out.push("[gravity] g = 0");
+        }
+        if self.drag.is_some() && self.acting_drag().is_none() {
+            out.push("[drag] kd = 0");
+        }
+        if !self.springs.is_empty() && !self.springs_act() {
+            out.push("springs, all with ks = kd = 0");
+        }
+        out
+    }
+
     /// Base of the rest speed: a contact whose inward normal speed is below
     /// `rest_speed() / (1 - min(r, 0.95))` stops instead of bouncing. Each bounce of a particle
     /// that should be resting injects up to about 2 |g| dt (late detection, and explicit Euler's
