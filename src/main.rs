@@ -95,6 +95,10 @@ enum Command {
         /// How the passes of a step are grouped into kernels, on either engine.
         #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
         kernels: KernelsChoice,
+        /// Then run the steps again timing every pass or kernel (GPU timestamp queries where
+        /// the adapter has them) and print where a step's time goes.
+        #[arg(long)]
+        profile: bool,
     },
     /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
     Render {
@@ -201,7 +205,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             backend,
             strict,
             kernels,
-        } => cli::bench::bench(&scene, steps, warmup, backend, strict, kernels),
+            profile,
+        } => cli::bench::bench(&scene, steps, warmup, backend, strict, kernels, profile),
         Command::Render {
             scene,
             out,

@@ -232,3 +232,73 @@ fn cpu_and_gpu_write_the_same_csv() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `bench --profile` times every kernel of the plan on both engines: one row per distinct
+/// kernel (fused: one per RK4 stage; per pass: every pass), each a positive time, and the
+/// shares add up to 100%.
+#[test]
+fn bench_profile_times_every_kernel_on_both_engines() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    for (kernels, names) in [
+        (
+            "fused",
+            vec![
+                "fused_rk4_0",
+                "fused_rk4_1",
+                "fused_rk4_2",
+                "fused_rk4_3_resolve_check",
+            ],
+        ),
+        (
+            "per_pass",
+            vec![
+                "clear_forces",
+                "accumulate_gravity",
+                "accumulate_drag",
+                "accumulate_springs",
+                "apply_plane_contact",
+                "integrate_rk4_0",
+                "integrate_rk4_3",
+                "resolve_plane_collisions",
+                "check_finite",
+            ],
+        ),
+    ] {
+        let (ok, out, err) = motes(&[
+            "bench",
+            &scene("cloth.toml"),
+            "--steps",
+            "4",
+            "--warmup",
+            "1",
+            "--kernels",
+            kernels,
+            "--profile",
+        ]);
+        assert!(ok, "{err}");
+        let profiles: Vec<&str> = out.split("  profile of ").skip(1).collect();
+        assert_eq!(profiles.len(), 2, "a cpu and a gpu profile: {out}");
+        for profile in profiles {
+            let mut share = 0.0;
+            for name in &names {
+                let row = profile
+                    .lines()
+                    .find(|l| l.split_whitespace().next() == Some(name))
+                    .unwrap_or_else(|| panic!("{kernels}: no row for {name}: {profile}"));
+                let ms: f64 = row.split_whitespace().nth(1).unwrap().parse().unwrap();
+                assert!(ms > 0.0 && ms.is_finite(), "{row}");
+            }
+            for row in profile.lines().skip(1) {
+                if let Some(p) = row.trim_end().strip_suffix('%') {
+                    share += p.split_whitespace().last().unwrap().parse::<f64>().unwrap();
+                }
+            }
+            assert!(
+                (share - 100.0).abs() < 0.5,
+                "shares add to {share}: {profile}"
+            );
+        }
+    }
+}

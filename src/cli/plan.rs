@@ -27,5 +27,59 @@ pub fn plan(path: &Path, kernels: KernelsChoice) -> Result<()> {
             b.element_size()
         )?;
     }
+    let t = plan.traffic();
+    let min = plan.minimum_traffic();
+    writeln!(
+        o,
+        "traffic per step (a simple count, no cache reuse): read {} B + written {} B per particle{}, {:.1} B per particle-step, {} in all; the least this scene must move is {:.1} B per particle-step ({:.2}x)",
+        t.particle_read,
+        t.particle_written,
+        if t.spring_read > 0 {
+            format!(" + {} B per spring", t.spring_read)
+        } else {
+            String::new()
+        },
+        t.per_particle(&counts),
+        bytes(t.bytes(&counts)),
+        min.per_particle(&counts),
+        t.per_particle(&counts) / min.per_particle(&counts)
+    )?;
+    if let Some(cg) = plan.solve_traffic() {
+        writeln!(
+            o,
+            "  plus per CG iteration of the implicit solve: {:.1} B per particle",
+            cg.per_particle(&counts)
+        )?;
+    }
+    match motes::engine::gpu::GpuContext::new() {
+        Ok(ctx) => {
+            let limit = ctx
+                .limits
+                .max_storage_buffer_binding_size
+                .min(ctx.limits.max_buffer_size);
+            let (n, by) = plan.max_particles(&counts, limit);
+            writeln!(
+                o,
+                "largest scene like this on {}: {} particles (the `{}` buffer against a {} storage binding limit)",
+                ctx.describe(),
+                n,
+                by.name(),
+                bytes(limit)
+            )?;
+        }
+        Err(e) => writeln!(o, "largest scene like this: no GPU adapter to ask ({e})")?,
+    }
     emit(o)
+}
+
+fn bytes(b: u64) -> String {
+    if b >= 1 << 30 {
+        format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
+    } else if b >= 1 << 20 {
+        format!("{:.2} MiB", b as f64 / (1u64 << 20) as f64)
+    } else if b >= 1 << 10 {
+        format!("{:.2} KiB", b as f64 / 1024.0)
+    } else {
+        format!("{b} B")
+    }
 }

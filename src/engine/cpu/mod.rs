@@ -297,6 +297,50 @@ impl<T: Real> CpuEngine<T> {
     }
 }
 
+impl<T: Real> CpuEngine<T> {
+    /// Runs `steps` steps timing each pass (or fused kernel), summed over the steps, in the
+    /// order a step first runs them (`motes bench --profile`); the finite check is timed as
+    /// `check_finite`.
+    pub fn profile(&mut self, steps: u64) -> Result<crate::engine::gpu::Profile> {
+        let mut totals: Vec<(String, f64)> = Vec::new();
+        let mut add = |name: String, secs: f64| match totals.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, t)) => *t += secs,
+            None => totals.push((name, secs)),
+        };
+        for _ in 0..steps {
+            for i in 0..self.sequence.len() {
+                let pass = self.sequence[i];
+                if pass == Pass::CheckFinite {
+                    continue;
+                }
+                let start = std::time::Instant::now();
+                self.run_pass(pass)?;
+                add(pass.entry_point(), start.elapsed().as_secs_f64());
+            }
+            self.step += 1;
+            let start = std::time::Instant::now();
+            let bad = check_finite(&self.particles);
+            add(
+                Pass::CheckFinite.entry_point(),
+                start.elapsed().as_secs_f64(),
+            );
+            if let Some(id) = bad {
+                let p: Particle = self.particles[id as usize].cast();
+                return Err(Error::NonFinite {
+                    step: self.step,
+                    particle: id,
+                    position: p.position,
+                    velocity: p.velocity,
+                });
+            }
+        }
+        Ok(crate::engine::gpu::Profile {
+            kernels: totals,
+            source: "wall clock around each pass",
+        })
+    }
+}
+
 impl<T: Real> Engine for CpuEngine<T> {
     fn backend(&self) -> String {
         if T::NAME == "f32" {

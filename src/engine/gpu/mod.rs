@@ -319,6 +319,107 @@ impl GpuEngine {
         current
     }
 
+    /// Runs `steps` steps one kernel per compute pass and returns the time each kernel took,
+    /// summed over the steps, in the order the step first runs them (`motes bench
+    /// --profile`). With `Features::TIMESTAMP_QUERY` the times are the GPU's own timestamps
+    /// at the start and end of each kernel's pass; without it, each kernel is submitted alone
+    /// and waited for, so its time includes a submission's fixed cost.
+    pub fn profile(&mut self, steps: u64) -> Result<Profile> {
+        let timestamps = self
+            .ctx
+            .device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY);
+        let mut totals: Vec<(String, f64)> = Vec::new();
+        let mut add = |name: String, secs: f64| match totals.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, t)) => *t += secs,
+            None => totals.push((name, secs)),
+        };
+        let kernels = self.sequence.len() as u32;
+        let per_submit = if timestamps {
+            (wgpu::QUERY_SET_MAX_QUERIES / 2).min(kernels).max(1)
+        } else {
+            1
+        };
+        let query_set = timestamps.then(|| {
+            self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("motes.profile"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2 * per_submit,
+            })
+        });
+        let resolve = timestamps.then(|| {
+            self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("motes.profile.resolve"),
+                size: 16 * per_submit as u64,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        });
+        let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        for _ in 0..steps {
+            let base = (self.step + 1).min(u32::MAX as u64) as u32;
+            self.ctx.queue.write_buffer(
+                &self.buffers[&Buffer::Status],
+                std::mem::offset_of!(Status, base_step) as u64,
+                bytemuck::bytes_of(&base),
+            );
+            let sequence = self.sequence.clone();
+            for chunk in sequence.chunks(per_submit as usize) {
+                let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+                let mut current = self.current;
+                for (k, &i) in chunk.iter().enumerate() {
+                    let p = &self.pipelines[i];
+                    let writes = query_set
+                        .as_ref()
+                        .map(|q| wgpu::ComputePassTimestampWrites {
+                            query_set: q,
+                            beginning_of_pass_write_index: Some(2 * k as u32),
+                            end_of_pass_write_index: Some(2 * k as u32 + 1),
+                        });
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("motes.profile"),
+                        timestamp_writes: writes,
+                    });
+                    self.dispatch(&mut pass, p, current, 0);
+                    drop(pass);
+                    if p.swaps {
+                        current = 1 - current;
+                    }
+                }
+                self.current = current;
+                if let (Some(q), Some(r)) = (&query_set, &resolve) {
+                    encoder.resolve_query_set(q, 0..2 * chunk.len() as u32, r, 0);
+                    self.ctx.queue.submit([encoder.finish()]);
+                    let bytes = self.ctx.read_buffer(r, 16 * chunk.len() as u64)?;
+                    let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
+                    for (k, &i) in chunk.iter().enumerate() {
+                        let dt = ticks[2 * k + 1].saturating_sub(ticks[2 * k]) as f64 * period;
+                        add(self.pipelines[i].pass.entry_point(), dt);
+                    }
+                } else {
+                    let start = std::time::Instant::now();
+                    self.ctx.queue.submit([encoder.finish()]);
+                    self.ctx.wait()?;
+                    add(
+                        self.pipelines[chunk[0]].pass.entry_point(),
+                        start.elapsed().as_secs_f64(),
+                    );
+                }
+            }
+            self.step += 1;
+        }
+        self.finish()?;
+        Ok(Profile {
+            kernels: totals,
+            source: if timestamps {
+                "GPU timestamp queries"
+            } else {
+                "wall clock, each kernel submitted alone and waited for (no timestamp queries on this adapter)"
+            },
+        })
+    }
+
     /// Records and submits `steps` steps without waiting or checking (for rendering between
     /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
     pub fn submit_steps(&mut self, steps: u64) {
@@ -476,4 +577,12 @@ impl Engine for GpuEngine {
             max_iterations: s.max_iterations,
         }))
     }
+}
+
+/// Where a step's time goes: each kernel's total over the profiled steps, in seconds.
+#[derive(Clone, Debug)]
+pub struct Profile {
+    pub kernels: Vec<(String, f64)>,
+    /// How the times were taken.
+    pub source: &'static str,
 }
