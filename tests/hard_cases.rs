@@ -439,10 +439,13 @@ fn bounce_energy_gains(make: MakeEngine, scene: &Scene, bounces: usize) -> Resul
                 "bounce {b}: moving away from the plane before the crossing"
             ));
         }
+        // Five steps carry it through the crossing predicted 3 to 4 steps ahead (one readback
+        // instead of one a step); then one at a time if it has not bounced yet.
         let mut steps = 0;
         loop {
-            engine.step(1).map_err(|e| e.to_string())?;
-            steps += 1;
+            let k = if steps == 0 { 5 } else { 1 };
+            engine.step(k).map_err(|e| e.to_string())?;
+            steps += k;
             state = engine.particles().map_err(|e| e.to_string())?[0];
             if n.dot(v(&state)) > 0.0 {
                 break;

@@ -540,13 +540,16 @@ fn implicit_runs_are_bit_identical() {
         .dt(1.0 / 60.0)
         .integrator(Integrator::ImplicitEuler)
         .gravity(Vec3::new(0.0, -9.81, 0.0));
+    // Conditioned for CG at 1/60 s (h^2 k / m = 0.03), with velocities to solve for.
     for i in 0..n {
-        let mut p = ParticleInit::new(Vec3::new(i as f32 * 0.01, 0.0, 0.0), 0.01);
+        let wobble = Vec3::new(0.0, ((i * 7919) % 13) as f32 * 0.1, 0.0);
+        let mut p =
+            ParticleInit::new(Vec3::new(i as f32 * 0.1, 0.0, 0.0), 1.0).with_velocity(wobble);
         p.pinned = i == 0;
         b = b.particle(p);
     }
     for i in 1..n {
-        b = b.spring(Spring::new(i - 1, i, 1.0e4, 0.1));
+        b = b.spring(Spring::new(i - 1, i, 100.0, 0.5));
     }
     let chain = b.build().unwrap();
     let bytes = |e: &mut dyn Engine, steps: u64| {

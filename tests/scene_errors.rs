@@ -500,14 +500,23 @@ fn builder_rejects_bad_values_naming_their_key() {
 
 #[test]
 fn velocity_spread_outside_a_box_group_or_negative_is_rejected() {
-    let grid = "[simulation]\ndt = 0.01\n[[particles]]\ngrid = { origin = [0.0, 0.0, 0.0], u = [1.0, 0.0, 0.0], v = [0.0, 0.0, 1.0], nu = 2, nv = 2 }\nmass = 1.0\nvelocity_spread = [1.0, 1.0, 1.0]\n";
-    let e = motes::scene::file::parse(grid, "bad.toml")
+    let explicit = "[simulation]\ndt = 0.01\n[[particles]]\npositions = [[0.0, 0.0, 0.0]]\nmass = 1.0\nvelocity_spread = [1.0, 1.0, 1.0]\n";
+    let e = motes::scene::file::parse(explicit, "bad.toml")
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("`particles[0].velocity_spread`") && e.contains("box"),
+        e.contains("`particles[0].velocity_spread`")
+            && e.contains("only a `box` or `grid` group draws random velocities"),
         "{e}"
     );
+    // A grid draws them: each component within velocity +- spread, and not all equal.
+    let grid = "[simulation]\ndt = 0.01\n[[particles]]\ngrid = { origin = [0.0, 0.0, 0.0], u = [1.0, 0.0, 0.0], v = [0.0, 0.0, 1.0], nu = 3, nv = 3 }\nmass = 1.0\nvelocity = [2.0, 0.0, 0.0]\nvelocity_spread = [0.5, 0.25, 0.0]\n";
+    let scene = motes::scene::file::parse(grid, "grid.toml").expect("a grid with a spread");
+    let v: Vec<glam::Vec3> = scene.particles.iter().map(|p| p.velocity).collect();
+    assert!(v
+        .iter()
+        .all(|v| (v.x - 2.0).abs() <= 0.5 && v.y.abs() <= 0.25 && v.z == 0.0));
+    assert!(v.windows(2).any(|w| w[0] != w[1]), "{v:?}");
     let negative = "[simulation]\ndt = 0.01\n[[particles]]\nbox = { min = [0.0, 0.0, 0.0], max = [1.0, 1.0, 1.0], count = 3 }\nmass = 1.0\nvelocity_spread = [1.0, -1.0, 1.0]\n";
     let e = motes::scene::file::parse(negative, "bad.toml")
         .unwrap_err()
