@@ -372,9 +372,10 @@ pub fn long_run(make: MakeEngine) {
     }
 }
 
-/// Restitution never adds energy: an elastic ball (r = 1) bouncing a thousand times on the
-/// ground and on a plane whose normal is 20 degrees off the axes (gravity along its normal),
-/// and for 20 s bouncing down a 20 degree slope; every integrator. Each bounce is caught
+/// Restitution never adds energy: an elastic ball (r = 1) dropped from 0.2 m bouncing a
+/// thousand times (250 on the GPU) on the ground and on a plane whose normal is 20 degrees
+/// off the axes (gravity along its normal), and 31 times down a 20 degree slope;
+/// every integrator. Each bounce is caught
 /// between two readbacks a few steps apart (the next crossing is predicted from the state),
 /// and the energy after it may not exceed the energy before, up to the rounding of the
 /// energy itself. The energy is the one each integrator conserves exactly in free flight under
@@ -387,10 +388,18 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
     let oblique = Vec3::new(tilt.sin() * 0.6, tilt.cos(), tilt.sin() * 0.8);
     let slope = Vec3::new(tilt.sin(), tilt.cos(), 0.0);
     let g = base.gravity.unwrap().length();
-    // (plane normal, gravity, bounces)
+    // (plane normal, gravity, bounces). The GPU engine gets 250 bounces on each plane: a
+    // bounce is 404 steps, a step one to five dispatches, and on a software adapter each
+    // dispatch has a fixed cost of tens of microseconds (1,000 bounces on both planes took 284 s
+    // on lavapipe). The CPU engine runs the full thousand.
+    let bounces = if std::ptr::fn_addr_eq(make, gpu as MakeEngine) {
+        250
+    } else {
+        1000
+    };
     let cases = [
-        ("ground", Vec3::Y, Vec3::new(0.0, -g, 0.0), 1000),
-        ("oblique plane", oblique, -g * oblique, 1000),
+        ("ground", Vec3::Y, Vec3::new(0.0, -g, 0.0), bounces),
+        ("oblique plane", oblique, -g * oblique, bounces),
         ("20 degree slope", slope, Vec3::new(0.0, -g, 0.0), 31),
     ];
     for (name, normal, gravity, bounces) in cases {
@@ -399,10 +408,10 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
             s.integrator = integrator;
             s.planes[0].normal = normal;
             s.gravity = Some(gravity);
-            let worst = bounce_energy_gains(make, &s, bounces)
+            let (worst, gain) = bounce_energy_gains(make, &s, bounces)
                 .unwrap_or_else(|e| panic!("{name}, {}: {e}", integrator.name()));
             eprintln!(
-                "restitution, {name}, {}: largest gain beyond rounding {worst:+e} J/kg",
+                "restitution, {name}, {}: largest energy change of a bounce {gain:+.3e} J/kg, {worst:+.3e} beyond its rounding allowance",
                 integrator.name()
             );
             assert!(worst <= 0.0, "{name}, {}: {worst}", integrator.name());
@@ -411,8 +420,13 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
 }
 
 /// Steps `scene` (one particle over one plane) through `bounces` bounces and returns the
-/// largest energy gain of a bounce beyond its allowance (<= 0 when none gained).
-fn bounce_energy_gains(make: MakeEngine, scene: &Scene, bounces: usize) -> Result<f64, String> {
+/// largest energy gain of a bounce beyond its allowance (<= 0 when none gained) and the
+/// largest change itself.
+fn bounce_energy_gains(
+    make: MakeEngine,
+    scene: &Scene,
+    bounces: usize,
+) -> Result<(f64, f64), String> {
     let plane = scene.planes[0];
     let n = plane.normal.normalize().as_dvec3();
     let c = n.dot(plane.point.as_dvec3());
@@ -424,6 +438,7 @@ fn bounce_energy_gains(make: MakeEngine, scene: &Scene, bounces: usize) -> Resul
     let mut engine = make(scene);
     let mut state = scene.initial_particles()[0];
     let mut worst = f64::NEG_INFINITY;
+    let mut largest_gain = f64::NEG_INFINITY;
     for b in 0..bounces {
         // Time to the crossing: d + v_n t + a_n t^2 / 2 = 0.
         let d = n.dot(x(&state)) - c;
@@ -461,7 +476,9 @@ fn bounce_energy_gains(make: MakeEngine, scene: &Scene, bounces: usize) -> Resul
         let speed2 = v(&before).length_squared().max(v(&state).length_squared());
         let allowance =
             rounding_floor(steps + 2, 2.0 * (speed2 + a.length() * x(&before).length()));
-        worst = worst.max(energy(&state) - energy(&before) - allowance);
+        let gain = energy(&state) - energy(&before);
+        largest_gain = largest_gain.max(gain);
+        worst = worst.max(gain - allowance);
         if worst > 0.0 {
             return Err(format!(
                 "bounce {b}: energy {} after {} (allowed {allowance:e} more)",
@@ -470,7 +487,7 @@ fn bounce_energy_gains(make: MakeEngine, scene: &Scene, bounces: usize) -> Resul
             ));
         }
     }
-    Ok(worst)
+    Ok((worst, largest_gain))
 }
 
 /// A resting stack: a spring chain dropped onto the floor settles with no particle below the
