@@ -97,6 +97,7 @@ pub struct Plane<T = f32> {
 impl<T: Real> Plane<T> {
     /// Signed distance N.x - c of `x` from the plane (> 0 outside). Twin of `plane_depth` in
     /// `shaders/common.wgsl`, in the same order of operations.
+    #[inline(always)]
     pub fn depth(&self, x: [T; 3]) -> T {
         let n = self.normal;
         n[0] * x[0] + n[1] * x[1] + n[2] * x[2] - self.offset
@@ -104,6 +105,7 @@ impl<T: Real> Plane<T> {
 
     /// The contact band at `x` (see [`CONTACT_BAND`]), in units of the float type's own
     /// epsilon. Twin of the band in `plane_touches` in WGSL.
+    #[inline(always)]
     pub fn band(&self, x: [T; 3]) -> T {
         T::from_f32(CONTACT_BAND)
             * T::EPSILON
@@ -112,6 +114,7 @@ impl<T: Real> Plane<T> {
 
     /// A particle at `x` touches the plane: on it (within the contact band) or past it. The
     /// collision response acts on these.
+    #[inline(always)]
     pub fn touches(&self, x: [T; 3]) -> bool {
         self.depth(x) <= self.band(x)
     }
@@ -121,6 +124,7 @@ impl<T: Real> Plane<T> {
     /// takes past the plane is free flight (the crossing is the collision response's, after
     /// the step), not contact; cancelling gravity there would take speed out of every bounce
     /// of a multi-stage method.
+    #[inline(always)]
     pub fn in_contact(&self, x: [T; 3]) -> bool {
         self.depth(x).abs() <= self.band(x)
     }

@@ -32,6 +32,7 @@ pub struct Tables<'a, T: Real> {
 }
 
 /// The stage's force on particle i, its terms summed from zero in plan order.
+#[inline(always)]
 fn stage_force<T: Real>(t: &Tables<T>, terms: Terms, input: &[Particle<T>], i: usize) -> V3<T> {
     let p = &input[i];
     let mut f = V3::zero();

@@ -40,6 +40,7 @@ pub fn accumulate_gravity<T: Real>(
 }
 
 /// One particle's [`accumulate_gravity`] (`gravity_force` in WGSL).
+#[inline(always)]
 pub fn gravity_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
     f + p.mass * v3(params.gravity)
 }
@@ -57,6 +58,7 @@ pub fn accumulate_attractors<T: Real>(
 }
 
 /// One particle's [`accumulate_attractors`] (`attractor_force` in WGSL).
+#[inline(always)]
 pub fn attractor_force<T: Real>(attractors: &[Attractor<T>], p: &Particle<T>, f: V3<T>) -> V3<T> {
     let mut total = f;
     for a in attractors {
@@ -83,6 +85,7 @@ pub fn accumulate_drag<T: Real>(
 }
 
 /// One particle's [`accumulate_drag`] (`drag_force` in WGSL).
+#[inline(always)]
 pub fn drag_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
     f + params.drag_kd * (v3(params.wind) - v3(p.velocity))
 }
@@ -90,6 +93,7 @@ pub fn drag_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<
 /// The damped Hooke force on `me` from one spring to `other`,
 /// -(ks (|d| - d0) + kd d'.d/|d|) d/|d| with d = x_me - x_other, d' = v_me - v_other; seen from
 /// the other end the same formula gives exactly its negation. A zero-length spring gives none.
+#[inline(always)]
 pub fn spring_force<T: Real>(e: &SpringEntry<T>, me: &Particle<T>, other: &Particle<T>) -> V3<T> {
     let d = v3(me.position) - v3(other.position);
     let len = d.dot(d).sqrt();
@@ -117,6 +121,7 @@ pub fn accumulate_springs<T: Real>(
 
 /// One particle's [`accumulate_springs`] (`spring_force` in WGSL): its CSR row's springs, in
 /// order, the other ends read from `particles`.
+#[inline(always)]
 pub fn springs_force<T: Real>(
     offsets: &[u32],
     entries: &[SpringEntry<T>],
@@ -159,6 +164,7 @@ pub fn apply_plane_contact<T: Real>(
 /// one wall leaves it pressing into the other), later rounds: a touching plane other than the
 /// last one handled that the force still presses into has the force cut to the line where the
 /// two planes meet, which leaves no component into either (up to [`RESOLVE_ROUNDS`] in all).
+#[inline(always)]
 pub fn contact_force<T: Real>(
     params: &Params<T>,
     planes: &[Plane<T>],
@@ -206,6 +212,7 @@ pub fn contact_force<T: Real>(
 }
 
 /// One plane's contact on one particle's accumulated force (see [`apply_plane_contact`]).
+#[inline(always)]
 pub fn plane_contact_force<T: Real>(
     params: &Params<T>,
     plane: &Plane<T>,
@@ -280,6 +287,7 @@ pub fn integrate<T: Real>(
 
 /// One particle's stage update (see [`integrate`]); the twin of `integrate.wgsl`'s entry
 /// points.
+#[inline(always)]
 pub fn integrate_particle<T: Real>(
     stage: Stage,
     dt: T,
@@ -394,6 +402,7 @@ pub fn resolve_plane_collisions<T: Real>(
 
 /// Reflects v's normal component about one plane with the energy correction of
 /// [`resolve_plane_collisions`] (or zeroes it below the rest speed).
+#[inline(always)]
 fn respond<T: Real>(
     rest_speed: T,
     lag: T,
@@ -428,6 +437,7 @@ fn respond<T: Real>(
 }
 
 /// One particle's collision response (see [`resolve_plane_collisions`]).
+#[inline(always)]
 pub fn resolve_particle<T: Real>(
     rest_speed: T,
     lag: T,
