@@ -120,6 +120,14 @@ fn contact_band_covers_the_projection_residual() {
         let on = x - plane.depth(x.to_array()) * n;
         let unit = f32::EPSILON * (on.x.abs() + on.y.abs() + on.z.abs() + plane.offset.abs());
         worst = worst.max(plane.depth(on.to_array()).abs() / unit);
+        // The engine's band is that formula, to its rounding: the residual is inside it.
+        let band = plane.band(on.to_array());
+        assert!(
+            (band - CONTACT_BAND * unit).abs() <= 4.0 * f32::EPSILON * band,
+            "band {band} at {on}, expected {}",
+            CONTACT_BAND * unit
+        );
+        assert!(plane.touches(on.to_array()) && plane.in_contact(on.to_array()));
     }
     eprintln!("worst residual after projection: {worst} EPSILON (|x|_1 + |c|)");
     assert!(

@@ -434,11 +434,14 @@ pub fn softened_and_min_distance_attractor(make: MakeEngine) {
     att.min_distance = 0.1;
     let inside = Vec3::new(0.05, 0.0, 0.0);
     let outside = Vec3::new(0.0, 0.3, 0.4);
+    // Exactly at min_distance (|S - x|^2 == min_distance^2 in f32): no force either.
+    let boundary = Vec3::new(0.0, 0.0, 0.1);
     let scene = Scene::builder()
         .dt(dt)
         .integrator(Integrator::Euler)
         .particle(ParticleInit::new(inside, 1.0))
         .particle(ParticleInit::new(outside, 2.0))
+        .particle(ParticleInit::new(boundary, 1.0))
         .attractor(att)
         .build()
         .unwrap();
@@ -451,6 +454,11 @@ pub fn softened_and_min_distance_attractor(make: MakeEngine) {
         "inside min_distance: no force"
     );
     assert_eq!(Vec3::from_array(s[0].velocity), Vec3::ZERO);
+    assert_eq!(
+        Vec3::from_array(s[2].velocity),
+        Vec3::ZERO,
+        "at min_distance exactly: no force"
+    );
     // Euler: v1 = dt a, a = G M (S - x) / (|S - x|^2 + eps^2)^{3/2}.
     let r2 = outside.length_squared() as f64;
     let a = -(outside.as_dvec3()) * gm as f64 / (r2 + (eps * eps) as f64).powf(1.5);
@@ -746,6 +754,7 @@ pub fn pinned_particles_never_move(make: MakeEngine) {
         [[particles]]
         grid = { origin = [0.0, 1.0, 0.0], u = [0.1, 0.0, 0.0], v = [0.0, 0.0, 0.1], nu = 6, nv = 5 }
         mass = 0.02
+        velocity = [0.3, 0.0, 0.0]
         springs = { ks = 100.0, kd = 0.2, shear = true }
         pinned = [[0, 0], [5, 0]]
         [gravity]
@@ -756,6 +765,14 @@ pub fn pinned_particles_never_move(make: MakeEngine) {
     "#;
     let scene = motes::scene::file::parse(text, "pinned.toml").unwrap();
     let before = scene.initial_particles();
+    // A pinned particle's velocity is zeroed at load, the group's velocity notwithstanding.
+    for id in [0usize, 5] {
+        assert_eq!(
+            before[id].velocity, [0.0; 3],
+            "pinned particle {id} moves at load"
+        );
+    }
+    assert_eq!(before[1].velocity, [0.3, 0.0, 0.0]);
     let mut engine = make(&scene);
     engine.step(800).unwrap();
     let after = engine.particles().unwrap();
