@@ -106,3 +106,45 @@ fn jelly_bounds() {
         s.omega_block
     );
 }
+
+/// Implicit Euler takes springs and drag implicitly but attractors through its right-hand
+/// side: on the lecture's skip rule alone (min_distance 1e-3, G M = 1) its limit is symplectic
+/// Euler's 2 / omega_a, omega_a = sqrt(G M / r^3), and the warning does not offer
+/// `implicit_euler` as the fix; on the stiff curtain (springs only) it is unconditional.
+#[test]
+fn implicit_euler_takes_attractors_explicitly() {
+    use motes::study::stability::Limit;
+    use motes::Integrator;
+    let hard = |name: &str| {
+        motes::scene::file::load(std::path::Path::new(&format!(
+            "{}/examples/hard/{name}",
+            env!("CARGO_MANIFEST_DIR")
+        )))
+        .unwrap()
+    };
+    let mut skip = hard("through_the_centre_skip.toml");
+    let advice = advise(&skip);
+    let a = &skip.attractors[0];
+    let r = (a.min_distance.max(a.softening)) as f64;
+    let omega = ((a.g_const * a.mass) as f64 / r.powi(3)).sqrt();
+    match advice.limit(Integrator::ImplicitEuler) {
+        Limit::Dt(h) => assert!(
+            (h - 2.0 / omega).abs() <= 1e-12 * h,
+            "{h} vs {}",
+            2.0 / omega
+        ),
+        other => panic!("implicit Euler with an attractor: {other:?}"),
+    }
+    let warning = advice.warning(&skip, 1).expect("flagged");
+    assert!(!warning.contains("implicit_euler"), "{warning}");
+    skip.integrator = Integrator::ImplicitEuler;
+    assert!(
+        advise(&skip).warning(&skip, 1).is_some(),
+        "flagged under implicit Euler too"
+    );
+    let cloth = hard("stiff_cloth.toml");
+    assert_eq!(
+        advise(&cloth).limit(Integrator::ImplicitEuler),
+        Limit::Unconditional
+    );
+}

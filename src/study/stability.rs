@@ -39,7 +39,8 @@
 //!   unstable on any undamped oscillation and stable only with enough damping (explicit Euler
 //!   h < 2 zeta / omega for an under-damped spring);
 //! * implicit Euler: unconditionally stable (its amplification 1 / (1 - h lambda) is below 1
-//!   in the whole left half-plane).
+//!   in the whole left half-plane) for the springs and drag it takes implicitly; attractors
+//!   enter its right-hand side explicitly, and for them it is symplectic Euler (h omega_a < 2).
 //!
 //! The scene's limit for an integrator is the smallest over its particles, each taken at both
 //! c_low and c_high (damping helps explicit Euler and midpoint and costs symplectic Euler).
@@ -396,11 +397,23 @@ fn rate_limit(integrator: Integrator, omega: f64, c: f64) -> Option<f64> {
 impl Advice {
     /// The largest stable dt of `integrator` for the scene.
     pub fn limit(&self, integrator: Integrator) -> Limit {
-        if integrator == Integrator::ImplicitEuler {
-            return Limit::Unconditional;
-        }
         if self.attractors.iter().any(|a| a.omega.is_none()) {
             return Limit::Unbounded;
+        }
+        if integrator == Integrator::ImplicitEuler {
+            // Springs and drag are taken implicitly, but attractors enter through f0 alone:
+            // for them the step is symplectic Euler's (v1 = v0 + h a(x0), x1 = x0 + h v1),
+            // stable while h omega_a < 2.
+            let omega2: f64 = self
+                .attractors
+                .iter()
+                .map(|a| a.omega.map_or(0.0, |o| o * o))
+                .sum();
+            return if omega2 > 0.0 {
+                Limit::Dt(2.0 / omega2.sqrt())
+            } else {
+                Limit::Unconditional
+            };
         }
         let mut best = f64::INFINITY;
         // An oscillation at omega damped anywhere between c_low and c_high: the integrator
@@ -448,17 +461,28 @@ impl Advice {
             format!("dt = {} s", scene.dt)
         };
         let what = self.stiffest_text(h);
+        // Implicit Euler is a fix only where it takes the stiffness (springs and drag, not
+        // attractors).
+        let implicit_helps = if scene.integrator != Integrator::ImplicitEuler
+            && self.limit(Integrator::ImplicitEuler).allows(h)
+        {
+            "integrator = \"implicit_euler\", or "
+        } else {
+            ""
+        };
         Some(match limit {
             Limit::Dt(limit) => {
                 let n = (scene.dt as f64 / limit).floor() + 1.0;
                 format!(
-                    "{step} exceeds {}'s stable step {limit:.3e} s for this scene ({what}): use dt <= {limit:.3e}, integrator = \"implicit_euler\", or substeps = {n} (or \"auto\")",
-                    scene.integrator.name()
+                    "{step} exceeds {}'s stable step {limit:.3e} s for this scene ({what}): use dt <= {limit:.3e}, {}substeps = {n} (or \"auto\")",
+                    scene.integrator.name(),
+                    implicit_helps
                 )
             }
             Limit::Never => format!(
-                "{} is unstable on this scene at any dt ({what}: an undamped oscillation); use integrator = \"symplectic_euler\", \"rk4\" or \"implicit_euler\", or more damping",
-                scene.integrator.name()
+                "{} is unstable on this scene at any dt ({what}: an undamped oscillation); use integrator = \"symplectic_euler\", \"rk4\"{}, or more damping",
+                scene.integrator.name(),
+                if implicit_helps.is_empty() { "" } else { " or \"implicit_euler\"" }
             ),
             Limit::Unbounded => {
                 let a = self.attractors.iter().find(|a| a.omega.is_none()).unwrap();
