@@ -572,6 +572,8 @@ pub fn far_from_origin(make: MakeEngine) {
     }
 }
 
+static GPU_CASES: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 macro_rules! both {
     ($($name:ident),* $(,)?) => {
         mod on_cpu {
@@ -581,6 +583,13 @@ macro_rules! both {
             $(
                 #[test]
                 fn $name() {
+                    // One GPU case at a time: on GL, wgpu holds the one EGL context for the
+                    // whole of a submission, and a long one (the box: 256 steps of 100,000
+                    // particles) makes another thread's wait for it time out ("Could not lock
+                    // adapter context"). The CPU cases still run beside them.
+                    let _one_at_a_time = super::GPU_CASES
+                        .lock()
+                        .unwrap_or_else(|poisoned| poisoned.into_inner());
                     if super::gpu_context().is_none() {
                         return;
                     }
