@@ -771,6 +771,11 @@ pub fn pinned_particles_never_move(make: MakeEngine) {
             before[id].velocity, [0.0; 3],
             "pinned particle {id} moves at load"
         );
+        assert_eq!(
+            scene.particles[id].velocity,
+            Vec3::ZERO,
+            "the scene says it moves"
+        );
     }
     assert_eq!(before[1].velocity, [0.3, 0.0, 0.0]);
     let mut engine = make(&scene);
