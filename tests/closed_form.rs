@@ -237,3 +237,54 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
         );
     }
 }
+
+/// Coulomb friction's direction, one symplectic Euler step on a 30 degree incline (k_f = 0.2,
+/// below tan 30 = 0.577, so it slides), both of the friction clamp's sliding cases:
+/// * from rest, the friction opposes the tangential force: a = g (sin t - k_f cos t) down the
+///   fall line;
+/// * moving across the slope at 0.1 m/s (velocity at right angles to the fall line), it
+///   opposes the velocity, whatever the tangential force: a = g sin t down the fall line and
+///   -k_f g cos t along the velocity.
+///
+/// The expected v1 = v0 + h a is formed in f64; the engine's f32 arithmetic is a dozen
+/// operations on values of size g, so 1e-5 m/s at h = 0.01 s bounds its rounding by far
+/// (the alternatives these exclude differ by 1e-3 m/s or more).
+#[test]
+fn friction_opposes_the_tangential_force_at_rest_and_the_velocity_when_sliding() {
+    use glam::{DVec3, Vec3};
+    use motes::scene::{Integrator, ParticleInit, Plane};
+    use motes::Engine;
+    let (t, kf, g, h) = (30f64.to_radians(), 0.2f64, 9.81f64, 0.01f64);
+    let n = DVec3::new(-t.sin(), t.cos(), 0.0);
+    let down = DVec3::new(-t.cos(), -t.sin(), 0.0); // the fall line, in the plane
+    for (v0, name) in [
+        (DVec3::ZERO, "from rest"),
+        (DVec3::new(0.0, 0.0, 0.1), "across"),
+    ] {
+        let scene = motes::Scene::builder()
+            .dt(h as f32)
+            .integrator(Integrator::SymplecticEuler)
+            .particle(ParticleInit::new(Vec3::ZERO, 1.0).with_velocity(v0.as_vec3()))
+            .gravity(Vec3::new(0.0, -g as f32, 0.0))
+            .plane(
+                Plane::new(Vec3::ZERO, n.as_vec3())
+                    .with_friction(kf as f32)
+                    .with_restitution(0.0),
+            )
+            .build()
+            .unwrap();
+        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        engine.step(1).unwrap();
+        let v1 = Vec3::from_array(engine.particles().unwrap()[0].velocity).as_dvec3();
+        let a = if v0 == DVec3::ZERO {
+            g * (t.sin() - kf * t.cos()) * down
+        } else {
+            g * t.sin() * down - kf * g * t.cos() * v0.normalize()
+        };
+        let expected = v0 + h * a;
+        assert!(
+            (v1 - expected).length() <= 1e-5,
+            "{name}: v1 = {v1}, expected {expected}"
+        );
+    }
+}
