@@ -288,3 +288,36 @@ fn friction_opposes_the_tangential_force_at_rest_and_the_velocity_when_sliding()
         );
     }
 }
+
+/// Restitution without gravity (nothing lifts the particle, so the crossing speed is the
+/// normal speed itself): a particle at 2 m/s into a tilted plane with r = 0.5 leaves at
+/// 1 m/s along the normal, its tangential velocity untouched, for every integrator. f32
+/// rounding of the reflection is a few ulps of 2 m/s.
+#[test]
+fn restitution_without_gravity_reflects_r_times_the_normal_speed() {
+    use glam::Vec3;
+    use motes::scene::{Integrator, ParticleInit, Plane};
+    use motes::Engine;
+    let n = Vec3::new(0.3, 1.0, -0.2).normalize();
+    let t = n.cross(Vec3::X).normalize();
+    let v0 = -2.0 * n + 0.7 * t;
+    for integrator in Integrator::ALL {
+        let scene = motes::Scene::builder()
+            .dt(1e-3)
+            .integrator(integrator)
+            .particle(ParticleInit::new(0.0005 * n, 1.0).with_velocity(v0))
+            .plane(Plane::new(Vec3::ZERO, n).with_restitution(0.5))
+            .build()
+            .unwrap();
+        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        engine.step(1).unwrap();
+        let v1 = Vec3::from_array(engine.particles().unwrap()[0].velocity);
+        let (vn, vt) = (v1.dot(n), v1 - v1.dot(n) * n);
+        let ulps = 8.0 * f32::EPSILON * 2.0;
+        assert!(
+            (vn - 1.0).abs() <= ulps && (vt - 0.7 * t).length() <= ulps,
+            "{}: v1 = {v1}, normal {vn}, expected 1 and the tangential 0.7 t",
+            integrator.name()
+        );
+    }
+}
