@@ -302,10 +302,9 @@ impl<T: Real> CpuEngine<T> {
     /// order a step first runs them (`motes bench --profile`); the finite check is timed as
     /// `check_finite`.
     pub fn profile(&mut self, steps: u64) -> Result<crate::engine::gpu::Profile> {
-        let mut totals: Vec<(String, f64)> = Vec::new();
-        let mut add = |name: String, secs: f64| match totals.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, t)) => *t += secs,
-            None => totals.push((name, secs)),
+        let mut profile = crate::engine::gpu::Profile {
+            kernels: Vec::new(),
+            source: "wall clock around each pass",
         };
         for _ in 0..steps {
             for i in 0..self.sequence.len() {
@@ -315,29 +314,31 @@ impl<T: Real> CpuEngine<T> {
                 }
                 let start = std::time::Instant::now();
                 self.run_pass(pass)?;
-                add(pass.entry_point(), start.elapsed().as_secs_f64());
+                profile.add(pass.entry_point(), start.elapsed().as_secs_f64());
             }
             self.step += 1;
             let start = std::time::Instant::now();
             let bad = check_finite(&self.particles);
-            add(
+            profile.add(
                 Pass::CheckFinite.entry_point(),
                 start.elapsed().as_secs_f64(),
             );
             if let Some(id) = bad {
-                let p: Particle = self.particles[id as usize].cast();
-                return Err(Error::NonFinite {
-                    step: self.step,
-                    particle: id,
-                    position: p.position,
-                    velocity: p.velocity,
-                });
+                return Err(self.non_finite(id));
             }
         }
-        Ok(crate::engine::gpu::Profile {
-            kernels: totals,
-            source: "wall clock around each pass",
-        })
+        Ok(profile)
+    }
+
+    /// The error for particle `id`, found non-finite after the current step.
+    fn non_finite(&self, id: u32) -> Error {
+        let p: Particle = self.particles[id as usize].cast();
+        Error::NonFinite {
+            step: self.step,
+            particle: id,
+            position: p.position,
+            velocity: p.velocity,
+        }
     }
 }
 
@@ -362,13 +363,7 @@ impl<T: Real> Engine for CpuEngine<T> {
             }
             self.step += 1;
             if let Some(id) = check_finite(&self.particles) {
-                let p: Particle = self.particles[id as usize].cast();
-                return Err(Error::NonFinite {
-                    step: self.step,
-                    particle: id,
-                    position: p.position,
-                    velocity: p.velocity,
-                });
+                return Err(self.non_finite(id));
             }
         }
         Ok(())

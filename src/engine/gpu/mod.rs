@@ -330,10 +330,13 @@ impl GpuEngine {
             .device
             .features()
             .contains(wgpu::Features::TIMESTAMP_QUERY);
-        let mut totals: Vec<(String, f64)> = Vec::new();
-        let mut add = |name: String, secs: f64| match totals.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, t)) => *t += secs,
-            None => totals.push((name, secs)),
+        let mut profile = Profile {
+            kernels: Vec::new(),
+            source: if timestamps {
+                "GPU timestamp queries"
+            } else {
+                "wall clock, each kernel submitted alone and waited for (no timestamp queries on this adapter)"
+            },
         };
         let kernels = self.sequence.len() as u32;
         let per_submit = if timestamps {
@@ -357,6 +360,7 @@ impl GpuEngine {
             })
         });
         let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        let sequence = self.sequence.clone();
         for _ in 0..steps {
             let base = (self.step + 1).min(u32::MAX as u64) as u32;
             self.ctx.queue.write_buffer(
@@ -364,7 +368,6 @@ impl GpuEngine {
                 std::mem::offset_of!(Status, base_step) as u64,
                 bytemuck::bytes_of(&base),
             );
-            let sequence = self.sequence.clone();
             for chunk in sequence.chunks(per_submit as usize) {
                 let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
                 let mut current = self.current;
@@ -395,13 +398,13 @@ impl GpuEngine {
                     let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
                     for (k, &i) in chunk.iter().enumerate() {
                         let dt = ticks[2 * k + 1].saturating_sub(ticks[2 * k]) as f64 * period;
-                        add(self.pipelines[i].pass.entry_point(), dt);
+                        profile.add(self.pipelines[i].pass.entry_point(), dt);
                     }
                 } else {
                     let start = std::time::Instant::now();
                     self.ctx.queue.submit([encoder.finish()]);
                     self.ctx.wait()?;
-                    add(
+                    profile.add(
                         self.pipelines[chunk[0]].pass.entry_point(),
                         start.elapsed().as_secs_f64(),
                     );
@@ -410,14 +413,7 @@ impl GpuEngine {
             self.step += 1;
         }
         self.finish()?;
-        Ok(Profile {
-            kernels: totals,
-            source: if timestamps {
-                "GPU timestamp queries"
-            } else {
-                "wall clock, each kernel submitted alone and waited for (no timestamp queries on this adapter)"
-            },
-        })
+        Ok(profile)
     }
 
     /// Records and submits `steps` steps without waiting or checking (for rendering between
@@ -585,4 +581,14 @@ pub struct Profile {
     pub kernels: Vec<(String, f64)>,
     /// How the times were taken.
     pub source: &'static str,
+}
+
+impl Profile {
+    /// Adds `secs` to kernel `name`'s total (a new row, in first-use order).
+    pub fn add(&mut self, name: String, secs: f64) {
+        match self.kernels.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, t)) => *t += secs,
+            None => self.kernels.push((name, secs)),
+        }
+    }
 }
