@@ -166,6 +166,11 @@ fn restitution_cap_keeps_real_bounces_cpu() {
     physics::restitution_cap_keeps_real_bounces(cpu);
 }
 
+#[test]
+fn crease_holds_or_slides_along_its_line_cpu() {
+    physics::crease_holds_or_slides_along_its_line(cpu);
+}
+
 /// One step under a constant force pins each update formula bit for bit on the reference
 /// engine (the GPU engine is held to it by the parity tests): the values below are the
 /// textbook formulas written out in f32 in the engine's order of operations, with

@@ -1387,3 +1387,206 @@ pub fn restitution_cap_keeps_real_bounces(make: MakeEngine) {
         }
     }
 }
+
+/// A V-shaped crease: two planes through `apex` whose normals point into the V and meet along
+/// the unit `line`. Built in a local frame (x across the V, y up out of it, z along the line)
+/// and turned by `turn` into the world.
+#[derive(Clone, Copy)]
+pub struct Crease {
+    pub name: &'static str,
+    /// The walls' angles from horizontal, degrees: wall 0 rises toward -x, wall 1 toward +x
+    /// (the opening is 180 - a0 - a1).
+    pub walls: [f64; 2],
+    pub turn: glam::DQuat,
+    pub apex: DVec3,
+}
+
+impl Crease {
+    pub fn variants() -> Vec<Crease> {
+        let base = Crease {
+            name: "30 degree crease along z",
+            walls: [75.0, 75.0],
+            turn: glam::DQuat::IDENTITY,
+            apex: DVec3::ZERO,
+        };
+        let turned = glam::DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
+        vec![
+            base,
+            Crease {
+                name: "60 degree crease, turned, off the origin",
+                walls: [60.0, 60.0],
+                turn: turned,
+                apex: DVec3::new(1.5, -0.5, 2.0),
+            },
+            Crease {
+                name: "lopsided 60 degree crease (80 and 40 degree walls), turned",
+                walls: [80.0, 40.0],
+                turn: glam::DQuat::from_axis_angle(DVec3::new(-2.0, 0.5, 1.0).normalize(), 2.3),
+                apex: DVec3::new(-3.0, 4.0, 0.5),
+            },
+            Crease {
+                name: "100 degree crease",
+                walls: [40.0, 40.0],
+                turn: glam::DQuat::from_axis_angle(DVec3::X, 0.3),
+                apex: DVec3::new(0.0, 0.25, 0.0),
+            },
+        ]
+    }
+    /// World direction of a local one.
+    pub fn world(&self, local: DVec3) -> DVec3 {
+        self.turn * local
+    }
+    pub fn normals(&self) -> [DVec3; 2] {
+        let [a0, a1] = self.walls.map(f64::to_radians);
+        [
+            self.world(DVec3::new(a0.sin(), a0.cos(), 0.0)),
+            self.world(DVec3::new(-a1.sin(), a1.cos(), 0.0)),
+        ]
+    }
+    pub fn line(&self) -> DVec3 {
+        self.world(DVec3::Z)
+    }
+    pub fn planes(&self, restitution: f32, friction: f32) -> [Plane; 2] {
+        self.normals().map(|n| {
+            Plane::new(self.apex.as_vec3(), n.as_vec3())
+                .with_restitution(restitution)
+                .with_friction(friction)
+        })
+    }
+    /// Local gravity of magnitude g, tilted by `along` (radians) toward -z (down the line)
+    /// and by `across` toward -x in the cross-section, into the world.
+    pub fn gravity(&self, along: f64, across: f64) -> Vec3 {
+        let g = G as f64;
+        let local = DVec3::new(
+            -g * along.cos() * across.sin(),
+            -g * along.cos() * across.cos(),
+            -g * along.sin(),
+        );
+        self.world(local).as_vec3()
+    }
+}
+
+/// A plane that no particle of a crease test reaches (5 m below the apex, tilted so that the
+/// crease's force still presses into it): it must change nothing.
+fn out_of_reach(crease: &Crease) -> Plane {
+    let n = crease.world(DVec3::new(0.0, 1.0, 0.5).normalize());
+    Plane::new(
+        (crease.apex - 5.0 * crease.world(DVec3::Y)).as_vec3(),
+        n.as_vec3(),
+    )
+}
+
+/// The f32 rounding of a position kept on a crease: each step rounds x (ulp of |x|) and the
+/// crease projection rounds it again with the two normals (a few ulps of |x|).
+fn crease_floor(steps: u64, scale: f64) -> f64 {
+    rounding_floor(steps, 8.0 * scale)
+}
+
+/// The acceleration along a crease's line of a particle sliding in it from rest (Coulomb
+/// friction k_f on both walls): the walls push with N_0 n_0 + N_1 n_1 = -m g_perp (g's part
+/// across the line), friction holds back k_f (N_0 + N_1) along the line, and what is left of
+/// g's part along it, if anything, accelerates the particle.
+fn crease_slide(crease: &Crease, g: Vec3, kf: f64) -> f64 {
+    let (g, u) = (g.as_dvec3(), crease.line());
+    let [n0, n1] = crease.normals();
+    let g_line = g.dot(u);
+    let push = -(g - g_line * u);
+    let cos = n0.dot(n1);
+    let (r0, r1) = (n0.dot(push), n1.dot(push));
+    let det = 1.0 - cos * cos;
+    let (f0, f1) = ((r0 - cos * r1) / det, (r1 - cos * r0) / det);
+    assert!(
+        f0 > 0.0 && f1 > 0.0,
+        "{}: gravity presses into both walls",
+        crease.name
+    );
+    g_line.signum() * (g_line.abs() - kf * (f0 + f1)).max(0.0)
+}
+
+/// A particle in a V crease. Released at rest on the crease line, it feels the walls'
+/// reaction and their friction only: with the V level it stays where it is (to rounding) for
+/// every integrator, and with the V tilted by psi it slides along the line as a free particle
+/// under the constant acceleration of [`crease_slide`] would under the same method (the
+/// method's own exact-arithmetic trajectory, `common::reference`), never leaving the line; or,
+/// where friction holds it (k_f = 0.2 holds it in the 30 and 60 degree creases, not in the
+/// 100 degree one), it stays. On every crease shape and orientation, obtuse and acute, with
+/// gravity also tilted across the V (still into both walls), and with a third plane out of
+/// reach that changes nothing.
+pub fn crease_holds_or_slides_along_its_line(make: MakeEngine) {
+    let (dt, steps, chunk) = (1e-3f32, 600u64, 100u64);
+    for crease in Crease::variants() {
+        for (along, across, kf) in [
+            (0.0, 0.0, 0.0),
+            (0.0, 0.15, 0.0),
+            (0.35, 0.0, 0.0),
+            (0.35, -0.2, 0.0),
+            (0.35, 0.0, 0.2),
+            (0.35, 0.1, 0.2),
+        ] {
+            for integrator in Integrator::ALL {
+                let [w0, w1] = crease.planes(0.5, kf as f32);
+                let g = crease.gravity(along, across);
+                let scene = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(ParticleInit::new(crease.apex.as_vec3(), 1.3))
+                    .gravity(g)
+                    .plane(w0)
+                    .plane(w1)
+                    .plane(out_of_reach(&crease))
+                    .build()
+                    .unwrap();
+                let line = crease.line();
+                let a_line = crease_slide(&crease, g, kf);
+                let x0 = Vec3::from_array(scene.initial_particles()[0].position).as_dvec3();
+                let exact = reference::run(
+                    integrator,
+                    dt as f64,
+                    steps,
+                    DVec3::ZERO,
+                    DVec3::ZERO,
+                    |_, _| a_line * DVec3::Z,
+                );
+                let mut engine = make(&scene);
+                let what = format!(
+                    "{}, g tilted {along} along and {across} across, k_f {kf}, {}",
+                    crease.name,
+                    integrator.name()
+                );
+                for c in 1..=steps / chunk {
+                    engine.step(chunk).unwrap();
+                    let n = c * chunk;
+                    let p = engine.particles().unwrap()[0];
+                    let x = Vec3::from_array(p.position).as_dvec3() - x0;
+                    let v = Vec3::from_array(p.velocity).as_dvec3();
+                    let (s_exact, u_exact) = exact[n as usize - 1];
+                    let s = x.dot(line);
+                    let off = (x - s * line).length();
+                    let scale = x0.length() + s_exact.z.abs() + dt as f64 * u_exact.z.abs();
+                    let floor = crease_floor(n, scale);
+                    assert!(
+                        (s - s_exact.z).abs() <= floor,
+                        "{what}: after {n} steps {s} m along the line, the method's own {} (allowed {floor:e})",
+                        s_exact.z
+                    );
+                    assert!(
+                        off <= floor,
+                        "{what}: {off:e} m off the crease line after {n} steps (allowed {floor:e})"
+                    );
+                    let v_floor = rounding_floor(n, 8.0 * (u_exact.z.abs() + G as f64 * dt as f64));
+                    let u = v.dot(line);
+                    assert!(
+                        (u - u_exact.z).abs() <= v_floor,
+                        "{what}: speed along the line {u} after {n} steps, the method's own {} (allowed {v_floor:e})",
+                        u_exact.z
+                    );
+                    let across_speed = (v - u * line).length();
+                    assert!(
+                        across_speed <= v_floor,
+                        "{what}: {across_speed:e} m/s across the line after {n} steps (allowed {v_floor:e})"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -159,54 +159,144 @@ pub fn apply_plane_contact<T: Real>(
     }
 }
 
-/// Every plane's contact on one particle's force: one pass over the planes in order, then, in
-/// a crease (a particle pressed into two planes at an angle, where cancelling the force into
-/// one wall leaves it pressing into the other), later rounds: a touching plane other than the
-/// last one handled that the force still presses into has the force cut to the line where the
-/// two planes meet, which leaves no component into either (up to [`RESOLVE_ROUNDS`] in all).
+/// Feasibility slack of [`contact_support`]: a candidate force may press into a plane by this
+/// fraction of |F| (the projections that form it round at a few f32 epsilons).
+pub const CONE_SLACK: f32 = 1e-5;
+
+/// Normals closer to parallel than this (|n_i x n_j|) make no crease line.
+pub const PARALLEL: f32 = 1e-3;
+
+/// Which planes hold a particle against a force F: the planes it rests on
+/// ([`Plane::in_contact`]) allow any force with N_k.F' >= 0 for each of them, a cone, and the
+/// force they leave is the point of that cone closest to F (the walls push only as hard as
+/// they must; Moreau's projection). That point is F's projection onto the subspace of one
+/// face of the cone: F itself, F with one plane's normal part removed, F's part along the
+/// line where two planes meet, or zero at a corner of three; it is the candidate closest to F
+/// among those that press into no plane (the closest point of a convex set is unique, and
+/// every candidate lies in the cone). Returned as the planes that push, at most two; `Corner`
+/// when the closest is zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Support {
+    Free,
+    One(usize),
+    Two(usize, usize),
+    Corner,
+}
+
+#[inline(always)]
+pub fn contact_support<T: Real>(planes: &[Plane<T>], x: [T; 3], total: V3<T>) -> Support {
+    let slack = T::from_f32(CONE_SLACK) * total.length();
+    let feasible = |f: V3<T>| {
+        planes
+            .iter()
+            .all(|pl| !pl.in_contact(x) || v3(pl.normal).dot(f) >= -slack)
+    };
+    if feasible(total) {
+        return Support::Free;
+    }
+    let mut best: Option<(Support, T)> = None;
+    for (i, pi) in planes.iter().enumerate() {
+        let ni = v3(pi.normal);
+        let fi = ni.dot(total);
+        if !pi.in_contact(x) || fi >= T::ZERO {
+            continue;
+        }
+        let d = fi * fi;
+        if best.is_none_or(|(_, b)| d < b) && feasible(total - fi * ni) {
+            best = Some((Support::One(i), d));
+        }
+    }
+    for (i, pi) in planes.iter().enumerate() {
+        if !pi.in_contact(x) {
+            continue;
+        }
+        for (j, pj) in planes.iter().enumerate().skip(i + 1) {
+            if !pj.in_contact(x) {
+                continue;
+            }
+            let line = v3(pi.normal).cross(v3(pj.normal));
+            let len = line.length();
+            if len <= T::from_f32(PARALLEL) {
+                continue;
+            }
+            let u = line / len;
+            let along = u.dot(total);
+            let d = total.dot(total) - along * along;
+            if best.is_none_or(|(_, b)| d < b) && feasible(along * u) {
+                best = Some((Support::Two(i, j), d));
+            }
+        }
+    }
+    match best {
+        Some((support, d)) if total.dot(total) >= d => support,
+        _ => Support::Corner,
+    }
+}
+
+/// Every plane's contact on one particle's force. The planes that push are found first
+/// ([`contact_support`]); one plane acts as [`plane_contact_force`] says. Two planes meeting
+/// in a crease leave the force's part along their line, F_line = (u.F) u with u = n_i x n_j
+/// / |n_i x n_j|, and push with N_i n_i + N_j n_j = F_line - F (N_i, N_j >= 0 from the 2 x 2
+/// system of the two normals); Coulomb friction then acts along the line as on one plane,
+/// with the limit k_i N_i + k_j N_j and the velocity along the line, and a plane the particle
+/// leaves (n.v > 0) holds back up to m (n.v) / dt less. At a corner of three or more planes
+/// the force is cancelled whole.
 #[inline(always)]
 pub fn contact_force<T: Real>(
     params: &Params<T>,
     planes: &[Plane<T>],
     p: &Particle<T>,
-    mut total: V3<T>,
+    total: V3<T>,
 ) -> V3<T> {
-    let mut last = usize::MAX;
-    for (k, plane) in planes.iter().enumerate() {
-        if plane.in_contact(p.position) && v3(plane.normal).dot(total) < T::ZERO {
-            last = k;
-        }
-        total = plane_contact_force(params, plane, p, total);
+    match contact_support(planes, p.position, total) {
+        Support::Free => total,
+        Support::One(k) => plane_contact_force(params, &planes[k], p, total),
+        Support::Two(i, j) => crease_contact_force(params, &planes[i], &planes[j], p, total),
+        Support::Corner => V3::zero(),
     }
-    for _ in 1..RESOLVE_ROUNDS {
-        let mut worst: Option<(usize, T)> = None;
-        for (k, plane) in planes.iter().enumerate() {
-            let fn_ = v3(plane.normal).dot(total);
-            if k != last
-                && plane.in_contact(p.position)
-                && fn_ < T::ZERO
-                && worst.is_none_or(|(_, w)| fn_ < w)
-            {
-                worst = Some((k, fn_));
-            }
-        }
-        let Some((j, fn_)) = worst else {
-            break;
-        };
-        let nj = v3(planes[j].normal);
-        if last == usize::MAX {
-            total -= fn_ * nj;
-        } else {
-            let line = v3(planes[last].normal).cross(nj);
-            let len = line.length();
-            if len > T::from_f32(1e-3) {
-                let line = line / len;
-                total = line.dot(total) * line;
-            } else {
-                total -= fn_ * nj;
-            }
-        }
-        last = j;
+}
+
+/// Two planes' contact in a crease (see [`contact_force`]).
+#[inline(always)]
+pub fn crease_contact_force<T: Real>(
+    params: &Params<T>,
+    pi: &Plane<T>,
+    pj: &Plane<T>,
+    p: &Particle<T>,
+    total: V3<T>,
+) -> V3<T> {
+    let (ni, nj) = (v3(pi.normal), v3(pj.normal));
+    let line = ni.cross(nj);
+    let u = line / line.length();
+    let along = u.dot(total) * u;
+    // The walls' push R = F_line - F = N_i n_i + N_j n_j.
+    let push = along - total;
+    let cos = ni.dot(nj);
+    let det = T::ONE - cos * cos;
+    let (ri, rj) = (ni.dot(push), nj.dot(push));
+    let n_i = ((ri - cos * rj) / det).max(T::ZERO);
+    let n_j = ((rj - cos * ri) / det).max(T::ZERO);
+    let v = v3(p.velocity);
+    let v_line = u.dot(v) * u;
+    let m_dt = p.mass / params.dt;
+    let stop = -(along + m_dt * v_line);
+    let limit = pi.friction * n_i + pj.friction * n_j;
+    let stop_len = stop.dot(stop).sqrt();
+    let speed = v_line.dot(v_line).sqrt();
+    let mut total = along;
+    if stop_len <= limit {
+        total += stop;
+    } else if speed > T::ZERO {
+        total -= (limit / speed) * v_line;
+    } else {
+        total += (limit / stop_len) * stop;
+    }
+    let (vi, vj) = (ni.dot(v), nj.dot(v));
+    if vi > T::ZERO {
+        total -= (m_dt * vi).min(n_i) * ni;
+    }
+    if vj > T::ZERO {
+        total -= (m_dt * vj).min(n_j) * nj;
     }
     total
 }
