@@ -119,21 +119,26 @@ fn plane_depth(plane: Plane, x: vec3<f32>) -> f32 {
     return n.x * x.x + n.y * x.y + n.z * x.z - plane.offset;
 }
 
-// The contact band at x (layout::Plane::band).
-fn plane_band(plane: Plane, x: vec3<f32>) -> f32 {
-    return CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + abs(plane.offset));
+// How far a particle moves in a step of dt, in the band's 1-norm (layout::reach).
+fn reach(dt: f32, v: vec3<f32>) -> f32 {
+    return dt * (abs(v.x) + abs(v.y) + abs(v.z));
+}
+
+// The contact band at x for a particle that moves `r` a step (layout::Plane::band).
+fn plane_band(plane: Plane, x: vec3<f32>, r: f32) -> f32 {
+    return CONTACT_BAND * F32_EPSILON * (abs(x.x) + abs(x.y) + abs(x.z) + r + abs(plane.offset));
 }
 
 // A particle at x touches the plane: on it (within the contact band) or past it
 // (layout::Plane::touches). The collision response acts on these.
-fn plane_touches(plane: Plane, x: vec3<f32>) -> bool {
-    return plane_depth(plane, x) <= plane_band(plane, x);
+fn plane_touches(plane: Plane, x: vec3<f32>, r: f32) -> bool {
+    return plane_depth(plane, x) <= plane_band(plane, x, r);
 }
 
 // A particle at x rests on the plane: its depth is within the contact band on either side
 // (layout::Plane::in_contact). The contact force acts on these only.
-fn plane_in_contact(plane: Plane, x: vec3<f32>) -> bool {
-    return abs(plane_depth(plane, x)) <= plane_band(plane, x);
+fn plane_in_contact(plane: Plane, x: vec3<f32>, r: f32) -> bool {
+    return abs(plane_depth(plane, x)) <= plane_band(plane, x, r);
 }
 
 // One thread per particle; dispatches wider than 65535 workgroups fold into y.

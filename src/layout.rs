@@ -103,20 +103,24 @@ impl<T: Real> Plane<T> {
         n[0] * x[0] + n[1] * x[1] + n[2] * x[2] - self.offset
     }
 
-    /// The contact band at `x` (see [`CONTACT_BAND`]), in units of the float type's own
-    /// epsilon. Twin of the band in `plane_touches` in WGSL.
+    /// The contact band at `x` for a particle that moves `reach` a step ([`reach`]), in units
+    /// of the float type's own epsilon: the projection that put the particle on the plane
+    /// rounded at the scale of where it was then, up to `reach` farther from the origin than
+    /// `x` (without it, a particle sliding through the origin on a plane through the origin
+    /// sees the band shrink to nothing under the residual of its last projection). Twin of
+    /// `plane_band` in WGSL.
     #[inline(always)]
-    pub fn band(&self, x: [T; 3]) -> T {
+    pub fn band(&self, x: [T; 3], reach: T) -> T {
         T::from_f32(CONTACT_BAND)
             * T::EPSILON
-            * (x[0].abs() + x[1].abs() + x[2].abs() + self.offset.abs())
+            * (x[0].abs() + x[1].abs() + x[2].abs() + reach + self.offset.abs())
     }
 
     /// A particle at `x` touches the plane: on it (within the contact band) or past it. The
     /// collision response acts on these.
     #[inline(always)]
-    pub fn touches(&self, x: [T; 3]) -> bool {
-        self.depth(x) <= self.band(x)
+    pub fn touches(&self, x: [T; 3], reach: T) -> bool {
+        self.depth(x) <= self.band(x, reach)
     }
 
     /// A particle at `x` rests on the plane: its depth is within the contact band on either
@@ -125,9 +129,16 @@ impl<T: Real> Plane<T> {
     /// the step), not contact; cancelling gravity there would take speed out of every bounce
     /// of a multi-stage method.
     #[inline(always)]
-    pub fn in_contact(&self, x: [T; 3]) -> bool {
-        self.depth(x).abs() <= self.band(x)
+    pub fn in_contact(&self, x: [T; 3], reach: T) -> bool {
+        self.depth(x).abs() <= self.band(x, reach)
     }
+}
+
+/// How far a particle with velocity `v` moves in a step of `dt`, in the 1-norm the contact
+/// band measures positions with: dt (|v_x| + |v_y| + |v_z|). Twin of `reach` in WGSL.
+#[inline(always)]
+pub fn reach<T: Real>(dt: T, v: [T; 3]) -> T {
+    dt * (v[0].abs() + v[1].abs() + v[2].abs())
 }
 
 /// Converts a layout struct between float types (exact from f32 to f64).

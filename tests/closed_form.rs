@@ -121,13 +121,13 @@ fn contact_band_covers_the_projection_residual() {
         let unit = f32::EPSILON * (on.x.abs() + on.y.abs() + on.z.abs() + plane.offset.abs());
         worst = worst.max(plane.depth(on.to_array()).abs() / unit);
         // The engine's band is that formula, to its rounding: the residual is inside it.
-        let band = plane.band(on.to_array());
+        let band = plane.band(on.to_array(), 0.0);
         assert!(
             (band - CONTACT_BAND * unit).abs() <= 4.0 * f32::EPSILON * band,
             "band {band} at {on}, expected {}",
             CONTACT_BAND * unit
         );
-        assert!(plane.touches(on.to_array()) && plane.in_contact(on.to_array()));
+        assert!(plane.touches(on.to_array(), 0.0) && plane.in_contact(on.to_array(), 0.0));
     }
     eprintln!("worst residual after projection: {worst} EPSILON (|x|_1 + |c|)");
     assert!(
@@ -169,6 +169,11 @@ fn restitution_cap_keeps_real_bounces_cpu() {
 #[test]
 fn crease_holds_or_slides_along_its_line_cpu() {
     physics::crease_holds_or_slides_along_its_line(cpu);
+}
+
+#[test]
+fn crease_drops_never_gain_energy_cpu() {
+    physics::crease_drops_never_gain_energy(cpu);
 }
 
 /// One step under a constant force pins each update formula bit for bit on the reference

@@ -44,6 +44,7 @@ gpu_test!(
     friction_stops_in_one_step_or_decays_geometrically,
     restitution_cap_keeps_real_bounces,
     crease_holds_or_slides_along_its_line,
+    crease_drops_never_gain_energy,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

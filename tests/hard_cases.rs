@@ -120,7 +120,11 @@ pub fn high_speed_impact(make: MakeEngine) {
         let after = engine.particles().unwrap()[0];
         let depth = plane.depth(after.position) as f64;
         assert!(
-            depth >= -(plane.band(after.position) as f64),
+            depth
+                >= -(plane.band(
+                    after.position,
+                    motes::layout::reach(scene.dt, after.velocity)
+                ) as f64),
             "{}: {depth} m inside the plane",
             integrator.name()
         );
@@ -172,7 +176,7 @@ pub fn wedge(make: MakeEngine) {
                 let depth = plane.depth(p.position);
                 deepest = deepest.min(depth as f64);
                 assert!(
-                    depth >= -plane.band(p.position),
+                    depth >= -plane.band(p.position, motes::layout::reach(scene.dt, p.velocity)),
                     "step {}: particle {i} is {depth} m outside wall {w}",
                     10 * (k + 1)
                 );
@@ -213,7 +217,8 @@ pub fn closed_box_at_speed(make: MakeEngine) {
             for plane in &planes {
                 deepest = deepest.min(plane.depth(p.position) as f64);
                 assert!(
-                    plane.depth(p.position) >= -plane.band(p.position),
+                    plane.depth(p.position)
+                        >= -plane.band(p.position, motes::layout::reach(scene.dt, p.velocity)),
                     "particle {i} escaped: {:?}",
                     p.position
                 );

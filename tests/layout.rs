@@ -510,8 +510,15 @@ fn every_shader_validates() {
     let files = shader_files();
     assert!(!files.is_empty(), "no shader files found");
     let mut failures = Vec::new();
-    // Each file alone, with every buffer declared.
+    // Each file alone, with every buffer declared, after the one file of functions that
+    // others build on (the generator composes it before the plane passes).
     let header = everything_declared();
+    let shared = "collide/plane_support.wgsl";
+    let support = &files
+        .iter()
+        .find(|(file, _, _)| file == shared)
+        .expect("the plane support file")
+        .2;
     for (file, _, text) in &files {
         if file.starts_with("render/") {
             // The render shader declares its own bindings.
@@ -520,7 +527,11 @@ fn every_shader_validates() {
             }
             continue;
         }
-        let source = compose(&format!("{header}\n{text}"));
+        let source = if file == shared {
+            compose(&format!("{header}\n{text}"))
+        } else {
+            compose(&format!("{header}\n{support}\n{text}"))
+        };
         if let Err(e) = validate(file, &source) {
             failures.push(e);
         }

@@ -171,7 +171,12 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
             let touching: f32 = scene
                 .layout_planes()
                 .iter()
-                .filter(|p| p.touches(x.to_array()))
+                .filter(|p| {
+                    p.touches(
+                        x.to_array(),
+                        motes::layout::reach(scene.dt, state[i].velocity),
+                    )
+                })
                 .map(|p| 1.0 + p.friction)
                 .sum();
             (mag(&forces[i][..3]) + terms[i]) * (1.0 + touching)
@@ -452,10 +457,11 @@ fn touching(scene: &Scene, state: &[Particle]) -> usize {
         .iter()
         .filter(|p| {
             let x = Vec3::from_array(p.position);
-            scene
-                .planes
-                .iter()
-                .any(|pl| pl.layout().touches(x.to_array()) || pl.normal.dot(x - pl.point) <= 1e-6)
+            scene.planes.iter().any(|pl| {
+                pl.layout()
+                    .touches(x.to_array(), motes::layout::reach(scene.dt, p.velocity))
+                    || pl.normal.dot(x - pl.point) <= 1e-6
+            })
         })
         .count()
 }

@@ -7,11 +7,17 @@
 // and take the lift out of its speed (cpu::resolve_plane_collisions, cpu::resolve_particle).
 
 // cpu::respond: reflect v's normal component about one plane (energy-corrected by gravity g).
-fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
+// The response: the new velocity, and whether it bounced.
+struct Response {
+    v: vec3<f32>,
+    bounced: bool,
+}
+
+fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> Response {
     let n = plane.normal;
     let vn = dot(n, v);
     if vn >= 0.0 {
-        return v;
+        return Response(v, false);
     }
     let s = max(-depth, 0.0);
     let g_n = -dot(g, n);
@@ -26,10 +32,12 @@ fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> vec3<f32> {
         crossing = sqrt(max(un * un - lift, 0.0));
     }
     let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
-    if crossing < rest {
-        return v - vn * n;
+    let out = plane.restitution * crossing + lag;
+    // A bounce that would not leave the plane is a rest (cpu::respond).
+    if crossing < rest || out <= 0.0 {
+        return Response(v - vn * n, false);
     }
-    return v - vn * n + (plane.restitution * crossing + lag) * n;
+    return Response(v - vn * n + out * n, true);
 }
 
 // One particle's response to every plane after the step (cpu::resolve_particle).
@@ -37,12 +45,17 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     let g = params.gravity;
     var x = x_in;
     var v = v_in;
+    let r = reach(params.dt, v_in);
+    var bounced = false;
+    var kept = 1.0;
     var last = 0xffffffffu;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
-        if plane_touches(plane, x) {
+        if plane_touches(plane, x, r) {
             let depth = plane_depth(plane, x);
-            v = respond(g, plane, depth, v);
+            let response = respond(g, plane, depth, v);
+            v = response.v;
+            bounced = bounced || response.bounced;
             x -= depth * plane.normal;
             last = k;
         }
@@ -53,7 +66,7 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         var depth = 0.0;
         for (var k = 0u; k < params.plane_count; k++) {
             let d = plane_depth(planes[k], x);
-            if d < -plane_band(planes[k], x) && (j == 0xffffffffu || d < depth) {
+            if d < -plane_band(planes[k], x, r) && (j == 0xffffffffu || d < depth) {
                 j = k;
                 depth = d;
             }
@@ -65,15 +78,16 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         let nj = pj.normal;
         let before = x;
         let no_gravity = vec3<f32>(0.0);
+        let response = respond(no_gravity, pj, depth, v);
+        v = response.v;
+        bounced = bounced || response.bounced;
         if last == 0xffffffffu || last == j {
-            v = respond(no_gravity, pj, depth, v);
             x -= depth * nj;
         } else {
             let pi = planes[last];
             let ni = pi.normal;
             let cos = dot(ni, nj);
             let det = 1.0 - cos * cos;
-            v = respond(no_gravity, pj, depth, v);
             if det <= 1e-6 {
                 x -= depth * nj;
             } else {
@@ -81,11 +95,6 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
                 let a = (di - cos * depth) / det;
                 let b = (depth - cos * di) / det;
                 x -= a * ni + b * nj;
-                if dot(ni, v) < 0.0 {
-                    var line = cross(ni, nj);
-                    line = line / sqrt(dot(line, line));
-                    v = dot(line, v) * line;
-                }
             }
         }
         let lift = -dot(g, x - before);
@@ -94,8 +103,78 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             let half_speed2 = 0.5 * speed2;
             let keep = sqrt(max((half_speed2 - lift) / half_speed2, 0.0));
             v = keep * v;
+            kept *= keep;
         }
         last = j;
     }
-    return StageOut(x, v);
+    // Resting against two planes or more with no bounce: the joint response starts from the
+    // incoming velocity (cpu::resolve_particle, cpu::settle_velocity).
+    var touching = 0u;
+    for (var k = 0u; k < params.plane_count; k++) {
+        if plane_in_contact(planes[k], x, r) {
+            touching += 1u;
+        }
+    }
+    if touching < 2u {
+        return StageOut(x, v);
+    }
+    if bounced {
+        return StageOut(x, settle_velocity(x, r, v, false));
+    }
+    return StageOut(x, settle_velocity(x, r, kept * v_in, true));
+}
+
+// The unit direction of the line where two planes meet (cpu::crease_line).
+fn crease_line(pi: Plane, pj: Plane) -> vec3<f32> {
+    let line = cross(pi.normal, pj.normal);
+    return line / sqrt(dot(line, line));
+}
+
+// The velocity of a particle left in a crease or corner (cpu::settle_velocity): the closest
+// one the planes allow, and with `rest`, held on the crease line (or stopped at a corner)
+// where it would leave a plane slower than that plane's rest speed.
+fn settle_velocity(x: vec3<f32>, r: f32, v: vec3<f32>, rest: bool) -> vec3<f32> {
+    let s = contact_support(x, r, vec3<f32>(0.0), v);
+    var settled = v;
+    if s.x == NO_PLANE {
+        if s.y != NO_PLANE {
+            return vec3<f32>(0.0);
+        }
+    } else if s.y == NO_PLANE {
+        let n = planes[s.x].normal;
+        settled = v - dot(n, v) * n;
+    } else {
+        let u = crease_line(planes[s.x], planes[s.y]);
+        settled = dot(u, v) * u;
+    }
+    if !rest {
+        return settled;
+    }
+    var held = vec2<u32>(NO_PLANE, NO_PLANE);
+    var count = 0u;
+    var creep = false;
+    for (var k = 0u; k < params.plane_count; k++) {
+        let pl = planes[k];
+        if !plane_in_contact(pl, x, r) {
+            continue;
+        }
+        if count < 2u {
+            held[count] = k;
+        }
+        count += 1u;
+        let out = dot(pl.normal, settled);
+        let rest_k = params.rest_speed / (1.0 - min(pl.restitution, 0.95));
+        creep = creep || (out > 0.0 && out < rest_k);
+    }
+    if !creep {
+        return settled;
+    }
+    if count == 2u {
+        let line = cross(planes[held.x].normal, planes[held.y].normal);
+        if sqrt(dot(line, line)) > PARALLEL {
+            let u = crease_line(planes[held.x], planes[held.y]);
+            return dot(u, v) * u;
+        }
+    }
+    return vec3<f32>(0.0);
 }

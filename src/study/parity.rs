@@ -10,7 +10,7 @@ use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
-use crate::layout::{Particle, Plane, SpringEntry};
+use crate::layout::{reach, Particle, Plane, SpringEntry};
 use crate::plan::Kernels;
 use crate::scene::Scene;
 
@@ -88,7 +88,7 @@ impl<'a> ForceScale<'a> {
                 let touching: f32 = self
                     .planes
                     .iter()
-                    .filter(|pl| pl.touches(p.position))
+                    .filter(|pl| pl.touches(p.position, reach(scene.dt, p.velocity)))
                     .map(|pl| 1.0 + pl.friction)
                     .sum();
                 s * (1.0 + touching)

@@ -997,7 +997,10 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
             );
             let depth = scene.planes[0].layout().depth(p.position);
             assert!(
-                depth.abs() <= scene.planes[0].layout().band(p.position),
+                depth.abs()
+                    <= scene.planes[0]
+                        .layout()
+                        .band(p.position, motes::layout::reach(dt, p.velocity)),
                 "{} {}: left the plane by {depth} m",
                 incline.name,
                 integrator.name()
@@ -1586,6 +1589,143 @@ pub fn crease_holds_or_slides_along_its_line(make: MakeEngine) {
                         "{what}: {across_speed:e} m/s across the line after {n} steps (allowed {v_floor:e})"
                     );
                 }
+            }
+        }
+    }
+}
+
+/// Particles dropped and thrown into a V crease, every shape and orientation of
+/// [`Crease::variants`], restitutions 0, 0.5 and 0.9, every integrator. Three things hold
+/// after every step for every particle: it is not outside either wall beyond the contact band;
+/// its energy as the integrator conserves it in free flight under constant gravity a,
+/// E = v^2 / 2 - a.x + lag h a.v (`Integrator::velocity_lag`; exactly conserved in flight by
+/// each method, see `restitution_never_adds_energy`) never rises beyond the step's f32
+/// rounding (the walls, their friction and the collision response only take energy out); and
+/// with r = 0 every particle ends in the crease: on the line, with no speed across it (the
+/// walls are frictionless but one case, so what it had along the line it keeps).
+pub fn crease_drops_never_gain_energy(make: MakeEngine) {
+    let (dt, steps) = (1e-3f32, 1500u64);
+    // The GPU engine runs the acute turned crease and the obtuse one: every step is read
+    // back, and a readback on a software adapter costs about a millisecond (all four took
+    // 124 s on lavapipe). The CPU engine runs all four.
+    let on_gpu = std::ptr::fn_addr_eq(make, crate::common::gpu as MakeEngine);
+    for (c, crease) in Crease::variants().into_iter().enumerate() {
+        if on_gpu && c % 2 == 0 {
+            continue;
+        }
+        let [a0, a1] = crease.walls.map(f64::to_radians);
+        let mut inits = Vec::new();
+        for (k, y) in [0.04f64, 0.11, 0.23, 0.37].into_iter().enumerate() {
+            for (l, f) in [0.1f64, 0.45, 0.8].into_iter().enumerate() {
+                let x = -y / a0.tan() + f * y * (1.0 / a0.tan() + 1.0 / a1.tan());
+                let z = 0.1 * (k as f64 - 1.5);
+                let local_v = DVec3::new([-1.5, 0.4, 2.0][l], [-0.5, 0.0, 1.0][k % 3], 0.3);
+                inits.push(
+                    ParticleInit::new(
+                        (crease.apex + crease.world(DVec3::new(x, y, z))).as_vec3(),
+                        0.5 + 0.25 * l as f32,
+                    )
+                    .with_velocity(crease.world(local_v).as_vec3()),
+                );
+            }
+        }
+        for (r, kf) in [(0.0f32, 0.0f32), (0.5, 0.0), (0.9, 0.0), (0.5, 0.3)] {
+            for integrator in Integrator::ALL {
+                let [w0, w1] = crease.planes(r, kf);
+                let g = crease.gravity(0.0, 0.0);
+                let mut b = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .gravity(g)
+                    .plane(w0)
+                    .plane(w1);
+                for p in &inits {
+                    b = b.particle(*p);
+                }
+                let scene = b.build().unwrap();
+                let planes = scene.layout_planes();
+                let a = g.as_dvec3();
+                let lag = integrator.velocity_lag() as f64 * dt as f64;
+                let x = |p: &motes::layout::Particle| Vec3::from_array(p.position).as_dvec3();
+                let v = |p: &motes::layout::Particle| Vec3::from_array(p.velocity).as_dvec3();
+                let energy = |p: &motes::layout::Particle| {
+                    0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p))
+                };
+                let what = format!("{}, r {r}, k_f {kf}, {}", crease.name, integrator.name());
+                let mut before = scene.initial_particles();
+                let mut worst_gain = f64::NEG_INFINITY;
+                let mut engine = make(&scene);
+                trajectory(engine.as_mut(), steps, |n, state| {
+                    for (i, (p, q)) in before.iter().zip(state).enumerate() {
+                        for (w, plane) in planes.iter().enumerate() {
+                            let depth = plane.depth(q.position);
+                            assert!(
+                                depth
+                                    >= -plane
+                                        .band(q.position, motes::layout::reach(dt, q.velocity)),
+                                "{what}: step {n}: particle {i} is {depth:e} m outside wall {w}"
+                            );
+                        }
+                        // Each step rounds v and x once (v^2 / 2 by |v| ulp(v) <= 2 eps
+                        // |v|^2, a.x by 2 eps |a| |x|), and the two readings once more; a
+                        // particle that rounding left inside a wall, within its contact band,
+                        // is put back onto it with no crossing to pay for the lift: |a| band
+                        // per wall; and E's lag term is bookkeeping for free flight: when a
+                        // particle comes to rest on a wall, the normal velocity it keeps
+                        // after its last bounce (lag h a_n, the lag of `respond`) is taken by
+                        // the wall, and E moves by (lag h a_n)^2 / 2 at most, once.
+                        let speed2 = v(p).length_squared().max(v(q).length_squared());
+                        let lifts: f64 = planes
+                            .iter()
+                            .map(|pl| {
+                                a.length()
+                                    * pl.band(q.position, motes::layout::reach(dt, q.velocity))
+                                        as f64
+                            })
+                            .sum();
+                        let settle = 0.5 * (lag * a.length()).powi(2);
+                        let allowance =
+                            rounding_floor(3, 2.0 * (speed2 + a.length() * x(q).length()))
+                                + lifts
+                                + settle;
+                        let gain = energy(q) - energy(p);
+                        worst_gain = worst_gain.max(gain - allowance);
+                        assert!(
+                            gain <= allowance,
+                            "{what}: step {n}: particle {i} gained {gain:e} J/kg (allowed {allowance:e}): {p:?} -> {q:?}"
+                        );
+                    }
+                    before = state.to_vec();
+                });
+                if r == 0.0 {
+                    let line = crease.line();
+                    // In an obtuse crease (normals less than 90 degrees apart), zeroing the
+                    // normal speed against one wall lifts the particle off the other
+                    // (n_0.n_1 > 0), and gravity brings it back within about a step: a limit
+                    // cycle of at most h g across the line and h^2 g off it (measured below).
+                    // An acute crease settles to rounding.
+                    let h = dt as f64;
+                    let [n0, n1] = crease.normals();
+                    let (off_max, speed_max) = if n0.dot(n1) > 0.0 {
+                        (h * h * G as f64, h * G as f64)
+                    } else {
+                        (1e-5, 1e-4)
+                    };
+                    let (mut off_seen, mut speed_seen) = (0f64, 0f64);
+                    for (i, q) in before.iter().enumerate() {
+                        let rel = x(q) - crease.apex;
+                        let off = (rel - rel.dot(line) * line).length();
+                        let speed = (v(q) - v(q).dot(line) * line).length();
+                        off_seen = off_seen.max(off);
+                        speed_seen = speed_seen.max(speed);
+                        assert!(
+                            off <= off_max && speed <= speed_max,
+                            "{what}: particle {i} has not come to rest in the crease: {off:e} m off the line at {speed:e} m/s across it"
+                        );
+                    }
+                    eprintln!("{what}: at the end at most {off_seen:e} m off the crease line, {speed_seen:e} m/s across it");
+                }
+                eprintln!("{what}: largest gain beyond the allowance {worst_gain:e}");
             }
         }
     }

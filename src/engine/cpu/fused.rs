@@ -96,6 +96,7 @@ pub fn stage<T: Real>(
             };
             if k.resolve {
                 (x, v) = resolve_particle(
+                    t.params.dt,
                     t.params.rest_speed,
                     t.params.velocity_lag,
                     g,

@@ -3,7 +3,7 @@
 //! `layout` structs. Generic over the float type: in f32 they round as the shaders do, in f64
 //! they are the accuracy reference of the same physics.
 
-use crate::layout::{Attractor, Params, Particle, Plane, SpringEntry, State};
+use crate::layout::{reach, Attractor, Params, Particle, Plane, SpringEntry, State};
 use crate::plan::Stage;
 use crate::real::{Real, V3};
 use crate::scene::Integrator;
@@ -159,22 +159,25 @@ pub fn apply_plane_contact<T: Real>(
     }
 }
 
-/// Feasibility slack of [`contact_support`]: a candidate force may press into a plane by this
-/// fraction of |F| (the projections that form it round at a few f32 epsilons).
+/// Feasibility slack of [`contact_support`]: a candidate may press into a plane by this
+/// fraction of |F| + |m v / dt| (the projections that form it round at a few f32 epsilons).
 pub const CONE_SLACK: f32 = 1e-5;
 
 /// Normals closer to parallel than this (|n_i x n_j|) make no crease line.
 pub const PARALLEL: f32 = 1e-3;
 
-/// Which planes hold a particle against a force F: the planes it rests on
-/// ([`Plane::in_contact`]) allow any force with N_k.F' >= 0 for each of them, a cone, and the
-/// force they leave is the point of that cone closest to F (the walls push only as hard as
-/// they must; Moreau's projection). That point is F's projection onto the subspace of one
-/// face of the cone: F itself, F with one plane's normal part removed, F's part along the
-/// line where two planes meet, or zero at a corner of three; it is the candidate closest to F
-/// among those that press into no plane (the closest point of a convex set is unique, and
-/// every candidate lies in the cone). Returned as the planes that push, at most two; `Corner`
-/// when the closest is zero.
+/// Which planes hold a particle against a force F. A plane the particle rests on
+/// ([`Plane::in_contact`]) pushes only as hard as it must: it allows any force with
+/// n_k.F' >= -b_k, where b_k = max(n_k.(m v / dt), 0) lets go of a particle that leaves it
+/// (the plane does not hold back one moving away, which also absorbs rounding noise in
+/// n_k.v; one plane alone, this is [`plane_contact_force`]'s release). The force left is the
+/// point of that convex set closest to F (Moreau's projection): F's projection onto one face
+/// (F itself, F with one plane's normal part set to -b_k, or F's part along the line where
+/// two planes meet with both set, [`crease_point`]), the candidate closest to F among those
+/// that press into no plane (the closest point of a convex set is unique, lies on one face,
+/// and every candidate tested is in the set), or zero at a corner of three or more planes.
+/// Returned as the planes that push, at most two; `Corner` when none of one or two planes
+/// will do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Support {
     Free,
@@ -183,13 +186,36 @@ pub enum Support {
     Corner,
 }
 
+/// The release b = max(n.lead, 0) of one plane (see [`contact_support`]).
 #[inline(always)]
-pub fn contact_support<T: Real>(planes: &[Plane<T>], x: [T; 3], total: V3<T>) -> Support {
-    let slack = T::from_f32(CONE_SLACK) * total.length();
+fn release<T: Real>(plane: &Plane<T>, lead: V3<T>) -> T {
+    v3(plane.normal).dot(lead).max(T::ZERO)
+}
+
+/// The point of the line where planes i and j meet, as a force: F's part along the line,
+/// u (u.F), plus c = a n_i + b n_j with n_i.c = -b_i and n_j.c = -b_j.
+#[inline(always)]
+pub fn crease_point<T: Real>(ni: V3<T>, nj: V3<T>, u: V3<T>, total: V3<T>, bi: T, bj: T) -> V3<T> {
+    let cos = ni.dot(nj);
+    let det = T::ONE - cos * cos;
+    let a = (cos * bj - bi) / det;
+    let b = (cos * bi - bj) / det;
+    u.dot(total) * u + a * ni + b * nj
+}
+
+#[inline(always)]
+pub fn contact_support<T: Real>(
+    planes: &[Plane<T>],
+    x: [T; 3],
+    reach: T,
+    lead: V3<T>,
+    total: V3<T>,
+) -> Support {
+    let slack = T::from_f32(CONE_SLACK) * (total.length() + lead.length());
     let feasible = |f: V3<T>| {
-        planes
-            .iter()
-            .all(|pl| !pl.in_contact(x) || v3(pl.normal).dot(f) >= -slack)
+        planes.iter().all(|pl| {
+            !pl.in_contact(x, reach) || v3(pl.normal).dot(f) >= -release(pl, lead) - slack
+        })
     };
     if feasible(total) {
         return Support::Free;
@@ -197,8 +223,8 @@ pub fn contact_support<T: Real>(planes: &[Plane<T>], x: [T; 3], total: V3<T>) ->
     let mut best: Option<(Support, T)> = None;
     for (i, pi) in planes.iter().enumerate() {
         let ni = v3(pi.normal);
-        let fi = ni.dot(total);
-        if !pi.in_contact(x) || fi >= T::ZERO {
+        let fi = ni.dot(total) + release(pi, lead);
+        if !pi.in_contact(x, reach) || fi >= T::ZERO {
             continue;
         }
         let d = fi * fi;
@@ -207,22 +233,30 @@ pub fn contact_support<T: Real>(planes: &[Plane<T>], x: [T; 3], total: V3<T>) ->
         }
     }
     for (i, pi) in planes.iter().enumerate() {
-        if !pi.in_contact(x) {
+        if !pi.in_contact(x, reach) {
             continue;
         }
         for (j, pj) in planes.iter().enumerate().skip(i + 1) {
-            if !pj.in_contact(x) {
+            if !pj.in_contact(x, reach) {
                 continue;
             }
-            let line = v3(pi.normal).cross(v3(pj.normal));
+            let (ni, nj) = (v3(pi.normal), v3(pj.normal));
+            let line = ni.cross(nj);
             let len = line.length();
             if len <= T::from_f32(PARALLEL) {
                 continue;
             }
-            let u = line / len;
-            let along = u.dot(total);
-            let d = total.dot(total) - along * along;
-            if best.is_none_or(|(_, b)| d < b) && feasible(along * u) {
+            let f = crease_point(
+                ni,
+                nj,
+                line / len,
+                total,
+                release(pi, lead),
+                release(pj, lead),
+            );
+            let off = total - f;
+            let d = off.dot(off);
+            if best.is_none_or(|(_, b)| d < b) && feasible(f) {
                 best = Some((Support::Two(i, j), d));
             }
         }
@@ -234,13 +268,9 @@ pub fn contact_support<T: Real>(planes: &[Plane<T>], x: [T; 3], total: V3<T>) ->
 }
 
 /// Every plane's contact on one particle's force. The planes that push are found first
-/// ([`contact_support`]); one plane acts as [`plane_contact_force`] says. Two planes meeting
-/// in a crease leave the force's part along their line, F_line = (u.F) u with u = n_i x n_j
-/// / |n_i x n_j|, and push with N_i n_i + N_j n_j = F_line - F (N_i, N_j >= 0 from the 2 x 2
-/// system of the two normals); Coulomb friction then acts along the line as on one plane,
-/// with the limit k_i N_i + k_j N_j and the velocity along the line, and a plane the particle
-/// leaves (n.v > 0) holds back up to m (n.v) / dt less. At a corner of three or more planes
-/// the force is cancelled whole.
+/// ([`contact_support`]); one plane acts as [`plane_contact_force`] says, two meeting in a
+/// crease as [`crease_contact_force`] does. At a corner of three or more planes the force is
+/// cancelled whole.
 #[inline(always)]
 pub fn contact_force<T: Real>(
     params: &Params<T>,
@@ -248,55 +278,51 @@ pub fn contact_force<T: Real>(
     p: &Particle<T>,
     total: V3<T>,
 ) -> V3<T> {
-    match contact_support(planes, p.position, total) {
+    let reach = reach(params.dt, p.velocity);
+    let lead = (p.mass / params.dt) * v3(p.velocity);
+    match contact_support(planes, p.position, reach, lead, total) {
         Support::Free => total,
         Support::One(k) => plane_contact_force(params, &planes[k], p, total),
-        Support::Two(i, j) => crease_contact_force(params, &planes[i], &planes[j], p, total),
+        Support::Two(i, j) => crease_contact_force(&planes[i], &planes[j], lead, total),
         Support::Corner => V3::zero(),
     }
 }
 
-/// Two planes' contact in a crease (see [`contact_force`]).
+/// Two planes' contact in a crease: the force left is [`crease_point`] F' (F's part along
+/// the line, and each plane's normal part at its release -b), and the planes push with
+/// N_i n_i + N_j n_j = F' - F (N_i, N_j >= 0 from the 2 x 2 system of the two normals).
+/// Coulomb friction then acts along the line as on one plane ([`plane_contact_force`]), with
+/// the limit k_i N_i + k_j N_j and the velocity's part along the line.
 #[inline(always)]
 pub fn crease_contact_force<T: Real>(
-    params: &Params<T>,
     pi: &Plane<T>,
     pj: &Plane<T>,
-    p: &Particle<T>,
+    lead: V3<T>,
     total: V3<T>,
 ) -> V3<T> {
     let (ni, nj) = (v3(pi.normal), v3(pj.normal));
     let line = ni.cross(nj);
     let u = line / line.length();
-    let along = u.dot(total) * u;
-    // The walls' push R = F_line - F = N_i n_i + N_j n_j.
-    let push = along - total;
+    let held = crease_point(ni, nj, u, total, release(pi, lead), release(pj, lead));
+    let push = held - total;
     let cos = ni.dot(nj);
     let det = T::ONE - cos * cos;
     let (ri, rj) = (ni.dot(push), nj.dot(push));
     let n_i = ((ri - cos * rj) / det).max(T::ZERO);
     let n_j = ((rj - cos * ri) / det).max(T::ZERO);
-    let v = v3(p.velocity);
-    let v_line = u.dot(v) * u;
-    let m_dt = p.mass / params.dt;
-    let stop = -(along + m_dt * v_line);
+    // lead = m v / dt: the part along the line is what stops the sliding within the step.
+    let lead_line = u.dot(lead) * u;
+    let stop = -(u.dot(held) * u + lead_line);
     let limit = pi.friction * n_i + pj.friction * n_j;
     let stop_len = stop.dot(stop).sqrt();
-    let speed = v_line.dot(v_line).sqrt();
-    let mut total = along;
+    let speed = lead_line.dot(lead_line).sqrt();
+    let mut total = held;
     if stop_len <= limit {
         total += stop;
     } else if speed > T::ZERO {
-        total -= (limit / speed) * v_line;
+        total -= (limit / speed) * lead_line;
     } else {
         total += (limit / stop_len) * stop;
-    }
-    let (vi, vj) = (ni.dot(v), nj.dot(v));
-    if vi > T::ZERO {
-        total -= (m_dt * vi).min(n_i) * ni;
-    }
-    if vj > T::ZERO {
-        total -= (m_dt * vj).min(n_j) * nj;
     }
     total
 }
@@ -309,7 +335,7 @@ pub fn plane_contact_force<T: Real>(
     p: &Particle<T>,
     mut total: V3<T>,
 ) -> V3<T> {
-    if !plane.in_contact(p.position) {
+    if !plane.in_contact(p.position, reach(params.dt, p.velocity)) {
         return total;
     }
     let n = v3(plane.normal);
@@ -320,7 +346,14 @@ pub fn plane_contact_force<T: Real>(
         let v_n = n.dot(v);
         let v_par = v - v_n * n;
         let stop = -(tangential + (p.mass / params.dt) * v_par);
-        let limit = plane.friction * -fn_;
+        // The plane holds a particle that leaves it (v_n > 0) up to m v_n / dt less (below),
+        // and friction is bounded by what it still holds.
+        let hold = if v_n > T::ZERO {
+            (-fn_ - (p.mass / params.dt) * v_n).max(T::ZERO)
+        } else {
+            -fn_
+        };
+        let limit = plane.friction * hold;
         let stop_len = stop.dot(stop).sqrt();
         let speed = v_par.dot(v_par).sqrt();
         if stop_len <= limit {
@@ -478,6 +511,7 @@ pub fn resolve_plane_collisions<T: Real>(
             continue;
         }
         let (x, v) = resolve_particle(
+            params.dt,
             params.rest_speed,
             params.velocity_lag,
             g,
@@ -500,11 +534,11 @@ fn respond<T: Real>(
     plane: &Plane<T>,
     depth: T,
     v: V3<T>,
-) -> V3<T> {
+) -> (V3<T>, bool) {
     let n = v3(plane.normal);
     let vn = n.dot(v);
     if vn >= T::ZERO {
-        return v;
+        return (v, false);
     }
     let s = (-depth).max(T::ZERO);
     let g_n = -g.dot(n);
@@ -519,16 +553,20 @@ fn respond<T: Real>(
         (un * un - lift).max(T::ZERO).sqrt()
     };
     let rest = rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)));
-    if crossing < rest {
-        v - vn * n
+    let out = plane.restitution * crossing + lag;
+    // A bounce that would not leave the plane (r = 0, or explicit Euler's lag above r v_c)
+    // is a rest.
+    if crossing < rest || out <= T::ZERO {
+        (v - vn * n, false)
     } else {
-        v - vn * n + (plane.restitution * crossing + lag) * n
+        (v - vn * n + out * n, true)
     }
 }
 
 /// One particle's collision response (see [`resolve_plane_collisions`]).
 #[inline(always)]
 pub fn resolve_particle<T: Real>(
+    dt: T,
     rest_speed: T,
     lag: T,
     g: V3<T>,
@@ -536,12 +574,21 @@ pub fn resolve_particle<T: Real>(
     mut x: V3<T>,
     mut v: V3<T>,
 ) -> (V3<T>, V3<T>) {
+    let reach = reach(dt, v.to_array());
+    let v_in = v;
+    // Whether any response bounced (left a plane it approached), and the share of the speed
+    // the rounds keep after paying for their lift.
+    let mut bounced = false;
+    let mut kept = T::ONE;
     let mut last = usize::MAX;
     for (k, plane) in planes.iter().enumerate() {
-        if plane.touches(x.to_array()) {
+        if plane.touches(x.to_array(), reach) {
             let depth = plane.depth(x.to_array());
-            v = respond(rest_speed, lag, g, plane, depth, v);
-            x -= depth * v3(plane.normal);
+            let n = v3(plane.normal);
+            let bounce;
+            (v, bounce) = respond(rest_speed, lag, g, plane, depth, v);
+            bounced |= bounce;
+            x -= depth * n;
             last = k;
         }
     }
@@ -550,7 +597,7 @@ pub fn resolve_particle<T: Real>(
         let mut worst: Option<(usize, T)> = None;
         for (k, plane) in planes.iter().enumerate() {
             let depth = plane.depth(x.to_array());
-            if depth < -plane.band(x.to_array()) && worst.is_none_or(|(_, d)| depth < d) {
+            if depth < -plane.band(x.to_array(), reach) && worst.is_none_or(|(_, d)| depth < d) {
                 worst = Some((k, depth));
             }
         }
@@ -562,8 +609,9 @@ pub fn resolve_particle<T: Real>(
         let before = x;
         // Plain reflections here: the lift these rounds cause is paid for below, as a whole.
         let no_gravity = V3::zero();
+        let bounce;
         if last == usize::MAX || last == j {
-            v = respond(rest_speed, lag, no_gravity, pj, depth, v);
+            (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
             x -= depth * nj;
         } else {
             // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
@@ -572,7 +620,7 @@ pub fn resolve_particle<T: Real>(
             let ni = v3(pi.normal);
             let cos = ni.dot(nj);
             let det = T::ONE - cos * cos;
-            v = respond(rest_speed, lag, no_gravity, pj, depth, v);
+            (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
             if det <= T::from_f32(1e-6) {
                 x -= depth * nj;
             } else {
@@ -580,11 +628,6 @@ pub fn resolve_particle<T: Real>(
                 let a = (di - cos * depth) / det;
                 let b = (depth - cos * di) / det;
                 x -= a * ni + b * nj;
-                if ni.dot(v) < T::ZERO {
-                    let line = ni.cross(nj);
-                    let line = line / line.length();
-                    v = line.dot(v) * line;
-                }
             }
         }
         // The potential energy these rounds added (a lift against gravity) comes out of the
@@ -595,10 +638,95 @@ pub fn resolve_particle<T: Real>(
             let half_speed2 = T::from_f32(0.5) * speed2;
             let keep = ((half_speed2 - lift) / half_speed2).max(T::ZERO).sqrt();
             v = keep * v;
+            kept *= keep;
         }
+        bounced |= bounce;
         last = j;
     }
-    (x, v)
+    // Resting against two planes or more, with no bounce: one plane's rest response after
+    // another (each zeroing its own normal speed) can lift the particle off the first (in an
+    // obtuse crease, n_i.n_j > 0) and leave it hopping between them; the joint response
+    // starts from the incoming velocity instead (see `settle_velocity`).
+    let xa = x.to_array();
+    let touching = planes.iter().filter(|pl| pl.in_contact(xa, reach)).count();
+    if touching < 2 {
+        return (x, v);
+    }
+    if bounced {
+        (x, settle_velocity(planes, xa, reach, v, None))
+    } else {
+        (
+            x,
+            settle_velocity(planes, xa, reach, kept * v_in, Some(rest_speed)),
+        )
+    }
+}
+
+/// The velocity of a particle the resolution left within the contact band of two planes or
+/// more (a crease or a corner): one still heading into a plane it rests on keeps only the
+/// part the planes allow, the closest velocity of the cone of [`contact_support`],
+/// inelastically (a projection onto a cone through zero never adds speed). With `rest`
+/// (no plane bounced it), a plane that this would have it leave slower than its rest speed
+/// ([`Scene::rest_speed`](crate::Scene::rest_speed) over 1 - r, as in `respond`) holds it
+/// too, as the rest rule zeroes such speeds against one plane: in a crease of two planes the
+/// particle keeps its velocity along their line only, at a corner none.
+#[inline(always)]
+pub fn settle_velocity<T: Real>(
+    planes: &[Plane<T>],
+    x: [T; 3],
+    reach: T,
+    v: V3<T>,
+    rest: Option<T>,
+) -> V3<T> {
+    let settled = match contact_support(planes, x, reach, V3::zero(), v) {
+        Support::Free => v,
+        Support::One(k) => {
+            let n = v3(planes[k].normal);
+            v - n.dot(v) * n
+        }
+        Support::Two(i, j) => {
+            crease_line(&planes[i], &planes[j]).dot(v) * crease_line(&planes[i], &planes[j])
+        }
+        Support::Corner => return V3::zero(),
+    };
+    let Some(rest_speed) = rest else {
+        return settled;
+    };
+    let mut held = [usize::MAX; 2];
+    let mut count = 0;
+    let mut creep = false;
+    for (k, pl) in planes.iter().enumerate() {
+        if !pl.in_contact(x, reach) {
+            continue;
+        }
+        if count < 2 {
+            held[count] = k;
+        }
+        count += 1;
+        let out = v3(pl.normal).dot(settled);
+        let rest = rest_speed / (T::ONE - pl.restitution.min(T::from_f32(0.95)));
+        creep |= out > T::ZERO && out < rest;
+    }
+    if !creep {
+        settled
+    } else if count == 2
+        && v3(planes[held[0]].normal)
+            .cross(v3(planes[held[1]].normal))
+            .length()
+            > T::from_f32(PARALLEL)
+    {
+        let u = crease_line(&planes[held[0]], &planes[held[1]]);
+        u.dot(v) * u
+    } else {
+        V3::zero()
+    }
+}
+
+/// The unit direction of the line where two planes meet, n_i x n_j / |n_i x n_j|.
+#[inline(always)]
+fn crease_line<T: Real>(pi: &Plane<T>, pj: &Plane<T>) -> V3<T> {
+    let line = v3(pi.normal).cross(v3(pj.normal));
+    line / line.length()
 }
 
 /// The lowest id whose position or velocity is not finite (by the exponent bits, as the

@@ -60,6 +60,11 @@ pub const FILES: &[ShaderFile] = &[
         ]
     ),
     file!(
+        "plane_support",
+        "collide/plane_support.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
         "apply_plane_contact",
         "terms/apply_plane_contact.wgsl",
         &[(Buffer::Planes, Read)]
@@ -117,7 +122,8 @@ fn files_of(pass: Pass) -> Vec<&'static str> {
         Pass::Fused(f) => f.passes().into_iter().flat_map(files_of).collect(),
         Pass::Integrate(_) => vec!["integrate"],
         // The collision response returns a `StageOut` like the stages.
-        Pass::ResolvePlaneCollisions => vec!["resolve_plane_collisions"],
+        Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
+        Pass::ApplyPlaneContact => vec!["plane_support", "apply_plane_contact"],
         Pass::SolveImplicit => vec![],
         p if p.shader() == "implicit_euler" => vec!["implicit_euler"],
         p => vec![p.shader()],

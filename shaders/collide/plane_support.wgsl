@@ -1,0 +1,90 @@
+// Which planes hold a particle against a force or a velocity (cpu::contact_support): the
+// planes it rests on allow any F with N_k.F >= 0 for each, a cone, and what they leave is
+// the point of that cone closest to F. The contact force (terms/apply_plane_contact.wgsl)
+// and the crease settling of the collision response (collide/resolve_plane_collisions.wgsl)
+// both use it.
+
+// Feasibility slack and parallel-normal limit of the support search (cpu::CONE_SLACK,
+// cpu::PARALLEL).
+const CONE_SLACK: f32 = 1e-5;
+const PARALLEL: f32 = 1e-3;
+const NO_PLANE: u32 = 0xffffffffu;
+
+// The release b = max(n.lead, 0) of one plane (cpu::release).
+fn plane_release(plane: Plane, lead: vec3<f32>) -> f32 {
+    return max(dot(plane.normal, lead), 0.0);
+}
+
+// The point of the line where two planes meet, as a force (cpu::crease_point).
+fn crease_point(ni: vec3<f32>, nj: vec3<f32>, u: vec3<f32>, total: vec3<f32>, bi: f32, bj: f32) -> vec3<f32> {
+    let cos = dot(ni, nj);
+    let det = 1.0 - cos * cos;
+    let a = (cos * bj - bi) / det;
+    let b = (cos * bi - bj) / det;
+    return dot(u, total) * u + a * ni + b * nj;
+}
+
+// f presses into no plane the particle rests on beyond that plane's release (and the slack).
+fn contact_feasible(x: vec3<f32>, r: f32, lead: vec3<f32>, f: vec3<f32>, slack: f32) -> bool {
+    for (var k = 0u; k < params.plane_count; k++) {
+        let plane = planes[k];
+        if plane_in_contact(plane, x, r) && dot(plane.normal, f) < -plane_release(plane, lead) - slack {
+            return false;
+        }
+    }
+    return true;
+}
+
+// The planes that push (cpu::contact_support): (NO_PLANE, NO_PLANE) free, (k, NO_PLANE) one
+// plane, (i, j) a crease, (NO_PLANE, 0) a corner.
+fn contact_support(x: vec3<f32>, r: f32, lead: vec3<f32>, total: vec3<f32>) -> vec2<u32> {
+    let slack = CONE_SLACK * (sqrt(dot(total, total)) + sqrt(dot(lead, lead)));
+    if contact_feasible(x, r, lead, total, slack) {
+        return vec2<u32>(NO_PLANE, NO_PLANE);
+    }
+    var best = vec2<u32>(NO_PLANE, 0u);
+    var found = false;
+    var best_d = 0.0;
+    for (var i = 0u; i < params.plane_count; i++) {
+        let pi = planes[i];
+        let fi = dot(pi.normal, total) + plane_release(pi, lead);
+        if !plane_in_contact(pi, x, r) || fi >= 0.0 {
+            continue;
+        }
+        let d = fi * fi;
+        if (!found || d < best_d) && contact_feasible(x, r, lead, total - fi * pi.normal, slack) {
+            best = vec2<u32>(i, NO_PLANE);
+            found = true;
+            best_d = d;
+        }
+    }
+    for (var i = 0u; i < params.plane_count; i++) {
+        let pi = planes[i];
+        if !plane_in_contact(pi, x, r) {
+            continue;
+        }
+        for (var j = i + 1u; j < params.plane_count; j++) {
+            let pj = planes[j];
+            if !plane_in_contact(pj, x, r) {
+                continue;
+            }
+            let line = cross(pi.normal, pj.normal);
+            let len = sqrt(dot(line, line));
+            if len <= PARALLEL {
+                continue;
+            }
+            let f = crease_point(pi.normal, pj.normal, line / len, total, plane_release(pi, lead), plane_release(pj, lead));
+            let off = total - f;
+            let d = dot(off, off);
+            if (!found || d < best_d) && contact_feasible(x, r, lead, f, slack) {
+                best = vec2<u32>(i, j);
+                found = true;
+                best_d = d;
+            }
+        }
+    }
+    if !found || !(dot(total, total) >= best_d) {
+        return vec2<u32>(NO_PLANE, 0u);
+    }
+    return best;
+}
