@@ -176,6 +176,16 @@ fn crease_drops_never_gain_energy_cpu() {
     physics::crease_drops_never_gain_energy(cpu);
 }
 
+#[test]
+fn corner_bounce_reflects_each_normal_cpu() {
+    physics::corner_bounce_reflects_each_normal(cpu);
+}
+
+#[test]
+fn walls_that_leave_no_room_end_on_one_cpu() {
+    physics::walls_that_leave_no_room_end_on_one(cpu);
+}
+
 /// One step under a constant force pins each update formula bit for bit on the reference
 /// engine (the GPU engine is held to it by the parity tests): the values below are the
 /// textbook formulas written out in f32 in the engine's order of operations, with

@@ -45,6 +45,8 @@ gpu_test!(
     restitution_cap_keeps_real_bounces,
     crease_holds_or_slides_along_its_line,
     crease_drops_never_gain_energy,
+    corner_bounce_reflects_each_normal,
+    walls_that_leave_no_room_end_on_one,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

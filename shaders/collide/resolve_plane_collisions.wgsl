@@ -81,21 +81,17 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         let response = respond(no_gravity, pj, depth, v);
         v = response.v;
         bounced = bounced || response.bounced;
-        if last == 0xffffffffu || last == j {
+        let pi = planes[last];
+        let ni = pi.normal;
+        let cos = dot(ni, nj);
+        let det = 1.0 - cos * cos;
+        if det <= 1e-6 {
             x -= depth * nj;
         } else {
-            let pi = planes[last];
-            let ni = pi.normal;
-            let cos = dot(ni, nj);
-            let det = 1.0 - cos * cos;
-            if det <= 1e-6 {
-                x -= depth * nj;
-            } else {
-                let di = plane_depth(pi, x);
-                let a = (di - cos * depth) / det;
-                let b = (depth - cos * di) / det;
-                x -= a * ni + b * nj;
-            }
+            let di = plane_depth(pi, x);
+            let a = (di - cos * depth) / det;
+            let b = (depth - cos * di) / det;
+            x -= a * ni + b * nj;
         }
         let lift = -dot(g, x - before);
         let speed2 = dot(v, v);
@@ -109,6 +105,9 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     }
     // Resting against two planes or more with no bounce: the joint response starts from the
     // incoming velocity (cpu::resolve_particle, cpu::settle_velocity).
+    if params.plane_count < 2u {
+        return StageOut(x, v);
+    }
     var touching = 0u;
     for (var k = 0u; k < params.plane_count; k++) {
         if plane_in_contact(planes[k], x, r) {

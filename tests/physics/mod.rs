@@ -1730,3 +1730,82 @@ pub fn crease_drops_never_gain_energy(make: MakeEngine) {
         }
     }
 }
+
+/// Into the corner of two walls at right angles, with no gravity: a particle reaching both
+/// in the same step bounces off each as off that wall alone (their normals share no
+/// component), v' = (-r_0 v_x, -r_1 v_y, v_z) in the walls' frame, and ends on both walls;
+/// for restitutions 0.3 and 0.9 on the two walls, turned and off the origin, every
+/// integrator. The rounding allowance is a few ulps of |v| per response.
+pub fn corner_bounce_reflects_each_normal(make: MakeEngine) {
+    let turn = glam::DQuat::from_axis_angle(DVec3::new(0.4, -1.0, 0.3).normalize(), 1.1);
+    let corner = DVec3::new(0.6, -0.2, 1.5);
+    let (n0, n1, along) = (turn * DVec3::X, turn * DVec3::Y, turn * DVec3::Z);
+    let (r0, r1) = (0.3f32, 0.9f32);
+    let v_local = DVec3::new(-2.0, -1.5, 0.4);
+    let v0 = turn * v_local;
+    let dt = 1e-3f32;
+    // Both walls crossed in the same step: start 0.4 of a step's travel from each.
+    let x0 = corner - 0.4 * dt as f64 * v0 + 0.0 * along;
+    for integrator in Integrator::ALL {
+        let scene = Scene::builder()
+            .dt(dt)
+            .integrator(integrator)
+            .particle(ParticleInit::new(x0.as_vec3(), 1.0).with_velocity(v0.as_vec3()))
+            .plane(Plane::new(corner.as_vec3(), n0.as_vec3()).with_restitution(r0))
+            .plane(Plane::new(corner.as_vec3(), n1.as_vec3()).with_restitution(r1))
+            .build()
+            .unwrap();
+        let mut engine = make(&scene);
+        engine.step(1).unwrap();
+        let p = engine.particles().unwrap()[0];
+        let v = Vec3::from_array(p.velocity).as_dvec3();
+        let expected = turn * DVec3::new(-r0 as f64 * v_local.x, -r1 as f64 * v_local.y, v_local.z);
+        let ulps = 16.0 * f32::EPSILON as f64 * v0.length();
+        assert!(
+            (v - expected).length() <= ulps,
+            "{}: v' = {v}, expected {expected} (allowed {ulps:e})",
+            integrator.name()
+        );
+        for (w, plane) in scene.layout_planes().iter().enumerate() {
+            let depth = plane.depth(p.position);
+            let band = plane.band(p.position, motes::layout::reach(dt, p.velocity));
+            assert!(
+                depth.abs() <= band,
+                "{}: {depth:e} m from wall {w} after the bounce (band {band:e})",
+                integrator.name()
+            );
+        }
+    }
+}
+
+/// Walls that leave no room (y >= 0 and y <= -1): no point satisfies both, and the particle
+/// ends each step on one of them, exactly as README says (the last projection stands),
+/// finite, for every integrator.
+pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
+    for integrator in Integrator::ALL {
+        let scene = Scene::builder()
+            .dt(1e-3)
+            .integrator(integrator)
+            .particle(ParticleInit::new(Vec3::new(0.2, -0.5, 0.1), 1.0))
+            .gravity(down())
+            .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+            .plane(Plane::new(Vec3::new(0.0, -1.0, 0.0), -Vec3::Y))
+            .build()
+            .unwrap();
+        let planes = scene.layout_planes();
+        let mut engine = make(&scene);
+        for step in 1..=5 {
+            engine.step(1).unwrap();
+            let p = engine.particles().unwrap()[0];
+            let on = planes
+                .iter()
+                .filter(|pl| pl.depth(p.position).abs() <= pl.band(p.position, 0.0))
+                .count();
+            assert!(
+                on == 1 && p.position.iter().chain(&p.velocity).all(|c| c.is_finite()),
+                "{}: step {step}: {p:?} is on {on} of the two walls",
+                integrator.name()
+            );
+        }
+    }
+}

@@ -610,25 +610,23 @@ pub fn resolve_particle<T: Real>(
         // Plain reflections here: the lift these rounds cause is paid for below, as a whole.
         let no_gravity = V3::zero();
         let bounce;
-        if last == usize::MAX || last == j {
-            (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
+        (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
+        // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
+        // n_i.x' = c_i and n_j.x' = c_j (their normals are unit). `last` is a plane the first
+        // pass touched (a plane inside which the particle is now was either touched then or
+        // pushed into by one that was), and not `j`: the particle is on it, within its band.
+        // Parallel planes meet nowhere: the particle is put onto `j` alone.
+        let pi = &planes[last];
+        let ni = v3(pi.normal);
+        let cos = ni.dot(nj);
+        let det = T::ONE - cos * cos;
+        if det <= T::from_f32(1e-6) {
             x -= depth * nj;
         } else {
-            // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
-            // n_i.x' = c_i and n_j.x' = c_j (their normals are unit).
-            let pi = &planes[last];
-            let ni = v3(pi.normal);
-            let cos = ni.dot(nj);
-            let det = T::ONE - cos * cos;
-            (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
-            if det <= T::from_f32(1e-6) {
-                x -= depth * nj;
-            } else {
-                let di = pi.depth(x.to_array());
-                let a = (di - cos * depth) / det;
-                let b = (depth - cos * di) / det;
-                x -= a * ni + b * nj;
-            }
+            let di = pi.depth(x.to_array());
+            let a = (di - cos * depth) / det;
+            let b = (depth - cos * di) / det;
+            x -= a * ni + b * nj;
         }
         // The potential energy these rounds added (a lift against gravity) comes out of the
         // kinetic energy, so that the resolution never adds energy.
@@ -648,6 +646,9 @@ pub fn resolve_particle<T: Real>(
     // obtuse crease, n_i.n_j > 0) and leave it hopping between them; the joint response
     // starts from the incoming velocity instead (see `settle_velocity`).
     let xa = x.to_array();
+    if planes.len() < 2 {
+        return (x, v);
+    }
     let touching = planes.iter().filter(|pl| pl.in_contact(xa, reach)).count();
     if touching < 2 {
         return (x, v);
