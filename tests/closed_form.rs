@@ -186,6 +186,16 @@ fn walls_that_leave_no_room_end_on_one_cpu() {
     physics::walls_that_leave_no_room_end_on_one(cpu);
 }
 
+#[test]
+fn crease_impact_ends_on_the_line_cpu() {
+    physics::crease_impact_ends_on_the_line(cpu);
+}
+
+#[test]
+fn narrow_corner_holds_every_particle_cpu() {
+    physics::narrow_corner_holds_every_particle(cpu);
+}
+
 /// One step under a constant force pins each update formula bit for bit on the reference
 /// engine (the GPU engine is held to it by the parity tests): the values below are the
 /// textbook formulas written out in f32 in the engine's order of operations, with

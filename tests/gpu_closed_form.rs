@@ -47,6 +47,8 @@ gpu_test!(
     crease_drops_never_gain_energy,
     corner_bounce_reflects_each_normal,
     walls_that_leave_no_room_end_on_one,
+    crease_impact_ends_on_the_line,
+    narrow_corner_holds_every_particle,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

@@ -25,14 +25,17 @@ fn crease_point(ni: vec3<f32>, nj: vec3<f32>, u: vec3<f32>, total: vec3<f32>, bi
 }
 
 // f presses into no plane the particle rests on beyond that plane's release (and the slack).
+// (No early return from inside the loop: on GL llvmpipe that returned wrong results when
+// the threads of a workgroup took different branches; Vulkan lavapipe was right.)
 fn contact_feasible(x: vec3<f32>, r: f32, lead: vec3<f32>, f: vec3<f32>, slack: f32) -> bool {
+    var ok = true;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
         if plane_in_contact(plane, x, r) && dot(plane.normal, f) < -plane_release(plane, lead) - slack {
-            return false;
+            ok = false;
         }
     }
-    return true;
+    return ok;
 }
 
 // The planes that push (cpu::contact_support): (NO_PLANE, NO_PLANE) free, (k, NO_PLANE) one
@@ -48,38 +51,37 @@ fn contact_support(x: vec3<f32>, r: f32, lead: vec3<f32>, total: vec3<f32>) -> v
     for (var i = 0u; i < params.plane_count; i++) {
         let pi = planes[i];
         let fi = dot(pi.normal, total) + plane_release(pi, lead);
-        if !plane_in_contact(pi, x, r) || fi >= 0.0 {
-            continue;
-        }
-        let d = fi * fi;
-        if (!found || d < best_d) && contact_feasible(x, r, lead, total - fi * pi.normal, slack) {
-            best = vec2<u32>(i, NO_PLANE);
-            found = true;
-            best_d = d;
+        if plane_in_contact(pi, x, r) && fi < 0.0 {
+            let d = fi * fi;
+            if !found || d < best_d {
+                if contact_feasible(x, r, lead, total - fi * pi.normal, slack) {
+                    best = vec2<u32>(i, NO_PLANE);
+                    found = true;
+                    best_d = d;
+                }
+            }
         }
     }
     for (var i = 0u; i < params.plane_count; i++) {
         let pi = planes[i];
-        if !plane_in_contact(pi, x, r) {
-            continue;
-        }
+        let in_i = plane_in_contact(pi, x, r);
         for (var j = i + 1u; j < params.plane_count; j++) {
             let pj = planes[j];
-            if !plane_in_contact(pj, x, r) {
-                continue;
-            }
-            let line = cross(pi.normal, pj.normal);
-            let len = sqrt(dot(line, line));
-            if len <= PARALLEL {
-                continue;
-            }
-            let f = crease_point(pi.normal, pj.normal, line / len, total, plane_release(pi, lead), plane_release(pj, lead));
-            let off = total - f;
-            let d = dot(off, off);
-            if (!found || d < best_d) && contact_feasible(x, r, lead, f, slack) {
-                best = vec2<u32>(i, j);
-                found = true;
-                best_d = d;
+            if in_i && plane_in_contact(pj, x, r) {
+                let line = cross(pi.normal, pj.normal);
+                let len = sqrt(dot(line, line));
+                if len > PARALLEL {
+                    let f = crease_point(pi.normal, pj.normal, line / len, total, plane_release(pi, lead), plane_release(pj, lead));
+                    let off = total - f;
+                    let d = dot(off, off);
+                    if !found || d < best_d {
+                        if contact_feasible(x, r, lead, f, slack) {
+                            best = vec2<u32>(i, j);
+                            found = true;
+                            best_d = d;
+                        }
+                    }
+                }
             }
         }
     }

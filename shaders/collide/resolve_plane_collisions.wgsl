@@ -49,6 +49,7 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     var bounced = false;
     var kept = 1.0;
     var last = 0xffffffffu;
+    var prev = 0xffffffffu;
     for (var k = 0u; k < params.plane_count; k++) {
         let plane = planes[k];
         if plane_touches(plane, x, r) {
@@ -57,6 +58,7 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             v = response.v;
             bounced = bounced || response.bounced;
             x -= depth * plane.normal;
+            prev = last;
             last = k;
         }
     }
@@ -85,7 +87,13 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         let ni = pi.normal;
         let cos = dot(ni, nj);
         let det = 1.0 - cos * cos;
-        if det <= 1e-6 {
+        var corner = CornerPoint(false, x);
+        if prev != 0xffffffffu && prev != j {
+            corner = corner_point(planes[prev], pi, pj, x);
+        }
+        if corner.found {
+            x = corner.x;
+        } else if det <= 1e-6 {
             x -= depth * nj;
         } else {
             let di = plane_depth(pi, x);
@@ -101,6 +109,7 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             v = keep * v;
             kept *= keep;
         }
+        prev = last;
         last = j;
     }
     // Resting against two planes or more with no bounce: the joint response starts from the
@@ -121,6 +130,33 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         return StageOut(x, settle_velocity(x, r, v, false));
     }
     return StageOut(x, settle_velocity(x, r, kept * v_in, true));
+}
+
+// The point nearest x where three planes meet, if their normals are independent enough
+// (cpu::corner_point).
+struct CornerPoint {
+    found: bool,
+    x: vec3<f32>,
+}
+
+fn corner_point(p0: Plane, p1: Plane, p2: Plane, x: vec3<f32>) -> CornerPoint {
+    let n0 = p0.normal;
+    let n1 = p1.normal;
+    let n2 = p2.normal;
+    let g01 = dot(n0, n1);
+    let g02 = dot(n0, n2);
+    let g12 = dot(n1, n2);
+    let d0 = plane_depth(p0, x);
+    let d1 = plane_depth(p1, x);
+    let d2 = plane_depth(p2, x);
+    let det = 1.0 + 2.0 * g01 * g02 * g12 - g01 * g01 - g02 * g02 - g12 * g12;
+    if det <= 1e-6 {
+        return CornerPoint(false, x);
+    }
+    let a = (d0 * (1.0 - g12 * g12) - g01 * (d1 - g12 * d2) + g02 * (d1 * g12 - d2)) / det;
+    let b = ((d1 - g12 * d2) - g01 * (d0 - g02 * d2) + g02 * (d0 * g12 - d1 * g02)) / det;
+    let c = ((d2 - g12 * d1) - g02 * (d0 - g01 * d1) + g01 * (d0 * g12 - d2 * g01)) / det;
+    return CornerPoint(true, x - (a * n0 + b * n1 + c * n2));
 }
 
 // The unit direction of the line where two planes meet (cpu::crease_line).
@@ -149,29 +185,31 @@ fn settle_velocity(x: vec3<f32>, r: f32, v: vec3<f32>, rest: bool) -> vec3<f32> 
     if !rest {
         return settled;
     }
-    var held = vec2<u32>(NO_PLANE, NO_PLANE);
+    var held0 = NO_PLANE;
+    var held1 = NO_PLANE;
     var count = 0u;
     var creep = false;
     for (var k = 0u; k < params.plane_count; k++) {
         let pl = planes[k];
-        if !plane_in_contact(pl, x, r) {
-            continue;
+        if plane_in_contact(pl, x, r) {
+            if count == 0u {
+                held0 = k;
+            } else if count == 1u {
+                held1 = k;
+            }
+            count += 1u;
+            let out = dot(pl.normal, settled);
+            let rest_k = params.rest_speed / (1.0 - min(pl.restitution, 0.95));
+            creep = creep || (out > 0.0 && out < rest_k);
         }
-        if count < 2u {
-            held[count] = k;
-        }
-        count += 1u;
-        let out = dot(pl.normal, settled);
-        let rest_k = params.rest_speed / (1.0 - min(pl.restitution, 0.95));
-        creep = creep || (out > 0.0 && out < rest_k);
     }
     if !creep {
         return settled;
     }
     if count == 2u {
-        let line = cross(planes[held.x].normal, planes[held.y].normal);
+        let line = cross(planes[held0].normal, planes[held1].normal);
         if sqrt(dot(line, line)) > PARALLEL {
-            let u = crease_line(planes[held.x], planes[held.y]);
+            let u = crease_line(planes[held0], planes[held1]);
             return dot(u, v) * u;
         }
     }

@@ -1809,3 +1809,203 @@ pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
         }
     }
 }
+
+/// Driven straight into a crease's line at 5 m/s (5 mm a step, no gravity), a particle
+/// crosses both walls in one step. In an acute crease the collision response puts it onto
+/// the line (within both walls' contact bands: the point satisfying both, not the last wall
+/// alone), and with r = 0 it keeps only its speed along the line. In an obtuse one
+/// (normals less than 90 degrees apart) putting it back onto the second wall lifts it off
+/// the first, so it ends on one wall, outside the other, heading into neither: what is still
+/// short (README), asserted as it stands. In both it never leaves with more speed than it
+/// came with. Every crease shape and orientation, every integrator.
+pub fn crease_impact_ends_on_the_line(make: MakeEngine) {
+    let dt = 1e-3f32;
+    for crease in Crease::variants() {
+        // No gravity; g down into the V; g out of it (a crease in a ceiling, thrown up
+        // into).
+        let down = crease.gravity(0.0, 0.0);
+        for (g, r) in [
+            (Vec3::ZERO, 0.0f32),
+            (Vec3::ZERO, 0.5),
+            (down, 0.0),
+            (down, 0.5),
+            (-down, 0.0),
+            (-down, 0.5),
+        ] {
+            for integrator in Integrator::ALL {
+                let [w0, w1] = crease.planes(r, 0.0);
+                let v0 = crease.world(DVec3::new(0.4, -5.0, 0.3));
+                let x0 = crease.apex + crease.world(DVec3::new(0.0, 0.002, 0.0));
+                let scene = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(ParticleInit::new(x0.as_vec3(), 1.0).with_velocity(v0.as_vec3()))
+                    .gravity(g)
+                    .plane(w0)
+                    .plane(w1)
+                    .build()
+                    .unwrap();
+                let what = format!("{}, g {g}, r {r}, {}", crease.name, integrator.name());
+                let mut engine = make(&scene);
+                engine.step(1).unwrap();
+                let p = engine.particles().unwrap()[0];
+                let v = Vec3::from_array(p.velocity).as_dvec3();
+                // Energy as the integrator conserves it in free flight (see
+                // `crease_drops_never_gain_energy`): the response never adds any, and the
+                // lift the rounds make is paid for out of the speed.
+                let a = g.as_dvec3();
+                let lag = integrator.velocity_lag() as f64 * dt as f64;
+                let e = |x: DVec3, v: DVec3| 0.5 * v.length_squared() - a.dot(x) + lag * a.dot(v);
+                let x1 = Vec3::from_array(p.position).as_dvec3();
+                let gain = e(x1, v) - e(x0, v0);
+                let allowance =
+                    rounding_floor(3, 2.0 * (v0.length_squared() + a.length() * x1.length()))
+                        + 2.0 * a.length() * 4.0 * f32::EPSILON as f64 * (x1.length() + 0.01);
+                assert!(
+                    gain <= allowance,
+                    "{what}: the impact added {gain:e} J/kg (allowed {allowance:e})"
+                );
+                // The band the response worked with: the projections rounded at the scale
+                // of where the step left the particle, one step's travel at the incoming
+                // speed away.
+                let reach_in = motes::layout::reach(dt, v0.as_vec3().to_array());
+                let [n0, n1] = crease.normals();
+                let acute = n0.dot(n1) < 0.0;
+                let mut on = 0;
+                for (w, plane) in scene.layout_planes().iter().enumerate() {
+                    let depth = plane.depth(p.position);
+                    let band = plane.band(p.position, reach_in);
+                    on += usize::from(depth.abs() <= band);
+                    assert!(
+                        depth >= -band && (!acute || depth <= band),
+                        "{what}: {depth:e} m from wall {w} after the impact (band {band:e})"
+                    );
+                    let vn = Vec3::from_array(plane.normal).as_dvec3().dot(v);
+                    assert!(
+                        vn >= -8.0 * f32::EPSILON as f64 * v0.length(),
+                        "{what}: still heading into wall {w} at {vn} m/s"
+                    );
+                }
+                assert!(on >= 1, "{what}: on neither wall after the impact");
+                let slack = 8.0 * f32::EPSILON as f64 * v0.length();
+                assert!(
+                    v.length() <= v0.length() + slack,
+                    "{what}: left at {} m/s, came in at {}",
+                    v.length(),
+                    v0.length()
+                );
+                let line = crease.line();
+                if r > 0.0 && !acute {
+                    // A bounce: it leaves the crease, it does not stick to the line. (In an
+                    // acute crease a bounce off one wall heads into the other, and what the
+                    // rounds leave heading into a wall is taken inelastically: README.)
+                    let across = (v - v.dot(line) * line).length();
+                    assert!(
+                        across >= 0.1 * r as f64 * 5.0,
+                        "{what}: only {across} m/s across the line after a bounce with r {r}"
+                    );
+                }
+                if r == 0.0 && acute {
+                    let across = (v - v.dot(line) * line).length();
+                    assert!(
+                        across <= slack,
+                        "{what}: {across:e} m/s across the line after an inelastic impact"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// A corner of three planes narrower than a cube's (a regular tetrahedron's: normals 109.5
+/// degrees apart), gravity pointing into it, particles dropped and thrown in, restitutions
+/// 0 and 0.5, every integrator: after every step no particle is outside a wall beyond its
+/// contact band, and none gains energy beyond the allowance of
+/// [`crease_drops_never_gain_energy`]; with r = 0 they end at rest in the corner.
+pub fn narrow_corner_holds_every_particle(make: MakeEngine) {
+    let (dt, steps) = (1e-3f32, 800u64);
+    let s3 = 3f64.sqrt();
+    let normals: Vec<DVec3> = (0..3)
+        .map(|k| {
+            let mut e = DVec3::ZERO;
+            e[k] = 1.0;
+            (e - 0.5 * DVec3::ONE).normalize()
+        })
+        .collect();
+    let apex = DVec3::new(0.3, -0.1, 0.2);
+    let inward = -DVec3::ONE / s3;
+    let g = (-inward * G as f64).as_vec3();
+    let mut inits = Vec::new();
+    for k in 0..9 {
+        let f = k as f64;
+        let side = DVec3::new((0.7 * f).sin(), (1.3 * f).cos(), (0.4 * f + 1.0).sin()) * 0.003;
+        let pos = apex + inward * (0.02 + 0.01 * f) + side - side.dot(inward) * inward;
+        let vel = DVec3::new((2.1 * f).cos(), (0.9 * f).sin(), (1.7 * f).cos()) * 0.8;
+        inits.push(ParticleInit::new(pos.as_vec3(), 1.0).with_velocity(vel.as_vec3()));
+    }
+    for r in [0.0f32, 0.5] {
+        for integrator in Integrator::ALL {
+            let mut b = Scene::builder().dt(dt).integrator(integrator).gravity(g);
+            for n in &normals {
+                b = b.plane(Plane::new(apex.as_vec3(), n.as_vec3()).with_restitution(r));
+            }
+            for p in &inits {
+                b = b.particle(*p);
+            }
+            let scene = b.build().unwrap();
+            let planes = scene.layout_planes();
+            // Every start is inside the corner.
+            for p in scene.initial_particles() {
+                assert!(planes.iter().all(|pl| pl.depth(p.position) > 0.0));
+            }
+            let a = g.as_dvec3();
+            let lag = integrator.velocity_lag() as f64 * dt as f64;
+            let x = |p: &motes::layout::Particle| Vec3::from_array(p.position).as_dvec3();
+            let v = |p: &motes::layout::Particle| Vec3::from_array(p.velocity).as_dvec3();
+            let energy = |p: &motes::layout::Particle| {
+                0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p))
+            };
+            let what = format!("tetrahedral corner, r {r}, {}", integrator.name());
+            let mut before = scene.initial_particles();
+            let mut engine = make(&scene);
+            trajectory(engine.as_mut(), steps, |n, state| {
+                for (i, (p, q)) in before.iter().zip(state).enumerate() {
+                    let band_of = |pl: &motes::layout::Plane| {
+                        pl.band(q.position, motes::layout::reach(dt, q.velocity))
+                    };
+                    for (w, plane) in planes.iter().enumerate() {
+                        let depth = plane.depth(q.position);
+                        assert!(
+                            depth >= -band_of(plane),
+                            "{what}: step {n}: particle {i} is {depth:e} m outside wall {w}"
+                        );
+                    }
+                    let speed2 = v(p).length_squared().max(v(q).length_squared());
+                    let lifts: f64 = planes
+                        .iter()
+                        .map(|pl| a.length() * band_of(pl) as f64)
+                        .sum();
+                    let allowance = rounding_floor(3, 2.0 * (speed2 + a.length() * x(q).length()))
+                        + lifts
+                        + 0.5 * (lag * a.length()).powi(2);
+                    let gain = energy(q) - energy(p);
+                    assert!(
+                        gain <= allowance,
+                        "{what}: step {n}: particle {i} gained {gain:e} J/kg (allowed {allowance:e})"
+                    );
+                }
+                before = state.to_vec();
+            });
+            if r == 0.0 {
+                for (i, q) in before.iter().enumerate() {
+                    let off = (x(q) - apex).length();
+                    assert!(
+                        off <= 1e-5 && v(q).length() <= 1e-4,
+                        "{what}: particle {i} is {off:e} m from the corner at {:e} m/s",
+                        v(q).length()
+                    );
+                }
+            }
+        }
+    }
+}

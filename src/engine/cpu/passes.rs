@@ -580,7 +580,8 @@ pub fn resolve_particle<T: Real>(
     // the rounds keep after paying for their lift.
     let mut bounced = false;
     let mut kept = T::ONE;
-    let mut last = usize::MAX;
+    // The last plane the particle was put onto, and the one before it.
+    let (mut last, mut prev) = (usize::MAX, usize::MAX);
     for (k, plane) in planes.iter().enumerate() {
         if plane.touches(x.to_array(), reach) {
             let depth = plane.depth(x.to_array());
@@ -589,6 +590,7 @@ pub fn resolve_particle<T: Real>(
             (v, bounce) = respond(rest_speed, lag, g, plane, depth, v);
             bounced |= bounce;
             x -= depth * n;
+            prev = last;
             last = k;
         }
     }
@@ -620,7 +622,16 @@ pub fn resolve_particle<T: Real>(
         let ni = v3(pi.normal);
         let cos = ni.dot(nj);
         let det = T::ONE - cos * cos;
-        if det <= T::from_f32(1e-6) {
+        let corner = if prev == usize::MAX || prev == j {
+            None
+        } else {
+            corner_point(&planes[prev], pi, pj, x)
+        };
+        if let Some(c) = corner {
+            // Three planes: line projections would cycle between their pairs; the point where
+            // all three meet satisfies them together.
+            x = c;
+        } else if det <= T::from_f32(1e-6) {
             x -= depth * nj;
         } else {
             let di = pi.depth(x.to_array());
@@ -639,6 +650,7 @@ pub fn resolve_particle<T: Real>(
             kept *= keep;
         }
         bounced |= bounce;
+        prev = last;
         last = j;
     }
     // Resting against two planes or more, with no bounce: one plane's rest response after
@@ -721,6 +733,31 @@ pub fn settle_velocity<T: Real>(
     } else {
         V3::zero()
     }
+}
+
+/// The point nearest `x` where three planes meet, x - (a n_0 + b n_1 + c n_2) with
+/// n_k.x' = c_k for each: the Gram system G (a, b, c) = (depths), by Cramer's rule; `None`
+/// when their normals are too close to dependent (det G <= 1e-6) to meet in a point.
+#[inline(always)]
+pub fn corner_point<T: Real>(
+    p0: &Plane<T>,
+    p1: &Plane<T>,
+    p2: &Plane<T>,
+    x: V3<T>,
+) -> Option<V3<T>> {
+    let (n0, n1, n2) = (v3(p0.normal), v3(p1.normal), v3(p2.normal));
+    let (g01, g02, g12) = (n0.dot(n1), n0.dot(n2), n1.dot(n2));
+    let xa = x.to_array();
+    let (d0, d1, d2) = (p0.depth(xa), p1.depth(xa), p2.depth(xa));
+    // det [[1, g01, g02], [g01, 1, g12], [g02, g12, 1]].
+    let det = T::ONE + T::from_f32(2.0) * g01 * g02 * g12 - g01 * g01 - g02 * g02 - g12 * g12;
+    if det <= T::from_f32(1e-6) {
+        return None;
+    }
+    let a = (d0 * (T::ONE - g12 * g12) - g01 * (d1 - g12 * d2) + g02 * (d1 * g12 - d2)) / det;
+    let b = ((d1 - g12 * d2) - g01 * (d0 - g02 * d2) + g02 * (d0 * g12 - d1 * g02)) / det;
+    let c = ((d2 - g12 * d1) - g02 * (d0 - g01 * d1) + g01 * (d0 * g12 - d2 * g01)) / det;
+    Some(x - (a * n0 + b * n1 + c * n2))
 }
 
 /// The unit direction of the line where two planes meet, n_i x n_j / |n_i x n_j|.
