@@ -196,6 +196,11 @@ fn narrow_corner_holds_every_particle_cpu() {
     physics::narrow_corner_holds_every_particle(cpu);
 }
 
+#[test]
+fn crease_stops_slow_departures_in_one_step_cpu() {
+    physics::crease_stops_slow_departures_in_one_step(cpu);
+}
+
 /// One step under a constant force pins each update formula bit for bit on the reference
 /// engine (the GPU engine is held to it by the parity tests): the values below are the
 /// textbook formulas written out in f32 in the engine's order of operations, with

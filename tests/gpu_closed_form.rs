@@ -49,6 +49,7 @@ gpu_test!(
     walls_that_leave_no_room_end_on_one,
     crease_impact_ends_on_the_line,
     narrow_corner_holds_every_particle,
+    crease_stops_slow_departures_in_one_step,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

@@ -2009,3 +2009,51 @@ pub fn narrow_corner_holds_every_particle(make: MakeEngine) {
         }
     }
 }
+
+/// The walls of a crease hold, they do not pull (the release of `contact_support`, as on one
+/// plane): a particle on the crease line leaving both walls slower than gravity would stop
+/// it within the step (v = 0.2 g h up out of the V) has both normal speeds stopped in one
+/// step, to rounding, and keeps gravity's part along the line, g.u h, under explicit and
+/// symplectic Euler (one stage, so the step's velocity change is h F'/m exactly); on every
+/// crease shape and orientation, with the V tilted along its line.
+pub fn crease_stops_slow_departures_in_one_step(make: MakeEngine) {
+    let dt = 1e-3f32;
+    let h = dt as f64;
+    for crease in Crease::variants() {
+        for integrator in [Integrator::Euler, Integrator::SymplecticEuler] {
+            let [w0, w1] = crease.planes(0.5, 0.0);
+            let g = crease.gravity(0.3, 0.0);
+            let up = crease.world(DVec3::Y);
+            let v0 = 0.2 * G as f64 * h * up + 0.1 * crease.line();
+            let scene = Scene::builder()
+                .dt(dt)
+                .integrator(integrator)
+                .particle(ParticleInit::new(crease.apex.as_vec3(), 0.8).with_velocity(v0.as_vec3()))
+                .gravity(g)
+                .plane(w0)
+                .plane(w1)
+                .build()
+                .unwrap();
+            let what = format!("{}, {}", crease.name, integrator.name());
+            let mut engine = make(&scene);
+            engine.step(1).unwrap();
+            let p = engine.particles().unwrap()[0];
+            let v = Vec3::from_array(p.velocity).as_dvec3();
+            let ulps = 16.0 * f32::EPSILON as f64 * (v0.length() + G as f64 * h);
+            for (w, n) in crease.normals().iter().enumerate() {
+                let vn = n.dot(v);
+                assert!(
+                    vn.abs() <= ulps,
+                    "{what}: normal speed {vn:e} m/s against wall {w} after the step (allowed {ulps:e})"
+                );
+            }
+            let u = crease.line();
+            let along = v.dot(u);
+            let expected = v0.dot(u) + g.as_dvec3().dot(u) * h;
+            assert!(
+                (along - expected).abs() <= ulps,
+                "{what}: {along} m/s along the line, expected {expected}"
+            );
+        }
+    }
+}
