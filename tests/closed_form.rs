@@ -356,3 +356,126 @@ fn restitution_without_gravity_reflects_r_times_the_normal_speed() {
         );
     }
 }
+
+/// The contact force of a particle resting against several frictionless planes is the
+/// closest force to F that the planes admit (each plane k it rests on admits n_k.F' >= -b_k,
+/// b_k = max(n_k.(m v / dt), 0)): checked against the closest point found by brute force in
+/// f64 over every face of that set (F itself, each plane's face, each pair's line, the
+/// corner point of each triple), on 3,000 random creases and corners with random forces and
+/// velocities; a candidate admissible within the engine's slack (`CONE_SLACK` of
+/// |F| + |m v / dt|) counts as admissible. The allowance is the candidates' f32 rounding, a few ulps of |F| + |m v / dt|
+/// over the conditioning of the crease's 2 x 2 solve.
+#[test]
+fn contact_force_is_the_closest_admissible_force() {
+    use glam::{DMat3, DVec3, Vec3};
+    use motes::engine::cpu::contact_force;
+    use motes::scene::{ParticleInit, Plane};
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut worst = 0f64;
+    for case in 0..3000 {
+        let count = 2 + case % 2;
+        let apex = DVec3::new(rnd(), rnd(), rnd());
+        let normals: Vec<DVec3> = (0..count)
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()).normalize())
+            .collect();
+        if (0..count).any(|i| (0..i).any(|j| normals[i].cross(normals[j]).length() < 0.05)) {
+            continue;
+        }
+        let dt = 1e-3f32;
+        let m = 0.5 + rnd().abs();
+        let total = DVec3::new(rnd(), rnd(), rnd()) * 10.0;
+        // Corners are checked without release (the engine cancels F there); creases with.
+        let v = if count == 2 {
+            DVec3::new(rnd(), rnd(), rnd()) * 0.005
+        } else {
+            DVec3::ZERO
+        };
+        let mut b = motes::Scene::builder()
+            .dt(dt)
+            .particle(ParticleInit::new(apex.as_vec3(), m as f32).with_velocity(v.as_vec3()));
+        for n in &normals {
+            b = b.plane(Plane::new(apex.as_vec3(), n.as_vec3()));
+        }
+        let scene = b.build().unwrap();
+        let planes = scene.layout_planes();
+        let p = scene.initial_particles()[0];
+        let reach = motes::layout::reach(dt, p.velocity);
+        if !planes.iter().all(|pl| pl.in_contact(p.position, reach)) {
+            continue;
+        }
+        let got = contact_force(
+            &scene.params(),
+            &planes,
+            &p,
+            motes::real::V3::from_array(total.as_vec3().to_array()),
+        );
+        let got = Vec3::from_array(got.to_array()).as_dvec3();
+        // The reference, in f64 from the stored f32 planes and state (the normals
+        // renormalised: unit to 1e-7 in f32, and the reference's projections need exactly
+        // unit normals to land on the faces).
+        let ns: Vec<DVec3> = planes
+            .iter()
+            .map(|pl| Vec3::from_array(pl.normal).as_dvec3().normalize())
+            .collect();
+        let lead = (p.mass as f64 / dt as f64) * Vec3::from_array(p.velocity).as_dvec3();
+        let bs: Vec<f64> = ns.iter().map(|n| n.dot(lead).max(0.0)).collect();
+        let f = Vec3::from_array(total.as_vec3().to_array()).as_dvec3();
+        let scale = f.length() + lead.length();
+        let feasible = |g: DVec3| {
+            ns.iter()
+                .zip(&bs)
+                .all(|(n, b)| n.dot(g) >= -b - motes::engine::cpu::CONE_SLACK as f64 * scale)
+        };
+        let mut candidates = vec![f];
+        for (n, b) in ns.iter().zip(&bs) {
+            candidates.push(f - (n.dot(f) + b) * *n);
+        }
+        for i in 0..count {
+            for j in i + 1..count {
+                let (ni, nj) = (ns[i], ns[j]);
+                let u = ni.cross(nj).normalize();
+                let c = ni.dot(nj);
+                let det = 1.0 - c * c;
+                let a = (c * bs[j] - bs[i]) / det;
+                let bb = (c * bs[i] - bs[j]) / det;
+                candidates.push(u.dot(f) * u + a * ni + bb * nj);
+            }
+        }
+        if count == 3 {
+            let g = DMat3::from_cols(ns[0], ns[1], ns[2]).transpose();
+            candidates.push(g.inverse() * DVec3::new(-bs[0], -bs[1], -bs[2]));
+        }
+        let admissible: Vec<DVec3> = candidates.into_iter().filter(|g| feasible(*g)).collect();
+        let dist = |g: &DVec3| (f - *g).length_squared();
+        let nearest = admissible.iter().map(dist).fold(f64::INFINITY, f64::min);
+        // The engine compares squared distances in f32: candidates within 8 eps of the
+        // nearest are tied there, and it may keep any of them.
+        let tied: Vec<DVec3> = admissible
+            .into_iter()
+            .filter(|g| dist(g) <= nearest * (1.0 + 8.0 * f32::EPSILON as f64))
+            .collect();
+        // The 2 x 2 solve of a crease amplifies the f32 rounding by 1 / det, det =
+        // |n_i x n_j|^2 (at least 0.0025 here).
+        let det_min = (0..count)
+            .flat_map(|i| (0..i).map(move |j| (i, j)))
+            .map(|(i, j)| ns[i].cross(ns[j]).length_squared())
+            .fold(1.0f64, f64::min);
+        let allowed = 16.0 * f32::EPSILON as f64 / det_min;
+        let err = tied
+            .iter()
+            .map(|g| (got - *g).length() / scale)
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(err / allowed);
+        assert!(
+            err <= allowed,
+            "case {case} ({count} planes): contact force {got}, the closest admissible {tied:?} (F {f}, lead {lead}, allowed {allowed:e} of |F| + |lead|)"
+        );
+    }
+    eprintln!("closest admissible force: worst difference {worst:.3} of its allowance");
+}
