@@ -7,6 +7,12 @@
 // and take the lift out of its speed (cpu::resolve_plane_collisions, cpu::resolve_particle).
 
 // cpu::respond: reflect v's normal component about one plane (energy-corrected by gravity g).
+// The inward normal speed below which a contact rests instead of bouncing
+// (cpu::rest_threshold).
+fn rest_threshold(plane: Plane) -> f32 {
+    return params.rest_speed / (1.0 - min(plane.restitution, 0.95));
+}
+
 // The response: the new velocity, and whether it bounced.
 struct Response {
     v: vec3<f32>,
@@ -31,7 +37,7 @@ fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> Response {
     } else {
         crossing = sqrt(max(un * un - lift, 0.0));
     }
-    let rest = params.rest_speed / (1.0 - min(plane.restitution, 0.95));
+    let rest = rest_threshold(plane);
     let out = plane.restitution * crossing + lag;
     // A bounce that would not leave the plane is a rest (cpu::respond).
     if crossing < rest || out <= 0.0 {
@@ -199,8 +205,7 @@ fn settle_velocity(x: vec3<f32>, r: f32, v: vec3<f32>, rest: bool) -> vec3<f32> 
             }
             count += 1u;
             let out = dot(pl.normal, settled);
-            let rest_k = params.rest_speed / (1.0 - min(pl.restitution, 0.95));
-            creep = creep || (out > 0.0 && out < rest_k);
+            creep = creep || (out > 0.0 && out < rest_threshold(pl));
         }
     }
     if !creep {

@@ -6,6 +6,19 @@
 // normal velocity v_n > 0 reduces the cancelled force by up to m v_n / dt (the plane does not
 // hold a particle that leaves it, and stops rounding noise in v_n within a step).
 
+// Coulomb friction with one coefficient, as a force to add (cpu::coulomb): `stop` whole when
+// |stop| <= limit (sticking), else `limit` against `slide`, or along `stop` without one.
+fn coulomb(stop: vec3<f32>, limit: f32, slide: vec3<f32>) -> vec3<f32> {
+    let stop_len = sqrt(dot(stop, stop));
+    let speed = sqrt(dot(slide, slide));
+    if stop_len <= limit {
+        return stop;
+    } else if speed > 0.0 {
+        return -((limit / speed) * slide);
+    }
+    return (limit / stop_len) * stop;
+}
+
 // One plane's contact on the accumulated force (cpu::plane_contact_force).
 fn plane_contact_force(plane: Plane, p: Particle, total_in: vec3<f32>) -> vec3<f32> {
     var total = total_in;
@@ -25,15 +38,7 @@ fn plane_contact_force(plane: Plane, p: Particle, total_in: vec3<f32>) -> vec3<f
             hold = max(-fn_ - (p.mass / params.dt) * v_n, 0.0);
         }
         let limit = plane.friction * hold;
-        let stop_len = sqrt(dot(stop, stop));
-        let speed = sqrt(dot(v_par, v_par));
-        if stop_len <= limit {
-            total += stop;
-        } else if speed > 0.0 {
-            total -= (limit / speed) * v_par;
-        } else {
-            total += (limit / stop_len) * stop;
-        }
+        total += coulomb(stop, limit, v_par);
         total -= fn_ * n;
         if v_n > 0.0 {
             total -= min((p.mass / params.dt) * v_n, -fn_) * n;
@@ -59,17 +64,7 @@ fn crease_contact_force(pi: Plane, pj: Plane, lead: vec3<f32>, total_in: vec3<f3
     let lead_line = dot(u, lead) * u;
     let stop = -(dot(u, held) * u + lead_line);
     let limit = pi.friction * n_i + pj.friction * n_j;
-    let stop_len = sqrt(dot(stop, stop));
-    let speed = sqrt(dot(lead_line, lead_line));
-    var total = held;
-    if stop_len <= limit {
-        total += stop;
-    } else if speed > 0.0 {
-        total -= (limit / speed) * lead_line;
-    } else {
-        total += (limit / stop_len) * stop;
-    }
-    return total;
+    return held + coulomb(stop, limit, lead_line);
 }
 
 // Every plane's contact on one particle's force (cpu::contact_force): the planes that push,

@@ -314,17 +314,31 @@ pub fn crease_contact_force<T: Real>(
     let lead_line = u.dot(lead) * u;
     let stop = -(u.dot(held) * u + lead_line);
     let limit = pi.friction * n_i + pj.friction * n_j;
+    held + coulomb(stop, limit, lead_line)
+}
+
+/// Coulomb friction with one coefficient, as a force to add: `stop` (the force that would
+/// stop the tangential motion within the step) whole when |stop| <= `limit` (sticking), else
+/// `limit` against `slide` (the tangential motion's direction), or along `stop` when there
+/// is none.
+#[inline(always)]
+fn coulomb<T: Real>(stop: V3<T>, limit: T, slide: V3<T>) -> V3<T> {
     let stop_len = stop.dot(stop).sqrt();
-    let speed = lead_line.dot(lead_line).sqrt();
-    let mut total = held;
+    let speed = slide.dot(slide).sqrt();
     if stop_len <= limit {
-        total += stop;
+        stop
     } else if speed > T::ZERO {
-        total -= (limit / speed) * lead_line;
+        -((limit / speed) * slide)
     } else {
-        total += (limit / stop_len) * stop;
+        (limit / stop_len) * stop
     }
-    total
+}
+
+/// The inward normal speed below which a contact with `plane` rests instead of bouncing:
+/// `rest_speed` ([`Scene::rest_speed`](crate::Scene::rest_speed)) over 1 - min(r, 0.95).
+#[inline(always)]
+fn rest_threshold<T: Real>(rest_speed: T, plane: &Plane<T>) -> T {
+    rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)))
 }
 
 /// One plane's contact on one particle's accumulated force (see [`apply_plane_contact`]).
@@ -354,15 +368,7 @@ pub fn plane_contact_force<T: Real>(
             -fn_
         };
         let limit = plane.friction * hold;
-        let stop_len = stop.dot(stop).sqrt();
-        let speed = v_par.dot(v_par).sqrt();
-        if stop_len <= limit {
-            total += stop;
-        } else if speed > T::ZERO {
-            total -= (limit / speed) * v_par;
-        } else {
-            total += (limit / stop_len) * stop;
-        }
+        total += coulomb(stop, limit, v_par);
         total -= fn_ * n;
         if v_n > T::ZERO {
             total -= ((p.mass / params.dt) * v_n).min(-fn_) * n;
@@ -552,7 +558,7 @@ fn respond<T: Real>(
     } else {
         (un * un - lift).max(T::ZERO).sqrt()
     };
-    let rest = rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)));
+    let rest = rest_threshold(rest_speed, plane);
     let out = plane.restitution * crossing + lag;
     // A bounce that would not leave the plane (r = 0, or explicit Euler's lag above r v_c)
     // is a rest.
@@ -698,7 +704,8 @@ pub fn settle_velocity<T: Real>(
             v - n.dot(v) * n
         }
         Support::Two(i, j) => {
-            crease_line(&planes[i], &planes[j]).dot(v) * crease_line(&planes[i], &planes[j])
+            let u = crease_line(&planes[i], &planes[j]);
+            u.dot(v) * u
         }
         Support::Corner => return V3::zero(),
     };
@@ -717,8 +724,7 @@ pub fn settle_velocity<T: Real>(
         }
         count += 1;
         let out = v3(pl.normal).dot(settled);
-        let rest = rest_speed / (T::ONE - pl.restitution.min(T::from_f32(0.95)));
-        creep |= out > T::ZERO && out < rest;
+        creep |= out > T::ZERO && out < rest_threshold(rest_speed, pl);
     }
     if !creep {
         settled
