@@ -177,6 +177,16 @@ fn crease_drops_never_gain_energy_cpu() {
 }
 
 #[test]
+fn crease_bounce_is_a_wedge_billiard_cpu() {
+    physics::crease_bounce_is_a_wedge_billiard(cpu);
+}
+
+#[test]
+fn leaving_a_crease_along_a_wall_keeps_its_velocity_cpu() {
+    physics::leaving_a_crease_along_a_wall_keeps_its_velocity(cpu);
+}
+
+#[test]
 fn corner_bounce_reflects_each_normal_cpu() {
     physics::corner_bounce_reflects_each_normal(cpu);
 }

@@ -46,6 +46,8 @@ gpu_test!(
     crease_holds_or_slides_along_its_line,
     crease_drops_never_gain_energy,
     corner_bounce_reflects_each_normal,
+    crease_bounce_is_a_wedge_billiard,
+    leaving_a_crease_along_a_wall_keeps_its_velocity,
     walls_that_leave_no_room_end_on_one,
     crease_impact_ends_on_the_line,
     narrow_corner_holds_every_particle,

@@ -83,29 +83,20 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             break;
         }
         let pj = planes[j];
-        let nj = pj.normal;
         let before = x;
         let no_gravity = vec3<f32>(0.0);
         let response = respond(no_gravity, pj, depth, v);
         v = response.v;
         bounced = bounced || response.bounced;
         let pi = planes[last];
-        let ni = pi.normal;
-        let cos = dot(ni, nj);
-        let det = 1.0 - cos * cos;
         var corner = CornerPoint(false, x);
         if prev != 0xffffffffu && prev != j {
             corner = corner_point(planes[prev], pi, pj, x);
         }
         if corner.found {
             x = corner.x;
-        } else if det <= 1e-6 {
-            x -= depth * nj;
         } else {
-            let di = plane_depth(pi, x);
-            let a = (di - cos * depth) / det;
-            let b = (depth - cos * di) / det;
-            x -= a * ni + b * nj;
+            x = onto_crease(pi, pj, x);
         }
         let lift = -dot(g, x - before);
         let speed2 = dot(v, v);
@@ -120,9 +111,6 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     }
     // Resting against two planes or more with no bounce: the joint response starts from the
     // incoming velocity (cpu::resolve_particle, cpu::settle_velocity).
-    if params.plane_count < 2u {
-        return StageOut(x, v);
-    }
     var touching = 0u;
     for (var k = 0u; k < params.plane_count; k++) {
         if plane_in_contact(planes[k], x, r) {
@@ -133,9 +121,49 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         return StageOut(x, v);
     }
     if bounced {
-        return StageOut(x, settle_velocity(x, r, v, false));
+        return StageOut(x, settle_velocity(x, r, crease_bounces(x, r, v), false));
     }
     return StageOut(x, settle_velocity(x, r, kept * v_in, true));
+}
+
+// A bounce in a crease or corner (cpu::crease_bounces): off the first plane in contact the
+// velocity heads into, plainly reflected, CREASE_BOUNCES times at most. No early exit from
+// the loops (see plane_support.wgsl): a reflection that finds no plane changes nothing.
+const CREASE_BOUNCES: u32 = 8u;
+
+fn crease_bounces(x: vec3<f32>, r: f32, v_in: vec3<f32>) -> vec3<f32> {
+    var v = v_in;
+    let no_gravity = vec3<f32>(0.0);
+    for (var bounce = 0u; bounce < CREASE_BOUNCES; bounce++) {
+        var into = 0xffffffffu;
+        for (var k = 0u; k < params.plane_count; k++) {
+            if into == 0xffffffffu && plane_in_contact(planes[k], x, r)
+                && dot(planes[k].normal, v) < 0.0 {
+                into = k;
+            }
+        }
+        if into != 0xffffffffu {
+            v = respond(no_gravity, planes[into], 0.0, v).v;
+        }
+    }
+    return v;
+}
+
+// The point nearest x on the line where two planes meet, or on pj alone when they are too
+// close to parallel (cpu::onto_crease).
+fn onto_crease(pi: Plane, pj: Plane, x: vec3<f32>) -> vec3<f32> {
+    let ni = pi.normal;
+    let nj = pj.normal;
+    let di = plane_depth(pi, x);
+    let dj = plane_depth(pj, x);
+    let cos = dot(ni, nj);
+    let det = 1.0 - cos * cos;
+    if det <= 1e-6 {
+        return x - dj * nj;
+    }
+    let a = (di - cos * dj) / det;
+    let b = (dj - cos * di) / det;
+    return x - (a * ni + b * nj);
 }
 
 // The point nearest x where three planes meet, if their normals are independent enough

@@ -1778,6 +1778,158 @@ pub fn corner_bounce_reflects_each_normal(make: MakeEngine) {
     }
 }
 
+/// A bounce in a crease is the wedge billiard of a particle at the walls' line: off the wall
+/// it heads into, then off the other when the reflection sends it there, each wall with its
+/// own restitution (its normal speed times r, or zeroed below the rest speed), until it heads
+/// into neither. Sliding down along wall 1 into the line at 5 m/s (heading into wall 0 only,
+/// so the order of the reflections is the physical one), with no gravity; the reference makes
+/// the same reflections in f64 from the stored planes. Every crease shape and orientation
+/// (the acute ones reflect up to 5 times, the 100 degree one once), restitutions 0.3 and 0.9,
+/// the same on both walls and different, every integrator. Each f32 reflection rounds v by a
+/// few ulps of |v| (the normal part, n.v, and the normal's own rounding): 8 ulps of |v| each.
+pub fn crease_bounce_is_a_wedge_billiard(make: MakeEngine) {
+    let dt = 1e-3f32;
+    let mut exact = 0;
+    for crease in Crease::variants() {
+        for (r0, r1) in [(0.3f32, 0.3f32), (0.9, 0.9), (0.9, 0.3)] {
+            for integrator in Integrator::ALL {
+                let a1 = crease.walls[1].to_radians();
+                // Down along wall 1 (n_1.v = 0), and along the line.
+                let v0 = crease.world(DVec3::new(-5.0 * a1.cos(), -5.0 * a1.sin(), 0.6));
+                let [n0, n1] = crease.normals();
+                // 0.8 of a step's travel from the line, 20 um off wall 1: the step crosses
+                // wall 0 near the line.
+                let x0 = crease.apex - 0.8 * dt as f64 * v0 + 2e-5 * n1;
+                let [w0, _] = crease.planes(r0, 0.0);
+                let [_, w1] = crease.planes(r1, 0.0);
+                let scene = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(ParticleInit::new(x0.as_vec3(), 1.0).with_velocity(v0.as_vec3()))
+                    .plane(w0)
+                    .plane(w1)
+                    .build()
+                    .unwrap();
+                let what = format!("{}, r {r0} and {r1}, {}", crease.name, integrator.name());
+                let planes = scene.layout_planes();
+                let rest_speed = scene.params().rest_speed as f64;
+                // The reference billiard, 8 reflections at most (the engine makes them in its
+                // crease bounces, after those of its first pass and rounds).
+                let mut v = Vec3::from_array(scene.initial_particles()[0].velocity).as_dvec3();
+                let speed = v.length();
+                // Heading in beyond f64 rounding (a zeroed normal speed rounds to +-1e-16 |v|).
+                let heading_in = |v: DVec3, n: DVec3| n.dot(v) < -1e-12 * speed;
+                let mut reflections = 0;
+                while let Some(pl) = planes
+                    .iter()
+                    .find(|pl| heading_in(v, Vec3::from_array(pl.normal).as_dvec3()))
+                {
+                    if reflections == 8 {
+                        break;
+                    }
+                    let n = Vec3::from_array(pl.normal).as_dvec3();
+                    let r = pl.restitution as f64;
+                    let vn = n.dot(v);
+                    let rest = rest_speed / (1.0 - r.min(0.95));
+                    v -= if -vn < rest { vn } else { (1.0 + r) * vn } * n;
+                    reflections += 1;
+                }
+                let trapped = [n0, n1].iter().any(|&n| heading_in(v, n));
+                assert!(
+                    reflections >= 1 && (n0.dot(n1) > 0.0 || reflections >= 2),
+                    "{what}: the test's impact reflects {reflections} times"
+                );
+                let mut engine = make(&scene);
+                engine.step(1).unwrap();
+                let p = engine.particles().unwrap()[0];
+                let got = Vec3::from_array(p.velocity).as_dvec3();
+                let allowed = 8.0 * (reflections + 1) as f64 * f32::EPSILON as f64 * speed;
+                if !trapped {
+                    exact += 1;
+                    assert!(
+                        (got - v).length() <= allowed,
+                        "{what}: v' = {got}, the billiard's {v} after {reflections} \
+                         reflections (allowed {allowed:e})"
+                    );
+                    continue;
+                }
+                // Trapped (r = 0.3 in the 30 degree crease, with no rest speed without
+                // gravity, reflects without end, converging onto the line): the engine keeps
+                // the speed along the line, has lost at least what 8 reflections take across
+                // it, and heads into neither wall.
+                let line = crease.line();
+                let across = |v: DVec3| v - line.dot(v) * line;
+                assert!(
+                    (line.dot(got) - line.dot(v)).abs() <= allowed
+                        && across(got).length() <= across(v).length() + allowed
+                        && [n0, n1].iter().all(|n| n.dot(got) >= -allowed),
+                    "{what}: v' = {got}, the billiard's {v} after 8 reflections, along the line \
+                     {line} (allowed {allowed:e})"
+                );
+            }
+        }
+    }
+    // Every case but the trapped one is compared with the billiard whole.
+    assert!(
+        exact >= 11 * Integrator::ALL.len(),
+        "only {exact} cases end within 8 reflections"
+    );
+}
+
+/// On a crease's line with no gravity, moving along wall 0 away from wall 1 (and along the
+/// line): the particle leaves the crease at its own velocity, with nothing to stop it (a
+/// wall it leaves faster than its rest speed does not hold it on the line), and slides on
+/// wall 0 in a straight line, x = x_0 + t v, for 50 steps; likewise along wall 1 away from
+/// wall 0. Every crease shape and orientation, every integrator. Each step rounds x by an ulp
+/// of |x| and the contact with wall 0 puts it back onto the plane (a few ulps), and v by a
+/// few ulps of |v| a step.
+pub fn leaving_a_crease_along_a_wall_keeps_its_velocity(make: MakeEngine) {
+    let dt = 1e-3f32;
+    let steps = 50u64;
+    for crease in Crease::variants() {
+        for wall in 0..2 {
+            for integrator in Integrator::ALL {
+                // Up along the wall, away from the line, and along the line.
+                let a = crease.walls[wall].to_radians();
+                let across = if wall == 0 { -a.cos() } else { a.cos() };
+                let v0 = crease.world(DVec3::new(0.5 * across, 0.5 * a.sin(), 0.3));
+                let [w0, w1] = crease.planes(0.5, 0.2);
+                let scene = Scene::builder()
+                    .dt(dt)
+                    .integrator(integrator)
+                    .particle(
+                        ParticleInit::new(crease.apex.as_vec3(), 1.0).with_velocity(v0.as_vec3()),
+                    )
+                    .plane(w0)
+                    .plane(w1)
+                    .build()
+                    .unwrap();
+                let what = format!("{}, along wall {wall}, {}", crease.name, integrator.name());
+                let p0 = scene.initial_particles()[0];
+                let x0 = Vec3::from_array(p0.position).as_dvec3();
+                let v0 = Vec3::from_array(p0.velocity).as_dvec3();
+                let mut engine = make(&scene);
+                engine.step(steps).unwrap();
+                let p = engine.particles().unwrap()[0];
+                let x = Vec3::from_array(p.position).as_dvec3();
+                let v = Vec3::from_array(p.velocity).as_dvec3();
+                let t = steps as f64 * dt as f64;
+                let expected = x0 + t * v0;
+                let floor = crease_floor(steps, x.length() + x0.length());
+                assert!(
+                    (x - expected).length() <= floor,
+                    "{what}: at {x} after {steps} steps, expected {expected} (allowed {floor:e})"
+                );
+                let ulps = rounding_floor(steps, 8.0 * v0.length());
+                assert!(
+                    (v - v0).length() <= ulps,
+                    "{what}: v = {v} after {steps} steps, started at {v0} (allowed {ulps:e})"
+                );
+            }
+        }
+    }
+}
+
 /// Walls that leave no room (y >= 0 and y <= -1): no point satisfies both, and the particle
 /// ends each step on one of them, exactly as README says (the last projection stands),
 /// finite, for every integrator.

@@ -613,38 +613,23 @@ pub fn resolve_particle<T: Real>(
             break;
         };
         let pj = &planes[j];
-        let nj = v3(pj.normal);
         let before = x;
         // Plain reflections here: the lift these rounds cause is paid for below, as a whole.
         let no_gravity = V3::zero();
         let bounce;
         (v, bounce) = respond(rest_speed, lag, no_gravity, pj, depth, v);
-        // Onto the line where planes `last` and `j` meet: x' = x - a n_i - b n_j with
-        // n_i.x' = c_i and n_j.x' = c_j (their normals are unit). `last` is a plane the first
-        // pass touched (a plane inside which the particle is now was either touched then or
-        // pushed into by one that was), and not `j`: the particle is on it, within its band.
-        // Parallel planes meet nowhere: the particle is put onto `j` alone.
+        // Onto the line where planes `last` and `j` meet. `last` is a plane the first pass
+        // touched (a plane inside which the particle is now was either touched then or pushed
+        // into by one that was), and not `j`: the particle is on it, within its band.
         let pi = &planes[last];
-        let ni = v3(pi.normal);
-        let cos = ni.dot(nj);
-        let det = T::ONE - cos * cos;
         let corner = if prev == usize::MAX || prev == j {
             None
         } else {
             corner_point(&planes[prev], pi, pj, x)
         };
-        if let Some(c) = corner {
-            // Three planes: line projections would cycle between their pairs; the point where
-            // all three meet satisfies them together.
-            x = c;
-        } else if det <= T::from_f32(1e-6) {
-            x -= depth * nj;
-        } else {
-            let di = pi.depth(x.to_array());
-            let a = (di - cos * depth) / det;
-            let b = (depth - cos * di) / det;
-            x -= a * ni + b * nj;
-        }
+        // Three planes: line projections would cycle between their pairs; the point where
+        // all three meet satisfies them together.
+        x = corner.unwrap_or_else(|| onto_crease(pi, pj, x));
         // The potential energy these rounds added (a lift against gravity) comes out of the
         // kinetic energy, so that the resolution never adds energy.
         let lift = -g.dot(x - before);
@@ -664,14 +649,12 @@ pub fn resolve_particle<T: Real>(
     // obtuse crease, n_i.n_j > 0) and leave it hopping between them; the joint response
     // starts from the incoming velocity instead (see `settle_velocity`).
     let xa = x.to_array();
-    if planes.len() < 2 {
-        return (x, v);
-    }
     let touching = planes.iter().filter(|pl| pl.in_contact(xa, reach)).count();
     if touching < 2 {
         return (x, v);
     }
     if bounced {
+        let v = crease_bounces(rest_speed, lag, planes, xa, reach, v);
         (x, settle_velocity(planes, xa, reach, v, None))
     } else {
         (
@@ -679,6 +662,37 @@ pub fn resolve_particle<T: Real>(
             settle_velocity(planes, xa, reach, kept * v_in, Some(rest_speed)),
         )
     }
+}
+
+/// The most reflections [`crease_bounces`] makes: a wedge of angle alpha reflects an elastic
+/// particle at most ceil(180 / alpha) times, so 8 covers wedges down to 22.5 degrees; what a
+/// narrower one leaves heading in is taken by [`settle_velocity`], inelastically.
+pub const CREASE_BOUNCES: u32 = 8;
+
+/// A bounce in a crease or corner, as a particle at the point where the walls meet makes it:
+/// off one wall it heads into, then off the next one the reflection sends it into, each with
+/// its own restitution and rest rule (`respond` with no gravity), until it heads into none
+/// (the wedge billiard). Each reflection leaves the wall it was made on, so in a crease the
+/// next wall is the only one it can head into; at a corner they are taken in order.
+#[inline(always)]
+pub fn crease_bounces<T: Real>(
+    rest_speed: T,
+    lag: T,
+    planes: &[Plane<T>],
+    x: [T; 3],
+    reach: T,
+    mut v: V3<T>,
+) -> V3<T> {
+    for _ in 0..CREASE_BOUNCES {
+        let Some(plane) = planes
+            .iter()
+            .find(|pl| pl.in_contact(x, reach) && v3(pl.normal).dot(v) < T::ZERO)
+        else {
+            break;
+        };
+        (v, _) = respond(rest_speed, lag, V3::zero(), plane, T::ZERO, v);
+    }
+    v
 }
 
 /// The velocity of a particle the resolution left within the contact band of two planes or
@@ -739,6 +753,25 @@ pub fn settle_velocity<T: Real>(
     } else {
         V3::zero()
     }
+}
+
+/// The point nearest `x` on the line where planes i and j meet: x' = x - a n_i - b n_j with
+/// n_i.x' = c_i and n_j.x' = c_j (their normals are unit), the 2 x 2 Gram system solved
+/// directly. Planes too close to parallel (1 - (n_i.n_j)^2 <= 1e-6) meet nowhere near: the
+/// particle is put onto j alone.
+#[inline(always)]
+pub fn onto_crease<T: Real>(pi: &Plane<T>, pj: &Plane<T>, x: V3<T>) -> V3<T> {
+    let (ni, nj) = (v3(pi.normal), v3(pj.normal));
+    let xa = x.to_array();
+    let (di, dj) = (pi.depth(xa), pj.depth(xa));
+    let cos = ni.dot(nj);
+    let det = T::ONE - cos * cos;
+    if det <= T::from_f32(1e-6) {
+        return x - dj * nj;
+    }
+    let a = (di - cos * dj) / det;
+    let b = (dj - cos * di) / det;
+    x - (a * ni + b * nj)
 }
 
 /// The point nearest `x` where three planes meet, x - (a n_0 + b n_1 + c n_2) with
