@@ -100,6 +100,38 @@ enum Command {
         #[arg(long)]
         profile: bool,
     },
+    /// What accuracy costs in time: the scene to its end time under each integrator at time
+    /// steps spread logarithmically over a range, each run's error against an f64 reference,
+    /// its work and its time; writes DIR/accuracy.csv, DIR/accuracy.md and DIR/accuracy.png
+    /// (a work-precision figure).
+    Accuracy {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Integrators to compare, comma-separated [default: all].
+        #[arg(long, value_delimiter = ',')]
+        integrators: Option<Vec<String>>,
+        /// Time steps MIN..MAX in seconds [default: the scene's dt / 16 .. dt].
+        #[arg(long, value_name = "MIN..MAX")]
+        dt: Option<String>,
+        /// Time steps over the range, spread logarithmically.
+        #[arg(long, default_value_t = 5, value_name = "K")]
+        points: u32,
+        /// Relative tolerances for adaptive integrators, comma-separated (none yet).
+        #[arg(long, value_delimiter = ',')]
+        tolerances: Option<Vec<f64>>,
+        /// Which engines to measure.
+        #[arg(long, value_enum, default_value_t = BenchBackend::Cpu)]
+        backend: BenchBackend,
+        /// Timed runs per point (the median is reported).
+        #[arg(long, default_value_t = 3, value_name = "R")]
+        repeats: u32,
+        /// Directory for accuracy.csv, accuracy.md and accuracy.png (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "accuracy")]
+        out: PathBuf,
+        /// Figure size.
+        #[arg(long, value_name = "WxH", value_parser = size_arg, default_value = "1200x480")]
+        size: (u32, u32),
+    },
     /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
     Render {
         /// Scene file (TOML).
@@ -238,6 +270,27 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             };
             cli::render::render_frames(&scene, &out, &opts, backend, strict, kernels)
         }
+        Command::Accuracy {
+            scene,
+            integrators,
+            dt,
+            points,
+            tolerances,
+            backend,
+            repeats,
+            out,
+            size,
+        } => cli::accuracy::accuracy(&cli::accuracy::Options {
+            scene,
+            integrators,
+            dt,
+            points,
+            tolerances,
+            backend,
+            repeats,
+            out,
+            size,
+        }),
         Command::Sheet { dir } => {
             let sheet = render::sheet_from_dir(&dir)?;
             eprintln!("motes: wrote {}", sheet.display());

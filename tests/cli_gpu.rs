@@ -302,3 +302,67 @@ fn bench_profile_times_every_kernel_on_both_engines() {
         }
     }
 }
+
+/// `motes accuracy --backend both`: the GPU's runs are measured like the CPU's (their time
+/// labelled with what measured it), and their errors are the CPU's to within 1% where they
+/// stand above the f32 floor (the same physics; on lavapipe the same bits).
+#[test]
+fn accuracy_measures_both_engines() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("motes-accuracy-gpu-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("drag.toml");
+    std::fs::write(
+        &scene,
+        "[simulation]\ndt = 0.01\nsteps = 100\nintegrator = \"rk4\"\n\n[[particles]]\n\
+         positions = [[0.0, 1.0, 0.0], [1.0, 2.0, 0.0]]\nvelocities = [[3.0, 4.0, 0.5], [0.0, 1.0, 2.0]]\n\
+         mass = 0.5\n\n[gravity]\ng = [0.0, -9.81, 0.0]\n\n[drag]\nkd = 0.2\nwind = [1.0, 0.0, -0.5]\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (ok, stdout, err) = motes(&[
+        "accuracy",
+        scene.to_str().unwrap(),
+        "--integrators",
+        "euler,midpoint",
+        "--dt",
+        "2e-3..1e-2",
+        "--points",
+        "3",
+        "--repeats",
+        "1",
+        "--backend",
+        "both",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("| gpu: "), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("accuracy.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 12, "{csv}");
+    let (cpu, gpu): (Vec<_>, Vec<_>) = rows.iter().partition(|r| r[0] == "cpu");
+    assert_eq!(cpu.len(), 6);
+    for (c, g) in cpu.iter().zip(&gpu) {
+        assert!(
+            g[0].starts_with("gpu: ") && g[1] == c[1] && g[3] == c[3],
+            "{c:?} {g:?}"
+        );
+        assert!(
+            g[9] == "GPU timestamp queries" || g[9] == "wall clock (GPU synchronised)",
+            "{g:?}"
+        );
+        let (ec, eg): (f64, f64) = (c[10].parse().unwrap(), g[10].parse().unwrap());
+        if ec > 1e-5 {
+            assert!((ec - eg).abs() <= 0.01 * ec, "cpu {c:?}, gpu {g:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

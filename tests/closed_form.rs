@@ -94,7 +94,8 @@ fn incline_resting_particle_stays_put_cpu() {
 /// The contact band covers what putting a particle back onto a plane leaves behind: over many
 /// random planes (normals of every orientation, offsets near and far) and points a step's
 /// travel from them (up to 1% of their scale, in and out), N.x - c after x -= (N.x - c) N stays
-/// within half of `CONTACT_BAND` EPSILON (|x|_1 + |c|).
+/// within half of `CONTACT_BAND` EPSILON (|x|_1 + |c|). The band is that formula, and for a
+/// particle moving at v, `CONTACT_BAND` EPSILON (|x|_1 + dt |v|_1 + |c|).
 #[test]
 fn contact_band_covers_the_projection_residual() {
     use motes::layout::{Plane, CONTACT_BAND};
@@ -128,6 +129,17 @@ fn contact_band_covers_the_projection_residual() {
             CONTACT_BAND * unit
         );
         assert!(plane.touches(on.to_array(), 0.0) && plane.in_contact(on.to_array(), 0.0));
+        // A moving particle's band adds the step's reach in the same 1-norm, dt |v|_1.
+        let v = glam::Vec3::new(next(), next(), next()) * 10.0;
+        let dt = 1e-3f32;
+        let reach = motes::layout::reach(dt, v.to_array());
+        let unit_moving = unit + f32::EPSILON * dt * (v.x.abs() + v.y.abs() + v.z.abs());
+        let band = plane.band(on.to_array(), reach);
+        assert!(
+            (band - CONTACT_BAND * unit_moving).abs() <= 4.0 * f32::EPSILON * band,
+            "band {band} at {on} moving at {v}, expected {}",
+            CONTACT_BAND * unit_moving
+        );
     }
     eprintln!("worst residual after projection: {worst} EPSILON (|x|_1 + |c|)");
     assert!(

@@ -2,6 +2,7 @@
 //! Shared here: loading a scene with its file named in errors, choosing an engine, and
 //! writing results to stdout.
 
+pub mod accuracy;
 pub mod bench;
 pub mod check;
 pub mod parity;

@@ -47,6 +47,8 @@ pub struct CpuEngine<T: Real = f32> {
     /// The largest |b| of the solves of the last `step` call.
     last_b_norm: f64,
     step: u64,
+    /// `Integrator::velocity_lag` of the scene's integrator, in steps.
+    integrator_lag: f32,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -114,6 +116,7 @@ impl<T: Real> CpuEngine<T> {
             stats: SolveStats::default(),
             last_b_norm: 0.0,
             step: 0,
+            integrator_lag: scene.integrator.velocity_lag(),
         }
     }
 
@@ -289,6 +292,17 @@ impl<T: Real> CpuEngine<T> {
     /// `implicit_euler`'s last solution dv.
     pub fn dv(&self) -> &[crate::real::V3<T>] {
         &self.solve.dv
+    }
+
+    /// Steps of `dt` seconds from now on, computed in `T` (a reference in f64 can take a step
+    /// no f32 holds): the sub-step, the rest speed and the velocity lag follow it, as
+    /// [`Plan::params`] derives them from a scene's dt.
+    pub fn set_step(&mut self, dt: T) {
+        let h = dt / T::from_u32(self.plan.substeps);
+        let g = crate::real::V3::from_array(self.params.gravity);
+        self.params.rest_speed = T::from_f32(4.0) * g.length() * h;
+        self.params.velocity_lag = T::from_f32(self.integrator_lag) * h;
+        self.params.dt = h;
     }
 
     /// Replaces the state in `T` (the engine's own precision).

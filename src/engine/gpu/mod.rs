@@ -302,9 +302,24 @@ impl GpuEngine {
     /// Records `steps` (<= STEPS_PER_SUBMIT) whole steps into one encoder, from the current
     /// particle buffer; returns the buffer holding the state after them.
     fn encode_steps(&self, encoder: &mut wgpu::CommandEncoder, steps: u32) -> usize {
+        self.encode_steps_timed(encoder, steps, None)
+    }
+
+    /// [`GpuEngine::encode_steps`], with timestamps 0 and 1 of `query_set` written at the start
+    /// and end of the compute pass when given.
+    fn encode_steps_timed(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        steps: u32,
+        query_set: Option<&wgpu::QuerySet>,
+    ) -> usize {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("motes.step"),
-            timestamp_writes: None,
+            timestamp_writes: query_set.map(|q| wgpu::ComputePassTimestampWrites {
+                query_set: q,
+                beginning_of_pass_write_index: Some(0),
+                end_of_pass_write_index: Some(1),
+            }),
         });
         let mut current = self.current;
         for s in 0..steps {
@@ -439,6 +454,61 @@ impl GpuEngine {
             done += batch as u64;
             self.step += batch as u64;
         }
+    }
+
+    /// Runs `steps` steps, checked as [`Engine::step`] does, and returns how long the
+    /// stepping took and what measured it: with `Features::TIMESTAMP_QUERY`, the GPU's own
+    /// timestamps at the start and end of each submission's compute pass, summed (the
+    /// readback of each pair stays outside them); without, the wall time from the first
+    /// submission to the GPU's completion.
+    pub fn timed_steps(&mut self, steps: u64) -> Result<(f64, &'static str)> {
+        let timestamps = self
+            .ctx
+            .device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY);
+        if !timestamps {
+            let start = std::time::Instant::now();
+            self.submit_steps(steps);
+            self.ctx.wait()?;
+            let secs = start.elapsed().as_secs_f64();
+            self.finish()?;
+            return Ok((secs, "wall clock (GPU synchronised)"));
+        }
+        let query_set = self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("motes.timed_steps"),
+            ty: wgpu::QueryType::Timestamp,
+            count: 2,
+        });
+        let resolve = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("motes.timed_steps.resolve"),
+            size: 16,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        let mut secs = 0.0;
+        let mut done = 0;
+        while done < steps {
+            let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
+            let base = (self.step + 1).min(u32::MAX as u64) as u32;
+            self.ctx.queue.write_buffer(
+                &self.buffers[&Buffer::Status],
+                std::mem::offset_of!(Status, base_step) as u64,
+                bytemuck::bytes_of(&base),
+            );
+            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+            self.current = self.encode_steps_timed(&mut encoder, batch, Some(&query_set));
+            encoder.resolve_query_set(&query_set, 0..2, &resolve, 0);
+            self.ctx.queue.submit([encoder.finish()]);
+            let ticks: Vec<u64> =
+                bytemuck::pod_collect_to_vec(&self.ctx.read_buffer(&resolve, 16)?);
+            secs += ticks[1].saturating_sub(ticks[0]) as f64 * period;
+            done += batch as u64;
+            self.step += batch as u64;
+        }
+        self.finish()?;
+        Ok((secs, "GPU timestamp queries"))
     }
 
     /// Waits for the submitted steps and turns a flagged non-finite particle (or a failed
