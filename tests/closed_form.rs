@@ -199,6 +199,11 @@ fn leaving_a_crease_along_a_wall_keeps_its_velocity_cpu() {
 }
 
 #[test]
+fn friction_is_k_f_times_the_normal_force_leaving_too_cpu() {
+    physics::friction_is_k_f_times_the_normal_force_leaving_too(cpu);
+}
+
+#[test]
 fn corner_bounce_reflects_each_normal_cpu() {
     physics::corner_bounce_reflects_each_normal(cpu);
 }

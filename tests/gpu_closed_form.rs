@@ -46,6 +46,7 @@ gpu_test!(
     crease_holds_or_slides_along_its_line,
     crease_drops_never_gain_energy,
     corner_bounce_reflects_each_normal,
+    friction_is_k_f_times_the_normal_force_leaving_too,
     crease_bounce_is_a_wedge_billiard,
     leaving_a_crease_along_a_wall_keeps_its_velocity,
     walls_that_leave_no_room_end_on_one,

@@ -1009,6 +1009,75 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
     }
 }
 
+/// Coulomb friction is bounded by k_f times the normal force the plane actually exerts,
+/// also on a particle leaving it: sliding at 2 m/s along a rough plane (k_f 0.5 and 1) with
+/// gravity pressing straight into it, and leaving it at v_n = 5 mm/s (the plane still holds
+/// part of the pressing force, m (g - v_n / dt)) or 3 m/s (it holds nothing). In every step
+/// the friction impulse, m |dv along the plane|, is at most k_f times the normal impulse,
+/// m (dv_n + g dt) (for any Runge-Kutta stage weights each stage's friction is k_f times that
+/// stage's normal force; the collision response's rest impulse adds normal impulse with no
+/// friction, README), and for the one-stage methods in the launch step it is exactly that.
+/// Fast, the particle feels neither. Five steps on planes of three orientations, every
+/// integrator; each velocity difference rounds by a few ulps of |v|.
+pub fn friction_is_k_f_times_the_normal_force_leaving_too(make: MakeEngine) {
+    let dt = 1e-3f32;
+    for n in [
+        Vec3::Y,
+        Vec3::new(0.3, 1.0, -0.2).normalize(),
+        Vec3::new(-1.0, 0.2, 0.6).normalize(),
+    ] {
+        let t = n.any_orthonormal_vector();
+        for v_n in [0.005f32, 3.0] {
+            for friction in [0.5f32, 1.0] {
+                for integrator in Integrator::ALL {
+                    let point = Vec3::new(0.4, -0.2, 1.1);
+                    let scene = Scene::builder()
+                        .dt(dt)
+                        .integrator(integrator)
+                        .particle(ParticleInit::new(point, 1.0).with_velocity(v_n * n + 2.0 * t))
+                        .gravity(-G * n)
+                        .plane(Plane::new(point, n).with_friction(friction))
+                        .build()
+                        .unwrap();
+                    let what = format!(
+                        "normal {n}, leaving at {v_n} m/s, k_f {friction}, {}",
+                        integrator.name()
+                    );
+                    let (n64, t64) = (n.as_dvec3(), t.as_dvec3());
+                    let mut before =
+                        Vec3::from_array(scene.initial_particles()[0].velocity).as_dvec3();
+                    let mut engine = make(&scene);
+                    for step in 1..=5 {
+                        engine.step(1).unwrap();
+                        let v =
+                            Vec3::from_array(engine.particles().unwrap()[0].velocity).as_dvec3();
+                        let dv = v - before;
+                        let normal = dv.dot(n64) + G as f64 * dt as f64;
+                        let slip = -dv.dot(t64);
+                        let ulps = 8.0 * f32::EPSILON as f64 * v.length();
+                        let limit = friction as f64 * normal;
+                        let exact = step == 1 && integrator.stages() == 1;
+                        assert!(
+                            slip >= -ulps
+                                && slip <= limit + ulps
+                                && (!exact || (slip - limit).abs() <= ulps),
+                            "{what}: step {step}: friction impulse {slip:e}, k_f times the \
+                             normal impulse {limit:e} (allowed {ulps:e})"
+                        );
+                        if v_n > 1.0 {
+                            assert!(
+                                normal.abs() <= ulps,
+                                "{what}: step {step}: normal impulse {normal:e}"
+                            );
+                        }
+                        before = v;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Launched down a 10 degree incline (tan t < k_f = 0.5) at v0 = 2 m/s: stops after
 /// v0^2 / (2 g (k_f cos t - sin t)) within v0 dt, never reverses, and stays stopped.
 pub fn incline_launch_stops_at_friction_distance(make: MakeEngine) {
