@@ -506,3 +506,77 @@ fn contact_force_is_the_closest_admissible_force() {
     }
     eprintln!("closest admissible force: worst difference {worst:.3} of its allowance");
 }
+
+/// The crease settling's rest hold acts only below the rest speed, as the rest rule does
+/// against one plane: on the line of a floor (normal exactly +y) and a 60 degree wall,
+/// (1) a particle sliding along the floor away from the wall at 1 m/s (leaving it far above
+/// its rest speed, and exactly along the floor) keeps its velocity whole, where holding it
+/// on the line would stop it dead; (2) one leaving the wall at 1 mm/s (below the rest speed)
+/// keeps only its velocity along the line; (3) at a corner (a third wall, normal +z), that
+/// creeping particle (leaving the third wall slowly too) is stopped, where a line hold would
+/// keep it moving along the first two walls' line. Exact: each result is a copy of v, its projection onto a line or zero.
+#[test]
+fn crease_rest_hold_acts_below_the_rest_speed_only() {
+    use motes::engine::cpu::settle_velocity;
+    use motes::layout::Plane;
+    use motes::real::V3;
+    let plane = |n: [f32; 3]| {
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        Plane {
+            normal: n.map(|c| c / l),
+            offset: 0.0,
+            restitution: 0.5,
+            friction: 0.0,
+            pad0: 0.0,
+            pad1: 0.0,
+        }
+    };
+    let (floor, wall) = (plane([0.0, 1.0, 0.0]), plane([-(3f32.sqrt()), 1.0, 0.0]));
+    let rest = 4.0 * 9.81 * 1e-3;
+    let x = [0.0f32, 0.0, 0.3];
+    // (1) Along the floor, away from the wall (-x), and along the line (z).
+    let v = V3::from_array([-1.0f32, 0.0, 0.25]);
+    let got = settle_velocity(&[floor, wall], x, 0.0, v, Some(rest));
+    assert_eq!(
+        got.to_array(),
+        v.to_array(),
+        "a fast departure along the floor"
+    );
+    // (2) Leaving the wall at 1 mm/s along its normal, and along the line.
+    let n = wall.normal;
+    let v = V3::from_array([1e-3 * n[0], 1e-3 * n[1], 0.25]);
+    let got = settle_velocity(&[floor, wall], x, 0.0, v, Some(rest));
+    assert!(
+        got.to_array()[0].abs() <= 1e-9
+            && got.to_array()[1].abs() <= 1e-9
+            && (got.to_array()[2] - 0.25).abs() <= 1e-7,
+        "a creeping departure: {got:?}"
+    );
+    // (3) The same at a corner with a third wall (normal +z): stopped.
+    let back = plane([0.0, 0.0, 1.0]);
+    let v = V3::from_array([1e-3 * n[0], 1e-3 * n[1], 5e-4]);
+    let got = settle_velocity(&[floor, wall, back], [0.0, 0.0, 0.0], 0.0, v, Some(rest));
+    assert_eq!(got.to_array(), [0.0; 3], "a creeping departure at a corner");
+}
+
+/// A crease bounce reflects the wall the velocity heads into even when it slides exactly
+/// along the other (a normal speed of exactly 0, which is not heading in): the floor's
+/// normal is +y and v has no y part, so only the wall (+x) reflects, v_x -> -r v_x.
+#[test]
+fn crease_bounce_skips_a_wall_it_slides_along() {
+    use motes::engine::cpu::crease_bounces;
+    use motes::layout::Plane;
+    use motes::real::V3;
+    let plane = |n: [f32; 3]| Plane {
+        normal: n,
+        offset: 0.0,
+        restitution: 0.5,
+        friction: 0.0,
+        pad0: 0.0,
+        pad1: 0.0,
+    };
+    let planes = [plane([0.0, 1.0, 0.0]), plane([1.0, 0.0, 0.0])];
+    let v = V3::from_array([-2.0f32, 0.0, 0.3]);
+    let got = crease_bounces(0.01, 0.0, &planes, [0.0; 3], 0.0, v);
+    assert_eq!(got.to_array(), [1.0, 0.0, 0.3]);
+}
