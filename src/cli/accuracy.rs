@@ -264,21 +264,33 @@ pub fn markdown(r: &Report) -> String {
          velocities to V = {:.4e} m/s ({}).\n",
         r.end_time, r.scales.length, r.scales.length_from, r.scales.speed, r.scales.speed_from
     );
+    let standing = if r.reference.error_bound > 0.0 && floor.is_finite() {
+        let ratio = floor / r.reference.error_bound;
+        if ratio >= 10.0 {
+            format!(
+                "{ratio:.1e} times below the smallest error measured ({})",
+                sci(floor)
+            )
+        } else {
+            format!(
+                "not clearly below the smallest error measured ({}, {ratio:.2} times the \
+                 bound): errors near the bound are the reference's as much as the run's, as \
+                 where contacts make every method first order in dt",
+                sci(floor)
+            )
+        }
+    } else {
+        "far below every error measured".to_string()
+    };
     let _ = writeln!(
         s,
         "Reference: the same scene on the CPU engine in f64, {} at dt = {:.4e} s ({} steps). \
-         Its own position error is at most {} of L (|x(h) - x(2h)|, any order >= 1), {} the \
-         smallest error measured ({}).\n",
+         Its own position error is at most {} of L (|x(h) - x(2h)|, any order >= 1), \
+         {standing}.\n",
         r.reference.integrator.name(),
         r.reference.dt,
         r.reference.steps,
         sci(r.reference.error_bound),
-        if r.reference.error_bound > 0.0 && floor.is_finite() {
-            format!("{:.1e} times below", floor / r.reference.error_bound)
-        } else {
-            "far below".into()
-        },
-        sci(floor)
     );
     let _ = writeln!(s, "## Runs\n");
     let _ = writeln!(
