@@ -580,3 +580,98 @@ fn crease_bounce_skips_a_wall_it_slides_along() {
     let got = crease_bounces(0.01, 0.0, &planes, [0.0; 3], 0.0, v);
     assert_eq!(got.to_array(), [1.0, 0.0, 0.3]);
 }
+
+/// The collision response's projections land where they say, from any point: `onto_crease`
+/// on both planes (within the rounding of |x| and the offsets, over the conditioning
+/// 1 - (n_i.n_j)^2 of its 2 x 2 solve) and at the nearest such point (x' - x has no part
+/// along the planes' line), and `corner_point` on all three planes (over the conditioning
+/// det G of its 3 x 3 Gram system). 20,000 random creases and corners, points up to 1 m from
+/// where the planes meet, planes up to 10 m from the origin.
+#[test]
+fn crease_and_corner_points_lie_on_their_planes() {
+    use glam::DVec3;
+    use motes::engine::cpu::{corner_point, onto_crease};
+    use motes::layout::Plane;
+    use motes::real::V3;
+    let mut seed = 0x51f1_5eed_0bad_cafeu64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let eps = f32::EPSILON as f64;
+    let (mut creases, mut corners) = (0, 0);
+    for _ in 0..20_000 {
+        let apex = DVec3::new(rnd(), rnd(), rnd()) * 10.0;
+        let normals: Vec<DVec3> = (0..3)
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()).normalize())
+            .collect();
+        let planes: Vec<Plane> = normals
+            .iter()
+            .map(|n| {
+                let n = n.as_vec3();
+                Plane {
+                    normal: n.to_array(),
+                    offset: n.dot(apex.as_vec3()),
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let x = (apex + DVec3::new(rnd(), rnd(), rnd())).as_vec3();
+        let scale = |p: &glam::Vec3| {
+            (p.x.abs() + p.y.abs() + p.z.abs()) as f64
+                + planes
+                    .iter()
+                    .map(|pl| pl.offset.abs() as f64)
+                    .fold(0.0, f64::max)
+        };
+        let n = |k: usize| glam::Vec3::from_array(planes[k].normal).as_dvec3();
+        let cos = n(0).dot(n(1));
+        let det = 1.0 - cos * cos;
+        if det > 0.1 {
+            creases += 1;
+            let got = onto_crease(&planes[0], &planes[1], V3::from_array(x.to_array()));
+            let p = glam::Vec3::from_array(got.to_array());
+            let allowed = 16.0 * eps * (scale(&x) + scale(&p)) / det;
+            for k in 0..2 {
+                let depth = planes[k].depth(p.to_array()) as f64;
+                assert!(
+                    depth.abs() <= allowed,
+                    "onto_crease: {depth:e} m from plane {k} (allowed {allowed:e})"
+                );
+            }
+            let line = n(0).cross(n(1)).normalize();
+            let along = line.dot(p.as_dvec3() - x.as_dvec3());
+            assert!(
+                along.abs() <= allowed,
+                "onto_crease moved {along:e} m along the line"
+            );
+        }
+        let (g01, g02, g12) = (n(0).dot(n(1)), n(0).dot(n(2)), n(1).dot(n(2)));
+        let gram = 1.0 + 2.0 * g01 * g02 * g12 - g01 * g01 - g02 * g02 - g12 * g12;
+        if gram > 0.1 {
+            corners += 1;
+            let got = corner_point(
+                &planes[0],
+                &planes[1],
+                &planes[2],
+                V3::from_array(x.to_array()),
+            )
+            .expect("a well-conditioned corner");
+            let p = glam::Vec3::from_array(got.to_array());
+            let allowed = 32.0 * eps * (scale(&x) + scale(&p)) / gram;
+            for k in 0..3 {
+                let depth = planes[k].depth(p.to_array()) as f64;
+                assert!(
+                    depth.abs() <= allowed,
+                    "corner_point: {depth:e} m from plane {k} (allowed {allowed:e})"
+                );
+            }
+        }
+    }
+    assert!(
+        creases > 10_000 && corners > 5_000,
+        "{creases} creases, {corners} corners"
+    );
+}
