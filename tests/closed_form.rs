@@ -634,8 +634,8 @@ fn crease_and_corner_points_lie_on_their_planes() {
             let got = onto_crease(&planes[0], &planes[1], V3::from_array(x.to_array()));
             let p = glam::Vec3::from_array(got.to_array());
             let allowed = 16.0 * eps * (scale(&x) + scale(&p)) / det;
-            for k in 0..2 {
-                let depth = planes[k].depth(p.to_array()) as f64;
+            for (k, plane) in planes.iter().enumerate().take(2) {
+                let depth = plane.depth(p.to_array()) as f64;
                 assert!(
                     depth.abs() <= allowed,
                     "onto_crease: {depth:e} m from plane {k} (allowed {allowed:e})"
@@ -661,8 +661,8 @@ fn crease_and_corner_points_lie_on_their_planes() {
             .expect("a well-conditioned corner");
             let p = glam::Vec3::from_array(got.to_array());
             let allowed = 32.0 * eps * (scale(&x) + scale(&p)) / gram;
-            for k in 0..3 {
-                let depth = planes[k].depth(p.to_array()) as f64;
+            for (k, plane) in planes.iter().enumerate() {
+                let depth = plane.depth(p.to_array()) as f64;
                 assert!(
                     depth.abs() <= allowed,
                     "corner_point: {depth:e} m from plane {k} (allowed {allowed:e})"

@@ -249,14 +249,18 @@ fn sci(x: f64) -> String {
     }
 }
 
-pub fn markdown(r: &Report) -> String {
-    let mut s = String::new();
-    let floor = r
-        .runs
+/// The smallest position RMS error any run reached (infinite when none did).
+fn smallest_error(r: &Report) -> f64 {
+    r.runs
         .iter()
         .filter_map(|run| run.error.map(|e| e.x_rms))
         .filter(|e| *e > 0.0)
-        .fold(f64::INFINITY, f64::min);
+        .fold(f64::INFINITY, f64::min)
+}
+
+pub fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let floor = smallest_error(r);
     let _ = writeln!(s, "# Accuracy: {}\n", r.scene);
     let _ = writeln!(
         s,
@@ -378,12 +382,7 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
             keys.push((run.backend.clone(), run.integrator));
         }
     }
-    let floor = r
-        .runs
-        .iter()
-        .filter_map(|run| run.error.map(|e| e.x_rms))
-        .filter(|e| *e > 0.0)
-        .fold(f64::INFINITY, f64::min);
+    let floor = smallest_error(r);
     let several = keys.iter().any(|k| k.0 != keys[0].0);
     let names: Vec<String> = keys
         .iter()

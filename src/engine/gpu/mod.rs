@@ -377,12 +377,7 @@ impl GpuEngine {
         let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
         let sequence = self.sequence.clone();
         for _ in 0..steps {
-            let base = (self.step + 1).min(u32::MAX as u64) as u32;
-            self.ctx.queue.write_buffer(
-                &self.buffers[&Buffer::Status],
-                std::mem::offset_of!(Status, base_step) as u64,
-                bytemuck::bytes_of(&base),
-            );
+            self.write_base_step();
             for chunk in sequence.chunks(per_submit as usize) {
                 let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
                 let mut current = self.current;
@@ -431,18 +426,23 @@ impl GpuEngine {
         Ok(profile)
     }
 
+    /// Tells the finite check which step the next submission starts at.
+    fn write_base_step(&self) {
+        let base = (self.step + 1).min(u32::MAX as u64) as u32;
+        self.ctx.queue.write_buffer(
+            &self.buffers[&Buffer::Status],
+            std::mem::offset_of!(Status, base_step) as u64,
+            bytemuck::bytes_of(&base),
+        );
+    }
+
     /// Records and submits `steps` steps without waiting or checking (for rendering between
     /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
     pub fn submit_steps(&mut self, steps: u64) {
         let mut done = 0;
         while done < steps {
             let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
-            let base = (self.step + 1).min(u32::MAX as u64) as u32;
-            self.ctx.queue.write_buffer(
-                &self.buffers[&Buffer::Status],
-                std::mem::offset_of!(Status, base_step) as u64,
-                bytemuck::bytes_of(&base),
-            );
+            self.write_base_step();
             let mut encoder =
                 self.ctx
                     .device
@@ -491,12 +491,7 @@ impl GpuEngine {
         let mut done = 0;
         while done < steps {
             let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
-            let base = (self.step + 1).min(u32::MAX as u64) as u32;
-            self.ctx.queue.write_buffer(
-                &self.buffers[&Buffer::Status],
-                std::mem::offset_of!(Status, base_step) as u64,
-                bytemuck::bytes_of(&base),
-            );
+            self.write_base_step();
             let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
             self.current = self.encode_steps_timed(&mut encoder, batch, Some(&query_set));
             encoder.resolve_query_set(&query_set, 0..2, &resolve, 0);
