@@ -109,6 +109,11 @@ pub struct Fused {
     pub stage: Option<Stage>,
     pub resolve: bool,
     pub check: bool,
+    /// The force starts from the one stored in `base` (verlet's kick-drift), not from zero.
+    pub load: bool,
+    /// The force of the additive terms (before the plane contact) is stored into `base` for
+    /// the next step (verlet's kick, and its prologue).
+    pub store: bool,
 }
 
 impl Fused {
@@ -117,10 +122,11 @@ impl Fused {
         self.stage.is_some() && self.terms.contains(Terms::SPRINGS)
     }
 
-    /// `fused_<stage>[_resolve][_check]`, or `fused_forces`.
+    /// `fused_<stage>[_resolve][_check]`, or `fused_forces[_store]`.
     pub fn entry_point(self) -> String {
         let mut name = match self.stage {
             Some(s) => format!("fused_{}", s.entry_point().trim_start_matches("integrate_")),
+            None if self.store => "fused_forces_store".into(),
             None => "fused_forces".into(),
         };
         if self.resolve {
@@ -135,13 +141,23 @@ impl Fused {
     /// The passes it does, in order.
     pub fn passes(self) -> Vec<Pass> {
         let mut out = Vec::new();
-        if self
+        if self.load {
+            out.push(Pass::LoadForces);
+        } else if self
             .stage
             .is_none_or(|s| s.integrator != Integrator::ImplicitEuler)
         {
             out.push(Pass::ClearForces);
         }
-        out.extend(self.terms.passes());
+        for p in self.terms.passes() {
+            if self.store && p == Pass::ApplyPlaneContact {
+                out.push(Pass::StoreForces);
+            }
+            out.push(p);
+        }
+        if self.store && !self.terms.contains(Terms::CONTACT) {
+            out.push(Pass::StoreForces);
+        }
         if let Some(s) = self.stage {
             out.push(Pass::Integrate(s));
         }
@@ -164,7 +180,7 @@ impl Fused {
                 }
             }
         }
-        if self.stage.is_none() {
+        if self.stage.is_none() && !self.store {
             out.push(Forces);
         }
         if self.ping_pong() {
@@ -185,6 +201,12 @@ pub enum Pass {
     AccumulateSprings,
     /// Friction, then cancelling the pressing force, for particles touching a plane.
     ApplyPlaneContact,
+    /// The force the last step stored (verlet): forces = base's stored force, in place of
+    /// `ClearForces` before verlet's kick-drift.
+    LoadForces,
+    /// The force so far (the additive terms, before the plane contact) into `base`, for the
+    /// next step's kick-drift (verlet).
+    StoreForces,
     Integrate(Stage),
     /// Restitution response and putting penetrating particles back on the plane.
     ResolvePlaneCollisions,
@@ -404,7 +426,7 @@ impl Pass {
                 Access::ReadWrite
             }
             (_, Buffer::Particles) => Access::Read,
-            (Pass::Integrate(_), Buffer::Forces) => Access::Read,
+            (Pass::Integrate(_) | Pass::StoreForces, Buffer::Forces) => Access::Read,
             (Pass::ImplicitRhs, Buffer::Forces) => Access::Read,
             (Pass::Integrate(_), Buffer::Cg) => Access::Read,
             (
@@ -433,6 +455,8 @@ impl Pass {
             Pass::AccumulateDrag => "accumulate_drag",
             Pass::AccumulateSprings => "accumulate_springs",
             Pass::ApplyPlaneContact => "apply_plane_contact",
+            Pass::LoadForces => "load_forces",
+            Pass::StoreForces => "store_forces",
             Pass::Integrate(_) => "integrate",
             Pass::ResolvePlaneCollisions => "resolve_plane_collisions",
             Pass::CheckFinite => "check_finite",
@@ -464,6 +488,7 @@ impl Pass {
             | Pass::CgDirection
             | Pass::CgFinish
             | Pass::CgSolveSmall => "implicit_euler",
+            Pass::LoadForces | Pass::StoreForces => "stored_force",
             Pass::Fused(_) => "fused",
             other => other.name(),
         }
@@ -529,6 +554,7 @@ impl Pass {
             Pass::AccumulateAttractors => &[Params, Particles, Forces, Attractors],
             Pass::AccumulateSprings => &[Params, Particles, Forces, SpringOffsets, SpringEntries],
             Pass::ApplyPlaneContact => &[Params, Particles, Forces, Planes],
+            Pass::LoadForces | Pass::StoreForces => &[Params, Forces, Base],
             // The passes that write particles read `status` and do nothing once a step has gone
             // non-finite, so the state stays at that step (as the CPU engine's does).
             Pass::Integrate(s) => match (s.integrator, s.index) {
@@ -537,6 +563,8 @@ impl Pass {
                 }
                 (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Status],
                 (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Status],
+                (Integrator::Verlet, 0) => &[Params, Particles, Forces, Status],
+                (Integrator::Verlet, _) => &[Params, Particles, Forces, Base, Status],
                 (Integrator::ImplicitEuler, _) => &[Params, Particles, Status, Cg],
             },
             Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Status],
@@ -609,6 +637,9 @@ impl Kernels {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
     pub passes: Vec<Pass>,
+    /// Passes run once before the first step and after the state is replaced: verlet's first
+    /// force evaluation, stored for its first kick-drift. Empty for the other integrators.
+    pub prologue: Vec<Pass>,
     pub particle_count: u32,
     /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved: `auto`
     /// becomes the smallest count the stability advisor finds stable).
@@ -628,6 +659,8 @@ impl Plan {
         // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
         // (`Scene::inert_sections`).
         let mut forces = vec![Pass::ClearForces];
+        // The force terms that add (all but the plane contact, which acts on their sum).
+        let mut additive = Vec::new();
         if scene.acting_gravity().is_some() {
             forces.push(Pass::AccumulateGravity);
         }
@@ -640,11 +673,43 @@ impl Plan {
         if scene.springs_act() {
             forces.push(Pass::AccumulateSprings);
         }
+        additive.extend(forces[1..].iter().copied());
         if !scene.planes.is_empty() {
             forces.push(Pass::ApplyPlaneContact);
         }
+        let contact: &[Pass] = if scene.planes.is_empty() {
+            &[]
+        } else {
+            &[Pass::ApplyPlaneContact]
+        };
         let mut substep = Vec::new();
+        let mut prologue = Vec::new();
+        if scene.integrator == Integrator::Verlet {
+            // Kick-drift with the stored force (the plane contact acts on it at the current
+            // state), then the force at the new state, stored before the contact for the
+            // next step, and the closing kick.
+            let stage = |index| {
+                Pass::Integrate(Stage {
+                    integrator: Integrator::Verlet,
+                    index,
+                })
+            };
+            substep.push(Pass::LoadForces);
+            substep.extend_from_slice(contact);
+            substep.push(stage(0));
+            substep.push(Pass::ClearForces);
+            substep.extend_from_slice(&additive);
+            substep.push(Pass::StoreForces);
+            substep.extend_from_slice(contact);
+            substep.push(stage(1));
+            prologue.push(Pass::ClearForces);
+            prologue.extend_from_slice(&additive);
+            prologue.push(Pass::StoreForces);
+        }
         for index in 0..scene.integrator.stages() {
+            if scene.integrator == Integrator::Verlet {
+                break;
+            }
             substep.extend_from_slice(&forces);
             if scene.integrator == Integrator::ImplicitEuler {
                 substep.push(Pass::SolveImplicit);
@@ -668,6 +733,7 @@ impl Plan {
         passes.push(Pass::CheckFinite);
         Plan {
             passes,
+            prologue,
             particle_count: scene.particle_count() as u32,
             substeps,
             solver: scene.solver,
@@ -685,6 +751,7 @@ impl Plan {
     pub fn with_passes(passes: Vec<Pass>, particle_count: u32) -> Plan {
         Plan {
             passes,
+            prologue: Vec::new(),
             particle_count,
             substeps: 1,
             solver: Solver::default(),
@@ -706,10 +773,21 @@ impl Plan {
     /// The GPU's dispatches of one step. Per pass: the passes, with `SolveImplicit` expanded into
     /// its kernels. Fused: [`Plan::fused_passes`], the solve likewise expanded.
     pub fn dispatches(&self) -> Vec<Pass> {
-        let passes = match self.kernels {
+        self.expand(match self.kernels {
             Kernels::PerPass => self.passes.clone(),
             Kernels::Fused => self.fused_passes(),
-        };
+        })
+    }
+
+    /// The GPU's dispatches of the prologue ([`Plan::prologue`]), grouped as the step's are.
+    pub fn prologue_dispatches(&self) -> Vec<Pass> {
+        match self.kernels {
+            Kernels::PerPass => self.prologue.clone(),
+            Kernels::Fused => fuse(&self.prologue),
+        }
+    }
+
+    fn expand(&self, passes: Vec<Pass>) -> Vec<Pass> {
         let mut out = Vec::with_capacity(passes.len());
         for p in passes {
             match p {
@@ -727,53 +805,18 @@ impl Plan {
     /// terms and its update, the collision response and the finite check joining the stage
     /// that precedes them; `SolveImplicit` stays between its stage's forces and update.
     pub fn fused_passes(&self) -> Vec<Pass> {
-        let mut out = Vec::with_capacity(self.passes.len());
-        let mut terms = Terms::default();
-        for p in &self.passes {
-            match *p {
-                Pass::ClearForces => terms = Terms::default(),
-                Pass::SolveImplicit => {
-                    out.push(Pass::Fused(Fused {
-                        terms,
-                        stage: None,
-                        resolve: false,
-                        check: false,
-                    }));
-                    out.push(Pass::SolveImplicit);
-                    terms = Terms::default();
-                }
-                Pass::Integrate(stage) => {
-                    out.push(Pass::Fused(Fused {
-                        terms,
-                        stage: Some(stage),
-                        resolve: false,
-                        check: false,
-                    }));
-                    terms = Terms::default();
-                }
-                Pass::ResolvePlaneCollisions | Pass::CheckFinite => match out.last_mut() {
-                    Some(Pass::Fused(f)) if f.stage.is_some() => {
-                        if *p == Pass::CheckFinite {
-                            f.check = true;
-                        } else {
-                            f.resolve = true;
-                        }
-                    }
-                    _ => out.push(*p),
-                },
-                other => match Terms::of(other) {
-                    Some(t) => terms = terms.with(t),
-                    None => out.push(other),
-                },
-            }
-        }
-        out
+        fuse(&self.passes)
     }
 
-    /// The distinct dispatched passes (one pipeline each), in first-use order.
+    /// The distinct dispatched passes (one pipeline each), in first-use order: the prologue's,
+    /// then the step's.
     pub fn distinct_passes(&self) -> Vec<Pass> {
         let mut out: Vec<Pass> = Vec::new();
-        for p in self.dispatches() {
+        for p in self
+            .prologue_dispatches()
+            .into_iter()
+            .chain(self.dispatches())
+        {
             if !out.contains(&p) {
                 out.push(p);
             }
@@ -888,6 +931,66 @@ impl Plan {
         }
         best
     }
+}
+
+/// Passes grouped into [`Fused`] kernels: each stage's force terms and update in one, the
+/// collision response and the finite check joining the stage that precedes them;
+/// `SolveImplicit` stays between its stage's forces and update; forces with no stage after
+/// them (verlet's prologue) become one forces kernel.
+fn fuse(passes: &[Pass]) -> Vec<Pass> {
+    let mut out = Vec::with_capacity(passes.len());
+    let mut terms = Terms::default();
+    let (mut load, mut store, mut open) = (false, false, false);
+    let kernel = |terms, stage, load, store| {
+        Pass::Fused(Fused {
+            terms,
+            stage,
+            resolve: false,
+            check: false,
+            load,
+            store,
+        })
+    };
+    for p in passes {
+        match *p {
+            Pass::ClearForces | Pass::LoadForces => {
+                terms = Terms::default();
+                load = *p == Pass::LoadForces;
+                store = false;
+                open = true;
+            }
+            Pass::StoreForces => store = true,
+            Pass::SolveImplicit => {
+                out.push(kernel(terms, None, load, store));
+                out.push(Pass::SolveImplicit);
+                terms = Terms::default();
+                (load, store, open) = (false, false, false);
+            }
+            Pass::Integrate(stage) => {
+                out.push(kernel(terms, Some(stage), load, store));
+                terms = Terms::default();
+                (load, store, open) = (false, false, false);
+            }
+            Pass::ResolvePlaneCollisions | Pass::CheckFinite => match out.last_mut() {
+                Some(Pass::Fused(f)) if f.stage.is_some() => {
+                    if *p == Pass::CheckFinite {
+                        f.check = true;
+                    } else {
+                        f.resolve = true;
+                    }
+                }
+                _ => out.push(*p),
+            },
+            other => match Terms::of(other) {
+                Some(t) => terms = terms.with(t),
+                None => out.push(other),
+            },
+        }
+    }
+    if open {
+        out.push(kernel(terms, None, load, store));
+    }
+    out
 }
 
 /// Bytes a kernel moves per particle and per spring, counted from the buffers it binds and
@@ -1039,6 +1142,19 @@ impl fmt::Display for Plan {
                 }
             } else {
                 line(f, format!("{}.", i + 1), *p)?;
+            }
+        }
+        if !self.prologue.is_empty() {
+            writeln!(
+                f,
+                "  once before the first step (and whenever the state is replaced), the force the first step starts from:"
+            )?;
+            for p in self.prologue_dispatches() {
+                line(f, "-".into(), p)?;
+                if let Pass::Fused(k) = p {
+                    let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                    writeln!(f, "         does {}", does.join(", "))?;
+                }
             }
         }
         Ok(())

@@ -64,3 +64,23 @@ fn stage_implicit_euler(i: u32, x: vec3<f32>, v: vec3<f32>) -> StageOut {
     let nv = v + cg[i].dv.xyz;
     return StageOut(x + params.dt * nv, nv);
 }
+
+// verlet, kick-drift with the stored force (a): v' = v + h/2 a, x1 = x + h v'
+// (cpu::integrate_particle).
+fn stage_verlet_0(i: u32, x: vec3<f32>, v: vec3<f32>, a: vec3<f32>) -> StageOut {
+    let half = 0.5 * params.dt;
+    let nv = v + half * a;
+    return StageOut(x + params.dt * nv, nv);
+}
+
+// verlet, the closing kick with the force at (x1, v'): linear drag implicitly,
+// v1 = (v' + h/2 (a + c v')) / (1 + h c / 2) with c = kd / m, and the stored force corrected to
+// the drag at v1.
+fn stage_verlet_1(i: u32, x: vec3<f32>, v: vec3<f32>, a: vec3<f32>) -> StageOut {
+    let half = 0.5 * params.dt;
+    let kd = params.drag_kd;
+    let c = kd * particles[i].inv_mass;
+    let nv = (v + half * (a + c * v)) / (1.0 + half * c);
+    base[i].position = base[i].position + kd * (v - nv);
+    return StageOut(x, nv);
+}

@@ -26,6 +26,12 @@ pub enum Integrator {
     Midpoint,
     /// Classic Runge-Kutta. Fourth order, four force evaluations.
     Rk4,
+    /// Velocity Verlet (kick-drift-kick): v' = v + h/2 a, x1 = x + h v', then the force at
+    /// (x1, v') and v1 = v' + h/2 a1. One force evaluation per step: the force a step ends
+    /// with is stored and starts the next (it is evaluated once before the first step).
+    /// Second order and symplectic for forces of position only; linear drag gets a
+    /// closed-form implicit final half kick, so it stays second order with drag too.
+    Verlet,
     /// Linearised backward Euler (Baraff and Witkin, "Large Steps in Cloth Simulation", 1998):
     /// (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), solved by conjugate gradients.
     /// First order, one force evaluation plus the solve; unconditionally stable for springs.
@@ -33,12 +39,13 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    pub const ALL: [Integrator; 5] = [
+    pub const ALL: [Integrator; 6] = [
         Integrator::Euler,
         Integrator::SymplecticEuler,
         Integrator::Midpoint,
         Integrator::Rk4,
         Integrator::ImplicitEuler,
+        Integrator::Verlet,
     ];
 
     /// The name used in scene files and on the command line.
@@ -49,16 +56,33 @@ impl Integrator {
             Integrator::Midpoint => "midpoint",
             Integrator::Rk4 => "rk4",
             Integrator::ImplicitEuler => "implicit_euler",
+            Integrator::Verlet => "verlet",
         }
     }
 
-    /// Force evaluations per step.
+    /// Update passes per step (`Pass::Integrate` stages). Each but verlet's first is preceded
+    /// by a force evaluation; verlet's first (kick-drift) uses the force stored by the step
+    /// before.
     pub fn stages(self) -> u32 {
         match self {
             Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
-            Integrator::Midpoint => 2,
+            Integrator::Midpoint | Integrator::Verlet => 2,
             Integrator::Rk4 => 4,
         }
+    }
+
+    /// Force evaluations per step (verlet's one before the first step not counted).
+    pub fn evaluations(self) -> u32 {
+        match self {
+            Integrator::Verlet => 1,
+            other => other.stages(),
+        }
+    }
+
+    /// Whether a step carries the force it ended with into the next (verlet), which the
+    /// engines evaluate once before the first step and after the state is replaced.
+    pub fn carries_force(self) -> bool {
+        self == Integrator::Verlet
     }
 
     /// How far, in steps, the velocity a step leaves is behind the position's: the state
@@ -71,7 +95,7 @@ impl Integrator {
         match self {
             Integrator::Euler => -0.5,
             Integrator::SymplecticEuler | Integrator::ImplicitEuler => 0.5,
-            Integrator::Midpoint | Integrator::Rk4 => 0.0,
+            Integrator::Midpoint | Integrator::Rk4 | Integrator::Verlet => 0.0,
         }
     }
 
@@ -79,7 +103,7 @@ impl Integrator {
     pub fn order(self) -> u32 {
         match self {
             Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
-            Integrator::Midpoint => 2,
+            Integrator::Midpoint | Integrator::Verlet => 2,
             Integrator::Rk4 => 4,
         }
     }

@@ -312,6 +312,10 @@ pub fn run_with(
     for step in from + 1..=from + steps {
         let start = cpu.state().to_vec();
         gpu.set_particles(&start)?;
+        if scene.integrator.carries_force() {
+            cpu.prime()?;
+            gpu.set_stored_force(cpu.scratch().0)?;
+        }
         let scale = scales.of(&start);
         cpu.step(1)?;
         gpu.step(1)?;

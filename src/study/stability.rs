@@ -380,7 +380,9 @@ fn explicit_limit(p: u32, omega: f64, c: f64) -> Option<f64> {
 
 fn rate_limit(integrator: Integrator, omega: f64, c: f64) -> Option<f64> {
     match integrator {
-        Integrator::SymplecticEuler => Some(if omega > 0.0 {
+        // Verlet in (x, v at the half step) is symplectic Euler with the damping taken at the
+        // half step: the same region (linear drag's implicit closing kick only widens it).
+        Integrator::SymplecticEuler | Integrator::Verlet => Some(if omega > 0.0 {
             (-c + (c * c + 4.0 * omega * omega).sqrt()) / (omega * omega)
         } else if c > 0.0 {
             2.0 / c

@@ -10,7 +10,8 @@
 use rayon::prelude::*;
 
 use crate::layout::{Attractor, Params, Particle, Plane, SpringEntry, State};
-use crate::plan::{Fused, Terms};
+use crate::plan::Fused;
+use crate::plan::Terms;
 use crate::real::{Real, V3};
 use crate::scene::Integrator;
 
@@ -31,11 +32,23 @@ pub struct Tables<'a, T: Real> {
     pub entries: &'a [SpringEntry<T>],
 }
 
-/// The stage's force on particle i, its terms summed from zero in plan order.
+/// The stage's force on particle i, its terms summed in plan order from zero (or from the
+/// stored force, `k.load`), the sum before the plane contact stored when `k.store`.
 #[inline(always)]
-fn stage_force<T: Real>(t: &Tables<T>, terms: Terms, input: &[Particle<T>], i: usize) -> V3<T> {
+fn stage_force<T: Real>(
+    t: &Tables<T>,
+    k: Fused,
+    input: &[Particle<T>],
+    i: usize,
+    stored: &mut State<T>,
+) -> V3<T> {
+    let terms = k.terms;
     let p = &input[i];
-    let mut f = V3::zero();
+    let mut f = if k.load {
+        v3(stored.position)
+    } else {
+        V3::zero()
+    };
     if terms.contains(Terms::GRAVITY) {
         f = gravity_force(t.params, p, f);
     }
@@ -48,19 +61,41 @@ fn stage_force<T: Real>(t: &Tables<T>, terms: Terms, input: &[Particle<T>], i: u
     if terms.contains(Terms::SPRINGS) {
         f = springs_force(t.offsets, t.entries, input, i, f);
     }
+    if k.store {
+        stored.position = f.to_array();
+    }
     if terms.contains(Terms::CONTACT) {
         f = contact_force(t.params, t.planes, p, f);
     }
     f
 }
 
-/// A kernel with no stage: the forces of the stage into `forces` (for the implicit solve).
-pub fn forces<T: Real>(t: &Tables<T>, k: Fused, input: &[Particle<T>], forces: &mut [Force<T>]) {
-    forces
-        .par_iter_mut()
-        .with_min_len(CHUNK)
-        .enumerate()
-        .for_each(|(i, f)| set_force(f, stage_force(t, k.terms, input, i)));
+/// A kernel with no stage: the forces of the stage into `forces` (for the implicit solve),
+/// or with `k.store` into the stored slot of `base` only (verlet's prologue).
+pub fn forces<T: Real>(
+    t: &Tables<T>,
+    k: Fused,
+    input: &[Particle<T>],
+    forces: &mut [Force<T>],
+    base: &mut [State<T>],
+) {
+    if k.store {
+        base.par_iter_mut()
+            .with_min_len(CHUNK)
+            .enumerate()
+            .for_each(|(i, b)| {
+                stage_force(t, k, input, i, b);
+            });
+    } else {
+        forces
+            .par_iter_mut()
+            .with_min_len(CHUNK)
+            .enumerate()
+            .for_each(|(i, f)| {
+                let mut unused = State::default();
+                set_force(f, stage_force(t, k, input, i, &mut unused))
+            });
+    }
 }
 
 /// A stage kernel: the force, the stage's update and (when `k.resolve`) the collision
@@ -87,6 +122,8 @@ pub fn stage<T: Real>(
                 integrate_particle(
                     stage,
                     t.params.dt,
+                    t.params.drag_kd,
+                    p.inv_mass,
                     v3(p.position),
                     v3(p.velocity),
                     f * p.inv_mass,
@@ -127,7 +164,7 @@ pub fn stage<T: Real>(
                     let f = if implicit {
                         V3::zero()
                     } else {
-                        stage_force(t, k.terms, input, i)
+                        stage_force(t, k, input, i, b)
                     };
                     *out = update(i, p, f, b, a);
                 });
@@ -145,7 +182,7 @@ pub fn stage<T: Real>(
                     let f = if implicit {
                         V3::zero()
                     } else {
-                        stage_force(t, k.terms, std::slice::from_ref(&p), 0)
+                        stage_force(t, k, std::slice::from_ref(&p), 0, b)
                     };
                     *out = update(i, &p, f, b, a);
                 });

@@ -49,6 +49,10 @@ pub struct CpuEngine<T: Real = f32> {
     step: u64,
     /// `Integrator::velocity_lag` of the scene's integrator, in steps.
     integrator_lag: f32,
+    /// The prologue as a step runs it (per pass, or fused like `sequence`).
+    prologue: Vec<Pass>,
+    /// The prologue has run on the current state (verlet's stored force is its force).
+    primed: bool,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -85,6 +89,7 @@ impl CpuEngine {
             Kernels::PerPass => engine.plan.passes.clone(),
             Kernels::Fused => engine.plan.fused_passes(),
         };
+        engine.prologue = engine.plan.prologue_dispatches();
         engine
     }
 }
@@ -98,7 +103,7 @@ impl<T: Real> CpuEngine<T> {
         CpuEngine {
             params: plan.params(scene).cast(),
             sequence: plan.passes.clone(),
-            plan,
+            plan: plan.clone(),
             attractors: scene.layout_attractors().iter().map(|a| a.cast()).collect(),
             planes: scene.layout_planes().iter().map(|p| p.cast()).collect(),
             spring_offsets,
@@ -117,6 +122,8 @@ impl<T: Real> CpuEngine<T> {
             last_b_norm: 0.0,
             step: 0,
             integrator_lag: scene.integrator.velocity_lag(),
+            prologue: plan.prologue.clone(),
+            primed: false,
         }
     }
 
@@ -153,6 +160,8 @@ impl<T: Real> CpuEngine<T> {
                 &self.particles,
                 &mut self.forces,
             ),
+            Pass::LoadForces => load_forces(&self.base, &mut self.forces),
+            Pass::StoreForces => store_forces(&self.forces, &mut self.base),
             Pass::ApplyPlaneContact => apply_plane_contact(
                 &self.params,
                 &self.planes,
@@ -233,7 +242,13 @@ impl<T: Real> CpuEngine<T> {
             entries: &self.spring_entries,
         };
         if k.stage.is_none() {
-            fused::forces(&tables, k, &self.particles, &mut self.forces);
+            fused::forces(
+                &tables,
+                k,
+                &self.particles,
+                &mut self.forces,
+                &mut self.base,
+            );
         } else if k.ping_pong() {
             self.next.resize(self.particles.len(), Particle::default());
             fused::stage(
@@ -269,10 +284,24 @@ impl<T: Real> CpuEngine<T> {
         self.forces.copy_from_slice(forces);
     }
 
-    /// Overwrites the integrator scratch (for single-pass parity tests).
+    /// Overwrites the integrator scratch (for single-pass parity tests). It holds verlet's
+    /// stored force, which then counts as evaluated.
     pub fn set_scratch(&mut self, base: &[State<T>], accum: &[State<T>]) {
         self.base.copy_from_slice(base);
         self.accum.copy_from_slice(accum);
+        self.primed = true;
+    }
+
+    /// Runs the prologue ([`Plan::prologue`]) unless it has run on the current state (each
+    /// step does this first).
+    pub fn prime(&mut self) -> Result<()> {
+        if !self.primed {
+            for i in 0..self.prologue.len() {
+                self.run_pass(self.prologue[i])?;
+            }
+            self.primed = true;
+        }
+        Ok(())
     }
 
     pub fn scratch(&self) -> (&[State<T>], &[State<T>]) {
@@ -305,9 +334,11 @@ impl<T: Real> CpuEngine<T> {
         self.params.dt = h;
     }
 
-    /// Replaces the state in `T` (the engine's own precision).
+    /// Replaces the state in `T` (the engine's own precision); a force carried from step to
+    /// step (verlet's) is evaluated anew at it before the next step.
     pub fn set_state(&mut self, particles: &[Particle<T>]) {
         self.particles.copy_from_slice(particles);
+        self.primed = false;
     }
 }
 
@@ -320,6 +351,7 @@ impl<T: Real> CpuEngine<T> {
             kernels: Vec::new(),
             source: "wall clock around each pass",
         };
+        self.prime()?;
         for _ in 0..steps {
             for i in 0..self.sequence.len() {
                 let pass = self.sequence[i];
@@ -367,6 +399,7 @@ impl<T: Real> Engine for CpuEngine<T> {
 
     fn step(&mut self, steps: u64) -> Result<()> {
         self.last_b_norm = 0.0;
+        self.prime()?;
         for _ in 0..steps {
             for i in 0..self.sequence.len() {
                 // The finite check runs after the step, below.
@@ -391,6 +424,7 @@ impl<T: Real> Engine for CpuEngine<T> {
         for (mine, p) in self.particles.iter_mut().zip(particles) {
             *mine = p.cast();
         }
+        self.primed = false;
         Ok(())
     }
 

@@ -28,6 +28,20 @@ pub fn clear_forces<T: Real>(forces: &mut [Force<T>]) {
     forces.fill([T::ZERO; 4]);
 }
 
+/// F = the force the last step stored (verlet's kick-drift starts from it).
+pub fn load_forces<T: Real>(base: &[State<T>], forces: &mut [Force<T>]) {
+    for (f, b) in forces.iter_mut().zip(base) {
+        set_force(f, v3(b.position));
+    }
+}
+
+/// The force so far into the stored slot (`base`'s position) for the next step (verlet).
+pub fn store_forces<T: Real>(forces: &[Force<T>], base: &mut [State<T>]) {
+    for (b, f) in base.iter_mut().zip(forces) {
+        b.position = force(f).to_array();
+    }
+}
+
 /// F += m g.
 pub fn accumulate_gravity<T: Real>(
     params: &Params<T>,
@@ -403,6 +417,8 @@ pub fn integrate<T: Real>(
         let (x, v) = integrate_particle(
             stage,
             params.dt,
+            params.drag_kd,
+            p.inv_mass,
             v3(p.position),
             v3(p.velocity),
             force(&forces[i]) * p.inv_mass,
@@ -417,9 +433,12 @@ pub fn integrate<T: Real>(
 /// One particle's stage update (see [`integrate`]); the twin of `integrate.wgsl`'s entry
 /// points.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub fn integrate_particle<T: Real>(
     stage: Stage,
     dt: T,
+    drag_kd: T,
+    inv_mass: T,
     x: V3<T>,
     v: V3<T>,
     a: V3<T>,
@@ -454,6 +473,21 @@ pub fn integrate_particle<T: Real>(
             v3(base.position) + sixth * (v3(accum.position) + v),
             v3(base.velocity) + sixth * (v3(accum.velocity) + a),
         ),
+        // Kick-drift with the stored force (a): v' = v + h/2 a, x1 = x + h v'.
+        (Integrator::Verlet, 0) => {
+            let nv = v + half * a;
+            (x + dt * nv, nv)
+        }
+        // The closing kick with the force at (x1, v'). Linear drag F = kd (W - v) is taken
+        // implicitly, v1 = v' + h/2 (a_other + c (W - v1)) with c = kd/m, which solves to
+        // v1 = (v' + h/2 (a + c v')) / (1 + h c / 2); the stored force is corrected to the
+        // drag at v1, F + kd (v' - v1), for the next kick-drift.
+        (Integrator::Verlet, _) => {
+            let c = drag_kd * inv_mass;
+            let nv = (v + half * (a + c * v)) / (T::ONE + half * c);
+            base.position = (v3(base.position) + drag_kd * (v - nv)).to_array();
+            (x, nv)
+        }
         (Integrator::ImplicitEuler, _) => {
             unreachable!("implicit_euler integrates with the solve's dv (integrate_implicit)")
         }

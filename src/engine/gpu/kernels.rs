@@ -43,6 +43,11 @@ use Access::{Read, ReadWrite};
 /// Every shader file of the compute kernels.
 pub const FILES: &[ShaderFile] = &[
     file!("clear_forces", "terms/clear_forces.wgsl", &[]),
+    file!(
+        "stored_force",
+        "terms/stored_force.wgsl",
+        &[(Buffer::Base, ReadWrite)]
+    ),
     file!("accumulate_gravity", "terms/accumulate_gravity.wgsl", &[]),
     file!(
         "accumulate_attractors",
@@ -124,6 +129,7 @@ fn files_of(pass: Pass) -> Vec<&'static str> {
         // The collision response returns a `StageOut` like the stages.
         Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
         Pass::ApplyPlaneContact => vec!["plane_support", "apply_plane_contact"],
+        Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::SolveImplicit => vec![],
         p if p.shader() == "implicit_euler" => vec!["implicit_euler"],
         p => vec![p.shader()],
@@ -259,6 +265,8 @@ fn entry_point(pass: Pass) -> Option<String> {
     };
     Some(match pass {
         Pass::ClearForces => kernel(&name, "    forces[i] = vec4<f32>(cleared_force(), 0.0);\n"),
+        Pass::LoadForces => kernel(&name, "    forces[i] = vec4<f32>(stored_force(i), 0.0);\n"),
+        Pass::StoreForces => kernel(&name, "    store_force(i, forces[i].xyz);\n"),
         Pass::AccumulateGravity
         | Pass::AccumulateAttractors
         | Pass::AccumulateDrag
@@ -292,12 +300,11 @@ fn fused_body(f: Fused) -> String {
     let mut b = String::new();
     b.push_str("    let p = particles[i];\n");
     let Some(stage) = f.stage else {
-        // The forces of the stage, for the implicit solve.
-        b.push_str("    var f = cleared_force();\n");
-        for pass in f.terms.passes() {
-            b.push_str(&format!("    f = {};\n", term_call(pass)));
+        // The forces of the stage, for the implicit solve (or stored, verlet's prologue).
+        terms(&mut b, f);
+        if !f.store {
+            b.push_str("    forces[i] = vec4<f32>(f, 0.0);\n");
         }
-        b.push_str("    forces[i] = vec4<f32>(f, 0.0);\n");
         return b;
     };
     let out = if f.ping_pong() {
@@ -312,10 +319,7 @@ fn fused_body(f: Fused) -> String {
         b.push_str("    if halted() {\n        return;\n    }\n");
     }
     if stage.integrator != Integrator::ImplicitEuler {
-        b.push_str("    var f = cleared_force();\n");
-        for pass in f.terms.passes() {
-            b.push_str(&format!("    f = {};\n", term_call(pass)));
-        }
+        terms(&mut b, f);
     }
     b.push_str("    var next = p;\n    if p.inv_mass != 0.0 {\n");
     b.push_str(&format!(
@@ -333,6 +337,23 @@ fn fused_body(f: Fused) -> String {
         b.push_str("    flag_non_finite(i, next);\n");
     }
     b
+}
+
+/// `var f`: the stage's force, its terms summed from zero (or from the stored force), the sum
+/// before the plane contact stored when the kernel stores.
+fn terms(b: &mut String, f: Fused) {
+    b.push_str(if f.load {
+        "    var f = stored_force(i);\n"
+    } else {
+        "    var f = cleared_force();\n"
+    });
+    for pass in f.passes() {
+        match pass {
+            Pass::StoreForces => b.push_str("    store_force(i, f);\n"),
+            p if Terms::of(p).is_some() => b.push_str(&format!("    f = {};\n", term_call(p))),
+            _ => {}
+        }
+    }
 }
 
 /// Every kernel the plans of these terms, stages and flags can ask for, per pass and fused:

@@ -48,6 +48,10 @@ pub struct GpuEngine {
     pipelines: Vec<Pipeline>,
     /// `plan.dispatches()` as indices into `pipelines`.
     sequence: Vec<usize>,
+    /// `plan.prologue_dispatches()` likewise.
+    prologue: Vec<usize>,
+    /// The prologue has run on the current state (verlet's stored force is its force).
+    primed: bool,
     /// Which particle buffer holds the current state.
     current: usize,
     step_stride: u64,
@@ -225,16 +229,19 @@ impl GpuEngine {
                 swaps,
             });
         }
-        let sequence: Vec<usize> = plan
-            .dispatches()
-            .iter()
-            .map(|p| {
-                pipelines
-                    .iter()
-                    .position(|q| q.pass == *p)
-                    .expect("every planned pass has a pipeline")
-            })
-            .collect();
+        let indices = |passes: Vec<Pass>| -> Vec<usize> {
+            passes
+                .iter()
+                .map(|p| {
+                    pipelines
+                        .iter()
+                        .position(|q| q.pass == *p)
+                        .expect("every planned pass has a pipeline")
+                })
+                .collect()
+        };
+        let sequence = indices(plan.dispatches());
+        let prologue = indices(plan.prologue_dispatches());
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("building the plan's pipelines: {e}")));
         }
@@ -245,6 +252,8 @@ impl GpuEngine {
             particles,
             pipelines,
             sequence,
+            prologue,
+            primed: false,
             current: 0,
             step_stride,
             step: 0,
@@ -375,6 +384,7 @@ impl GpuEngine {
             })
         });
         let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        self.prime();
         let sequence = self.sequence.clone();
         for _ in 0..steps {
             self.write_base_step();
@@ -426,6 +436,37 @@ impl GpuEngine {
         Ok(profile)
     }
 
+    /// Submits the prologue ([`Plan::prologue`]) unless it has run on the current state: one
+    /// submission before a run's first step, none per step.
+    fn prime(&mut self) {
+        if self.primed {
+            return;
+        }
+        self.primed = true;
+        if self.prologue.is_empty() {
+            return;
+        }
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            for &i in &self.prologue {
+                let p = &self.pipelines[i];
+                self.dispatch(&mut pass, p, self.current, 0);
+                debug_assert!(!p.swaps, "the prologue writes no particles");
+            }
+        }
+        self.ctx.queue.submit([encoder.finish()]);
+    }
+
+    /// Replaces the force verlet carries from step to step (`base`), as from the CPU engine's
+    /// [`scratch`](crate::engine::cpu::CpuEngine::scratch): the next step starts from it
+    /// instead of evaluating it anew (lockstep parity hands it over with the state).
+    pub fn set_stored_force(&mut self, base: &[State]) -> Result<()> {
+        self.write(Buffer::Base, base)?;
+        self.primed = true;
+        Ok(())
+    }
+
     /// Tells the finite check which step the next submission starts at.
     fn write_base_step(&self) {
         let base = (self.step + 1).min(u32::MAX as u64) as u32;
@@ -439,6 +480,7 @@ impl GpuEngine {
     /// Records and submits `steps` steps without waiting or checking (for rendering between
     /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
     pub fn submit_steps(&mut self, steps: u64) {
+        self.prime();
         let mut done = 0;
         while done < steps {
             let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
@@ -486,6 +528,7 @@ impl GpuEngine {
             usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
+        self.prime();
         let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
         let mut secs = 0.0;
         let mut done = 0;
@@ -620,6 +663,7 @@ impl Engine for GpuEngine {
     }
 
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
+        self.primed = false;
         self.write(Buffer::Particles, particles)
     }
 
