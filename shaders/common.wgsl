@@ -58,6 +58,11 @@ struct Params {
     cg_max_iterations: u32,
     partial_count: u32,
     velocity_lag: f32,
+    // 1: the collision response acts at the time of impact (layout::Params::impact_time).
+    impact_time: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 struct Status {

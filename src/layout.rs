@@ -235,6 +235,10 @@ impl<T: Real> CastReal for Params<T> {
             cg_max_iterations: self.cg_max_iterations,
             partial_count: self.partial_count,
             velocity_lag: c(self.velocity_lag),
+            impact_time: self.impact_time,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
         }
     }
 }
@@ -280,6 +284,11 @@ pub struct Params<T = f32> {
     /// `Integrator::velocity_lag` times dt, seconds: the collision response reflects
     /// v + velocity_lag g (the velocity that matches the position).
     pub velocity_lag: T,
+    /// 1: the collision response acts at the time of impact (`Contact::ImpactTime`).
+    pub impact_time: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id

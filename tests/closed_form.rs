@@ -268,6 +268,12 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
                 let v_3 = v0 + dt * a;
                 (x0 + sixth * (acc_x + v_3), v0 + sixth * (acc_v + a))
             }
+            // Kick-drift with the force evaluated before the first step, then the closing
+            // kick (no drag: the implicit drag terms are exact zeros).
+            Integrator::Verlet => {
+                let vh = v0 + half * a;
+                (x0 + dt * vh, vh + half * a)
+            }
             // With no springs or drag the system is M dv = h f0 (f0 = m g), and one CG
             // iteration from dv = 0 solves it: z = p = b / m, q = m p, alpha = (b.z) / (p.q),
             // dv = alpha p (the tree sums of a single particle are its own values).

@@ -179,7 +179,11 @@ fn rust_structs() -> Vec<RustStruct> {
             cg_tolerance,
             cg_max_iterations,
             partial_count,
-            velocity_lag
+            velocity_lag,
+            impact_time,
+            pad0,
+            pad1,
+            pad2
         }),
         rust_struct!(CgRow { dv, r, p, q, pinv }),
         rust_struct!(SolveState {

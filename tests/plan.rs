@@ -72,6 +72,8 @@ fn gravity_only_is_clear_gravity_integrate() {
             }),
             resolve: false,
             check: true,
+            load: false,
+            store: false,
         })]
     );
 }
@@ -113,20 +115,45 @@ fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
             .build()
             .unwrap();
         let mut expected = Vec::new();
-        for index in 0..integrator.stages() {
+        let mut prologue = Vec::new();
+        if integrator == Integrator::Verlet {
+            // One evaluation a step: the kick-drift starts from the stored force (with the
+            // contact at its own state), the closing kick's force is stored before the
+            // contact; the prologue evaluates the first one.
             expected.extend([
+                Pass::LoadForces,
+                Pass::ApplyPlaneContact,
+                integrate(integrator, 0),
                 Pass::ClearForces,
                 Pass::AccumulateDrag,
+                Pass::StoreForces,
                 Pass::ApplyPlaneContact,
+                integrate(integrator, 1),
             ]);
-            if integrator == Integrator::ImplicitEuler {
-                expected.push(Pass::SolveImplicit);
+            prologue = vec![Pass::ClearForces, Pass::AccumulateDrag, Pass::StoreForces];
+        } else {
+            for index in 0..integrator.stages() {
+                expected.extend([
+                    Pass::ClearForces,
+                    Pass::AccumulateDrag,
+                    Pass::ApplyPlaneContact,
+                ]);
+                if integrator == Integrator::ImplicitEuler {
+                    expected.push(Pass::SolveImplicit);
+                }
+                expected.push(integrate(integrator, index));
             }
-            expected.push(integrate(integrator, index));
         }
         expected.extend([Pass::ResolvePlaneCollisions, Pass::CheckFinite]);
         let plan = Plan::for_scene(&scene);
         assert_eq!(plan.passes, expected, "{}", integrator.name());
+        assert_eq!(plan.prologue, prologue, "{}", integrator.name());
+        let evaluations = plan
+            .passes
+            .iter()
+            .filter(|p| **p == Pass::ClearForces)
+            .count();
+        assert_eq!(evaluations as u32, integrator.evaluations());
         assert_eq!(plan.uses(Buffer::Base), integrator.stages() > 1);
         assert_eq!(plan.uses(Buffer::Accum), integrator == Integrator::Rk4);
     }

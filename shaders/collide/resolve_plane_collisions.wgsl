@@ -46,6 +46,38 @@ fn respond(g: vec3<f32>, plane: Plane, depth: f32, v: vec3<f32>) -> Response {
     return Response(v - vn * n + out * n, true);
 }
 
+// contact = "impact_time": the response at the time the particle crossed the plane during the
+// step, traced back along free flight under g (cpu::impact); `hit` false where the after-step
+// response applies instead.
+struct Impact {
+    x: vec3<f32>,
+    v: vec3<f32>,
+    hit: bool,
+}
+
+fn impact(g: vec3<f32>, plane: Plane, depth: f32, x: vec3<f32>, v: vec3<f32>) -> Impact {
+    let miss = Impact(x, v, false);
+    let n = plane.normal;
+    let u = v + params.velocity_lag * g;
+    let un = dot(n, u);
+    if depth >= 0.0 || un >= 0.0 {
+        return miss;
+    }
+    let s = -depth;
+    let an = dot(n, g);
+    let vc = sqrt(max(un * un + 2.0 * an * s, 0.0));
+    let tau = 2.0 * s / (vc - un);
+    if tau > params.dt || vc < rest_threshold(plane) {
+        return miss;
+    }
+    let kick = (1.0 + plane.restitution) * (un - an * tau);
+    let lifted = depth - kick * tau;
+    if un - kick <= 0.0 || lifted < 0.0 {
+        return miss;
+    }
+    return Impact(x - (kick * tau) * n, v - kick * n, true);
+}
+
 // One particle's response to every plane after the step (cpu::resolve_particle).
 fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
     let g = params.gravity;
@@ -60,10 +92,20 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
         let plane = planes[k];
         if plane_touches(plane, x, r) {
             let depth = plane_depth(plane, x);
-            let response = respond(g, plane, depth, v);
-            v = response.v;
-            bounced = bounced || response.bounced;
-            x -= depth * plane.normal;
+            var hit = Impact(x, v, false);
+            if params.impact_time != 0u {
+                hit = impact(g, plane, depth, x, v);
+            }
+            if hit.hit {
+                x = hit.x;
+                v = hit.v;
+                bounced = true;
+            } else {
+                let response = respond(g, plane, depth, v);
+                v = response.v;
+                bounced = bounced || response.bounced;
+                x -= depth * plane.normal;
+            }
             prev = last;
             last = k;
         }

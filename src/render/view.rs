@@ -243,7 +243,7 @@ pub const PREVIEW_FRAMING_POINTS: usize = 20_000;
 /// A preview that goes non-finite stops there (the render itself reports it).
 pub fn preview(scene: &Scene, steps: u64) -> Envelope {
     let n = scene.particle_count();
-    let stages = scene.integrator.stages() as f64;
+    let stages = scene.integrator.evaluations() as f64;
     let (bmin, bmax) = finite_bounds(scene);
     let mut envelope = Envelope {
         min: bmin,

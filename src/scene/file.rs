@@ -37,6 +37,7 @@ struct SimulationFile {
     integrator: Option<Integrator>,
     seed: Option<i64>,
     substeps: Option<SubstepsFile>,
+    contact: Option<crate::scene::Contact>,
     cg_tolerance: Option<f32>,
     cg_max_iterations: Option<i64>,
 }
@@ -268,6 +269,9 @@ fn build(file: SceneFile) -> Result<Scene> {
                 "must be an integer >= 1, or \"auto\"",
             ))
         }
+    }
+    if let Some(c) = sim.contact {
+        b = b.contact(c);
     }
     let mut solver = Solver::default();
     if let Some(t) = sim.cg_tolerance {

@@ -291,11 +291,38 @@ pub struct Scene {
     pub planes: Vec<Plane>,
     /// Equal sub-steps each step is split into.
     pub substeps: Substeps,
+    /// When the plane collision response acts (`[simulation] contact`).
+    pub contact: Contact,
     /// The conjugate-gradient solve of `implicit_euler`.
     pub solver: Solver,
     /// Where each run of springs came from (`particles[0].springs`, `springs[1]`, ...), in
     /// spring order, for messages.
     pub spring_groups: Vec<SpringGroup>,
+}
+
+/// `[simulation] contact`: when in a step the plane collision response acts.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Contact {
+    /// After the step, at the position the step reached past the plane (first-order timing
+    /// error in the bounce; the energy is corrected to the crossing speed).
+    #[default]
+    AfterStep,
+    /// At the time the particle crossed the plane during the step: the step's end state is
+    /// traced back along its free flight under gravity to the crossing, the velocity is
+    /// reflected there, and the flight continues for the rest of the step.
+    ImpactTime,
+}
+
+impl Contact {
+    pub fn name(self) -> &'static str {
+        match self {
+            Contact::AfterStep => "after_step",
+            Contact::ImpactTime => "impact_time",
+        }
+    }
 }
 
 /// `[simulation] substeps`: each step is split into N equal sub-steps (outputs stay at whole
@@ -355,6 +382,7 @@ pub struct SceneBuilder {
     drag: Option<Drag>,
     planes: Vec<Plane>,
     substeps: Substeps,
+    contact: Contact,
     solver: Solver,
     spring_groups: Vec<SpringGroup>,
 }
@@ -373,6 +401,7 @@ impl Default for SceneBuilder {
             drag: None,
             planes: Vec::new(),
             substeps: Substeps::Fixed(1),
+            contact: Contact::AfterStep,
             solver: Solver::default(),
             spring_groups: Vec::new(),
         }
@@ -473,6 +502,10 @@ impl Scene {
                 x * y
             },
             velocity_lag: self.integrator.velocity_lag() * self.dt,
+            impact_time: u32::from(self.contact == Contact::ImpactTime),
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
         }
     }
 
@@ -641,6 +674,11 @@ impl SceneBuilder {
         self.substeps = substeps;
         self
     }
+    /// When the plane collision response acts (default `Contact::AfterStep`).
+    pub fn contact(mut self, contact: Contact) -> Self {
+        self.contact = contact;
+        self
+    }
     /// The conjugate-gradient settings of `implicit_euler`.
     pub fn solver(mut self, solver: Solver) -> Self {
         self.solver = solver;
@@ -790,6 +828,7 @@ impl SceneBuilder {
             drag: self.drag,
             planes,
             substeps: self.substeps,
+            contact: self.contact,
             solver: self.solver,
             spring_groups: {
                 let mut groups = self.spring_groups;

@@ -450,7 +450,7 @@ pub fn measure<E: Engine + ?Sized>(
                 dt: s.dt as f64,
                 steps,
                 substeps: plan.substeps,
-                evaluations: steps * plan.substeps as u64 * integrator.stages() as u64,
+                evaluations: steps * plan.substeps as u64 * integrator.evaluations() as u64,
                 rejected: 0,
                 cg_iterations,
                 seconds: if error.is_some() {

@@ -116,8 +116,58 @@ pub fn step_matrix(integrator: Integrator, h: f64, a: &M3) -> M3 {
             let x_row = [1.0 + h * v_row[0], h * v_row[1], h * v_row[2]];
             [x_row, v_row, [0.0, 0.0, 1.0]]
         }
+        // Velocity Verlet with the velocity term taken as linear drag (implicitly, as the
+        // engine's closing kick does): the stored force is the one at (x0, v0), so
+        // v' = v0 + h/2 (k x0 + d v0 + b), x1 = x0 + h v', and
+        // v1 = (v' + h/2 (k x1 + b)) / (1 - h d / 2).
+        Integrator::Verlet => {
+            let (k, d, b) = (a[1][0], a[1][1], a[1][2]);
+            let half = 0.5 * h;
+            let vh = [half * k, 1.0 + half * d, half * b];
+            let x1 = [1.0 + h * vh[0], h * vh[1], h * vh[2]];
+            let den = 1.0 - half * d;
+            let v1 = [0, 1, 2].map(|j| (vh[j] + half * (k * x1[j] + [0.0, 0.0, b][j])) / den);
+            [x1, v1, [0.0, 0.0, 1.0]]
+        }
         other => panic!("no step matrix for {}", other.name()),
     }
+}
+
+/// Where the velocity term d v of a linear system comes from, which decides how verlet takes
+/// it: linear drag in its implicit closing kick, spring damping explicitly at the half step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Damping {
+    Drag,
+    Spring,
+}
+
+/// (x, v) after `n` steps of `integrator` in exact arithmetic, the velocity term taken as
+/// `damping` says (only verlet tells them apart). Verlet with spring damping carries its
+/// stored force a(x1, v') from step to step, which no matrix on (x, v) holds, so it is
+/// iterated.
+#[allow(clippy::too_many_arguments)]
+pub fn method_solution_with(
+    integrator: Integrator,
+    damping: Damping,
+    h: f64,
+    n: u64,
+    a: &M3,
+    x0: f64,
+    v0: f64,
+) -> (f64, f64) {
+    if integrator != Integrator::Verlet || damping == Damping::Drag || a[1][1] == 0.0 {
+        return method_solution(integrator, h, n, a, x0, v0);
+    }
+    let (k, d, b) = (a[1][0], a[1][1], a[1][2]);
+    let (mut x, mut v) = (x0, v0);
+    let mut acc = k * x + d * v + b;
+    for _ in 0..n {
+        let vh = v + 0.5 * h * acc;
+        x += h * vh;
+        acc = k * x + d * vh + b;
+        v = vh + 0.5 * h * acc;
+    }
+    (x, v)
 }
 
 /// (x, v) after `n` steps of `integrator` in exact arithmetic.

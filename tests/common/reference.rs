@@ -41,6 +41,13 @@ pub fn step(
                 v + h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1),
             )
         }
+        // Kick-drift-kick. For forces of position only (the problems this serves) the stored
+        // force the engine starts a step from is a(x, v) itself.
+        Integrator::Verlet => {
+            let vh = v + 0.5 * h * a(x, v);
+            let x1 = x + h * vh;
+            (x1, vh + 0.5 * h * a(x1, vh))
+        }
         other => panic!("no f64 reference step for {}", other.name()),
     }
 }

@@ -74,6 +74,7 @@ pub fn linear_test_dt(integrator: Integrator) -> f32 {
 fn check_linear_axis(
     what: &str,
     integrator: Integrator,
+    damping: linear::Damping,
     h: f32,
     n: u64,
     a: &linear::M3,
@@ -82,7 +83,7 @@ fn check_linear_axis(
     (x_scale, v_scale): (f64, f64),
 ) -> f64 {
     let (h64, x0, v0) = (h as f64, x0 as f64, v0 as f64);
-    let (xm, vm) = linear::method_solution(integrator, h64, n, a, x0, v0);
+    let (xm, vm) = linear::method_solution_with(integrator, damping, h64, n, a, x0, v0);
     let (xe, ve) = linear::exact_solution(a, n as f64 * h64, x0, v0);
     // A rounding error made at step k is carried to the end by M^(n - k): scale the floor by
     // the largest power's norm (1 for a decaying problem, more where a method amplifies).
@@ -144,6 +145,7 @@ pub fn projectile_with_linear_drag(make: MakeEngine) {
             worst = worst.max(check_linear_axis(
                 "projectile with drag and wind",
                 integrator,
+                linear::Damping::Drag,
                 dt,
                 steps,
                 &a,
@@ -229,8 +231,15 @@ pub fn spring_pair_matches_the_damped_oscillator(make: MakeEngine) {
             // The largest separation and speed the method reaches in the run (it may grow).
             let (mut x_scale, mut v_scale) = (0f64, 0f64);
             for k in 0..=steps {
-                let (x, v) =
-                    linear::method_solution(integrator, dt as f64, k, &a, s0 as f64, w0 as f64);
+                let (x, v) = linear::method_solution_with(
+                    integrator,
+                    linear::Damping::Spring,
+                    dt as f64,
+                    k,
+                    &a,
+                    s0 as f64,
+                    w0 as f64,
+                );
                 x_scale = x_scale.max(x.abs());
                 v_scale = v_scale.max(v.abs());
             }
@@ -244,6 +253,7 @@ pub fn spring_pair_matches_the_damped_oscillator(make: MakeEngine) {
                 worst = worst.max(check_linear_axis(
                     &format!("spring pair zeta = {zeta} at step {k}"),
                     integrator,
+                    linear::Damping::Spring,
                     dt,
                     k,
                     &a,
@@ -1372,7 +1382,8 @@ pub fn spring_network_conserves_momentum(make: MakeEngine) {
 
 /// README: friction stops a slow slide within one step with explicit and symplectic Euler, and
 /// with midpoint and RK4 scales the tangential speed by exactly 0.5 and 0.375 per step (their
-/// stages see v, v/2, 3v/4 and v/4 and each stops its own stage's speed).
+/// stages see v, v/2, 3v/4 and v/4 and each stops its own stage's speed); verlet's two half
+/// kicks each halve the speed they see, 0.25 per step.
 pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
     let (dt, kf) = (1e-3f32, 0.5f32);
     // Slower than k_f g dt: the sticking friction stops it within the step.
@@ -1391,6 +1402,7 @@ pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
         let factor = match integrator {
             Integrator::Midpoint => 0.5,
             Integrator::Rk4 => 0.375,
+            Integrator::Verlet => 0.25,
             _ => 0.0,
         };
         for step in 1..=4 {

@@ -136,6 +136,7 @@ pub fn stage<T: Real>(
                     t.params.dt,
                     t.params.rest_speed,
                     t.params.velocity_lag,
+                    t.params.impact_time != 0,
                     g,
                     t.planes,
                     x,

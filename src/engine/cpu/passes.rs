@@ -554,6 +554,7 @@ pub fn resolve_plane_collisions<T: Real>(
             params.dt,
             params.rest_speed,
             params.velocity_lag,
+            params.impact_time != 0,
             g,
             planes,
             v3(p.position),
@@ -603,12 +604,62 @@ fn respond<T: Real>(
     }
 }
 
-/// One particle's collision response (see [`resolve_plane_collisions`]).
+/// `contact = "impact_time"`: the response to one plane at the time the particle crossed it
+/// during the step, for a particle the step took to depth s = -(N.x - c) > 0 while heading in.
+/// Its end state (x, u), u = v + lag g the velocity that matches the position, is traced back
+/// along free flight under gravity g to the crossing: tau = 2 s / (v_c - u_n) before the end,
+/// where the normal speed was -v_c, v_c = sqrt(u_n^2 + 2 (N.g) s) (the smaller root of
+/// s + u_n tau - (N.g) tau^2 / 2 = 0, written without cancellation). There the normal
+/// velocity u_c = u_n - (N.g) tau is reflected with the plane's restitution, and the flight
+/// goes on for tau: the tangential motion is unchanged, and in the normal direction
+/// x' = x - (1 + r) u_c tau N, v' = v - (1 + r) u_c N. So under gravity alone a bounce costs
+/// no timing error, whatever the step. `None` where the after-step response applies instead:
+/// the particle was inside before the step began (tau > dt), it crosses slower than the rest
+/// speed (it comes to rest), or the bounce would not carry it out of the plane within the
+/// step.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn impact<T: Real>(
+    dt: T,
+    rest_speed: T,
+    lag: T,
+    g: V3<T>,
+    plane: &Plane<T>,
+    depth: T,
+    x: V3<T>,
+    v: V3<T>,
+) -> Option<(V3<T>, V3<T>)> {
+    let n = v3(plane.normal);
+    let u = v + lag * g;
+    let un = n.dot(u);
+    if depth >= T::ZERO || un >= T::ZERO {
+        return None;
+    }
+    let s = -depth;
+    let an = n.dot(g);
+    let two = T::from_f32(2.0);
+    let vc = (un * un + two * an * s).max(T::ZERO).sqrt();
+    let tau = two * s / (vc - un);
+    if tau > dt || vc < rest_threshold(rest_speed, plane) {
+        return None;
+    }
+    let kick = (T::ONE + plane.restitution) * (un - an * tau);
+    let lifted = depth - kick * tau;
+    if un - kick <= T::ZERO || lifted < T::ZERO {
+        return None;
+    }
+    Some((x - (kick * tau) * n, v - kick * n))
+}
+
+/// One particle's collision response (see [`resolve_plane_collisions`]); with `impact_time`
+/// a plane crossed during the step responds at the crossing ([`impact`]).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn resolve_particle<T: Real>(
     dt: T,
     rest_speed: T,
     lag: T,
+    impact_time: bool,
     g: V3<T>,
     planes: &[Plane<T>],
     mut x: V3<T>,
@@ -626,10 +677,20 @@ pub fn resolve_particle<T: Real>(
         if plane.touches(x.to_array(), reach) {
             let depth = plane.depth(x.to_array());
             let n = v3(plane.normal);
-            let bounce;
-            (v, bounce) = respond(rest_speed, lag, g, plane, depth, v);
-            bounced |= bounce;
-            x -= depth * n;
+            let hit = if impact_time {
+                impact(dt, rest_speed, lag, g, plane, depth, x, v)
+            } else {
+                None
+            };
+            if let Some((xi, vi)) = hit {
+                (x, v) = (xi, vi);
+                bounced = true;
+            } else {
+                let bounce;
+                (v, bounce) = respond(rest_speed, lag, g, plane, depth, v);
+                bounced |= bounce;
+                x -= depth * n;
+            }
             prev = last;
             last = k;
         }
