@@ -681,3 +681,8 @@ fn crease_and_corner_points_lie_on_their_planes() {
         "{creases} creases, {corners} corners"
     );
 }
+
+#[test]
+fn impact_time_bounce_apexes_are_r_to_the_2k_cpu() {
+    physics::impact_time_bounce_apexes_are_r_to_the_2k(cpu);
+}

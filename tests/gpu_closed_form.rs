@@ -53,6 +53,7 @@ gpu_test!(
     crease_impact_ends_on_the_line,
     narrow_corner_holds_every_particle,
     crease_stops_slow_departures_in_one_step,
+    impact_time_bounce_apexes_are_r_to_the_2k,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

@@ -2290,3 +2290,130 @@ pub fn crease_stops_slow_departures_in_one_step(make: MakeEngine) {
         }
     }
 }
+
+/// `contact = "impact_time"`: a ball dropped from 1 m onto a plane with r = 0.8 at
+/// dt = 1e-3 has its first six apexes at r^(2k) m to within 1e-4 (relative) with the
+/// integrators that are exact in free flight under constant gravity (midpoint, RK4, verlet),
+/// and at the exact times: t0 = sqrt(2 h / g) to the first impact, each flight 2 v_k / g
+/// with v_k = r^k sqrt(2 g h), the apex v_k / g after its bounce. On the ground and on a plane
+/// tilted in x and z, with gravity along its normal. Each apex is the state's own,
+/// y + v_n^2 / (2 g) at t + v_n / g from the last step still rising (exact in free flight), so
+/// the sampling adds nothing. The same scene on the f64 CPU engine pins the physics: its
+/// apexes are within 1e-6 of the exact heights and 1e-6 s of the exact times (f64 rounding,
+/// and the f32 state it is read back in). The f32 engine adds its rounding: the velocity is
+/// rounded at each of ~3000 steps (verlet's two half kicks twice), measured at a few 1e-6 of
+/// the height and up to 1.5e-5 s over six flights; the times are held to 1e-4 s, a tenth of a
+/// step. With `after_step` (the default) the energy is kept (the reflected speed is the
+/// crossing speed) but every bounce happens up to a step late: the apexes are as high but
+/// later, by more than a step over six bounces.
+pub fn impact_time_bounce_apexes_are_r_to_the_2k(make: MakeEngine) {
+    use motes::scene::Contact;
+    let (h0, r, dt) = (1.0f64, 0.8f32, 1e-3f32);
+    let g = G as f64;
+    let normals = [Vec3::Y, Vec3::new(0.3, 0.8, -0.5).normalize()];
+    // The exact apexes: heights r^(2k) h0 and times.
+    let v_impact = (2.0 * g * h0).sqrt();
+    let mut exact = Vec::new();
+    let mut t = (2.0 * h0 / g).sqrt();
+    for k in 1..=6 {
+        let vk = (r as f64).powi(k) * v_impact;
+        exact.push((h0 * (r as f64).powi(2 * k), t + vk / g));
+        t += 2.0 * vk / g;
+    }
+    for n in normals {
+        for (integrator, contact) in [
+            (Integrator::Midpoint, Contact::ImpactTime),
+            (Integrator::Rk4, Contact::ImpactTime),
+            (Integrator::Verlet, Contact::ImpactTime),
+            (Integrator::Rk4, Contact::AfterStep),
+        ] {
+            let scene = Scene::builder()
+                .dt(dt)
+                .integrator(integrator)
+                .contact(contact)
+                .particle(ParticleInit::new(n * h0 as f32, 1.0))
+                .gravity(-G * n)
+                .plane(Plane::new(Vec3::ZERO, n).with_restitution(r))
+                .build()
+                .unwrap();
+            let mut engine = make(&scene);
+            let mut reference = motes::engine::cpu::CpuEngine::<f64>::in_precision(&scene);
+            let n64 = n.as_dvec3();
+            let steps = 3400;
+            let mut apexes = |engine: &mut dyn motes::Engine| {
+                let mut apexes = Vec::new();
+                let mut prev: Option<(u64, f64, f64)> = None;
+                let mut bounced = false;
+                trajectory(engine, steps, |k, p| {
+                    let x = Vec3::from_array(p[0].position).as_dvec3();
+                    let v = Vec3::from_array(p[0].velocity).as_dvec3();
+                    let (y, vn) = (x.dot(n64), v.dot(n64));
+                    if let Some((pk, py, pv)) = prev {
+                        if pv < 0.0 && vn > 0.0 {
+                            bounced = true;
+                        }
+                        if bounced && pv > 0.0 && vn <= 0.0 {
+                            apexes.push((py + pv * pv / (2.0 * g), pk as f64 * dt as f64 + pv / g));
+                            bounced = false;
+                        }
+                    }
+                    prev = Some((k, y, vn));
+                });
+                apexes
+            };
+            let in_f64 = apexes(&mut reference);
+            let apexes = apexes(engine.as_mut());
+            if contact == Contact::ImpactTime {
+                for (k, ((y, t), (ey, et))) in in_f64.iter().zip(&exact).enumerate() {
+                    assert!(
+                        (y - ey).abs() <= 1e-6 * ey && (t - et).abs() <= 1e-6,
+                        "{} impact_time in f64, n = {n}: apex {} at {y} m, {t} s; exact {ey} m, {et} s",
+                        integrator.name(),
+                        k + 1
+                    );
+                }
+            }
+            assert!(
+                apexes.len() >= 6,
+                "{} {}: {} apexes in {steps} steps",
+                integrator.name(),
+                contact.name(),
+                apexes.len()
+            );
+            let errors: Vec<(f64, f64)> = apexes[..6]
+                .iter()
+                .zip(&exact)
+                .map(|((y, t), (ey, et))| ((y - ey).abs() / ey, (t - et).abs()))
+                .collect();
+            eprintln!(
+                "impact apexes {} {} n = {n}: (relative height error, time error s) {errors:?}",
+                integrator.name(),
+                contact.name()
+            );
+            for (k, (ey, et)) in errors.iter().enumerate() {
+                assert!(
+                    *ey <= 1e-4,
+                    "{} {} n = {n}: apex {} height off by {ey:e} relative (> 1e-4)",
+                    integrator.name(),
+                    contact.name(),
+                    k + 1
+                );
+                if contact == Contact::ImpactTime {
+                    assert!(
+                        *et <= 1e-4,
+                        "{} impact_time n = {n}: apex {} at {et:e} s from its exact time",
+                        integrator.name(),
+                        k + 1
+                    );
+                }
+            }
+            if contact == Contact::AfterStep {
+                assert!(
+                    errors[5].1 > dt as f64,
+                    "after_step n = {n}: the sixth apex is only {:e} s late: the default changed",
+                    errors[5].1
+                );
+            }
+        }
+    }
+}
