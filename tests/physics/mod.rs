@@ -2340,7 +2340,7 @@ pub fn impact_time_bounce_apexes_are_r_to_the_2k(make: MakeEngine) {
             let mut reference = motes::engine::cpu::CpuEngine::<f64>::in_precision(&scene);
             let n64 = n.as_dvec3();
             let steps = 3400;
-            let mut apexes = |engine: &mut dyn motes::Engine| {
+            let apexes = |engine: &mut dyn motes::Engine| {
                 let mut apexes = Vec::new();
                 let mut prev: Option<(u64, f64, f64)> = None;
                 let mut bounced = false;
