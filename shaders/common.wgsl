@@ -60,9 +60,10 @@ struct Params {
     velocity_lag: f32,
     // 1: the collision response acts at the time of impact (layout::Params::impact_time).
     impact_time: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    // rk45's tolerance, and the particles its error norm averages over.
+    rtol: f32,
+    atol: f32,
+    moving: u32,
 }
 
 struct Status {
@@ -149,4 +150,20 @@ fn plane_in_contact(plane: Plane, x: vec3<f32>, r: f32) -> bool {
 // One thread per particle; dispatches wider than 65535 workgroups fold into y.
 fn particle_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+}
+
+// rk45's controller (layout::Control).
+struct Control {
+    h: f32,
+    t: f32,
+    msq: f32,
+    h_min: f32,
+    h_max: f32,
+    intervals: u32,
+    wanted: u32,
+    idle: u32,
+    outcome: u32,
+    clipped: u32,
+    accepted: u32,
+    rejected: u32,
 }

@@ -236,9 +236,9 @@ impl<T: Real> CastReal for Params<T> {
             partial_count: self.partial_count,
             velocity_lag: c(self.velocity_lag),
             impact_time: self.impact_time,
-            pad0: 0,
-            pad1: 0,
-            pad2: 0,
+            rtol: c(self.rtol),
+            atol: c(self.atol),
+            moving: self.moving,
         }
     }
 }
@@ -286,9 +286,11 @@ pub struct Params<T = f32> {
     pub velocity_lag: T,
     /// 1: the collision response acts at the time of impact (`Contact::ImpactTime`).
     pub impact_time: u32,
-    pub pad0: u32,
-    pub pad1: u32,
-    pub pad2: u32,
+    /// `rk45`'s tolerance (`Scene::tolerance`).
+    pub rtol: T,
+    pub atol: T,
+    /// Particles that are not pinned: `rk45`'s error norm is the RMS over their components.
+    pub moving: u32,
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id
@@ -372,4 +374,53 @@ pub struct StepIndex {
     pub pad0: u32,
     pub pad1: u32,
     pub pad2: u32,
+}
+
+/// `rk45`'s controller, one per scene, read and written on the GPU only (the host writes the
+/// target at the start of a run of steps and reads the counts at its end).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Control {
+    /// The step the current attempt takes, seconds.
+    pub h: f32,
+    /// The time reached within the current output interval (of `dt`), seconds.
+    pub t: f32,
+    /// The mean square of the last attempt's scaled error (its norm squared).
+    pub msq: f32,
+    /// The smallest and largest accepted step, seconds.
+    pub h_min: f32,
+    pub h_max: f32,
+    /// Output intervals completed since the host set `wanted`.
+    pub intervals: u32,
+    /// Output intervals to complete; once `intervals` reaches it every rk45 kernel idles.
+    pub wanted: u32,
+    /// 1 while idle (target reached).
+    pub idle: u32,
+    /// The last attempt's outcome: 0 none (idle), 1 accepted, 2 rejected.
+    pub outcome: u32,
+    /// The current attempt ends the output interval (its h was cut to the time left).
+    pub clipped: u32,
+    pub accepted: u32,
+    pub rejected: u32,
+}
+
+impl Control {
+    /// The controller before the first step: the first attempt takes the whole output
+    /// interval `dt`, and the smallest and largest accepted steps are not yet set.
+    pub fn start(dt: f32) -> Control {
+        Control {
+            h: dt,
+            t: 0.0,
+            msq: 0.0,
+            h_min: f32::INFINITY,
+            h_max: 0.0,
+            intervals: 0,
+            wanted: 0,
+            idle: 1,
+            outcome: 0,
+            clipped: 1,
+            accepted: 0,
+            rejected: 0,
+        }
+    }
 }

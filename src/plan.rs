@@ -236,6 +236,14 @@ pub enum Pass {
     CgFinish,
     /// One generated kernel for several passes of a stage ([`Fused`]).
     Fused(Fused),
+    /// `rk45`: the attempt's error norm (its particles' error sums reduced in a fixed order),
+    /// accept or reject, and the next step size (`engine::cpu::rk45`); one workgroup.
+    Rk45Control,
+    /// `rk45`: keep the accepted attempt (k_1 = k_7; with planes, the collision response) and
+    /// check it, or restore the state before a rejected one.
+    Rk45Finish {
+        resolve: bool,
+    },
     /// The whole of CG (cg_start, then every iteration) in one workgroup, for scenes of up to
     /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
     /// kernels it replaces, without a dispatch per iteration.
@@ -266,6 +274,11 @@ pub enum Buffer {
     /// The particles a fused stage kernel writes while it reads the stage's input from
     /// `particles` (a second particle buffer; the two swap roles kernel by kernel).
     ParticlesOut,
+    /// `rk45`'s stage derivatives k_1 .. k_7, seven `State`s per particle, slot-major
+    /// (`engine::cpu::rk45::slot`); the last slot's `pad0` holds the particle's error sum.
+    Stages,
+    /// `rk45`'s controller (`layout::Control`).
+    Control,
 }
 
 impl Buffer {
@@ -290,13 +303,16 @@ impl Buffer {
             Buffer::Cg => size_of::<layout::CgRow>(),
             Buffer::Partials => size_of::<[f32; 4]>(),
             Buffer::Solve => size_of::<layout::SolveState>(),
+            Buffer::Stages => size_of::<layout::State>(),
+            Buffer::Control => size_of::<layout::Control>(),
         }) as u64
     }
 
     /// Elements this buffer holds for a scene of these sizes.
     pub fn element_count(self, counts: &Counts) -> u64 {
         match self {
-            Buffer::Params | Buffer::Status | Buffer::Solve => 1,
+            Buffer::Params | Buffer::Status | Buffer::Solve | Buffer::Control => 1,
+            Buffer::Stages => crate::scene::RK45_STAGES as u64 * counts.particles,
             Buffer::Particles
             | Buffer::ParticlesOut
             | Buffer::Forces
@@ -332,6 +348,8 @@ impl Buffer {
             Buffer::Partials => "partials",
             Buffer::Solve => "solve",
             Buffer::ParticlesOut => "particles_out",
+            Buffer::Stages => "stages",
+            Buffer::Control => "control",
         }
     }
 }
@@ -422,9 +440,10 @@ impl Pass {
                 Access::ReadWrite
             }
             (_, Buffer::ParticlesOut) => Access::ReadWrite,
-            (Pass::Integrate(_) | Pass::ResolvePlaneCollisions, Buffer::Particles) => {
-                Access::ReadWrite
-            }
+            (
+                Pass::Integrate(_) | Pass::ResolvePlaneCollisions | Pass::Rk45Finish { .. },
+                Buffer::Particles,
+            ) => Access::ReadWrite,
             (_, Buffer::Particles) => Access::Read,
             (Pass::Integrate(_) | Pass::StoreForces, Buffer::Forces) => Access::Read,
             (Pass::ImplicitRhs, Buffer::Forces) => Access::Read,
@@ -437,7 +456,9 @@ impl Pass {
                 | Buffer::Status
                 | Buffer::Cg
                 | Buffer::Partials
-                | Buffer::Solve,
+                | Buffer::Solve
+                | Buffer::Stages
+                | Buffer::Control,
             ) => Access::ReadWrite,
             (
                 _,
@@ -471,6 +492,8 @@ impl Pass {
             Pass::CgFinish => "cg_finish",
             Pass::CgSolveSmall => "cg_solve_small",
             Pass::Fused(_) => "fused",
+            Pass::Rk45Control => "rk45_control",
+            Pass::Rk45Finish { .. } => "rk45_finish",
         }
     }
 
@@ -489,6 +512,7 @@ impl Pass {
             | Pass::CgFinish
             | Pass::CgSolveSmall => "implicit_euler",
             Pass::LoadForces | Pass::StoreForces => "stored_force",
+            Pass::Rk45Control | Pass::Rk45Finish { .. } => "rk45",
             Pass::Fused(_) => "fused",
             other => other.name(),
         }
@@ -519,7 +543,12 @@ impl Pass {
     pub fn single_workgroup(self) -> bool {
         matches!(
             self,
-            Pass::CgStart | Pass::CgAlpha | Pass::CgBeta | Pass::CgFinish | Pass::CgSolveSmall
+            Pass::CgStart
+                | Pass::CgAlpha
+                | Pass::CgBeta
+                | Pass::CgFinish
+                | Pass::CgSolveSmall
+                | Pass::Rk45Control
         )
     }
 
@@ -563,12 +592,22 @@ impl Pass {
                 }
                 (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Status],
                 (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Status],
+                (Integrator::Rk45, _) => {
+                    &[Params, Particles, Forces, Base, Status, Stages, Control]
+                }
                 (Integrator::Verlet, 0) => &[Params, Particles, Forces, Status],
                 (Integrator::Verlet, _) => &[Params, Particles, Forces, Base, Status],
                 (Integrator::ImplicitEuler, _) => &[Params, Particles, Status, Cg],
             },
             Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Status],
             Pass::CheckFinite => &[Params, Particles, Status, StepIndex],
+            Pass::Rk45Control => &[Params, Stages, Control],
+            Pass::Rk45Finish { resolve: false } => {
+                &[Params, Particles, Base, Status, Stages, Control]
+            }
+            Pass::Rk45Finish { resolve: true } => {
+                &[Params, Particles, Planes, Base, Status, Stages, Control]
+            }
             Pass::SolveImplicit => &[],
             Pass::ImplicitRhs => &[
                 Params,
@@ -646,6 +685,8 @@ pub struct Plan {
     pub substeps: u32,
     /// The CG settings of `implicit_euler`'s solve.
     pub solver: Solver,
+    /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
+    pub adaptive: bool,
     /// How the GPU groups the passes into kernels.
     pub kernels: Kernels,
 }
@@ -684,6 +725,32 @@ impl Plan {
         };
         let mut substep = Vec::new();
         let mut prologue = Vec::new();
+        let rk45 = |index| {
+            Pass::Integrate(Stage {
+                integrator: Integrator::Rk45,
+                index,
+            })
+        };
+        if scene.integrator == Integrator::Rk45 {
+            // One attempt: k_1 from the last accepted attempt (first same as last), or
+            // evaluated afresh where the collision response may have moved the particle since;
+            // six evaluations; the controller; keeping or undoing the attempt.
+            let planes = !scene.planes.is_empty();
+            if planes {
+                substep.extend_from_slice(&forces);
+                substep.push(rk45(8));
+            } else {
+                substep.push(rk45(0));
+                prologue.extend_from_slice(&forces);
+                prologue.push(rk45(7));
+            }
+            for index in 1..crate::scene::RK45_STAGES {
+                substep.extend_from_slice(&forces);
+                substep.push(rk45(index));
+            }
+            substep.push(Pass::Rk45Control);
+            substep.push(Pass::Rk45Finish { resolve: planes });
+        }
         if scene.integrator == Integrator::Verlet {
             // Kick-drift with the stored force (the plane contact acts on it at the current
             // state), then the force at the new state, stored before the contact for the
@@ -707,7 +774,7 @@ impl Plan {
             prologue.push(Pass::StoreForces);
         }
         for index in 0..scene.integrator.stages() {
-            if scene.integrator == Integrator::Verlet {
+            if matches!(scene.integrator, Integrator::Verlet | Integrator::Rk45) {
                 break;
             }
             substep.extend_from_slice(&forces);
@@ -719,7 +786,7 @@ impl Plan {
                 index,
             }));
         }
-        if !scene.planes.is_empty() {
+        if !scene.planes.is_empty() && scene.integrator != Integrator::Rk45 {
             substep.push(Pass::ResolvePlaneCollisions);
         }
         let substeps = match scene.substeps {
@@ -730,8 +797,13 @@ impl Plan {
         for _ in 0..substeps {
             passes.extend_from_slice(&substep);
         }
-        passes.push(Pass::CheckFinite);
+        let adaptive = scene.integrator.adaptive();
+        // rk45's finish checks the state it keeps (`rk45_finish`).
+        if !adaptive {
+            passes.push(Pass::CheckFinite);
+        }
         Plan {
+            adaptive,
             passes,
             prologue,
             particle_count: scene.particle_count() as u32,
@@ -752,6 +824,7 @@ impl Plan {
         Plan {
             passes,
             prologue: Vec::new(),
+            adaptive: false,
             particle_count,
             substeps: 1,
             solver: Solver::default(),

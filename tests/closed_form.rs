@@ -246,7 +246,7 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
     let g = Vec3::new(0.3, -9.81, 0.2);
     let a = (m * g) * (1.0 / m);
     let (half, sixth) = (0.5 * dt, dt / 6.0);
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let (x1, v1) = match integrator {
             Integrator::Euler => (x0 + dt * v0, v0 + dt * a),
             Integrator::SymplecticEuler => {
@@ -369,7 +369,7 @@ fn restitution_without_gravity_reflects_r_times_the_normal_speed() {
     let n = Vec3::new(0.3, 1.0, -0.2).normalize();
     let t = n.cross(Vec3::X).normalize();
     let v0 = -2.0 * n + 0.7 * t;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = motes::Scene::builder()
             .dt(1e-3)
             .integrator(integrator)

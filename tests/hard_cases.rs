@@ -111,7 +111,7 @@ pub fn high_speed_impact(make: MakeEngine) {
     let plane = base.layout_planes()[0];
     let n = Vec3::from_array(plane.normal).as_dvec3();
     let mut worst_ulps = 0f64;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let mut scene = base.clone();
         scene.integrator = integrator;
         let mut engine = make(&scene);
@@ -246,7 +246,7 @@ pub fn through_the_attractors_centre(make: MakeEngine) {
         0.5 * v(p).length_squared() - gm / (x(p).length_squared() + eps * eps).sqrt()
     };
     let e0 = plummer(&scene.initial_particles()[0]);
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         if integrator == Integrator::Euler {
             continue;
         }
@@ -283,7 +283,7 @@ pub fn through_the_attractors_centre(make: MakeEngine) {
 /// under every integrator.
 pub fn coincident_particles(make: MakeEngine) {
     let base = scene("coincident.toml");
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let mut s = base.clone();
         s.integrator = integrator;
         let mut engine = make(&s);
@@ -408,7 +408,7 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
         ("20 degree slope", slope, Vec3::new(0.0, -g, 0.0), 31),
     ];
     for (name, normal, gravity, bounces) in cases {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let mut s = base.clone();
             s.integrator = integrator;
             s.planes[0].normal = normal;

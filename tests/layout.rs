@@ -181,9 +181,9 @@ fn rust_structs() -> Vec<RustStruct> {
             partial_count,
             velocity_lag,
             impact_time,
-            pad0,
-            pad1,
-            pad2
+            rtol,
+            atol,
+            moving
         }),
         rust_struct!(CgRow { dv, r, p, q, pinv }),
         rust_struct!(SolveState {
@@ -381,7 +381,7 @@ fn broken_layout_is_reported() {
         "{errors:?}"
     );
     assert!(
-        errors.iter().any(|e| e.starts_with("Params: WGSL span 80")),
+        errors.iter().any(|e| e.starts_with("Params: WGSL span 96")),
         "{errors:?}"
     );
 
@@ -497,6 +497,8 @@ fn everything_declared() -> String {
             Buffer::StepIndex => "StepIndex",
             Buffer::Cg => "array<CgRow>",
             Buffer::Solve => "SolveState",
+            Buffer::Stages => "array<State>",
+            Buffer::Control => "Control",
         };
         let _ = writeln!(
             out,
@@ -533,6 +535,12 @@ fn every_shader_validates() {
         }
         let source = if file == shared {
             compose(&format!("{header}\n{text}"))
+        } else if file == "integrators/rk45.wgsl" {
+            // Its stage functions and constants are generated after it.
+            compose(&format!(
+                "{header}\n{support}\n{text}\n{}",
+                kernels::rk45_functions()
+            ))
         } else {
             compose(&format!("{header}\n{support}\n{text}"))
         };

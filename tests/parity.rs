@@ -292,7 +292,7 @@ fn parity_apply_plane_contact() {
 #[test]
 fn parity_integrate_every_stage() {
     let Some(ctx) = gpu_context() else { return };
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         for index in 0..integrator.stages() {
             let stage = Stage { integrator, index };
             let mut rng = Lcg(7 + index as u64);

@@ -107,7 +107,7 @@ fn every_effect_adds_its_pass_in_order() {
 
 #[test]
 fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = two()
             .integrator(integrator)
             .drag(0.5, Vec3::X)

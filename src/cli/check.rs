@@ -85,7 +85,7 @@ pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
             "  measured blow-up dt ({steps} steps, CPU engine, bisection to 1%):"
         )?;
         for integrator in motes::Integrator::ALL {
-            if integrator == motes::Integrator::ImplicitEuler {
+            if integrator == motes::Integrator::ImplicitEuler || integrator.adaptive() {
                 continue;
             }
             let measured = motes::study::stability::blow_up_dt(&scene, integrator, steps);

@@ -40,6 +40,9 @@ pub fn run(
             .into());
         }
     }
+    for note in scene.notes() {
+        eprintln!("motes: {note}");
+    }
     let mut engine = make_engine(&scene, backend, kernels)?;
     let mut writer = match out {
         Some(p) => Some((
@@ -108,6 +111,12 @@ pub fn run(
             stats.mean_iterations(),
             stats.max_iterations,
             scene.solver.cg_tolerance
+        );
+    }
+    if let Some(c) = engine.adaptive_stats()? {
+        eprintln!(
+            "motes: rk45 (rtol {:e}, atol {:e}): {} steps accepted, {} rejected, step {:.3e} s to {:.3e} s",
+            scene.tolerance.rtol, scene.tolerance.atol, c.accepted, c.rejected, c.h_min, c.h_max
         );
     }
     Ok(())

@@ -24,4 +24,9 @@ pub trait Engine {
     fn solve_stats(&mut self) -> Result<Option<cpu::SolveStats>> {
         Ok(None)
     }
+    /// `rk45`'s controller: accepted and rejected attempts, the smallest and largest accepted
+    /// step (`None` for the fixed-step integrators).
+    fn adaptive_stats(&mut self) -> Result<Option<crate::layout::Control>> {
+        Ok(None)
+    }
 }

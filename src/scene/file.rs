@@ -38,8 +38,16 @@ struct SimulationFile {
     seed: Option<i64>,
     substeps: Option<SubstepsFile>,
     contact: Option<crate::scene::Contact>,
+    tolerance: Option<ToleranceFile>,
     cg_tolerance: Option<f32>,
     cg_max_iterations: Option<i64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ToleranceFile {
+    rtol: Option<f32>,
+    atol: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -272,6 +280,16 @@ fn build(file: SceneFile) -> Result<Scene> {
     }
     if let Some(c) = sim.contact {
         b = b.contact(c);
+    }
+    if let Some(t) = sim.tolerance {
+        let mut tolerance = crate::scene::Tolerance::default();
+        if let Some(r) = t.rtol {
+            tolerance.rtol = r;
+        }
+        if let Some(a) = t.atol {
+            tolerance.atol = a;
+        }
+        b = b.tolerance(tolerance);
     }
     let mut solver = Solver::default();
     if let Some(t) = sim.cg_tolerance {

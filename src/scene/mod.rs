@@ -36,16 +36,32 @@ pub enum Integrator {
     /// (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), solved by conjugate gradients.
     /// First order, one force evaluation plus the solve; unconditionally stable for springs.
     ImplicitEuler,
+    /// Dormand-Prince 5(4), adaptive, first-same-as-last: each step of `dt` (the output
+    /// interval) is covered by as many accepted steps as `[simulation] tolerance` needs, the
+    /// step size chosen on the GPU (no readback per step). Six evaluations per attempt (seven
+    /// with planes, where the collision response changes the state the last one was taken at).
+    Rk45,
 }
 
 impl Integrator {
-    pub const ALL: [Integrator; 6] = [
+    /// The fixed-step integrators (every integrator but `rk45`), which the fixed-step tests
+    /// and the dt sweeps run.
+    pub const FIXED: [Integrator; 6] = [
         Integrator::Euler,
         Integrator::SymplecticEuler,
         Integrator::Midpoint,
         Integrator::Rk4,
         Integrator::ImplicitEuler,
         Integrator::Verlet,
+    ];
+    pub const ALL: [Integrator; 7] = [
+        Integrator::Euler,
+        Integrator::SymplecticEuler,
+        Integrator::Midpoint,
+        Integrator::Rk4,
+        Integrator::ImplicitEuler,
+        Integrator::Verlet,
+        Integrator::Rk45,
     ];
 
     /// The name used in scene files and on the command line.
@@ -57,6 +73,7 @@ impl Integrator {
             Integrator::Rk4 => "rk4",
             Integrator::ImplicitEuler => "implicit_euler",
             Integrator::Verlet => "verlet",
+            Integrator::Rk45 => "rk45",
         }
     }
 
@@ -68,6 +85,7 @@ impl Integrator {
             Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
             Integrator::Midpoint | Integrator::Verlet => 2,
             Integrator::Rk4 => 4,
+            Integrator::Rk45 => RK45_STAGES,
         }
     }
 
@@ -75,6 +93,7 @@ impl Integrator {
     pub fn evaluations(self) -> u32 {
         match self {
             Integrator::Verlet => 1,
+            Integrator::Rk45 => RK45_STAGES - 1,
             other => other.stages(),
         }
     }
@@ -82,7 +101,12 @@ impl Integrator {
     /// Whether a step carries the force it ended with into the next (verlet), which the
     /// engines evaluate once before the first step and after the state is replaced.
     pub fn carries_force(self) -> bool {
-        self == Integrator::Verlet
+        matches!(self, Integrator::Verlet | Integrator::Rk45)
+    }
+
+    /// Adaptive: the step size is chosen by an error estimate (`rk45`).
+    pub fn adaptive(self) -> bool {
+        self == Integrator::Rk45
     }
 
     /// How far, in steps, the velocity a step leaves is behind the position's: the state
@@ -95,7 +119,7 @@ impl Integrator {
         match self {
             Integrator::Euler => -0.5,
             Integrator::SymplecticEuler | Integrator::ImplicitEuler => 0.5,
-            Integrator::Midpoint | Integrator::Rk4 | Integrator::Verlet => 0.0,
+            Integrator::Midpoint | Integrator::Rk4 | Integrator::Verlet | Integrator::Rk45 => 0.0,
         }
     }
 
@@ -105,6 +129,33 @@ impl Integrator {
             Integrator::Euler | Integrator::SymplecticEuler | Integrator::ImplicitEuler => 1,
             Integrator::Midpoint | Integrator::Verlet => 2,
             Integrator::Rk4 => 4,
+            Integrator::Rk45 => 5,
+        }
+    }
+}
+
+/// `rk45`'s stages per attempt (`Pass::Integrate` stages 0 to 6; stage 7 is the prologue's).
+pub const RK45_STAGES: u32 = 7;
+
+/// The smallest relative tolerance an f32 run can honour: below it the error estimate is
+/// rounding noise, and a tighter request only burns steps.
+pub const RK45_MIN_RTOL: f32 = 1e-7;
+
+/// `[simulation] tolerance` of `rk45`: each step's error estimate e must satisfy
+/// RMS(e / (atol + rtol max(|y0|, |y1|))) <= 1 over every position and velocity component.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerance {
+    /// > 0; values below [`RK45_MIN_RTOL`] are raised to it (`Scene::notes` says so).
+    pub rtol: f32,
+    /// > 0, in metres and metres per second alike.
+    pub atol: f32,
+}
+
+impl Default for Tolerance {
+    fn default() -> Self {
+        Tolerance {
+            rtol: 1e-6,
+            atol: 1e-9,
         }
     }
 }
@@ -293,6 +344,10 @@ pub struct Scene {
     pub substeps: Substeps,
     /// When the plane collision response acts (`[simulation] contact`).
     pub contact: Contact,
+    /// `rk45`'s error tolerance (`[simulation] tolerance`), rtol already clamped.
+    pub tolerance: Tolerance,
+    /// The rtol the scene asked for, before clamping.
+    pub requested_rtol: f32,
     /// The conjugate-gradient solve of `implicit_euler`.
     pub solver: Solver,
     /// Where each run of springs came from (`particles[0].springs`, `springs[1]`, ...), in
@@ -383,6 +438,7 @@ pub struct SceneBuilder {
     planes: Vec<Plane>,
     substeps: Substeps,
     contact: Contact,
+    tolerance: Tolerance,
     solver: Solver,
     spring_groups: Vec<SpringGroup>,
 }
@@ -402,6 +458,7 @@ impl Default for SceneBuilder {
             planes: Vec::new(),
             substeps: Substeps::Fixed(1),
             contact: Contact::AfterStep,
+            tolerance: Tolerance::default(),
             solver: Solver::default(),
             spring_groups: Vec::new(),
         }
@@ -475,6 +532,19 @@ impl Scene {
         self.rest_speed_for(self.dt)
     }
 
+    /// One-line notes on settings the scene asked for that were adjusted (printed by `run`,
+    /// `check` and `accuracy`).
+    pub fn notes(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.integrator == Integrator::Rk45 && self.requested_rtol < RK45_MIN_RTOL {
+            out.push(format!(
+                "note: simulation.tolerance.rtol = {:e} raised to {:e}: below it an f32 error estimate is rounding noise and only burns steps",
+                self.requested_rtol, RK45_MIN_RTOL
+            ));
+        }
+        out
+    }
+
     /// [`Scene::rest_speed`] for a step of `dt` (a sub-step).
     pub fn rest_speed_for(&self, dt: f32) -> f32 {
         4.0 * self.gravity.map_or(0.0, |g| g.length()) * dt
@@ -503,9 +573,9 @@ impl Scene {
             },
             velocity_lag: self.integrator.velocity_lag() * self.dt,
             impact_time: u32::from(self.contact == Contact::ImpactTime),
-            pad0: 0,
-            pad1: 0,
-            pad2: 0,
+            rtol: self.tolerance.rtol,
+            atol: self.tolerance.atol,
+            moving: self.particles.iter().filter(|p| !p.pinned).count() as u32,
         }
     }
 
@@ -679,6 +749,11 @@ impl SceneBuilder {
         self.contact = contact;
         self
     }
+    /// `rk45`'s error tolerance (default rtol 1e-6, atol 1e-9).
+    pub fn tolerance(mut self, tolerance: Tolerance) -> Self {
+        self.tolerance = tolerance;
+        self
+    }
     /// The conjugate-gradient settings of `implicit_euler`.
     pub fn solver(mut self, solver: Solver) -> Self {
         self.solver = solver;
@@ -712,6 +787,18 @@ impl SceneBuilder {
             ));
         }
         check_positive("simulation.cg_tolerance", self.solver.cg_tolerance)?;
+        check_positive("simulation.tolerance.rtol", self.tolerance.rtol)?;
+        check_positive("simulation.tolerance.atol", self.tolerance.atol)?;
+        if self.integrator == Integrator::Rk45 && self.substeps != Substeps::Fixed(1) {
+            return Err(Error::invalid(
+                "simulation.substeps",
+                match self.substeps {
+                    Substeps::Fixed(n) => n.to_string(),
+                    Substeps::Auto => "\"auto\"".into(),
+                },
+                "must be 1 with integrator \"rk45\", which chooses its own steps",
+            ));
+        }
         if self.solver.cg_max_iterations == 0 {
             return Err(Error::invalid(
                 "simulation.cg_max_iterations",
@@ -829,6 +916,11 @@ impl SceneBuilder {
             planes,
             substeps: self.substeps,
             contact: self.contact,
+            tolerance: Tolerance {
+                rtol: self.tolerance.rtol.max(RK45_MIN_RTOL),
+                atol: self.tolerance.atol,
+            },
+            requested_rtol: self.tolerance.rtol,
             solver: self.solver,
             spring_groups: {
                 let mut groups = self.spring_groups;

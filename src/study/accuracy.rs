@@ -53,7 +53,7 @@ impl Sweep {
     pub fn default_for(scene: &Scene) -> Sweep {
         let dt = scene.dt as f64;
         Sweep {
-            integrators: Integrator::ALL.to_vec(),
+            integrators: Integrator::FIXED.to_vec(),
             dt: (dt / 16.0, dt),
             points: 5,
             repeats: 3,

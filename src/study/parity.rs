@@ -314,7 +314,8 @@ pub fn run_with(
         gpu.set_particles(&start)?;
         if scene.integrator.carries_force() {
             cpu.prime()?;
-            gpu.set_stored_force(cpu.scratch().0)?;
+            let (base, _) = cpu.scratch();
+            gpu.set_carried(base, cpu.stages(), &cpu.control())?;
         }
         let scale = scales.of(&start);
         cpu.step(1)?;

@@ -393,6 +393,9 @@ fn rate_limit(integrator: Integrator, omega: f64, c: f64) -> Option<f64> {
         Integrator::Midpoint => explicit_limit(2, omega, c),
         Integrator::Rk4 => explicit_limit(4, omega, c),
         Integrator::ImplicitEuler => Some(f64::INFINITY),
+        // Adaptive: its controller shrinks the step wherever the error estimate grows, which
+        // it does long before an instability.
+        Integrator::Rk45 => Some(f64::INFINITY),
     }
 }
 

@@ -121,7 +121,7 @@ pub fn projectile_with_linear_drag(make: MakeEngine) {
     let tau = (m / kd) as f64;
     let wind = Vec3::new(3.0, 0.5, -2.0);
     let (x0, v0) = (Vec3::new(0.5, 1.0, -0.25), Vec3::new(3.0, 5.0, -1.0));
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let dt = linear_test_dt(integrator);
         let steps = (1.0 / dt).round() as u64;
         let scene = Scene::builder()
@@ -165,7 +165,7 @@ pub fn integrators_converge_at_their_order(make: MakeEngine) {
     // Strong drag (tau = 0.25 s) so that even RK4's truncation error stands above f32 roundoff.
     let (m, kd) = (1.0f32, 4.0f32);
     let (x0, v0) = (Vec3::ZERO, Vec3::new(2.0, 6.0, 0.0));
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let dt = if integrator == Integrator::Rk4 {
             0.1f32
         } else {
@@ -206,7 +206,7 @@ pub fn spring_pair_matches_the_damped_oscillator(make: MakeEngine) {
         );
         // The fastest rate of the system: omega0 (zeta <= 1) or omega0 (zeta + sqrt(zeta^2 - 1)).
         let rate = omega0 * (zeta as f64 + ((zeta * zeta) as f64 - 1.0).max(0.0).sqrt()).max(1.0);
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             // Within every method's stability region (h rate <= 1), else the test dt.
             let dt = linear_test_dt(integrator).min((1.0 / rate) as f32);
             // Two seconds undamped; damped, 0.4 s (four time constants of the critical case),
@@ -282,7 +282,7 @@ pub fn spring_pair_period_is_the_methods_period(make: MakeEngine) {
     let dt = 1e-3f32;
     let steps = (3.0 * period / dt as f64) as u64;
     let a = linear::system(-omega * omega, 0.0, omega * omega * rest as f64);
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(dt)
             .integrator(integrator)
@@ -356,7 +356,7 @@ pub fn circular_orbit_returns_after_one_period(make: MakeEngine) {
     let period = 2.0 * std::f64::consts::PI / omega;
     let x0 = DVec3::new(r, 0.0, 0.0);
     let v0 = DVec3::new(0.0, 0.0, v);
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let h = linear_test_dt(integrator) as f64;
         let steps = (period / h).round() as u64;
         let t = steps as f64 * h;
@@ -559,7 +559,7 @@ pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
         let n = Vec3::new(tilt.sin(), tilt.cos(), 0.0);
         let g_n = (G * tilt.cos()) as f64;
         for r in [0.3f32, 0.5, 0.9] {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 let start = (n * h0 as f32).as_dvec3();
                 let scene = Scene::builder()
                     .dt(dt)
@@ -629,7 +629,7 @@ pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
 }
 
 pub fn resting_particle_stays_for_10000_steps(make: MakeEngine) {
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let start = Vec3::new(0.25, 0.0, -0.5);
         let scene = Scene::builder()
             .dt(1e-3)
@@ -658,7 +658,7 @@ pub fn resting_particle_stays_for_10000_steps(make: MakeEngine) {
 }
 
 pub fn dropped_particle_comes_to_rest(make: MakeEngine) {
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(1e-3)
             .integrator(integrator)
@@ -698,7 +698,7 @@ pub fn sliding_particle_stops_at_friction_distance(make: MakeEngine) {
     let t_stop = v0 / (kf * G);
     let stop_step = (t_stop / dt).ceil() as u64;
     let steps = 1000u64;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(dt)
             .integrator(integrator)
@@ -846,7 +846,7 @@ pub fn non_finite_state_names_step_and_particle(make: MakeEngine) {
 }
 
 pub fn bounces_come_to_rest_for_every_restitution(make: MakeEngine) {
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         for r in [0.0f32, 0.5, 0.9] {
             let scene = Scene::builder()
                 .dt(1e-3)
@@ -981,7 +981,7 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
     let exact = G * (theta.sin() - kf * theta.cos());
     let t = steps as f32 * dt;
     for incline in Incline::variants(theta) {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let scene = incline_scene(&incline, integrator, dt, Vec3::ZERO, kf);
             let mut engine = make(&scene);
             engine.step(steps).unwrap();
@@ -1039,7 +1039,7 @@ pub fn friction_is_k_f_times_the_normal_force_leaving_too(make: MakeEngine) {
         let t = n.any_orthonormal_vector();
         for v_n in [0.005f32, 3.0] {
             for friction in [0.5f32, 1.0] {
-                for integrator in Integrator::ALL {
+                for integrator in Integrator::FIXED {
                     let point = Vec3::new(0.4, -0.2, 1.1);
                     let scene = Scene::builder()
                         .dt(dt)
@@ -1098,7 +1098,7 @@ pub fn incline_launch_stops_at_friction_distance(make: MakeEngine) {
     let chunk = 25u64;
     let chunks = (1.5 * t_stop / dt) as u64 / chunk + 4;
     for incline in Incline::variants(theta) {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let d = incline.downhill();
             let scene = incline_scene(&incline, integrator, dt, d * v0, kf);
             let mut engine = make(&scene);
@@ -1149,7 +1149,7 @@ pub fn incline_resting_particle_stays_put(make: MakeEngine) {
         if incline.x0.length() > 10.0 {
             continue;
         }
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let scene = incline_scene(&incline, integrator, dt, Vec3::ZERO, kf);
             let start = Vec3::from_array(scene.initial_particles()[0].position);
             let mut engine = make(&scene);
@@ -1336,7 +1336,7 @@ pub fn spring_network_conserves_momentum(make: MakeEngine) {
             })
     };
     let steps = 300u64;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let mut scene = base.clone();
         scene.integrator = integrator;
         let mut engine = make(&scene);
@@ -1388,7 +1388,7 @@ pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
     let (dt, kf) = (1e-3f32, 0.5f32);
     // Slower than k_f g dt: the sticking friction stops it within the step.
     let v0 = 0.5 * kf * G * dt;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(dt)
             .integrator(integrator)
@@ -1428,7 +1428,7 @@ pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
 /// rest at once.
 pub fn restitution_cap_keeps_real_bounces(make: MakeEngine) {
     let dt = 1e-3f32;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         for (h, bounces) in [(0.06f32, true), (0.02, false)] {
             let scene = Scene::builder()
                 .dt(dt)
@@ -1607,7 +1607,7 @@ pub fn crease_holds_or_slides_along_its_line(make: MakeEngine) {
             (0.35, 0.0, 0.2),
             (0.35, 0.1, 0.2),
         ] {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 let [w0, w1] = crease.planes(0.5, kf as f32);
                 let g = crease.gravity(along, across);
                 let scene = Scene::builder()
@@ -1711,7 +1711,7 @@ pub fn crease_drops_never_gain_energy(make: MakeEngine) {
             }
         }
         for (r, kf) in [(0.0f32, 0.0f32), (0.5, 0.0), (0.9, 0.0), (0.5, 0.3)] {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 let [w0, w1] = crease.planes(r, kf);
                 let g = crease.gravity(0.0, 0.0);
                 let mut b = Scene::builder()
@@ -1827,7 +1827,7 @@ pub fn corner_bounce_reflects_each_normal(make: MakeEngine) {
     let dt = 1e-3f32;
     // Both walls crossed in the same step: start 0.4 of a step's travel from each.
     let x0 = corner - 0.4 * dt as f64 * v0 + 0.0 * along;
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(dt)
             .integrator(integrator)
@@ -1873,7 +1873,7 @@ pub fn crease_bounce_is_a_wedge_billiard(make: MakeEngine) {
     let mut exact = 0;
     for crease in Crease::variants() {
         for (r0, r1) in [(0.3f32, 0.3f32), (0.9, 0.9), (0.9, 0.3)] {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 let a1 = crease.walls[1].to_radians();
                 // Down along wall 1 (n_1.v = 0), and along the line.
                 let v0 = crease.world(DVec3::new(-5.0 * a1.cos(), -5.0 * a1.sin(), 0.6));
@@ -1952,7 +1952,7 @@ pub fn crease_bounce_is_a_wedge_billiard(make: MakeEngine) {
     }
     // Every case but the trapped one is compared with the billiard whole.
     assert!(
-        exact >= 11 * Integrator::ALL.len(),
+        exact >= 11 * Integrator::FIXED.len(),
         "only {exact} cases end within 8 reflections"
     );
 }
@@ -1969,7 +1969,7 @@ pub fn leaving_a_crease_along_a_wall_keeps_its_velocity(make: MakeEngine) {
     let steps = 50u64;
     for crease in Crease::variants() {
         for wall in 0..2 {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 // Up along the wall, away from the line, and along the line.
                 let a = crease.walls[wall].to_radians();
                 let across = if wall == 0 { -a.cos() } else { a.cos() };
@@ -2015,7 +2015,7 @@ pub fn leaving_a_crease_along_a_wall_keeps_its_velocity(make: MakeEngine) {
 /// ends each step on one of them, exactly as README says (the last projection stands),
 /// finite, for every integrator.
 pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::FIXED {
         let scene = Scene::builder()
             .dt(1e-3)
             .integrator(integrator)
@@ -2065,7 +2065,7 @@ pub fn crease_impact_ends_on_the_line(make: MakeEngine) {
             (-down, 0.0),
             (-down, 0.5),
         ] {
-            for integrator in Integrator::ALL {
+            for integrator in Integrator::FIXED {
                 let [w0, w1] = crease.planes(r, 0.0);
                 let v0 = crease.world(DVec3::new(0.4, -5.0, 0.3));
                 let x0 = crease.apex + crease.world(DVec3::new(0.0, 0.002, 0.0));
@@ -2177,7 +2177,7 @@ pub fn narrow_corner_holds_every_particle(make: MakeEngine) {
         inits.push(ParticleInit::new(pos.as_vec3(), 1.0).with_velocity(vel.as_vec3()));
     }
     for r in [0.0f32, 0.5] {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let mut b = Scene::builder().dt(dt).integrator(integrator).gravity(g);
             for n in &normals {
                 b = b.plane(Plane::new(apex.as_vec3(), n.as_vec3()).with_restitution(r));

@@ -8,6 +8,7 @@
 
 pub mod fused;
 pub mod passes;
+pub mod rk45;
 pub mod solve;
 
 pub use passes::*;
@@ -16,7 +17,7 @@ use solve::ImplicitSolve;
 
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::layout::{Attractor, CastReal, Params, Particle, Plane, SpringEntry, State};
+use crate::layout::{Attractor, CastReal, Control, Params, Particle, Plane, SpringEntry, State};
 use crate::plan::{Kernels, Pass, Plan};
 use crate::real::Real;
 use crate::scene::Scene;
@@ -53,6 +54,9 @@ pub struct CpuEngine<T: Real = f32> {
     prologue: Vec<Pass>,
     /// The prologue has run on the current state (verlet's stored force is its force).
     primed: bool,
+    /// `rk45`'s stage derivatives (seven per particle, slot-major) and controller.
+    stages: Vec<State<T>>,
+    control: Control,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -90,6 +94,12 @@ impl CpuEngine {
             Kernels::Fused => engine.plan.fused_passes(),
         };
         engine.prologue = engine.plan.prologue_dispatches();
+        if engine.plan.adaptive {
+            // rk45's stages run per pass on the CPU (its stage buffer is not in the fused
+            // CPU kernels); the GPU fuses them.
+            engine.sequence = engine.plan.passes.clone();
+            engine.prologue = engine.plan.prologue.clone();
+        }
         engine
     }
 }
@@ -124,6 +134,12 @@ impl<T: Real> CpuEngine<T> {
             integrator_lag: scene.integrator.velocity_lag(),
             prologue: plan.prologue.clone(),
             primed: false,
+            stages: if scene.integrator == crate::scene::Integrator::Rk45 {
+                vec![State::default(); crate::scene::RK45_STAGES as usize * n]
+            } else {
+                Vec::new()
+            },
+            control: Control::start(scene.dt),
         }
     }
 
@@ -173,6 +189,21 @@ impl<T: Real> CpuEngine<T> {
             {
                 integrate_implicit(&self.params, &mut self.particles, &self.solve.dv)
             }
+            Pass::Integrate(stage) if stage.integrator == crate::scene::Integrator::Rk45 => {
+                self.rk45_stage(stage.index)
+            }
+            Pass::Rk45Control => {
+                let n = self.particles.len();
+                let stages = &self.stages;
+                rk45::control(
+                    self.params.dt.to_f32(),
+                    self.params.moving,
+                    |i| stages[rk45::slot(6, i, n)].pad0,
+                    n,
+                    &mut self.control,
+                );
+            }
+            Pass::Rk45Finish { resolve } => self.rk45_finish(resolve),
             Pass::Integrate(stage) => integrate(
                 stage,
                 &self.params,
@@ -272,6 +303,87 @@ impl<T: Real> CpuEngine<T> {
                 &self.solve.dv,
             );
         }
+    }
+
+    /// One rk45 stage over every particle that is not pinned (idle once the target is met).
+    fn rk45_stage(&mut self, s: u32) {
+        if self.control.idle != 0 && s != 7 {
+            return;
+        }
+        let n = self.particles.len();
+        let h = T::from_f32(self.control.h);
+        for i in 0..n {
+            let p = self.particles[i];
+            if p.inv_mass == T::ZERO {
+                continue;
+            }
+            let mut k = [State::default(); 7];
+            for (j, slot) in k.iter_mut().enumerate() {
+                *slot = self.stages[rk45::slot(j, i, n)];
+            }
+            let (x, v) = rk45::stage(
+                s,
+                &self.params,
+                h,
+                v3(p.position),
+                v3(p.velocity),
+                force(&self.forces[i]) * p.inv_mass,
+                &mut self.base[i],
+                &mut k,
+            );
+            for (j, slot) in k.iter().enumerate() {
+                self.stages[rk45::slot(j, i, n)] = *slot;
+            }
+            self.particles[i].position = x.to_array();
+            self.particles[i].velocity = v.to_array();
+        }
+    }
+
+    /// `rk45_finish`: keep the accepted attempt (k_1 = k_7, then the collision response) or
+    /// restore the state before a rejected one.
+    fn rk45_finish(&mut self, resolve: bool) {
+        let n = self.particles.len();
+        let g = v3(self.params.gravity);
+        for i in 0..n {
+            let p = &mut self.particles[i];
+            if p.inv_mass == T::ZERO {
+                continue;
+            }
+            match self.control.outcome {
+                1 => {
+                    self.stages[rk45::slot(0, i, n)] = self.stages[rk45::slot(6, i, n)];
+                    if resolve {
+                        let (x, v) = resolve_particle(
+                            self.params.dt,
+                            self.params.rest_speed,
+                            self.params.velocity_lag,
+                            self.params.impact_time != 0,
+                            g,
+                            &self.planes,
+                            v3(p.position),
+                            v3(p.velocity),
+                        );
+                        p.position = x.to_array();
+                        p.velocity = v.to_array();
+                    }
+                }
+                2 => {
+                    p.position = self.base[i].position;
+                    p.velocity = self.base[i].velocity;
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// `rk45`'s controller as it is now (accepted and rejected attempts, step sizes).
+    pub fn control(&self) -> Control {
+        self.control
+    }
+
+    /// `rk45`'s stage buffer (k_1 is what the next attempt starts from).
+    pub fn stages(&self) -> &[State<T>] {
+        &self.stages
     }
 
     /// `implicit_euler`'s iterations so far.
@@ -401,7 +513,22 @@ impl<T: Real> Engine for CpuEngine<T> {
         self.last_b_norm = 0.0;
         self.prime()?;
         for _ in 0..steps {
+            if self.plan.adaptive {
+                // Attempts until the output interval is covered (the controller idles then).
+                self.control.wanted = 1;
+                self.control.intervals = 0;
+                self.control.idle = 0;
+                self.control.outcome = 0;
+                while self.control.idle == 0 {
+                    for i in 0..self.sequence.len() {
+                        self.run_pass(self.sequence[i])?;
+                    }
+                }
+            }
             for i in 0..self.sequence.len() {
+                if self.plan.adaptive {
+                    break;
+                }
                 // The finite check runs after the step, below.
                 let pass = self.sequence[i];
                 if pass != Pass::CheckFinite {
@@ -430,6 +557,10 @@ impl<T: Real> Engine for CpuEngine<T> {
 
     fn steps_done(&self) -> u64 {
         self.step
+    }
+
+    fn adaptive_stats(&mut self) -> Result<Option<Control>> {
+        Ok(self.plan.adaptive.then_some(self.control))
     }
 
     fn solve_stats(&mut self) -> Result<Option<SolveStats>> {

@@ -491,6 +491,9 @@ pub fn integrate_particle<T: Real>(
         (Integrator::ImplicitEuler, _) => {
             unreachable!("implicit_euler integrates with the solve's dv (integrate_implicit)")
         }
+        (Integrator::Rk45, _) => {
+            unreachable!("rk45's stages read its stage buffer and controller (cpu::rk45)")
+        }
     }
 }
 

@@ -84,6 +84,15 @@ pub const FILES: &[ShaderFile] = &[
         ]
     ),
     file!(
+        "rk45",
+        "integrators/rk45.wgsl",
+        &[
+            (Buffer::Base, ReadWrite),
+            (Buffer::Stages, ReadWrite),
+            (Buffer::Control, ReadWrite)
+        ]
+    ),
+    file!(
         "resolve_plane_collisions",
         "collide/resolve_plane_collisions.wgsl",
         &[(Buffer::Planes, Read)]
@@ -125,7 +134,15 @@ pub fn file(stem: &str) -> &'static ShaderFile {
 fn files_of(pass: Pass) -> Vec<&'static str> {
     let mut out: Vec<&'static str> = match pass {
         Pass::Fused(f) => f.passes().into_iter().flat_map(files_of).collect(),
+        Pass::Integrate(s) if s.integrator == Integrator::Rk45 => vec!["integrate", "rk45"],
         Pass::Integrate(_) => vec!["integrate"],
+        Pass::Rk45Finish { resolve: true } => vec![
+            "rk45",
+            "check_finite",
+            "plane_support",
+            "resolve_plane_collisions",
+        ],
+        Pass::Rk45Finish { resolve: false } => vec!["rk45", "check_finite"],
         // The collision response returns a `StageOut` like the stages.
         Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
         Pass::ApplyPlaneContact => vec!["plane_support", "apply_plane_contact"],
@@ -158,6 +175,8 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::StepIndex => "StepIndex",
         Buffer::Cg => "array<CgRow>",
         Buffer::Solve => "SolveState",
+        Buffer::Stages => "array<State>",
+        Buffer::Control => "Control",
     }
 }
 
@@ -204,10 +223,19 @@ pub fn module(pass: Pass) -> String {
              fn halted() -> bool {\n    return atomicLoad(&status.step) != 0xffffffffu;\n}\n",
         );
     }
+    if declared.contains_key(&Buffer::Control) {
+        out.push_str(
+            "\n// rk45: every attempt after the output intervals asked for is done does nothing.\n\
+             fn idle() -> bool {\n    return control.idle != 0u;\n}\n",
+        );
+    }
     for stem in &files {
         let f = file(stem);
         out.push_str(&format!("\n// ---- shaders/{} ----\n", f.path));
         out.push_str(f.source);
+        if *stem == "rk45" {
+            out.push_str(&rk45_functions());
+        }
     }
     if let Some(entry) = entry_point(pass) {
         out.push_str("\n// ---- the kernel (generated) ----\n");
@@ -272,6 +300,7 @@ fn entry_point(pass: Pass) -> Option<String> {
         | Pass::AccumulateDrag
         | Pass::AccumulateSprings
         | Pass::ApplyPlaneContact => kernel(&name, &term(pass)),
+        Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve)),
         Pass::Integrate(stage) => {
             let force = if stage.integrator == Integrator::ImplicitEuler {
                 ""
@@ -281,7 +310,8 @@ fn entry_point(pass: Pass) -> Option<String> {
             kernel(
                 &name,
                 &format!(
-                    "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() {{\n        return;\n    }}\n{force}    let s = {};\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+                    "    let p = particles[i];\n    if p.inv_mass == 0.0 || {} {{\n        return;\n    }}\n{force}    let s = {};\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+                    stop(stage),
                     stage_call(stage)
                 ),
             )
@@ -312,11 +342,14 @@ fn fused_body(f: Fused) -> String {
     } else {
         "particles"
     };
+    let stop = stop(stage);
     if f.ping_pong() {
         // The input must reach the output even where nothing changes it.
-        b.push_str("    if halted() {\n        particles_out[i] = p;\n        return;\n    }\n");
+        b.push_str(&format!(
+            "    if {stop} {{\n        particles_out[i] = p;\n        return;\n    }}\n"
+        ));
     } else {
-        b.push_str("    if halted() {\n        return;\n    }\n");
+        b.push_str(&format!("    if {stop} {{\n        return;\n    }}\n"));
     }
     if stage.integrator != Integrator::ImplicitEuler {
         terms(&mut b, f);
@@ -354,6 +387,130 @@ fn terms(b: &mut String, f: Fused) {
             _ => {}
         }
     }
+}
+
+/// When a stage kernel does nothing: once the run has halted, and for rk45's attempt stages
+/// once the controller idles (its prologue stage runs before any target is set).
+fn stop(stage: Stage) -> &'static str {
+    if stage.integrator == Integrator::Rk45 && stage.index != 7 {
+        "(halted() || idle())"
+    } else {
+        "halted()"
+    }
+}
+
+/// An f32 as a WGSL hexadecimal literal: exactly its bits, with no decimal rounding.
+pub fn hex_f32(x: f32) -> String {
+    if x == 0.0 {
+        return "0.0f".into();
+    }
+    let bits = x.to_bits();
+    let sign = if bits >> 31 != 0 { "-" } else { "" };
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127;
+    let mantissa = bits & 0x7f_ffff;
+    assert!(exponent > -127 && exponent < 128, "normal f32 only: {x}");
+    format!("{sign}0x1.{:06x}p{exponent}f", mantissa << 1)
+}
+
+/// The generated part of `rk45.wgsl`: the coefficients with the CPU's bits, the step-size
+/// factor table, and the stage functions, in `cpu::rk45::stage`'s order of operations.
+pub fn rk45_functions() -> String {
+    use crate::engine::cpu::rk45::{coefficient, factor, A, E, FACTORS, H_FLOOR};
+    let mut out = String::from("\n// ---- generated from engine::cpu::rk45 ----\n");
+    out.push_str(&format!(
+        "const RK45_H_FLOOR: f32 = {};\n",
+        hex_f32(H_FLOOR)
+    ));
+    // The largest factor f_k whose test c_k m <= 1 holds (the smallest when none does).
+    out.push_str("fn rk45_factor(msq: f32) -> f32 {\n");
+    for k in (0..FACTORS).rev() {
+        let (f, c) = factor(k);
+        out.push_str(&format!(
+            "    if {} * msq <= 1.0 {{\n        return {};\n    }}\n",
+            hex_f32(c),
+            hex_f32(f)
+        ));
+    }
+    out.push_str(&format!("    return {};\n}}\n", hex_f32(factor(0).0)));
+    let slot = |j: usize| format!("stages[rk45_slot({j}u, i)]");
+    let put = |j: usize| format!("    {0}.position = v;\n    {0}.velocity = a;\n", slot(j));
+    for s in 0..=8u32 {
+        out.push_str(&format!(
+            "fn stage_rk45_{s}(i: u32, x: vec3<f32>, v: vec3<f32>, a: vec3<f32>) -> StageOut {{\n"
+        ));
+        out.push_str("    let h = control.h;\n");
+        match s {
+            7 => {
+                out.push_str(&put(0));
+                out.push_str("    return StageOut(x, v);\n}\n");
+                continue;
+            }
+            0 | 8 => {
+                if s == 8 {
+                    out.push_str(&put(0));
+                }
+                out.push_str("    base[i] = State(x, 0.0, v, 0.0);\n");
+            }
+            6 => {
+                out.push_str(&put(6));
+                out.push_str("    let b = base[i];\n    var ex = vec3<f32>(0.0);\n    var ev = vec3<f32>(0.0);\n");
+                for (j, e) in E.iter().enumerate() {
+                    let c = hex_f32(coefficient(*e));
+                    out.push_str(&format!(
+                        "    ex += {c} * {0}.position;\n    ev += {c} * {0}.velocity;\n",
+                        slot(j)
+                    ));
+                }
+                out.push_str("    ex = h * ex;\n    ev = h * ev;\n    var sum = 0.0;\n");
+                for (e, y0, y1) in [
+                    ("ex.x", "b.position.x", "x.x"),
+                    ("ex.y", "b.position.y", "x.y"),
+                    ("ex.z", "b.position.z", "x.z"),
+                    ("ev.x", "b.velocity.x", "v.x"),
+                    ("ev.y", "b.velocity.y", "v.y"),
+                    ("ev.z", "b.velocity.z", "v.z"),
+                ] {
+                    out.push_str(&format!(
+                        "    {{\n        let scale = params.atol + params.rtol * max(abs({y0}), abs({y1}));\n        let q = {e} / scale;\n        sum += q * q;\n    }}\n"
+                    ));
+                }
+                out.push_str(&format!("    {}.pad0 = sum;\n", slot(6)));
+                out.push_str("    return StageOut(x, v);\n}\n");
+                continue;
+            }
+            _ => out.push_str(&put(s as usize)),
+        }
+        let row = if s == 8 { 0 } else { s as usize };
+        out.push_str("    var dx = vec3<f32>(0.0);\n    var dv = vec3<f32>(0.0);\n");
+        for (j, c) in A[row].iter().enumerate().take(row + 1) {
+            let c = hex_f32(coefficient(*c));
+            out.push_str(&format!(
+                "    dx += {c} * {0}.position;\n    dv += {c} * {0}.velocity;\n",
+                slot(j)
+            ));
+        }
+        out.push_str("    let y0 = base[i];\n    return StageOut(y0.position + h * dx, y0.velocity + h * dv);\n}\n");
+    }
+    out
+}
+
+/// `rk45_finish`'s body (cpu::CpuEngine::rk45_finish): keep the accepted attempt, k_1 = k_7,
+/// with the collision response when the scene has planes, and flag a non-finite state at the
+/// output step it falls in; or restore the state before a rejected attempt.
+fn rk45_finish_body(resolve: bool) -> String {
+    let mut b = String::from(
+        "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() || control.outcome == 0u {\n        return;\n    }\n",
+    );
+    b.push_str("    if control.outcome == 2u {\n        let y0 = base[i];\n        particles[i].position = y0.position;\n        particles[i].velocity = y0.velocity;\n        return;\n    }\n");
+    b.push_str("    stages[rk45_slot(0u, i)] = stages[rk45_slot(6u, i)];\n    var next = p;\n");
+    if resolve {
+        b.push_str("    let r = resolve_particle(next.position, next.velocity);\n    next.position = r.x;\n    next.velocity = r.v;\n");
+    }
+    b.push_str("    particles[i] = next;\n");
+    // The output step it falls in: `intervals` counts the one this attempt completed (the
+    // controller then set t back to 0); otherwise it is in the next one.
+    b.push_str("    if non_finite(next.position) || non_finite(next.velocity) {\n        var k = control.intervals;\n        if control.t != 0.0 {\n            k += 1u;\n        }\n        let step = status.base_step + k - 1u;\n        let first = atomicMin(&status.step, step);\n        if first >= step {\n            atomicMin(&status.particle, i);\n        }\n    }\n");
+    b
 }
 
 /// Every kernel the plans of these terms, stages and flags can ask for, per pass and fused:

@@ -22,7 +22,7 @@ use wgpu::util::DeviceExt;
 
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::layout::{Particle, SolveState, State, Status, StepIndex};
+use crate::layout::{Control, Particle, SolveState, State, Status, StepIndex};
 use crate::plan::{Access, Buffer, Counts, Kernels, Pass, Plan};
 use crate::scene::Scene;
 
@@ -38,6 +38,9 @@ struct Pipeline {
     swaps: bool,
 }
 
+/// rk45: the most attempts recorded into one submission.
+const MAX_ATTEMPTS_PER_SUBMIT: u64 = 2048;
+
 /// The GPU engine for one scene.
 pub struct GpuEngine {
     ctx: GpuContext,
@@ -52,6 +55,13 @@ pub struct GpuEngine {
     prologue: Vec<usize>,
     /// The prologue has run on the current state (verlet's stored force is its force).
     primed: bool,
+    /// Buffers mapped for reading so far (rk45 reads its controller once per batch of
+    /// attempts, never per step; tests count these).
+    readbacks: std::sync::atomic::AtomicU64,
+    /// rk45: attempts recorded per output interval in the next batch (learned from the last).
+    attempts_per_step: f64,
+    /// rk45: attempts the controller had counted at the last read.
+    attempts_seen: u64,
     /// Which particle buffer holds the current state.
     current: usize,
     step_stride: u64,
@@ -116,6 +126,8 @@ impl GpuEngine {
                 Buffer::SpringEntries => init(bytemuck::cast_slice(&entries), storage),
                 Buffer::Status => init(bytemuck::bytes_of(&Status::CLEAR), storage),
                 Buffer::Solve => init(bytemuck::bytes_of(&SolveState::default()), storage),
+                Buffer::Stages => init(&zeros(), storage),
+                Buffer::Control => init(bytemuck::bytes_of(&Control::start(scene.dt)), storage),
                 Buffer::StepIndex => {
                     let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
                     for k in 0..STEPS_PER_SUBMIT {
@@ -254,6 +266,9 @@ impl GpuEngine {
             sequence,
             prologue,
             primed: false,
+            readbacks: Default::default(),
+            attempts_per_step: 2.0,
+            attempts_seen: 0,
             current: 0,
             step_stride,
             step: 0,
@@ -349,6 +364,11 @@ impl GpuEngine {
     /// at the start and end of each kernel's pass; without it, each kernel is submitted alone
     /// and waited for, so its time includes a submission's fixed cost.
     pub fn profile(&mut self, steps: u64) -> Result<Profile> {
+        if self.plan.adaptive {
+            return Err(Error::Gpu(
+                "--profile times the kernels of fixed steps; rk45's attempts vary per step (time it without --profile)".into(),
+            ));
+        }
         let timestamps = self
             .ctx
             .device
@@ -461,11 +481,6 @@ impl GpuEngine {
     /// Replaces the force verlet carries from step to step (`base`), as from the CPU engine's
     /// [`scratch`](crate::engine::cpu::CpuEngine::scratch): the next step starts from it
     /// instead of evaluating it anew (lockstep parity hands it over with the state).
-    pub fn set_stored_force(&mut self, base: &[State]) -> Result<()> {
-        self.write(Buffer::Base, base)?;
-        self.primed = true;
-        Ok(())
-    }
 
     /// Tells the finite check which step the next submission starts at.
     fn write_base_step(&self) {
@@ -481,6 +496,13 @@ impl GpuEngine {
     /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
     pub fn submit_steps(&mut self, steps: u64) {
         self.prime();
+        if self.plan.adaptive {
+            if let Err(e) = self.adaptive_steps(steps) {
+                // Reported by `finish`, which reads the same state.
+                let _ = e;
+            }
+            return;
+        }
         let mut done = 0;
         while done < steps {
             let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
@@ -498,6 +520,100 @@ impl GpuEngine {
         }
     }
 
+    /// rk45: `steps` output intervals, as batches of attempts recorded back to back. The
+    /// controller decides on the GPU; each batch ends with one read of it (how many intervals
+    /// are done), and the next batch is sized from the attempts per interval so far. Attempts
+    /// past the target do nothing.
+    fn adaptive_steps(&mut self, steps: u64) -> Result<()> {
+        let mut left = steps;
+        while left > 0 {
+            let target = left.min(u32::MAX as u64 / 2) as u32;
+            self.write_base_step();
+            let control = &self.buffers[&Buffer::Control];
+            let offset = std::mem::offset_of!(Control, intervals) as u64;
+            // intervals = 0, target, idle = 0, outcome = 0.
+            self.ctx.queue.write_buffer(
+                control,
+                offset,
+                bytemuck::cast_slice(&[0u32, target, 0, 0]),
+            );
+            let mut done = 0u64;
+            while done < target as u64 {
+                let want = ((target as u64 - done) as f64 * self.attempts_per_step * 1.1).ceil();
+                let attempts = (want as u64).clamp(1, MAX_ATTEMPTS_PER_SUBMIT) as u32;
+                let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+                {
+                    let mut pass = encoder.begin_compute_pass(&Default::default());
+                    let mut current = self.current;
+                    for _ in 0..attempts {
+                        for &i in &self.sequence {
+                            let p = &self.pipelines[i];
+                            self.dispatch(&mut pass, p, current, 0);
+                            if p.swaps {
+                                current = 1 - current;
+                            }
+                        }
+                    }
+                    self.current = current;
+                }
+                self.ctx.queue.submit([encoder.finish()]);
+                let c: Control = self.read_one(Buffer::Control)?;
+                let status: Status = self.read_one(Buffer::Status)?;
+                let before = done;
+                done = c.intervals as u64;
+                let made = (c.accepted + c.rejected) as u64;
+                if done > before {
+                    self.attempts_per_step = (made.saturating_sub(self.attempts_seen) as f64
+                        / (done - before) as f64)
+                        .max(1.0);
+                } else {
+                    self.attempts_per_step *= 2.0;
+                }
+                self.attempts_seen = made;
+                if status.step != u32::MAX {
+                    self.step += done;
+                    return Ok(());
+                }
+            }
+            self.step += target as u64;
+            left -= target as u64;
+        }
+        Ok(())
+    }
+
+    /// rk45's controller: accepted and rejected attempts, the smallest and largest step.
+    pub fn control(&mut self) -> Result<Option<Control>> {
+        if !self.plan.uses(Buffer::Control) {
+            return Ok(None);
+        }
+        Ok(Some(self.read_one(Buffer::Control)?))
+    }
+
+    /// Buffers read back so far (`read`, `read_one`).
+    pub fn readbacks(&self) -> u64 {
+        self.readbacks.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Replaces what a step carries into the next, as the CPU engine holds it: verlet's stored
+    /// force (`base`), rk45's k_1 (the first slot of `stages`) and controller. The next step
+    /// starts from them instead of evaluating anew (lockstep parity hands them over).
+    pub fn set_carried(
+        &mut self,
+        base: &[State],
+        stages: &[State],
+        control: &Control,
+    ) -> Result<()> {
+        if self.plan.uses(Buffer::Base) && !self.plan.adaptive {
+            self.write(Buffer::Base, base)?;
+        }
+        if self.plan.adaptive {
+            self.write(Buffer::Stages, stages)?;
+            self.write(Buffer::Control, std::slice::from_ref(control))?;
+        }
+        self.primed = true;
+        Ok(())
+    }
+
     /// Runs `steps` steps, checked as [`Engine::step`] does, and returns how long the
     /// stepping took and what measured it: with `Features::TIMESTAMP_QUERY`, the GPU's own
     /// timestamps at the start and end of each submission's compute pass, summed (the
@@ -509,7 +625,9 @@ impl GpuEngine {
             .device
             .features()
             .contains(wgpu::Features::TIMESTAMP_QUERY);
-        if !timestamps {
+        if !timestamps || self.plan.adaptive {
+            // rk45 reads its controller between batches of attempts: its time is the wall
+            // time of the batches, the GPU synchronised.
             let start = std::time::Instant::now();
             self.submit_steps(steps);
             self.ctx.wait()?;
@@ -619,6 +737,8 @@ impl GpuEngine {
         let buffer = self.buffer(b).ok_or_else(|| {
             Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
         })?;
+        self.readbacks
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let bytes = self.ctx.read_buffer(buffer, buffer.size())?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
@@ -628,6 +748,8 @@ impl GpuEngine {
         let buffer = self.buffer(b).ok_or_else(|| {
             Error::Gpu(format!("buffer `{}` is not in this scene's plan", b.name()))
         })?;
+        self.readbacks
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let bytes = self
             .ctx
             .read_buffer(buffer, std::mem::size_of::<T>() as u64)?;
@@ -669,6 +791,10 @@ impl Engine for GpuEngine {
 
     fn steps_done(&self) -> u64 {
         self.step
+    }
+
+    fn adaptive_stats(&mut self) -> Result<Option<Control>> {
+        self.control()
     }
 
     fn solve_stats(&mut self) -> Result<Option<crate::engine::cpu::SolveStats>> {
