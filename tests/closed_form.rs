@@ -268,6 +268,7 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
                 let v_3 = v0 + dt * a;
                 (x0 + sixth * (acc_x + v_3), v0 + sixth * (acc_v + a))
             }
+            Integrator::Rk45 => unreachable!("Integrator::FIXED has no adaptive integrator"),
             // Kick-drift with the force evaluated before the first step, then the closing
             // kick (no drag: the implicit drag terms are exact zeros).
             Integrator::Verlet => {

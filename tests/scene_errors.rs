@@ -402,11 +402,11 @@ fn missing_dt_is_rejected() {
 
 #[test]
 fn unknown_integrator_is_rejected() {
-    // Line 3 is `integrator = "verlet"`; the value starts at character 14.
-    let text = "[simulation]\ndt = 0.01\nintegrator = \"verlet\"\n[[particles]]\npositions = [[0.0, 1.0, 0.0]]\nmass = 1.0\n";
+    // Line 3 is `integrator = "leapfrog"`; the value starts at character 14.
+    let text = "[simulation]\ndt = 0.01\nintegrator = \"leapfrog\"\n[[particles]]\npositions = [[0.0, 1.0, 0.0]]\nmass = 1.0\n";
     let message = assert_syntax(text, 3, 14);
-    assert!(message.contains("`verlet`"), "{message}");
-    for name in ["euler", "symplectic_euler", "midpoint", "rk4"] {
+    assert!(message.contains("`leapfrog`"), "{message}");
+    for name in ["euler", "symplectic_euler", "midpoint", "rk4", "verlet", "rk45"] {
         assert!(message.contains(&format!("`{name}`")), "{message}");
     }
 }
@@ -543,4 +543,25 @@ fn velocity_spread_draws_velocities_within_the_spread_from_the_seed() {
         vs.iter().any(|v| v.x > 0.8) && vs.iter().any(|v| v.x < -0.8),
         "spans the spread"
     );
+}
+
+#[test]
+fn contact_and_tolerance_are_checked() {
+    let base = "[[particles]]\npositions = [[0.0, 1.0, 0.0]]\nmass = 1.0\n";
+    let text = format!("[simulation]\ndt = 0.01\ncontact = \"sometimes\"\n{base}");
+    let message = assert_syntax(&text, 3, 11);
+    for name in ["after_step", "impact_time"] {
+        assert!(message.contains(&format!("`{name}`")), "{message}");
+    }
+    let text = format!(
+        "[simulation]\ndt = 0.01\nintegrator = \"rk45\"\ntolerance = {{ rtol = 0.0 }}\n{base}"
+    );
+    assert_invalid(&text, "simulation.tolerance.rtol", "0", "must be > 0");
+    let text = format!(
+        "[simulation]\ndt = 0.01\nintegrator = \"rk45\"\ntolerance = {{ rtol = 1e-6, btol = 1.0 }}\n{base}"
+    );
+    let message = parse_err(&text).to_string();
+    assert!(message.contains("btol"), "{message}");
+    let text = format!("[simulation]\ndt = 0.01\nintegrator = \"rk45\"\nsubsteps = 4\n{base}");
+    assert_invalid(&text, "simulation.substeps", "4", "rk45");
 }
