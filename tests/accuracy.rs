@@ -85,6 +85,7 @@ fn report_error_is_the_closed_form_error() {
         dt: (1e-3, 5e-2),
         points: 4,
         repeats: 1,
+        tolerances: vec![],
     };
     let (reference, scales, runs) = run_sweep(&scene, &sweep);
     assert!(
@@ -143,7 +144,8 @@ fn eccentric_orbit() -> Scene {
 }
 
 /// The observed orders of the report are within 0.3 of nominal on smooth scenes: on the
-/// orbit symplectic and implicit Euler 1, midpoint 2, RK4 4; on the drag projectile explicit
+/// orbit symplectic and implicit Euler 1, midpoint and verlet 2, RK4 4; verlet 2 on the drag
+/// projectile too (its implicit closing kick keeps linear drag second order); on the drag projectile explicit
 /// Euler 1 (on the orbit it spirals out: below 10% error only where its 1e5 and more steps
 /// meet the f32 floor) and midpoint 2. Each gets a dt range that starts below 10% error and
 /// reaches toward the f32 floor (the orbit's is near 1e-5 of L), so the fit must find where
@@ -157,6 +159,8 @@ fn observed_orders_are_nominal_on_smooth_scenes() {
         (&orbit, Integrator::ImplicitEuler, (2e-4, 4e-3), 1.0),
         (&orbit, Integrator::Midpoint, (1e-4, 3e-2), 2.0),
         (&orbit, Integrator::Rk4, (2e-3, 1e-1), 4.0),
+        (&orbit, Integrator::Verlet, (1e-4, 3e-2), 2.0),
+        (&projectile, Integrator::Verlet, (2e-3, 1e-1), 2.0),
         (&projectile, Integrator::Euler, (1e-3, 5e-2), 1.0),
         (&projectile, Integrator::Midpoint, (2e-3, 1e-1), 2.0),
     ] {
@@ -165,6 +169,7 @@ fn observed_orders_are_nominal_on_smooth_scenes() {
             dt,
             points: 7,
             repeats: 1,
+            tolerances: vec![],
         };
         let (_, _, runs) = run_sweep(scene, &sweep);
         let summary = accuracy::summarise("cpu", integrator, &runs);
@@ -190,6 +195,7 @@ fn no_order_is_claimed_at_the_f32_floor() {
         dt: (1e-3, 1e-2),
         points: 4,
         repeats: 1,
+        tolerances: vec![],
     };
     let (_, _, runs) = run_sweep(&scene, &sweep);
     let summary = accuracy::summarise("cpu", Integrator::Rk4, &runs);
@@ -237,8 +243,8 @@ fn motes(args: &[&str]) -> std::process::Output {
         .expect("run the motes binary")
 }
 
-/// `motes accuracy` writes the CSV (a row per run), the tables and the figure: a PNG of the
-/// requested size with coloured (series) pixels in both panels.
+/// `motes accuracy` writes the CSV (a row per run, rk45's one per tolerance), the tables and
+/// the figure: a PNG of the requested size with coloured (series) pixels in both panels.
 #[test]
 fn accuracy_writes_the_csv_tables_and_figure() {
     let dir = TempDir::new("files");
@@ -249,11 +255,13 @@ fn accuracy_writes_the_csv_tables_and_figure() {
         "accuracy",
         scene.to_str().unwrap(),
         "--integrators",
-        "euler,midpoint,rk4",
+        "euler,midpoint,rk4,rk45",
         "--dt",
         "1e-3..1e-2",
         "--points",
         "3",
+        "--tolerances",
+        "1e-4,1e-6",
         "--repeats",
         "1",
         "--size",
@@ -265,8 +273,19 @@ fn accuracy_writes_the_csv_tables_and_figure() {
     assert!(o.status.success(), "{err}");
     let csv = std::fs::read_to_string(out.join("accuracy.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
-    assert_eq!(rows.len(), 9, "{csv}");
-    assert!(csv.starts_with("backend,integrator,dt,steps,"), "{csv}");
+    // Three steps for each fixed-step integrator, one run per tolerance for rk45.
+    assert_eq!(rows.len(), 11, "{csv}");
+    assert!(
+        csv.starts_with("backend,integrator,tolerance,dt,steps,"),
+        "{csv}"
+    );
+    assert_eq!(
+        rows.iter()
+            .filter(|r| r.starts_with("cpu,rk45,1e-4,") || r.starts_with("cpu,rk45,1e-6,"))
+            .count(),
+        2,
+        "{csv}"
+    );
     let md = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
     assert!(
         md.contains("Reference: the same scene on the CPU engine in f64, rk4")
@@ -326,5 +345,43 @@ fn accuracy_rejects_bad_options() {
         assert!(!r.status.success(), "{args:?} succeeded");
         assert!(err.contains(expect), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// rk45's error follows its tolerance: on the orbit, over rtol 1e-3 to 1e-6 (above the f32
+/// floor), the slope of log error against log rtol is within 0.5 of 1 between each pair, and
+/// the work grows as the tolerance tightens.
+#[test]
+fn rk45_error_follows_its_tolerance() {
+    let mut orbit = eccentric_orbit();
+    orbit.tolerance.atol = 1e-9;
+    let sweep = Sweep {
+        integrators: vec![Integrator::Rk45],
+        dt: (2e-3, 0.2 * std::f64::consts::PI),
+        points: 2,
+        repeats: 1,
+        tolerances: vec![1e-3, 1e-4, 1e-5, 1e-6],
+    };
+    let (_, _, runs) = run_sweep(&orbit, &sweep);
+    assert_eq!(runs.len(), 4);
+    for pair in runs.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        let (ea, eb) = (a.error.unwrap().x_rms, b.error.unwrap().x_rms);
+        let slope = (ea / eb).log10() / (a.tolerance.unwrap() / b.tolerance.unwrap()).log10();
+        eprintln!(
+            "rk45 rtol {:e}: error {ea:.3e}, {} evaluations, {} rejected; slope to {:e}: {slope:.2}",
+            a.tolerance.unwrap(),
+            a.evaluations,
+            a.rejected,
+            b.tolerance.unwrap()
+        );
+        assert!(
+            (0.5..=1.5).contains(&slope),
+            "slope {slope} between {a:?} and {b:?}"
+        );
+        assert!(
+            b.evaluations > a.evaluations,
+            "no more work for a tighter tolerance"
+        );
     }
 }

@@ -406,7 +406,14 @@ fn unknown_integrator_is_rejected() {
     let text = "[simulation]\ndt = 0.01\nintegrator = \"leapfrog\"\n[[particles]]\npositions = [[0.0, 1.0, 0.0]]\nmass = 1.0\n";
     let message = assert_syntax(text, 3, 14);
     assert!(message.contains("`leapfrog`"), "{message}");
-    for name in ["euler", "symplectic_euler", "midpoint", "rk4", "verlet", "rk45"] {
+    for name in [
+        "euler",
+        "symplectic_euler",
+        "midpoint",
+        "rk4",
+        "verlet",
+        "rk45",
+    ] {
         assert!(message.contains(&format!("`{name}`")), "{message}");
     }
 }

@@ -77,6 +77,7 @@ pub fn sweep(scene: &motes::Scene, o: &Options) -> motes::Result<Sweep> {
         if let Some(t) = tols.iter().find(|t| !(**t > 0.0 && t.is_finite())) {
             return Err(bad("--tolerances", t, "relative tolerances > 0"));
         }
+        sweep.tolerances = tols.clone();
     }
     if o.size.0 < 400 || o.size.1 < 200 {
         return Err(bad(
@@ -92,11 +93,20 @@ pub fn sweep(scene: &motes::Scene, o: &Options) -> motes::Result<Sweep> {
 pub fn accuracy(o: &Options) -> Result<()> {
     let scene = load(&o.scene)?;
     let sweep = sweep(&scene, o)?;
-    if o.tolerances.is_some() {
-        eprintln!(
-            "motes: --tolerances apply to adaptive integrators; this version has none (rk45 is \
-             not built yet), so they are not used"
-        );
+    if o.tolerances.is_some() && !sweep.integrators.contains(&Integrator::Rk45) {
+        eprintln!("motes: --tolerances apply to rk45, which this sweep does not run");
+    }
+    if sweep.integrators.contains(&Integrator::Rk45) {
+        for t in sweep
+            .tolerances
+            .iter()
+            .filter(|t| **t < motes::scene::RK45_MIN_RTOL as f64)
+        {
+            eprintln!(
+                "motes: note: tolerance {t:e} raised to {:e}: below it an f32 error estimate is rounding noise and only burns steps",
+                motes::scene::RK45_MIN_RTOL
+            );
+        }
     }
     let end = accuracy::end_time(&scene);
     let steps = sweep.steps(end);
@@ -105,7 +115,18 @@ pub fn accuracy(o: &Options) -> Result<()> {
         BenchBackend::Gpu => vec!["gpu"],
         BenchBackend::Both => vec!["cpu", "gpu"],
     };
-    let total = (sweep.integrators.len() * steps.len() * backends.len()) as u64;
+    let per_backend: usize = sweep
+        .integrators
+        .iter()
+        .map(|i| {
+            if i.adaptive() {
+                sweep.tolerances.len()
+            } else {
+                steps.len()
+            }
+        })
+        .sum();
+    let total = (per_backend * backends.len()) as u64;
     let bar = if std::io::stderr().is_terminal() {
         let bar = indicatif::ProgressBar::with_draw_target(
             Some(total + 1),
@@ -215,15 +236,16 @@ fn write(path: &Path, text: &str) -> Result<()> {
 
 pub fn csv(r: &Report) -> String {
     let mut s = String::from(
-        "backend,integrator,dt,steps,substeps,evaluations,rejected,cg_iterations,seconds,time_source,x_rms,x_max,v_rms,v_max\n",
+        "backend,integrator,tolerance,dt,steps,substeps,evaluations,rejected,cg_iterations,seconds,time_source,x_rms,x_max,v_rms,v_max\n",
     );
     for run in &r.runs {
         let e = |f: fn(&accuracy::Errors) -> f64| run.error.as_ref().map_or(f64::NAN, f);
         let _ = writeln!(
             s,
-            "{},{},{:e},{},{},{},{},{},{:e},{},{:e},{:e},{:e},{:e}",
+            "{},{},{},{:e},{},{},{},{},{},{:e},{},{:e},{:e},{:e},{:e}",
             run.backend.replace(',', ";"),
             run.integrator.name(),
+            run.tolerance.map_or(String::new(), |t| format!("{t:e}")),
             run.dt,
             run.steps,
             run.substeps,
@@ -299,9 +321,9 @@ pub fn markdown(r: &Report) -> String {
     let _ = writeln!(s, "## Runs\n");
     let _ = writeln!(
         s,
-        "| backend | integrator | dt (s) | steps | evaluations | time (s) | x rms | x max | v rms | v max |"
+        "| backend | integrator | dt (s) | steps | evaluations | rejected | time (s) | x rms | x max | v rms | v max |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for run in &r.runs {
         let (a, b, c, d) = run.error.map_or(
             ("unstable".to_string(), "-".into(), "-".into(), "-".into()),
@@ -309,12 +331,19 @@ pub fn markdown(r: &Report) -> String {
         );
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {a} | {b} | {c} | {d} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {a} | {b} | {c} | {d} |",
             run.backend,
-            run.integrator.name(),
-            sci(run.dt),
+            match run.tolerance {
+                Some(t) => format!("{} (rtol {})", run.integrator.name(), sci(t)),
+                None => run.integrator.name().to_string(),
+            },
+            match run.tolerance {
+                Some(_) => format!("{} (mean)", sci(run.dt)),
+                None => sci(run.dt),
+            },
             run.steps,
             run.evaluations,
+            run.rejected,
             sci(run.seconds),
         );
     }

@@ -46,17 +46,24 @@ pub struct Sweep {
     pub points: u32,
     /// Timed runs of each point (the median is reported), >= 1.
     pub repeats: u32,
+    /// `rk45`'s relative tolerances, each one run (atol the scene's), with the output interval
+    /// the sweep's largest dt: the controller, not the interval, sets its steps.
+    pub tolerances: Vec<f64>,
 }
+
+/// `rk45`'s default tolerances.
+pub const TOLERANCES: [f64; 5] = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7];
 
 impl Sweep {
     /// Every integrator, from the scene's dt / 16 to its dt, 5 points, 3 repeats.
     pub fn default_for(scene: &Scene) -> Sweep {
         let dt = scene.dt as f64;
         Sweep {
-            integrators: Integrator::FIXED.to_vec(),
+            integrators: Integrator::ALL.to_vec(),
             dt: (dt / 16.0, dt),
             points: 5,
             repeats: 3,
+            tolerances: TOLERANCES.to_vec(),
         }
     }
 
@@ -80,6 +87,17 @@ impl Sweep {
         }
         if self.repeats < 1 {
             return Err(bad("--repeats", self.repeats.to_string(), "at least 1"));
+        }
+        if let Some(t) = self
+            .tolerances
+            .iter()
+            .find(|t| !(**t > 0.0 && t.is_finite()))
+        {
+            return Err(bad(
+                "--tolerances",
+                t.to_string(),
+                "relative tolerances > 0",
+            ));
         }
         if self.integrators.is_empty() {
             return Err(bad(
@@ -132,8 +150,10 @@ pub struct Run {
     pub substeps: u32,
     /// Force evaluations: steps x sub-steps x the integrator's stages.
     pub evaluations: u64,
-    /// Rejected steps (no adaptive integrator yet: 0).
+    /// Rejected steps (rk45; 0 for the fixed-step integrators).
     pub rejected: u64,
+    /// rk45's relative tolerance (`dt` is then its mean accepted step, T / accepted).
+    pub tolerance: Option<f64>,
     /// `implicit_euler`'s conjugate-gradient iterations (0 for the others).
     pub cg_iterations: u64,
     /// The median stepping time of the repeats, seconds.
@@ -419,14 +439,34 @@ pub fn measure<E: Engine + ?Sized>(
     {
         let _ = make(&with_step(&with_integrator(scene, integrator), dt, 1))?.step(1);
     }
+    let points = sweep.steps(end);
     for &integrator in &sweep.integrators {
-        for (dt, steps) in sweep.steps(end) {
-            let s = with_step(&with_integrator(scene, integrator), dt, steps);
+        // rk45: one run per tolerance, at the sweep's largest step as its output interval.
+        let runs_of: Vec<(f64, u64, Option<f64>)> = if integrator.adaptive() {
+            let (dt, steps) = points[0];
+            sweep
+                .tolerances
+                .iter()
+                .map(|t| (dt, steps, Some(*t)))
+                .collect()
+        } else {
+            points
+                .iter()
+                .map(|&(dt, steps)| (dt, steps, None))
+                .collect()
+        };
+        for (dt, steps, tolerance) in runs_of {
+            let mut s = with_step(&with_integrator(scene, integrator), dt, steps);
+            if let Some(t) = tolerance {
+                s.tolerance.rtol = (t as f32).max(crate::scene::RK45_MIN_RTOL);
+                s.requested_rtol = t as f32;
+            }
             let plan = crate::plan::Plan::for_scene(&s);
             let mut seconds = Vec::new();
             let mut source = "wall clock";
             let mut error = None;
             let mut cg_iterations = 0;
+            let mut adaptive = None;
             for _ in 0..sweep.repeats {
                 let mut engine = make(&s)?;
                 match time(&mut engine, steps) {
@@ -435,6 +475,7 @@ pub fn measure<E: Engine + ?Sized>(
                         source = from;
                         error = Some(errors(&engine.particles()?, &reference.particles, scales));
                         cg_iterations = engine.solve_stats()?.map_or(0, |st| st.total_iterations);
+                        adaptive = engine.adaptive_stats()?;
                     }
                     // Unstable at this step: no error, no time.
                     Err(Error::NonFinite { .. }) | Err(Error::Solve { .. }) => {
@@ -444,14 +485,33 @@ pub fn measure<E: Engine + ?Sized>(
                     Err(e) => return Err(e),
                 }
             }
+            // rk45: six evaluations an attempt (seven with planes, whose first stage evaluates
+            // afresh), and the prologue's one; its dt is the mean accepted step.
+            let (dt, evaluations, rejected) = match adaptive {
+                Some(c) => {
+                    let attempts = (c.accepted + c.rejected) as u64;
+                    let per = if plan.prologue.is_empty() { 7 } else { 6 };
+                    (
+                        end / c.accepted.max(1) as f64,
+                        attempts * per + u64::from(!plan.prologue.is_empty()),
+                        c.rejected as u64,
+                    )
+                }
+                None => (
+                    s.dt as f64,
+                    steps * plan.substeps as u64 * integrator.evaluations() as u64,
+                    0,
+                ),
+            };
             runs.push(Run {
                 backend: backend.to_string(),
                 integrator,
-                dt: s.dt as f64,
+                dt,
                 steps,
                 substeps: plan.substeps,
-                evaluations: steps * plan.substeps as u64 * integrator.evaluations() as u64,
-                rejected: 0,
+                evaluations,
+                rejected,
+                tolerance,
                 cg_iterations,
                 seconds: if error.is_some() {
                     median(seconds)
