@@ -356,10 +356,10 @@ fn accuracy_measures_both_engines() {
             "{c:?} {g:?}"
         );
         assert!(
-            g[9] == "GPU timestamp queries" || g[9] == "wall clock (GPU synchronised)",
+            g[10] == "GPU timestamp queries" || g[10] == "wall clock (GPU synchronised)",
             "{g:?}"
         );
-        let (ec, eg): (f64, f64) = (c[10].parse().unwrap(), g[10].parse().unwrap());
+        let (ec, eg): (f64, f64) = (c[11].parse().unwrap(), g[11].parse().unwrap());
         if ec > 1e-5 {
             assert!((ec - eg).abs() <= 0.01 * ec, "cpu {c:?}, gpu {g:?}");
         }

@@ -687,3 +687,8 @@ fn crease_and_corner_points_lie_on_their_planes() {
 fn impact_time_bounce_apexes_are_r_to_the_2k_cpu() {
     physics::impact_time_bounce_apexes_are_r_to_the_2k(cpu);
 }
+
+#[test]
+fn verlet_energy_stays_bounded_over_1e5_steps_cpu() {
+    physics::verlet_energy_stays_bounded_over_1e5_steps(cpu);
+}

@@ -54,6 +54,7 @@ gpu_test!(
     narrow_corner_holds_every_particle,
     crease_stops_slow_departures_in_one_step,
     impact_time_bounce_apexes_are_r_to_the_2k,
+    verlet_energy_stays_bounded_over_1e5_steps,
 );
 
 /// More particles than 64 x 65,535 threads fit in one dispatch dimension: the dispatch folds

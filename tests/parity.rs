@@ -500,6 +500,40 @@ fn parity_example_scenes_every_integrator_lockstep() {
     }
 }
 
+/// `contact = "impact_time"` on every example scene with planes, lockstep from the start and
+/// late in the run (where particles bounce, slide and rest), for a one-stage, a multi-stage,
+/// the force-carrying and the adaptive integrator.
+#[test]
+fn parity_example_scenes_impact_time_lockstep() {
+    let Some(ctx) = gpu_context() else { return };
+    for (name, scene) in example_scenes() {
+        if scene.planes.is_empty() {
+            continue;
+        }
+        for integrator in [
+            Integrator::SymplecticEuler,
+            Integrator::Rk4,
+            Integrator::Verlet,
+            Integrator::Rk45,
+        ] {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            scene.contact = motes::scene::Contact::ImpactTime;
+            let mut params = scene.params();
+            params.impact_time = 1;
+            assert_eq!(scene.params(), params, "the scene asks for impact_time");
+            for from in [0, late_window(&scene)] {
+                let report = parity::run(&ctx, &scene, from, 25, POLICY).unwrap();
+                assert!(
+                    report.passed(),
+                    "{name} {} impact_time: {report}",
+                    integrator.name()
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn late_windows_exercise_contact() {
     for (name, scene) in example_scenes() {

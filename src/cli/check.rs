@@ -22,6 +22,19 @@ pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
         scene.integrator.name(),
         scene.seed
     )?;
+    if !scene.planes.is_empty() {
+        writeln!(o, "  contact: {}", scene.contact.name())?;
+    }
+    if scene.integrator.adaptive() {
+        writeln!(
+            o,
+            "  tolerance: rtol = {:e}, atol = {:e} (dt is the first step and the output interval)",
+            scene.tolerance.rtol, scene.tolerance.atol
+        )?;
+    }
+    for note in scene.notes() {
+        writeln!(o, "  {note}")?;
+    }
     writeln!(
         o,
         "  particles: {} ({} pinned)",

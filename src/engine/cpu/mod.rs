@@ -459,6 +459,13 @@ impl<T: Real> CpuEngine<T> {
     /// order a step first runs them (`motes bench --profile`); the finite check is timed as
     /// `check_finite`.
     pub fn profile(&mut self, steps: u64) -> Result<crate::engine::gpu::Profile> {
+        if self.plan.adaptive {
+            return Err(Error::Option {
+                option: "--profile".into(),
+                value: "integrator rk45".into(),
+                allowed: "a fixed-step integrator: rk45's attempts per step vary (time it without --profile)".into(),
+            });
+        }
         let mut profile = crate::engine::gpu::Profile {
             kernels: Vec::new(),
             source: "wall clock around each pass",

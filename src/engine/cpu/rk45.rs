@@ -203,6 +203,8 @@ pub fn control<T: Real>(
     let msq = sum / (6.0 * moving.max(1) as f32);
     c.msq = msq;
     let floor = dt * H_FLOOR;
+    // Not `msq <= 1.0`: a NaN norm is accepted (the finite check then names its step).
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     let accept = !(msq > 1.0) || c.h <= floor;
     let mut f = factor(0).0;
     for k in (0..FACTORS).rev() {

@@ -365,9 +365,11 @@ impl GpuEngine {
     /// and waited for, so its time includes a submission's fixed cost.
     pub fn profile(&mut self, steps: u64) -> Result<Profile> {
         if self.plan.adaptive {
-            return Err(Error::Gpu(
-                "--profile times the kernels of fixed steps; rk45's attempts vary per step (time it without --profile)".into(),
-            ));
+            return Err(Error::Option {
+                option: "--profile".into(),
+                value: "integrator rk45".into(),
+                allowed: "a fixed-step integrator: rk45's attempts per step vary (time it without --profile)".into(),
+            });
         }
         let timestamps = self
             .ctx
@@ -477,10 +479,6 @@ impl GpuEngine {
         }
         self.ctx.queue.submit([encoder.finish()]);
     }
-
-    /// Replaces the force verlet carries from step to step (`base`), as from the CPU engine's
-    /// [`scratch`](crate::engine::cpu::CpuEngine::scratch): the next step starts from it
-    /// instead of evaluating it anew (lockstep parity hands it over with the state).
 
     /// Tells the finite check which step the next submission starts at.
     fn write_base_step(&self) {
