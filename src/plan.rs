@@ -398,6 +398,7 @@ impl Pass {
                     | Buffer::Accum
                     | Buffer::Cg
                     | Buffer::SpringOffsets
+                    | Buffer::Stages
             );
             let access = self.access(b);
             if per_particle {
@@ -993,7 +994,15 @@ impl Plan {
                     ..*counts
                 }) =>
                 {
-                    b.element_size()
+                    // Elements per particle (seven for rk45's stages) times their size.
+                    let per = b.element_count(&Counts {
+                        particles: 2,
+                        ..*counts
+                    }) - b.element_count(&Counts {
+                        particles: 1,
+                        ..*counts
+                    });
+                    per * b.element_size()
                 }
                 _ => continue,
             };
@@ -1112,8 +1121,13 @@ impl fmt::Display for Plan {
         };
         writeln!(
             f,
-            "plan: {} passes per step over {} particles, workgroups {}x{} of {} threads, {}",
+            "plan: {} passes per {} over {} particles, workgroups {}x{} of {} threads, {}",
             self.passes.len(),
+            if self.adaptive {
+                "attempt (rk45 repeats attempts until each output interval dt is covered)"
+            } else {
+                "step"
+            },
             self.particle_count,
             x,
             y,
