@@ -801,9 +801,9 @@ fn fused_and_per_pass_kernels_agree() {
 }
 
 /// The CPU engine's fused kernels, spread over every core, against its serial per-pass
-/// reference: bit for bit, on every example scene under every integrator and on a 50,000
-/// particle spring network (many rayon tasks), since only the distribution over threads
-/// differs.
+/// reference: bit for bit, on every example scene under every fixed-step integrator and on a
+/// 50,000 particle spring network (many rayon tasks), since only the distribution over
+/// threads differs. (rk45 has no CPU fused kernels: `with_kernels` runs its passes serially.)
 #[test]
 fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
     let mut scenes = example_scenes();
@@ -829,7 +829,7 @@ fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
         b.drag(0.1, Vec3::ZERO).build().unwrap(),
     ));
     for (name, scene) in scenes {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::FIXED {
             let mut scene = scene.clone();
             scene.integrator = integrator;
             let steps = if scene.particle_count() > 10_000 {

@@ -68,7 +68,7 @@ fn rk45_control(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
     let h = max(control.h * f, floor);
     let left = dt - control.t;
-    if h >= left {
+    if h >= left || control.t + h >= dt {
         control.h = left;
         control.clipped = 1u;
     } else {

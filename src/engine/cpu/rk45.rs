@@ -234,7 +234,9 @@ pub fn control<T: Real>(
     }
     let h = (c.h * f).max(floor);
     let left = dt - c.t;
-    if h >= left {
+    // Cut to the time left when it would reach the interval's end, or when t + h would round
+    // to it (then the next left would be zero or negative).
+    if h >= left || c.t + h >= dt {
         c.h = left;
         c.clipped = 1;
     } else {
