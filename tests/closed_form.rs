@@ -692,3 +692,60 @@ fn impact_time_bounce_apexes_are_r_to_the_2k_cpu() {
 fn verlet_energy_stays_bounded_over_1e5_steps_cpu() {
     physics::verlet_energy_stays_bounded_over_1e5_steps(cpu);
 }
+
+/// The resting, sliding and tilted-plane contacts hold under `contact = "impact_time"` too
+/// (none of them crosses a plane faster than the rest speed, so the response is the after-step
+/// one wherever they touch).
+mod impact_time {
+    use super::common::cpu_impact;
+    use super::physics;
+
+    #[test]
+    fn resting_particle_stays_for_10000_steps() {
+        physics::resting_particle_stays_for_10000_steps(cpu_impact);
+    }
+    #[test]
+    fn dropped_particle_comes_to_rest() {
+        physics::dropped_particle_comes_to_rest(cpu_impact);
+    }
+    #[test]
+    fn sliding_particle_stops_at_friction_distance() {
+        physics::sliding_particle_stops_at_friction_distance(cpu_impact);
+    }
+    #[test]
+    fn incline_slide_accelerates_at_g_sin_minus_kf_cos() {
+        physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu_impact);
+    }
+    #[test]
+    fn incline_launch_stops_at_friction_distance() {
+        physics::incline_launch_stops_at_friction_distance(cpu_impact);
+    }
+    #[test]
+    fn incline_resting_particle_stays_put() {
+        physics::incline_resting_particle_stays_put(cpu_impact);
+    }
+    #[test]
+    fn crease_holds_or_slides_along_its_line() {
+        physics::crease_holds_or_slides_along_its_line(cpu_impact);
+    }
+    #[test]
+    fn bounces_come_to_rest_for_every_restitution() {
+        physics::bounces_come_to_rest_for_every_restitution(cpu_impact);
+    }
+    #[test]
+    fn crease_drops_never_gain_energy() {
+        physics::crease_drops_never_gain_energy(cpu_impact);
+    }
+    #[test]
+    fn restitution_cap_keeps_real_bounces() {
+        physics::restitution_cap_keeps_real_bounces(cpu_impact);
+    }
+    #[test]
+    fn friction_is_k_f_times_the_normal_force_leaving_too() {
+        physics::friction_is_k_f_times_the_normal_force_leaving_too(cpu_impact);
+    }
+    #[test]
+    fn narrow_corner_holds_every_particle() {
+        physics::narrow_corner_holds_every_particle(cpu_impact);
+    }
+}

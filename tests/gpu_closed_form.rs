@@ -103,3 +103,34 @@ fn dispatch_folds_above_65535_workgroups() {
         );
     }
 }
+
+/// The resting, sliding and tilted-plane contacts under `contact = "impact_time"`, on the GPU
+/// (`tests/closed_form.rs` runs these and more on the CPU).
+mod impact_time {
+    use super::common::{gpu_context, gpu_impact};
+    use super::physics;
+
+    macro_rules! gpu_impact_test {
+        ($($name:ident),* $(,)?) => {
+            $(
+                #[test]
+                fn $name() {
+                    if gpu_context().is_none() {
+                        return;
+                    }
+                    physics::$name(gpu_impact);
+                }
+            )*
+        };
+    }
+
+    gpu_impact_test!(
+        resting_particle_stays_for_10000_steps,
+        dropped_particle_comes_to_rest,
+        sliding_particle_stops_at_friction_distance,
+        incline_slide_accelerates_at_g_sin_minus_kf_cos,
+        incline_launch_stops_at_friction_distance,
+        incline_resting_particle_stays_put,
+        crease_holds_or_slides_along_its_line,
+    );
+}

@@ -95,3 +95,19 @@ pub fn gpu(scene: &Scene) -> Box<dyn Engine> {
     let ctx = gpu_context().expect("gpu_context() checked first");
     Box::new(motes::engine::gpu::GpuEngine::new(&ctx, scene).expect("GPU engine"))
 }
+
+/// The CPU engine on the scene with `contact = "impact_time"` (for the contact tests that must
+/// hold under both contact modes).
+pub fn cpu_impact(scene: &Scene) -> Box<dyn Engine> {
+    let mut scene = scene.clone();
+    scene.contact = motes::scene::Contact::ImpactTime;
+    Box::new(CpuEngine::new(&scene))
+}
+
+/// The GPU engine with `contact = "impact_time"` (call only after `gpu_context()` returned
+/// `Some`).
+pub fn gpu_impact(scene: &Scene) -> Box<dyn Engine> {
+    let mut scene = scene.clone();
+    scene.contact = motes::scene::Contact::ImpactTime;
+    gpu(&scene)
+}
