@@ -60,17 +60,16 @@ fn end_error(engine: &mut dyn Engine, scene: &Scene, x0: DVec3) -> (f64, u32, u3
 
 /// Output intervals of a tenth of the period, so that the controller, not the output
 /// interval, sets the step. The f32 floor of this measure (the start state rounded to f32,
-/// the end time to f32 sums of steps) is near 1e-5 of L, measured with RK4 and rk45 at
-/// fixed steps of T/400 to T/1600; so rtol from 1e-4 to 1e-6 is above it.
+/// the end time to f32 sums of steps) is 3e-6 to 1.2e-5 of L, measured with RK4 and rk45 at
+/// fixed steps of T/400 to T/1600; so rtol from 1e-3 to 1e-5 is above it (at 1e-6 the error,
+/// 3.8e-6, is at it).
 ///
-/// The end error is held to 100 rtol. With the norm (the RMS of e / (atol + rtol
-/// max |y|) over every component) each accepted step may leave a local error of about rtol
-/// |y|, and over the period's 20 to 45 steps they add up: measured at 38 to 60 rtol (README).
-/// Tolerance proportionality is checked too: each tenfold cut in rtol cuts the error at least
-/// fivefold.
+/// The end error is within 10 rtol (measured: 3.3, 2.7 and 4.7 rtol), with the controller's
+/// safety factor 0.5 (`rk45::SAFETY`; with 0.9 it was 34 to 60 rtol, README). Tolerance
+/// proportionality is checked too: each tenfold cut in rtol cuts the error at least fivefold.
 fn tolerance_is_met(make: fn(&Scene) -> Box<dyn Engine>) {
     let mut last: Option<f64> = None;
-    for rtol in [1e-4f32, 1e-5, 1e-6] {
+    for rtol in [1e-3f32, 1e-4, 1e-5] {
         let (scene, x0, _) = orbit(10, rtol);
         let mut engine = make(&scene);
         let (err, accepted, rejected) = end_error(engine.as_mut(), &scene, x0);
@@ -84,12 +83,12 @@ fn tolerance_is_met(make: fn(&Scene) -> Box<dyn Engine>) {
             "rtol {rtol:e}: error {err:e} is at the f32 floor"
         );
         assert!(
-            err <= 100.0 * rtol as f64,
-            "rtol {rtol:e}: end error {err:e} of L is more than 100 rtol"
+            err <= 10.0 * rtol as f64,
+            "rtol {rtol:e}: end error {err:e} of L is more than 10 rtol"
         );
         assert!(
-            rejected > 0 && accepted > 10,
-            "the controller chose no steps"
+            accepted > scene.steps as u32,
+            "the controller never cut a step ({accepted} accepted, {rejected} rejected)"
         );
         if let Some(prev) = last {
             assert!(

@@ -9,7 +9,7 @@
 //!
 //! The controller is an I controller on the error norm's mean square m (the norm squared):
 //! h_new = h f with f the largest of 2^(k/8), k = -18..=18 (0.21 to 4.76), such that
-//! f <= 0.9 m^(-1/10), that is c_k m <= 1 with c_k = (2^(k/8) / 0.9)^10. Quantising f to a
+//! f <= SAFETY m^(-1/10), that is c_k m <= 1 with c_k = (2^(k/8) / SAFETY)^10. Quantising f to a
 //! table makes the choice a chain of comparisons of exactly rounded products, so the CPU and
 //! the GPU choose bit-identical steps (a `pow` would round differently on the two). An attempt
 //! is accepted when m <= 1 (or its m is not finite: the state is then flagged non-finite, as
@@ -89,6 +89,13 @@ pub const E: [(f32, f32); 7] = [
     (-1.0, 40.0),
 ];
 
+/// The controller's safety factor: the next step aims at an error norm of SAFETY^5 (0.03),
+/// not 1. The usual 0.9 (norm 0.59) lets each of an orbit's 20 to 45 steps leave a local
+/// error near rtol |y|, and they add up to 34 to 60 rtol at the end of one period (measured);
+/// 0.5 keeps the end error within 5 rtol for 1.5 times the steps and almost no rejections
+/// (README, "Adaptive Dormand-Prince").
+pub const SAFETY: f64 = 0.5;
+
 /// The step-size factors 2^(k/8), k = -18..=18.
 pub const FACTORS: usize = 37;
 
@@ -98,11 +105,11 @@ pub fn coefficient((num, den): (f32, f32)) -> f32 {
 }
 
 /// The factor 2^(k/8) of table entry `k` (0..FACTORS), and its test constant
-/// c = (2^(k/8) / 0.9)^10: the factor is allowed when c m <= 1.
+/// c = (2^(k/8) / SAFETY)^10: the factor is allowed when c m <= 1.
 pub fn factor(k: usize) -> (f32, f32) {
     let e = k as f64 - 18.0;
     let f = 2f64.powf(e / 8.0);
-    (f as f32, (f / 0.9).powi(10) as f32)
+    (f as f32, (f / SAFETY).powi(10) as f32)
 }
 
 /// The smallest step, as a fraction of dt: an attempt at it is accepted whatever its error.
