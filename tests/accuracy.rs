@@ -124,20 +124,12 @@ fn report_error_is_the_closed_form_error() {
 /// An orbit of eccentricity 0.5 (G M = 1, a = 1, one period 2 pi), started at a true anomaly
 /// of 1 rad (not at perihelion, whose symmetry hides errors).
 fn eccentric_orbit() -> Scene {
-    let (a, e, theta) = (1.0f64, 0.5f64, 1.0f64);
-    let p = a * (1.0 - e * e);
-    let r = p / (1.0 + e * theta.cos());
-    let (radial, across) = (
-        DVec3::new(theta.cos(), theta.sin(), 0.0),
-        DVec3::new(-theta.sin(), theta.cos(), 0.0),
-    );
-    let k = (1.0 / p).sqrt();
-    let v = k * e * theta.sin() * radial + k * (1.0 + e * theta.cos()) * across;
-    let period = 2.0 * std::f64::consts::PI * a.powf(1.5);
+    let (x, v) = common::eccentric_orbit_start();
+    let period = 2.0 * std::f64::consts::PI;
     Scene::builder()
         .dt((period / 1000.0) as f32)
         .steps(1000)
-        .particle(ParticleInit::new((r * radial).as_vec3(), 1.0).with_velocity(v.as_vec3()))
+        .particle(ParticleInit::new(x.as_vec3(), 1.0).with_velocity(v.as_vec3()))
         .attractor(Attractor::new(Vec3::ZERO, 1.0))
         .build()
         .unwrap()

@@ -16,17 +16,9 @@ use common::gpu_context;
 /// anomaly of 1 rad. `intervals` output steps of dt = period / intervals make one period, so
 /// the exact end state is the start.
 fn orbit(intervals: u64, rtol: f32) -> (Scene, DVec3, DVec3) {
-    let (a, e, theta) = (1.0f64, 0.5f64, 1.0f64);
-    let p = a * (1.0 - e * e);
-    let r = p / (1.0 + e * theta.cos());
-    let (radial, across) = (
-        DVec3::new(theta.cos(), theta.sin(), 0.0),
-        DVec3::new(-theta.sin(), theta.cos(), 0.0),
-    );
-    let k = (1.0 / p).sqrt();
-    let v = k * e * theta.sin() * radial + k * (1.0 + e * theta.cos()) * across;
+    let (x, v) = common::eccentric_orbit_start();
     let period = 2.0 * std::f64::consts::PI;
-    let (x0, v0) = ((r * radial).as_vec3(), v.as_vec3());
+    let (x0, v0) = (x.as_vec3(), v.as_vec3());
     let scene = Scene::builder()
         .dt((period / intervals as f64) as f32)
         .steps(intervals)

@@ -111,3 +111,20 @@ pub fn gpu_impact(scene: &Scene) -> Box<dyn Engine> {
     scene.contact = motes::scene::Contact::ImpactTime;
     gpu(&scene)
 }
+
+/// The start of the e = 0.5 orbit the accuracy and rk45 tests share (G M = 1, a = 1, period
+/// 2 pi), at a true anomaly of 1 rad (not at perihelion, whose symmetry hides errors): the
+/// position and velocity, from the conic r = p / (1 + e cos theta), p = a (1 - e^2).
+pub fn eccentric_orbit_start() -> (glam::DVec3, glam::DVec3) {
+    use glam::DVec3;
+    let (a, e, theta) = (1.0f64, 0.5f64, 1.0f64);
+    let p = a * (1.0 - e * e);
+    let r = p / (1.0 + e * theta.cos());
+    let (radial, across) = (
+        DVec3::new(theta.cos(), theta.sin(), 0.0),
+        DVec3::new(-theta.sin(), theta.cos(), 0.0),
+    );
+    let k = (1.0 / p).sqrt();
+    let v = k * e * theta.sin() * radial + k * (1.0 + e * theta.cos()) * across;
+    (r * radial, v)
+}
