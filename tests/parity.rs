@@ -10,7 +10,7 @@ use motes::engine::gpu::GpuEngine;
 use motes::layout::{Particle, State};
 use motes::plan::{Buffer, Kernels, Pass, Stage};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
-use motes::study::parity::{self, compare_step, force_scale, POLICY};
+use motes::study::parity::{self, compare_step, force_scale, Slack, POLICY};
 use motes::{Engine, Plan, Scene, SceneBuilder};
 
 use common::gpu_context;
@@ -467,32 +467,72 @@ fn touching(scene: &Scene, state: &[Particle]) -> usize {
 }
 
 /// The first step from half the run on at which some particle touches a plane (half the run
-/// for a scene without planes), so that the late window compares contact and friction.
-fn late_window(scene: &Scene) -> u64 {
+/// for a scene without planes), so that the late window compares contact and friction; and
+/// the state there. It is reached once per scene, with the scene's own integrator, and every
+/// integrator's late window starts from it (an rk45 run to it on the resting cloth would take
+/// 300,000 attempts, on every test that needs it).
+fn late_window(scene: &Scene) -> (u64, Vec<Particle>) {
     let mut cpu = CpuEngine::new(scene);
     cpu.step(scene.steps / 2).unwrap();
     if scene.planes.is_empty() {
-        return scene.steps / 2;
+        return (scene.steps / 2, cpu.state().to_vec());
     }
     for extra in 0..scene.steps {
         if touching(scene, cpu.state()) > 0 {
-            return scene.steps / 2 + extra;
+            return (scene.steps / 2 + extra, cpu.state().to_vec());
         }
         cpu.step(1).unwrap();
     }
     panic!("no particle ever touches a plane");
 }
 
+/// Every example scene with its late window ([`late_window`]), each reached once per run of
+/// this test binary.
+fn example_windows() -> &'static [(String, Scene, u64, Vec<Particle>)] {
+    static WINDOWS: std::sync::OnceLock<Vec<(String, Scene, u64, Vec<Particle>)>> =
+        std::sync::OnceLock::new();
+    WINDOWS.get_or_init(|| {
+        example_scenes()
+            .into_iter()
+            .map(|(name, scene)| {
+                let (from, state) = late_window(&scene);
+                (name, scene, from, state)
+            })
+            .collect()
+    })
+}
+
+/// Held by the tests that drive long GPU runs, so that they take turns: on GL, wgpu serialises
+/// every call on a device through one context lock that it holds while waiting for the GPU,
+/// and gives up (panics) after 6 s, so two long GPU workloads on one shared device in two
+/// test threads can time each other out on a software rasteriser.
+fn long_gpu_turn() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A CPU engine for `scene` standing at `state` (the start, or a late window's state).
+fn engine_at(scene: &Scene, state: Option<&[Particle]>) -> CpuEngine {
+    let mut cpu = CpuEngine::new(scene);
+    if let Some(state) = state {
+        cpu.set_particles(state).unwrap();
+    }
+    cpu
+}
+
 #[test]
 fn parity_example_scenes_every_integrator_lockstep() {
     let Some(ctx) = gpu_context() else { return };
-    for (name, scene) in example_scenes() {
+    let _turn = long_gpu_turn();
+    for (name, scene, late, state) in example_windows() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
             scene.integrator = integrator;
             // From the start, and late in the run where particles bounce, slide and rest.
-            for from in [0, late_window(&scene)] {
-                let report = parity::run(&ctx, &scene, from, 25, POLICY).unwrap();
+            for (from, at) in [(0, None), (*late, Some(&state[..]))] {
+                let cpu = engine_at(&scene, at);
+                let report =
+                    parity::run_from(&ctx, &scene, from, cpu, 25, POLICY, Kernels::Fused).unwrap();
                 assert!(report.passed(), "{name} {}: {report}", integrator.name());
                 assert_eq!(report.compared, 25 * 6 * scene.particle_count());
             }
@@ -506,7 +546,8 @@ fn parity_example_scenes_every_integrator_lockstep() {
 #[test]
 fn parity_example_scenes_impact_time_lockstep() {
     let Some(ctx) = gpu_context() else { return };
-    for (name, scene) in example_scenes() {
+    let _turn = long_gpu_turn();
+    for (name, scene, late, state) in example_windows() {
         if scene.planes.is_empty() {
             continue;
         }
@@ -522,8 +563,10 @@ fn parity_example_scenes_impact_time_lockstep() {
             let mut params = scene.params();
             params.impact_time = 1;
             assert_eq!(scene.params(), params, "the scene asks for impact_time");
-            for from in [0, late_window(&scene)] {
-                let report = parity::run(&ctx, &scene, from, 25, POLICY).unwrap();
+            for (from, at) in [(0, None), (*late, Some(&state[..]))] {
+                let cpu = engine_at(&scene, at);
+                let report =
+                    parity::run_from(&ctx, &scene, from, cpu, 25, POLICY, Kernels::Fused).unwrap();
                 assert!(
                     report.passed(),
                     "{name} {} impact_time: {report}",
@@ -536,18 +579,15 @@ fn parity_example_scenes_impact_time_lockstep() {
 
 #[test]
 fn late_windows_exercise_contact() {
-    for (name, scene) in example_scenes() {
+    for (name, scene, from, state) in example_windows() {
         if scene.planes.is_empty() {
             continue;
         }
-        let from = late_window(&scene);
-        let mut cpu = CpuEngine::new(&scene);
-        cpu.step(from).unwrap();
+        assert!(touching(scene, state) > 0, "{name}: contact at step {from}");
         assert!(
-            touching(&scene, cpu.state()) > 0,
-            "{name}: contact at step {from}"
+            *from < scene.steps,
+            "{name}: contact within the scene's run"
         );
-        assert!(from < scene.steps, "{name}: contact within the scene's run");
     }
 }
 
@@ -618,21 +658,39 @@ fn comparator_fails_beyond_tolerance() {
     cpu.step(1).unwrap();
     let end = cpu.state().to_vec();
     let scale = force_scale(&scene, &start);
-    let same = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &end);
+    let same = compare_step(
+        POLICY,
+        scene.dt,
+        1,
+        &start,
+        &scale,
+        Slack::none(),
+        &end,
+        &end,
+    );
     assert_eq!((same.failures, same.identical), (0, same.compared));
     let id = (0..N).find(|i| start[*i].inv_mass != 0.0).unwrap();
     // Find the allowed difference for velocity.y of that particle, then step a few ulps past it.
     let probe = {
         let mut g = end.clone();
         g[id].velocity[1] = f32::INFINITY;
-        compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &g)
+        compare_step(POLICY, scene.dt, 1, &start, &scale, Slack::none(), &end, &g)
             .worst
             .unwrap()
     };
     assert_eq!((probe.particle, probe.field), (id as u32, "velocity.y"));
     let mut just_inside = end.clone();
     just_inside[id].velocity[1] = end[id].velocity[1] + 0.99 * probe.allowed;
-    let inside = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &just_inside);
+    let inside = compare_step(
+        POLICY,
+        scene.dt,
+        1,
+        &start,
+        &scale,
+        Slack::none(),
+        &end,
+        &just_inside,
+    );
     assert_eq!(inside.failures, 0, "within tolerance passes");
     let mut beyond = end.clone();
     let mut v = end[id].velocity[1] + probe.allowed;
@@ -640,13 +698,32 @@ fn comparator_fails_beyond_tolerance() {
         v = v.next_up();
     }
     beyond[id].velocity[1] = v;
-    let out = compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &beyond);
+    let out = compare_step(
+        POLICY,
+        scene.dt,
+        1,
+        &start,
+        &scale,
+        Slack::none(),
+        &end,
+        &beyond,
+    );
     assert_eq!(out.failures, 1, "a few ulps beyond the tolerance fails");
     assert_eq!(out.worst.unwrap().particle, id as u32);
     let mut nan = end.clone();
     nan[id].position[0] = f32::NAN;
     assert_eq!(
-        compare_step(POLICY, scene.dt, 1, &start, &scale, 0.0, &end, &nan).failures,
+        compare_step(
+            POLICY,
+            scene.dt,
+            1,
+            &start,
+            &scale,
+            Slack::none(),
+            &end,
+            &nan
+        )
+        .failures,
         1,
         "NaN fails"
     );
@@ -757,7 +834,8 @@ fn parity_solve_implicit() {
 #[test]
 fn fused_and_per_pass_kernels_agree() {
     let Some(ctx) = gpu_context() else { return };
-    for (name, scene) in example_scenes() {
+    let _turn = long_gpu_turn();
+    for (name, scene, late, late_state) in example_windows() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
             scene.integrator = integrator;
@@ -766,20 +844,25 @@ fn fused_and_per_pass_kernels_agree() {
             let scales = parity::ForceScale::new(&scene);
             let (mut identical, mut compared) = (0, 0);
             // From the start and mid-run (with contact), 20 lockstep steps each.
-            let mut reference = CpuEngine::new(&scene);
-            for from in [0u64, late_window(&scene)] {
-                reference
-                    .step(from.saturating_sub(reference.steps_done()))
-                    .unwrap();
-                let mut state = reference.state().to_vec();
-                for step in 0..20 {
+            let start = CpuEngine::new(&scene).state().to_vec();
+            for (from, mut state) in [(0u64, start), (*late, late_state.clone())] {
+                for step in from..from + 20 {
                     fused.set_particles(&state).unwrap();
                     per_pass.set_particles(&state).unwrap();
                     fused.step(1).unwrap();
                     per_pass.step(1).unwrap();
                     let (a, b) = (fused.particles().unwrap(), per_pass.particles().unwrap());
                     let scale = scales.of(&state);
-                    let c = compare_step(POLICY, scene.dt, step, &state, &scale, 0.0, &b, &a);
+                    let c = compare_step(
+                        POLICY,
+                        scene.dt,
+                        step,
+                        &state,
+                        &scale,
+                        Slack::none(),
+                        &b,
+                        &a,
+                    );
                     assert_eq!(
                         c.failures,
                         0,

@@ -10,7 +10,7 @@ use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
-use crate::layout::{reach, Particle, Plane, SpringEntry};
+use crate::layout::{reach, Control, Particle, Plane, SpringEntry};
 use crate::plan::Kernels;
 use crate::scene::Scene;
 
@@ -126,10 +126,42 @@ const FIELDS: [&str; 6] = [
     "velocity.z",
 ];
 
-/// Compares one lockstep step. `start` is the common state both engines stepped from.
-/// `solve_slack` widens the velocity tolerance (and the position's by dt times it) for a step
-/// whose `implicit_euler` solve only fixes dv to its CG tolerance: two solutions with
-/// |r| <= tol |b| differ by at most 2 tol |b| / m_min in any component ([`solve_slack`]).
+/// What a step's method leaves free beyond rounding, widening [`compare_step`]'s tolerance.
+/// Both are zero for a fixed-step explicit method: then the policy alone applies.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Slack {
+    /// For a step whose `implicit_euler` solve only fixes dv to its CG tolerance: two
+    /// solutions with |r| <= tol |b| differ by at most 2 tol |b| / m_min in any velocity
+    /// component ([`solve_slack`]); positions get dt times it.
+    pub solve: f32,
+    /// For an `rk45` step whose two controllers took different step sequences (their error
+    /// norms differ by rounding, and a quantised step-size choice or an acceptance flips):
+    /// each run then meets the tolerance on its own, and they may differ by what the
+    /// tolerance allows ([`tolerance_slack`]), `scaled` times (atol + rtol scale) of the
+    /// scene's `[simulation] tolerance`.
+    pub scaled: f32,
+    pub tolerance: crate::scene::Tolerance,
+}
+
+impl Slack {
+    /// No slack: the policy alone.
+    pub fn none() -> Slack {
+        Slack::default()
+    }
+}
+
+/// The multiple of (atol + rtol scale) by which two `rk45` runs over one output interval may
+/// differ when their controllers chose different steps, having taken `accepted_a` and
+/// `accepted_b` accepted steps over `moving` moving particles. Each accepted step's error
+/// estimate e has RMS(e / sc) <= 1 over the 6 moving components, so no component's
+/// |e| exceeds sqrt(6 moving) sc; local errors add over the steps (the interval is one output
+/// step, far too short for the dynamics to amplify them), and the two runs' errors add.
+pub fn tolerance_slack(accepted_a: u32, accepted_b: u32, moving: u32) -> f32 {
+    (accepted_a as f32 + accepted_b as f32) * (6.0 * moving.max(1) as f32).sqrt()
+}
+
+/// Compares one lockstep step. `start` is the common state both engines stepped from;
+/// `slack` is what the step's method leaves free beyond rounding ([`Slack`]).
 #[allow(clippy::too_many_arguments)]
 pub fn compare_step(
     policy: Policy,
@@ -137,7 +169,7 @@ pub fn compare_step(
     step: u64,
     start: &[Particle],
     forces: &[f32],
-    solve_slack: f32,
+    slack: Slack,
     cpu: &[Particle],
     gpu: &[Particle],
 ) -> StepComparison {
@@ -157,8 +189,9 @@ pub fn compare_step(
             } else {
                 (c.velocity[k - 3], g.velocity[k - 3], v_scale)
             };
-            let slack = if k < 3 { dt * solve_slack } else { solve_slack };
-            let allowed = policy.atol + policy.rtol * scale + slack;
+            let solve = if k < 3 { dt * slack.solve } else { slack.solve };
+            let method = slack.scaled * (slack.tolerance.atol + slack.tolerance.rtol * scale);
+            let allowed = policy.atol + policy.rtol * scale + solve + method;
             if cv.to_bits() == gv.to_bits() {
                 identical += 1;
             }
@@ -227,8 +260,11 @@ pub struct Report {
     /// Components compared, and how many of them were bit-identical.
     pub compared: usize,
     pub identical: usize,
-    /// The CPU ran this many steps alone before the lockstep window.
+    /// The lockstep window started after this many steps.
     pub from: u64,
+    /// `rk45` only: lockstep steps whose two controllers took different step sequences (then
+    /// compared within [`tolerance_slack`]); zero for every other integrator.
+    pub diverged: u64,
     /// Largest |x_gpu - x_cpu| and |v_gpu - v_cpu| after running both freely for `steps`.
     pub drift_position: f32,
     pub drift_velocity: f32,
@@ -268,6 +304,14 @@ impl std::fmt::Display for Report {
             "  components: {} compared from step {}, {} bit-identical, {} beyond tolerance",
             self.compared, self.from, self.identical, self.failures
         )?;
+        if self.diverged > 0 {
+            writeln!(
+                f,
+                "  rk45: the two controllers took different step sequences in {} of {} steps \
+                 (those compared within what the tolerance allows)",
+                self.diverged, self.steps
+            )?;
+        }
         writeln!(
             f,
             "  free-running drift after {} steps: position {:e} m, velocity {:e} m/s (particle {})",
@@ -300,15 +344,32 @@ pub fn run_with(
     kernels: Kernels,
 ) -> Result<Report> {
     let mut cpu = CpuEngine::new(scene);
-    let mut gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
     cpu.step(from)?;
+    run_from(ctx, scene, from, cpu, steps, policy, kernels)
+}
+
+/// The lockstep window of [`run_with`] from wherever `cpu` stands (labelled step `from`),
+/// however it got there: a test reaches a late state once, puts it into an engine for each
+/// integrator with `set_particles`, and compares each from it.
+pub fn run_from(
+    ctx: &GpuContext,
+    scene: &Scene,
+    from: u64,
+    mut cpu: CpuEngine,
+    steps: u64,
+    policy: Policy,
+    kernels: Kernels,
+) -> Result<Report> {
+    let mut gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
     let scales = ForceScale::new(scene);
-    let (mut worst, mut failures, mut compared, mut identical): (
+    let moving = scene.params().moving;
+    let (mut worst, mut failures, mut compared, mut identical, mut diverged): (
         Option<Worst>,
         usize,
         usize,
         usize,
-    ) = (None, 0, 0, 0);
+        u64,
+    ) = (None, 0, 0, 0, 0);
     for step in from + 1..=from + steps {
         let start = cpu.state().to_vec();
         gpu.set_particles(&start)?;
@@ -318,10 +379,41 @@ pub fn run_with(
             gpu.set_carried(base, cpu.stages(), &cpu.control())?;
         }
         let scale = scales.of(&start);
+        let before = cpu.control();
         cpu.step(1)?;
         gpu.step(1)?;
         let g = gpu.particles()?;
-        let slack = solve_slack(scene, cpu.last_solve_norm());
+        let mut slack = Slack {
+            solve: solve_slack(scene, cpu.last_solve_norm()),
+            ..Slack::none()
+        };
+        if scene.integrator.adaptive() {
+            let (c, gc) = (cpu.control(), gpu.control()?.unwrap_or_default());
+            let same = |a: &Control, b: &Control| {
+                (
+                    a.accepted,
+                    a.rejected,
+                    a.h.to_bits(),
+                    a.h_min.to_bits(),
+                    a.h_max.to_bits(),
+                ) == (
+                    b.accepted,
+                    b.rejected,
+                    b.h.to_bits(),
+                    b.h_min.to_bits(),
+                    b.h_max.to_bits(),
+                )
+            };
+            if !same(&c, &gc) {
+                diverged += 1;
+                slack.scaled = tolerance_slack(
+                    c.accepted - before.accepted,
+                    gc.accepted.saturating_sub(before.accepted),
+                    moving,
+                );
+                slack.tolerance = scene.tolerance;
+            }
+        }
         let c = compare_step(
             policy,
             scene.dt,
@@ -366,6 +458,7 @@ pub fn run_with(
         compared,
         identical,
         from,
+        diverged,
         drift_position,
         drift_velocity,
         drift_particle,
