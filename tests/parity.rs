@@ -486,11 +486,13 @@ fn late_window(scene: &Scene) -> (u64, Vec<Particle>) {
     panic!("no particle ever touches a plane");
 }
 
+/// An example scene's name, the scene, its late window's first step and the state there.
+type Window = (String, Scene, u64, Vec<Particle>);
+
 /// Every example scene with its late window ([`late_window`]), each reached once per run of
 /// this test binary.
-fn example_windows() -> &'static [(String, Scene, u64, Vec<Particle>)] {
-    static WINDOWS: std::sync::OnceLock<Vec<(String, Scene, u64, Vec<Particle>)>> =
-        std::sync::OnceLock::new();
+fn example_windows() -> &'static [Window] {
+    static WINDOWS: std::sync::OnceLock<Vec<Window>> = std::sync::OnceLock::new();
     WINDOWS.get_or_init(|| {
         example_scenes()
             .into_iter()
