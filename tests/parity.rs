@@ -660,61 +660,7 @@ fn comparator_fails_beyond_tolerance() {
     cpu.step(1).unwrap();
     let end = cpu.state().to_vec();
     let scale = force_scale(&scene, &start);
-    let same = compare_step(
-        POLICY,
-        scene.dt,
-        1,
-        &start,
-        &scale,
-        Slack::none(),
-        &end,
-        &end,
-    );
-    assert_eq!((same.failures, same.identical), (0, same.compared));
-    let id = (0..N).find(|i| start[*i].inv_mass != 0.0).unwrap();
-    // Find the allowed difference for velocity.y of that particle, then step a few ulps past it.
-    let probe = {
-        let mut g = end.clone();
-        g[id].velocity[1] = f32::INFINITY;
-        compare_step(POLICY, scene.dt, 1, &start, &scale, Slack::none(), &end, &g)
-            .worst
-            .unwrap()
-    };
-    assert_eq!((probe.particle, probe.field), (id as u32, "velocity.y"));
-    let mut just_inside = end.clone();
-    just_inside[id].velocity[1] = end[id].velocity[1] + 0.99 * probe.allowed;
-    let inside = compare_step(
-        POLICY,
-        scene.dt,
-        1,
-        &start,
-        &scale,
-        Slack::none(),
-        &end,
-        &just_inside,
-    );
-    assert_eq!(inside.failures, 0, "within tolerance passes");
-    let mut beyond = end.clone();
-    let mut v = end[id].velocity[1] + probe.allowed;
-    for _ in 0..4 {
-        v = v.next_up();
-    }
-    beyond[id].velocity[1] = v;
-    let out = compare_step(
-        POLICY,
-        scene.dt,
-        1,
-        &start,
-        &scale,
-        Slack::none(),
-        &end,
-        &beyond,
-    );
-    assert_eq!(out.failures, 1, "a few ulps beyond the tolerance fails");
-    assert_eq!(out.worst.unwrap().particle, id as u32);
-    let mut nan = end.clone();
-    nan[id].position[0] = f32::NAN;
-    assert_eq!(
+    let check = |gpu: &[Particle]| {
         compare_step(
             POLICY,
             scene.dt,
@@ -723,12 +669,35 @@ fn comparator_fails_beyond_tolerance() {
             &scale,
             Slack::none(),
             &end,
-            &nan
+            gpu,
         )
-        .failures,
-        1,
-        "NaN fails"
-    );
+    };
+    let same = check(&end);
+    assert_eq!((same.failures, same.identical), (0, same.compared));
+    let id = (0..N).find(|i| start[*i].inv_mass != 0.0).unwrap();
+    // Find the allowed difference for velocity.y of that particle, then step a few ulps past it.
+    let probe = {
+        let mut g = end.clone();
+        g[id].velocity[1] = f32::INFINITY;
+        check(&g).worst.unwrap()
+    };
+    assert_eq!((probe.particle, probe.field), (id as u32, "velocity.y"));
+    let mut just_inside = end.clone();
+    just_inside[id].velocity[1] = end[id].velocity[1] + 0.99 * probe.allowed;
+    let inside = check(&just_inside);
+    assert_eq!(inside.failures, 0, "within tolerance passes");
+    let mut beyond = end.clone();
+    let mut v = end[id].velocity[1] + probe.allowed;
+    for _ in 0..4 {
+        v = v.next_up();
+    }
+    beyond[id].velocity[1] = v;
+    let out = check(&beyond);
+    assert_eq!(out.failures, 1, "a few ulps beyond the tolerance fails");
+    assert_eq!(out.worst.unwrap().particle, id as u32);
+    let mut nan = end.clone();
+    nan[id].position[0] = f32::NAN;
+    assert_eq!(check(&nan).failures, 1, "NaN fails");
     // And the per-pass comparator.
     let c = vec![1.0f32, 2.0, 3.0];
     let mut g = c.clone();

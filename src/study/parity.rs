@@ -389,22 +389,17 @@ pub fn run_from(
         };
         if scene.integrator.adaptive() {
             let (c, gc) = (cpu.control(), gpu.control()?.unwrap_or_default());
-            let same = |a: &Control, b: &Control| {
+            // The controller's choices, bit for bit.
+            let choices = |c: &Control| {
                 (
-                    a.accepted,
-                    a.rejected,
-                    a.h.to_bits(),
-                    a.h_min.to_bits(),
-                    a.h_max.to_bits(),
-                ) == (
-                    b.accepted,
-                    b.rejected,
-                    b.h.to_bits(),
-                    b.h_min.to_bits(),
-                    b.h_max.to_bits(),
+                    c.accepted,
+                    c.rejected,
+                    c.h.to_bits(),
+                    c.h_min.to_bits(),
+                    c.h_max.to_bits(),
                 )
             };
-            if !same(&c, &gc) {
+            if choices(&c) != choices(&gc) {
                 diverged += 1;
                 slack.scaled = tolerance_slack(
                     c.accepted - before.accepted,
