@@ -7,6 +7,7 @@
 //! accuracy reference of `motes accuracy`.
 
 pub mod fused;
+pub mod grid;
 pub mod passes;
 pub mod rk45;
 pub mod solve;

@@ -1,0 +1,208 @@
+//! The neighbour grid of `[interaction]`: a uniform grid of cells a little over the
+//! interaction range h wide, hashed into a table of at least 2N slots so that particles
+//! anywhere in space work, and the fixed order in which a particle's neighbours are visited.
+//! The GPU builds the same table (count, prefix sum, scatter, then each slot sorted by
+//! particle id) and visits neighbours in the same order, so the sums of pair forces are the
+//! same sums on both engines. [`brute_force`] is the O(n^2) search the grid is tested against.
+//!
+//! *Why the cells are wider than h.* A particle's cell is floor(x s) per axis, with s a
+//! little under 1/h. Two particles closer than h must land in the same or adjacent cells, but
+//! x s is rounded: two products 1 apart can round to a difference just over 1 when the
+//! coordinates are large. With cells (1 + 1/64) h wide, the rounding would have to reach 1/64
+//! of a cell, which f32 only does at 2^17 cells (6.5 km at h = 5 cm) from the origin; by then
+//! f32 positions are themselves spaced over 1% of h apart. Multiplication rather than x / h:
+//! WGSL's division is only accurate to 2.5 ulp, its multiplication is exact-rounded, so the
+//! two engines compute the same cell.
+
+/// How much wider than the interaction range a cell is (see the module doc).
+pub const CELL_MARGIN: f64 = 1.0 / 64.0;
+
+/// Hash multipliers (Teschner et al., "Optimized Spatial Hashing for Collision Detection of
+/// Deformable Objects", 2003), applied to the cell coordinates' bits with wrapping u32
+/// arithmetic, as WGSL's u32 arithmetic wraps.
+pub const HASH_PRIMES: [u32; 3] = [73_856_093, 19_349_663, 83_492_791];
+
+/// The cells visited around a particle's own, in this order: z, then y, then x slowest to
+/// fastest, each -1, 0, 1.
+pub const NEIGHBOUR_OFFSETS: [[i32; 3]; 27] = {
+    let mut out = [[0i32; 3]; 27];
+    let mut k = 0;
+    while k < 27 {
+        out[k] = [
+            (k % 3) as i32 - 1,
+            ((k / 3) % 3) as i32 - 1,
+            (k / 9) as i32 - 1,
+        ];
+        k += 1;
+    }
+    out
+};
+
+/// 1 / cell width, for range `h`: the same f32 on both engines (the GPU gets it as a
+/// parameter).
+pub fn cell_scale(h: f32) -> f32 {
+    (1.0 / (h as f64 * (1.0 + CELL_MARGIN))) as f32
+}
+
+/// Slots in the hash table for `n` particles: the power of two at or above 2n (at least 2),
+/// so a slot is the hash masked.
+pub fn table_size(n: usize) -> usize {
+    (2 * n).max(2).next_power_of_two()
+}
+
+/// The cell of a position: floor(x s) per axis. `as` saturates out-of-range values, as
+/// WGSL's f32-to-i32 conversion clamps.
+pub fn cell_of(x: [f32; 3], scale: f32) -> [i32; 3] {
+    [
+        (x[0] * scale).floor() as i32,
+        (x[1] * scale).floor() as i32,
+        (x[2] * scale).floor() as i32,
+    ]
+}
+
+/// The slot of a cell in a table of `mask + 1` slots.
+pub fn slot_of(c: [i32; 3], mask: u32) -> u32 {
+    ((c[0] as u32).wrapping_mul(HASH_PRIMES[0])
+        ^ (c[1] as u32).wrapping_mul(HASH_PRIMES[1])
+        ^ (c[2] as u32).wrapping_mul(HASH_PRIMES[2]))
+        & mask
+}
+
+/// A built grid: every particle's cell, and the particle ids of each slot, ascending, in
+/// `ids[starts[s]..starts[s + 1]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    pub scale: f32,
+    pub mask: u32,
+    pub cells: Vec<[i32; 3]>,
+    pub starts: Vec<u32>,
+    pub ids: Vec<u32>,
+}
+
+impl Grid {
+    /// Builds the grid of range `h` over `n` particles at `position(i)`: count per slot, an
+    /// exclusive prefix sum, and a scatter in ascending id (so each slot is already sorted).
+    pub fn build(n: usize, h: f32, position: impl Fn(usize) -> [f32; 3]) -> Grid {
+        let scale = cell_scale(h);
+        let size = table_size(n);
+        let mask = (size - 1) as u32;
+        let cells: Vec<[i32; 3]> = (0..n).map(|i| cell_of(position(i), scale)).collect();
+        let slots: Vec<u32> = cells.iter().map(|&c| slot_of(c, mask)).collect();
+        let mut starts = vec![0u32; size + 1];
+        for &s in &slots {
+            starts[s as usize + 1] += 1;
+        }
+        for s in 0..size {
+            starts[s + 1] += starts[s];
+        }
+        let mut cursor = starts.clone();
+        let mut ids = vec![0u32; n];
+        for (i, &s) in slots.iter().enumerate() {
+            ids[cursor[s as usize] as usize] = i as u32;
+            cursor[s as usize] += 1;
+        }
+        Grid {
+            scale,
+            mask,
+            cells,
+            starts,
+            ids,
+        }
+    }
+
+    /// Calls `f(j)` for every particle j != i in the 27 cells around i's, in the fixed order:
+    /// the cells in [`NEIGHBOUR_OFFSETS`] order, each cell's particles by ascending id. A
+    /// slot holds every cell that hashes to it, so a particle counts for the cell it is in
+    /// only (which also keeps two of the 27 cells that share a slot from visiting it twice).
+    /// The caller tests the distance.
+    pub fn for_each_candidate(&self, i: usize, mut f: impl FnMut(usize)) {
+        let c = self.cells[i];
+        for o in NEIGHBOUR_OFFSETS {
+            let cell = [
+                c[0].wrapping_add(o[0]),
+                c[1].wrapping_add(o[1]),
+                c[2].wrapping_add(o[2]),
+            ];
+            let s = slot_of(cell, self.mask) as usize;
+            for &j in &self.ids[self.starts[s] as usize..self.starts[s + 1] as usize] {
+                let j = j as usize;
+                if j != i && self.cells[j] == cell {
+                    f(j);
+                }
+            }
+        }
+    }
+
+    /// Every pair (i, j), i < j, closer than `h` (|r|^2 < h^2 in f32), sorted.
+    pub fn pairs(&self, h: f32, position: impl Fn(usize) -> [f32; 3]) -> Vec<(u32, u32)> {
+        let h2 = h * h;
+        let mut out = Vec::new();
+        for i in 0..self.cells.len() {
+            let xi = position(i);
+            self.for_each_candidate(i, |j| {
+                if i < j && distance2(xi, position(j)) < h2 {
+                    out.push((i as u32, j as u32));
+                }
+            });
+        }
+        out.sort_unstable();
+        out
+    }
+}
+
+/// |a - b|^2, in the order both engines compute it.
+pub fn distance2(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let r = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+}
+
+/// The O(n^2) search: every pair (i, j), i < j, with |r|^2 < h^2, sorted.
+pub fn brute_force(n: usize, h: f32, position: impl Fn(usize) -> [f32; 3]) -> Vec<(u32, u32)> {
+    let h2 = h * h;
+    let mut out = Vec::new();
+    for i in 0..n {
+        let xi = position(i);
+        for j in i + 1..n {
+            if distance2(xi, position(j)) < h2 {
+                out.push((i as u32, j as u32));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offsets_cover_the_27_cells_once() {
+        let mut seen = std::collections::HashSet::new();
+        for o in NEIGHBOUR_OFFSETS {
+            assert!(o.iter().all(|c| (-1..=1).contains(c)));
+            assert!(seen.insert(o));
+        }
+        assert_eq!(NEIGHBOUR_OFFSETS[0], [-1, -1, -1]);
+        assert_eq!(NEIGHBOUR_OFFSETS[1], [0, -1, -1]);
+        assert_eq!(NEIGHBOUR_OFFSETS[13], [0, 0, 0]);
+    }
+
+    #[test]
+    fn table_has_at_least_two_slots_per_particle() {
+        for n in [0, 1, 2, 3, 1000, 1024, 1025] {
+            let size = table_size(n);
+            assert!(size >= 2 * n && size.is_power_of_two(), "{n}: {size}");
+        }
+    }
+
+    #[test]
+    fn cells_are_wider_than_the_range() {
+        for h in [1e-3f32, 0.05, 0.1, 1.0, 37.0] {
+            let width = 1.0 / cell_scale(h) as f64;
+            assert!(
+                width >= h as f64 * (1.0 + CELL_MARGIN) * (1.0 - 1e-7),
+                "{h}"
+            );
+        }
+    }
+}
