@@ -572,3 +572,116 @@ fn contact_and_tolerance_are_checked() {
     let text = format!("[simulation]\ndt = 0.01\nintegrator = \"rk45\"\nsubsteps = 4\n{base}");
     assert_invalid(&text, "simulation.substeps", "4", "rk45");
 }
+
+/// `[interaction]`: each bad value names its key, value and range; a key of the other kind
+/// and an unknown kind are errors, never ignored.
+mod interaction {
+    use super::*;
+    use motes::scene::{Interaction, InteractionLaw};
+
+    fn interaction(body: &str) -> String {
+        with(&format!("[interaction]\n{body}\n"))
+    }
+
+    #[test]
+    fn both_kinds_parse_with_their_defaults() {
+        let soft = motes::scene::file::parse(
+            &interaction("kind = \"soft_sphere\"\nrange = 0.05\nstiffness = 2000.0"),
+            "ok.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            soft.interaction,
+            Some(Interaction::soft_sphere(0.05, 2000.0, 0.0))
+        );
+        let sph = motes::scene::file::parse(
+            &interaction(
+                "kind = \"sph\"\nrange = 0.1\nstiffness = 50.0\nviscosity = 0.2\nnegative_pressure = true",
+            ),
+            "ok.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            sph.interaction.unwrap().law,
+            InteractionLaw::Sph {
+                rest_density: 1000.0,
+                stiffness: 50.0,
+                viscosity: 0.2,
+                negative_pressure: true
+            }
+        );
+        let none = motes::scene::file::parse(BASE, "ok.toml").unwrap();
+        assert_eq!(none.interaction, None);
+    }
+
+    #[test]
+    fn range_must_be_positive() {
+        for v in ["0.0", "-0.05"] {
+            let text = interaction(&format!(
+                "kind = \"soft_sphere\"\nrange = {v}\nstiffness = 1.0"
+            ));
+            assert_invalid(
+                &text,
+                "interaction.range",
+                &format!("{}", v.parse::<f32>().unwrap()),
+                "> 0",
+            );
+        }
+    }
+
+    #[test]
+    fn soft_sphere_values() {
+        let text = interaction("kind = \"soft_sphere\"\nrange = 0.05\nstiffness = 0.0");
+        assert_invalid(&text, "interaction.stiffness", "0", "> 0");
+        let text =
+            interaction("kind = \"soft_sphere\"\nrange = 0.05\nstiffness = 10.0\ndamping = -0.5");
+        assert_invalid(&text, "interaction.damping", "-0.5", ">= 0");
+        let text = interaction("kind = \"soft_sphere\"\nrange = 0.05");
+        assert_invalid(&text, "interaction.stiffness", "(missing)", "required");
+    }
+
+    #[test]
+    fn sph_values() {
+        let text =
+            interaction("kind = \"sph\"\nrange = 0.05\nstiffness = 10.0\nrest_density = 0.0");
+        assert_invalid(&text, "interaction.rest_density", "0", "> 0");
+        let text = interaction("kind = \"sph\"\nrange = 0.05\nstiffness = -1.0");
+        assert_invalid(&text, "interaction.stiffness", "-1", "> 0");
+        let text = interaction("kind = \"sph\"\nrange = 0.05\nstiffness = 1.0\nviscosity = -0.1");
+        assert_invalid(&text, "interaction.viscosity", "-0.1", ">= 0");
+    }
+
+    #[test]
+    fn keys_of_the_other_kind_are_named() {
+        let text = interaction(
+            "kind = \"soft_sphere\"\nrange = 0.05\nstiffness = 10.0\nrest_density = 1000.0",
+        );
+        let m = assert_invalid(&text, "interaction.rest_density", "(given)", "soft_sphere");
+        assert!(m.contains("range, stiffness and damping"), "{m}");
+        let text =
+            interaction("kind = \"soft_sphere\"\nrange = 0.05\nstiffness = 10.0\nviscosity = 0.1");
+        assert_invalid(&text, "interaction.viscosity", "(given)", "soft_sphere");
+        let text = interaction("kind = \"sph\"\nrange = 0.05\nstiffness = 10.0\ndamping = 0.1");
+        assert_invalid(&text, "interaction.damping", "(given)", "\"sph\"");
+    }
+
+    #[test]
+    fn unknown_kind_is_named() {
+        let text = interaction("kind = \"lennard_jones\"\nrange = 0.05\nstiffness = 1.0");
+        assert_invalid(
+            &text,
+            "interaction.kind",
+            "\"lennard_jones\"",
+            "\"soft_sphere\" or \"sph\"",
+        );
+    }
+
+    #[test]
+    fn builder_validates_too() {
+        let scene = Scene::builder()
+            .particle(ParticleInit::new(Vec3::ZERO, 1.0))
+            .interaction(Interaction::sph(0.1, 1000.0, 0.0, 0.0))
+            .build();
+        assert!(matches!(scene, Err(Error::Invalid { key, .. }) if key == "interaction.stiffness"));
+    }
+}

@@ -9,8 +9,8 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 use crate::scene::{
-    check_finite3, check_non_negative, check_positive, Attractor, Integrator, ParticleInit, Plane,
-    Scene, SceneBuilder, Solver, Spring, Substeps,
+    check_finite3, check_non_negative, check_positive, Attractor, Integrator, Interaction,
+    InteractionLaw, ParticleInit, Plane, Scene, SceneBuilder, Solver, Spring, Substeps,
 };
 
 #[derive(Deserialize)]
@@ -27,6 +27,19 @@ struct SceneFile {
     drag: Option<DragFile>,
     #[serde(default)]
     planes: Vec<PlaneFile>,
+    interaction: Option<InteractionFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InteractionFile {
+    kind: String,
+    range: f32,
+    stiffness: Option<f32>,
+    damping: Option<f32>,
+    rest_density: Option<f32>,
+    viscosity: Option<f32>,
+    negative_pressure: Option<bool>,
 }
 
 #[derive(Deserialize)]
@@ -370,6 +383,9 @@ fn build(file: SceneFile) -> Result<Scene> {
     if let Some(d) = file.drag {
         b = b.drag(d.kd, d.wind.map_or(Vec3::ZERO, Vec3::from_array));
     }
+    if let Some(i) = file.interaction {
+        b = b.interaction(interaction(i)?);
+    }
     for p in file.planes {
         let mut plane = Plane::new(Vec3::from_array(p.point), Vec3::from_array(p.normal));
         if let Some(r) = p.restitution {
@@ -381,6 +397,64 @@ fn build(file: SceneFile) -> Result<Scene> {
         b = b.plane(plane);
     }
     b.build()
+}
+
+/// `[interaction]`: the kind decides which keys belong; a key of the other kind is an error
+/// rather than silently ignored.
+fn interaction(i: InteractionFile) -> Result<Interaction> {
+    let given = |key: &str, present: bool, allowed: &str| -> Result<()> {
+        if present {
+            return Err(Error::invalid(
+                format!("interaction.{key}"),
+                "(given)",
+                format!(
+                    "is not a key of kind = \"{}\", which takes {allowed}",
+                    i.kind
+                ),
+            ));
+        }
+        Ok(())
+    };
+    let stiffness = i.stiffness.ok_or_else(|| {
+        Error::invalid(
+            "interaction.stiffness",
+            "(missing)",
+            "is required: the contact or pressure stiffness, > 0",
+        )
+    });
+    let law = match i.kind.as_str() {
+        "soft_sphere" => {
+            let allowed = "range, stiffness and damping";
+            given("rest_density", i.rest_density.is_some(), allowed)?;
+            given("viscosity", i.viscosity.is_some(), allowed)?;
+            given("negative_pressure", i.negative_pressure.is_some(), allowed)?;
+            InteractionLaw::SoftSphere {
+                stiffness: stiffness?,
+                damping: i.damping.unwrap_or(0.0),
+            }
+        }
+        "sph" => {
+            let allowed = "range, rest_density, stiffness, viscosity and negative_pressure";
+            given("damping", i.damping.is_some(), allowed)?;
+            InteractionLaw::Sph {
+                rest_density: i.rest_density.unwrap_or(1000.0),
+                stiffness: stiffness?,
+                viscosity: i.viscosity.unwrap_or(0.0),
+                negative_pressure: i.negative_pressure.unwrap_or(false),
+            }
+        }
+        other => {
+            return Err(Error::invalid(
+                "interaction.kind",
+                format!("\"{other}\""),
+                "must be \"soft_sphere\" or \"sph\"",
+            ))
+        }
+    };
+    Ok(Interaction {
+        range: i.range,
+        law,
+    })
 }
 
 fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Result<SceneBuilder> {

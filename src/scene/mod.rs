@@ -340,6 +340,8 @@ pub struct Scene {
     pub attractors: Vec<Attractor>,
     pub drag: Option<Drag>,
     pub planes: Vec<Plane>,
+    /// Pair forces between nearby particles (`[interaction]`), found on a neighbour grid.
+    pub interaction: Option<Interaction>,
     /// Equal sub-steps each step is split into.
     pub substeps: Substeps,
     /// When the plane collision response acts (`[simulation] contact`).
@@ -353,6 +355,94 @@ pub struct Scene {
     /// Where each run of springs came from (`particles[0].springs`, `springs[1]`, ...), in
     /// spring order, for messages.
     pub spring_groups: Vec<SpringGroup>,
+}
+
+/// `[interaction]`: pair forces between particles closer than `range`, found on the
+/// neighbour grid (`engine::cpu::grid`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interaction {
+    /// h, metres, > 0: the interaction distance (the particle diameter for `soft_sphere`,
+    /// the kernels' support for `sph`).
+    pub range: f32,
+    pub law: InteractionLaw,
+}
+
+/// The pair force of an [`Interaction`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum InteractionLaw {
+    /// A linear spring-dashpot contact along the line of centres:
+    /// F_i += (k (h - d) - c ((v_i - v_j) . n)) n, not clamped at zero.
+    SoftSphere {
+        /// k, N/m, > 0.
+        stiffness: f32,
+        /// c, N s/m, >= 0 (default 0).
+        damping: f32,
+    },
+    /// Smoothed-particle hydrodynamics (Mueller, Charypar and Gross 2003): density, then
+    /// pressure and viscosity forces.
+    Sph {
+        /// rho0, kg/m^3, > 0 (default 1000).
+        rest_density: f32,
+        /// k in p = k (rho - rho0), > 0.
+        stiffness: f32,
+        /// mu, >= 0 (default 0).
+        viscosity: f32,
+        /// false (default): p = k max(rho - rho0, 0), which keeps free surfaces from
+        /// clumping.
+        negative_pressure: bool,
+    },
+}
+
+impl InteractionLaw {
+    /// The `kind` key's value.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            InteractionLaw::SoftSphere { .. } => "soft_sphere",
+            InteractionLaw::Sph { .. } => "sph",
+        }
+    }
+}
+
+impl Interaction {
+    pub fn soft_sphere(range: f32, stiffness: f32, damping: f32) -> Interaction {
+        Interaction {
+            range,
+            law: InteractionLaw::SoftSphere { stiffness, damping },
+        }
+    }
+
+    pub fn sph(range: f32, rest_density: f32, stiffness: f32, viscosity: f32) -> Interaction {
+        Interaction {
+            range,
+            law: InteractionLaw::Sph {
+                rest_density,
+                stiffness,
+                viscosity,
+                negative_pressure: false,
+            },
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        check_positive("interaction.range", self.range)?;
+        match self.law {
+            InteractionLaw::SoftSphere { stiffness, damping } => {
+                check_positive("interaction.stiffness", stiffness)?;
+                check_non_negative("interaction.damping", damping)?;
+            }
+            InteractionLaw::Sph {
+                rest_density,
+                stiffness,
+                viscosity,
+                ..
+            } => {
+                check_positive("interaction.rest_density", rest_density)?;
+                check_positive("interaction.stiffness", stiffness)?;
+                check_non_negative("interaction.viscosity", viscosity)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// `[simulation] contact`: when in a step the plane collision response acts.
@@ -436,6 +526,7 @@ pub struct SceneBuilder {
     attractors: Vec<Attractor>,
     drag: Option<Drag>,
     planes: Vec<Plane>,
+    interaction: Option<Interaction>,
     substeps: Substeps,
     contact: Contact,
     tolerance: Tolerance,
@@ -456,6 +547,7 @@ impl Default for SceneBuilder {
             attractors: Vec::new(),
             drag: None,
             planes: Vec::new(),
+            interaction: None,
             substeps: Substeps::Fixed(1),
             contact: Contact::AfterStep,
             tolerance: Tolerance::default(),
@@ -775,6 +867,10 @@ impl SceneBuilder {
         self.planes.push(p);
         self
     }
+    pub fn interaction(mut self, i: Interaction) -> Self {
+        self.interaction = Some(i);
+        self
+    }
 
     /// Validates every value and resolves defaults (spring rest lengths, unit normals).
     pub fn build(self) -> Result<Scene> {
@@ -879,6 +975,9 @@ impl SceneBuilder {
             check_non_negative("drag.kd", d.kd)?;
             check_finite3("drag.wind", d.wind)?;
         }
+        if let Some(i) = &self.interaction {
+            i.validate()?;
+        }
         let mut planes = self.planes;
         for (k, p) in planes.iter_mut().enumerate() {
             check_finite3(&format!("planes[{k}].point"), p.point)?;
@@ -914,6 +1013,7 @@ impl SceneBuilder {
             attractors: self.attractors,
             drag: self.drag,
             planes,
+            interaction: self.interaction,
             substeps: self.substeps,
             contact: self.contact,
             tolerance: Tolerance {
