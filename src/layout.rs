@@ -24,7 +24,15 @@ macro_rules! pod_f32 {
     };
 }
 
-pod_f32!(Particle, State, Attractor, Plane, SpringEntry, Params);
+pod_f32!(
+    Particle,
+    State,
+    Attractor,
+    Plane,
+    SpringEntry,
+    Params,
+    InteractionParams
+);
 
 /// One particle: position x, velocity v and mass m of the seed's (x, v, F, m). The force lives
 /// in its own buffer because it is rebuilt at every stage.
@@ -291,6 +299,60 @@ pub struct Params<T = f32> {
     pub atol: T,
     /// Particles that are not pinned: `rk45`'s error norm is the RMS over their components.
     pub moving: u32,
+}
+
+/// `[interaction]` as the passes read it: the range, the law's constants, and the kernels'
+/// coefficients, each computed once in f64 and rounded (`Scene::interaction_params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InteractionParams<T = f32> {
+    /// h, metres, and h^2.
+    pub range: T,
+    pub range2: T,
+    /// 1 / cell width (`grid::cell_scale`).
+    pub cell_scale: T,
+    /// [`InteractionParams::SOFT_SPHERE`] or [`InteractionParams::SPH`].
+    pub kind: u32,
+    /// soft_sphere's k (N/m) or sph's pressure k.
+    pub stiffness: T,
+    /// soft_sphere's c, N s/m.
+    pub damping: T,
+    /// sph's rho0, kg/m^3, and mu.
+    pub rest_density: T,
+    pub viscosity: T,
+    /// 1: p = k (rho - rho0); 0: its positive part.
+    pub negative_pressure: u32,
+    /// 315 / (64 pi h^9): W(d) = this (h^2 - d^2)^3.
+    pub density_coeff: T,
+    /// 45 / (pi h^6): grad W = -this (h - d)^2 n.
+    pub grad_coeff: T,
+    /// 45 / (pi h^6): lap W = this (h - d).
+    pub lap_coeff: T,
+}
+
+impl<T> InteractionParams<T> {
+    pub const SOFT_SPHERE: u32 = 0;
+    pub const SPH: u32 = 1;
+}
+
+impl<T: Real> CastReal for InteractionParams<T> {
+    type As<U: Real> = InteractionParams<U>;
+    fn cast<U: Real>(&self) -> InteractionParams<U> {
+        InteractionParams {
+            range: c(self.range),
+            range2: c(self.range2),
+            cell_scale: c(self.cell_scale),
+            kind: self.kind,
+            stiffness: c(self.stiffness),
+            damping: c(self.damping),
+            rest_density: c(self.rest_density),
+            viscosity: c(self.viscosity),
+            negative_pressure: self.negative_pressure,
+            density_coeff: c(self.density_coeff),
+            grad_coeff: c(self.grad_coeff),
+            lap_coeff: c(self.lap_coeff),
+        }
+    }
 }
 
 /// What the finite check found: the first step with a non-finite particle and the lowest id

@@ -62,14 +62,18 @@ impl Terms {
     pub const DRAG: Terms = Terms(4);
     pub const SPRINGS: Terms = Terms(8);
     pub const CONTACT: Terms = Terms(16);
+    pub const INTERACTION: Terms = Terms(32);
     /// Every term, in the order a stage evaluates them.
-    pub const ORDER: [(Terms, Pass); 5] = [
+    pub const ORDER: [(Terms, Pass); 6] = [
         (Terms::GRAVITY, Pass::AccumulateGravity),
         (Terms::ATTRACTORS, Pass::AccumulateAttractors),
         (Terms::DRAG, Pass::AccumulateDrag),
         (Terms::SPRINGS, Pass::AccumulateSprings),
+        (Terms::INTERACTION, Pass::AccumulateInteraction),
         (Terms::CONTACT, Pass::ApplyPlaneContact),
     ];
+    /// The terms that read other particles' state of the same stage.
+    pub const READS_OTHERS: Terms = Terms(8 | 32);
     pub fn contains(self, t: Terms) -> bool {
         self.0 & t.0 == t.0
     }
@@ -119,7 +123,7 @@ pub struct Fused {
 impl Fused {
     /// Reads the stage's input from `particles` and writes `particles_out`.
     pub fn ping_pong(self) -> bool {
-        self.stage.is_some() && self.terms.contains(Terms::SPRINGS)
+        self.stage.is_some() && self.terms.0 & Terms::READS_OTHERS.0 != 0
     }
 
     /// `fused_<stage>[_resolve][_check]`, or `fused_forces[_store]`.
@@ -199,6 +203,13 @@ pub enum Pass {
     AccumulateAttractors,
     AccumulateDrag,
     AccumulateSprings,
+    /// `[interaction]`: each particle's pair forces from its neighbours on the grid, in the
+    /// grid's fixed order (`engine::cpu::interaction`).
+    AccumulateInteraction,
+    /// `[interaction]`: the neighbour grid of the current positions (`engine::cpu::grid`).
+    BuildGrid,
+    /// `sph`: every particle's density and pressure, before the force pass.
+    SphDensity,
     /// Friction, then cancelling the pressing force, for particles touching a plane.
     ApplyPlaneContact,
     /// The force the last step stored (verlet): forces = base's stored force, in place of
@@ -279,6 +290,17 @@ pub enum Buffer {
     Stages,
     /// `rk45`'s controller (`layout::Control`).
     Control,
+    /// `[interaction]`'s constants (`layout::InteractionParams`).
+    Interaction,
+    /// Each particle's grid cell (vec4<i32>, w unused).
+    GridCells,
+    /// The start of each hash slot's run of ids, table size + 1 entries (the counts before
+    /// the prefix sum).
+    GridStarts,
+    /// The particle ids, slot by slot, ascending within a slot.
+    GridIds,
+    /// `sph`: each particle's density and pressure (vec2).
+    Density,
 }
 
 impl Buffer {
@@ -305,13 +327,25 @@ impl Buffer {
             Buffer::Solve => size_of::<layout::SolveState>(),
             Buffer::Stages => size_of::<layout::State>(),
             Buffer::Control => size_of::<layout::Control>(),
+            Buffer::Interaction => size_of::<layout::InteractionParams>(),
+            Buffer::GridCells => size_of::<[i32; 4]>(),
+            Buffer::GridStarts | Buffer::GridIds => size_of::<u32>(),
+            Buffer::Density => size_of::<[f32; 2]>(),
         }) as u64
     }
 
     /// Elements this buffer holds for a scene of these sizes.
     pub fn element_count(self, counts: &Counts) -> u64 {
         match self {
-            Buffer::Params | Buffer::Status | Buffer::Solve | Buffer::Control => 1,
+            Buffer::Params
+            | Buffer::Status
+            | Buffer::Solve
+            | Buffer::Control
+            | Buffer::Interaction => 1,
+            Buffer::GridCells | Buffer::GridIds | Buffer::Density => counts.particles,
+            Buffer::GridStarts => {
+                crate::engine::cpu::grid::table_size(counts.particles as usize) as u64 + 1
+            }
             Buffer::Stages => crate::scene::RK45_STAGES as u64 * counts.particles,
             Buffer::Particles
             | Buffer::ParticlesOut
@@ -350,6 +384,11 @@ impl Buffer {
             Buffer::ParticlesOut => "particles_out",
             Buffer::Stages => "stages",
             Buffer::Control => "control",
+            Buffer::Interaction => "interaction",
+            Buffer::GridCells => "grid_cells",
+            Buffer::GridStarts => "grid_starts",
+            Buffer::GridIds => "grid_ids",
+            Buffer::Density => "density",
         }
     }
 }
@@ -461,9 +500,21 @@ impl Pass {
                 | Buffer::Stages
                 | Buffer::Control,
             ) => Access::ReadWrite,
+            (Pass::BuildGrid, Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds) => {
+                Access::ReadWrite
+            }
+            (Pass::SphDensity, Buffer::Density) => Access::ReadWrite,
             (
                 _,
-                Buffer::Attractors | Buffer::Planes | Buffer::SpringOffsets | Buffer::SpringEntries,
+                Buffer::Attractors
+                | Buffer::Planes
+                | Buffer::SpringOffsets
+                | Buffer::SpringEntries
+                | Buffer::Interaction
+                | Buffer::GridCells
+                | Buffer::GridStarts
+                | Buffer::GridIds
+                | Buffer::Density,
             ) => Access::Read,
         }
     }
@@ -476,6 +527,9 @@ impl Pass {
             Pass::AccumulateAttractors => "accumulate_attractors",
             Pass::AccumulateDrag => "accumulate_drag",
             Pass::AccumulateSprings => "accumulate_springs",
+            Pass::AccumulateInteraction => "accumulate_interaction",
+            Pass::BuildGrid => "build_grid",
+            Pass::SphDensity => "sph_density",
             Pass::ApplyPlaneContact => "apply_plane_contact",
             Pass::LoadForces => "load_forces",
             Pass::StoreForces => "store_forces",
@@ -583,6 +637,33 @@ impl Pass {
             Pass::AccumulateGravity | Pass::AccumulateDrag => &[Params, Particles, Forces],
             Pass::AccumulateAttractors => &[Params, Particles, Forces, Attractors],
             Pass::AccumulateSprings => &[Params, Particles, Forces, SpringOffsets, SpringEntries],
+            Pass::AccumulateInteraction => &[
+                Params,
+                Particles,
+                Forces,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+                Density,
+            ],
+            Pass::BuildGrid => &[
+                Params,
+                Particles,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+            ],
+            Pass::SphDensity => &[
+                Params,
+                Particles,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+                Density,
+            ],
             Pass::ApplyPlaneContact => &[Params, Particles, Forces, Planes],
             Pass::LoadForces | Pass::StoreForces => &[Params, Forces, Base],
             // The passes that write particles read `status` and do nothing once a step has gone
@@ -700,6 +781,14 @@ impl Plan {
         // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
         // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
         // (`Scene::inert_sections`).
+        // The neighbour grid (and sph's densities) of the stage's state, before its forces.
+        let mut neighbours = Vec::new();
+        if let Some(i) = scene.interaction {
+            neighbours.push(Pass::BuildGrid);
+            if matches!(i.law, crate::scene::InteractionLaw::Sph { .. }) {
+                neighbours.push(Pass::SphDensity);
+            }
+        }
         let mut forces = vec![Pass::ClearForces];
         // The force terms that add (all but the plane contact, which acts on their sum).
         let mut additive = Vec::new();
@@ -715,10 +804,14 @@ impl Plan {
         if scene.springs_act() {
             forces.push(Pass::AccumulateSprings);
         }
+        if scene.interaction.is_some() {
+            forces.push(Pass::AccumulateInteraction);
+        }
         additive.extend(forces[1..].iter().copied());
         if !scene.planes.is_empty() {
             forces.push(Pass::ApplyPlaneContact);
         }
+        let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
         let contact: &[Pass] = if scene.planes.is_empty() {
             &[]
         } else {
@@ -765,11 +858,13 @@ impl Plan {
             substep.push(Pass::LoadForces);
             substep.extend_from_slice(contact);
             substep.push(stage(0));
+            substep.extend_from_slice(&neighbours);
             substep.push(Pass::ClearForces);
             substep.extend_from_slice(&additive);
             substep.push(Pass::StoreForces);
             substep.extend_from_slice(contact);
             substep.push(stage(1));
+            prologue.extend_from_slice(&neighbours);
             prologue.push(Pass::ClearForces);
             prologue.extend_from_slice(&additive);
             prologue.push(Pass::StoreForces);

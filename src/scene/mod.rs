@@ -671,6 +671,42 @@ impl Scene {
         }
     }
 
+    /// `[interaction]` as the passes read it, or `None` without one.
+    pub fn interaction_params(&self) -> Option<layout::InteractionParams> {
+        let i = self.interaction?;
+        let h = i.range as f64;
+        let pi = std::f64::consts::PI;
+        let mut p = layout::InteractionParams {
+            range: i.range,
+            range2: i.range * i.range,
+            cell_scale: crate::engine::cpu::grid::cell_scale(i.range),
+            density_coeff: (315.0 / (64.0 * pi * h.powi(9))) as f32,
+            grad_coeff: (45.0 / (pi * h.powi(6))) as f32,
+            lap_coeff: (45.0 / (pi * h.powi(6))) as f32,
+            ..Default::default()
+        };
+        match i.law {
+            InteractionLaw::SoftSphere { stiffness, damping } => {
+                p.kind = layout::InteractionParams::<f32>::SOFT_SPHERE;
+                p.stiffness = stiffness;
+                p.damping = damping;
+            }
+            InteractionLaw::Sph {
+                rest_density,
+                stiffness,
+                viscosity,
+                negative_pressure,
+            } => {
+                p.kind = layout::InteractionParams::<f32>::SPH;
+                p.stiffness = stiffness;
+                p.rest_density = rest_density;
+                p.viscosity = viscosity;
+                p.negative_pressure = u32::from(negative_pressure);
+            }
+        }
+        Some(p)
+    }
+
     pub fn layout_attractors(&self) -> Vec<layout::Attractor> {
         self.attractors
             .iter()

@@ -8,6 +8,7 @@
 
 pub mod fused;
 pub mod grid;
+pub mod interaction;
 pub mod passes;
 pub mod rk45;
 pub mod solve;
@@ -18,7 +19,9 @@ use solve::ImplicitSolve;
 
 use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::layout::{Attractor, CastReal, Control, Params, Particle, Plane, SpringEntry, State};
+use crate::layout::{
+    Attractor, CastReal, Control, InteractionParams, Params, Particle, Plane, SpringEntry, State,
+};
 use crate::plan::{Kernels, Pass, Plan};
 use crate::real::Real;
 use crate::scene::Scene;
@@ -58,6 +61,11 @@ pub struct CpuEngine<T: Real = f32> {
     /// `rk45`'s stage derivatives (seven per particle, slot-major) and controller.
     stages: Vec<State<T>>,
     control: Control,
+    /// `[interaction]`: its constants, the grid of the last `build_grid` and sph's densities
+    /// and pressures.
+    interaction: InteractionParams<T>,
+    grid: grid::Grid,
+    density: Vec<[T; 2]>,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -95,9 +103,9 @@ impl CpuEngine {
             Kernels::Fused => engine.plan.fused_passes(),
         };
         engine.prologue = engine.plan.prologue_dispatches();
-        if engine.plan.adaptive {
+        if engine.plan.adaptive || scene.interaction.is_some() {
             // rk45's stages run per pass on the CPU (its stage buffer is not in the fused
-            // CPU kernels); the GPU fuses them.
+            // CPU kernels); the GPU fuses them. So, for now, does `[interaction]`.
             engine.sequence = engine.plan.passes.clone();
             engine.prologue = engine.plan.prologue.clone();
         }
@@ -141,11 +149,24 @@ impl<T: Real> CpuEngine<T> {
                 Vec::new()
             },
             control: Control::start(scene.dt),
+            interaction: scene.interaction_params().unwrap_or_default().cast(),
+            grid: grid::Grid::build(0, 1.0, |_| [0.0; 3]),
+            density: vec![[T::ZERO; 2]; if scene.interaction.is_some() { n } else { 0 }],
         }
     }
 
     pub fn plan(&self) -> &Plan {
         &self.plan
+    }
+
+    /// The neighbour grid of the last `build_grid` (empty without `[interaction]`).
+    pub fn grid(&self) -> &grid::Grid {
+        &self.grid
+    }
+
+    /// sph's density and pressure of each particle, from the last `sph_density`.
+    pub fn density(&self) -> &[[T; 2]] {
+        &self.density
     }
 
     /// The particles as they are now (no copy).
@@ -175,6 +196,22 @@ impl<T: Real> CpuEngine<T> {
                 &self.spring_offsets,
                 &self.spring_entries,
                 &self.particles,
+                &mut self.forces,
+            ),
+            Pass::BuildGrid => {
+                self.grid = interaction::build_grid(&self.interaction, &self.particles);
+            }
+            Pass::SphDensity => interaction::sph_density(
+                &self.interaction,
+                &self.grid,
+                &self.particles,
+                &mut self.density,
+            ),
+            Pass::AccumulateInteraction => interaction::accumulate_interaction(
+                &self.interaction,
+                &self.grid,
+                &self.particles,
+                &self.density,
                 &mut self.forces,
             ),
             Pass::LoadForces => load_forces(&self.base, &mut self.forces),

@@ -177,6 +177,10 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Solve => "SolveState",
         Buffer::Stages => "array<State>",
         Buffer::Control => "Control",
+        Buffer::Interaction => "InteractionParams",
+        Buffer::GridCells => "array<vec4<i32>>",
+        Buffer::GridStarts | Buffer::GridIds => "array<u32>",
+        Buffer::Density => "array<vec2<f32>>",
     }
 }
 

@@ -76,6 +76,13 @@ impl GpuEngine {
 
     /// [`GpuEngine::new`] with the passes grouped into `kernels`.
     pub fn with_kernels(ctx: &GpuContext, scene: &Scene, kernels: Kernels) -> Result<GpuEngine> {
+        if scene.interaction.is_some() {
+            // Work in progress (issue 11): the grid build and the pair forces run on the CPU
+            // engine only so far.
+            return Err(crate::error::Error::Gpu(
+                "[interaction] runs on the CPU engine only so far (--backend cpu)".into(),
+            ));
+        }
         let plan = Plan::for_scene(scene).with_kernels(kernels);
         check_limits(&ctx.limits, &ctx.describe(), &plan, &Counts::of(scene))?;
         let device = &ctx.device;
@@ -128,6 +135,13 @@ impl GpuEngine {
                 Buffer::Solve => init(bytemuck::bytes_of(&SolveState::default()), storage),
                 Buffer::Stages => init(&zeros(), storage),
                 Buffer::Control => init(bytemuck::bytes_of(&Control::start(scene.dt)), storage),
+                Buffer::Interaction => init(
+                    bytemuck::bytes_of(&scene.interaction_params().unwrap_or_default()),
+                    storage,
+                ),
+                Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds | Buffer::Density => {
+                    init(&zeros(), storage)
+                }
                 Buffer::StepIndex => {
                     let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
                     for k in 0..STEPS_PER_SUBMIT {

@@ -1,0 +1,189 @@
+//! The local interaction of `[interaction]`: pair forces between particles closer than the
+//! range h, gathered over the neighbour grid ([`super::grid`]) in its fixed order. Each pair
+//! force is computed one way, from the lower id to the higher, and negated for the other
+//! particle, so the two are equal and opposite in floating point (as the springs are) and
+//! momentum is conserved to the rounding of the sums.
+//!
+//! - `soft_sphere`: F_i += (k (h - d) - c ((v_i - v_j) . n)) n, with r = x_i - x_j, d = |r|,
+//!   n = r / d, for 0 < d < h. Not clamped at zero: a closing pair's damping can pull as the
+//!   spheres part.
+//! - `sph` (Mueller, Charypar and Gross 2003): density rho_i = sum_j m_j W(d_ij) (i itself
+//!   at d = 0 first), pressure p = k (rho - rho0) (or its positive part), then
+//!   F_i += -sum_j m_i m_j (p_i + p_j) / (2 rho_i rho_j) grad W + mu sum_j m_i m_j
+//!   (v_j - v_i) / (rho_i rho_j) lap W.
+
+use crate::layout::{InteractionParams, Particle};
+use crate::real::{Real, V3};
+
+use super::grid::Grid;
+use super::passes::{force, set_force, v3, Force};
+
+/// soft_sphere's force on `a` from `b` (the lower id is `a` in [`pair_force`]).
+#[inline(always)]
+fn soft_sphere<T: Real>(ip: &InteractionParams<T>, a: &Particle<T>, b: &Particle<T>) -> V3<T> {
+    let r = v3(a.position) - v3(b.position);
+    let d2 = r.dot(r);
+    if !(d2 > T::ZERO && d2 < ip.range2) {
+        return V3::zero();
+    }
+    let d = d2.sqrt();
+    let n = r / d;
+    let closing = (v3(a.velocity) - v3(b.velocity)).dot(n);
+    (ip.stiffness * (ip.range - d) - ip.damping * closing) * n
+}
+
+/// sph's force on `a` from `b`, with their densities and pressures.
+#[inline(always)]
+fn sph<T: Real>(
+    ip: &InteractionParams<T>,
+    a: &Particle<T>,
+    b: &Particle<T>,
+    (rho_a, p_a): (T, T),
+    (rho_b, p_b): (T, T),
+) -> V3<T> {
+    let r = v3(a.position) - v3(b.position);
+    let d2 = r.dot(r);
+    if !(d2 > T::ZERO && d2 < ip.range2) {
+        return V3::zero();
+    }
+    let d = d2.sqrt();
+    let n = r / d;
+    let q = ip.range - d;
+    // grad W = -g (h - d)^2 n, so -(...) grad W = +(...) g (h - d)^2 n.
+    let mm = a.mass * b.mass;
+    let rr = rho_a * rho_b;
+    let pressure = mm * (p_a + p_b) / (T::from_f32(2.0) * rr) * (ip.grad_coeff * q * q);
+    let viscous = ip.viscosity * mm / rr * (ip.lap_coeff * q);
+    pressure * n + viscous * (v3(b.velocity) - v3(a.velocity))
+}
+
+/// The force on `i` from `j`: computed from the lower id's side and negated on the other, so
+/// pair_force(i, j) = -pair_force(j, i) exactly.
+#[inline(always)]
+pub fn pair_force<T: Real>(
+    ip: &InteractionParams<T>,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    i: usize,
+    j: usize,
+) -> V3<T> {
+    let (a, b, sign) = if i < j {
+        (i, j, T::ONE)
+    } else {
+        (j, i, -T::ONE)
+    };
+    let f = if ip.kind == InteractionParams::<T>::SPH {
+        let da = (density[a][0], density[a][1]);
+        let db = (density[b][0], density[b][1]);
+        sph(ip, &particles[a], &particles[b], da, db)
+    } else {
+        soft_sphere(ip, &particles[a], &particles[b])
+    };
+    sign * f
+}
+
+/// One particle's interaction force: `f` plus every neighbour's pair force, in the grid's
+/// order.
+#[inline(always)]
+pub fn interaction_force<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    i: usize,
+    f: V3<T>,
+) -> V3<T> {
+    let mut total = f;
+    grid.for_each_candidate(i, |j| {
+        total += pair_force(ip, particles, density, i, j);
+    });
+    total
+}
+
+/// `accumulate_interaction`: F += each particle's pair forces.
+pub fn accumulate_interaction<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    forces: &mut [Force<T>],
+) {
+    for (i, f) in forces.iter_mut().enumerate() {
+        set_force(
+            f,
+            interaction_force(ip, grid, particles, density, i, force(f)),
+        );
+    }
+}
+
+/// W(d) of the poly6 kernel for d^2 < h^2: coefficient (h^2 - d^2)^3.
+#[inline(always)]
+fn poly6<T: Real>(ip: &InteractionParams<T>, d2: T) -> T {
+    let q = ip.range2 - d2;
+    ip.density_coeff * q * q * q
+}
+
+/// One particle's density and pressure: its own m W(0) first, then each neighbour closer
+/// than h (coincident ones included) in the grid's order.
+pub fn density_of<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    i: usize,
+) -> [T; 2] {
+    let me = &particles[i];
+    let mut rho = me.mass * poly6(ip, T::ZERO);
+    grid.for_each_candidate(i, |j| {
+        let o = &particles[j];
+        let r = v3(me.position) - v3(o.position);
+        let d2 = r.dot(r);
+        if d2 < ip.range2 {
+            rho += o.mass * poly6(ip, d2);
+        }
+    });
+    let excess = rho - ip.rest_density;
+    let excess = if ip.negative_pressure != 0 {
+        excess
+    } else {
+        excess.max(T::ZERO)
+    };
+    [rho, ip.stiffness * excess]
+}
+
+/// `sph_density`: every particle's density and pressure, for the force pass that follows.
+pub fn sph_density<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &mut [[T; 2]],
+) {
+    for (i, d) in density.iter_mut().enumerate() {
+        *d = density_of(ip, grid, particles, i);
+    }
+}
+
+/// `build_grid`: the grid of the current positions.
+pub fn build_grid<T: Real>(ip: &InteractionParams<T>, particles: &[Particle<T>]) -> Grid {
+    Grid::build(particles.len(), ip.range.to_f64() as f32, |i| {
+        particles[i].position.map(|v| v.to_f64() as f32)
+    })
+}
+
+/// Every particle's neighbours closer than h by brute force (O(n^2)), in ascending id: the
+/// pair set the grid is tested against on a scene's state.
+pub fn brute_force_neighbours<T: Real>(
+    ip: &InteractionParams<T>,
+    particles: &[Particle<T>],
+) -> Vec<Vec<u32>> {
+    (0..particles.len())
+        .map(|i| {
+            (0..particles.len())
+                .filter(|&j| {
+                    let r = v3(particles[i].position) - v3(particles[j].position);
+                    j != i && r.dot(r) < ip.range2
+                })
+                .map(|j| j as u32)
+                .collect()
+        })
+        .collect()
+}
