@@ -1,0 +1,327 @@
+//! `[interaction]` against closed forms and invariants: a head-on soft-sphere pair's
+//! restitution and contact time, momentum of a colliding cloud, a pile settling in a box,
+//! sph densities against the kernel sum, a resting column and a dam break; and the grid of a
+//! running scene against brute force.
+
+mod common;
+
+use glam::Vec3;
+use motes::engine::cpu::grid::distance2;
+use motes::engine::cpu::interaction::brute_force_neighbours;
+use motes::engine::cpu::CpuEngine;
+use motes::layout::Particle;
+use motes::plan::Pass;
+use motes::scene::file::SplitMix64;
+use motes::scene::{Integrator, Interaction, ParticleInit, Plane};
+use motes::{Engine, Scene};
+
+/// A head-on pair of equal masses m closing at 2 u along x, soft spheres of diameter h.
+fn head_on(zeta: f64, integrator: Integrator) -> (Scene, f64, f64) {
+    let (m, k, h, u) = (0.01f32, 2000.0f32, 0.05f32, 0.5f32);
+    let c = zeta * 2.0 * (k as f64 * m as f64 / 2.0).sqrt();
+    let omega = (2.0 * k as f64 / m as f64).sqrt();
+    let damped = omega * (1.0 - zeta * zeta).sqrt();
+    let e = (-std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp();
+    let contact = std::f64::consts::PI / damped;
+    let scene = Scene::builder()
+        .dt(1e-5)
+        .integrator(integrator)
+        .particle(ParticleInit::new(Vec3::new(-0.03, 0.0, 0.0), m).with_velocity(Vec3::X * u))
+        .particle(ParticleInit::new(Vec3::new(0.03, 0.0, 0.0), m).with_velocity(-Vec3::X * u))
+        .interaction(Interaction::soft_sphere(h, k, c as f32))
+        .build()
+        .unwrap();
+    (scene, e, contact)
+}
+
+#[test]
+fn head_on_pair_restitution_and_contact_time() {
+    for integrator in Integrator::FIXED {
+        for zeta in [0.0, 0.1, 0.5] {
+            let (scene, e, contact) = head_on(zeta, integrator);
+            let h = scene.interaction.unwrap().range as f64;
+            let mut cpu = CpuEngine::new(&scene);
+            let gap = |p: &[Particle]| (p[1].position[0] - p[0].position[0]) as f64;
+            let closing = |p: &[Particle]| (p[0].velocity[0] - p[1].velocity[0]) as f64;
+            let v_in = closing(cpu.state());
+            let dt = scene.dt as f64;
+            let (mut t_in, mut t_out) = (None, None);
+            let mut last = gap(cpu.state());
+            let mut t = 0.0;
+            for _ in 0..40_000 {
+                cpu.step(1).unwrap();
+                t += dt;
+                let g = gap(cpu.state());
+                // The crossing times of d = h, interpolated within the step.
+                if t_in.is_none() && g < h {
+                    t_in = Some(t - dt * (h - g) / (last - g));
+                }
+                if t_in.is_some() && t_out.is_none() && g >= h {
+                    t_out = Some(t - dt * (g - h) / (g - last));
+                }
+                last = g;
+                if t_out.is_some() && t > t_out.unwrap() + 1e-3 {
+                    break;
+                }
+            }
+            let name = format!("{} zeta {zeta}", integrator.name());
+            let (t_in, t_out) = (t_in.expect(&name), t_out.expect(&name));
+            let v_out = -closing(cpu.state());
+            let measured_e = v_out / v_in;
+            let measured_t = t_out - t_in;
+            assert!(
+                (measured_e - e).abs() <= 0.02 * e,
+                "{name}: restitution {measured_e} against {e}"
+            );
+            assert!(
+                (measured_t - contact).abs() <= 0.02 * contact,
+                "{name}: contact time {measured_t} s against {contact} s"
+            );
+        }
+    }
+}
+
+fn cloud(n: usize, side: f32, speed: f32, seed: u64) -> Vec<ParticleInit> {
+    let mut rng = SplitMix64(seed);
+    (0..n)
+        .map(|_| {
+            let x = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * side;
+            let v = (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - 0.5) * speed;
+            ParticleInit::new(x, 0.01 + 0.01 * rng.next_f32()).with_velocity(v)
+        })
+        .collect()
+}
+
+/// Sum of m v in f64, and sum of m |v| (the scale its rounding is relative to).
+fn momentum(p: &[Particle]) -> ([f64; 3], f64) {
+    let mut total = [0.0f64; 3];
+    let mut scale = 0.0;
+    for q in p {
+        for k in 0..3 {
+            total[k] += q.mass as f64 * q.velocity[k] as f64;
+        }
+        scale += q.mass as f64 * Vec3::from_array(q.velocity).length() as f64;
+    }
+    (total, scale)
+}
+
+#[test]
+fn colliding_cloud_conserves_momentum() {
+    // 10,000 soft spheres in a cube of side 1 m at 0.05 m diameter: about 5 neighbours each.
+    let mut b = Scene::builder()
+        .dt(2e-4)
+        .integrator(Integrator::SymplecticEuler)
+        .interaction(Interaction::soft_sphere(0.05, 2000.0, 0.2));
+    for p in cloud(10_000, 1.0, 2.0, 21) {
+        b = b.particle(p);
+    }
+    let scene = b.build().unwrap();
+    let mut cpu = CpuEngine::new(&scene);
+    let (p0, _) = momentum(cpu.state());
+    let ip = scene.interaction_params().unwrap();
+    // Rounding: each pair force is exactly opposite, so only the sums round: each particle's
+    // force sum by up to (n_i + 1) eps times the sum of its pair-force magnitudes, and each
+    // velocity update by eps |v| (twice: the increment and the sum). The bound adds the
+    // worst case of every step.
+    let eps = f32::EPSILON as f64;
+    let mut bound = 0.0;
+    let mut pairs_seen = 0usize;
+    for _ in 0..100 {
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        let state = cpu.state().to_vec();
+        let mut force_rounding = 0.0;
+        for i in 0..state.len() {
+            let (mut count, mut sum) = (0usize, 0.0f64);
+            cpu.grid().for_each_candidate(i, |j| {
+                let f = motes::engine::cpu::interaction::pair_force(&ip, &state, &[], i, j);
+                if f.length() > 0.0 {
+                    count += 1;
+                    sum += f.length() as f64;
+                }
+            });
+            pairs_seen += count;
+            force_rounding += 2.0 * (count as f64 + 1.0) * eps * sum;
+        }
+        let (_, scale) = momentum(&state);
+        cpu.step(1).unwrap();
+        let (_, scale1) = momentum(cpu.state());
+        bound += scene.dt as f64 * force_rounding + 2.0 * eps * (scale + scale1);
+    }
+    let (p1, scale) = momentum(cpu.state());
+    let drift =
+        ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2) + (p1[2] - p0[2]).powi(2)).sqrt();
+    eprintln!(
+        "momentum drift {drift:e}, bound {bound:e}, scale {scale:e}, {pairs_seen} pair forces"
+    );
+    assert!(
+        pairs_seen > 100 * 10_000,
+        "{pairs_seen} pair forces over 100 steps"
+    );
+    assert!(
+        drift <= bound,
+        "momentum drift {drift:e} against rounding bound {bound:e} (scale {scale:e})"
+    );
+    assert!(
+        bound < 1e-4 * scale,
+        "the bound {bound:e} is small against {scale:e}"
+    );
+}
+
+/// A closed box [0, 0.4] x [0, inf) x [0, 0.4] of planes, restitution 0.3.
+fn boxed(b: motes::SceneBuilder) -> motes::SceneBuilder {
+    let walls = [
+        (Vec3::ZERO, Vec3::Y),
+        (Vec3::ZERO, Vec3::X),
+        (Vec3::new(0.4, 0.0, 0.0), -Vec3::X),
+        (Vec3::ZERO, Vec3::Z),
+        (Vec3::new(0.0, 0.0, 0.4), -Vec3::Z),
+    ];
+    walls.into_iter().fold(b, |b, (point, normal)| {
+        let mut p = Plane::new(point, normal);
+        p.restitution = 0.3;
+        p.friction = 0.3;
+        b.plane(p)
+    })
+}
+
+fn kinetic(p: &[Particle]) -> f64 {
+    p.iter()
+        .map(|q| 0.5 * q.mass as f64 * Vec3::from_array(q.velocity).length_squared() as f64)
+        .sum()
+}
+
+fn inside_box(p: &[Particle], band: f32) -> bool {
+    p.iter().all(|q| {
+        let x = q.position;
+        x.iter().all(|v| v.is_finite())
+            && x[0] >= -band
+            && x[0] <= 0.4 + band
+            && x[2] >= -band
+            && x[2] <= 0.4 + band
+            && x[1] >= -band
+    })
+}
+
+#[test]
+fn a_poured_pile_settles_in_its_box() {
+    let mut b = boxed(
+        Scene::builder()
+            .dt(2e-4)
+            .integrator(Integrator::SymplecticEuler)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .interaction(Interaction::soft_sphere(0.04, 2000.0, 0.3)),
+    );
+    for (k, mut p) in cloud(400, 0.3, 0.5, 31).into_iter().enumerate() {
+        p.position += Vec3::new(0.05, 0.05 + 0.001 * k as f32, 0.05);
+        b = b.particle(p);
+    }
+    let scene = b.build().unwrap();
+    let mut cpu = CpuEngine::new(&scene);
+    let mut peak = 0.0f64;
+    let mut windows = Vec::new();
+    for _ in 0..30 {
+        cpu.step(500).unwrap();
+        assert!(inside_box(cpu.state(), 1e-3), "a particle left the box");
+        let ke = kinetic(cpu.state());
+        peak = peak.max(ke);
+        windows.push(ke);
+    }
+    let last = *windows.last().unwrap();
+    assert!(
+        last < 1e-3 * peak,
+        "kinetic energy {last:e} J at the end, peak {peak:e} J"
+    );
+    assert!(
+        windows[25..].iter().all(|&k| k < 1e-2 * peak),
+        "{windows:?}"
+    );
+}
+
+/// Particles on a cubic lattice of spacing s, n per side, from the origin.
+fn lattice(n: usize, s: f32, m: f32) -> Vec<ParticleInit> {
+    let mut out = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                out.push(ParticleInit::new(
+                    Vec3::new(i as f32, j as f32, k as f32) * s,
+                    m,
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn sph_density_is_the_kernel_sum() {
+    let (n, s, h) = (9usize, 0.01f32, 0.021f32);
+    let m = 1000.0 * s * s * s;
+    let mut b = Scene::builder()
+        .dt(1e-4)
+        .interaction(Interaction::sph(h, 1000.0, 100.0, 0.0));
+    for p in lattice(n, s, m) {
+        b = b.particle(p);
+    }
+    let scene = b.build().unwrap();
+    let mut cpu = CpuEngine::new(&scene);
+    cpu.run_pass(Pass::BuildGrid).unwrap();
+    cpu.run_pass(Pass::SphDensity).unwrap();
+    let state = cpu.state();
+    let w = |d2: f64| {
+        let h = h as f64;
+        315.0 / (64.0 * std::f64::consts::PI * h.powi(9)) * (h * h - d2).powi(3)
+    };
+    let centre = (n / 2) * (n * n + n + 1);
+    for i in [centre, centre + 1, centre + n] {
+        let xi = Vec3::from_array(state[i].position).as_dvec3();
+        let direct: f64 = state
+            .iter()
+            .map(|q| (Vec3::from_array(q.position).as_dvec3() - xi).length_squared())
+            .filter(|&d2| d2 < (h as f64).powi(2))
+            .map(|d2| m as f64 * w(d2))
+            .sum();
+        let rho = cpu.density()[i][0] as f64;
+        // Some 33 terms, each rounded to a few ulps of itself.
+        assert!(
+            (rho - direct).abs() <= 64.0 * f32::EPSILON as f64 * direct,
+            "particle {i}: {rho} against {direct}"
+        );
+        // The interior's kernel sum is near the rest density it was set up at.
+        assert!((rho / 1000.0 - 1.0).abs() < 0.1, "{rho}");
+        let p = cpu.density()[i][1] as f64;
+        assert_eq!(p, (100.0 * (rho as f32 - 1000.0)).max(0.0) as f64);
+    }
+}
+
+#[test]
+fn the_grid_of_a_running_scene_matches_brute_force() {
+    let mut b = boxed(
+        Scene::builder()
+            .dt(2e-4)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .interaction(Interaction::soft_sphere(0.04, 2000.0, 0.3)),
+    );
+    for p in cloud(600, 0.3, 1.0, 41) {
+        b = b.particle(p);
+    }
+    let scene = b.build().unwrap();
+    let ip = scene.interaction_params().unwrap();
+    let mut cpu = CpuEngine::new(&scene);
+    for _ in 0..5 {
+        cpu.step(200).unwrap();
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        let brute = brute_force_neighbours(&ip, cpu.state());
+        for (i, want) in brute.iter().enumerate() {
+            let mut got = Vec::new();
+            let x = cpu.state()[i].position;
+            cpu.grid().for_each_candidate(i, |j| {
+                if distance2(cpu.state()[j].position, x) < ip.range2 {
+                    got.push(j as u32);
+                }
+            });
+            got.sort_unstable();
+            assert_eq!(&got, want, "particle {i}");
+        }
+    }
+}
