@@ -325,3 +325,104 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
         }
     }
 }
+
+/// Planes around [0, wx] x [0, inf) x [0, wz], restitution 0, no friction.
+fn tank(b: motes::SceneBuilder, wx: f32, wz: f32) -> motes::SceneBuilder {
+    let walls = [
+        (Vec3::ZERO, Vec3::Y),
+        (Vec3::ZERO, Vec3::X),
+        (Vec3::new(wx, 0.0, 0.0), -Vec3::X),
+        (Vec3::ZERO, Vec3::Z),
+        (Vec3::new(0.0, 0.0, wz), -Vec3::Z),
+    ];
+    walls.into_iter().fold(b, |b, (point, normal)| {
+        let mut p = Plane::new(point, normal);
+        p.restitution = 0.0;
+        p.friction = 0.0;
+        b.plane(p)
+    })
+}
+
+/// An sph column of nx x ny x nz particles at spacing s from (s/2, s/2, s/2), h = 2 s, the
+/// mass that gives a lattice its rest density, in a tank of wx x wz.
+fn sph_column(nx: usize, ny: usize, nz: usize, wx: f32, wz: f32) -> Scene {
+    let s = 0.01f32;
+    let mut b = tank(
+        Scene::builder()
+            .dt(2e-4)
+            .integrator(Integrator::SymplecticEuler)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .interaction(Interaction::sph(2.0 * s, 1000.0, 200.0, 0.1)),
+        wx,
+        wz,
+    );
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * s;
+                b = b.particle(ParticleInit::new(x, 1000.0 * s * s * s));
+            }
+        }
+    }
+    b.build().unwrap()
+}
+
+#[test]
+fn an_sph_column_at_rest_stays_at_rest() {
+    let scene = sph_column(10, 12, 10, 0.1, 0.1);
+    let mut cpu = CpuEngine::new(&scene);
+    for _ in 0..10 {
+        cpu.step(150).unwrap();
+        assert!(inside_box(cpu.state(), 1e-3), "a particle left the tank");
+    }
+    let state = cpu.state();
+    // The interior: farther than h from every wall and from the surface (whose kernels
+    // are cut off, so their density is low by construction).
+    let h = 0.02f32;
+    let top = state.iter().map(|p| p.position[1]).fold(0.0f32, f32::max);
+    let interior: Vec<usize> = (0..state.len())
+        .filter(|&i| {
+            let x = state[i].position;
+            x[0] > h && x[0] < 0.1 - h && x[2] > h && x[2] < 0.1 - h && x[1] > h && x[1] < top - h
+        })
+        .collect();
+    assert!(
+        interior.len() >= 30,
+        "{} interior particles",
+        interior.len()
+    );
+    let mean: f64 = interior
+        .iter()
+        .map(|&i| cpu.density()[i][0] as f64)
+        .sum::<f64>()
+        / interior.len() as f64;
+    let fastest = state
+        .iter()
+        .map(|p| Vec3::from_array(p.velocity).length())
+        .fold(0.0f32, f32::max);
+    eprintln!("interior mean density {mean}, fastest {fastest} m/s, top {top} m");
+    assert!(
+        (mean / 1000.0 - 1.0).abs() < 0.03,
+        "interior mean density {mean}"
+    );
+    assert!(fastest < 0.05, "fastest particle {fastest} m/s");
+}
+
+#[test]
+fn an_sph_dam_break_stays_in_its_tank() {
+    let scene = sph_column(8, 12, 8, 0.3, 0.08);
+    let mut cpu = CpuEngine::new(&scene);
+    let mut front = 0.0f32;
+    for _ in 0..10 {
+        cpu.step(250).unwrap();
+        let state = cpu.state();
+        assert!(
+            state.iter().all(|p| p.position[0] <= 0.3 + 1e-3) && inside_box(state, 1e-3),
+            "a particle left the tank"
+        );
+        front = state.iter().map(|p| p.position[0]).fold(front, f32::max);
+    }
+    eprintln!("front reached {front} m");
+    // The column collapses: its front runs out well past the column's 0.08 m.
+    assert!(front > 0.2, "the front reached only {front} m");
+}
