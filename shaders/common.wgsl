@@ -152,6 +152,24 @@ fn particle_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
 }
 
+// [interaction]'s constants (layout::InteractionParams).
+struct InteractionParams {
+    range: f32,
+    range2: f32,
+    cell_scale: f32,
+    // 0: soft_sphere; 1: sph.
+    kind: u32,
+    stiffness: f32,
+    damping: f32,
+    rest_density: f32,
+    viscosity: f32,
+    negative_pressure: u32,
+    density_coeff: f32,
+    grad_coeff: f32,
+    lap_coeff: f32,
+    slots: u32,
+}
+
 // rk45's controller (layout::Control).
 struct Control {
     h: f32,

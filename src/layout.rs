@@ -328,6 +328,8 @@ pub struct InteractionParams<T = f32> {
     pub grad_coeff: T,
     /// 45 / (pi h^6): lap W = this (h - d).
     pub lap_coeff: T,
+    /// Slots of the hash table (`grid::table_size`, a power of two).
+    pub slots: u32,
 }
 
 impl<T> InteractionParams<T> {
@@ -351,6 +353,7 @@ impl<T: Real> CastReal for InteractionParams<T> {
             density_coeff: c(self.density_coeff),
             grad_coeff: c(self.grad_coeff),
             lap_coeff: c(self.lap_coeff),
+            slots: self.slots,
         }
     }
 }

@@ -210,6 +210,13 @@ pub enum Pass {
     BuildGrid,
     /// `sph`: every particle's density and pressure, before the force pass.
     SphDensity,
+    /// The GPU kernels of `BuildGrid` (`shaders/grid/build_grid.wgsl`): cursors to zero,
+    /// cells and counts, the prefix sum, the scatter, each slot sorted by id.
+    GridClear,
+    GridCount,
+    GridScan,
+    GridScatter,
+    GridSort,
     /// Friction, then cancelling the pressing force, for particles touching a plane.
     ApplyPlaneContact,
     /// The force the last step stored (verlet): forces = base's stored force, in place of
@@ -301,6 +308,8 @@ pub enum Buffer {
     GridIds,
     /// `sph`: each particle's density and pressure (vec2).
     Density,
+    /// The GPU grid build's per-slot counters (atomic), table size entries.
+    GridCursor,
 }
 
 impl Buffer {
@@ -329,7 +338,7 @@ impl Buffer {
             Buffer::Control => size_of::<layout::Control>(),
             Buffer::Interaction => size_of::<layout::InteractionParams>(),
             Buffer::GridCells => size_of::<[i32; 4]>(),
-            Buffer::GridStarts | Buffer::GridIds => size_of::<u32>(),
+            Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
         }) as u64
     }
@@ -345,6 +354,9 @@ impl Buffer {
             Buffer::GridCells | Buffer::GridIds | Buffer::Density => counts.particles,
             Buffer::GridStarts => {
                 crate::engine::cpu::grid::table_size(counts.particles as usize) as u64 + 1
+            }
+            Buffer::GridCursor => {
+                crate::engine::cpu::grid::table_size(counts.particles as usize) as u64
             }
             Buffer::Stages => crate::scene::RK45_STAGES as u64 * counts.particles,
             Buffer::Particles
@@ -389,6 +401,7 @@ impl Buffer {
             Buffer::GridStarts => "grid_starts",
             Buffer::GridIds => "grid_ids",
             Buffer::Density => "density",
+            Buffer::GridCursor => "grid_cursor",
         }
     }
 }
@@ -500,9 +513,15 @@ impl Pass {
                 | Buffer::Stages
                 | Buffer::Control,
             ) => Access::ReadWrite,
-            (Pass::BuildGrid, Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds) => {
-                Access::ReadWrite
-            }
+            (
+                Pass::BuildGrid
+                | Pass::GridClear
+                | Pass::GridCount
+                | Pass::GridScan
+                | Pass::GridScatter
+                | Pass::GridSort,
+                Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor,
+            ) => Access::ReadWrite,
             (Pass::SphDensity, Buffer::Density) => Access::ReadWrite,
             (
                 _,
@@ -516,6 +535,7 @@ impl Pass {
                 | Buffer::GridIds
                 | Buffer::Density,
             ) => Access::Read,
+            (_, Buffer::GridCursor) => Access::ReadWrite,
         }
     }
 
@@ -530,6 +550,11 @@ impl Pass {
             Pass::AccumulateInteraction => "accumulate_interaction",
             Pass::BuildGrid => "build_grid",
             Pass::SphDensity => "sph_density",
+            Pass::GridClear => "grid_clear",
+            Pass::GridCount => "grid_count",
+            Pass::GridScan => "grid_scan",
+            Pass::GridScatter => "grid_scatter",
+            Pass::GridSort => "grid_sort",
             Pass::ApplyPlaneContact => "apply_plane_contact",
             Pass::LoadForces => "load_forces",
             Pass::StoreForces => "store_forces",
@@ -568,6 +593,12 @@ impl Pass {
             | Pass::CgSolveSmall => "implicit_euler",
             Pass::LoadForces | Pass::StoreForces => "stored_force",
             Pass::Rk45Control | Pass::Rk45Finish { .. } => "rk45",
+            Pass::BuildGrid
+            | Pass::GridClear
+            | Pass::GridCount
+            | Pass::GridScan
+            | Pass::GridScatter
+            | Pass::GridSort => "build_grid",
             Pass::Fused(_) => "fused",
             other => other.name(),
         }
@@ -604,7 +635,24 @@ impl Pass {
                 | Pass::CgFinish
                 | Pass::CgSolveSmall
                 | Pass::Rk45Control
+                | Pass::GridScan
         )
+    }
+
+    /// A dispatch over the grid's hash slots rather than over the particles.
+    pub fn over_slots(self) -> bool {
+        matches!(self, Pass::GridClear | Pass::GridSort)
+    }
+
+    /// The kernels `BuildGrid` runs on the GPU.
+    pub fn grid_kernels() -> [Pass; 5] {
+        [
+            Pass::GridClear,
+            Pass::GridCount,
+            Pass::GridScan,
+            Pass::GridScatter,
+            Pass::GridSort,
+        ]
     }
 
     /// The WGSL entry point.
@@ -654,7 +702,20 @@ impl Pass {
                 GridCells,
                 GridStarts,
                 GridIds,
+                GridCursor,
             ],
+            Pass::GridClear => &[Interaction, GridCursor],
+            Pass::GridCount => &[Params, Particles, Interaction, GridCells, GridCursor],
+            Pass::GridScan => &[Params, Interaction, GridStarts, GridCursor],
+            Pass::GridScatter => &[
+                Params,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+                GridCursor,
+            ],
+            Pass::GridSort => &[Interaction, GridStarts, GridIds],
             Pass::SphDensity => &[
                 Params,
                 Particles,
@@ -964,6 +1025,7 @@ impl Plan {
                     self.solver.cg_max_iterations,
                     self.particle_count,
                 )),
+                Pass::BuildGrid => out.extend(Pass::grid_kernels()),
                 other => out.push(other),
             }
         }

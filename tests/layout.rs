@@ -212,6 +212,21 @@ fn rust_structs() -> Vec<RustStruct> {
             pad1,
             pad2
         }),
+        rust_struct!(InteractionParams {
+            range,
+            range2,
+            cell_scale,
+            kind,
+            stiffness,
+            damping,
+            rest_density,
+            viscosity,
+            negative_pressure,
+            density_coeff,
+            grad_coeff,
+            lap_coeff,
+            slots
+        }),
     ]
 }
 
@@ -474,7 +489,11 @@ fn everything_declared() -> String {
     let mut declared = BTreeMap::new();
     for f in FILES {
         for (b, access) in f.uses {
-            declared.insert(*b, *access);
+            // The widest access any file needs.
+            let e = declared.entry(*b).or_insert(*access);
+            if *access == Access::ReadWrite {
+                *e = Access::ReadWrite;
+            }
         }
     }
     declared.insert(Buffer::Params, Pass::ClearForces.access(Buffer::Params));
@@ -499,6 +518,11 @@ fn everything_declared() -> String {
             Buffer::Solve => "SolveState",
             Buffer::Stages => "array<State>",
             Buffer::Control => "Control",
+            Buffer::Interaction => "InteractionParams",
+            Buffer::GridCells => "array<vec4<i32>>",
+            Buffer::GridStarts | Buffer::GridIds => "array<u32>",
+            Buffer::GridCursor => "array<atomic<u32>>",
+            Buffer::Density => "array<vec2<f32>>",
         };
         let _ = writeln!(
             out,
@@ -533,8 +557,19 @@ fn every_shader_validates() {
             }
             continue;
         }
-        let source = if file == shared {
+        let cells = &files
+            .iter()
+            .find(|(file, _, _)| file == "grid/grid_cells.wgsl")
+            .expect("the grid cell file")
+            .2;
+        let source = if file == shared || file == "grid/grid_cells.wgsl" {
             compose(&format!("{header}\n{text}"))
+        } else if file.starts_with("grid/")
+            || file.ends_with("interaction.wgsl")
+            || file.ends_with("sph_density.wgsl")
+        {
+            // They build on the cell and slot functions.
+            compose(&format!("{header}\n{cells}\n{text}"))
         } else if file == "integrators/rk45.wgsl" {
             // Its stage functions and constants are generated after it.
             compose(&format!(
@@ -655,6 +690,29 @@ fn scenes() -> Vec<(String, Scene)> {
         .build()
         .expect("large scene builds");
     out.push(("large implicit_euler".into(), large));
+    for (kind, interaction) in [
+        (
+            "soft_sphere",
+            motes::scene::Interaction::soft_sphere(0.05, 100.0, 0.1),
+        ),
+        (
+            "sph",
+            motes::scene::Interaction::sph(0.05, 1000.0, 100.0, 0.1),
+        ),
+    ] {
+        for integrator in Integrator::ALL {
+            let scene = Scene::builder()
+                .particle(ParticleInit::new(Vec3::new(0.0, 1.0, 0.0), 1.0))
+                .particle(ParticleInit::new(Vec3::new(0.02, 1.0, 0.0), 1.0))
+                .gravity(Vec3::new(0.0, -9.81, 0.0))
+                .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+                .interaction(interaction)
+                .integrator(integrator)
+                .build()
+                .expect("interaction scene builds");
+            out.push((format!("{kind} {}", integrator.name()), scene));
+        }
+    }
     out
 }
 

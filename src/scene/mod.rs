@@ -683,6 +683,7 @@ impl Scene {
             density_coeff: (315.0 / (64.0 * pi * h.powi(9))) as f32,
             grad_coeff: (45.0 / (pi * h.powi(6))) as f32,
             lap_coeff: (45.0 / (pi * h.powi(6))) as f32,
+            slots: crate::engine::cpu::grid::table_size(self.particles.len()) as u32,
             ..Default::default()
         };
         match i.law {

@@ -201,6 +201,16 @@ impl<T: Real> CpuEngine<T> {
             Pass::BuildGrid => {
                 self.grid = interaction::build_grid(&self.interaction, &self.particles);
             }
+            // The GPU's kernels of the grid build; the CPU builds it whole.
+            Pass::GridClear
+            | Pass::GridCount
+            | Pass::GridScan
+            | Pass::GridScatter
+            | Pass::GridSort => {
+                return Err(Error::Gpu(format!(
+                    "{pass} is a GPU kernel of build_grid; run build_grid"
+                )))
+            }
             Pass::SphDensity => interaction::sph_density(
                 &self.interaction,
                 &self.grid,

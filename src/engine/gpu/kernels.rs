@@ -65,6 +65,46 @@ pub const FILES: &[ShaderFile] = &[
         ]
     ),
     file!(
+        "grid_cells",
+        "grid/grid_cells.wgsl",
+        &[(Buffer::Interaction, Read)]
+    ),
+    file!(
+        "build_grid",
+        "grid/build_grid.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::Interaction, Read),
+            (Buffer::GridCells, ReadWrite),
+            (Buffer::GridStarts, ReadWrite),
+            (Buffer::GridIds, ReadWrite),
+            (Buffer::GridCursor, ReadWrite)
+        ]
+    ),
+    file!(
+        "accumulate_interaction",
+        "terms/accumulate_interaction.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::Interaction, Read),
+            (Buffer::GridCells, Read),
+            (Buffer::GridStarts, Read),
+            (Buffer::GridIds, Read),
+            (Buffer::Density, Read)
+        ]
+    ),
+    file!(
+        "sph_density",
+        "terms/sph_density.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::Interaction, Read),
+            (Buffer::GridCells, Read),
+            (Buffer::GridStarts, Read),
+            (Buffer::GridIds, Read)
+        ]
+    ),
+    file!(
         "plane_support",
         "collide/plane_support.wgsl",
         &[(Buffer::Planes, Read)]
@@ -147,6 +187,9 @@ fn files_of(pass: Pass) -> Vec<&'static str> {
         Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
         Pass::ApplyPlaneContact => vec!["plane_support", "apply_plane_contact"],
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
+        Pass::AccumulateInteraction => vec!["grid_cells", "accumulate_interaction"],
+        Pass::SphDensity => vec!["grid_cells", "sph_density"],
+        p if p.shader() == "build_grid" => vec!["grid_cells", "build_grid"],
         Pass::SolveImplicit => vec![],
         p if p.shader() == "implicit_euler" => vec!["implicit_euler"],
         p => vec![p.shader()],
@@ -180,6 +223,7 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Interaction => "InteractionParams",
         Buffer::GridCells => "array<vec4<i32>>",
         Buffer::GridStarts | Buffer::GridIds => "array<u32>",
+        Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
     }
 }
@@ -269,6 +313,7 @@ fn term_call(pass: Pass) -> &'static str {
         Pass::AccumulateAttractors => "attractor_force(p, f)",
         Pass::AccumulateDrag => "drag_force(p, f)",
         Pass::AccumulateSprings => "spring_force(i, p, f)",
+        Pass::AccumulateInteraction => "interaction_force(i, p, f)",
         Pass::ApplyPlaneContact => "contact_force(p, f)",
         other => unreachable!("{other} is not a force term"),
     }
@@ -303,7 +348,9 @@ fn entry_point(pass: Pass) -> Option<String> {
         | Pass::AccumulateAttractors
         | Pass::AccumulateDrag
         | Pass::AccumulateSprings
+        | Pass::AccumulateInteraction
         | Pass::ApplyPlaneContact => kernel(&name, &term(pass)),
+        Pass::SphDensity => kernel(&name, "    density[i] = density_of(i, particles[i]);\n"),
         Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve)),
         Pass::Integrate(stage) => {
             let force = if stage.integrator == Integrator::ImplicitEuler {

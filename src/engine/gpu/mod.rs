@@ -65,6 +65,8 @@ pub struct GpuEngine {
     /// Which particle buffer holds the current state.
     current: usize,
     step_stride: u64,
+    /// The grid's hash slots (`[interaction]`), for the dispatches over them.
+    slots: u32,
     step: u64,
 }
 
@@ -76,13 +78,6 @@ impl GpuEngine {
 
     /// [`GpuEngine::new`] with the passes grouped into `kernels`.
     pub fn with_kernels(ctx: &GpuContext, scene: &Scene, kernels: Kernels) -> Result<GpuEngine> {
-        if scene.interaction.is_some() {
-            // Work in progress (issue 11): the grid build and the pair forces run on the CPU
-            // engine only so far.
-            return Err(crate::error::Error::Gpu(
-                "[interaction] runs on the CPU engine only so far (--backend cpu)".into(),
-            ));
-        }
         let plan = Plan::for_scene(scene).with_kernels(kernels);
         check_limits(&ctx.limits, &ctx.describe(), &plan, &Counts::of(scene))?;
         let device = &ctx.device;
@@ -139,9 +134,11 @@ impl GpuEngine {
                     bytemuck::bytes_of(&scene.interaction_params().unwrap_or_default()),
                     storage,
                 ),
-                Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds | Buffer::Density => {
-                    init(&zeros(), storage)
-                }
+                Buffer::GridCells
+                | Buffer::GridStarts
+                | Buffer::GridIds
+                | Buffer::Density
+                | Buffer::GridCursor => init(&zeros(), storage),
                 Buffer::StepIndex => {
                     let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
                     for k in 0..STEPS_PER_SUBMIT {
@@ -285,6 +282,7 @@ impl GpuEngine {
             attempts_seen: 0,
             current: 0,
             step_stride,
+            slots: crate::engine::cpu::grid::table_size(n) as u32,
             step: 0,
         })
     }
@@ -324,6 +322,8 @@ impl GpuEngine {
     ) {
         let (x, y) = if p.pass.single_workgroup() {
             (1, 1)
+        } else if p.pass.over_slots() {
+            crate::plan::dispatch_groups(self.slots)
         } else {
             self.plan.workgroups()
         };
@@ -718,6 +718,7 @@ impl GpuEngine {
             Pass::SolveImplicit => {
                 Pass::solve_kernels(self.plan.solver.cg_max_iterations, self.plan.particle_count)
             }
+            Pass::BuildGrid => Pass::grid_kernels().to_vec(),
             other => vec![other],
         };
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
