@@ -1011,10 +1011,10 @@ impl Plan {
 
     /// The GPU's dispatches of the prologue ([`Plan::prologue`]), grouped as the step's are.
     pub fn prologue_dispatches(&self) -> Vec<Pass> {
-        match self.kernels {
+        self.expand(match self.kernels {
             Kernels::PerPass => self.prologue.clone(),
             Kernels::Fused => fuse(&self.prologue),
-        }
+        })
     }
 
     fn expand(&self, passes: Vec<Pass>) -> Vec<Pass> {

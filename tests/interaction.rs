@@ -418,3 +418,123 @@ fn an_sph_dam_break_stays_in_its_tank() {
     // The column collapses: its front runs out well past the column's 0.08 m.
     assert!(front > 0.2, "the front reached only {front} m");
 }
+
+/// The GPU's grid (cells, slot starts, ids) is the CPU's, integer for integer, on clouds with
+/// the edge cases: boundaries, one cell, negative and far coordinates.
+#[test]
+fn gpu_grid_is_the_cpu_grid() {
+    let Some(ctx) = common::gpu_context() else {
+        return;
+    };
+    let h = 0.05f32;
+    let w = 1.0 / motes::engine::cpu::grid::cell_scale(h);
+    let mut cases: Vec<(&str, Vec<ParticleInit>)> = vec![
+        ("cloud", cloud(3000, 0.6, 1.0, 51)),
+        ("one cell", cloud(200, 0.01, 0.0, 52)),
+    ];
+    let mut boundaries = Vec::new();
+    for i in -5..5 {
+        for j in -5..5 {
+            boundaries.push(ParticleInit::new(
+                Vec3::new(i as f32 * w, j as f32 * w, 0.5 * h),
+                0.01,
+            ));
+        }
+    }
+    cases.push(("boundaries", boundaries));
+    let far: Vec<ParticleInit> = cloud(1000, 0.5, 0.0, 53)
+        .into_iter()
+        .map(|mut p| {
+            p.position += Vec3::new(-800.0, 700.0, -600.0);
+            p
+        })
+        .collect();
+    cases.push(("far and negative", far));
+    for (name, particles) in cases {
+        let mut b = Scene::builder().interaction(Interaction::soft_sphere(h, 100.0, 0.0));
+        for p in particles {
+            b = b.particle(p);
+        }
+        let scene = b.build().unwrap();
+        let mut cpu = CpuEngine::new(&scene);
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        let mut gpu = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+        gpu.run_pass(Pass::BuildGrid).unwrap();
+        let grid = cpu.grid();
+        let cells: Vec<[i32; 4]> = gpu.read(motes::plan::Buffer::GridCells).unwrap();
+        let starts: Vec<u32> = gpu.read(motes::plan::Buffer::GridStarts).unwrap();
+        let ids: Vec<u32> = gpu.read(motes::plan::Buffer::GridIds).unwrap();
+        let cells: Vec<[i32; 3]> = cells.iter().map(|c| [c[0], c[1], c[2]]).collect();
+        assert_eq!(cells, grid.cells, "{name}: cells");
+        assert_eq!(starts, grid.starts, "{name}: slot starts");
+        assert_eq!(ids, grid.ids, "{name}: ids");
+    }
+}
+
+/// Soft spheres and sph in a box, under every integrator, fused and per pass: lockstep
+/// parity from the start and mid-run, and two GPU runs bit-identical.
+#[test]
+fn gpu_interaction_parity_and_determinism() {
+    let Some(ctx) = common::gpu_context() else {
+        return;
+    };
+    let mut soft = boxed(
+        Scene::builder()
+            .dt(2e-4)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .interaction(Interaction::soft_sphere(0.04, 2000.0, 0.3)),
+    );
+    for p in cloud(500, 0.3, 1.0, 61) {
+        soft = soft.particle(p);
+    }
+    let soft = soft.build().unwrap();
+    let sph = sph_column(6, 8, 6, 0.15, 0.06);
+    for (name, scene) in [("soft_sphere", soft), ("sph", sph)] {
+        for integrator in Integrator::ALL {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            // rk45 at the default 1e-6 takes steps of microseconds through the contacts.
+            scene.tolerance = motes::scene::Tolerance {
+                rtol: 1e-4,
+                atol: 1e-6,
+            };
+            let mut reference = CpuEngine::new(&scene);
+            for from in [0u64, 300] {
+                reference.step(from - reference.steps_done()).unwrap();
+                for kernels in [motes::plan::Kernels::Fused, motes::plan::Kernels::PerPass] {
+                    let mut cpu = CpuEngine::new(&scene);
+                    cpu.set_particles(reference.state()).unwrap();
+                    let report = motes::study::parity::run_from(
+                        &ctx,
+                        &scene,
+                        from,
+                        cpu,
+                        10,
+                        motes::study::parity::POLICY,
+                        kernels,
+                    )
+                    .unwrap();
+                    assert!(
+                        report.passed(),
+                        "{name} {} {}: {report}",
+                        integrator.name(),
+                        kernels.name()
+                    );
+                }
+            }
+            let run = || {
+                let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+                g.step(50).unwrap();
+                g.particles().unwrap()
+            };
+            let (a, b) = (run(), run());
+            assert!(
+                a.iter().zip(&b).all(|(x, y)| x.position.map(f32::to_bits)
+                    == y.position.map(f32::to_bits)
+                    && x.velocity.map(f32::to_bits) == y.velocity.map(f32::to_bits)),
+                "{name} {}: two GPU runs differ",
+                integrator.name()
+            );
+        }
+    }
+}

@@ -43,6 +43,7 @@ pub struct ForceScale<'a> {
     offsets: Vec<u32>,
     entries: Vec<SpringEntry>,
     planes: Vec<Plane>,
+    interaction: Option<crate::layout::InteractionParams>,
 }
 
 impl<'a> ForceScale<'a> {
@@ -53,11 +54,13 @@ impl<'a> ForceScale<'a> {
             offsets,
             entries,
             planes: scene.layout_planes(),
+            interaction: scene.interaction_params(),
         }
     }
 
     pub fn of(&self, state: &[Particle]) -> Vec<f32> {
         let scene = self.scene;
+        let pairs = self.interaction.map(|ip| pair_scales(&ip, state));
         state
             .iter()
             .enumerate()
@@ -83,6 +86,9 @@ impl<'a> ForceScale<'a> {
                     s += e.ks * (len + e.rest_length)
                         + e.kd * (v - Vec3::from_array(o.velocity)).length();
                 }
+                if let Some(pairs) = &pairs {
+                    s += pairs[i];
+                }
                 // Cancelling the pressing force and friction re-add up to (1 + k_f) times it per
                 // plane touched.
                 let touching: f32 = self
@@ -95,6 +101,52 @@ impl<'a> ForceScale<'a> {
             })
             .collect()
     }
+}
+
+/// Each particle's sum over its neighbours of the magnitudes of its pair-force terms:
+/// k (h + d) + c |v_i - v_j| for soft spheres; for sph the pressure term's magnitude and the
+/// viscous term's, each times (1 + the neighbour count), since the densities they divide by
+/// are themselves sums over the neighbours, rounded once per term.
+fn pair_scales(ip: &crate::layout::InteractionParams, state: &[Particle]) -> Vec<f32> {
+    use crate::engine::cpu::{grid::distance2, interaction};
+    let grid = interaction::build_grid(ip, state);
+    let density: Vec<[f32; 2]> = if ip.kind == crate::layout::InteractionParams::<f32>::SPH {
+        (0..state.len())
+            .map(|i| interaction::density_of(ip, &grid, state, i))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    (0..state.len())
+        .map(|i| {
+            let (mut s, mut count) = (0.0f32, 0u32);
+            let me = &state[i];
+            grid.for_each_candidate(i, |j| {
+                let o = &state[j];
+                let d2 = distance2(me.position, o.position);
+                if !(d2 > 0.0 && d2 < ip.range2) {
+                    return;
+                }
+                count += 1;
+                let d = d2.sqrt();
+                let dv = Vec3::from_array(me.velocity).distance(Vec3::from_array(o.velocity));
+                if ip.kind == crate::layout::InteractionParams::<f32>::SPH {
+                    let (di, dj) = (density[i], density[j]);
+                    let mm = me.mass * o.mass;
+                    let rr = di[0] * dj[0];
+                    let q = ip.range - d;
+                    s += mm * (di[1].abs() + dj[1].abs()) / (2.0 * rr) * ip.grad_coeff * q * q
+                        + ip.viscosity * mm / rr * ip.lap_coeff * q * dv;
+                } else {
+                    s += ip.stiffness * (ip.range + d) + ip.damping * dv;
+                }
+            });
+            if ip.kind == crate::layout::InteractionParams::<f32>::SPH {
+                s *= 1.0 + count as f32;
+            }
+            s
+        })
+        .collect()
 }
 
 /// Where the comparison came closest to (or beyond) its tolerance.
