@@ -97,8 +97,8 @@ fn momentum(p: &[Particle]) -> ([f64; 3], f64) {
     let mut total = [0.0f64; 3];
     let mut scale = 0.0;
     for q in p {
-        for k in 0..3 {
-            total[k] += q.mass as f64 * q.velocity[k] as f64;
+        for (t, v) in total.iter_mut().zip(q.velocity) {
+            *t += q.mass as f64 * v as f64;
         }
         scale += q.mass as f64 * Vec3::from_array(q.velocity).length() as f64;
     }
