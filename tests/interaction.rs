@@ -538,3 +538,39 @@ fn gpu_interaction_parity_and_determinism() {
         }
     }
 }
+
+/// The advisor counts soft-sphere contacts: omega = sqrt(2 Z k / m) with Z = 12 on the
+/// lightest particle, damped at (c / k) omega^2, and symplectic Euler's limit for it.
+#[test]
+fn the_advisor_counts_contacts() {
+    let (m, k, c) = (0.004f32, 4000.0f32, 1.0f32);
+    let scene = Scene::builder()
+        .dt(1e-3)
+        .integrator(Integrator::SymplecticEuler)
+        .particle(ParticleInit::new(Vec3::ZERO, m))
+        .particle(ParticleInit::new(Vec3::X, 2.0 * m))
+        .interaction(Interaction::soft_sphere(0.02, k, c))
+        .build()
+        .unwrap();
+    let advice = motes::study::stability::advise(&scene);
+    let omega = (2.0 * 12.0 * k as f64 / m as f64).sqrt();
+    let (o, rate) = advice.contact.unwrap();
+    assert!((o - omega).abs() <= 1e-12 * omega, "{o} against {omega}");
+    assert!((rate - c as f64 / k as f64 * omega * omega).abs() <= 1e-9 * rate);
+    let want = (-rate + (rate * rate + 4.0 * omega * omega).sqrt()) / (omega * omega);
+    for integrator in [Integrator::SymplecticEuler, Integrator::ImplicitEuler] {
+        match advice.limit(integrator) {
+            motes::study::stability::Limit::Dt(h) => {
+                assert!(
+                    (h - want).abs() <= 1e-12 * want,
+                    "{}: {h} against {want}",
+                    integrator.name()
+                )
+            }
+            other => panic!("{}: {other:?}", integrator.name()),
+        }
+    }
+    assert!(advice
+        .warning(&scene, 1)
+        .is_some_and(|w| w.contains("soft-sphere")));
+}

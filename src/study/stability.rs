@@ -125,6 +125,34 @@ pub struct Advice {
     /// The distinct rates (omega, c_high, c_low) of the free particles: the 3 x 3 block bound on
     /// the frequency, and bounds above and below on the damping of an oscillation at it.
     rates: Vec<(f64, f64, f64)>,
+    /// `soft_sphere` contact: (omega, damping rate) of the stiffest contact mode, taken
+    /// explicitly by every integrator ([`contact_rate`]).
+    pub contact: Option<(f64, f64)>,
+}
+
+/// The contacts a soft sphere is assumed to have at once: the kissing number of equal spheres.
+pub const MAX_CONTACTS: f64 = 12.0;
+
+/// The stiffest contact mode of `[interaction] kind = "soft_sphere"`: a contact is a spring k
+/// with a dashpot c between two particles, so with up to [`MAX_CONTACTS`] at once on the
+/// lightest particle m the frequency is at most omega = sqrt(2 Z k / m) (the same Gershgorin
+/// bound as the springs'), and that mode's damping rate is (c / k) omega^2.
+pub fn contact_rate(scene: &Scene) -> Option<(f64, f64)> {
+    let i = scene.interaction?;
+    let crate::scene::InteractionLaw::SoftSphere { stiffness, damping } = i.law else {
+        return None;
+    };
+    let m = scene
+        .particles
+        .iter()
+        .filter(|p| !p.pinned)
+        .map(|p| p.mass as f64)
+        .fold(f64::INFINITY, f64::min);
+    if !m.is_finite() {
+        return None;
+    }
+    let omega = (2.0 * MAX_CONTACTS * stiffness as f64 / m).sqrt();
+    Some((omega, damping as f64 / stiffness as f64 * omega * omega))
 }
 
 /// The advisor for `scene` (no stepping).
@@ -262,11 +290,16 @@ pub fn advise(scene: &Scene) -> Advice {
         .map(|(o, c, l)| (f64::from_bits(o), f64::from_bits(c), f64::from_bits(l)))
         .collect();
     rates.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let contact = contact_rate(scene);
+    if let Some((omega, c)) = contact {
+        rates.push((omega, c, c));
+    }
     Advice {
         stiffest,
         drag_rate,
         attractors,
         rates,
+        contact,
     }
 }
 
@@ -414,8 +447,19 @@ impl Advice {
                 .iter()
                 .map(|a| a.omega.map_or(0.0, |o| o * o))
                 .sum();
-            return if omega2 > 0.0 {
-                Limit::Dt(2.0 / omega2.sqrt())
+            // So do the soft-sphere contacts.
+            let contact = self
+                .contact
+                .and_then(|(o, c)| rate_limit(Integrator::SymplecticEuler, o, c))
+                .unwrap_or(f64::INFINITY);
+            let attract = if omega2 > 0.0 {
+                2.0 / omega2.sqrt()
+            } else {
+                f64::INFINITY
+            };
+            let h = contact.min(attract);
+            return if h.is_finite() {
+                Limit::Dt(h)
             } else {
                 Limit::Unconditional
             };
@@ -514,9 +558,15 @@ impl Advice {
                 s.omega,
                 h * s.omega
             ),
-            None => match self.drag_rate {
-                Some(r) => format!("drag rate k_d / m = {r:.4} 1/s, h k_d / m = {:.3}", h * r),
-                None => "nothing stiff".into(),
+            None => match (self.contact, self.drag_rate) {
+                (Some((o, _)), _) => format!(
+                    "soft-sphere contacts ([interaction]): omega <= {o:.4} rad/s with {MAX_CONTACTS} contacts on the lightest particle, h omega = {:.3}",
+                    h * o
+                ),
+                (None, Some(r)) => {
+                    format!("drag rate k_d / m = {r:.4} 1/s, h k_d / m = {:.3}", h * r)
+                }
+                (None, None) => "nothing stiff".into(),
             },
         }
     }
@@ -547,6 +597,12 @@ impl Advice {
                 s.damping
             )),
             None => out.push_str("    stiffest: no springs or attractors\n"),
+        }
+        if let Some((o, c)) = self.contact {
+            out.push_str(&format!(
+                "    soft-sphere contacts: omega <= {o:.4} rad/s with {MAX_CONTACTS} contacts on the lightest particle (h omega = {:.4}), damping rate {c:.4} 1/s\n",
+                h * o
+            ));
         }
         if let Some(r) = self.drag_rate {
             out.push_str(&format!(
