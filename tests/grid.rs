@@ -2,7 +2,9 @@
 //! several densities, particles exactly on cell boundaries, tables small enough that most
 //! cells share a slot, negative and far-from-origin coordinates, everything in one cell.
 
-use motes::engine::cpu::grid::{brute_force, cell_of, cell_scale, slot_of, table_size, Grid};
+use motes::engine::cpu::grid::{
+    brute_force, cell_of, cell_scale, slot_of, table_size, Grid, BLOCK_SLOTS,
+};
 use motes::scene::file::SplitMix64;
 
 fn cloud(n: usize, lo: f32, hi: f32, seed: u64) -> Vec<[f32; 3]> {
@@ -74,9 +76,10 @@ fn particles_on_cell_boundaries() {
 
 #[test]
 fn hash_collisions_in_a_small_table() {
-    // 40 particles spread over 40 m with h = 0.5: the table has 128 slots for ~10^5 occupied
-    // and neighbouring cells, so most of the 27 cells around a particle share slots with
-    // others; pairs come from clusters of 4 placed within h.
+    // 40 particles spread over 40 m with h = 0.5: the table is one block of 512 slots for
+    // ~10^5 occupied and neighbouring cells, so every block lands on the same slots and most
+    // of the 27 cells around a particle share slots with others; pairs come from clusters of
+    // 4 placed within h.
     let mut x = Vec::new();
     let mut rng = SplitMix64(7);
     for _ in 0..10 {
@@ -102,21 +105,25 @@ fn hash_collisions_in_a_small_table() {
     let cells: std::collections::HashSet<[i32; 3]> = x.iter().map(|&p| cell_of(p, scale)).collect();
     let pairs = same_pairs("collisions", &x, 0.5);
     assert!(pairs >= 10, "{pairs}");
-    // Every particle's 27 cells land in a 128-slot table: collisions between neighbourhoods
+    // Every particle's 27 cells land in a 512-slot table: collisions between neighbourhoods
     // are certain; check the table really is that small.
-    assert_eq!(size, 128);
+    assert_eq!(size as usize, BLOCK_SLOTS);
     assert!(slots.len() <= cells.len());
     // Two distinct cells in one slot: the grid must still find every pair exactly.
     let mut crowded = x.clone();
     let mask = size - 1;
     let target = slot_of(cell_of(x[0], scale), mask);
     let mut found = 0;
-    for a in -200..200 {
-        let p = [a as f32 / scale + 0.25, 3.0, -2.0];
-        if slot_of(cell_of(p, scale), mask) == target && cell_of(p, scale) != cell_of(x[0], scale) {
-            crowded.push(p);
-            crowded.push([p[0] + 0.1, p[1], p[2]]);
-            found += 1;
+    // Cells a whole number of cells from the first particle's, along x and y.
+    for a in -40..40 {
+        for b in -40..40 {
+            let p = [x[0][0] + a as f32 / scale, x[0][1] + b as f32 / scale, x[0][2]];
+            let c = cell_of(p, scale);
+            if slot_of(c, mask) == target && c != cell_of(x[0], scale) && found < 64 {
+                crowded.push(p);
+                crowded.push([p[0] + 0.1, p[1], p[2]]);
+                found += 1;
+            }
         }
     }
     assert!(found > 0, "no cell shares the first particle's slot");

@@ -44,10 +44,17 @@ pub fn cell_scale(h: f32) -> f32 {
     (1.0 / (h as f64 * (1.0 + CELL_MARGIN))) as f32
 }
 
-/// Slots in the hash table for `n` particles: the power of two at or above 2n (at least 2),
-/// so a slot is the hash masked.
+/// Cells per block edge, as a power of two: a block of 8 x 8 x 8 cells takes 512 consecutive
+/// slots (see [`slot_of`]; shaders/grid/grid_cells.wgsl has the same constants).
+pub const BLOCK_BITS: u32 = 3;
+
+/// Slots per block: 8^3.
+pub const BLOCK_SLOTS: usize = 1 << (3 * BLOCK_BITS);
+
+/// Slots in the hash table for `n` particles: the power of two at or above 2n, and at least
+/// one block, so a slot is the hash masked.
 pub fn table_size(n: usize) -> usize {
-    (2 * n).max(2).next_power_of_two()
+    (2 * n).max(BLOCK_SLOTS).next_power_of_two()
 }
 
 /// The cell of a position: floor(x s) per axis. `as` saturates out-of-range values, as
@@ -60,16 +67,27 @@ pub fn cell_of(x: [f32; 3], scale: f32) -> [i32; 3] {
     ]
 }
 
-/// The slot of a cell in a table of `mask + 1` slots.
+/// The slot of a cell in a table of `mask + 1` slots. The cell's block (its coordinates
+/// shifted right by [`BLOCK_BITS`], an arithmetic shift, so negative cells floor too) is
+/// hashed with the primes; the cell's place in its block (x fastest) is the low nine bits. A
+/// block's 512 cells so take 512 consecutive slots, a particle's 27 neighbour cells fall in
+/// one to eight blocks (two on average), and particles in slot order are near each other in space: a force pass
+/// that walks them in that order finds its neighbours' data in cache (with a plain hash of
+/// the cells each of the 27 cells is a random slot, and at 10^6 particles every lookup a
+/// miss). Blocks still hash, so a scene of any shape fills the table evenly.
 pub fn slot_of(c: [i32; 3], mask: u32) -> u32 {
-    ((c[0] as u32).wrapping_mul(HASH_PRIMES[0])
-        ^ (c[1] as u32).wrapping_mul(HASH_PRIMES[1])
-        ^ (c[2] as u32).wrapping_mul(HASH_PRIMES[2]))
-        & mask
+    let b = [c[0] >> BLOCK_BITS, c[1] >> BLOCK_BITS, c[2] >> BLOCK_BITS];
+    let low = (1 << BLOCK_BITS) - 1;
+    let local = (c[0] & low) | ((c[1] & low) << BLOCK_BITS) | ((c[2] & low) << (2 * BLOCK_BITS));
+    let block = (b[0] as u32).wrapping_mul(HASH_PRIMES[0])
+        ^ (b[1] as u32).wrapping_mul(HASH_PRIMES[1])
+        ^ (b[2] as u32).wrapping_mul(HASH_PRIMES[2]);
+    ((block << (3 * BLOCK_BITS)) | local as u32) & mask
 }
 
 /// A built grid: every particle's cell, and the particle ids of each slot, ascending, in
-/// `ids[starts[s]..starts[s + 1]]`.
+/// `ids[starts[s]..starts[s + 1]]`. `slot_cells[k]` is the cell of particle `ids[k]`, so a
+/// walk over a slot reads its cells from consecutive memory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
     pub scale: f32,
@@ -77,6 +95,7 @@ pub struct Grid {
     pub cells: Vec<[i32; 3]>,
     pub starts: Vec<u32>,
     pub ids: Vec<u32>,
+    pub slot_cells: Vec<[i32; 3]>,
 }
 
 impl Grid {
@@ -101,12 +120,14 @@ impl Grid {
             ids[cursor[s as usize] as usize] = i as u32;
             cursor[s as usize] += 1;
         }
+        let slot_cells = ids.iter().map(|&i| cells[i as usize]).collect();
         Grid {
             scale,
             mask,
             cells,
             starts,
             ids,
+            slot_cells,
         }
     }
 
@@ -116,6 +137,13 @@ impl Grid {
     /// only (which also keeps two of the 27 cells that share a slot from visiting it twice).
     /// The caller tests the distance.
     pub fn for_each_candidate(&self, i: usize, mut f: impl FnMut(usize)) {
+        self.for_each_candidate_entry(i, |_, j| f(j));
+    }
+
+    /// [`Grid::for_each_candidate`], with each candidate's place k in slot order:
+    /// `f(k, ids[k])`.
+    #[inline(always)]
+    pub fn for_each_candidate_entry(&self, i: usize, mut f: impl FnMut(usize, usize)) {
         let c = self.cells[i];
         for o in NEIGHBOUR_OFFSETS {
             let cell = [
@@ -124,10 +152,10 @@ impl Grid {
                 c[2].wrapping_add(o[2]),
             ];
             let s = slot_of(cell, self.mask) as usize;
-            for &j in &self.ids[self.starts[s] as usize..self.starts[s + 1] as usize] {
-                let j = j as usize;
-                if j != i && self.cells[j] == cell {
-                    f(j);
+            for k in self.starts[s] as usize..self.starts[s + 1] as usize {
+                let j = self.ids[k] as usize;
+                if self.slot_cells[k] == cell && j != i {
+                    f(k, j);
                 }
             }
         }
@@ -191,8 +219,41 @@ mod tests {
     fn table_has_at_least_two_slots_per_particle() {
         for n in [0, 1, 2, 3, 1000, 1024, 1025] {
             let size = table_size(n);
-            assert!(size >= 2 * n && size.is_power_of_two(), "{n}: {size}");
+            assert!(
+                size >= 2 * n && size >= BLOCK_SLOTS && size.is_power_of_two(),
+                "{n}: {size}"
+            );
         }
+    }
+
+    #[test]
+    fn a_block_takes_consecutive_slots_and_every_cell_of_it_its_own() {
+        let mask = (table_size(100_000) - 1) as u32;
+        let e = 1 << BLOCK_BITS;
+        for base in [[0, 0, 0], [-e, 2 * e, -3 * e], [1 << 20, -(1 << 20), e]] {
+            let slots: Vec<u32> = (0..BLOCK_SLOTS as i32)
+                .map(|k| {
+                    slot_of(
+                        [
+                            base[0] + k % e,
+                            base[1] + (k / e) % e,
+                            base[2] + k / (e * e),
+                        ],
+                        mask,
+                    )
+                })
+                .collect();
+            for (k, s) in slots.iter().enumerate() {
+                assert_eq!(*s, slots[0] + k as u32, "{base:?} {k}");
+            }
+            assert_eq!(slots[0] % BLOCK_SLOTS as u32, 0);
+        }
+        // Negative cells floor into their block: -1 is the last cell of block -1.
+        assert_eq!(slot_of([-1, 0, 0], mask) % BLOCK_SLOTS as u32, e as u32 - 1);
+        assert_eq!(
+            slot_of([-1, 0, 0], mask),
+            slot_of([-e, 0, 0], mask) + e as u32 - 1
+        );
     }
 
     #[test]

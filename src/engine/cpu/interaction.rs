@@ -67,40 +67,40 @@ pub fn pair_force<T: Real>(
     i: usize,
     j: usize,
 ) -> V3<T> {
-    let (a, b, sign) = if i < j {
-        (i, j, T::ONE)
+    pair_force_of(ip, density, (i, &particles[i]), (j, &particles[j]))
+}
+
+/// [`pair_force`] of particles `i` and `j` given with their data.
+#[inline(always)]
+fn pair_force_of<T: Real>(
+    ip: &InteractionParams<T>,
+    density: &[[T; 2]],
+    (i, pi): (usize, &Particle<T>),
+    (j, pj): (usize, &Particle<T>),
+) -> V3<T> {
+    let (a, pa, b, pb, sign) = if i < j {
+        (i, pi, j, pj, T::ONE)
     } else {
-        (j, i, -T::ONE)
+        (j, pj, i, pi, -T::ONE)
     };
     let f = if ip.kind == InteractionParams::<T>::SPH {
         let da = (density[a][0], density[a][1]);
         let db = (density[b][0], density[b][1]);
-        sph(ip, &particles[a], &particles[b], da, db)
+        sph(ip, pa, pb, da, db)
     } else {
-        soft_sphere(ip, &particles[a], &particles[b])
+        soft_sphere(ip, pa, pb)
     };
     sign * f
 }
 
-/// One particle's interaction force: `f` plus every neighbour's pair force, in the grid's
-/// order.
-#[inline(always)]
-pub fn interaction_force<T: Real>(
-    ip: &InteractionParams<T>,
-    grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    i: usize,
-    f: V3<T>,
-) -> V3<T> {
-    let mut total = f;
-    grid.for_each_candidate(i, |j| {
-        total += pair_force(ip, particles, density, i, j);
-    });
-    total
+/// The particles in the grid's slot order, so a walk over a slot reads consecutive memory.
+fn in_slot_order<T: Real>(grid: &Grid, particles: &[Particle<T>]) -> Vec<Particle<T>> {
+    grid.ids.iter().map(|&i| particles[i as usize]).collect()
 }
 
-/// `accumulate_interaction`: F += each particle's pair forces.
+/// `accumulate_interaction`: F += each particle's pair forces. The particles are walked in
+/// the grid's slot order, so consecutive ones share neighbour cells and their data is in
+/// cache; each particle's sum is the same sum in any walking order.
 pub fn accumulate_interaction<T: Real>(
     ip: &InteractionParams<T>,
     grid: &Grid,
@@ -108,11 +108,15 @@ pub fn accumulate_interaction<T: Real>(
     density: &[[T; 2]],
     forces: &mut [Force<T>],
 ) {
-    for (i, f) in forces.iter_mut().enumerate() {
-        set_force(
-            f,
-            interaction_force(ip, grid, particles, density, i, force(f)),
-        );
+    let sorted = in_slot_order(grid, particles);
+    for (k, &i) in grid.ids.iter().enumerate() {
+        let i = i as usize;
+        let me = (i, &sorted[k]);
+        let mut total = force(&forces[i]);
+        grid.for_each_candidate_entry(i, |m, j| {
+            total += pair_force_of(ip, density, me, (j, &sorted[m]));
+        });
+        set_force(&mut forces[i], total);
     }
 }
 
@@ -131,10 +135,21 @@ pub fn density_of<T: Real>(
     particles: &[Particle<T>],
     i: usize,
 ) -> [T; 2] {
-    let me = &particles[i];
+    density_with(ip, grid, i, &particles[i], |_, j| &particles[j])
+}
+
+/// [`density_of`], with each candidate's data from `other(k, j)` (k its place in slot order).
+#[inline(always)]
+fn density_with<'a, T: Real + 'a>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    i: usize,
+    me: &Particle<T>,
+    other: impl Fn(usize, usize) -> &'a Particle<T>,
+) -> [T; 2] {
     let mut rho = me.mass * poly6(ip, T::ZERO);
-    grid.for_each_candidate(i, |j| {
-        let o = &particles[j];
+    grid.for_each_candidate_entry(i, |k, j| {
+        let o = other(k, j);
         let r = v3(me.position) - v3(o.position);
         let d2 = r.dot(r);
         if d2 < ip.range2 {
@@ -150,15 +165,17 @@ pub fn density_of<T: Real>(
     [rho, ip.stiffness * excess]
 }
 
-/// `sph_density`: every particle's density and pressure, for the force pass that follows.
+/// `sph_density`: every particle's density and pressure, for the force pass that follows
+/// (walked in slot order, as [`accumulate_interaction`] is).
 pub fn sph_density<T: Real>(
     ip: &InteractionParams<T>,
     grid: &Grid,
     particles: &[Particle<T>],
     density: &mut [[T; 2]],
 ) {
-    for (i, d) in density.iter_mut().enumerate() {
-        *d = density_of(ip, grid, particles, i);
+    let sorted = in_slot_order(grid, particles);
+    for (k, &i) in grid.ids.iter().enumerate() {
+        density[i as usize] = density_with(ip, grid, i as usize, &sorted[k], |m, _| &sorted[m]);
     }
 }
 

@@ -306,6 +306,27 @@ fn kernel(name: &str, body: &str) -> String {
     format!("{}{body}}}\n", HEADER.replace("{name}", name))
 }
 
+/// A kernel whose invocations take the particles in the grid's slot order: invocation t
+/// works on particle `grid_ids[t]`, so a workgroup's particles are neighbours in space and
+/// share the neighbour cells they read (the cpu engine walks them in the same order). Each
+/// particle's arithmetic is the same in any order; only which invocation does it changes.
+fn kernel_in_grid_order(name: &str, body: &str) -> String {
+    let header = HEADER
+        .replace("{name}", name)
+        .replace("let i = particle_index", "let t = particle_index")
+        .replace("if i >= params", "if t >= params");
+    format!("{header}    let i = grid_ids[t];\n{body}}}\n")
+}
+
+/// Whether a kernel evaluates the local interaction (and so walks the grid's order).
+fn walks_grid(pass: Pass) -> bool {
+    match pass {
+        Pass::AccumulateInteraction | Pass::SphDensity => true,
+        Pass::Fused(f) => f.passes().contains(&Pass::AccumulateInteraction),
+        _ => false,
+    }
+}
+
 /// The force term call of a pass on `p` (a particle) and `f` (the force so far).
 fn term_call(pass: Pass) -> &'static str {
     match pass {
@@ -334,6 +355,11 @@ fn stage_call(stage: Stage) -> String {
 /// The generated entry point of a kernel, or `None` for one written in its file.
 fn entry_point(pass: Pass) -> Option<String> {
     let name = pass.entry_point();
+    let kernel = if walks_grid(pass) {
+        kernel_in_grid_order
+    } else {
+        kernel
+    };
     let term = |pass: Pass| {
         format!(
             "    let p = particles[i];\n    let f = forces[i].xyz;\n    forces[i] = vec4<f32>({}, 0.0);\n",
