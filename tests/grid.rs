@@ -117,7 +117,11 @@ fn hash_collisions_in_a_small_table() {
     // Cells a whole number of cells from the first particle's, along x and y.
     for a in -40..40 {
         for b in -40..40 {
-            let p = [x[0][0] + a as f32 / scale, x[0][1] + b as f32 / scale, x[0][2]];
+            let p = [
+                x[0][0] + a as f32 / scale,
+                x[0][1] + b as f32 / scale,
+                x[0][2],
+            ];
             let c = cell_of(p, scale);
             if slot_of(c, mask) == target && c != cell_of(x[0], scale) && found < 64 {
                 crowded.push(p);

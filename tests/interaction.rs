@@ -574,3 +574,89 @@ fn the_advisor_counts_contacts() {
         .warning(&scene, 1)
         .is_some_and(|w| w.contains("soft-sphere")));
 }
+
+/// `examples/scenes/granular.toml` and `dam_break.toml` in lockstep, CPU against GPU (the
+/// fused kernels a scene runs by default; the per-pass kernels are held to the CPU on the
+/// smaller scenes of [`gpu_interaction_parity_and_determinism`]), three steps under every
+/// integrator: each from its start (the dam break's densities and pressures act from the
+/// first step; the granular column starts with no two spheres touching), and the granular
+/// column packed to 1.9 cm on its floor (every sphere pressing on its neighbours and the
+/// bottom layer's centres on the floor), which its own run only reaches after about 750
+/// steps. rk45 runs at rtol 1e-3, atol 1e-5 (at the default 1e-6 it takes steps of
+/// microseconds through the contacts, at 1e-4 still 30 s of attempts on the packed column). The example-scene parity of `tests/parity.rs` leaves
+/// these two out: its late windows are reached by running the CPU engine through half of
+/// each scene.
+#[test]
+fn example_interaction_scenes_in_lockstep() {
+    let Some(ctx) = common::gpu_context() else {
+        return;
+    };
+    let load = |name: &str| {
+        let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
+        motes::scene::file::load(std::path::Path::new(&path)).unwrap()
+    };
+    let granular = load("granular.toml");
+    let dam = load("dam_break.toml");
+    // The granular column packed: the lattice's 2.2 cm shrunk to 1.9 cm about its bottom
+    // centre, the bottom layer's centres on the floor (planes meet particle centres).
+    let (c, bottom) = (Vec3::new(0.4, 0.1, 0.4), 0.0);
+    let packed: Vec<Particle> = CpuEngine::new(&granular)
+        .state()
+        .iter()
+        .map(|p| {
+            let x = (Vec3::from_array(p.position) - c) * (0.019 / 0.022) + c;
+            Particle {
+                position: [x.x, x.y - 0.1 + bottom, x.z],
+                ..*p
+            }
+        })
+        .collect();
+    let windows: [(&str, &Scene, Option<&[Particle]>); 3] = [
+        ("granular from the start", &granular, None),
+        ("granular packed", &granular, Some(&packed)),
+        ("dam_break from the start", &dam, None),
+    ];
+    for (name, scene, state) in windows {
+        for integrator in Integrator::ALL {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            scene.tolerance = motes::scene::Tolerance {
+                rtol: 1e-3,
+                atol: 1e-5,
+            };
+            let mut cpu = CpuEngine::new(&scene);
+            if let Some(state) = state {
+                cpu.set_particles(state).unwrap();
+            }
+            let started = std::time::Instant::now();
+            let report = motes::study::parity::run_from(
+                &ctx,
+                &scene,
+                0,
+                cpu,
+                3,
+                motes::study::parity::POLICY,
+                motes::plan::Kernels::Fused,
+            )
+            .unwrap();
+            eprintln!(
+                "{name} {}: {:.1} s",
+                integrator.name(),
+                started.elapsed().as_secs_f64()
+            );
+            assert!(report.passed(), "{name} {}: {report}", integrator.name());
+        }
+    }
+    // The packed column really presses: most spheres overlap a neighbour, the bottom layer
+    // touches the floor.
+    let mut cpu = CpuEngine::new(&granular);
+    cpu.set_particles(&packed).unwrap();
+    cpu.run_pass(Pass::BuildGrid).unwrap();
+    let pairs = cpu.grid().pairs(0.02, |i| packed[i].position);
+    assert!(
+        pairs.len() > 2 * packed.len(),
+        "{} overlapping pairs",
+        pairs.len()
+    );
+    assert!(packed.iter().filter(|p| p.position[1].abs() < 1e-6).count() == 22 * 22);
+}

@@ -446,6 +446,10 @@ fn example_scenes() -> Vec<(String, Scene)> {
                 motes::scene::file::load(&p).unwrap(),
             )
         })
+        // The [interaction] scenes (granular, dam_break) have their lockstep windows in
+        // tests/interaction.rs: a late window here is reached by running the CPU engine
+        // through half the scene, tens of thousands of particles for thousands of steps.
+        .filter(|(_, scene)| scene.interaction.is_none())
         .collect();
     out.sort_by(|a, b| a.0.cmp(&b.0));
     assert!(out.len() >= 4, "the example scenes are there");

@@ -120,7 +120,9 @@ impl View {
             color_range,
             up,
             point_size: opts.point_size.unwrap_or_else(|| {
-                auto_point_size(scene.particle_count(), opts.width, opts.height)
+                interaction_point_size(scene, &camera, opts.height).unwrap_or_else(|| {
+                    auto_point_size(scene.particle_count(), opts.width, opts.height)
+                })
             }),
             mass_ref: median_mass(scene),
             extent: (envelope.min, envelope.max),
@@ -172,6 +174,31 @@ pub fn auto_point_size(n: usize, width: u32, height: u32) -> f32 {
     let spacing = ((width as f32 * height as f32) / n.max(1) as f32).sqrt();
     let scale = (height as f32 / 720.0).max(0.5);
     (spacing * 0.15).clamp(2.0 * scale, 14.0 * scale)
+}
+
+/// The size a particle of `[interaction]` has in the world: the sphere's diameter for
+/// `soft_sphere` (its range), and for `sph` the side of the cube of fluid a particle of median
+/// mass stands for, (m / rho0)^(1/3) (the kernel's support is wider than the particle).
+pub fn interaction_diameter(scene: &Scene) -> Option<f32> {
+    let i = scene.interaction?;
+    Some(match i.law {
+        crate::scene::InteractionLaw::SoftSphere { .. } => i.range,
+        crate::scene::InteractionLaw::Sph { rest_density, .. } => {
+            (median_mass(scene) / rest_density).cbrt()
+        }
+    })
+}
+
+/// The disc diameter in pixels that draws a scene's particles at their interaction size
+/// ([`interaction_diameter`]) at the camera's target distance: d / (2 D tan(fov / 2)) of the
+/// image height. Particles nearer or farther than the target are drawn at that same size.
+/// `None` for a scene without `[interaction]`.
+pub fn interaction_point_size(scene: &Scene, camera: &Camera, height: u32) -> Option<f32> {
+    let d = interaction_diameter(scene)?;
+    let distance = (camera.eye - camera.target).length();
+    let half_fov = (camera.fov_y_degrees.to_radians() * 0.5).tan();
+    let px = d / (2.0 * distance * half_fov) * height as f32;
+    (px.is_finite() && px > 0.0).then(|| px.clamp(1.0, 64.0))
 }
 
 /// The median particle mass (1 for an empty scene).
