@@ -660,3 +660,51 @@ fn example_interaction_scenes_in_lockstep() {
     );
     assert!(packed.iter().filter(|p| p.position[1].abs() < 1e-6).count() == 22 * 22);
 }
+
+/// The CPU engine with fused kernels runs the interaction passes over every core; its runs
+/// are bit-identical to the serial per-pass reference (scenes of several rayon chunks, one
+/// and four stages per step).
+#[test]
+fn parallel_cpu_interaction_is_the_serial_reference() {
+    let mut soft = boxed(
+        Scene::builder()
+            .dt(2e-4)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .interaction(Interaction::soft_sphere(0.02, 2000.0, 0.3)),
+    );
+    for p in cloud(5000, 0.3, 1.0, 71) {
+        soft = soft.particle(p);
+    }
+    let soft = soft.build().unwrap();
+    let sph = sph_column(16, 20, 16, 0.3, 0.16);
+    for (name, scene) in [("soft_sphere", soft), ("sph", sph)] {
+        for integrator in [Integrator::SymplecticEuler, Integrator::Rk4] {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            let mut serial = CpuEngine::new(&scene);
+            let mut parallel = CpuEngine::with_kernels(&scene, motes::plan::Kernels::Fused);
+            serial.step(10).unwrap();
+            parallel.step(10).unwrap();
+            let bits = |p: &[Particle]| -> Vec<[u32; 6]> {
+                p.iter()
+                    .map(|p| {
+                        let (x, v) = (p.position, p.velocity);
+                        [x[0], x[1], x[2], v[0], v[1], v[2]].map(f32::to_bits)
+                    })
+                    .collect()
+            };
+            assert_eq!(
+                bits(serial.state()),
+                bits(parallel.state()),
+                "{name} {}",
+                integrator.name()
+            );
+            // And the run moved: the pair forces acted.
+            assert!(serial
+                .state()
+                .iter()
+                .zip(CpuEngine::new(&scene).state())
+                .any(|(a, b)| a.velocity != b.velocity));
+        }
+    }
+}

@@ -143,8 +143,19 @@ impl Grid {
     /// [`Grid::for_each_candidate`], with each candidate's place k in slot order:
     /// `f(k, ids[k])`.
     #[inline(always)]
-    pub fn for_each_candidate_entry(&self, i: usize, mut f: impl FnMut(usize, usize)) {
-        let c = self.cells[i];
+    pub fn for_each_candidate_entry(&self, i: usize, f: impl FnMut(usize, usize)) {
+        self.visit(i, self.cells[i], f);
+    }
+
+    /// [`Grid::for_each_candidate_entry`] of the particle at place `k` in slot order (its
+    /// cell read from `slot_cells`, next to its neighbours' in memory).
+    #[inline(always)]
+    pub fn for_each_candidate_at(&self, k: usize, f: impl FnMut(usize, usize)) {
+        self.visit(self.ids[k] as usize, self.slot_cells[k], f);
+    }
+
+    #[inline(always)]
+    fn visit(&self, i: usize, c: [i32; 3], mut f: impl FnMut(usize, usize)) {
         for o in NEIGHBOUR_OFFSETS {
             let cell = [
                 c[0].wrapping_add(o[0]),

@@ -12,6 +12,8 @@
 //!   F_i += -sum_j m_i m_j (p_i + p_j) / (2 rho_i rho_j) grad W + mu sum_j m_i m_j
 //!   (v_j - v_i) / (rho_i rho_j) lap W.
 
+use rayon::prelude::*;
+
 use crate::layout::{InteractionParams, Particle};
 use crate::real::{Real, V3};
 
@@ -109,15 +111,57 @@ pub fn accumulate_interaction<T: Real>(
     forces: &mut [Force<T>],
 ) {
     let sorted = in_slot_order(grid, particles);
-    for (k, &i) in grid.ids.iter().enumerate() {
-        let i = i as usize;
-        let me = (i, &sorted[k]);
-        let mut total = force(&forces[i]);
-        grid.for_each_candidate_entry(i, |m, j| {
-            total += pair_force_of(ip, density, me, (j, &sorted[m]));
-        });
-        set_force(&mut forces[i], total);
+    for k in 0..grid.ids.len() {
+        let total = interaction_total(ip, grid, &sorted, density, forces, k);
+        set_force(&mut forces[grid.ids[k] as usize], total);
     }
+}
+
+/// [`accumulate_interaction`] spread over every core (the CPU engine with fused kernels): each
+/// particle's sum computed by [`interaction_total`] as in the serial pass, in chunks of the
+/// slot order, then stored; bit-identical to the serial pass.
+pub fn accumulate_interaction_parallel<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    forces: &mut [Force<T>],
+) {
+    let sorted = in_slot_order(grid, particles);
+    let totals: Vec<V3<T>> = {
+        let forces = &*forces;
+        (0..grid.ids.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|k| interaction_total(ip, grid, &sorted, density, forces, k))
+            .collect()
+    };
+    for (&i, total) in grid.ids.iter().zip(totals) {
+        set_force(&mut forces[i as usize], total);
+    }
+}
+
+/// Particles per rayon task in the parallel passes.
+const CHUNK: usize = 1024;
+
+/// The force on the particle at place `k` in slot order: its force so far plus each
+/// neighbour's pair force, in the grid's order.
+#[inline(always)]
+fn interaction_total<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    sorted: &[Particle<T>],
+    density: &[[T; 2]],
+    forces: &[Force<T>],
+    k: usize,
+) -> V3<T> {
+    let i = grid.ids[k] as usize;
+    let me = (i, &sorted[k]);
+    let mut total = force(&forces[i]);
+    grid.for_each_candidate_at(k, |m, j| {
+        total += pair_force_of(ip, density, me, (j, &sorted[m]));
+    });
+    total
 }
 
 /// W(d) of the poly6 kernel for d^2 < h^2: coefficient (h^2 - d^2)^3.
@@ -175,8 +219,39 @@ pub fn sph_density<T: Real>(
 ) {
     let sorted = in_slot_order(grid, particles);
     for (k, &i) in grid.ids.iter().enumerate() {
-        density[i as usize] = density_with(ip, grid, i as usize, &sorted[k], |m, _| &sorted[m]);
+        density[i as usize] = density_at(ip, grid, &sorted, k);
     }
+}
+
+/// [`sph_density`] spread over every core, bit-identical to it.
+pub fn sph_density_parallel<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &mut [[T; 2]],
+) {
+    let sorted = in_slot_order(grid, particles);
+    let values: Vec<[T; 2]> = (0..grid.ids.len())
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|k| density_at(ip, grid, &sorted, k))
+        .collect();
+    for (&i, v) in grid.ids.iter().zip(values) {
+        density[i as usize] = v;
+    }
+}
+
+/// The density and pressure of the particle at place `k` in slot order.
+#[inline(always)]
+fn density_at<T: Real>(
+    ip: &InteractionParams<T>,
+    grid: &Grid,
+    sorted: &[Particle<T>],
+    k: usize,
+) -> [T; 2] {
+    density_with(ip, grid, grid.ids[k] as usize, &sorted[k], |m, _| {
+        &sorted[m]
+    })
 }
 
 /// `build_grid`: the grid of the current positions.

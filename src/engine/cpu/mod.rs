@@ -66,6 +66,9 @@ pub struct CpuEngine<T: Real = f32> {
     interaction: InteractionParams<T>,
     grid: grid::Grid,
     density: Vec<[T; 2]>,
+    /// The interaction passes spread over every core (with fused kernels; they run per pass,
+    /// bit-identical to the serial ones).
+    parallel_interaction: bool,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -105,10 +108,12 @@ impl CpuEngine {
         engine.prologue = engine.plan.prologue_dispatches();
         if engine.plan.adaptive || scene.interaction.is_some() {
             // rk45's stages run per pass on the CPU (its stage buffer is not in the fused
-            // CPU kernels); the GPU fuses them. So, for now, does `[interaction]`.
+            // CPU kernels); the GPU fuses them. So does `[interaction]`, whose two passes
+            // then run over every core.
             engine.sequence = engine.plan.passes.clone();
             engine.prologue = engine.plan.prologue.clone();
         }
+        engine.parallel_interaction = kernels == Kernels::Fused;
         engine
     }
 }
@@ -152,6 +157,7 @@ impl<T: Real> CpuEngine<T> {
             interaction: scene.interaction_params().unwrap_or_default().cast(),
             grid: grid::Grid::build(0, 1.0, |_| [0.0; 3]),
             density: vec![[T::ZERO; 2]; if scene.interaction.is_some() { n } else { 0 }],
+            parallel_interaction: false,
         }
     }
 
@@ -211,19 +217,33 @@ impl<T: Real> CpuEngine<T> {
                     "{pass} is a GPU kernel of build_grid; run build_grid"
                 )))
             }
-            Pass::SphDensity => interaction::sph_density(
-                &self.interaction,
-                &self.grid,
-                &self.particles,
-                &mut self.density,
-            ),
-            Pass::AccumulateInteraction => interaction::accumulate_interaction(
-                &self.interaction,
-                &self.grid,
-                &self.particles,
-                &self.density,
-                &mut self.forces,
-            ),
+            Pass::SphDensity => {
+                let pass = if self.parallel_interaction {
+                    interaction::sph_density_parallel
+                } else {
+                    interaction::sph_density
+                };
+                pass(
+                    &self.interaction,
+                    &self.grid,
+                    &self.particles,
+                    &mut self.density,
+                )
+            }
+            Pass::AccumulateInteraction => {
+                let pass = if self.parallel_interaction {
+                    interaction::accumulate_interaction_parallel
+                } else {
+                    interaction::accumulate_interaction
+                };
+                pass(
+                    &self.interaction,
+                    &self.grid,
+                    &self.particles,
+                    &self.density,
+                    &mut self.forces,
+                )
+            }
             Pass::LoadForces => load_forces(&self.base, &mut self.forces),
             Pass::StoreForces => store_forces(&self.forces, &mut self.base),
             Pass::ApplyPlaneContact => apply_plane_contact(
