@@ -450,6 +450,16 @@ fn gpu_grid_is_the_cpu_grid() {
         })
         .collect();
     cases.push(("far and negative", far));
+    // 40 particles spread over 40 m: the table is one block of 512 slots, so every block
+    // lands on the same slots and cells collide.
+    let mut rng = SplitMix64(54);
+    let spread: Vec<ParticleInit> = (0..40)
+        .map(|_| {
+            let x = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 40.0 - 20.0;
+            ParticleInit::new(x, 0.01)
+        })
+        .collect();
+    cases.push(("colliding cells", spread));
     for (name, particles) in cases {
         let mut b = Scene::builder().interaction(Interaction::soft_sphere(h, 100.0, 0.0));
         for p in particles {

@@ -159,6 +159,16 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
     let forces = random_forces(rng);
     let mut cpu = CpuEngine::new(scene);
     let mut gpu = GpuEngine::with_kernels(&ctx, scene, Kernels::PerPass).unwrap();
+    if scene.interaction.is_some() {
+        // The pair forces read the grid and (sph) the densities: built on both, the CPU's
+        // densities given to the GPU, so the pass alone sees identical input.
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        gpu.run_pass(Pass::BuildGrid).unwrap();
+        if Plan::for_scene(scene).passes.contains(&Pass::SphDensity) {
+            cpu.run_pass(Pass::SphDensity).unwrap();
+            gpu.write(Buffer::Density, cpu.density()).unwrap();
+        }
+    }
     cpu.set_forces(&forces);
     gpu.write(Buffer::Forces, &forces).unwrap();
     cpu.run_pass(pass).unwrap();
@@ -223,6 +233,80 @@ fn parity_accumulate_attractors() {
         .build()
         .unwrap();
     force_pass_parity(&scene, Pass::AccumulateAttractors, &mut rng);
+}
+
+/// [`particles`] with a pair interaction of range 0.4 m (about 10 neighbours each).
+fn interacting(rng: &mut Lcg, interaction: motes::scene::Interaction) -> Scene {
+    particles(rng).interaction(interaction).build().unwrap()
+}
+
+#[test]
+fn parity_accumulate_interaction_soft_sphere() {
+    let mut rng = Lcg(11);
+    let scene = interacting(
+        &mut rng,
+        motes::scene::Interaction::soft_sphere(0.4, 300.0, 2.0),
+    );
+    force_pass_parity(&scene, Pass::AccumulateInteraction, &mut rng);
+}
+
+#[test]
+fn parity_accumulate_interaction_sph() {
+    let mut rng = Lcg(12);
+    // Rest density 60 kg/m^3 puts these particles (0.2 to 2 kg, about 10 within h) on both
+    // sides of rest: some pressures zero, some positive.
+    let scene = interacting(
+        &mut rng,
+        motes::scene::Interaction::sph(0.4, 60.0, 5.0, 0.5),
+    );
+    force_pass_parity(&scene, Pass::AccumulateInteraction, &mut rng);
+}
+
+/// sph_density alone: every particle's density and pressure, CPU against GPU, within the
+/// policy of the kernel sum's scale (the sum itself: its terms are all positive).
+#[test]
+fn parity_sph_density() {
+    let Some(ctx) = gpu_context() else { return };
+    let mut rng = Lcg(13);
+    for negative_pressure in [false, true] {
+        let mut interaction = motes::scene::Interaction::sph(0.4, 60.0, 5.0, 0.5);
+        if let motes::scene::InteractionLaw::Sph {
+            negative_pressure: n,
+            ..
+        } = &mut interaction.law
+        {
+            *n = negative_pressure;
+        }
+        let scene = interacting(&mut rng, interaction);
+        let mut cpu = CpuEngine::new(&scene);
+        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+        for pass in [Pass::BuildGrid, Pass::SphDensity] {
+            cpu.run_pass(pass).unwrap();
+            gpu.run_pass(pass).unwrap();
+        }
+        let g: Vec<[f32; 2]> = gpu.read(Buffer::Density).unwrap();
+        let c = cpu.density();
+        let rho = |d: &[[f32; 2]]| d.iter().map(|d| d[0]).collect::<Vec<f32>>();
+        let p = |d: &[[f32; 2]]| d.iter().map(|d| d[1]).collect::<Vec<f32>>();
+        let rho_scale = rho(c);
+        compare("density", 1, &rho(c), &rho(&g[..N]), &rho_scale).unwrap();
+        // p = k (rho - rho0): its rounding is the density's, times k.
+        let p_scale: Vec<f32> = rho_scale.iter().map(|r| 5.0 * (r + 60.0)).collect();
+        compare("pressure", 1, &p(c), &p(&g[..N]), &p_scale).unwrap();
+        let (below, above) = (
+            c.iter().filter(|d| d[0] < 60.0).count(),
+            c.iter().filter(|d| d[0] > 60.0).count(),
+        );
+        assert!(
+            below > 10 && above > 10,
+            "{below} below rest, {above} above"
+        );
+        if !negative_pressure {
+            assert!(c.iter().all(|d| d[1] >= 0.0));
+        } else {
+            assert!(c.iter().any(|d| d[1] < 0.0));
+        }
+    }
 }
 
 #[test]
