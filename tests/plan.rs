@@ -427,3 +427,70 @@ fn traffic_model_and_largest_scene() {
         ((128 << 20) / per_particle, Buffer::SpringEntries)
     );
 }
+
+/// `[interaction]` adds the grid build before every stage's forces, sph's density pass after
+/// it, and the pair-force term among the additive terms; soft spheres have no density pass;
+/// a scene without `[interaction]` has none of these passes and none of their buffers.
+#[test]
+fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
+    use motes::scene::Interaction;
+    let grid_buffers = [
+        Buffer::Interaction,
+        Buffer::GridCells,
+        Buffer::GridStarts,
+        Buffer::GridIds,
+        Buffer::GridCursor,
+    ];
+    for (sph, interaction) in [
+        (false, Interaction::soft_sphere(0.02, 100.0, 0.1)),
+        (true, Interaction::sph(0.02, 1000.0, 10.0, 0.1)),
+    ] {
+        let scene = two()
+            .integrator(Integrator::Midpoint)
+            .gravity(Vec3::NEG_Y)
+            .interaction(interaction)
+            .plane(Plane::new(Vec3::new(0.0, -1.0, 0.0), Vec3::Y))
+            .build()
+            .unwrap();
+        let plan = Plan::for_scene(&scene).with_kernels(Kernels::PerPass);
+        let mut expected = Vec::new();
+        for index in 0..2 {
+            expected.push(Pass::BuildGrid);
+            if sph {
+                expected.push(Pass::SphDensity);
+            }
+            expected.extend([
+                Pass::ClearForces,
+                Pass::AccumulateGravity,
+                Pass::AccumulateInteraction,
+                Pass::ApplyPlaneContact,
+                integrate(Integrator::Midpoint, index),
+            ]);
+        }
+        expected.extend([Pass::ResolvePlaneCollisions, Pass::CheckFinite]);
+        assert_eq!(plan.passes, expected, "sph {sph}");
+        let buffers = plan.buffers();
+        for b in grid_buffers {
+            assert!(buffers.contains(&b), "{b:?} missing (sph {sph})");
+        }
+        // (The one interaction kernel binds the density buffer for both kinds; soft spheres
+        // leave it unread.)
+        assert!(buffers.contains(&Buffer::Density));
+    }
+    let bare = two()
+        .integrator(Integrator::Midpoint)
+        .gravity(Vec3::NEG_Y)
+        .build()
+        .unwrap();
+    let plan = Plan::for_scene(&bare).with_kernels(Kernels::PerPass);
+    for pass in [
+        Pass::BuildGrid,
+        Pass::SphDensity,
+        Pass::AccumulateInteraction,
+    ] {
+        assert!(!plan.passes.contains(&pass), "{pass} without [interaction]");
+    }
+    for b in grid_buffers.into_iter().chain([Buffer::Density]) {
+        assert!(!plan.buffers().contains(&b), "{b:?} without [interaction]");
+    }
+}
