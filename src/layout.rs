@@ -119,9 +119,13 @@ impl<T: Real> Plane<T> {
     /// `plane_band` in WGSL.
     #[inline(always)]
     pub fn band(&self, x: [T; 3], reach: T) -> T {
-        T::from_f32(CONTACT_BAND)
-            * T::EPSILON
-            * (x[0].abs() + x[1].abs() + x[2].abs() + reach + self.offset.abs())
+        self.band_at(band_scale(x, reach))
+    }
+
+    /// [`Plane::band`] from the particle's part of it, `band_scale(x, reach)`.
+    #[inline(always)]
+    pub fn band_at(&self, scale: T) -> T {
+        T::from_f32(CONTACT_BAND) * T::EPSILON * (scale + self.offset.abs())
     }
 
     /// A particle at `x` touches the plane: on it (within the contact band) or past it. The
@@ -140,6 +144,13 @@ impl<T: Real> Plane<T> {
     pub fn in_contact(&self, x: [T; 3], reach: T) -> bool {
         self.depth(x).abs() <= self.band(x, reach)
     }
+}
+
+/// The particle's part of the contact band, |x_x| + |x_y| + |x_z| + reach, summed in that
+/// order (the band of every plane is [`Plane::band_at`] of it).
+#[inline(always)]
+pub fn band_scale<T: Real>(x: [T; 3], reach: T) -> T {
+    x[0].abs() + x[1].abs() + x[2].abs() + reach
 }
 
 /// How far a particle with velocity `v` moves in a step of `dt`, in the 1-norm the contact

@@ -83,6 +83,10 @@ impl Terms {
     pub fn is_empty(self) -> bool {
         self.0 == 0
     }
+    /// Every term of `self` is one of `set`'s.
+    pub fn within(self, set: Terms) -> bool {
+        self.0 & !set.0 == 0
+    }
     /// The term a force pass evaluates.
     pub fn of(pass: Pass) -> Option<Terms> {
         Terms::ORDER

@@ -4,7 +4,7 @@
 mod common;
 mod physics;
 
-use common::cpu;
+use common::{cpu, cpu_fused};
 
 #[test]
 fn projectile_with_linear_drag_cpu() {
@@ -748,4 +748,88 @@ mod impact_time {
     fn narrow_corner_holds_every_particle() {
         physics::narrow_corner_holds_every_particle(cpu_impact);
     }
+}
+
+// The same checks on the CPU engine `motes run` uses (fused kernels over every core), whose
+// fast paths (free flight, the finite check inside the last stage, springs by lanes) stand in
+// for the general per-particle code wherever no plane is near.
+
+#[test]
+fn projectile_with_linear_drag_cpu_fused() {
+    physics::projectile_with_linear_drag(cpu_fused);
+}
+
+#[test]
+fn bounce_apex_is_r_squared_drop_height_cpu_fused() {
+    physics::bounce_apex_is_r_squared_drop_height(cpu_fused);
+}
+
+#[test]
+fn resting_particle_stays_for_10000_steps_cpu_fused() {
+    physics::resting_particle_stays_for_10000_steps(cpu_fused);
+}
+
+#[test]
+fn dropped_particle_comes_to_rest_cpu_fused() {
+    physics::dropped_particle_comes_to_rest(cpu_fused);
+}
+
+#[test]
+fn sliding_particle_stops_at_friction_distance_cpu_fused() {
+    physics::sliding_particle_stops_at_friction_distance(cpu_fused);
+}
+
+#[test]
+fn pinned_particles_never_move_cpu_fused() {
+    physics::pinned_particles_never_move(cpu_fused);
+}
+
+#[test]
+fn non_finite_state_names_step_and_particle_cpu_fused() {
+    physics::non_finite_state_names_step_and_particle(cpu_fused);
+}
+
+#[test]
+fn non_finite_report_shows_the_failing_steps_state_cpu_fused() {
+    physics::non_finite_report_shows_the_failing_steps_state(cpu_fused);
+}
+
+#[test]
+fn non_finite_detected_after_the_first_submission_cpu_fused() {
+    physics::non_finite_detected_after_the_first_submission(cpu_fused);
+}
+
+#[test]
+fn non_finite_first_step_then_lowest_id_cpu_fused() {
+    physics::non_finite_first_step_then_lowest_id(cpu_fused);
+}
+
+#[test]
+fn incline_slide_accelerates_at_g_sin_minus_kf_cos_cpu_fused() {
+    physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu_fused);
+}
+
+#[test]
+fn incline_resting_particle_stays_put_cpu_fused() {
+    physics::incline_resting_particle_stays_put(cpu_fused);
+}
+
+#[test]
+fn spring_network_conserves_momentum_cpu_fused() {
+    physics::spring_network_conserves_momentum(cpu_fused);
+}
+
+#[test]
+fn crease_holds_or_slides_along_its_line_cpu_fused() {
+    physics::crease_holds_or_slides_along_its_line(cpu_fused);
+}
+
+#[test]
+fn corner_bounce_reflects_each_normal_cpu_fused() {
+    physics::corner_bounce_reflects_each_normal(cpu_fused);
+}
+
+#[test]
+fn impact_time_bounce_apexes_are_r_to_the_2k_cpu_fused() {
+    physics::impact_time_bounce_apexes_are_r_to_the_2k(cpu_fused);
 }

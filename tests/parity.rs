@@ -942,6 +942,141 @@ fn fused_and_per_pass_kernels_agree() {
     }
 }
 
+/// The fused CPU engine's fast paths against the serial per-pass reference, bit for bit.
+/// Free flight (Euler and symplectic Euler, in place, forces of gravity and drag only) computes
+/// every particle as if no plane were near and redoes the pinned, the ones in contact and the
+/// ones touching a plane by the general path; springs are summed by lanes of eight. The
+/// clouds here put thousands of particles on each side of every decision: resting on planes
+/// of three orientations (y = 0 exactly, a tilted plane, a wall), just inside and just
+/// outside them within a step's reach, far away, pinned, at rest, and with every combination
+/// of the gravity and drag terms (each a separate build of the free-flight kernel), both
+/// contact modes, and a hub particle with 21 springs (rows longer than a lane group). Each run
+/// also ends non-finite at a known particle, which both engines must name alike.
+#[test]
+fn cpu_fast_paths_are_the_general_path_bit_for_bit() {
+    use motes::scene::Contact;
+    let tilted = Vec3::new(-1.0, 0.3, 0.1).normalize();
+    let wall = Vec3::new(0.0, 0.0, 1.0);
+    let planes = [
+        Plane::new(Vec3::ZERO, Vec3::Y)
+            .with_restitution(0.6)
+            .with_friction(0.4),
+        Plane::new(Vec3::new(0.5, 0.0, 0.0), tilted)
+            .with_restitution(0.2)
+            .with_friction(1.5),
+        Plane::new(Vec3::new(0.0, 0.0, -1.0), wall).with_restitution(0.9),
+    ];
+    let dt = 1e-3f32;
+    let cloud = |rng: &mut Lcg, b: SceneBuilder, n: u32| {
+        let mut b = b;
+        for i in 0..n {
+            let mut x = rng.vec(-1.2, 1.2);
+            let mut v = rng.vec(-3.0, 3.0);
+            match i % 8 {
+                // On a plane exactly, at rest or sliding along it.
+                0 => {
+                    let pl = &planes[(i / 8 % 3) as usize];
+                    x -= (pl.normal.dot(x) - pl.normal.dot(pl.point)) * pl.normal;
+                    v = if i % 16 == 0 {
+                        Vec3::ZERO
+                    } else {
+                        v - v.dot(pl.normal) * pl.normal
+                    };
+                }
+                // Within a step's reach of a plane, on either side.
+                1 | 2 => {
+                    let pl = &planes[(i % 3) as usize];
+                    let d = (pl.normal.dot(x) - pl.normal.dot(pl.point)).signum()
+                        * rng.range(0.0, 2.0)
+                        * dt
+                        * (v.x.abs() + v.y.abs() + v.z.abs());
+                    x += (d - (pl.normal.dot(x) - pl.normal.dot(pl.point))) * pl.normal;
+                }
+                3 => v = Vec3::ZERO,
+                _ => {}
+            }
+            let mut p = ParticleInit::new(x, rng.range(0.5, 2.0)).with_velocity(v);
+            if i % 37 == 0 {
+                p = p.pinned();
+            }
+            b = b.particle(p);
+        }
+        b
+    };
+    let mut rng = Lcg(77);
+    let n = 12_000u32;
+    let mut runs = 0;
+    for contact in [Contact::AfterStep, Contact::ImpactTime] {
+        for (gravity, drag) in [(true, true), (true, false), (false, true), (false, false)] {
+            for springs in [false, true] {
+                let mut b = Scene::builder().dt(dt).contact(contact);
+                for pl in &planes {
+                    b = b.plane(*pl);
+                }
+                if gravity {
+                    b = b.gravity(Vec3::new(0.0, -9.81, 0.0));
+                }
+                if drag {
+                    b = b.drag(0.3, Vec3::new(0.5, 0.0, -0.2));
+                }
+                b = cloud(&mut rng, b, n);
+                if springs {
+                    for k in 0..n {
+                        b = b.spring(Spring::new(k, (k + 1 + k % 97) % n, 40.0, 0.2));
+                    }
+                    // A hub: one row of 21 entries (three lane groups, the last partial).
+                    for k in 1..=21 {
+                        b = b.spring(Spring::new(5, 5 + 13 * k, 30.0, 0.1));
+                    }
+                }
+                let scene = b.build().unwrap();
+                for integrator in Integrator::FIXED {
+                    let mut scene = scene.clone();
+                    scene.integrator = integrator;
+                    let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
+                    let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+                    for _ in 0..2 {
+                        serial.step(6).unwrap();
+                        fused.step(6).unwrap();
+                        assert!(
+                            bytemuck::cast_slice::<Particle, u8>(serial.state())
+                                == bytemuck::cast_slice::<Particle, u8>(fused.state()),
+                            "{} gravity {gravity} drag {drag} springs {springs} {contact:?}: \
+                             the fused CPU engine differs from the serial reference",
+                            integrator.name()
+                        );
+                    }
+                    // Then two particles blown up: both engines name the same step and particle,
+                    // the lower id where no spring carries the infinity to a lower one.
+                    let mut state = serial.particles().unwrap();
+                    let bad = 4_321usize;
+                    state[bad].velocity = [f32::INFINITY, 0.0, 0.0];
+                    state[bad + 3_000].velocity = [0.0, f32::NAN, 0.0];
+                    serial.set_particles(&state).unwrap();
+                    fused.set_particles(&state).unwrap();
+                    let (a, b) = (serial.step(5), fused.step(5));
+                    assert_eq!(format!("{a:?}"), format!("{b:?}"), "{}", integrator.name());
+                    match a {
+                        Err(motes::Error::NonFinite { particle, .. }) => {
+                            assert!(
+                                particle as usize == bad || springs,
+                                "{} named {particle}",
+                                integrator.name()
+                            )
+                        }
+                        // implicit_euler's solve meets the infinities first, alike in both.
+                        Err(motes::Error::Solve { .. })
+                            if integrator == Integrator::ImplicitEuler => {}
+                        a => panic!("{}: expected non-finite, got {a:?}", integrator.name()),
+                    }
+                    runs += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(runs, 16 * Integrator::FIXED.len());
+}
+
 /// The CPU engine's fused kernels, spread over every core, against its serial per-pass
 /// reference: bit for bit, on every example scene under every fixed-step integrator and on a
 /// 50,000 particle spring network (many rayon tasks), since only the distribution over

@@ -17,6 +17,12 @@ pub fn cpu(scene: &Scene) -> Box<dyn Engine> {
     Box::new(CpuEngine::new(scene))
 }
 
+/// The CPU engine as `motes run` makes it: fused kernels over every core, with the free-flight
+/// and lane-gathered spring paths.
+pub fn cpu_fused(scene: &Scene) -> Box<dyn Engine> {
+    Box::new(CpuEngine::with_kernels(scene, motes::plan::Kernels::Fused))
+}
+
 /// The worst-case f32 rounding of a run of a stable problem: each step rounds every updated
 /// component once at the scale of its value (one unit roundoff of `scale`, which the caller
 /// makes the largest |x| the run reaches plus a few h |v| for the increments), and the errors

@@ -7,6 +7,8 @@
 //!
 //! [`Plan::fused_passes`]: crate::plan::Plan::fused_passes
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use rayon::prelude::*;
 
 use crate::layout::{Attractor, Params, Particle, Plane, SpringEntry, State};
@@ -17,8 +19,9 @@ use crate::scene::Integrator;
 
 use super::passes::{
     attractor_force, contact_force, drag_force, gravity_force, integrate_particle,
-    resolve_particle, set_force, springs_force, v3, Force,
+    resolve_particle, set_force, spring_force, springs_force, v3, Force,
 };
+use crate::layout::{band_scale, reach};
 
 /// Particles per rayon task: enough work that a task's overhead does not show.
 const CHUNK: usize = 4096;
@@ -42,6 +45,18 @@ fn stage_force<T: Real>(
     i: usize,
     stored: &mut State<T>,
 ) -> V3<T> {
+    stage_force_with::<T, false>(t, k, input, i, stored)
+}
+
+/// [`stage_force`], its springs summed by [`springs_force_lanes`] when `LANES`.
+#[inline(always)]
+fn stage_force_with<T: Real, const LANES: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    input: &[Particle<T>],
+    i: usize,
+    stored: &mut State<T>,
+) -> V3<T> {
     let terms = k.terms;
     let p = &input[i];
     let mut f = if k.load {
@@ -59,7 +74,11 @@ fn stage_force<T: Real>(
         f = drag_force(t.params, p, f);
     }
     if terms.contains(Terms::SPRINGS) {
-        f = springs_force(t.offsets, t.entries, input, i, f);
+        f = if LANES {
+            springs_force_lanes(t.offsets, t.entries, input, i, f)
+        } else {
+            springs_force(t.offsets, t.entries, input, i, f)
+        };
     }
     if k.store {
         stored.position = f.to_array();
@@ -100,7 +119,10 @@ pub fn forces<T: Real>(
 
 /// A stage kernel: the force, the stage's update and (when `k.resolve`) the collision
 /// response, from `input` into `output` (which may be the same particles when no term reads
-/// another particle: then `input` is `None` and `output` is updated in place).
+/// another particle: then `input` is `None` and `output` is updated in place). Returns the
+/// lowest id whose new position or velocity is not finite, found in the same sweep (the
+/// finite check of the step's last stage, [`super::passes::check_finite`], without a second
+/// pass over memory).
 pub fn stage<T: Real>(
     t: &Tables<T>,
     k: Fused,
@@ -109,44 +131,13 @@ pub fn stage<T: Real>(
     base: &mut [State<T>],
     accum: &mut [State<T>],
     dv: &[V3<T>],
-) {
+) -> Option<u32> {
     let stage = k.stage.expect("a stage kernel");
-    let g = v3(t.params.gravity);
-    let update = |i: usize, p: &Particle<T>, f: V3<T>, b: &mut State<T>, a: &mut State<T>| {
-        let mut next = *p;
-        if p.inv_mass != T::ZERO {
-            let (mut x, mut v) = if stage.integrator == Integrator::ImplicitEuler {
-                let v = v3(p.velocity) + dv[i];
-                (v3(p.position) + t.params.dt * v, v)
-            } else {
-                integrate_particle(
-                    stage,
-                    t.params.dt,
-                    t.params.drag_kd,
-                    p.inv_mass,
-                    v3(p.position),
-                    v3(p.velocity),
-                    f * p.inv_mass,
-                    b,
-                    a,
-                )
-            };
-            if k.resolve {
-                (x, v) = resolve_particle(
-                    t.params.dt,
-                    t.params.rest_speed,
-                    t.params.velocity_lag,
-                    t.params.impact_time != 0,
-                    g,
-                    t.planes,
-                    x,
-                    v,
-                );
-            }
-            next.position = x.to_array();
-            next.velocity = v.to_array();
+    let first_bad = AtomicU32::new(u32::MAX);
+    let note = |i: usize, p: &Particle<T>| {
+        if !finite(p) {
+            first_bad.fetch_min(i as u32, Ordering::Relaxed);
         }
-        next
     };
     let implicit = stage.integrator == Integrator::ImplicitEuler;
     // The integrator's scratch is only touched by multi-stage methods; a dummy slot keeps the
@@ -154,20 +145,48 @@ pub fn stage<T: Real>(
     let scratch = base.len() == output.len() && accum.len() == output.len();
     match input {
         Some(input) => {
+            assert!(scratch, "scratch sized to the particles");
+            let kernel = wide_gather::<T>();
             output
-                .par_iter_mut()
-                .with_min_len(CHUNK)
-                .zip(base.par_iter_mut())
-                .zip(accum.par_iter_mut())
+                .par_chunks_mut(BLOCK)
+                .zip(base.par_chunks_mut(BLOCK))
+                .zip(accum.par_chunks_mut(BLOCK))
+                .with_min_len(CHUNK / BLOCK)
                 .enumerate()
-                .for_each(|(i, ((out, b), a))| {
-                    let p = &input[i];
-                    let f = if implicit {
-                        V3::zero()
-                    } else {
-                        stage_force(t, k, input, i, b)
-                    };
-                    *out = update(i, p, f, b, a);
+                .for_each(|(c, ((out, b), a))| {
+                    let i0 = c * BLOCK;
+                    // SAFETY: `wide_gather` returns a wider build only where the CPU has its
+                    // features.
+                    if let Some(j) = unsafe { kernel(t, k, input, i0, out, b, a, dv) } {
+                        first_bad.fetch_min((i0 + j) as u32, Ordering::Relaxed);
+                    }
+                });
+        }
+        None if free_flight_applies(k) => {
+            let (g, d) = (
+                k.terms.contains(Terms::GRAVITY),
+                k.terms.contains(Terms::DRAG),
+            );
+            let symplectic = stage.integrator == Integrator::SymplecticEuler;
+            let kernel = match (g, d, symplectic) {
+                (true, true, true) => wide::<T, true, true, true>(),
+                (true, true, false) => wide::<T, true, true, false>(),
+                (true, false, true) => wide::<T, true, false, true>(),
+                (true, false, false) => wide::<T, true, false, false>(),
+                (false, true, true) => wide::<T, false, true, true>(),
+                (false, true, false) => wide::<T, false, true, false>(),
+                (false, false, true) => wide::<T, false, false, true>(),
+                (false, false, false) => wide::<T, false, false, false>(),
+            };
+            output
+                .par_chunks_mut(BLOCK)
+                .with_min_len(CHUNK / BLOCK)
+                .enumerate()
+                .for_each(|(c, block)| {
+                    // SAFETY: `wide` returns a wider build only where the CPU has its features.
+                    if let Some(j) = unsafe { kernel(t, k, block) } {
+                        first_bad.fetch_min((c * BLOCK + j) as u32, Ordering::Relaxed);
+                    }
                 });
         }
         None => {
@@ -185,8 +204,331 @@ pub fn stage<T: Real>(
                     } else {
                         stage_force(t, k, std::slice::from_ref(&p), 0, b)
                     };
-                    *out = update(i, &p, f, b, a);
+                    *out = update(t, k, dv, i, &p, f, b, a);
+                    note(i, out);
                 });
         }
     }
+    let bad = first_bad.into_inner();
+    (bad != u32::MAX).then_some(bad)
+}
+
+/// Particles per block of the free-flight path.
+const BLOCK: usize = 64;
+
+/// The stages the free-flight path takes: in place, a one-stage explicit method (Euler,
+/// symplectic Euler), forces from gravity and drag only (besides the plane contact).
+fn free_flight_applies(k: Fused) -> bool {
+    let allowed = Terms::GRAVITY.with(Terms::DRAG).with(Terms::CONTACT);
+    k.stage.is_some_and(|s| {
+        matches!(
+            s.integrator,
+            Integrator::Euler | Integrator::SymplecticEuler
+        )
+    }) && !k.load
+        && !k.store
+        && !k.ping_pong()
+        && k.terms.within(allowed)
+}
+
+/// A free-flight block kernel ([`free_flight`]).
+type BlockKernel<T> = unsafe fn(&Tables<T>, Fused, &mut [Particle<T>]) -> Option<usize>;
+
+/// [`free_flight`] compiled for the widest vectors this CPU has: AVX-512 or AVX2 where it is
+/// there (found at run time), else the baseline build. The instructions differ, the arithmetic does
+/// not: Rust never contracts a * b + c into a fused multiply-add, so every lane rounds as the
+/// scalar code does and the results are the same bits.
+fn wide<T: Real, const G: bool, const D: bool, const S: bool>() -> BlockKernel<T> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return free_flight_avx512::<T, G, D, S>;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return free_flight_avx2::<T, G, D, S>;
+        }
+    }
+    free_flight_baseline::<T, G, D, S>
+}
+
+unsafe fn free_flight_baseline<T: Real, const G: bool, const D: bool, const S: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    block: &mut [Particle<T>],
+) -> Option<usize> {
+    free_flight::<T, G, D, S>(t, k, block)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn free_flight_avx2<T: Real, const G: bool, const D: bool, const S: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    block: &mut [Particle<T>],
+) -> Option<usize> {
+    free_flight::<T, G, D, S>(t, k, block)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn free_flight_avx512<T: Real, const G: bool, const D: bool, const S: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    block: &mut [Particle<T>],
+) -> Option<usize> {
+    free_flight::<T, G, D, S>(t, k, block)
+}
+
+/// A block of [`stage`] for the stages [`free_flight_applies`] to, in two sweeps. First every
+/// particle as if no plane were near: the same calls as the general path ([`stage_force`]'s
+/// terms, [`integrate_particle`]), which is exactly what it computes for a particle that is
+/// in contact with no plane at the start (the contact force is then the force itself) and
+/// touches none after the update (the collision response then leaves it as it is). These
+/// loops have no calls and no branches on the particle, so they vectorize. Then the few
+/// particles that are pinned, in contact or touching are done again by the general path,
+/// from their unchanged input. The result is bit-identical to the general path. Returns the
+/// first particle of the block that is not finite.
+#[inline(always)]
+fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    block: &mut [Particle<T>],
+) -> Option<usize> {
+    let n = block.len();
+    let dt = t.params.dt;
+    // The updated state, and as columns both positions and their band scales, which the
+    // plane tests read.
+    let mut x1 = [[T::ZERO; 3]; BLOCK];
+    let mut v1 = [[T::ZERO; 3]; BLOCK];
+    let mut at = [[[T::ZERO; BLOCK]; 3]; 2];
+    let mut scale = [[T::ZERO; BLOCK]; 2];
+    let mut slow = [false; BLOCK];
+    for (j, p) in block.iter().enumerate() {
+        let mut f = V3::zero();
+        if G {
+            f = gravity_force(t.params, p, f);
+        }
+        if D {
+            f = drag_force(t.params, p, f);
+        }
+        let (x, v) = (v3(p.position), v3(p.velocity));
+        let a = f * p.inv_mass;
+        let (x, v) = if SYMPLECTIC {
+            let nv = v + dt * a;
+            (x + dt * nv, nv)
+        } else {
+            (x + dt * v, v + dt * a)
+        };
+        x1[j] = x.to_array();
+        v1[j] = v.to_array();
+        for c in 0..3 {
+            at[0][c][j] = p.position[c];
+            at[1][c][j] = x1[j][c];
+        }
+        scale[0][j] = band_scale(p.position, reach(dt, p.velocity));
+        scale[1][j] = band_scale(x1[j], reach(dt, v1[j]));
+        slow[j] = p.inv_mass == T::ZERO;
+    }
+    // Plane::in_contact at the start and Plane::touches after the update, from the columns.
+    let depth =
+        |plane: &Plane<T>, s: usize, j: usize| plane.depth([at[s][0][j], at[s][1][j], at[s][2][j]]);
+    if k.terms.contains(Terms::CONTACT) {
+        for plane in t.planes {
+            for j in 0..n {
+                slow[j] |= depth(plane, 0, j).abs() <= plane.band_at(scale[0][j]);
+            }
+        }
+    }
+    if k.resolve {
+        for plane in t.planes {
+            for j in 0..n {
+                slow[j] |= depth(plane, 1, j) <= plane.band_at(scale[1][j]);
+            }
+        }
+    }
+    let mut unused = (State::default(), State::default());
+    for (j, p) in block.iter_mut().enumerate() {
+        if slow[j] {
+            let input = *p;
+            let f = stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0);
+            *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
+        } else {
+            p.position = x1[j];
+            p.velocity = v1[j];
+        }
+    }
+    block.iter().position(|p| !finite(p))
+}
+
+/// Springs per lane group of [`springs_force_lanes`].
+const SPRING_LANES: usize = 8;
+
+/// [`springs_force`] with each group of up to eight springs of the row computed side by side
+/// (the other ends gathered first, then [`spring_force`] on every lane, which vectorizes the
+/// square roots and divisions), and the forces summed one by one in row order, as there. The
+/// same bits as [`springs_force`].
+#[inline(always)]
+fn springs_force_lanes<T: Real>(
+    offsets: &[u32],
+    entries: &[SpringEntry<T>],
+    particles: &[Particle<T>],
+    i: usize,
+    f: V3<T>,
+) -> V3<T> {
+    let me = &particles[i];
+    let mut total = f;
+    let row = &entries[offsets[i] as usize..offsets[i + 1] as usize];
+    for group in row.chunks(SPRING_LANES) {
+        let mut lanes = [SpringEntry::<T>::default(); SPRING_LANES];
+        let mut others = [*me; SPRING_LANES];
+        for (l, e) in group.iter().enumerate() {
+            lanes[l] = *e;
+            others[l] = particles[e.other as usize];
+        }
+        let mut forces = [V3::zero(); SPRING_LANES];
+        for l in 0..SPRING_LANES {
+            forces[l] = spring_force(&lanes[l], me, &others[l]);
+        }
+        for force in &forces[..group.len()] {
+            total += *force;
+        }
+    }
+    total
+}
+
+/// A block kernel of a stage that reads other particles ([`gather_block`]).
+type GatherKernel<T> = unsafe fn(
+    &Tables<T>,
+    Fused,
+    &[Particle<T>],
+    usize,
+    &mut [Particle<T>],
+    &mut [State<T>],
+    &mut [State<T>],
+    &[V3<T>],
+) -> Option<usize>;
+
+/// [`gather_block`] for the widest vectors this CPU has (as [`wide`]).
+fn wide_gather<T: Real>() -> GatherKernel<T> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return gather_avx512::<T>;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return gather_avx2::<T>;
+        }
+    }
+    gather_baseline::<T>
+}
+
+macro_rules! gather_build {
+    ($name:ident $(, $feature:literal)?) => {
+        #[allow(clippy::too_many_arguments)]
+        $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feature)])?
+        unsafe fn $name<T: Real>(
+            t: &Tables<T>,
+            k: Fused,
+            input: &[Particle<T>],
+            i0: usize,
+            out: &mut [Particle<T>],
+            base: &mut [State<T>],
+            accum: &mut [State<T>],
+            dv: &[V3<T>],
+        ) -> Option<usize> {
+            gather_block(t, k, input, i0, out, base, accum, dv)
+        }
+    };
+}
+gather_build!(gather_baseline);
+gather_build!(gather_avx2, "avx2");
+gather_build!(gather_avx512, "avx512f");
+
+/// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (springs
+/// summed by lanes, [`springs_force_lanes`]); returns the first of the block not finite.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gather_block<T: Real>(
+    t: &Tables<T>,
+    k: Fused,
+    input: &[Particle<T>],
+    i0: usize,
+    out: &mut [Particle<T>],
+    base: &mut [State<T>],
+    accum: &mut [State<T>],
+    dv: &[V3<T>],
+) -> Option<usize> {
+    let implicit = k
+        .stage
+        .is_some_and(|s| s.integrator == Integrator::ImplicitEuler);
+    for (j, ((o, b), a)) in out.iter_mut().zip(base).zip(accum).enumerate() {
+        let i = i0 + j;
+        let f = if implicit {
+            V3::zero()
+        } else {
+            stage_force_with::<T, true>(t, k, input, i, b)
+        };
+        *o = update(t, k, dv, i, &input[i], f, b, a);
+    }
+    out.iter().position(|p| !finite(p))
+}
+
+/// One particle's stage update from its force `f`: the integrator stage (or implicit
+/// Euler's dv), then the collision response when the kernel resolves.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn update<T: Real>(
+    t: &Tables<T>,
+    k: Fused,
+    dv: &[V3<T>],
+    i: usize,
+    p: &Particle<T>,
+    f: V3<T>,
+    b: &mut State<T>,
+    a: &mut State<T>,
+) -> Particle<T> {
+    let stage = k.stage.expect("a stage kernel");
+    let mut next = *p;
+    if p.inv_mass != T::ZERO {
+        let (mut x, mut v) = if stage.integrator == Integrator::ImplicitEuler {
+            let v = v3(p.velocity) + dv[i];
+            (v3(p.position) + t.params.dt * v, v)
+        } else {
+            integrate_particle(
+                stage,
+                t.params.dt,
+                t.params.drag_kd,
+                p.inv_mass,
+                v3(p.position),
+                v3(p.velocity),
+                f * p.inv_mass,
+                b,
+                a,
+            )
+        };
+        if k.resolve {
+            (x, v) = resolve_particle(
+                t.params.dt,
+                t.params.rest_speed,
+                t.params.velocity_lag,
+                t.params.impact_time != 0,
+                v3(t.params.gravity),
+                t.planes,
+                x,
+                v,
+            );
+        }
+        next.position = x.to_array();
+        next.velocity = v.to_array();
+    }
+    next
+}
+
+/// Position and velocity finite (the test of [`super::passes::check_finite`]).
+#[inline(always)]
+fn finite<T: Real>(p: &Particle<T>) -> bool {
+    p.position
+        .iter()
+        .chain(&p.velocity)
+        .all(|c| !c.is_non_finite())
 }

@@ -69,6 +69,10 @@ pub struct CpuEngine<T: Real = f32> {
     /// The interaction passes spread over every core (with fused kernels; they run per pass,
     /// bit-identical to the serial ones).
     parallel_interaction: bool,
+    /// The finite check of the particles as the last pass left them, when that pass was a
+    /// fused stage kernel (which checks what it writes); `None` when a pass since wrote them
+    /// without checking.
+    checked: Option<Option<u32>>,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -158,6 +162,7 @@ impl<T: Real> CpuEngine<T> {
             grid: grid::Grid::build(0, 1.0, |_| [0.0; 3]),
             density: vec![[T::ZERO; 2]; if scene.interaction.is_some() { n } else { 0 }],
             parallel_interaction: false,
+            checked: None,
         }
     }
 
@@ -187,6 +192,10 @@ impl<T: Real> CpuEngine<T> {
 
     /// Runs one pass on the current buffers; `SolveImplicit` fails when CG does not converge.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
+        if !matches!(pass, Pass::Fused(k) if k.stage.is_none()) {
+            // Every pass but a fused force kernel may write the particles.
+            self.checked = None;
+        }
         match pass {
             Pass::ClearForces => clear_forces(&mut self.forces),
             Pass::AccumulateGravity => {
@@ -333,6 +342,11 @@ impl<T: Real> CpuEngine<T> {
 
     /// One fused kernel ([`fused`]).
     fn run_fused(&mut self, k: crate::plan::Fused) {
+        self.checked = self.fused_kernel(k);
+    }
+
+    /// Runs fused kernel `k`; a stage kernel returns its finite check of what it wrote.
+    fn fused_kernel(&mut self, k: crate::plan::Fused) -> Option<Option<u32>> {
         let tables = fused::Tables {
             params: &self.params,
             attractors: &self.attractors,
@@ -348,9 +362,10 @@ impl<T: Real> CpuEngine<T> {
                 &mut self.forces,
                 &mut self.base,
             );
+            self.checked
         } else if k.ping_pong() {
             self.next.resize(self.particles.len(), Particle::default());
-            fused::stage(
+            let bad = fused::stage(
                 &tables,
                 k,
                 Some(&self.particles),
@@ -360,8 +375,9 @@ impl<T: Real> CpuEngine<T> {
                 &self.solve.dv,
             );
             std::mem::swap(&mut self.particles, &mut self.next);
+            Some(bad)
         } else {
-            fused::stage(
+            Some(fused::stage(
                 &tables,
                 k,
                 None,
@@ -369,7 +385,16 @@ impl<T: Real> CpuEngine<T> {
                 &mut self.base,
                 &mut self.accum,
                 &self.solve.dv,
-            );
+            ))
+        }
+    }
+
+    /// The lowest id not finite after the step's passes: the last stage kernel's own check
+    /// when no pass wrote the particles since, else a sweep ([`check_finite`]).
+    fn first_non_finite(&mut self) -> Option<u32> {
+        match self.checked.take() {
+            Some(bad) => bad,
+            None => check_finite(&self.particles),
         }
     }
 
@@ -551,7 +576,7 @@ impl<T: Real> CpuEngine<T> {
             }
             self.step += 1;
             let start = std::time::Instant::now();
-            let bad = check_finite(&self.particles);
+            let bad = self.first_non_finite();
             profile.add(
                 Pass::CheckFinite.entry_point(),
                 start.elapsed().as_secs_f64(),
@@ -611,7 +636,7 @@ impl<T: Real> Engine for CpuEngine<T> {
                 }
             }
             self.step += 1;
-            if let Some(id) = check_finite(&self.particles) {
+            if let Some(id) = self.first_non_finite() {
                 return Err(self.non_finite(id));
             }
         }
@@ -627,6 +652,7 @@ impl<T: Real> Engine for CpuEngine<T> {
             *mine = p.cast();
         }
         self.primed = false;
+        self.checked = None;
         Ok(())
     }
 

@@ -293,6 +293,11 @@ pub fn contact_force<T: Real>(
     total: V3<T>,
 ) -> V3<T> {
     let reach = reach(params.dt, p.velocity);
+    // Free flight, the common case: no plane in contact, and `contact_support` would find
+    // every force feasible (Free) after its square roots; the same answer, without them.
+    if !planes.iter().any(|pl| pl.in_contact(p.position, reach)) {
+        return total;
+    }
     let lead = (p.mass / params.dt) * v3(p.velocity);
     match contact_support(planes, p.position, reach, lead, total) {
         Support::Free => total,
@@ -697,6 +702,11 @@ pub fn resolve_particle<T: Real>(
             prev = last;
             last = k;
         }
+    }
+    if last == usize::MAX {
+        // No plane touched: none is deeper than its band (the rounds below find nothing) and
+        // none is in contact (touching is 0), so the particle flies on unchanged.
+        return (x, v);
     }
     for _ in 1..RESOLVE_ROUNDS {
         // The plane the particle is deepest inside, beyond its contact band.
