@@ -110,6 +110,10 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
             last = k;
         }
     }
+    if last == 0xffffffffu {
+        // No plane touched: none is deeper than its band and none in contact (cpu).
+        return StageOut(x, v);
+    }
     let rounds = select(1u, RESOLVE_ROUNDS, params.plane_count > 1u);
     for (var round = 1u; round < rounds; round++) {
         var j = 0xffffffffu;

@@ -69,9 +69,21 @@ fn crease_contact_force(pi: Plane, pj: Plane, lead: vec3<f32>, total_in: vec3<f3
 
 // Every plane's contact on one particle's force (cpu::contact_force): the planes that push,
 // then one plane's contact, a crease's, or a corner's (the force cancelled whole).
+// Free flight, the common case (no plane in contact), returns the force as it is: what
+// contact_support finds then, without its square roots.
 fn contact_force(p: Particle, total: vec3<f32>) -> vec3<f32> {
+    let r = reach(params.dt, p.velocity);
+    var near = false;
+    for (var k = 0u; k < params.plane_count; k++) {
+        if plane_in_contact(planes[k], p.position, r) {
+            near = true;
+        }
+    }
+    if !near {
+        return total;
+    }
     let lead = (p.mass / params.dt) * p.velocity;
-    let s = contact_support(p.position, reach(params.dt, p.velocity), lead, total);
+    let s = contact_support(p.position, r, lead, total);
     if s.x == NO_PLANE {
         if s.y == NO_PLANE {
             return total;
