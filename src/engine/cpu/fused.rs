@@ -346,18 +346,38 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
             }
         }
     }
-    let mut unused = (State::default(), State::default());
-    for (j, p) in block.iter_mut().enumerate() {
-        if slow[j] {
-            let input = *p;
-            let f = stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0);
-            *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
-        } else {
+    // Whether any output may be non-finite: the free-flight results, and below the redone.
+    let mut bad = false;
+    for j in 0..n {
+        bad |= x1[j]
+            .iter()
+            .chain(&v1[j])
+            .fold(false, |b, c| b | c.is_non_finite());
+    }
+    if slow[..n].iter().any(|&s| s) {
+        let mut unused = (State::default(), State::default());
+        for (j, p) in block.iter_mut().enumerate() {
+            if slow[j] {
+                let input = *p;
+                let f = stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0);
+                *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
+                bad |= !finite(p);
+            } else {
+                p.position = x1[j];
+                p.velocity = v1[j];
+            }
+        }
+    } else {
+        for (j, p) in block.iter_mut().enumerate() {
             p.position = x1[j];
             p.velocity = v1[j];
         }
     }
-    block.iter().position(|p| !finite(p))
+    if bad {
+        block.iter().position(|p| !finite(p))
+    } else {
+        None
+    }
 }
 
 /// Springs per lane group of [`springs_force_lanes`].
@@ -470,7 +490,24 @@ fn gather_block<T: Real>(
         };
         *o = update(t, k, dv, i, &input[i], f, b, a);
     }
-    out.iter().position(|p| !finite(p))
+    first_non_finite(out)
+}
+
+/// The first particle of `block` not finite: a branch-free sweep that vectorizes, then the
+/// search only when it found one.
+#[inline(always)]
+fn first_non_finite<T: Real>(block: &[Particle<T>]) -> Option<usize> {
+    let bad = block.iter().fold(false, |bad, p| {
+        p.position
+            .iter()
+            .chain(&p.velocity)
+            .fold(bad, |b, c| b | c.is_non_finite())
+    });
+    if bad {
+        block.iter().position(|p| !finite(p))
+    } else {
+        None
+    }
 }
 
 /// One particle's stage update from its force `f`: the integrator stage (or implicit
