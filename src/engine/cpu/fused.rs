@@ -156,7 +156,7 @@ pub fn stage<T: Real>(
                 .for_each(|(c, ((out, b), a))| {
                     let i0 = c * BLOCK;
                     // SAFETY: `wide_gather` returns a wider build only where the CPU has its
-                    // features.
+                    // features (`vector_builds!`).
                     if let Some(j) = unsafe { kernel(t, k, input, i0, out, b, a, dv) } {
                         first_bad.fetch_min((i0 + j) as u32, Ordering::Relaxed);
                     }
@@ -183,7 +183,8 @@ pub fn stage<T: Real>(
                 .with_min_len(CHUNK / BLOCK)
                 .enumerate()
                 .for_each(|(c, block)| {
-                    // SAFETY: `wide` returns a wider build only where the CPU has its features.
+                    // SAFETY: `wide` returns a wider build only where the CPU has its features
+                    // (`vector_builds!`).
                     if let Some(j) = unsafe { kernel(t, k, block) } {
                         first_bad.fetch_min((c * BLOCK + j) as u32, Ordering::Relaxed);
                     }
@@ -231,53 +232,52 @@ fn free_flight_applies(k: Fused) -> bool {
         && k.terms.within(allowed)
 }
 
-/// A free-flight block kernel ([`free_flight`]).
-type BlockKernel<T> = unsafe fn(&Tables<T>, Fused, &mut [Particle<T>]) -> Option<usize>;
-
-/// [`free_flight`] compiled for the widest vectors this CPU has: AVX-512 or AVX2 where it is
-/// there (found at run time), else the baseline build. The instructions differ, the arithmetic does
-/// not: Rust never contracts a * b + c into a fused multiply-add, so every lane rounds as the
-/// scalar code does and the results are the same bits.
-fn wide<T: Real, const G: bool, const D: bool, const S: bool>() -> BlockKernel<T> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return free_flight_avx512::<T, G, D, S>;
+/// `fn $pick<generics>() -> unsafe fn(args) -> ret`: the kernel `$inner` compiled for the
+/// widest vectors this CPU has, AVX-512 or AVX2 where it is there (found at run time), else the
+/// x86-64 baseline. The instructions differ, the arithmetic does not: Rust never contracts
+/// `a * b + c` into a fused multiply-add, so every lane rounds as the scalar code does and the
+/// results are the same bits. The returned function is safe to call on this CPU.
+macro_rules! vector_builds {
+    ($pick:ident, $inner:ident, [$($gen:tt)*], [$($inst:tt)*], ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+        #[allow(clippy::type_complexity)]
+        fn $pick<$($gen)*>() -> unsafe fn($($ty),*) -> $ret {
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn baseline<$($gen)*>($($arg: $ty),*) -> $ret {
+                $inner::<$($inst)*>($($arg),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[allow(clippy::too_many_arguments)]
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2<$($gen)*>($($arg: $ty),*) -> $ret {
+                $inner::<$($inst)*>($($arg),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[allow(clippy::too_many_arguments)]
+            #[target_feature(enable = "avx512f")]
+            unsafe fn avx512<$($gen)*>($($arg: $ty),*) -> $ret {
+                $inner::<$($inst)*>($($arg),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    return avx512::<$($inst)*>;
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    return avx2::<$($inst)*>;
+                }
+            }
+            baseline::<$($inst)*>
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return free_flight_avx2::<T, G, D, S>;
-        }
-    }
-    free_flight_baseline::<T, G, D, S>
+    };
 }
 
-unsafe fn free_flight_baseline<T: Real, const G: bool, const D: bool, const S: bool>(
-    t: &Tables<T>,
-    k: Fused,
-    block: &mut [Particle<T>],
-) -> Option<usize> {
-    free_flight::<T, G, D, S>(t, k, block)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn free_flight_avx2<T: Real, const G: bool, const D: bool, const S: bool>(
-    t: &Tables<T>,
-    k: Fused,
-    block: &mut [Particle<T>],
-) -> Option<usize> {
-    free_flight::<T, G, D, S>(t, k, block)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn free_flight_avx512<T: Real, const G: bool, const D: bool, const S: bool>(
-    t: &Tables<T>,
-    k: Fused,
-    block: &mut [Particle<T>],
-) -> Option<usize> {
-    free_flight::<T, G, D, S>(t, k, block)
-}
+vector_builds!(
+    wide,
+    free_flight,
+    [T: Real, const G: bool, const D: bool, const S: bool],
+    [T, G, D, S],
+    (t: &Tables<T>, k: Fused, block: &mut [Particle<T>]) -> Option<usize>
+);
 
 /// A block of [`stage`] for the stages [`free_flight_applies`] to, in two sweeps. First every
 /// particle as if no plane were near: the same calls as the general path ([`stage_force`]'s
@@ -416,53 +416,22 @@ fn springs_force_lanes<T: Real>(
     total
 }
 
-/// A block kernel of a stage that reads other particles ([`gather_block`]).
-type GatherKernel<T> = unsafe fn(
-    &Tables<T>,
-    Fused,
-    &[Particle<T>],
-    usize,
-    &mut [Particle<T>],
-    &mut [State<T>],
-    &mut [State<T>],
-    &[V3<T>],
-) -> Option<usize>;
-
-/// [`gather_block`] for the widest vectors this CPU has (as [`wide`]).
-fn wide_gather<T: Real>() -> GatherKernel<T> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return gather_avx512::<T>;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return gather_avx2::<T>;
-        }
-    }
-    gather_baseline::<T>
-}
-
-macro_rules! gather_build {
-    ($name:ident $(, $feature:literal)?) => {
-        #[allow(clippy::too_many_arguments)]
-        $(#[cfg(target_arch = "x86_64")] #[target_feature(enable = $feature)])?
-        unsafe fn $name<T: Real>(
-            t: &Tables<T>,
-            k: Fused,
-            input: &[Particle<T>],
-            i0: usize,
-            out: &mut [Particle<T>],
-            base: &mut [State<T>],
-            accum: &mut [State<T>],
-            dv: &[V3<T>],
-        ) -> Option<usize> {
-            gather_block(t, k, input, i0, out, base, accum, dv)
-        }
-    };
-}
-gather_build!(gather_baseline);
-gather_build!(gather_avx2, "avx2");
-gather_build!(gather_avx512, "avx512f");
+vector_builds!(
+    wide_gather,
+    gather_block,
+    [T: Real],
+    [T],
+    (
+        t: &Tables<T>,
+        k: Fused,
+        input: &[Particle<T>],
+        i0: usize,
+        out: &mut [Particle<T>],
+        base: &mut [State<T>],
+        accum: &mut [State<T>],
+        dv: &[V3<T>]
+    ) -> Option<usize>
+);
 
 /// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (springs
 /// summed by lanes, [`springs_force_lanes`]); returns the first of the block not finite.
