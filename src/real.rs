@@ -46,6 +46,8 @@ pub trait Real:
     fn max(self, other: Self) -> Self;
     /// NaN or infinite, by the exponent bits (as the shaders test it).
     fn is_non_finite(self) -> bool;
+    /// The number's bits, widened to 64 (equal exactly when the numbers are the same bits).
+    fn bits(self) -> u64;
 }
 
 macro_rules! real {
@@ -86,6 +88,9 @@ macro_rules! real {
             fn is_non_finite(self) -> bool {
                 let mask: $bits = $exp_mask;
                 self.to_bits() & mask == mask
+            }
+            fn bits(self) -> u64 {
+                self.to_bits() as u64
             }
         }
 

@@ -1077,6 +1077,116 @@ fn cpu_fast_paths_are_the_general_path_bit_for_bit() {
     assert_eq!(runs, 16 * Integrator::FIXED.len());
 }
 
+/// The free-flight kernel copies a particle it left unchanged on its last run instead of
+/// computing it again (`fused::Resting`). That is exact only while nothing else changes the
+/// particle or the step, so: particles dropped onto a ground plane and two tilted ones (one
+/// rough enough to hold them, one they slide down) until most rest, then kicked, then the step
+/// changed, then given back their resting state; after every stretch the fused engine must be
+/// the serial reference bit for bit, and it must have found many at rest (or this test would
+/// not test the copy).
+#[test]
+fn cpu_resting_particles_are_copied_bit_for_bit() {
+    let holds = Plane::new(
+        Vec3::new(-2.0, 0.0, 0.0),
+        Vec3::new(0.3, 1.0, 0.0).normalize(),
+    )
+    .with_restitution(0.3)
+    .with_friction(2.0);
+    let slides = Plane::new(
+        Vec3::new(2.0, 0.0, 0.0),
+        Vec3::new(-0.5, 1.0, 0.2).normalize(),
+    )
+    .with_restitution(0.1)
+    .with_friction(0.05);
+    let ground = Plane::new(Vec3::ZERO, Vec3::Y)
+        .with_restitution(0.5)
+        .with_friction(0.3);
+    let mut rng = Lcg(5);
+    let n = 20_000u32;
+    for (drag, wind) in [(false, Vec3::ZERO), (true, Vec3::ZERO), (true, Vec3::X)] {
+        let mut b = Scene::builder()
+            .dt(1e-3)
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .plane(ground)
+            .plane(holds)
+            .plane(slides);
+        if drag {
+            b = b.drag(0.2, wind);
+        }
+        for i in 0..n {
+            let mut x = rng.vec(-3.0, 3.0);
+            x.y = rng.range(0.0, 0.02)
+                + [ground, holds, slides]
+                    .iter()
+                    .map(|pl| {
+                        (pl.normal.dot(pl.point) - pl.normal.x * x.x - pl.normal.z * x.z)
+                            / pl.normal.y
+                    })
+                    .fold(f32::MIN, f32::max);
+            let mut p = ParticleInit::new(x, rng.range(0.5, 2.0));
+            if i % 501 == 0 {
+                p = p.pinned();
+            }
+            b = b.particle(p);
+        }
+        let scene = b.build().unwrap();
+        for integrator in [Integrator::Euler, Integrator::SymplecticEuler] {
+            let mut scene = scene.clone();
+            scene.integrator = integrator;
+            let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+            let same = |serial: &CpuEngine, fused: &CpuEngine, what: &str| {
+                assert!(
+                    bytemuck::cast_slice::<Particle, u8>(serial.state())
+                        == bytemuck::cast_slice::<Particle, u8>(fused.state()),
+                    "{} drag {drag} wind {wind}, {what}: the fused CPU engine differs from \
+                     the serial reference",
+                    integrator.name()
+                );
+            };
+            for _ in 0..4 {
+                serial.step(100).unwrap();
+                fused.step(100).unwrap();
+                same(&serial, &fused, "settling");
+            }
+            let at_rest = fused.resting();
+            assert!(
+                at_rest > u64::from(n) / 4,
+                "{} drag {drag} wind {wind}: only {at_rest} of {n} particles found at rest",
+                integrator.name()
+            );
+            assert_eq!(serial.resting(), 0, "the per-pass reference copies nothing");
+            let settled = fused.particles().unwrap();
+            // Kicked: a third of them up and sideways.
+            let mut kicked = settled.clone();
+            for (i, p) in kicked.iter_mut().enumerate() {
+                if i % 3 == 0 {
+                    p.velocity = [0.3, 0.5, -0.2];
+                }
+            }
+            serial.set_particles(&kicked).unwrap();
+            fused.set_particles(&kicked).unwrap();
+            for _ in 0..2 {
+                serial.step(60).unwrap();
+                fused.step(60).unwrap();
+                same(&serial, &fused, "kicked");
+            }
+            // A new step: what rested under the old one is computed again.
+            serial.set_step(0.7e-3);
+            fused.set_step(0.7e-3);
+            serial.step(80).unwrap();
+            fused.step(80).unwrap();
+            same(&serial, &fused, "dt changed");
+            // Back to the settled state: nothing of the last run may be copied into it.
+            serial.set_particles(&settled).unwrap();
+            fused.set_particles(&settled).unwrap();
+            serial.step(30).unwrap();
+            fused.step(30).unwrap();
+            same(&serial, &fused, "state replaced");
+        }
+    }
+}
+
 /// The CPU engine's fused kernels, spread over every core, against its serial per-pass
 /// reference: bit for bit, on every example scene under every fixed-step integrator and on a
 /// 50,000 particle spring network (many rayon tasks), since only the distribution over

@@ -35,6 +35,47 @@ pub struct Tables<'a, T: Real> {
     pub entries: &'a [SpringEntry<T>],
 }
 
+/// Which particles a free-flight kernel found at rest: one bit per particle (a word per block
+/// of 64), set where the kernel's last run left the particle exactly as it found it (position
+/// and velocity the same bits). Such a kernel is a function of the particle's own eight
+/// fields and of tables that do not change from step to step, so a particle it left unchanged
+/// it leaves unchanged again, and the next run copies it instead of computing it: exact, not
+/// the approximate sleeping of game engines. The bits belong to one kernel and one set of
+/// parameters (`key`); the engine [`forget`](Resting::forget)s them whenever anything else
+/// writes the particles or the parameters.
+#[derive(Debug, Default)]
+pub struct Resting<T: Real> {
+    key: Option<(Fused, Params<T>)>,
+    words: Vec<u64>,
+}
+
+impl<T: Real> Resting<T> {
+    /// No particle is known to rest.
+    pub fn forget(&mut self) {
+        self.key = None;
+    }
+
+    /// How many particles the last free-flight run found at rest.
+    pub fn count(&self) -> u64 {
+        match self.key {
+            Some(_) => self.words.iter().map(|w| w.count_ones() as u64).sum(),
+            None => 0,
+        }
+    }
+
+    /// The words for kernel `k` with `params` over `n` particles, cleared unless they are the
+    /// last run's of the same kernel and parameters.
+    fn words(&mut self, k: Fused, params: &Params<T>, n: usize) -> &mut [u64] {
+        let blocks = n.div_ceil(BLOCK);
+        if self.key != Some((k, *params)) || self.words.len() != blocks {
+            self.words.clear();
+            self.words.resize(blocks, 0);
+            self.key = Some((k, *params));
+        }
+        &mut self.words
+    }
+}
+
 /// The stage's force on particle i, its terms summed in plan order from zero (or from the
 /// stored force, `k.load`), the sum before the plane contact stored when `k.store`.
 #[inline(always)]
@@ -122,7 +163,8 @@ pub fn forces<T: Real>(
 /// another particle: then `input` is `None` and `output` is updated in place). Returns the
 /// lowest id whose new position or velocity is not finite, found in the same sweep (the
 /// finite check of the step's last stage, [`super::passes::check_finite`], without a second
-/// pass over memory).
+/// pass over memory). `resting` is what the free-flight path knows of particles at rest.
+#[allow(clippy::too_many_arguments)]
 pub fn stage<T: Real>(
     t: &Tables<T>,
     k: Fused,
@@ -131,6 +173,7 @@ pub fn stage<T: Real>(
     base: &mut [State<T>],
     accum: &mut [State<T>],
     dv: &[V3<T>],
+    resting: &mut Resting<T>,
 ) -> Option<u32> {
     let stage = k.stage.expect("a stage kernel");
     let first_bad = AtomicU32::new(u32::MAX);
@@ -178,15 +221,16 @@ pub fn stage<T: Real>(
                 (false, false, true) => wide::<T, false, false, true>(),
                 (false, false, false) => wide::<T, false, false, false>(),
             };
+            let words = resting.words(k, t.params, output.len());
             output
-                .par_chunks_mut(BLOCK)
-                .with_min_len(CHUNK / BLOCK)
+                .par_chunks_mut(CHUNK)
+                .zip(words.par_chunks_mut(CHUNK / BLOCK))
                 .enumerate()
-                .for_each(|(c, block)| {
+                .for_each(|(c, (chunk, rest))| {
                     // SAFETY: `wide` returns a wider build only where the CPU has its features
                     // (`vector_builds!`).
-                    if let Some(j) = unsafe { kernel(t, k, block) } {
-                        first_bad.fetch_min((c * BLOCK + j) as u32, Ordering::Relaxed);
+                    if let Some(j) = unsafe { kernel(t, k, chunk, rest) } {
+                        first_bad.fetch_min((c * CHUNK + j) as u32, Ordering::Relaxed);
                     }
                 });
         }
@@ -219,7 +263,7 @@ const BLOCK: usize = 64;
 
 /// The stages the free-flight path takes: in place, a one-stage explicit method (Euler,
 /// symplectic Euler), forces from gravity and drag only (besides the plane contact).
-fn free_flight_applies(k: Fused) -> bool {
+pub fn free_flight_applies(k: Fused) -> bool {
     let allowed = Terms::GRAVITY.with(Terms::DRAG).with(Terms::CONTACT);
     k.stage.is_some_and(|s| {
         matches!(
@@ -273,43 +317,124 @@ macro_rules! vector_builds {
 
 vector_builds!(
     wide,
-    free_flight,
+    free_flight_chunk,
     [T: Real, const G: bool, const D: bool, const S: bool],
     [T, G, D, S],
-    (t: &Tables<T>, k: Fused, block: &mut [Particle<T>]) -> Option<usize>
+    (t: &Tables<T>, k: Fused, chunk: &mut [Particle<T>], rest: &mut [u64]) -> Option<usize>
 );
 
-/// A block of [`stage`] for the stages [`free_flight_applies`] to, in two sweeps. First every
-/// particle as if no plane were near: the same calls as the general path ([`stage_force`]'s
-/// terms, [`integrate_particle`]), which is exactly what it computes for a particle that is
-/// in contact with no plane at the start (the contact force is then the force itself) and
-/// touches none after the update (the collision response then leaves it as it is). These
-/// loops have no calls and no branches on the particle, so they vectorize. Then the few
-/// particles that are pinned, in contact or touching are done again by the general path,
-/// from their unchanged input. The result is bit-identical to the general path. Returns the
-/// first particle of the block that is not finite.
+/// The working columns of [`free_flight`], made once per chunk of blocks.
+struct Columns<T> {
+    /// The block's particles as columns: position, inverse mass, velocity, mass (the eight
+    /// fields in order).
+    col: [[T; BLOCK]; 8],
+    /// The updated position and velocity.
+    out: [[T; BLOCK]; 6],
+    /// The band scales before and after the update.
+    scale: [[T; BLOCK]; 2],
+    /// The particles the general path redoes.
+    slow: [bool; BLOCK],
+}
+
+/// [`free_flight`] over the blocks of `chunk`, with their words of [`Resting`]; the first
+/// particle of it not finite.
+#[inline(always)]
+fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    chunk: &mut [Particle<T>],
+    rest: &mut [u64],
+) -> Option<usize> {
+    let mut columns = Columns {
+        col: [[T::ZERO; BLOCK]; 8],
+        out: [[T::ZERO; BLOCK]; 6],
+        scale: [[T::ZERO; BLOCK]; 2],
+        slow: [false; BLOCK],
+    };
+    // A plain loop, not an iterator adapter with a closure: what it calls is inlined here, so
+    // it is compiled with this build's vector features.
+    let mut first = None;
+    for ((b, block), rest) in chunk.chunks_mut(BLOCK).enumerate().zip(rest) {
+        let c = &mut columns;
+        // The columns as separate arguments: each is then known not to alias the others or
+        // the block, and the loops over them vectorize (fields of one `&mut` are not).
+        let bad = free_flight::<T, G, D, SYMPLECTIC>(
+            t,
+            k,
+            block,
+            &mut c.col,
+            &mut c.out,
+            &mut c.scale,
+            &mut c.slow,
+            rest,
+        );
+        if first.is_none() {
+            first = bad.map(|j| b * BLOCK + j);
+        }
+    }
+    first
+}
+
+/// A block of [`stage`] for the stages [`free_flight_applies`] to. The block is first turned
+/// into columns, one per field, and every particle computed as if no plane were near: the
+/// same calls as the general path ([`stage_force`]'s terms, [`integrate_particle`]), which is
+/// exactly what it computes for a particle that is in contact with no plane at the start (the
+/// contact force is then the force itself) and touches none after the update (the collision
+/// response then leaves it as it is). These loops read and write columns, with no calls and
+/// no branches on the particle, so they vectorize. Every result is stored; then the few
+/// particles that are pinned, in contact or touching are done again by the general path from
+/// their input (still in the columns), or copied unchanged where `rest` (this block's word of
+/// [`Resting`]) says the last run left them so, and `rest` is updated. The result is
+/// bit-identical to the general path. Returns the first particle of the block that is not
+/// finite.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 #[inline(always)]
 fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     t: &Tables<T>,
     k: Fused,
     block: &mut [Particle<T>],
+    col: &mut [[T; BLOCK]; 8],
+    out: &mut [[T; BLOCK]; 6],
+    scale: &mut [[T; BLOCK]; 2],
+    slow: &mut [bool; BLOCK],
+    rest: &mut u64,
 ) -> Option<usize> {
+    // Tells the compiler every index below is in bounds: the loops then have no panics and
+    // vectorize.
+    let len = block.len().min(BLOCK);
+    let block = &mut block[..len];
     let n = block.len();
     let dt = t.params.dt;
-    // The updated state, and as columns both positions and their band scales, which the
-    // plane tests read.
-    let mut x1 = [[T::ZERO; 3]; BLOCK];
-    let mut v1 = [[T::ZERO; 3]; BLOCK];
-    let mut at = [[[T::ZERO; BLOCK]; 3]; 2];
-    let mut scale = [[T::ZERO; BLOCK]; 2];
-    let mut slow = [false; BLOCK];
+    // The block as columns (position, inverse mass, velocity, mass: the particle's eight
+    // fields in order), so that every loop below reads and writes whole vectors.
     for (j, p) in block.iter().enumerate() {
+        let fields = [
+            p.position[0],
+            p.position[1],
+            p.position[2],
+            p.inv_mass,
+            p.velocity[0],
+            p.velocity[1],
+            p.velocity[2],
+            p.mass,
+        ];
+        for (c, v) in fields.into_iter().enumerate() {
+            col[c][j] = v;
+        }
+    }
+    for j in 0..n {
+        let p = Particle {
+            position: [col[0][j], col[1][j], col[2][j]],
+            inv_mass: col[3][j],
+            velocity: [col[4][j], col[5][j], col[6][j]],
+            mass: col[7][j],
+        };
         let mut f = V3::zero();
         if G {
-            f = gravity_force(t.params, p, f);
+            f = gravity_force(t.params, &p, f);
         }
         if D {
-            f = drag_force(t.params, p, f);
+            f = drag_force(t.params, &p, f);
         }
         let (x, v) = (v3(p.position), v3(p.velocity));
         let a = f * p.inv_mass;
@@ -319,59 +444,77 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         } else {
             (x + dt * v, v + dt * a)
         };
-        x1[j] = x.to_array();
-        v1[j] = v.to_array();
+        let (x, v) = (x.to_array(), v.to_array());
         for c in 0..3 {
-            at[0][c][j] = p.position[c];
-            at[1][c][j] = x1[j][c];
+            out[c][j] = x[c];
+            out[3 + c][j] = v[c];
         }
         scale[0][j] = band_scale(p.position, reach(dt, p.velocity));
-        scale[1][j] = band_scale(x1[j], reach(dt, v1[j]));
+        scale[1][j] = band_scale(x, reach(dt, v));
         slow[j] = p.inv_mass == T::ZERO;
     }
     // Plane::in_contact at the start and Plane::touches after the update, from the columns.
-    let depth =
-        |plane: &Plane<T>, s: usize, j: usize| plane.depth([at[s][0][j], at[s][1][j], at[s][2][j]]);
     if k.terms.contains(Terms::CONTACT) {
         for plane in t.planes {
             for j in 0..n {
-                slow[j] |= depth(plane, 0, j).abs() <= plane.band_at(scale[0][j]);
+                let depth = plane.depth([col[0][j], col[1][j], col[2][j]]);
+                slow[j] |= depth.abs() <= plane.band_at(scale[0][j]);
             }
         }
     }
     if k.resolve {
         for plane in t.planes {
             for j in 0..n {
-                slow[j] |= depth(plane, 1, j) <= plane.band_at(scale[1][j]);
+                let depth = plane.depth([out[0][j], out[1][j], out[2][j]]);
+                slow[j] |= depth <= plane.band_at(scale[1][j]);
             }
         }
     }
     // Whether any output may be non-finite: the free-flight results, and below the redone.
     let mut bad = false;
     for j in 0..n {
-        bad |= x1[j]
-            .iter()
-            .chain(&v1[j])
-            .fold(false, |b, c| b | c.is_non_finite());
+        bad |= (0..6).fold(false, |b, c| b | out[c][j].is_non_finite());
     }
-    if slow[..n].iter().any(|&s| s) {
+    // Every particle stored as free flight (a loop with no branches), then the few to redo
+    // done again from their input, which the columns still hold.
+    for (j, p) in block.iter_mut().enumerate() {
+        *p = Particle {
+            position: [out[0][j], out[1][j], out[2][j]],
+            inv_mass: col[3][j],
+            velocity: [out[3][j], out[4][j], out[5][j]],
+            mass: col[7][j],
+        };
+    }
+    if slow[..n].iter().fold(false, |a, &s| a | s) {
         let mut unused = (State::default(), State::default());
+        let mut resting = 0u64;
         for (j, p) in block.iter_mut().enumerate() {
             if slow[j] {
-                let input = *p;
+                let input = Particle {
+                    position: [col[0][j], col[1][j], col[2][j]],
+                    inv_mass: col[3][j],
+                    velocity: [col[4][j], col[5][j], col[6][j]],
+                    mass: col[7][j],
+                };
+                let bit = 1u64 << j;
+                if *rest & bit != 0 {
+                    // At rest when the last run left it: it leaves it unchanged again.
+                    *p = input;
+                    resting |= bit;
+                    continue;
+                }
                 let f = stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0);
                 *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
-                bad |= !finite(p);
-            } else {
-                p.position = x1[j];
-                p.velocity = v1[j];
+                let finite = finite(p);
+                bad |= !finite;
+                if finite && same_bits(p, &input) {
+                    resting |= bit;
+                }
             }
         }
+        *rest = resting;
     } else {
-        for (j, p) in block.iter_mut().enumerate() {
-            p.position = x1[j];
-            p.velocity = v1[j];
-        }
+        *rest = 0;
     }
     if bad {
         block.iter().position(|p| !finite(p))
@@ -528,6 +671,17 @@ fn update<T: Real>(
         next.velocity = v.to_array();
     }
     next
+}
+
+/// Position and velocity the same bits in both (so -0 and 0 differ, as they may in what
+/// follows).
+#[inline(always)]
+fn same_bits<T: Real>(a: &Particle<T>, b: &Particle<T>) -> bool {
+    a.position
+        .iter()
+        .chain(&a.velocity)
+        .zip(b.position.iter().chain(&b.velocity))
+        .all(|(x, y)| x.bits() == y.bits())
 }
 
 /// Position and velocity finite (the test of [`super::passes::check_finite`]).

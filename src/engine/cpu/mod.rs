@@ -73,6 +73,8 @@ pub struct CpuEngine<T: Real = f32> {
     /// fused stage kernel (which checks what it writes); `None` when a pass since wrote them
     /// without checking.
     checked: Option<Option<u32>>,
+    /// The particles the free-flight kernel found at rest ([`fused::Resting`]).
+    resting: fused::Resting<T>,
 }
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
@@ -163,6 +165,7 @@ impl<T: Real> CpuEngine<T> {
             density: vec![[T::ZERO; 2]; if scene.interaction.is_some() { n } else { 0 }],
             parallel_interaction: false,
             checked: None,
+            resting: fused::Resting::default(),
         }
     }
 
@@ -190,11 +193,22 @@ impl<T: Real> CpuEngine<T> {
         &self.forces
     }
 
+    /// How many particles the free-flight kernel found at rest on its last run, and copies
+    /// instead of computing ([`fused::Resting`]); 0 per pass or after anything else wrote the
+    /// particles.
+    pub fn resting(&self) -> u64 {
+        self.resting.count()
+    }
+
     /// Runs one pass on the current buffers; `SolveImplicit` fails when CG does not converge.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
         if !matches!(pass, Pass::Fused(k) if k.stage.is_none()) {
             // Every pass but a fused force kernel may write the particles.
             self.checked = None;
+        }
+        if !matches!(pass, Pass::Fused(k) if k.stage.is_none() || fused::free_flight_applies(k)) {
+            // Only the free-flight kernel keeps what it knows of resting particles.
+            self.resting.forget();
         }
         match pass {
             Pass::ClearForces => clear_forces(&mut self.forces),
@@ -373,6 +387,7 @@ impl<T: Real> CpuEngine<T> {
                 &mut self.base,
                 &mut self.accum,
                 &self.solve.dv,
+                &mut self.resting,
             );
             std::mem::swap(&mut self.particles, &mut self.next);
             Some(bad)
@@ -385,6 +400,7 @@ impl<T: Real> CpuEngine<T> {
                 &mut self.base,
                 &mut self.accum,
                 &self.solve.dv,
+                &mut self.resting,
             ))
         }
     }
@@ -537,6 +553,7 @@ impl<T: Real> CpuEngine<T> {
         self.params.rest_speed = T::from_f32(4.0) * g.length() * h;
         self.params.velocity_lag = T::from_f32(self.integrator_lag) * h;
         self.params.dt = h;
+        self.resting.forget();
     }
 
     /// Replaces the state in `T` (the engine's own precision); a force carried from step to
@@ -544,6 +561,7 @@ impl<T: Real> CpuEngine<T> {
     pub fn set_state(&mut self, particles: &[Particle<T>]) {
         self.particles.copy_from_slice(particles);
         self.primed = false;
+        self.resting.forget();
     }
 }
 
@@ -653,6 +671,7 @@ impl<T: Real> Engine for CpuEngine<T> {
         }
         self.primed = false;
         self.checked = None;
+        self.resting.forget();
         Ok(())
     }
 
