@@ -19,7 +19,7 @@ use crate::scene::Integrator;
 
 use super::passes::{
     attractor_force, contact_force, drag_force, gravity_force, integrate_particle,
-    resolve_particle, set_force, spring_force, springs_force, v3, Force,
+    resolve_particle, set_force, spring_force_of, springs_force, v3, Force,
 };
 use crate::layout::{band_scale, reach};
 
@@ -86,17 +86,19 @@ fn stage_force<T: Real>(
     i: usize,
     stored: &mut State<T>,
 ) -> V3<T> {
-    stage_force_with::<T, false>(t, k, input, i, stored)
+    stage_force_with(t, k, input, i, stored, None)
 }
 
-/// [`stage_force`], its springs summed by [`springs_force_lanes`] when `LANES`.
+/// [`stage_force`], its springs, when `springs` is given, the row's spring forces computed
+/// beforehand ([`block_springs`]), added in row order as [`springs_force`] adds them.
 #[inline(always)]
-fn stage_force_with<T: Real, const LANES: bool>(
+fn stage_force_with<T: Real>(
     t: &Tables<T>,
     k: Fused,
     input: &[Particle<T>],
     i: usize,
     stored: &mut State<T>,
+    springs: Option<&[V3<T>]>,
 ) -> V3<T> {
     let terms = k.terms;
     let p = &input[i];
@@ -115,10 +117,15 @@ fn stage_force_with<T: Real, const LANES: bool>(
         f = drag_force(t.params, p, f);
     }
     if terms.contains(Terms::SPRINGS) {
-        f = if LANES {
-            springs_force_lanes(t.offsets, t.entries, input, i, f)
-        } else {
-            springs_force(t.offsets, t.entries, input, i, f)
+        f = match springs {
+            Some(row) => {
+                let mut total = f;
+                for force in row {
+                    total += *force;
+                }
+                total
+            }
+            None => springs_force(t.offsets, t.entries, input, i, f),
         };
     }
     if k.store {
@@ -196,11 +203,11 @@ pub fn stage<T: Real>(
                 .zip(accum.par_chunks_mut(BLOCK))
                 .with_min_len(CHUNK / BLOCK)
                 .enumerate()
-                .for_each(|(c, ((out, b), a))| {
+                .for_each_init(SpringScratch::new, |scratch, (c, ((out, b), a))| {
                     let i0 = c * BLOCK;
                     // SAFETY: `wide_gather` returns a wider build only where the CPU has its
                     // features (`vector_builds!`).
-                    if let Some(j) = unsafe { kernel(t, k, input, i0, out, b, a, dv) } {
+                    if let Some(j) = unsafe { kernel(t, k, input, i0, out, b, a, dv, scratch) } {
                         first_bad.fetch_min((i0 + j) as u32, Ordering::Relaxed);
                     }
                 });
@@ -523,40 +530,109 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     }
 }
 
-/// Springs per lane group of [`springs_force_lanes`].
-const SPRING_LANES: usize = 8;
+/// Springs per batch of [`block_springs`].
+const BATCH: usize = 64;
 
-/// [`springs_force`] with each group of up to eight springs of the row computed side by side
-/// (the other ends gathered first, then [`spring_force`] on every lane, which vectorizes the
-/// square roots and divisions), and the forces summed one by one in row order, as there. The
-/// same bits as [`springs_force`].
-#[inline(always)]
-fn springs_force_lanes<T: Real>(
-    offsets: &[u32],
-    entries: &[SpringEntry<T>],
-    particles: &[Particle<T>],
-    i: usize,
-    f: V3<T>,
-) -> V3<T> {
-    let me = &particles[i];
-    let mut total = f;
-    let row = &entries[offsets[i] as usize..offsets[i + 1] as usize];
-    for group in row.chunks(SPRING_LANES) {
-        let mut lanes = [SpringEntry::<T>::default(); SPRING_LANES];
-        let mut others = [*me; SPRING_LANES];
-        for (l, e) in group.iter().enumerate() {
-            lanes[l] = *e;
-            others[l] = particles[e.other as usize];
-        }
-        let mut forces = [V3::zero(); SPRING_LANES];
-        for l in 0..SPRING_LANES {
-            forces[l] = spring_force(&lanes[l], me, &others[l]);
-        }
-        for force in &forces[..group.len()] {
-            total += *force;
+/// [`block_springs`]' working memory, made once per rayon task.
+pub struct SpringScratch<T> {
+    /// A batch of springs as columns: ks, kd, rest length, d = x_me - x_other and
+    /// d' = v_me - v_other.
+    columns: Box<[[T; BATCH]; 9]>,
+    /// The batch's forces on this end.
+    out: Box<[[T; BATCH]; 3]>,
+    /// The block's spring forces, in CSR order.
+    forces: Vec<V3<T>>,
+}
+
+impl<T: Real> SpringScratch<T> {
+    fn new() -> Self {
+        SpringScratch {
+            columns: Box::new([[T::ZERO; BATCH]; 9]),
+            out: Box::new([[T::ZERO; BATCH]; 3]),
+            forces: Vec::new(),
         }
     }
-    total
+}
+
+/// [`spring_force_of`] on each spring of a batch, from columns to columns: a loop with no
+/// calls and no branches (the zero-length case is a select), so it vectorizes; the same bits
+/// as one call per spring.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn spring_batch<T: Real>(n: usize, c: &[[T; BATCH]; 9], out: &mut [[T; BATCH]; 3]) {
+    let n = n.min(BATCH);
+    for l in 0..n {
+        let e = SpringEntry {
+            other: 0,
+            ks: c[0][l],
+            kd: c[1][l],
+            rest_length: c[2][l],
+        };
+        let d = V3::from_array([c[3][l], c[4][l], c[5][l]]);
+        let ddot = V3::from_array([c[6][l], c[7][l], c[8][l]]);
+        let f = spring_force_of(&e, d, ddot).to_array();
+        for k in 0..3 {
+            out[k][l] = f[k];
+        }
+    }
+}
+
+/// Every spring force of the rows of particles `i0..i0 + n` into `scratch.forces` (in CSR
+/// order, the block's rows one after another), computed in batches of [`BATCH`] springs:
+/// each spring's constants and its ends' differences (as [`spring_force`] takes them)
+/// gathered into columns, then [`spring_batch`].
+///
+/// [`spring_force`]: super::passes::spring_force
+#[inline(always)]
+fn block_springs<T: Real>(
+    offsets: &[u32],
+    entries: &[SpringEntry<T>],
+    input: &[Particle<T>],
+    i0: usize,
+    n: usize,
+    scratch: &mut SpringScratch<T>,
+) {
+    let SpringScratch {
+        columns,
+        out,
+        forces,
+    } = scratch;
+    let start = offsets[i0] as usize;
+    forces.clear();
+    let mut fill = 0;
+    for i in i0..i0 + n {
+        let me = &input[i];
+        for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
+            let o = &input[e.other as usize];
+            let d = v3(me.position) - v3(o.position);
+            let ddot = v3(me.velocity) - v3(o.velocity);
+            let fields = [
+                e.ks,
+                e.kd,
+                e.rest_length,
+                d.x,
+                d.y,
+                d.z,
+                ddot.x,
+                ddot.y,
+                ddot.z,
+            ];
+            for (k, v) in fields.into_iter().enumerate() {
+                columns[k][fill] = v;
+            }
+            fill += 1;
+            if fill == BATCH {
+                spring_batch(fill, columns, out);
+                forces.extend((0..fill).map(|l| V3::from_array([out[0][l], out[1][l], out[2][l]])));
+                fill = 0;
+            }
+        }
+    }
+    if fill > 0 {
+        spring_batch(fill, columns, out);
+        forces.extend((0..fill).map(|l| V3::from_array([out[0][l], out[1][l], out[2][l]])));
+    }
+    debug_assert_eq!(forces.len(), offsets[i0 + n] as usize - start);
 }
 
 vector_builds!(
@@ -572,12 +648,14 @@ vector_builds!(
         out: &mut [Particle<T>],
         base: &mut [State<T>],
         accum: &mut [State<T>],
-        dv: &[V3<T>]
+        dv: &[V3<T>],
+        scratch: &mut SpringScratch<T>
     ) -> Option<usize>
 );
 
-/// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (springs
-/// summed by lanes, [`springs_force_lanes`]); returns the first of the block not finite.
+/// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (the
+/// block's springs computed first, [`block_springs`]); returns the first of the block not
+/// finite.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn gather_block<T: Real>(
@@ -589,16 +667,25 @@ fn gather_block<T: Real>(
     base: &mut [State<T>],
     accum: &mut [State<T>],
     dv: &[V3<T>],
+    scratch: &mut SpringScratch<T>,
 ) -> Option<usize> {
     let implicit = k
         .stage
         .is_some_and(|s| s.integrator == Integrator::ImplicitEuler);
+    let springs = k.terms.contains(Terms::SPRINGS) && !implicit;
+    if springs {
+        block_springs(t.offsets, t.entries, input, i0, out.len(), scratch);
+    }
+    let start = t.offsets[i0] as usize;
     for (j, ((o, b), a)) in out.iter_mut().zip(base).zip(accum).enumerate() {
         let i = i0 + j;
         let f = if implicit {
             V3::zero()
         } else {
-            stage_force_with::<T, true>(t, k, input, i, b)
+            let row = springs.then(|| {
+                &scratch.forces[t.offsets[i] as usize - start..t.offsets[i + 1] as usize - start]
+            });
+            stage_force_with(t, k, input, i, b, row)
         };
         *o = update(t, k, dv, i, &input[i], f, b, a);
     }

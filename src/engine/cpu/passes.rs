@@ -109,11 +109,19 @@ pub fn drag_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<
 /// the other end the same formula gives exactly its negation. A zero-length spring gives none.
 #[inline(always)]
 pub fn spring_force<T: Real>(e: &SpringEntry<T>, me: &Particle<T>, other: &Particle<T>) -> V3<T> {
-    let d = v3(me.position) - v3(other.position);
+    spring_force_of(
+        e,
+        v3(me.position) - v3(other.position),
+        v3(me.velocity) - v3(other.velocity),
+    )
+}
+
+/// [`spring_force`] from d = x_me - x_other and d' = v_me - v_other.
+#[inline(always)]
+pub fn spring_force_of<T: Real>(e: &SpringEntry<T>, d: V3<T>, ddot: V3<T>) -> V3<T> {
     let len = d.dot(d).sqrt();
     if len > T::ZERO {
         let dir = d / len;
-        let ddot = v3(me.velocity) - v3(other.velocity);
         let magnitude = e.ks * (len - e.rest_length) + e.kd * ddot.dot(dir);
         -(magnitude * dir)
     } else {
