@@ -194,6 +194,35 @@ pub fn stage<T: Real>(
     // zip simple for the others.
     let scratch = base.len() == output.len() && accum.len() == output.len();
     match input {
+        Some(input) if spring_flight_applies(k) => {
+            let (g, d) = (
+                k.terms.contains(Terms::GRAVITY),
+                k.terms.contains(Terms::DRAG),
+            );
+            let symplectic = stage.integrator == Integrator::SymplecticEuler;
+            let kernel = match (g, d, symplectic) {
+                (true, true, true) => wide_springs::<T, true, true, true>(),
+                (true, true, false) => wide_springs::<T, true, true, false>(),
+                (true, false, true) => wide_springs::<T, true, false, true>(),
+                (true, false, false) => wide_springs::<T, true, false, false>(),
+                (false, true, true) => wide_springs::<T, false, true, true>(),
+                (false, true, false) => wide_springs::<T, false, true, false>(),
+                (false, false, true) => wide_springs::<T, false, false, true>(),
+                (false, false, false) => wide_springs::<T, false, false, false>(),
+            };
+            output
+                .par_chunks_mut(BLOCK)
+                .with_min_len(CHUNK / BLOCK)
+                .enumerate()
+                .for_each_init(SpringScratch::new, |scratch, (c, out)| {
+                    let i0 = c * BLOCK;
+                    // SAFETY: `wide_springs` returns a wider build only where the CPU has its
+                    // features (`vector_builds!`).
+                    if let Some(j) = unsafe { kernel(t, k, input, i0, out, scratch) } {
+                        first_bad.fetch_min((i0 + j) as u32, Ordering::Relaxed);
+                    }
+                });
+        }
         Some(input) => {
             assert!(scratch, "scratch sized to the particles");
             let kernel = wide_gather::<T>();
@@ -283,6 +312,24 @@ pub fn free_flight_applies(k: Fused) -> bool {
         && k.terms.within(allowed)
 }
 
+/// The stages the free-flight path takes with springs: a one-stage explicit method, forces
+/// from gravity, drag and springs (besides the plane contact), read from the stage's input.
+pub fn spring_flight_applies(k: Fused) -> bool {
+    let allowed = Terms::GRAVITY
+        .with(Terms::DRAG)
+        .with(Terms::SPRINGS)
+        .with(Terms::CONTACT);
+    k.stage.is_some_and(|s| {
+        matches!(
+            s.integrator,
+            Integrator::Euler | Integrator::SymplecticEuler
+        )
+    }) && !k.load
+        && !k.store
+        && k.ping_pong()
+        && k.terms.within(allowed)
+}
+
 /// `fn $pick<generics>() -> unsafe fn(args) -> ret`: the kernel `$inner` compiled for the
 /// widest vectors this CPU has, AVX-512 or AVX2 where it is there (found at run time), else the
 /// x86-64 baseline. The instructions differ, the arithmetic does not: Rust never contracts
@@ -335,12 +382,26 @@ struct Columns<T> {
     /// The block's particles as columns: position, inverse mass, velocity, mass (the eight
     /// fields in order).
     col: [[T; BLOCK]; 8],
+    /// The force on each particle.
+    force: [[T; BLOCK]; 3],
     /// The updated position and velocity.
     out: [[T; BLOCK]; 6],
     /// The band scales before and after the update.
     scale: [[T; BLOCK]; 2],
     /// The particles the general path redoes.
     slow: [bool; BLOCK],
+}
+
+impl<T: Real> Columns<T> {
+    fn new() -> Self {
+        Columns {
+            col: [[T::ZERO; BLOCK]; 8],
+            force: [[T::ZERO; BLOCK]; 3],
+            out: [[T::ZERO; BLOCK]; 6],
+            scale: [[T::ZERO; BLOCK]; 2],
+            slow: [false; BLOCK],
+        }
+    }
 }
 
 /// [`free_flight`] over the blocks of `chunk`, with their words of [`Resting`]; the first
@@ -352,12 +413,7 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
     chunk: &mut [Particle<T>],
     rest: &mut [u64],
 ) -> Option<usize> {
-    let mut columns = Columns {
-        col: [[T::ZERO; BLOCK]; 8],
-        out: [[T::ZERO; BLOCK]; 6],
-        scale: [[T::ZERO; BLOCK]; 2],
-        slow: [false; BLOCK],
-    };
+    let mut columns = Columns::new();
     // A plain loop, not an iterator adapter with a closure: what it calls is inlined here, so
     // it is compiled with this build's vector features.
     let mut first = None;
@@ -368,12 +424,15 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
         let bad = free_flight::<T, G, D, SYMPLECTIC>(
             t,
             k,
+            None,
             block,
+            None,
             &mut c.col,
+            &mut c.force,
             &mut c.out,
             &mut c.scale,
             &mut c.slow,
-            rest,
+            Some(rest),
         );
         if first.is_none() {
             first = bad.map(|j| b * BLOCK + j);
@@ -382,7 +441,10 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
     first
 }
 
-/// A block of [`stage`] for the stages [`free_flight_applies`] to. The block is first turned
+/// A block of [`stage`] for the stages [`free_flight_applies`] or [`spring_flight_applies`] to.
+/// The block (in place, or from `src`, the stage's input and the block's first id, when the
+/// kernel reads other particles: then `springs` holds the block's spring forces in CSR order,
+/// [`block_springs`]) is first turned
 /// into columns, one per field, and every particle computed as if no plane were near: the
 /// same calls as the general path ([`stage_force`]'s terms, [`integrate_particle`]), which is
 /// exactly what it computes for a particle that is in contact with no plane at the start (the
@@ -391,7 +453,7 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
 /// no branches on the particle, so they vectorize. Every result is stored; then the few
 /// particles that are pinned, in contact or touching are done again by the general path from
 /// their input (still in the columns), or copied unchanged where `rest` (this block's word of
-/// [`Resting`]) says the last run left them so, and `rest` is updated. The result is
+/// [`Resting`], in place only) says the last run left them so, and `rest` is updated. The result is
 /// bit-identical to the general path. Returns the first particle of the block that is not
 /// finite.
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
@@ -399,12 +461,15 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
 fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     t: &Tables<T>,
     k: Fused,
+    src: Option<(&[Particle<T>], usize)>,
     block: &mut [Particle<T>],
+    springs: Option<&[V3<T>]>,
     col: &mut [[T; BLOCK]; 8],
+    force: &mut [[T; BLOCK]; 3],
     out: &mut [[T; BLOCK]; 6],
     scale: &mut [[T; BLOCK]; 2],
     slow: &mut [bool; BLOCK],
-    rest: &mut u64,
+    mut rest: Option<&mut u64>,
 ) -> Option<usize> {
     // Tells the compiler every index below is in bounds: the loops then have no panics and
     // vectorize.
@@ -414,7 +479,11 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     let dt = t.params.dt;
     // The block as columns (position, inverse mass, velocity, mass: the particle's eight
     // fields in order), so that every loop below reads and writes whole vectors.
-    for (j, p) in block.iter().enumerate() {
+    let from: &[Particle<T>] = match src {
+        Some((input, i0)) => &input[i0..i0 + n],
+        None => block,
+    };
+    for (j, p) in from.iter().enumerate() {
         let fields = [
             p.position[0],
             p.position[1],
@@ -443,6 +512,34 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         if D {
             f = drag_force(t.params, &p, f);
         }
+        let f = f.to_array();
+        for c in 0..3 {
+            force[c][j] = f[c];
+        }
+    }
+    // The springs after gravity and drag, each row in its order ([`stage_force_with`]).
+    if let (Some(forces), Some((_, i0))) = (springs, src) {
+        let start = t.offsets[i0] as usize;
+        for j in 0..n {
+            let row = t.offsets[i0 + j] as usize - start..t.offsets[i0 + j + 1] as usize - start;
+            let mut f = V3::from_array([force[0][j], force[1][j], force[2][j]]);
+            for s in &forces[row] {
+                f += *s;
+            }
+            let f = f.to_array();
+            for c in 0..3 {
+                force[c][j] = f[c];
+            }
+        }
+    }
+    for j in 0..n {
+        let p = Particle {
+            position: [col[0][j], col[1][j], col[2][j]],
+            inv_mass: col[3][j],
+            velocity: [col[4][j], col[5][j], col[6][j]],
+            mass: col[7][j],
+        };
+        let f = V3::from_array([force[0][j], force[1][j], force[2][j]]);
         let (x, v) = (v3(p.position), v3(p.velocity));
         let a = f * p.inv_mass;
         let (x, v) = if SYMPLECTIC {
@@ -504,13 +601,16 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
                     mass: col[7][j],
                 };
                 let bit = 1u64 << j;
-                if *rest & bit != 0 {
+                if rest.as_ref().is_some_and(|r| **r & bit != 0) {
                     // At rest when the last run left it: it leaves it unchanged again.
                     *p = input;
                     resting |= bit;
                     continue;
                 }
-                let f = stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0);
+                let f = match src {
+                    Some((input, i0)) => stage_force(t, k, input, i0 + j, &mut unused.0),
+                    None => stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0),
+                };
                 *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
                 let finite = finite(p);
                 bad |= !finite;
@@ -519,9 +619,11 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
                 }
             }
         }
-        *rest = resting;
-    } else {
-        *rest = 0;
+        if let Some(rest) = rest {
+            *rest = resting;
+        }
+    } else if let Some(rest) = rest.as_mut() {
+        **rest = 0;
     }
     if bad {
         block.iter().position(|p| !finite(p))
@@ -542,6 +644,8 @@ pub struct SpringScratch<T> {
     out: Box<[[T; BATCH]; 3]>,
     /// The block's spring forces, in CSR order.
     forces: Vec<V3<T>>,
+    /// [`free_flight`]'s columns.
+    flight: Box<Columns<T>>,
 }
 
 impl<T: Real> SpringScratch<T> {
@@ -550,6 +654,7 @@ impl<T: Real> SpringScratch<T> {
             columns: Box::new([[T::ZERO; BATCH]; 9]),
             out: Box::new([[T::ZERO; BATCH]; 3]),
             forces: Vec::new(),
+            flight: Box::new(Columns::new()),
         }
     }
 }
@@ -596,6 +701,7 @@ fn block_springs<T: Real>(
         columns,
         out,
         forces,
+        ..
     } = scratch;
     let start = offsets[i0] as usize;
     forces.clear();
@@ -652,6 +758,51 @@ vector_builds!(
         scratch: &mut SpringScratch<T>
     ) -> Option<usize>
 );
+
+vector_builds!(
+    wide_springs,
+    spring_flight,
+    [T: Real, const G: bool, const D: bool, const S: bool],
+    [T, G, D, S],
+    (
+        t: &Tables<T>,
+        k: Fused,
+        input: &[Particle<T>],
+        i0: usize,
+        out: &mut [Particle<T>],
+        scratch: &mut SpringScratch<T>
+    ) -> Option<usize>
+);
+
+/// Particles `i0..` of a stage kernel that [`spring_flight_applies`] to: the block's springs
+/// ([`block_springs`]), then [`free_flight`] from the stage's input into `out`; the first of
+/// the block not finite.
+#[inline(always)]
+fn spring_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
+    t: &Tables<T>,
+    k: Fused,
+    input: &[Particle<T>],
+    i0: usize,
+    out: &mut [Particle<T>],
+    scratch: &mut SpringScratch<T>,
+) -> Option<usize> {
+    block_springs(t.offsets, t.entries, input, i0, out.len(), scratch);
+    let SpringScratch { forces, flight, .. } = scratch;
+    let c = &mut **flight;
+    free_flight::<T, G, D, SYMPLECTIC>(
+        t,
+        k,
+        Some((input, i0)),
+        out,
+        Some(forces),
+        &mut c.col,
+        &mut c.force,
+        &mut c.out,
+        &mut c.scale,
+        &mut c.slow,
+        None,
+    )
+}
 
 /// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (the
 /// block's springs computed first, [`block_springs`]); returns the first of the block not
