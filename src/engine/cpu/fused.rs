@@ -469,7 +469,7 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     out: &mut [[T; BLOCK]; 6],
     scale: &mut [[T; BLOCK]; 2],
     slow: &mut [bool; BLOCK],
-    mut rest: Option<&mut u64>,
+    rest: Option<&mut u64>,
 ) -> Option<usize> {
     // Tells the compiler every index below is in bounds: the loops then have no panics and
     // vectorize.
@@ -589,41 +589,47 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
             mass: col[7][j],
         };
     }
-    if slow[..n].iter().fold(false, |a, &s| a | s) {
-        let mut unused = (State::default(), State::default());
-        let mut resting = 0u64;
-        for (j, p) in block.iter_mut().enumerate() {
-            if slow[j] {
-                let input = Particle {
-                    position: [col[0][j], col[1][j], col[2][j]],
-                    inv_mass: col[3][j],
-                    velocity: [col[4][j], col[5][j], col[6][j]],
-                    mass: col[7][j],
-                };
-                let bit = 1u64 << j;
-                if rest.as_ref().is_some_and(|r| **r & bit != 0) {
-                    // At rest when the last run left it: it leaves it unchanged again.
-                    *p = input;
-                    resting |= bit;
-                    continue;
-                }
-                let f = match src {
-                    Some((input, i0)) => stage_force(t, k, input, i0 + j, &mut unused.0),
-                    None => stage_force(t, k, std::slice::from_ref(&input), 0, &mut unused.0),
-                };
-                *p = update(t, k, &[], 0, &input, f, &mut unused.0, &mut unused.1);
-                let finite = finite(p);
-                bad |= !finite;
-                if finite && same_bits(p, &input) {
-                    resting |= bit;
-                }
-            }
+    // The particles to redo as a mask (no branch per particle), those of them known to rest
+    // copied from their input, the others done by the general path.
+    let mut redo = 0u64;
+    for j in 0..n {
+        redo |= u64::from(slow[j]) << j;
+    }
+    let input = |j: usize| Particle {
+        position: [col[0][j], col[1][j], col[2][j]],
+        inv_mass: col[3][j],
+        velocity: [col[4][j], col[5][j], col[6][j]],
+        mass: col[7][j],
+    };
+    let known = rest.as_deref().copied().unwrap_or(0);
+    let mut resting = redo & known;
+    let mut copy = resting;
+    while copy != 0 {
+        let j = copy.trailing_zeros() as usize;
+        copy &= copy - 1;
+        // At rest when the last run left it: it leaves it unchanged again.
+        block[j] = input(j);
+    }
+    let mut general = redo & !known;
+    let mut unused = (State::default(), State::default());
+    while general != 0 {
+        let j = general.trailing_zeros() as usize;
+        general &= general - 1;
+        let p = input(j);
+        let f = match src {
+            Some((input, i0)) => stage_force(t, k, input, i0 + j, &mut unused.0),
+            None => stage_force(t, k, std::slice::from_ref(&p), 0, &mut unused.0),
+        };
+        let next = update(t, k, &[], 0, &p, f, &mut unused.0, &mut unused.1);
+        let finite = finite(&next);
+        bad |= !finite;
+        if finite && same_bits(&next, &p) {
+            resting |= 1 << j;
         }
-        if let Some(rest) = rest {
-            *rest = resting;
-        }
-    } else if let Some(rest) = rest.as_mut() {
-        **rest = 0;
+        block[j] = next;
+    }
+    if let Some(rest) = rest {
+        *rest = resting;
     }
     if bad {
         block.iter().position(|p| !finite(p))
