@@ -118,13 +118,7 @@ fn stage_force_with<T: Real>(
     }
     if terms.contains(Terms::SPRINGS) {
         f = match springs {
-            Some(row) => {
-                let mut total = f;
-                for force in row {
-                    total += *force;
-                }
-                total
-            }
+            Some(row) => add_row(f, row),
             None => springs_force(t.offsets, t.entries, input, i, f),
         };
     }
@@ -135,6 +129,16 @@ fn stage_force_with<T: Real>(
         f = contact_force(t.params, t.planes, p, f);
     }
     f
+}
+
+/// `f` plus a row's spring forces, one by one in row order (as [`springs_force`] adds them).
+#[inline(always)]
+fn add_row<T: Real>(f: V3<T>, row: &[V3<T>]) -> V3<T> {
+    let mut total = f;
+    for force in row {
+        total += *force;
+    }
+    total
 }
 
 /// A kernel with no stage: the forces of the stage into `forces` (for the implicit solve),
@@ -195,21 +199,8 @@ pub fn stage<T: Real>(
     let scratch = base.len() == output.len() && accum.len() == output.len();
     match input {
         Some(input) if spring_flight_applies(k) => {
-            let (g, d) = (
-                k.terms.contains(Terms::GRAVITY),
-                k.terms.contains(Terms::DRAG),
-            );
-            let symplectic = stage.integrator == Integrator::SymplecticEuler;
-            let kernel = match (g, d, symplectic) {
-                (true, true, true) => wide_springs::<T, true, true, true>(),
-                (true, true, false) => wide_springs::<T, true, true, false>(),
-                (true, false, true) => wide_springs::<T, true, false, true>(),
-                (true, false, false) => wide_springs::<T, true, false, false>(),
-                (false, true, true) => wide_springs::<T, false, true, true>(),
-                (false, true, false) => wide_springs::<T, false, true, false>(),
-                (false, false, true) => wide_springs::<T, false, false, true>(),
-                (false, false, false) => wide_springs::<T, false, false, false>(),
-            };
+            let (g, d, symplectic) = flight_terms(k);
+            let kernel = by_terms!(wide_springs, T, g, d, symplectic);
             output
                 .par_chunks_mut(BLOCK)
                 .with_min_len(CHUNK / BLOCK)
@@ -242,21 +233,8 @@ pub fn stage<T: Real>(
                 });
         }
         None if free_flight_applies(k) => {
-            let (g, d) = (
-                k.terms.contains(Terms::GRAVITY),
-                k.terms.contains(Terms::DRAG),
-            );
-            let symplectic = stage.integrator == Integrator::SymplecticEuler;
-            let kernel = match (g, d, symplectic) {
-                (true, true, true) => wide::<T, true, true, true>(),
-                (true, true, false) => wide::<T, true, true, false>(),
-                (true, false, true) => wide::<T, true, false, true>(),
-                (true, false, false) => wide::<T, true, false, false>(),
-                (false, true, true) => wide::<T, false, true, true>(),
-                (false, true, false) => wide::<T, false, true, false>(),
-                (false, false, true) => wide::<T, false, false, true>(),
-                (false, false, false) => wide::<T, false, false, false>(),
-            };
+            let (g, d, symplectic) = flight_terms(k);
+            let kernel = by_terms!(wide, T, g, d, symplectic);
             let words = resting.words(k, t.params, output.len());
             output
                 .par_chunks_mut(CHUNK)
@@ -294,13 +272,48 @@ pub fn stage<T: Real>(
     (bad != u32::MAX).then_some(bad)
 }
 
+/// `$pick::<T, G, D, S>()` for the run-time flags `g` (gravity), `d` (drag) and `s`
+/// (symplectic Euler): one build of a free-flight kernel per combination.
+macro_rules! by_terms {
+    ($pick:ident, $t:ty, $g:expr, $d:expr, $s:expr) => {
+        match ($g, $d, $s) {
+            (true, true, true) => $pick::<$t, true, true, true>(),
+            (true, true, false) => $pick::<$t, true, true, false>(),
+            (true, false, true) => $pick::<$t, true, false, true>(),
+            (true, false, false) => $pick::<$t, true, false, false>(),
+            (false, true, true) => $pick::<$t, false, true, true>(),
+            (false, true, false) => $pick::<$t, false, true, false>(),
+            (false, false, true) => $pick::<$t, false, false, true>(),
+            (false, false, false) => $pick::<$t, false, false, false>(),
+        }
+    };
+}
+use by_terms;
+
+/// A free-flight kernel's compile-time flags: gravity, drag, symplectic Euler (else Euler).
+fn flight_terms(k: Fused) -> (bool, bool, bool) {
+    (
+        k.terms.contains(Terms::GRAVITY),
+        k.terms.contains(Terms::DRAG),
+        k.stage
+            .is_some_and(|s| s.integrator == Integrator::SymplecticEuler),
+    )
+}
+
 /// Particles per block of the free-flight path.
 const BLOCK: usize = 64;
 
 /// The stages the free-flight path takes: in place, a one-stage explicit method (Euler,
 /// symplectic Euler), forces from gravity and drag only (besides the plane contact).
 pub fn free_flight_applies(k: Fused) -> bool {
-    let allowed = Terms::GRAVITY.with(Terms::DRAG).with(Terms::CONTACT);
+    one_explicit_stage(k)
+        && !k.ping_pong()
+        && k.terms
+            .within(Terms::GRAVITY.with(Terms::DRAG).with(Terms::CONTACT))
+}
+
+/// A stage of Euler or symplectic Euler that neither loads nor stores a carried force.
+fn one_explicit_stage(k: Fused) -> bool {
     k.stage.is_some_and(|s| {
         matches!(
             s.integrator,
@@ -308,8 +321,6 @@ pub fn free_flight_applies(k: Fused) -> bool {
         )
     }) && !k.load
         && !k.store
-        && !k.ping_pong()
-        && k.terms.within(allowed)
 }
 
 /// The stages the free-flight path takes with springs: a one-stage explicit method, forces
@@ -319,15 +330,7 @@ pub fn spring_flight_applies(k: Fused) -> bool {
         .with(Terms::DRAG)
         .with(Terms::SPRINGS)
         .with(Terms::CONTACT);
-    k.stage.is_some_and(|s| {
-        matches!(
-            s.integrator,
-            Integrator::Euler | Integrator::SymplecticEuler
-        )
-    }) && !k.load
-        && !k.store
-        && k.ping_pong()
-        && k.terms.within(allowed)
+    one_explicit_stage(k) && k.ping_pong() && k.terms.within(allowed)
 }
 
 /// `fn $pick<generics>() -> unsafe fn(args) -> ret`: the kernel `$inner` compiled for the
@@ -444,8 +447,8 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
 /// A block of [`stage`] for the stages [`free_flight_applies`] or [`spring_flight_applies`] to.
 /// The block (in place, or from `src`, the stage's input and the block's first id, when the
 /// kernel reads other particles: then `springs` holds the block's spring forces in CSR order,
-/// [`block_springs`]) is first turned
-/// into columns, one per field, and every particle computed as if no plane were near: the
+/// [`block_springs`]) is first turned into columns, one per field, and every particle is
+/// computed as if no plane were near: the
 /// same calls as the general path ([`stage_force`]'s terms, [`integrate_particle`]), which is
 /// exactly what it computes for a particle that is in contact with no plane at the start (the
 /// contact force is then the force itself) and touches none after the update (the collision
@@ -453,8 +456,8 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
 /// no branches on the particle, so they vectorize. Every result is stored; then the few
 /// particles that are pinned, in contact or touching are done again by the general path from
 /// their input (still in the columns), or copied unchanged where `rest` (this block's word of
-/// [`Resting`], in place only) says the last run left them so, and `rest` is updated. The result is
-/// bit-identical to the general path. Returns the first particle of the block that is not
+/// [`Resting`], in place only) says the last run left them so, and `rest` is updated. The
+/// result is bit-identical to the general path. Returns the first particle of the block that is not
 /// finite.
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 #[inline(always)]
@@ -499,12 +502,7 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         }
     }
     for j in 0..n {
-        let p = Particle {
-            position: [col[0][j], col[1][j], col[2][j]],
-            inv_mass: col[3][j],
-            velocity: [col[4][j], col[5][j], col[6][j]],
-            mass: col[7][j],
-        };
+        let p = particle_at(col, j);
         let mut f = V3::zero();
         if G {
             f = gravity_force(t.params, &p, f);
@@ -522,23 +520,15 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         let start = t.offsets[i0] as usize;
         for j in 0..n {
             let row = t.offsets[i0 + j] as usize - start..t.offsets[i0 + j + 1] as usize - start;
-            let mut f = V3::from_array([force[0][j], force[1][j], force[2][j]]);
-            for s in &forces[row] {
-                f += *s;
-            }
-            let f = f.to_array();
+            let f = V3::from_array([force[0][j], force[1][j], force[2][j]]);
+            let f = add_row(f, &forces[row]).to_array();
             for c in 0..3 {
                 force[c][j] = f[c];
             }
         }
     }
     for j in 0..n {
-        let p = Particle {
-            position: [col[0][j], col[1][j], col[2][j]],
-            inv_mass: col[3][j],
-            velocity: [col[4][j], col[5][j], col[6][j]],
-            mass: col[7][j],
-        };
+        let p = particle_at(col, j);
         let f = V3::from_array([force[0][j], force[1][j], force[2][j]]);
         let (x, v) = (v3(p.position), v3(p.velocity));
         let a = f * p.inv_mass;
@@ -595,12 +585,6 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     for j in 0..n {
         redo |= u64::from(slow[j]) << j;
     }
-    let input = |j: usize| Particle {
-        position: [col[0][j], col[1][j], col[2][j]],
-        inv_mass: col[3][j],
-        velocity: [col[4][j], col[5][j], col[6][j]],
-        mass: col[7][j],
-    };
     let known = rest.as_deref().copied().unwrap_or(0);
     let mut resting = redo & known;
     let mut copy = resting;
@@ -608,14 +592,14 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         let j = copy.trailing_zeros() as usize;
         copy &= copy - 1;
         // At rest when the last run left it: it leaves it unchanged again.
-        block[j] = input(j);
+        block[j] = particle_at(col, j);
     }
     let mut general = redo & !known;
     let mut unused = (State::default(), State::default());
     while general != 0 {
         let j = general.trailing_zeros() as usize;
         general &= general - 1;
-        let p = input(j);
+        let p = particle_at(col, j);
         let f = match src {
             Some((input, i0)) => stage_force(t, k, input, i0 + j, &mut unused.0),
             None => stage_force(t, k, std::slice::from_ref(&p), 0, &mut unused.0),
@@ -635,6 +619,17 @@ fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
         block.iter().position(|p| !finite(p))
     } else {
         None
+    }
+}
+
+/// Particle `j` of a block in [`Columns::col`] form.
+#[inline(always)]
+fn particle_at<T: Real>(col: &[[T; BLOCK]; 8], j: usize) -> Particle<T> {
+    Particle {
+        position: [col[0][j], col[1][j], col[2][j]],
+        inv_mass: col[3][j],
+        velocity: [col[4][j], col[5][j], col[6][j]],
+        mass: col[7][j],
     }
 }
 
@@ -688,6 +683,20 @@ fn spring_batch<T: Real>(n: usize, c: &[[T; BATCH]; 9], out: &mut [[T; BATCH]; 3
     }
 }
 
+/// [`spring_batch`] on the first `n` springs of the columns, their forces appended to
+/// `forces`. (A function, not a closure: a closure here would be compiled without the vector
+/// build's features.)
+#[inline(always)]
+fn flush_batch<T: Real>(
+    n: usize,
+    columns: &[[T; BATCH]; 9],
+    out: &mut [[T; BATCH]; 3],
+    forces: &mut Vec<V3<T>>,
+) {
+    spring_batch(n, columns, out);
+    forces.extend((0..n).map(|l| V3::from_array([out[0][l], out[1][l], out[2][l]])));
+}
+
 /// Every spring force of the rows of particles `i0..i0 + n` into `scratch.forces` (in CSR
 /// order, the block's rows one after another), computed in batches of [`BATCH`] springs:
 /// each spring's constants and its ends' differences (as [`spring_force`] takes them)
@@ -734,15 +743,13 @@ fn block_springs<T: Real>(
             }
             fill += 1;
             if fill == BATCH {
-                spring_batch(fill, columns, out);
-                forces.extend((0..fill).map(|l| V3::from_array([out[0][l], out[1][l], out[2][l]])));
+                flush_batch(fill, columns, out, forces);
                 fill = 0;
             }
         }
     }
     if fill > 0 {
-        spring_batch(fill, columns, out);
-        forces.extend((0..fill).map(|l| V3::from_array([out[0][l], out[1][l], out[2][l]])));
+        flush_batch(fill, columns, out, forces);
     }
     debug_assert_eq!(forces.len(), offsets[i0 + n] as usize - start);
 }
