@@ -43,7 +43,7 @@ pub fn render_gpu(
     let spf = opts.steps_per_frame_for(scene);
     run_frames(opts, out_dir, view, spf, |first| {
         if !first {
-            engine.submit_steps(spf);
+            engine.submit_steps(spf)?;
         }
         let image = renderer.frame(engine)?;
         engine.finish()?;

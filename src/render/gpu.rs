@@ -460,12 +460,7 @@ impl GpuRenderer {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| Error::Gpu(format!("waiting for a rendered frame: {e}")))?;
+        self.ctx.wait()?;
         rx.recv()
             .map_err(|_| Error::Gpu("the frame readback never completed".into()))?
             .map_err(|e| Error::Gpu(format!("mapping the frame readback buffer: {e}")))?;

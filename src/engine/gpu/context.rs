@@ -216,14 +216,20 @@ impl GpuContext {
         }
     }
 
-    pub(crate) fn wait(&self) -> Result<()> {
-        self.device
-            .poll(wgpu::PollType::Wait {
+    /// Waits for everything submitted so far, in slices of at most
+    /// [`WAIT_SLICE`](super::pacing::WAIT_SLICE): on GL a wait holds the one context lock,
+    /// and between slices another thread can take it ([`pacing`](super::pacing)).
+    pub fn wait(&self) -> Result<()> {
+        loop {
+            match self.device.poll(wgpu::PollType::Wait {
                 submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| Error::Gpu(format!("waiting for the GPU: {e}")))?;
-        Ok(())
+                timeout: Some(super::pacing::WAIT_SLICE),
+            }) {
+                Ok(_) => return Ok(()),
+                Err(wgpu::PollError::Timeout) => continue,
+                Err(e) => return Err(Error::Gpu(format!("waiting for the GPU: {e}"))),
+            }
+        }
     }
 
     /// Copies `size` bytes of `buffer` back to the CPU (through a temporary staging buffer).
@@ -237,23 +243,29 @@ impl GpuContext {
         let mut encoder = self.device.create_command_encoder(&Default::default());
         encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
         self.queue.submit([encoder.finish()]);
-        let slice = staging.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.wait()?;
-        rx.recv()
-            .map_err(|_| Error::Gpu("readback never completed".into()))?
-            .map_err(|e| Error::Gpu(format!("mapping a readback buffer: {e}")))?;
-        let bytes = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?
-            .to_vec();
-        staging.unmap();
-        self.take_errors()?;
-        Ok(bytes)
+        map_read(self, &staging, size)
     }
+}
+
+/// Maps the first `size` bytes of a `MAP_READ` buffer once everything submitted so far is
+/// done, copies them out and unmaps it.
+pub fn map_read(ctx: &GpuContext, staging: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
+    let slice = staging.slice(..size);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.wait()?;
+    rx.recv()
+        .map_err(|_| Error::Gpu("readback never completed".into()))?
+        .map_err(|e| Error::Gpu(format!("mapping a readback buffer: {e}")))?;
+    let bytes = slice
+        .get_mapped_range()
+        .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?
+        .to_vec();
+    staging.unmap();
+    ctx.take_errors()?;
+    Ok(bytes)
 }
 
 /// Vulkan and GL, or the backends `WGPU_BACKEND` names.
