@@ -69,14 +69,10 @@ pub fn run(
                 .expect("an f32 prints as a valid f64");
             writeln!(w, "{}", output::TRAJECTORY_HEADER).map_err(io)?;
             output::write_trajectory_rows(w, 0, 0.0, &engine.particles()?).map_err(io)?;
-            let mut done = 0;
-            while done < steps {
-                let n = k.min(steps - done);
-                engine.step(n)?;
-                done += n;
+            engine.record(steps, k, &mut |done, state| {
                 let t = done as f64 * dt_decimal;
-                output::write_trajectory_rows(w, done, t, &engine.particles()?).map_err(io)?;
-            }
+                output::write_trajectory_rows(w, done, t, state).map_err(io)
+            })?;
         }
         _ => engine.step(steps)?,
     }

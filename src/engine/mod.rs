@@ -20,6 +20,19 @@ pub trait Engine {
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()>;
     /// Steps taken so far.
     fn steps_done(&self) -> u64;
+    /// Advances `steps` steps and hands `f` the state every `every` steps and at the end
+    /// (`every` > 0): the steps done in this call and the particles then. On the GPU the
+    /// samples are copied out as the steps run and read back together (far fewer waits than a
+    /// step and a readback each). A non-finite step ends it with the error of
+    /// [`Engine::step`], after the samples before it.
+    fn record(
+        &mut self,
+        steps: u64,
+        every: u64,
+        f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
+    ) -> Result<()> {
+        record_by_steps(self, steps, every, f)
+    }
     /// `implicit_euler`'s conjugate-gradient iterations so far (`None` for other integrators).
     fn solve_stats(&mut self) -> Result<Option<cpu::SolveStats>> {
         Ok(None)
@@ -29,4 +42,22 @@ pub trait Engine {
     fn adaptive_stats(&mut self) -> Result<Option<crate::layout::Control>> {
         Ok(None)
     }
+}
+
+/// [`Engine::record`] as a step and a readback per sample.
+pub fn record_by_steps<E: Engine + ?Sized>(
+    engine: &mut E,
+    steps: u64,
+    every: u64,
+    f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
+) -> Result<()> {
+    let every = every.max(1);
+    let mut done = 0;
+    while done < steps {
+        let n = every.min(steps - done);
+        engine.step(n)?;
+        done += n;
+        f(done, &engine.particles()?)?;
+    }
+    Ok(())
 }

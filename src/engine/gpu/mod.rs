@@ -13,14 +13,18 @@
 
 mod context;
 pub mod kernels;
+pub mod pacing;
 
 pub use context::*;
+pub use pacing::Pacing;
+
+use pacing::Pacer;
 
 use std::collections::HashMap;
 
 use wgpu::util::DeviceExt;
 
-use crate::engine::Engine;
+use crate::engine::{record_by_steps, Engine};
 use crate::error::{Error, Result};
 use crate::layout::{Control, Particle, SolveState, State, Status, StepIndex};
 use crate::plan::{Access, Buffer, Counts, Kernels, Pass, Plan};
@@ -40,6 +44,10 @@ struct Pipeline {
 
 /// rk45: the most attempts recorded into one submission.
 const MAX_ATTEMPTS_PER_SUBMIT: u64 = 2048;
+
+/// [`Engine::record`]: the most bytes of samples one submission copies out (a staging
+/// buffer of this size at most).
+pub const RECORD_BYTES: u64 = 64 << 20;
 
 /// The GPU engine for one scene.
 pub struct GpuEngine {
@@ -68,6 +76,8 @@ pub struct GpuEngine {
     /// The grid's hash slots (`[interaction]`), for the dispatches over them.
     slots: u32,
     step: u64,
+    /// Sizes the submissions of steps ([`pacing`]: by their measured time on GL).
+    pacer: Pacer,
 }
 
 impl GpuEngine {
@@ -284,6 +294,7 @@ impl GpuEngine {
             step_stride,
             slots: crate::engine::cpu::grid::table_size(n) as u32,
             step: 0,
+            pacer: Pacer::new(ctx.info.backend == wgpu::Backend::Gl, n as u64),
         })
     }
 
@@ -337,18 +348,17 @@ impl GpuEngine {
         pass.dispatch_workgroups(x, y, 1);
     }
 
-    /// Records `steps` (<= STEPS_PER_SUBMIT) whole steps into one encoder, from the current
-    /// particle buffer; returns the buffer holding the state after them.
-    fn encode_steps(&self, encoder: &mut wgpu::CommandEncoder, steps: u32) -> usize {
-        self.encode_steps_timed(encoder, steps, None)
-    }
-
-    /// [`GpuEngine::encode_steps`], with timestamps 0 and 1 of `query_set` written at the start
-    /// and end of the compute pass when given.
-    fn encode_steps_timed(
+    /// Records dispatches `pos .. pos + count` of this call's run of steps (dispatch `j` is
+    /// `sequence[j % len]` of step `j / len`) into one compute pass, from the current particle
+    /// buffer; returns the buffer holding the state after them. The step-index slots count
+    /// from step `first_step` of the run, the submission's first. With `query_set`,
+    /// timestamps 0 and 1 are written at the start and end of the pass.
+    fn encode_dispatches(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        steps: u32,
+        pos: u64,
+        count: u64,
+        first_step: u64,
         query_set: Option<&wgpu::QuerySet>,
     ) -> usize {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -359,14 +369,13 @@ impl GpuEngine {
                 end_of_pass_write_index: Some(1),
             }),
         });
+        let per_step = self.sequence.len() as u64;
         let mut current = self.current;
-        for s in 0..steps {
-            for &i in &self.sequence {
-                let p = &self.pipelines[i];
-                self.dispatch(&mut pass, p, current, s);
-                if p.swaps {
-                    current = 1 - current;
-                }
+        for j in pos..pos + count {
+            let p = &self.pipelines[self.sequence[(j % per_step) as usize]];
+            self.dispatch(&mut pass, p, current, (j / per_step - first_step) as u32);
+            if p.swaps {
+                current = 1 - current;
             }
         }
         current
@@ -423,7 +432,7 @@ impl GpuEngine {
         self.prime();
         let sequence = self.sequence.clone();
         for _ in 0..steps {
-            self.write_base_step();
+            self.write_base_step(self.step + 1);
             for chunk in sequence.chunks(per_submit as usize) {
                 let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
                 let mut current = self.current;
@@ -494,9 +503,9 @@ impl GpuEngine {
         self.ctx.queue.submit([encoder.finish()]);
     }
 
-    /// Tells the finite check which step the next submission starts at.
-    fn write_base_step(&self) {
-        let base = (self.step + 1).min(u32::MAX as u64) as u32;
+    /// Tells the finite check which step the next submission starts at (1-based).
+    fn write_base_step(&self, first: u64) {
+        let base = first.min(u32::MAX as u64) as u32;
         self.ctx.queue.write_buffer(
             &self.buffers[&Buffer::Status],
             std::mem::offset_of!(Status, base_step) as u64,
@@ -504,32 +513,171 @@ impl GpuEngine {
         );
     }
 
-    /// Records and submits `steps` steps without waiting or checking (for rendering between
-    /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result.
-    pub fn submit_steps(&mut self, steps: u64) {
+    /// Records and submits `steps` steps without checking them (for rendering between
+    /// frames and for benchmarks). Call [`GpuEngine::finish`] to check the result. On
+    /// Vulkan nothing is waited for; on GL each submission is waited for ([`pacing`]).
+    pub fn submit_steps(&mut self, steps: u64) -> Result<()> {
         self.prime();
         if self.plan.adaptive {
-            if let Err(e) = self.adaptive_steps(steps) {
-                // Reported by `finish`, which reads the same state.
-                let _ = e;
-            }
-            return;
+            // Its errors are reported by `finish`, which reads the same state.
+            let _ = self.adaptive_steps(steps);
+            return Ok(());
         }
-        let mut done = 0;
-        while done < steps {
-            let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
-            self.write_base_step();
+        self.run_steps(steps, None).map(|_| ())
+    }
+
+    /// The fixed-step runs behind [`GpuEngine::submit_steps`] and
+    /// [`GpuEngine::timed_steps`]: `steps` steps as submissions of consecutive dispatches,
+    /// each at most [`STEPS_PER_SUBMIT`] steps (one step-index slot each) and, on GL, at
+    /// most what the pacer allows (a step is split across submissions when one step alone
+    /// is too long). With `timer`, each submission's compute pass is timestamped and the
+    /// GPU's seconds are summed and returned.
+    fn run_steps(
+        &mut self,
+        steps: u64,
+        timer: Option<(&wgpu::QuerySet, &wgpu::Buffer)>,
+    ) -> Result<f64> {
+        let per_step = self.sequence.len() as u64;
+        let start = self.step;
+        let total = steps * per_step;
+        let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        let mut gpu_secs = 0.0;
+        let mut pos = 0;
+        while pos < total {
+            let first_step = pos / per_step;
+            let slots_end = (first_step + STEPS_PER_SUBMIT as u64) * per_step;
+            let count = self.pacer.budget().min(total - pos).min(slots_end - pos);
+            self.write_base_step(start + first_step + 1);
             let mut encoder =
                 self.ctx
                     .device
                     .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                         label: Some("motes.steps"),
                     });
-            self.current = self.encode_steps(&mut encoder, batch);
+            self.current =
+                self.encode_dispatches(&mut encoder, pos, count, first_step, timer.map(|t| t.0));
+            if let Some((query_set, resolve)) = timer {
+                encoder.resolve_query_set(query_set, 0..2, resolve, 0);
+            }
+            let submitted = std::time::Instant::now();
             self.ctx.queue.submit([encoder.finish()]);
-            done += batch as u64;
-            self.step += batch as u64;
+            if let Some((_, resolve)) = timer {
+                // The readback waits for the submission.
+                let ticks: Vec<u64> =
+                    bytemuck::pod_collect_to_vec(&self.ctx.read_buffer(resolve, 16)?);
+                gpu_secs += ticks[1].saturating_sub(ticks[0]) as f64 * period;
+            } else if self.pacer.paced() {
+                self.ctx.wait()?;
+            }
+            let secs = self
+                .pacer
+                .paced()
+                .then(|| submitted.elapsed().as_secs_f64());
+            self.pacer.record(count, secs);
+            pos += count;
+            self.step = start + pos / per_step;
         }
+        Ok(gpu_secs)
+    }
+
+    /// How this engine's submissions were sized so far ([`pacing`]).
+    pub fn pacing(&self) -> Pacing {
+        self.pacer.stats()
+    }
+
+    /// [`Engine::record`] on the GPU: the samples of one submission are copied into one
+    /// staging buffer as the steps run, and read back with one wait, instead of a step, a
+    /// wait and a readback each. A submission holds as many sample intervals as fit
+    /// [`STEPS_PER_SUBMIT`] steps, the pacer's budget and [`RECORD_BYTES`]; an interval
+    /// longer than that is stepped on its own and read back. rk45 steps and reads back.
+    fn record_samples(
+        &mut self,
+        steps: u64,
+        every: u64,
+        f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
+    ) -> Result<()> {
+        let per_step = self.sequence.len() as u64;
+        let n = self.plan.particle_count as u64;
+        let frame = n * std::mem::size_of::<Particle>() as u64;
+        if self.plan.adaptive || per_step == 0 || frame == 0 || every == 0 {
+            return record_by_steps(self, steps, every, f);
+        }
+        self.prime();
+        let most_frames = (RECORD_BYTES / frame).clamp(1, STEPS_PER_SUBMIT as u64);
+        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("motes.record"),
+            size: most_frames * frame,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let start = self.step;
+        let mut done = 0;
+        while done < steps {
+            let fits = (self.pacer.budget() / per_step).min(STEPS_PER_SUBMIT as u64);
+            if every > fits {
+                let n = every.min(steps - done);
+                self.submit_steps(n)?;
+                self.finish()?;
+                done += n;
+                f(done, &self.particles()?)?;
+                continue;
+            }
+            // Sample intervals of `every` steps (the last one cut to what is left).
+            let mut ends = Vec::new();
+            let mut at = done;
+            while at < steps && (ends.len() as u64) < most_frames.min(fits / every) {
+                at += every.min(steps - at);
+                ends.push(at);
+            }
+            let base = done;
+            self.write_base_step(start + base + 1);
+            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+            let mut from = base;
+            for (k, &end) in ends.iter().enumerate() {
+                self.current = self.encode_dispatches(
+                    &mut encoder,
+                    from * per_step,
+                    (end - from) * per_step,
+                    base,
+                    None,
+                );
+                let src = self.particles[self.current]
+                    .as_ref()
+                    .expect("the current state");
+                encoder.copy_buffer_to_buffer(src, 0, &staging, k as u64 * frame, frame);
+                from = end;
+            }
+            let submitted = std::time::Instant::now();
+            self.ctx.queue.submit([encoder.finish()]);
+            let bytes = map_read(&self.ctx, &staging, ends.len() as u64 * frame)?;
+            let secs = self
+                .pacer
+                .paced()
+                .then(|| submitted.elapsed().as_secs_f64());
+            self.pacer.record((at - base) * per_step, secs);
+            self.step = start + at;
+            // A flagged step: the samples before it stand, then its error.
+            let failed = self.finish().err();
+            let failed_at = match &failed {
+                Some(Error::NonFinite { step, .. }) | Some(Error::Solve { step, .. }) => *step,
+                _ => u64::MAX,
+            };
+            let frames: &[Particle] = bytemuck::cast_slice(&bytes);
+            for (k, &end) in ends.iter().enumerate() {
+                if start + end >= failed_at {
+                    break;
+                }
+                f(
+                    end,
+                    &frames[(k as u64 * n) as usize..((k as u64 + 1) * n) as usize],
+                )?;
+            }
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            done = at;
+        }
+        Ok(())
     }
 
     /// rk45: `steps` output intervals, as batches of attempts recorded back to back. The
@@ -540,7 +688,7 @@ impl GpuEngine {
         let mut left = steps;
         while left > 0 {
             let target = left.min(u32::MAX as u64 / 2) as u32;
-            self.write_base_step();
+            self.write_base_step(self.step + 1);
             let control = &self.buffers[&Buffer::Control];
             let offset = std::mem::offset_of!(Control, intervals) as u64;
             // intervals = 0, target, idle = 0, outcome = 0.
@@ -552,7 +700,9 @@ impl GpuEngine {
             let mut done = 0u64;
             while done < target as u64 {
                 let want = ((target as u64 - done) as f64 * self.attempts_per_step * 1.1).ceil();
-                let attempts = (want as u64).clamp(1, MAX_ATTEMPTS_PER_SUBMIT) as u32;
+                let per_attempt = self.sequence.len() as u64;
+                let fits = (self.pacer.budget() / per_attempt.max(1)).max(1);
+                let attempts = (want as u64).clamp(1, MAX_ATTEMPTS_PER_SUBMIT).min(fits) as u32;
                 let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
                 {
                     let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -568,8 +718,16 @@ impl GpuEngine {
                     }
                     self.current = current;
                 }
+                let submitted = std::time::Instant::now();
                 self.ctx.queue.submit([encoder.finish()]);
+                // The controller's readback waits for the attempts.
                 let c: Control = self.read_one(Buffer::Control)?;
+                let secs = self
+                    .pacer
+                    .paced()
+                    .then(|| submitted.elapsed().as_secs_f64());
+                self.pacer
+                    .record(attempts as u64 * self.sequence.len() as u64, secs);
                 let status: Status = self.read_one(Buffer::Status)?;
                 let before = done;
                 done = c.intervals as u64;
@@ -641,7 +799,7 @@ impl GpuEngine {
             // rk45 reads its controller between batches of attempts: its time is the wall
             // time of the batches, the GPU synchronised.
             let start = std::time::Instant::now();
-            self.submit_steps(steps);
+            self.submit_steps(steps)?;
             self.ctx.wait()?;
             let secs = start.elapsed().as_secs_f64();
             self.finish()?;
@@ -659,22 +817,7 @@ impl GpuEngine {
             mapped_at_creation: false,
         });
         self.prime();
-        let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
-        let mut secs = 0.0;
-        let mut done = 0;
-        while done < steps {
-            let batch = (steps - done).min(STEPS_PER_SUBMIT as u64) as u32;
-            self.write_base_step();
-            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-            self.current = self.encode_steps_timed(&mut encoder, batch, Some(&query_set));
-            encoder.resolve_query_set(&query_set, 0..2, &resolve, 0);
-            self.ctx.queue.submit([encoder.finish()]);
-            let ticks: Vec<u64> =
-                bytemuck::pod_collect_to_vec(&self.ctx.read_buffer(&resolve, 16)?);
-            secs += ticks[1].saturating_sub(ticks[0]) as f64 * period;
-            done += batch as u64;
-            self.step += batch as u64;
-        }
+        let secs = self.run_steps(steps, Some((&query_set, &resolve)))?;
         self.finish()?;
         Ok((secs, "GPU timestamp queries"))
     }
@@ -787,8 +930,17 @@ impl Engine for GpuEngine {
     }
 
     fn step(&mut self, steps: u64) -> Result<()> {
-        self.submit_steps(steps);
+        self.submit_steps(steps)?;
         self.finish()
+    }
+
+    fn record(
+        &mut self,
+        steps: u64,
+        every: u64,
+        f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
+    ) -> Result<()> {
+        self.record_samples(steps, every, f)
     }
 
     fn particles(&mut self) -> Result<Vec<Particle>> {
