@@ -317,10 +317,17 @@ pub struct Report {
     /// `rk45` only: lockstep steps whose two controllers took different step sequences (then
     /// compared within [`tolerance_slack`]); zero for every other integrator.
     pub diverged: u64,
-    /// Largest |x_gpu - x_cpu| and |v_gpu - v_cpu| after running both freely for `steps`.
-    pub drift_position: f32,
-    pub drift_velocity: f32,
-    pub drift_particle: u32,
+    /// The free-running drift ([`run_from`]; `None` from [`lockstep`] alone).
+    pub drift: Option<Drift>,
+}
+
+/// Largest |x_gpu - x_cpu| and |v_gpu - v_cpu| after running both engines freely for the
+/// window's steps from the scene's start, and the particle with the largest position drift.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Drift {
+    pub position: f32,
+    pub velocity: f32,
+    pub particle: u32,
 }
 
 impl Report {
@@ -364,11 +371,13 @@ impl std::fmt::Display for Report {
                 self.diverged, self.steps
             )?;
         }
-        writeln!(
-            f,
-            "  free-running drift after {} steps: position {:e} m, velocity {:e} m/s (particle {})",
-            self.steps, self.drift_position, self.drift_velocity, self.drift_particle
-        )?;
+        if let Some(d) = &self.drift {
+            writeln!(
+                f,
+                "  free-running drift after {} steps: position {:e} m, velocity {:e} m/s (particle {})",
+                self.steps, d.position, d.velocity, d.particle
+            )?;
+        }
         write!(f, "  {}", if self.passed() { "PASS" } else { "FAIL" })
     }
 }
@@ -402,15 +411,72 @@ pub fn run_with(
 
 /// The lockstep window of [`run_with`] from wherever `cpu` stands (labelled step `from`),
 /// however it got there: a test reaches a late state once, puts it into an engine for each
-/// integrator with `set_particles`, and compares each from it.
+/// integrator with `set_particles`, and compares each from it. Then the free-running drift
+/// over as many steps from the scene's start.
 pub fn run_from(
     ctx: &GpuContext,
     scene: &Scene,
     from: u64,
-    mut cpu: CpuEngine,
+    cpu: CpuEngine,
     steps: u64,
     policy: Policy,
     kernels: Kernels,
+) -> Result<Report> {
+    let mut cpu = cpu;
+    let mut report = lockstep(
+        ctx,
+        scene,
+        from,
+        &mut cpu,
+        steps,
+        policy,
+        kernels,
+        |_, _| {},
+    )?;
+    report.drift = Some(drift(ctx, scene, steps, kernels)?);
+    Ok(report)
+}
+
+/// The drift of [`Report::drift`]: both engines run `steps` steps freely from the start.
+pub fn drift(ctx: &GpuContext, scene: &Scene, steps: u64, kernels: Kernels) -> Result<Drift> {
+    let mut free_cpu = CpuEngine::new(scene);
+    let mut free_gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
+    free_cpu.step(steps)?;
+    free_gpu.step(steps)?;
+    let g = free_gpu.particles()?;
+    let mut d = Drift {
+        position: 0.0,
+        velocity: 0.0,
+        particle: 0,
+    };
+    for (i, (c, g)) in free_cpu.state().iter().zip(&g).enumerate() {
+        let dx = Vec3::from_array(c.position).distance(Vec3::from_array(g.position));
+        let dv = Vec3::from_array(c.velocity).distance(Vec3::from_array(g.velocity));
+        if dx > d.position {
+            d.particle = i as u32;
+        }
+        d.position = d.position.max(dx);
+        d.velocity = d.velocity.max(dv);
+    }
+    Ok(d)
+}
+
+/// `steps` lockstep steps from wherever `cpu` stands (labelled step `from`): each step the
+/// GPU starts from the CPU's state (and what the CPU carries into the step), both take the
+/// step, and every component is compared by `policy`. `inspect` sees each step's number and
+/// the GPU's state after it, for the caller's own checks (a hard case's invariant on the
+/// GPU's states). `cpu` may be the fused CPU engine, bit-identical to the reference; it is
+/// left `steps` further on.
+#[allow(clippy::too_many_arguments)]
+pub fn lockstep(
+    ctx: &GpuContext,
+    scene: &Scene,
+    from: u64,
+    cpu: &mut CpuEngine,
+    steps: u64,
+    policy: Policy,
+    kernels: Kernels,
+    mut inspect: impl FnMut(u64, &[Particle]),
 ) -> Result<Report> {
     let mut gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
     let scales = ForceScale::new(scene);
@@ -435,6 +501,7 @@ pub fn run_from(
         cpu.step(1)?;
         gpu.step(1)?;
         let g = gpu.particles()?;
+        inspect(step, &g);
         let mut slack = Slack {
             solve: solve_slack(scene, cpu.last_solve_norm()),
             ..Slack::none()
@@ -480,21 +547,6 @@ pub fn run_from(
             }
         }
     }
-    let mut free_cpu = CpuEngine::new(scene);
-    let mut free_gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
-    free_cpu.step(steps)?;
-    free_gpu.step(steps)?;
-    let g = free_gpu.particles()?;
-    let (mut drift_position, mut drift_velocity, mut drift_particle) = (0f32, 0f32, 0u32);
-    for (i, (c, g)) in free_cpu.state().iter().zip(&g).enumerate() {
-        let dx = Vec3::from_array(c.position).distance(Vec3::from_array(g.position));
-        let dv = Vec3::from_array(c.velocity).distance(Vec3::from_array(g.velocity));
-        if dx > drift_position {
-            drift_particle = i as u32;
-        }
-        drift_position = drift_position.max(dx);
-        drift_velocity = drift_velocity.max(dv);
-    }
     Ok(Report {
         steps,
         particles: scene.particle_count(),
@@ -506,8 +558,6 @@ pub fn run_from(
         identical,
         from,
         diverged,
-        drift_position,
-        drift_velocity,
-        drift_particle,
+        drift: None,
     })
 }
