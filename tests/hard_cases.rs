@@ -5,8 +5,12 @@
 mod common;
 
 use glam::{DVec3, Vec3};
+use motes::engine::cpu::CpuEngine;
+use motes::engine::gpu::GpuEngine;
 use motes::layout::Particle;
+use motes::plan::Kernels;
 use motes::scene::file::load;
+use motes::study::parity::{self, POLICY};
 use motes::study::stability::{advise, Limit};
 use motes::{Engine, Error, Integrator, Scene};
 
@@ -204,31 +208,77 @@ pub fn wedge(make: MakeEngine) {
 }
 
 /// A closed box at speed: 100,000 particles at up to 50 m/s for 10,000 steps; none escapes
-/// the box, none goes non-finite.
-pub fn closed_box_at_speed(make: MakeEngine) {
+/// the box, none goes non-finite. The CPU reference runs all of it, checked every 1,000 steps;
+/// the GPU takes lockstep windows from the reference's states ([`gpu_windows`]), each of its
+/// steps checked the same way and compared with the reference's.
+fn closed_box_at_speed(on: On) {
     let scene = scene("box_at_speed.toml");
     let planes = scene.layout_planes();
-    let mut engine = make(&scene);
     let mut deepest = f64::INFINITY;
-    for _ in 0..10 {
-        engine.step(scene.steps / 10).unwrap();
-        let state = engine.particles().unwrap();
+    let mut check = |step: u64, state: &[Particle]| {
         for (i, p) in state.iter().enumerate() {
+            assert!(
+                x(p).is_finite() && v(p).is_finite(),
+                "step {step}: particle {i} is not finite"
+            );
             for plane in &planes {
                 deepest = deepest.min(plane.depth(p.position) as f64);
                 assert!(
                     plane.depth(p.position)
                         >= -plane.band(p.position, motes::layout::reach(scene.dt, p.velocity)),
-                    "particle {i} escaped: {:?}",
+                    "step {step}: particle {i} escaped: {:?}",
                     p.position
                 );
             }
         }
+    };
+    let run = box_run(&scene);
+    match on {
+        On::Cpu => {
+            for (step, state) in run.iter().filter(|(step, _)| step % 1000 == 0 && *step > 0) {
+                check(*step, state);
+            }
+        }
+        On::Gpu => {
+            // Symplectic Euler carries nothing from step to step: a state is all a window needs.
+            assert!(!scene.integrator.carries_force() && !scene.integrator.adaptive());
+            let ctx = gpu_context().unwrap();
+            for (from, state) in run.iter().filter(|(step, _)| BOX_WINDOWS.contains(step)) {
+                let mut reference = CpuEngine::new(&scene);
+                reference.set_particles(state).unwrap();
+                gpu_window(&ctx, &scene, *from, &mut reference, BOX_WINDOW, &mut check);
+            }
+        }
     }
     eprintln!(
-        "closed box: {} particles, deepest {deepest:e} m",
+        "closed box ({on:?}): {} particles, deepest {deepest:e} m",
         scene.particle_count()
     );
+}
+
+/// The closed box's GPU windows: 20 lockstep steps each, from the start, the middle and the
+/// last 20 steps of the run.
+const BOX_WINDOW: u64 = 20;
+const BOX_WINDOWS: [u64; 3] = [0, 5000, 10_000 - BOX_WINDOW];
+
+/// The closed box on the CPU reference, once per test binary: its state every 1,000 steps
+/// (which the CPU case checks) and at the starts of the GPU's windows.
+fn box_run(scene: &Scene) -> &'static [(u64, Vec<Particle>)] {
+    static RUN: std::sync::OnceLock<Vec<(u64, Vec<Particle>)>> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        assert_eq!(scene.steps, 10_000);
+        let mut stops: Vec<u64> = (0..=10).map(|k| k * 1000).chain(BOX_WINDOWS).collect();
+        stops.sort_unstable();
+        stops.dedup();
+        let mut engine = CpuEngine::new(scene);
+        stops
+            .into_iter()
+            .map(|stop| {
+                engine.step(stop - engine.steps_done()).unwrap();
+                (stop, engine.state().to_vec())
+            })
+            .collect()
+    })
 }
 
 /// Through the attractor's centre: radial infall from rest at r = 1 (G M = 1, dt = 1e-3).
@@ -336,21 +386,60 @@ pub fn mass_ratios(make: MakeEngine) {
 
 /// A long run: the undamped oscillator at h omega = 0.1 for a million steps. Symplectic Euler's
 /// relative energy error stays within 1.1 h omega / 2, with no trend (the last tenth no worse
-/// than the first); RK4 loses N (h omega)^6 / 72 of it, to 10%.
-pub fn long_run(make: MakeEngine) {
+/// than the first); RK4 loses N (h omega)^6 / 72 of it, to 10%. The CPU reference runs the
+/// million steps; the GPU takes lockstep windows from its states at the start, the middle and
+/// the end ([`gpu_windows`]), every GPU state within symplectic Euler's bound, and RK4's at
+/// the millionth step losing what the CPU's does.
+fn long_run(on: On) {
     let base = scene("long_oscillator.toml");
     let hw = 0.1f64;
     for integrator in [Integrator::SymplecticEuler, Integrator::Rk4] {
         let mut s = base.clone();
         s.integrator = integrator;
         let e0 = energy(&s, &s.initial_particles());
-        let mut engine = make(&s);
+        let error = |state: &[Particle]| (energy(&s, state) - e0) / e0;
+        let rk4_loss = -(s.steps as f64) * hw.powi(6) / 72.0;
+        let check_rk4 = |got: f64| {
+            assert!(
+                (got - rk4_loss).abs() <= 0.1 * rk4_loss.abs(),
+                "RK4 lost {got} of the energy, expected {rk4_loss}"
+            );
+        };
+        if let On::Gpu = on {
+            let window = 25;
+            let last = s.steps - window;
+            let (mut worst, mut end) = (0f64, None);
+            let ctx = gpu_context().unwrap();
+            let mut reference = CpuEngine::new(&s);
+            for from in [0, last / 2, last] {
+                reference.step(from - reference.steps_done()).unwrap();
+                gpu_window(&ctx, &s, from, &mut reference, window, |step, state| {
+                    let e = error(state);
+                    worst = worst.max(e.abs());
+                    if step == s.steps {
+                        end = Some(e);
+                    }
+                });
+            }
+            eprintln!(
+                "long run on the GPU, {}: worst energy error in the windows {worst:.4e}, at step {} {:+.4e}",
+                integrator.name(),
+                s.steps,
+                end.unwrap()
+            );
+            match integrator {
+                Integrator::SymplecticEuler => assert!(worst <= 1.1 * hw / 2.0, "{worst}"),
+                _ => check_rk4(end.unwrap()),
+            }
+            continue;
+        }
+        let mut engine = cpu(&s);
         let chunk = 10_000u64;
         let chunks = s.steps / chunk;
         let mut errors = Vec::new();
         for _ in 0..chunks {
             engine.step(chunk).unwrap();
-            errors.push((energy(&s, &engine.particles().unwrap()) - e0) / e0);
+            errors.push(error(&engine.particles().unwrap()));
         }
         match integrator {
             Integrator::SymplecticEuler => {
@@ -365,46 +454,39 @@ pub fn long_run(make: MakeEngine) {
                 assert!(last <= first * 1.05, "a trend: {first} then {last}");
             }
             _ => {
-                let expected = -(s.steps as f64) * hw.powi(6) / 72.0;
                 let got = *errors.last().unwrap();
-                eprintln!("long run, RK4: energy {got:.4e}, predicted {expected:.4e}");
-                assert!(
-                    (got - expected).abs() <= 0.1 * expected.abs(),
-                    "RK4 lost {got} of the energy, expected {expected}"
-                );
+                eprintln!("long run, RK4: energy {got:.4e}, predicted {rk4_loss:.4e}");
+                check_rk4(got);
             }
         }
     }
 }
 
 /// Restitution never adds energy: an elastic ball (r = 1) dropped from 0.2 m bouncing a
-/// thousand times (250 on the GPU) on the ground and on a plane whose normal is 20 degrees
-/// off the axes (gravity along its normal), and 31 times down a 20 degree slope;
-/// every integrator. Each bounce is caught
-/// between two readbacks a few steps apart (the next crossing is predicted from the state),
-/// and the energy after it may not exceed the energy before, up to the rounding of the
-/// energy itself. The energy is the one each integrator conserves exactly in free flight under
-/// constant gravity a: E + lag h a.v with lag = `Integrator::velocity_lag` (explicit Euler
-/// -1/2, symplectic and implicit Euler +1/2, midpoint and RK4 0: they are exact); E itself
-/// swings by h |a.v| / 2 about it, and explicit Euler's E grows by h^2 |a|^2 / 2 a step.
-pub fn restitution_never_adds_energy(make: MakeEngine) {
+/// thousand times on the ground and on a plane whose normal is 20 degrees off the axes
+/// (gravity along its normal), and 31 times down a 20 degree slope; every integrator. Each
+/// bounce is caught between two readbacks a few steps apart (the next crossing is predicted
+/// from the state), and the energy after it may not exceed the energy before, up to the
+/// rounding of the energy itself. The energy is the one each integrator conserves exactly in
+/// free flight under constant gravity a: E + lag h a.v with lag = `Integrator::velocity_lag`
+/// (explicit Euler -1/2, symplectic and implicit Euler +1/2, midpoint and RK4 0: they are
+/// exact); E itself swings by h |a.v| / 2 about it, and explicit Euler's E grows by
+/// h^2 |a|^2 / 2 a step.
+///
+/// The CPU reference takes every bounce. The GPU takes every 10th and the last from the
+/// reference's state 3 or 4 steps before it (its state and what it carries, [`Carried`]) and
+/// is held to the same bound: a bounce is 404 steps of one to five dispatches, and 1,000 of
+/// them from the start took 284 s on lavapipe.
+fn restitution_never_adds_energy(on: On) {
     let base = scene("elastic_bounce.toml");
     let tilt = 20f32.to_radians();
     let oblique = Vec3::new(tilt.sin() * 0.6, tilt.cos(), tilt.sin() * 0.8);
     let slope = Vec3::new(tilt.sin(), tilt.cos(), 0.0);
     let g = base.gravity.unwrap().length();
-    // (plane normal, gravity, bounces). The GPU engine gets 250 bounces on each plane: a
-    // bounce is 404 steps, a step one to five dispatches, and on a software adapter each
-    // dispatch has a fixed cost of tens of microseconds (1,000 bounces on both planes took 284 s
-    // on lavapipe). The CPU engine runs the full thousand.
-    let bounces = if std::ptr::fn_addr_eq(make, gpu as MakeEngine) {
-        250
-    } else {
-        1000
-    };
+    // (plane normal, gravity, bounces).
     let cases = [
-        ("ground", Vec3::Y, Vec3::new(0.0, -g, 0.0), bounces),
-        ("oblique plane", oblique, -g * oblique, bounces),
+        ("ground", Vec3::Y, Vec3::new(0.0, -g, 0.0), 1000),
+        ("oblique plane", oblique, -g * oblique, 1000),
         ("20 degree slope", slope, Vec3::new(0.0, -g, 0.0), 31),
     ];
     for (name, normal, gravity, bounces) in cases {
@@ -413,10 +495,41 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
             s.integrator = integrator;
             s.planes[0].normal = normal;
             s.gravity = Some(gravity);
-            let (worst, gain) = bounce_energy_gains(make, &s, bounces)
-                .unwrap_or_else(|e| panic!("{name}, {}: {e}", integrator.name()));
+            let label = format!("{name}, {}, {on:?}", integrator.name());
+            let mut reference = CpuEngine::new(&s);
+            let mut gpu = match on {
+                On::Cpu => None,
+                On::Gpu => Some(GpuEngine::new(&gpu_context().unwrap(), &s).unwrap()),
+            };
+            let mut state = s.initial_particles()[0];
+            let (mut worst, mut gain, mut windows) = (f64::NEG_INFINITY, f64::NEG_INFINITY, 0);
+            for b in 0..bounces {
+                let before = lead_to_crossing(&mut reference, &s, state, b)
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                let sampled = b % 10 == 0 || b + 1 == bounces;
+                let carried = (sampled && gpu.is_some()).then(|| Carried::of(&mut reference));
+                let on_cpu = through_crossing(&mut reference, &s, before, b)
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                let checked = match (&mut gpu, carried) {
+                    (None, _) => Some(on_cpu),
+                    (Some(engine), Some(carried)) => {
+                        carried.hand_to(engine);
+                        windows += 1;
+                        Some(
+                            through_crossing(engine, &s, before, b)
+                                .unwrap_or_else(|e| panic!("{label}: {e}")),
+                        )
+                    }
+                    (Some(_), None) => None,
+                };
+                state = on_cpu.after;
+                if let Some(bounce) = checked {
+                    worst = worst.max(bounce.beyond);
+                    gain = gain.max(bounce.gain);
+                }
+            }
             eprintln!(
-                "restitution, {name}, {}: largest energy change of a bounce {gain:+.3e} J/kg, {worst:+.3e} beyond its rounding allowance",
+                "restitution ({on:?}, {windows} GPU bounces), {name}, {}: largest energy change of a bounce {gain:+.3e} J/kg, {worst:+.3e} beyond its rounding allowance",
                 integrator.name()
             );
             assert!(worst <= 0.0, "{name}, {}: {worst}", integrator.name());
@@ -424,75 +537,120 @@ pub fn restitution_never_adds_energy(make: MakeEngine) {
     }
 }
 
-/// Steps `scene` (one particle over one plane) through `bounces` bounces and returns the
-/// largest energy gain of a bounce beyond its allowance (<= 0 when none gained) and the
-/// largest change itself.
-fn bounce_energy_gains(
-    make: MakeEngine,
+/// What a step carries into the next besides the particles (verlet's stored force, rk45's
+/// k1 and controller), taken from the CPU reference and handed to the GPU engine, as lockstep
+/// parity does.
+struct Carried {
+    particles: Vec<Particle>,
+    base: Vec<motes::layout::State>,
+    stages: Vec<motes::layout::State>,
+    control: motes::layout::Control,
+}
+
+impl Carried {
+    fn of(cpu: &mut CpuEngine) -> Carried {
+        cpu.prime().unwrap();
+        Carried {
+            particles: cpu.state().to_vec(),
+            base: cpu.scratch().0.to_vec(),
+            stages: cpu.stages().to_vec(),
+            control: cpu.control(),
+        }
+    }
+
+    fn hand_to(&self, gpu: &mut GpuEngine) {
+        gpu.set_particles(&self.particles).unwrap();
+        gpu.set_carried(&self.base, &self.stages, &self.control)
+            .unwrap();
+    }
+}
+
+/// One bounce of [`restitution_never_adds_energy`] ([`through_crossing`]): the state after
+/// it, the energy it gained, and that gain beyond its rounding allowance (<= 0 when within
+/// it).
+#[derive(Clone, Copy)]
+struct Bounce {
+    after: Particle,
+    gain: f64,
+    beyond: f64,
+}
+
+/// Steps the engine from `state` (its own) to 3 or 4 steps before the plane crossing that the
+/// state predicts, and returns the state there.
+fn lead_to_crossing(
+    engine: &mut dyn Engine,
     scene: &Scene,
-    bounces: usize,
-) -> Result<(f64, f64), String> {
+    state: Particle,
+    b: usize,
+) -> Result<Particle, String> {
     let plane = scene.planes[0];
     let n = plane.normal.normalize().as_dvec3();
     let c = n.dot(plane.point.as_dvec3());
-    let a = scene.gravity.unwrap().as_dvec3();
-    let a_n = n.dot(a);
+    let a_n = n.dot(scene.gravity.unwrap().as_dvec3());
     let h = scene.dt as f64;
-    let lag = scene.integrator.velocity_lag() as f64 * h;
-    let energy = |p: &Particle| 0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p));
-    let mut engine = make(scene);
-    let mut state = scene.initial_particles()[0];
-    let mut worst = f64::NEG_INFINITY;
-    let mut largest_gain = f64::NEG_INFINITY;
-    for b in 0..bounces {
-        // Time to the crossing: d + v_n t + a_n t^2 / 2 = 0.
-        let d = n.dot(x(&state)) - c;
-        let v_n = n.dot(v(&state));
-        let t = (-v_n - (v_n * v_n - 2.0 * a_n * d).sqrt()) / a_n;
-        let lead = ((t / h).floor() as i64 - 3).max(0) as u64;
-        if lead > 0 {
-            engine.step(lead).map_err(|e| e.to_string())?;
-        }
-        let before = engine.particles().map_err(|e| e.to_string())?[0];
-        if n.dot(v(&before)) >= 0.0 {
-            return Err(format!(
-                "bounce {b}: moving away from the plane before the crossing"
-            ));
-        }
-        // Five steps carry it through the crossing predicted 3 to 4 steps ahead (one readback
-        // instead of one a step); then one at a time if it has not bounced yet.
-        let mut steps = 0;
-        loop {
-            let k = if steps == 0 { 5 } else { 1 };
-            engine.step(k).map_err(|e| e.to_string())?;
-            steps += k;
-            state = engine.particles().map_err(|e| e.to_string())?[0];
-            if n.dot(v(&state)) > 0.0 {
-                break;
-            }
-            if steps > 8 {
-                return Err(format!(
-                    "bounce {b}: no bounce within 8 steps of the predicted crossing"
-                ));
-            }
-        }
-        // Rounding: every step (and each of the two readings) rounds v and x to f32, which
-        // moves v^2/2 by up to |v| ulp(v) <= 2 eps |v|^2 and a.x by up to 2 eps |a||x|.
-        let speed2 = v(&before).length_squared().max(v(&state).length_squared());
-        let allowance =
-            rounding_floor(steps + 2, 2.0 * (speed2 + a.length() * x(&before).length()));
-        let gain = energy(&state) - energy(&before);
-        largest_gain = largest_gain.max(gain);
-        worst = worst.max(gain - allowance);
-        if worst > 0.0 {
-            return Err(format!(
-                "bounce {b}: energy {} after {} (allowed {allowance:e} more)",
-                energy(&state),
-                energy(&before)
-            ));
-        }
+    // Time to the crossing: d + v_n t + a_n t^2 / 2 = 0.
+    let d = n.dot(x(&state)) - c;
+    let v_n = n.dot(v(&state));
+    let t = (-v_n - (v_n * v_n - 2.0 * a_n * d).sqrt()) / a_n;
+    let lead = ((t / h).floor() as i64 - 3).max(0) as u64;
+    if lead > 0 {
+        engine.step(lead).map_err(|e| e.to_string())?;
     }
-    Ok((worst, largest_gain))
+    let before = engine.particles().map_err(|e| e.to_string())?[0];
+    if n.dot(v(&before)) >= 0.0 {
+        return Err(format!(
+            "bounce {b}: moving away from the plane before the crossing"
+        ));
+    }
+    Ok(before)
+}
+
+/// Steps the engine from `before` (its state, 3 or 4 steps before a crossing) through the
+/// bounce, and checks that the energy did not rise beyond its rounding.
+fn through_crossing(
+    engine: &mut dyn Engine,
+    scene: &Scene,
+    before: Particle,
+    b: usize,
+) -> Result<Bounce, String> {
+    let n = scene.planes[0].normal.normalize().as_dvec3();
+    let a = scene.gravity.unwrap().as_dvec3();
+    let lag = scene.integrator.velocity_lag() as f64 * scene.dt as f64;
+    let energy = |p: &Particle| 0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p));
+    // Five steps carry it through the crossing predicted 3 to 4 steps ahead (one readback
+    // instead of one a step); then one at a time if it has not bounced yet.
+    let mut steps = 0;
+    let after = loop {
+        let k = if steps == 0 { 5 } else { 1 };
+        engine.step(k).map_err(|e| e.to_string())?;
+        steps += k;
+        let after = engine.particles().map_err(|e| e.to_string())?[0];
+        if n.dot(v(&after)) > 0.0 {
+            break after;
+        }
+        if steps > 8 {
+            return Err(format!(
+                "bounce {b}: no bounce within 8 steps of the predicted crossing"
+            ));
+        }
+    };
+    // Rounding: every step (and each of the two readings) rounds v and x to f32, which
+    // moves v^2/2 by up to |v| ulp(v) <= 2 eps |v|^2 and a.x by up to 2 eps |a||x|.
+    let speed2 = v(&before).length_squared().max(v(&after).length_squared());
+    let allowance = rounding_floor(steps + 2, 2.0 * (speed2 + a.length() * x(&before).length()));
+    let gain = energy(&after) - energy(&before);
+    if gain > allowance {
+        return Err(format!(
+            "bounce {b}: energy {} after {} (allowed {allowance:e} more)",
+            energy(&after),
+            energy(&before)
+        ));
+    }
+    Ok(Bounce {
+        after,
+        gain,
+        beyond: gain - allowance,
+    })
 }
 
 /// A resting stack: a spring chain dropped onto the floor settles with no particle below the
@@ -577,8 +735,47 @@ pub fn far_from_origin(make: MakeEngine) {
     }
 }
 
-static GPU_CASES: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// Which engine a long case runs on: the CPU reference, the whole run; or the GPU, in lockstep
+/// windows from the reference's states ([`gpu_window`]).
+#[derive(Clone, Copy, Debug)]
+enum On {
+    Cpu,
+    Gpu,
+}
 
+/// One lockstep window: from `reference`'s state (step `from`), `len` steps, each taken by the
+/// GPU from the reference's state and compared with the reference's step by the parity
+/// policy, and `check` run on every GPU state. A window at step 10,000 shows what 10,000 GPU
+/// steps would: the GPU's step from the states the reference passes through is the
+/// reference's step (bit for bit on lavapipe through Vulkan, within the policy elsewhere), and
+/// the reference's whole run is checked by the CPU case.
+fn gpu_window(
+    ctx: &motes::engine::gpu::GpuContext,
+    scene: &Scene,
+    from: u64,
+    reference: &mut CpuEngine,
+    len: u64,
+    check: impl FnMut(u64, &[Particle]),
+) {
+    let report = parity::lockstep(
+        ctx,
+        scene,
+        from,
+        reference,
+        len,
+        POLICY,
+        Kernels::Fused,
+        check,
+    )
+    .unwrap();
+    assert!(report.passed(), "window from step {from}: {report}");
+    eprintln!(
+        "GPU window from step {from}: {len} lockstep steps, {} of {} components bit-identical",
+        report.identical, report.compared
+    );
+}
+
+/// The cases that run whole on both engines.
 macro_rules! both {
     ($($name:ident),* $(,)?) => {
         mod on_cpu {
@@ -588,13 +785,6 @@ macro_rules! both {
             $(
                 #[test]
                 fn $name() {
-                    // One GPU case at a time: on GL, wgpu holds the one EGL context for the
-                    // whole of a submission, and a long one (the box: 256 steps of 100,000
-                    // particles) makes another thread's wait for it time out ("Could not lock
-                    // adapter context"). The CPU cases still run beside them.
-                    let _one_at_a_time = super::GPU_CASES
-                        .lock()
-                        .unwrap_or_else(|poisoned| poisoned.into_inner());
                     if super::gpu_context().is_none() {
                         return;
                     }
@@ -605,16 +795,35 @@ macro_rules! both {
     };
 }
 
+/// The long cases: whole on the CPU reference, in windows on the GPU ([`On`]).
+macro_rules! windowed {
+    ($($name:ident),* $(,)?) => {
+        mod on_cpu_whole {
+            $( #[test] fn $name() { super::$name(super::On::Cpu); } )*
+        }
+        mod on_gpu_windows {
+            $(
+                #[test]
+                fn $name() {
+                    if super::gpu_context().is_none() {
+                        return;
+                    }
+                    super::$name(super::On::Gpu);
+                }
+            )*
+        }
+    };
+}
+
 both!(
     stiff_cloth,
     high_speed_impact,
     wedge,
-    closed_box_at_speed,
     through_the_attractors_centre,
     coincident_particles,
     mass_ratios,
-    long_run,
-    restitution_never_adds_energy,
     resting_chain,
     far_from_origin,
 );
+
+windowed!(closed_box_at_speed, long_run, restitution_never_adds_energy);

@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::scenes::{boxed, cloud, sph_column};
+
 use glam::Vec3;
 use motes::engine::cpu::grid::distance2;
 use motes::engine::cpu::interaction::brute_force_neighbours;
@@ -12,7 +14,7 @@ use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::plan::Pass;
 use motes::scene::file::SplitMix64;
-use motes::scene::{Integrator, Interaction, ParticleInit, Plane};
+use motes::scene::{Integrator, Interaction, ParticleInit};
 use motes::{Engine, Scene};
 
 /// A head-on pair of equal masses m closing at 2 u along x, soft spheres of diameter h.
@@ -79,17 +81,6 @@ fn head_on_pair_restitution_and_contact_time() {
             );
         }
     }
-}
-
-fn cloud(n: usize, side: f32, speed: f32, seed: u64) -> Vec<ParticleInit> {
-    let mut rng = SplitMix64(seed);
-    (0..n)
-        .map(|_| {
-            let x = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * side;
-            let v = (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - 0.5) * speed;
-            ParticleInit::new(x, 0.01 + 0.01 * rng.next_f32()).with_velocity(v)
-        })
-        .collect()
 }
 
 /// Sum of m v in f64, and sum of m |v| (the scale its rounding is relative to).
@@ -165,23 +156,6 @@ fn colliding_cloud_conserves_momentum() {
         bound < 1e-4 * scale,
         "the bound {bound:e} is small against {scale:e}"
     );
-}
-
-/// A closed box [0, 0.4] x [0, inf) x [0, 0.4] of planes, restitution 0.3.
-fn boxed(b: motes::SceneBuilder) -> motes::SceneBuilder {
-    let walls = [
-        (Vec3::ZERO, Vec3::Y),
-        (Vec3::ZERO, Vec3::X),
-        (Vec3::new(0.4, 0.0, 0.0), -Vec3::X),
-        (Vec3::ZERO, Vec3::Z),
-        (Vec3::new(0.0, 0.0, 0.4), -Vec3::Z),
-    ];
-    walls.into_iter().fold(b, |b, (point, normal)| {
-        let mut p = Plane::new(point, normal);
-        p.restitution = 0.3;
-        p.friction = 0.3;
-        b.plane(p)
-    })
 }
 
 fn kinetic(p: &[Particle]) -> f64 {
@@ -326,47 +300,6 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
     }
 }
 
-/// Planes around [0, wx] x [0, inf) x [0, wz], restitution 0, no friction.
-fn tank(b: motes::SceneBuilder, wx: f32, wz: f32) -> motes::SceneBuilder {
-    let walls = [
-        (Vec3::ZERO, Vec3::Y),
-        (Vec3::ZERO, Vec3::X),
-        (Vec3::new(wx, 0.0, 0.0), -Vec3::X),
-        (Vec3::ZERO, Vec3::Z),
-        (Vec3::new(0.0, 0.0, wz), -Vec3::Z),
-    ];
-    walls.into_iter().fold(b, |b, (point, normal)| {
-        let mut p = Plane::new(point, normal);
-        p.restitution = 0.0;
-        p.friction = 0.0;
-        b.plane(p)
-    })
-}
-
-/// An sph column of nx x ny x nz particles at spacing s from (s/2, s/2, s/2), h = 2 s, the
-/// mass that gives a lattice its rest density, in a tank of wx x wz.
-fn sph_column(nx: usize, ny: usize, nz: usize, wx: f32, wz: f32) -> Scene {
-    let s = 0.01f32;
-    let mut b = tank(
-        Scene::builder()
-            .dt(1e-4)
-            .integrator(Integrator::SymplecticEuler)
-            .gravity(Vec3::new(0.0, -9.81, 0.0))
-            .interaction(Interaction::sph(2.0 * s, 1000.0, 400.0, 10.0)),
-        wx,
-        wz,
-    );
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let x = (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * s;
-                b = b.particle(ParticleInit::new(x, 1000.0 * s * s * s));
-            }
-        }
-    }
-    b.build().unwrap()
-}
-
 /// The column starts on a simple cubic lattice, which is not its rest state: the surface
 /// layers (whose kernels are cut off) fall in and the lattice packs down, then viscosity
 /// settles it. sph's k = 400 m^2/s^2 makes the sound speed 20 m/s, so dt = 1e-4 s is a
@@ -482,9 +415,10 @@ fn gpu_grid_is_the_cpu_grid() {
 }
 
 /// Soft spheres and sph in a box, under every integrator, fused and per pass: lockstep
-/// parity from the start and mid-run, and two GPU runs bit-identical.
+/// parity from the start and mid-run (`tests/gpu_threads.rs` runs the same scenes twice on the
+/// GPU, bit for bit).
 #[test]
-fn gpu_interaction_parity_and_determinism() {
+fn gpu_interaction_parity() {
     let Some(ctx) = common::gpu_context() else {
         return;
     };
@@ -514,14 +448,15 @@ fn gpu_interaction_parity_and_determinism() {
                 for kernels in [motes::plan::Kernels::Fused, motes::plan::Kernels::PerPass] {
                     let mut cpu = CpuEngine::new(&scene);
                     cpu.set_particles(reference.state()).unwrap();
-                    let report = motes::study::parity::run_from(
+                    let report = motes::study::parity::lockstep(
                         &ctx,
                         &scene,
                         from,
-                        cpu,
+                        &mut cpu,
                         10,
                         motes::study::parity::POLICY,
                         kernels,
+                        |_, _| {},
                     )
                     .unwrap();
                     assert!(
@@ -532,19 +467,6 @@ fn gpu_interaction_parity_and_determinism() {
                     );
                 }
             }
-            let run = || {
-                let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
-                g.step(50).unwrap();
-                g.particles().unwrap()
-            };
-            let (a, b) = (run(), run());
-            assert!(
-                a.iter().zip(&b).all(|(x, y)| x.position.map(f32::to_bits)
-                    == y.position.map(f32::to_bits)
-                    && x.velocity.map(f32::to_bits) == y.velocity.map(f32::to_bits)),
-                "{name} {}: two GPU runs differ",
-                integrator.name()
-            );
         }
     }
 }
@@ -639,14 +561,15 @@ fn example_interaction_scenes_in_lockstep() {
                 cpu.set_particles(state).unwrap();
             }
             let started = std::time::Instant::now();
-            let report = motes::study::parity::run_from(
+            let report = motes::study::parity::lockstep(
                 &ctx,
                 &scene,
                 0,
-                cpu,
+                &mut cpu,
                 3,
                 motes::study::parity::POLICY,
                 motes::plan::Kernels::Fused,
+                |_, _| {},
             )
             .unwrap();
             eprintln!(

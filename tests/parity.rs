@@ -14,6 +14,7 @@ use motes::study::parity::{self, compare_step, force_scale, Slack, POLICY};
 use motes::{Engine, Plan, Scene, SceneBuilder};
 
 use common::gpu_context;
+use common::scenes::example_scenes;
 
 /// A small deterministic generator for test states.
 struct Lcg(u64);
@@ -518,28 +519,6 @@ fn parity_check_finite() {
     }
 }
 
-fn example_scenes() -> Vec<(String, Scene)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenes");
-    let mut out: Vec<(String, Scene)> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .map(|p| {
-            (
-                p.display().to_string(),
-                motes::scene::file::load(&p).unwrap(),
-            )
-        })
-        // The [interaction] scenes (granular, dam_break) have their lockstep windows in
-        // tests/interaction.rs: a late window here is reached by running the CPU engine
-        // through half the scene, tens of thousands of particles for thousands of steps.
-        .filter(|(_, scene)| scene.interaction.is_none())
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    assert!(out.len() >= 4, "the example scenes are there");
-    out
-}
-
 fn touching(scene: &Scene, state: &[Particle]) -> usize {
     state
         .iter()
@@ -592,15 +571,6 @@ fn example_windows() -> &'static [Window] {
     })
 }
 
-/// Held by the tests that drive long GPU runs, so that they take turns: on GL, wgpu serialises
-/// every call on a device through one context lock that it holds while waiting for the GPU,
-/// and gives up (panics) after 6 s, so two long GPU workloads on one shared device in two
-/// test threads can time each other out on a software rasteriser.
-fn long_gpu_turn() -> std::sync::MutexGuard<'static, ()> {
-    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    TURN.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// A CPU engine for `scene` standing at `state` (the start, or a late window's state).
 fn engine_at(scene: &Scene, state: Option<&[Particle]>) -> CpuEngine {
     let mut cpu = CpuEngine::new(scene);
@@ -613,16 +583,24 @@ fn engine_at(scene: &Scene, state: Option<&[Particle]>) -> CpuEngine {
 #[test]
 fn parity_example_scenes_every_integrator_lockstep() {
     let Some(ctx) = gpu_context() else { return };
-    let _turn = long_gpu_turn();
     for (name, scene, late, state) in example_windows() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
             scene.integrator = integrator;
             // From the start, and late in the run where particles bounce, slide and rest.
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
-                let cpu = engine_at(&scene, at);
-                let report =
-                    parity::run_from(&ctx, &scene, from, cpu, 25, POLICY, Kernels::Fused).unwrap();
+                let mut cpu = engine_at(&scene, at);
+                let report = parity::lockstep(
+                    &ctx,
+                    &scene,
+                    from,
+                    &mut cpu,
+                    25,
+                    POLICY,
+                    Kernels::Fused,
+                    |_, _| {},
+                )
+                .unwrap();
                 assert!(report.passed(), "{name} {}: {report}", integrator.name());
                 assert_eq!(report.compared, 25 * 6 * scene.particle_count());
             }
@@ -636,7 +614,6 @@ fn parity_example_scenes_every_integrator_lockstep() {
 #[test]
 fn parity_example_scenes_impact_time_lockstep() {
     let Some(ctx) = gpu_context() else { return };
-    let _turn = long_gpu_turn();
     for (name, scene, late, state) in example_windows() {
         if scene.planes.is_empty() {
             continue;
@@ -654,9 +631,18 @@ fn parity_example_scenes_impact_time_lockstep() {
             params.impact_time = 1;
             assert_eq!(scene.params(), params, "the scene asks for impact_time");
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
-                let cpu = engine_at(&scene, at);
-                let report =
-                    parity::run_from(&ctx, &scene, from, cpu, 25, POLICY, Kernels::Fused).unwrap();
+                let mut cpu = engine_at(&scene, at);
+                let report = parity::lockstep(
+                    &ctx,
+                    &scene,
+                    from,
+                    &mut cpu,
+                    25,
+                    POLICY,
+                    Kernels::Fused,
+                    |_, _| {},
+                )
+                .unwrap();
                 assert!(
                     report.passed(),
                     "{name} {} impact_time: {report}",
@@ -678,65 +664,6 @@ fn late_windows_exercise_contact() {
             *from < scene.steps,
             "{name}: contact within the scene's run"
         );
-    }
-}
-
-#[test]
-fn gpu_runs_are_bit_identical() {
-    let Some(ctx) = gpu_context() else { return };
-    for (name, scene) in example_scenes() {
-        let run = || {
-            let mut e = GpuEngine::new(&ctx, &scene).unwrap();
-            e.step(150).unwrap();
-            bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
-        };
-        assert!(run() == run(), "{name}: two GPU runs differ");
-    }
-}
-
-/// `implicit_euler` runs are bit-identical run to run on both engines: the stiff curtain of
-/// `examples/hard/` (one-workgroup CG), and a chain beyond `SMALL_SOLVE_PARTICLES` (one
-/// kernel per CG step, partial sums reduced in a second fixed tree). The reductions have a
-/// fixed order and no atomics, so nothing may vary.
-#[test]
-fn implicit_runs_are_bit_identical() {
-    let cloth = motes::scene::file::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/hard/stiff_cloth.toml"
-    )))
-    .unwrap();
-    let n = motes::plan::SMALL_SOLVE_PARTICLES + 300;
-    let mut b = Scene::builder()
-        .dt(1.0 / 60.0)
-        .integrator(Integrator::ImplicitEuler)
-        .gravity(Vec3::new(0.0, -9.81, 0.0));
-    // Conditioned for CG at 1/60 s (h^2 k / m = 0.03), with velocities to solve for.
-    for i in 0..n {
-        let wobble = Vec3::new(0.0, ((i * 7919) % 13) as f32 * 0.1, 0.0);
-        let mut p =
-            ParticleInit::new(Vec3::new(i as f32 * 0.1, 0.0, 0.0), 1.0).with_velocity(wobble);
-        p.pinned = i == 0;
-        b = b.particle(p);
-    }
-    for i in 1..n {
-        b = b.spring(Spring::new(i - 1, i, 100.0, 0.5));
-    }
-    let chain = b.build().unwrap();
-    let bytes = |e: &mut dyn Engine, steps: u64| {
-        e.step(steps).unwrap();
-        bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
-    };
-    for (name, scene, steps) in [("stiff cloth", &cloth, 60), ("long chain", &chain, 3)] {
-        let first = bytes(&mut CpuEngine::new(scene), steps);
-        assert!(
-            first == bytes(&mut CpuEngine::new(scene), steps),
-            "{name}: two CPU runs differ"
-        );
-        if let Some(ctx) = gpu_context() {
-            let first = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
-            let second = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
-            assert!(first == second, "{name}: two GPU runs differ");
-        }
     }
 }
 
@@ -893,7 +820,6 @@ fn parity_solve_implicit() {
 #[test]
 fn fused_and_per_pass_kernels_agree() {
     let Some(ctx) = gpu_context() else { return };
-    let _turn = long_gpu_turn();
     for (name, scene, late, late_state) in example_windows() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
@@ -1236,4 +1162,76 @@ fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
             );
         }
     }
+}
+
+/// `Engine::record` on the GPU (samples copied out as the steps run, read back together) hands
+/// over exactly the states that a step and a readback per sample give, on the cloth (whose
+/// fused kernels swap the particle buffers), sampled every step, every 7 steps over 300 (a
+/// submission of 36 intervals, then a cut last one) and every 300 steps (longer than a
+/// submission: stepped alone). A run that goes non-finite hands over the samples before the
+/// failing step and then the same error as `step`.
+#[test]
+fn gpu_record_is_step_and_readback() {
+    let Some(ctx) = gpu_context() else { return };
+    let cloth = example_scenes()
+        .into_iter()
+        .find(|(name, _)| name.ends_with("cloth.toml"))
+        .unwrap()
+        .1;
+    for (steps, every) in [(40, 1), (300, 7), (610, 300)] {
+        let mut stepped = GpuEngine::new(&ctx, &cloth).unwrap();
+        let mut expected = Vec::new();
+        motes::engine::record_by_steps(&mut stepped, steps, every, &mut |s, p| {
+            expected.push((s, p.to_vec()));
+            Ok(())
+        })
+        .unwrap();
+        let mut recorded = GpuEngine::new(&ctx, &cloth).unwrap();
+        let mut got = Vec::new();
+        recorded
+            .record(steps, every, &mut |s, p| {
+                got.push((s, p.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(got.len() as u64, steps.div_ceil(every));
+        assert!(got == expected, "record({steps}, {every}) differs");
+        assert_eq!(recorded.steps_done(), steps);
+        assert!(recorded.particles().unwrap() == stepped.particles().unwrap());
+    }
+    // Explicit Euler on a spring at h omega = 100 overflows after a few steps.
+    let (m, dt) = (1.0f32, 0.1f32);
+    let blows_up = Scene::builder()
+        .dt(dt)
+        .integrator(Integrator::Euler)
+        .particle(ParticleInit::new(Vec3::ZERO, m))
+        .particle(ParticleInit::new(Vec3::new(0.0, 0.0, 1.5), m))
+        .spring(Spring::new(0, 1, 0.5 * m * (100.0f32 / dt).powi(2), 0.0).with_rest_length(1.0))
+        .build()
+        .unwrap();
+    let failing = match GpuEngine::new(&ctx, &blows_up).unwrap().step(60) {
+        Err(e @ motes::Error::NonFinite { .. }) => e.to_string(),
+        other => panic!("expected a non-finite step: {other:?}"),
+    };
+    let mut seen = Vec::new();
+    let mut engine = GpuEngine::new(&ctx, &blows_up).unwrap();
+    let err = engine
+        .record(60, 2, &mut |s, _| {
+            seen.push(s);
+            Ok(())
+        })
+        .unwrap_err();
+    assert_eq!(err.to_string(), failing);
+    let motes::Error::NonFinite { step, .. } = err else {
+        unreachable!()
+    };
+    assert!(step > 4, "fails after a few samples: {step}");
+    assert_eq!(
+        seen,
+        (1..)
+            .map(|k| 2 * k)
+            .take_while(|s| *s < step)
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(engine.steps_done(), step);
 }

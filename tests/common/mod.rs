@@ -3,6 +3,7 @@
 
 pub mod linear;
 pub mod reference;
+pub mod scenes;
 
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
@@ -32,13 +33,15 @@ pub fn rounding_floor(steps: u64, scale: f64) -> f64 {
     steps as f64 * EPS as f64 * scale
 }
 
-/// Steps one at a time, calling `f` after each step with the step number and state.
+/// Steps one at a time, calling `f` after each step with the step number and state
+/// ([`Engine::record`]: on the GPU, many steps' states copied out and read back at once).
 pub fn trajectory(engine: &mut dyn Engine, steps: u64, mut f: impl FnMut(u64, &[Particle])) {
-    for s in 1..=steps {
-        engine.step(1).expect("finite simulation");
-        let state = engine.particles().expect("readback");
-        f(s, &state);
-    }
+    engine
+        .record(steps, 1, &mut |s, state| {
+            f(s, state);
+            Ok(())
+        })
+        .expect("finite simulation");
 }
 
 static GPU: std::sync::OnceLock<Result<motes::engine::gpu::GpuContext, String>> =
@@ -55,20 +58,84 @@ pub fn gpu_required() -> bool {
     })
 }
 
+/// The GPU tests' one turn on GL ([`gpu_context`]).
+static GL_TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+thread_local! {
+    /// This test's hold on [`GL_TURN`], taken at its first [`gpu_context`] call and let go
+    /// when the test's thread ends (libtest runs every test on a thread of its own, with
+    /// `--test-threads=1` too).
+    static TURN: std::cell::RefCell<Option<std::sync::MutexGuard<'static, ()>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
 /// The shared GPU context of this test binary, or `None` after saying that this test is
 /// skipped. With `MOTES_REQUIRE_GPU=1` (CI) a missing adapter fails the test instead.
+///
+/// On GL the calling test also takes the binary's one GPU turn and holds it until it ends, so
+/// GPU tests run one at a time there, beside the CPU tests. Every submission and wait of the
+/// one shared device holds wgpu's one EGL context lock, so GPU tests on two threads gain
+/// nothing from running together, and the engine's pacing (`engine::gpu::pacing`) is tested
+/// on its own (`two_engines_on_two_threads_share_one_gl_context`). A test that spawns
+/// threads hands them the context it got here; they must not call this again.
 ///
 /// The skip is written straight to the process's stderr, past the test harness's capture, so
 /// that `cargo test` shows one `SKIPPED GPU TEST <name>` line per skipped test (it reports
 /// them as passed, which is all a stable test harness allows).
+///
+/// Mesa's software rasterisers (llvmpipe on GL, lavapipe on Vulkan) run here with their
+/// worker threads off (`LP_NUM_THREADS=0`, unless the environment sets it): the tests'
+/// scenes are small, and waking the pool for every dispatch costs more than the dispatch
+/// (0.011 against 0.040 ms a step of one particle on lavapipe, 3.5x). Each workgroup runs the
+/// same code either way. What only concurrent workgroups can show (determinism under atomics,
+/// engines on two threads) is tested with the pool on, through [`gpu_context_threaded`].
 pub fn gpu_context() -> Option<motes::engine::gpu::GpuContext> {
+    context(Llvmpipe::Inline)
+}
+
+/// [`gpu_context`] with the software rasterisers' worker threads as they come (one per core),
+/// so that workgroups run concurrently: for the tests of determinism and of threads. A test
+/// binary uses one of the two, for the whole process.
+pub fn gpu_context_threaded() -> Option<motes::engine::gpu::GpuContext> {
+    context(Llvmpipe::Threaded)
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Llvmpipe {
+    Inline,
+    Threaded,
+}
+
+static MODE: std::sync::OnceLock<Llvmpipe> = std::sync::OnceLock::new();
+
+fn context(mode: Llvmpipe) -> Option<motes::engine::gpu::GpuContext> {
+    let chosen = *MODE.get_or_init(|| mode);
+    assert_eq!(
+        chosen, mode,
+        "a test binary runs llvmpipe one way: gpu_context and gpu_context_threaded are not mixed"
+    );
     let ctx = GPU.get_or_init(|| {
+        if mode == Llvmpipe::Inline && std::env::var_os("LP_NUM_THREADS").is_none() {
+            // Before the first instance, while no other thread reads the environment (the
+            // OnceLock holds the others back).
+            std::env::set_var("LP_NUM_THREADS", "0");
+        }
         motes::engine::gpu::GpuContext::new()
             .inspect(|ctx| eprintln!("GPU tests run on {}", ctx.describe()))
             .map_err(|e| e.to_string())
     });
     match ctx {
-        Ok(ctx) => Some(ctx.clone()),
+        Ok(ctx) => {
+            if ctx.info.backend == wgpu::Backend::Gl {
+                TURN.with(|turn| {
+                    let mut turn = turn.borrow_mut();
+                    if turn.is_none() {
+                        *turn = Some(GL_TURN.lock().unwrap_or_else(|e| e.into_inner()));
+                    }
+                });
+            }
+            Some(ctx.clone())
+        }
         Err(e) => {
             if gpu_required() {
                 panic!("MOTES_REQUIRE_GPU is set but there is no GPU adapter: {e}");
