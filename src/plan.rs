@@ -314,6 +314,10 @@ pub enum Buffer {
     Density,
     /// The GPU grid build's per-slot counters (atomic), table size entries.
     GridCursor,
+    /// The indirect dispatch arguments of the CG loop's kernels over the particles
+    /// ([`Pass::until_converged`]): their workgroups (x, y, 1) at 0..3 while the solve runs,
+    /// zeros once it has converged; the counts kept at 3..6 (u32 each).
+    CgArgs,
 }
 
 impl Buffer {
@@ -344,6 +348,7 @@ impl Buffer {
             Buffer::GridCells => size_of::<[i32; 4]>(),
             Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
+            Buffer::CgArgs => size_of::<u32>(),
         }) as u64
     }
 
@@ -378,6 +383,7 @@ impl Buffer {
             Buffer::SpringOffsets => counts.particles + 1,
             Buffer::SpringEntries => 2 * counts.springs,
             Buffer::StepIndex => STEPS_PER_SUBMIT as u64,
+            Buffer::CgArgs => 6,
         }
     }
 
@@ -406,6 +412,7 @@ impl Buffer {
             Buffer::GridIds => "grid_ids",
             Buffer::Density => "density",
             Buffer::GridCursor => "grid_cursor",
+            Buffer::CgArgs => "cg_args",
         }
     }
 }
@@ -515,7 +522,8 @@ impl Pass {
                 | Buffer::Partials
                 | Buffer::Solve
                 | Buffer::Stages
-                | Buffer::Control,
+                | Buffer::Control
+                | Buffer::CgArgs,
             ) => Access::ReadWrite,
             (
                 Pass::BuildGrid
@@ -608,14 +616,15 @@ impl Pass {
         }
     }
 
-    /// The kernels `SolveImplicit` runs: the right-hand side, then CG whole in one workgroup
-    /// for a small scene; else CG's start, up to `max_iterations` rounds of CG kernels (each
-    /// does nothing once converged); then the bookkeeping.
+    /// The kernels `SolveImplicit` runs: the right-hand side (and the first direction),
+    /// then CG whole in one workgroup for a small scene; else CG's start, up to
+    /// `max_iterations` rounds of CG kernels (dispatched with no workgroups once converged,
+    /// [`Pass::until_converged`]); then the bookkeeping.
     pub fn solve_kernels(max_iterations: u32, particles: u32) -> Vec<Pass> {
         if particles <= SMALL_SOLVE_PARTICLES {
             return vec![Pass::ImplicitRhs, Pass::CgSolveSmall, Pass::CgFinish];
         }
-        let mut out = vec![Pass::ImplicitRhs, Pass::CgStart, Pass::CgDirection];
+        let mut out = vec![Pass::ImplicitRhs, Pass::CgStart];
         for _ in 0..max_iterations {
             out.extend([
                 Pass::CgApply,
@@ -627,6 +636,13 @@ impl Pass {
         }
         out.push(Pass::CgFinish);
         out
+    }
+
+    /// A kernel of the CG loop over the particles: the GPU dispatches it indirectly from
+    /// [`Buffer::CgArgs`], which hold no workgroups once the solve has converged (the
+    /// one-workgroup kernels of the loop, which write those arguments, return at once).
+    pub fn until_converged(self) -> bool {
+        matches!(self, Pass::CgApply | Pass::CgUpdate | Pass::CgDirection)
     }
 
     /// A reduction over the partial sums, run by one workgroup.
@@ -765,7 +781,7 @@ impl Pass {
                 Cg,
                 Partials,
             ],
-            Pass::CgStart => &[Params, Partials, Solve],
+            Pass::CgStart => &[Params, Partials, Solve, CgArgs],
             Pass::CgApply => &[
                 Params,
                 Particles,
@@ -775,9 +791,9 @@ impl Pass {
                 Partials,
                 Solve,
             ],
-            Pass::CgAlpha => &[Params, Partials, Solve],
+            Pass::CgAlpha => &[Params, Partials, Solve, CgArgs],
             Pass::CgUpdate => &[Params, Cg, Partials, Solve],
-            Pass::CgBeta => &[Params, Partials, Solve],
+            Pass::CgBeta => &[Params, Partials, Solve, CgArgs],
             Pass::CgDirection => &[Params, Cg, Solve],
             Pass::CgFinish => &[Status, StepIndex, Solve],
             Pass::CgSolveSmall => &[

@@ -520,7 +520,7 @@ fn everything_declared() -> String {
             Buffer::Control => "Control",
             Buffer::Interaction => "InteractionParams",
             Buffer::GridCells => "array<vec4<i32>>",
-            Buffer::GridStarts | Buffer::GridIds => "array<u32>",
+            Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs => "array<u32>",
             Buffer::GridCursor => "array<atomic<u32>>",
             Buffer::Density => "array<vec2<f32>>",
         };

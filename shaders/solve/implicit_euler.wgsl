@@ -9,8 +9,11 @@
 // the partial sums t, t + 256, ... per thread and halves again (cpu::solve::tree_sum). The
 // scalars live in `solve`, so a step needs no readback. A scene of up to
 // plan::SMALL_SOLVE_PARTICLES runs all of CG in one workgroup (cg_solve_small); a larger one
-// runs it as kernels, one dispatch each per iteration, which do nothing once converged. Both
-// do the same arithmetic in the same order.
+// runs it as kernels, one dispatch each per iteration. The ones over the particles (cg_apply,
+// cg_update, cg_direction) are dispatched indirectly from `cg_args`, which cg_start fills with
+// their workgroup counts and cg_alpha or cg_beta zero when the solve converges, so the
+// iterations left launch no workgroups there; the one-workgroup kernels return at once. Both
+// paths do the same arithmetic in the same order.
 
 const REDUCE_SIZE: u32 = 256u; // plan::REDUCE_SIZE
 const SMALL_GROUPS: u32 = 256u; // plan::SMALL_SOLVE_PARTICLES / WORKGROUP_SIZE
@@ -94,6 +97,8 @@ fn rhs_of(i: u32) -> vec2<f32> {
     if me.inv_mass == 0.0 {
         cg[i].r = vec4<f32>(0.0);
         cg[i].pinv = vec4<f32>(0.0);
+        cg[i].p = vec4<f32>(0.0);
+        cg[i].dv = vec4<f32>(0.0);
         return vec2<f32>(0.0);
     }
     let va = me.velocity;
@@ -116,6 +121,9 @@ fn rhs_of(i: u32) -> vec2<f32> {
     cg[i].r = vec4<f32>(b, 0.0);
     let pinv = vec3<f32>(1.0 / diag.x, 1.0 / diag.y, 1.0 / diag.z);
     cg[i].pinv = vec4<f32>(pinv, 0.0);
+    // The first direction: p = z, dv = 0.
+    cg[i].p = vec4<f32>(b * pinv, 0.0);
+    cg[i].dv = vec4<f32>(0.0);
     return vec2<f32>(dot(b, b), dot(b, b * pinv));
 }
 
@@ -155,16 +163,18 @@ fn update_of(i: u32, alpha: f32) -> vec2<f32> {
     return vec2<f32>(dot(r, r), dot(r, r * row.pinv.xyz));
 }
 
-// p = z + beta p for particle i (p = z and dv = 0 when `first`).
-fn direction_of(i: u32, first: bool, beta: f32) {
+// p = z + beta p for particle i (the first direction, p = z, is rhs_of's).
+fn direction_of(i: u32, beta: f32) {
     let row = cg[i];
     let z = row.r.xyz * row.pinv.xyz;
-    if first {
-        cg[i].p = vec4<f32>(z, 0.0);
-        cg[i].dv = vec4<f32>(0.0);
-    } else {
-        cg[i].p = vec4<f32>(z + beta * row.p.xyz, 0.0);
-    }
+    cg[i].p = vec4<f32>(z + beta * row.p.xyz, 0.0);
+}
+
+// The CG loop's dispatches stop: no workgroups for the kernels of the iterations left.
+fn stop_iterations() {
+    cg_args[0] = 0u;
+    cg_args[1] = 0u;
+    cg_args[2] = 0u;
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -188,6 +198,14 @@ fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
         solve.beta = 0.0;
         solve.iterations = 0u;
         solve.converged = select(0u, 1u, total.x == 0.0);
+        if total.x == 0.0 {
+            stop_iterations();
+        } else {
+            // Over the particles: the counts kept at 3..5.
+            cg_args[0] = cg_args[3];
+            cg_args[1] = cg_args[4];
+            cg_args[2] = cg_args[5];
+        }
     }
 }
 
@@ -197,10 +215,8 @@ fn cg_direction(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if i >= params.particle_count {
         return;
     }
-    if solve.iterations == 0u {
-        direction_of(i, true, 0.0);
-    } else if solve.converged == 0u {
-        direction_of(i, false, solve.beta);
+    if solve.converged == 0u {
+        direction_of(i, solve.beta);
     }
 }
 
@@ -226,6 +242,7 @@ fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         if pq <= 0.0 {
             solve.converged = 1u;
+            stop_iterations();
         } else {
             solve.alpha = solve.rz / pq;
         }
@@ -258,6 +275,7 @@ fn cg_beta(@builtin(local_invocation_id) lid: vec3<u32>) {
         let tol = params.cg_tolerance;
         if rr <= tol * tol * solve.bb {
             solve.converged = 1u;
+            stop_iterations();
         } else {
             solve.beta = total.y / solve.rz;
             solve.rz = total.y;
@@ -322,7 +340,8 @@ fn small_pass(t: u32, kind: u32, alpha: f32) -> vec2<f32> {
     return wide_tree(t);
 }
 
-// All of CG for a scene of up to SMALL_GROUPS * 64 particles in one workgroup: cg_start, then
+// All of CG for a scene of up to SMALL_GROUPS * 64 particles in one workgroup (the first
+// direction is implicit_rhs's): cg_start, then
 // per iteration cg_apply + cg_alpha, cg_update + cg_beta and cg_direction, with barriers for
 // the steps that read other particles' values.
 @compute @workgroup_size(256)
@@ -335,10 +354,6 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
     var rr = bb;
     var iterations = 0u;
     var converged = bb == 0.0;
-    for (var i = t; i < n; i += REDUCE_SIZE) {
-        direction_of(i, true, 0.0);
-    }
-    storageBarrier();
     let tol = params.cg_tolerance;
     for (var it = 0u; it < params.cg_max_iterations; it++) {
         if converged {
@@ -362,7 +377,7 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
         rz = sums.y;
         storageBarrier();
         for (var i = t; i < n; i += REDUCE_SIZE) {
-            direction_of(i, false, beta);
+            direction_of(i, beta);
         }
         storageBarrier();
     }

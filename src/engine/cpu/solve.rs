@@ -151,12 +151,14 @@ impl<T: Real> ImplicitSolve<T> {
         let n = particles.len();
         let h2 = h * h;
         let row = |i: usize| &entries[offsets[i] as usize..offsets[i + 1] as usize];
-        // implicit_rhs: r = b, the preconditioner.
+        // implicit_rhs: r = b, the preconditioner, the first direction.
         for i in 0..n {
             let me = &particles[i];
             if me.inv_mass == T::ZERO {
                 self.r[i] = V3::zero();
                 self.pinv[i] = V3::zero();
+                self.p[i] = V3::zero();
+                self.dv[i] = V3::zero();
                 continue;
             }
             let va = v3(me.velocity);
@@ -175,6 +177,9 @@ impl<T: Real> ImplicitSolve<T> {
             }
             self.r[i] = b;
             self.pinv[i] = V3::new(T::ONE / diag.x, T::ONE / diag.y, T::ONE / diag.z);
+            // The first direction: p = z, dv = 0.
+            self.p[i] = self.r[i].mul_elem(self.pinv[i]);
+            self.dv[i] = V3::zero();
         }
         // cg_start
         let r = &self.r;
@@ -185,11 +190,6 @@ impl<T: Real> ImplicitSolve<T> {
         let mut converged = bb == T::ZERO;
         let mut rr = bb;
         let mut iterations = 0u32;
-        // cg_direction before the first iteration: p = z, dv = 0.
-        for i in 0..n {
-            self.p[i] = self.r[i].mul_elem(self.pinv[i]);
-            self.dv[i] = V3::zero();
-        }
         for _ in 0..solver.cg_max_iterations {
             if converged {
                 break;

@@ -157,7 +157,8 @@ pub const FILES: &[ShaderFile] = &[
             (Buffer::Cg, ReadWrite),
             (Buffer::Partials, ReadWrite),
             (Buffer::Solve, ReadWrite),
-            (Buffer::Status, ReadWrite)
+            (Buffer::Status, ReadWrite),
+            (Buffer::CgArgs, ReadWrite)
         ]
     ),
 ];
@@ -222,7 +223,7 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Control => "Control",
         Buffer::Interaction => "InteractionParams",
         Buffer::GridCells => "array<vec4<i32>>",
-        Buffer::GridStarts | Buffer::GridIds => "array<u32>",
+        Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs => "array<u32>",
         Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
     }

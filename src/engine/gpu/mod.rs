@@ -149,6 +149,13 @@ impl GpuEngine {
                 | Buffer::GridIds
                 | Buffer::Density
                 | Buffer::GridCursor => init(&zeros(), storage),
+                Buffer::CgArgs => {
+                    let (x, y) = plan.workgroups();
+                    init(
+                        bytemuck::cast_slice(&[0u32, 0, 0, x, y, 1]),
+                        storage | wgpu::BufferUsages::INDIRECT,
+                    )
+                }
                 Buffer::StepIndex => {
                     let mut bytes = vec![0u8; (step_stride * STEPS_PER_SUBMIT as u64) as usize];
                     for k in 0..STEPS_PER_SUBMIT {
@@ -345,7 +352,11 @@ impl GpuEngine {
         } else {
             pass.set_bind_group(0, group, &[]);
         }
-        pass.dispatch_workgroups(x, y, 1);
+        if p.pass.until_converged() {
+            pass.dispatch_workgroups_indirect(&self.buffers[&Buffer::CgArgs], 0);
+        } else {
+            pass.dispatch_workgroups(x, y, 1);
+        }
     }
 
     /// Records dispatches `pos .. pos + count` of this call's run of steps (dispatch `j` is
