@@ -67,6 +67,31 @@ thread_local! {
     /// `--test-threads=1` too).
     static TURN: std::cell::RefCell<Option<std::sync::MutexGuard<'static, ()>>> =
         const { std::cell::RefCell::new(None) };
+    /// This test has had a context (and, on GL, holds the turn).
+    static SEEN: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// With `MOTES_LIST_GPU_TESTS` set (`.ci/run` sets it), each test that gets a GPU context
+/// says so once, `motes-gpu-test: <binary> <test>`, on the process's stderr past the harness's
+/// capture, so that CI counts the GPU tests that ran on each backend.
+fn say_gpu_test() {
+    if std::env::var_os("MOTES_LIST_GPU_TESTS").is_none() {
+        return;
+    }
+    use std::io::Write;
+    let binary = std::env::current_exe()
+        .ok()
+        .and_then(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .map(|s| {
+            s.rsplit_once('-')
+                .map_or(s.clone(), |(name, _)| name.to_string())
+        })
+        .unwrap_or_default();
+    let name = std::thread::current()
+        .name()
+        .unwrap_or("(unnamed test)")
+        .to_string();
+    let _ = writeln!(std::io::stderr().lock(), "motes-gpu-test: {binary} {name}");
 }
 
 /// The shared GPU context of this test binary, or `None` after saying that this test is
@@ -126,13 +151,12 @@ fn context(mode: Llvmpipe) -> Option<motes::engine::gpu::GpuContext> {
     });
     match ctx {
         Ok(ctx) => {
-            if ctx.info.backend == wgpu::Backend::Gl {
-                TURN.with(|turn| {
-                    let mut turn = turn.borrow_mut();
-                    if turn.is_none() {
-                        *turn = Some(GL_TURN.lock().unwrap_or_else(|e| e.into_inner()));
-                    }
-                });
+            if !SEEN.replace(true) {
+                say_gpu_test();
+                if ctx.info.backend == wgpu::Backend::Gl {
+                    let turn = GL_TURN.lock().unwrap_or_else(|e| e.into_inner());
+                    TURN.with(|t| *t.borrow_mut() = Some(turn));
+                }
             }
             Some(ctx.clone())
         }
