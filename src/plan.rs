@@ -303,7 +303,7 @@ pub enum Buffer {
     Control,
     /// `[interaction]`'s constants (`layout::InteractionParams`).
     Interaction,
-    /// Each particle's grid cell (vec4<i32>, w unused).
+    /// Each particle's grid cell (`vec4<i32>`, w unused).
     GridCells,
     /// The start of each hash slot's run of ids, table size + 1 entries (the counts before
     /// the prefix sum).

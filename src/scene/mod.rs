@@ -1,5 +1,5 @@
 //! The one validated description of a simulation: particles, springs, force fields and
-//! colliders. A `Scene` comes from a TOML file ([`file`]) or from Rust code through
+//! colliders. A `Scene` comes from a TOML file ([`file`](mod@file)) or from Rust code through
 //! [`SceneBuilder`]; both paths end in [`SceneBuilder::build`], which is the only validator.
 //! A field that is `None` or empty is an effect the scene does not have, and the [`Plan`]
 //! schedules no work for it.

@@ -7,6 +7,11 @@
 //!
 //! [`Plan::fused_passes`]: crate::plan::Plan::fused_passes
 
+// The vector kernels take each column as an argument of its own (fields of one `&mut` struct
+// compiled to scalar code: the compiler could not tell they do not alias), and walk several
+// columns by one index.
+#![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
@@ -175,7 +180,6 @@ pub fn forces<T: Real>(
 /// lowest id whose new position or velocity is not finite, found in the same sweep (the
 /// finite check of the step's last stage, [`super::passes::check_finite`], without a second
 /// pass over memory). `resting` is what the free-flight path knows of particles at rest.
-#[allow(clippy::too_many_arguments)]
 pub fn stage<T: Real>(
     t: &Tables<T>,
     k: Fused,
@@ -342,18 +346,15 @@ macro_rules! vector_builds {
     ($pick:ident, $inner:ident, [$($gen:tt)*], [$($inst:tt)*], ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         #[allow(clippy::type_complexity)]
         fn $pick<$($gen)*>() -> unsafe fn($($ty),*) -> $ret {
-            #[allow(clippy::too_many_arguments)]
             unsafe fn baseline<$($gen)*>($($arg: $ty),*) -> $ret {
                 $inner::<$($inst)*>($($arg),*)
             }
             #[cfg(target_arch = "x86_64")]
-            #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx2")]
             unsafe fn avx2<$($gen)*>($($arg: $ty),*) -> $ret {
                 $inner::<$($inst)*>($($arg),*)
             }
             #[cfg(target_arch = "x86_64")]
-            #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx512f")]
             unsafe fn avx512<$($gen)*>($($arg: $ty),*) -> $ret {
                 $inner::<$($inst)*>($($arg),*)
@@ -459,7 +460,6 @@ fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bo
 /// [`Resting`], in place only) says the last run left them so, and `rest` is updated. The
 /// result is bit-identical to the general path. Returns the first particle of the block that is not
 /// finite.
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 #[inline(always)]
 fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     t: &Tables<T>,
@@ -636,7 +636,7 @@ fn particle_at<T: Real>(col: &[[T; BLOCK]; 8], j: usize) -> Particle<T> {
 /// Springs per batch of [`block_springs`].
 const BATCH: usize = 64;
 
-/// [`block_springs`]' working memory, made once per rayon task.
+/// `block_springs`' working memory, made once per rayon task.
 pub struct SpringScratch<T> {
     /// A batch of springs as columns: ks, kd, rest length, d = x_me - x_other and
     /// d' = v_me - v_other.
@@ -663,7 +663,6 @@ impl<T: Real> SpringScratch<T> {
 /// [`spring_force_of`] on each spring of a batch, from columns to columns: a loop with no
 /// calls and no branches (the zero-length case is a select), so it vectorizes; the same bits
 /// as one call per spring.
-#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn spring_batch<T: Real>(n: usize, c: &[[T; BATCH]; 9], out: &mut [[T; BATCH]; 3]) {
     let n = n.min(BATCH);
@@ -820,7 +819,6 @@ fn spring_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
 /// Particles `i0..` of a stage kernel that reads the stage's input and writes `out` (the
 /// block's springs computed first, [`block_springs`]); returns the first of the block not
 /// finite.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn gather_block<T: Real>(
     t: &Tables<T>,
@@ -875,7 +873,6 @@ fn first_non_finite<T: Real>(block: &[Particle<T>]) -> Option<usize> {
 
 /// One particle's stage update from its force `f`: the integrator stage (or implicit
 /// Euler's dv), then the collision response when the kernel resolves.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn update<T: Real>(
     t: &Tables<T>,

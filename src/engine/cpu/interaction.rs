@@ -118,7 +118,7 @@ pub fn accumulate_interaction<T: Real>(
 }
 
 /// [`accumulate_interaction`] spread over every core (the CPU engine with fused kernels): each
-/// particle's sum computed by [`interaction_total`] as in the serial pass, in chunks of the
+/// particle's sum computed by `interaction_total` as in the serial pass, in chunks of the
 /// slot order, then stored; bit-identical to the serial pass.
 pub fn accumulate_interaction_parallel<T: Real>(
     ip: &InteractionParams<T>,

@@ -3,6 +3,9 @@
 //! `layout` structs. Generic over the float type: in f32 they round as the shaders do, in f64
 //! they are the accuracy reference of the same physics.
 
+// The per-particle functions take what their WGSL twins take, argument for argument.
+#![allow(clippy::too_many_arguments)]
+
 use crate::layout::{reach, Attractor, Params, Particle, Plane, SpringEntry, State};
 use crate::plan::Stage;
 use crate::real::{Real, V3};
@@ -446,7 +449,6 @@ pub fn integrate<T: Real>(
 /// One particle's stage update (see [`integrate`]); the twin of `integrate.wgsl`'s entry
 /// points.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub fn integrate_particle<T: Real>(
     stage: Stage,
     dt: T,
@@ -633,7 +635,6 @@ fn respond<T: Real>(
 /// the particle was inside before the step began (tau > dt), it crosses slower than the rest
 /// speed (it comes to rest), or the bounce would not carry it out of the plane within the
 /// step.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn impact<T: Real>(
     dt: T,
@@ -669,7 +670,6 @@ pub fn impact<T: Real>(
 
 /// One particle's collision response (see [`resolve_plane_collisions`]); with `impact_time`
 /// a plane crossed during the step responds at the crossing ([`impact`]).
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn resolve_particle<T: Real>(
     dt: T,
