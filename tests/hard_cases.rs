@@ -242,7 +242,7 @@ fn closed_box_at_speed(on: On) {
         On::Gpu => {
             // Symplectic Euler carries nothing from step to step: a state is all a window needs.
             assert!(!scene.integrator.carries_force() && !scene.integrator.adaptive());
-            let ctx = gpu_context().unwrap();
+            let Some(ctx) = gpu_context() else { return };
             for (from, state) in run.iter().filter(|(step, _)| BOX_WINDOWS.contains(step)) {
                 let mut reference = CpuEngine::new(&scene);
                 reference.set_particles(state).unwrap();
@@ -409,7 +409,7 @@ fn long_run(on: On) {
             let window = 25;
             let last = s.steps - window;
             let (mut worst, mut end) = (0f64, None);
-            let ctx = gpu_context().unwrap();
+            let Some(ctx) = gpu_context() else { return };
             let mut reference = CpuEngine::new(&s);
             for from in [0, last / 2, last] {
                 reference.step(from - reference.steps_done()).unwrap();
@@ -499,7 +499,10 @@ fn restitution_never_adds_energy(on: On) {
             let mut reference = CpuEngine::new(&s);
             let mut gpu = match on {
                 On::Cpu => None,
-                On::Gpu => Some(GpuEngine::new(&gpu_context().unwrap(), &s).unwrap()),
+                On::Gpu => {
+                    let Some(ctx) = gpu_context() else { return };
+                    Some(GpuEngine::new(&ctx, &s).unwrap())
+                }
             };
             let mut state = s.initial_particles()[0];
             let (mut worst, mut gain, mut windows) = (f64::NEG_INFINITY, f64::NEG_INFINITY, 0);
@@ -802,15 +805,9 @@ macro_rules! windowed {
             $( #[test] fn $name() { super::$name(super::On::Cpu); } )*
         }
         mod on_gpu_windows {
-            $(
-                #[test]
-                fn $name() {
-                    if super::gpu_context().is_none() {
-                        return;
-                    }
-                    super::$name(super::On::Gpu);
-                }
-            )*
+            // Each case takes the GPU context itself, after the CPU work its windows start
+            // from (on GL the context comes with the binary's one GPU turn).
+            $( #[test] fn $name() { super::$name(super::On::Gpu); } )*
         }
     };
 }
