@@ -192,7 +192,7 @@ fn render_rejects_bad_options_clearly() {
     }
 }
 
-/// README: `motes run SCENE --out` writes the same CSV from the CPU and the GPU engine. On
+/// docs/commands.md: `motes run SCENE --out` writes the same CSV from the CPU and the GPU engine. On
 /// lavapipe (Vulkan) every example scene's full run is byte-identical: the same f32
 /// operations in the same order, rounded the same way. Another adapter may round its sqrt or
 /// division differently (WGSL allows it), so there the claim checked is the parity policy's:

@@ -1,5 +1,5 @@
 //! Hard cases stay numerically stable: each case is a scene in `examples/hard/`, run on the
-//! CPU and on the GPU engine, and what is asserted is physics (README's hard-case table lists
+//! CPU and on the GPU engine, and what is asserted is physics (docs/numerics.md's hard-case table lists
 //! each case with the measured result).
 
 mod common;

@@ -1,4 +1,4 @@
-//! The Rust side of the engine and the WGSL side agree: struct layouts (`src/layout.rs` against
+//! The Rust side of the engine and the WGSL side agree: struct layouts (`src/layout/` against
 //! `shaders/common.wgsl`), the workgroup size, that every shader file and every generated kernel
 //! module (per pass and fused, for every scene shape the tests plan) parses and validates, and
 //! that every planned kernel finds its entry point with exactly the bindings the plan gives it.

@@ -725,7 +725,7 @@ fn comparator_fails_beyond_tolerance() {
 /// unequal masses, damping, drag and pinned particles, from random velocities and forces: the
 /// one-workgroup kernel (300 particles) and the kernel-per-CG-step path (past
 /// `SMALL_SOLVE_PARTICLES`) take the same number of iterations and give the same dv, to the
-/// parity policy widened by the solve's own tolerance (README: a CG solution is only fixed to
+/// parity policy widened by the solve's own tolerance (docs/numerics.md: a CG solution is only fixed to
 /// |r| <= tol |b|, so two that round differently may differ by up to 2 tol |b| / m_min per
 /// component).
 #[test]
@@ -814,7 +814,7 @@ fn parity_solve_implicit() {
 
 /// The fused kernels against the per-pass ones (the second reference): every example scene
 /// under every integrator, stepped in lockstep from the same state, agrees within the parity
-/// policy; the report says how many components were bit-identical (README: on lavapipe all of
+/// policy; the report says how many components were bit-identical (docs/testing.md: on lavapipe all of
 /// them, since the fused kernels run the same functions in the same order; a compiler may
 /// contract a multiply and an add differently once they sit in one kernel).
 #[test]

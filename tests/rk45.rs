@@ -57,7 +57,7 @@ fn end_error(engine: &mut dyn Engine, scene: &Scene, x0: DVec3) -> (f64, u32, u3
 /// 3.8e-6, is at it).
 ///
 /// The end error is within 10 rtol (measured: 3.3, 2.7 and 4.7 rtol), with the controller's
-/// safety factor 0.5 (`rk45::SAFETY`; with 0.9 it was 34 to 60 rtol, README). Tolerance
+/// safety factor 0.5 (`rk45::SAFETY`; with 0.9 it was 34 to 60 rtol, docs/physics.md, rk45). Tolerance
 /// proportionality is checked too: each tenfold cut in rtol cuts the error at least fivefold.
 fn tolerance_is_met(make: fn(&Scene) -> Box<dyn Engine>) {
     let mut last: Option<f64> = None;

@@ -1,5 +1,5 @@
 //! What scene files generate: the splitmix64 stream behind `box` groups, pinned to the
-//! reference implementation and to fixed particles (README: "the same seed gives the same
+//! reference implementation and to fixed particles (docs/scene-format.md: "the same seed gives the same
 //! particles in every version"), and the spring counts of `grid` lattices.
 
 use motes::scene::file::{parse, SplitMix64};
@@ -69,7 +69,7 @@ const FROZEN_FIRST: [f32; 3] = [-0.24631512, 3.2675385, 2.1341004];
 
 /// A grid lattice of nu x nv particles has nv (nu - 1) + nu (nv - 1) structural springs,
 /// 2 (nu - 1)(nv - 1) shear and nv (nu - 2) + nu (nv - 2) bend springs: the example cloth
-/// (32 x 32, all three) has README's 5,826.
+/// (32 x 32, all three) has 5,826.
 #[test]
 fn lattice_spring_counts() {
     let count = |nu: usize, nv: usize, structural: bool, shear: bool, bend: bool| {

@@ -1,7 +1,7 @@
 //! The stability advisor against reality: for the spring scenes of `examples/stability/` (a
 //! damped pair, a chain with mass ratio 1e3, the 12 x 12 jelly, a cloth), the blow-up time step
 //! found by bisection (`study::stability::blow_up_dt`, runs of 2000 steps) is never below the
-//! advisor's limit, and for symplectic Euler and RK4 it is within 2x of it. README's stability
+//! advisor's limit, and for symplectic Euler and RK4 it is within 2x of it. docs/numerics.md's stability
 //! table is `motes check examples/stability/<scene>.toml --blow-up 2000`.
 
 use motes::scene::file::load;

@@ -14,7 +14,7 @@ use crate::layout::{reach, Control, Particle, Plane, SpringEntry};
 use crate::plan::Kernels;
 use crate::scene::Scene;
 
-/// The comparison policy. README states these numbers; do not widen them to pass a case.
+/// The comparison policy. docs/testing.md ("CPU-vs-GPU parity policy") states these numbers; do not widen them to pass a case.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Policy {
     /// Absolute slack, in metres (positions) or metres per second (velocities).

@@ -1026,7 +1026,7 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
 /// the friction impulse, m |dv along the plane|, is at most k_f times the normal impulse,
 /// m (dv_n + g dt) (for any Runge-Kutta stage weights each stage's friction is k_f times that
 /// stage's normal force; the collision response's rest impulse adds normal impulse with no
-/// friction, README), and for the one-stage methods in the launch step it is exactly that.
+/// friction, docs/physics.md), and for the one-stage methods in the launch step it is exactly that.
 /// Fast, the particle feels neither. Five steps on planes of three orientations, every
 /// integrator; each velocity difference rounds by a few ulps of |v|.
 pub fn friction_is_k_f_times_the_normal_force_leaving_too(make: MakeEngine) {
@@ -1380,7 +1380,7 @@ pub fn spring_network_conserves_momentum(make: MakeEngine) {
     }
 }
 
-/// README: friction stops a slow slide within one step with explicit and symplectic Euler, and
+/// docs/physics.md: friction stops a slow slide within one step with explicit and symplectic Euler, and
 /// with midpoint and RK4 scales the tangential speed by exactly 0.5 and 0.375 per step (their
 /// stages see v, v/2, 3v/4 and v/4 and each stops its own stage's speed); verlet's two half
 /// kicks each halve the speed they see, 0.25 per step.
@@ -1422,7 +1422,7 @@ pub fn friction_stops_in_one_step_or_decays_geometrically(make: MakeEngine) {
     }
 }
 
-/// README: restitution is capped at 0.95 in the rest speed, so that a nearly elastic plane
+/// docs/physics.md: restitution is capped at 0.95 in the rest speed, so that a nearly elastic plane
 /// still bounces: with r = 1 the rest speed is 4 |g| dt / 0.05 = 0.785 m/s at dt = 1 ms, the
 /// speed of a 3.1 cm drop. A drop from 6 cm bounces back to about 6 cm; one from 2 cm comes to
 /// rest at once.
@@ -2012,7 +2012,7 @@ pub fn leaving_a_crease_along_a_wall_keeps_its_velocity(make: MakeEngine) {
 }
 
 /// Walls that leave no room (y >= 0 and y <= -1): no point satisfies both, and the particle
-/// ends each step on one of them, exactly as README says (the last projection stands),
+/// ends each step on one of them, exactly as docs/physics.md says (the last projection stands),
 /// finite, for every integrator.
 pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
     for integrator in Integrator::FIXED {
@@ -2049,7 +2049,7 @@ pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
 /// alone), and with r = 0 it keeps only its speed along the line. In an obtuse one
 /// (normals less than 90 degrees apart) putting it back onto the second wall lifts it off
 /// the first, so it ends on one wall, outside the other, heading into neither: what is still
-/// short (README), asserted as it stands. In both it never leaves with more speed than it
+/// short (docs/physics.md), asserted as it stands. In both it never leaves with more speed than it
 /// came with. Every crease shape and orientation, every integrator.
 pub fn crease_impact_ends_on_the_line(make: MakeEngine) {
     let dt = 1e-3f32;
@@ -2131,7 +2131,7 @@ pub fn crease_impact_ends_on_the_line(make: MakeEngine) {
                 if r > 0.0 && !acute {
                     // A bounce: it leaves the crease, it does not stick to the line. (In an
                     // acute crease a bounce off one wall heads into the other, and what the
-                    // rounds leave heading into a wall is taken inelastically: README.)
+                    // rounds leave heading into a wall is taken inelastically: docs/physics.md.)
                     let across = (v - v.dot(line) * line).length();
                     assert!(
                         across >= 0.1 * r as f64 * 5.0,
