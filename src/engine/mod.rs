@@ -1,11 +1,50 @@
 //! The seam between the two engines: anything that can advance a scene's particles. The CPU
-//! reference engine lives in [`cpu`], the GPU engine and its kernel generator in [`gpu`].
+//! reference engine lives in [`cpu`], the GPU engine and its kernel generator in [`gpu`]; the
+//! statistics both report ([`SolveStats`], [`Profile`]) are here, so neither imports the
+//! other.
 
 pub mod cpu;
 pub mod gpu;
 
 use crate::error::Result;
 use crate::layout::Particle;
+
+/// `implicit_euler`'s conjugate-gradient work over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Solves (one per step or sub-step).
+    pub solves: u64,
+    pub total_iterations: u64,
+    pub max_iterations: u32,
+}
+
+impl SolveStats {
+    pub fn mean_iterations(&self) -> f64 {
+        if self.solves == 0 {
+            0.0
+        } else {
+            self.total_iterations as f64 / self.solves as f64
+        }
+    }
+}
+
+/// Where a step's time goes: each kernel's total over the profiled steps, in seconds.
+#[derive(Clone, Debug)]
+pub struct Profile {
+    pub kernels: Vec<(String, f64)>,
+    /// How the times were taken.
+    pub source: &'static str,
+}
+
+impl Profile {
+    /// Adds `secs` to kernel `name`'s total (a new row, in first-use order).
+    pub fn add(&mut self, name: String, secs: f64) {
+        match self.kernels.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, t)) => *t += secs,
+            None => self.kernels.push((name, secs)),
+        }
+    }
+}
 
 /// A simulation engine walking a scene's [`Plan`](crate::plan::Plan).
 pub trait Engine {
@@ -34,7 +73,7 @@ pub trait Engine {
         record_by_steps(self, steps, every, f)
     }
     /// `implicit_euler`'s conjugate-gradient iterations so far (`None` for other integrators).
-    fn solve_stats(&mut self) -> Result<Option<cpu::SolveStats>> {
+    fn solve_stats(&mut self) -> Result<Option<SolveStats>> {
         Ok(None)
     }
     /// `rk45`'s controller: accepted and rejected attempts, the smallest and largest accepted

@@ -7,6 +7,14 @@
 //! The structs are generic over the float type so that the CPU engine can run the same code
 //! in f64 (`Particle<f64>` and so on); the default, f32, is the one the GPU shares, and only
 //! it is `Pod`.
+//!
+//! Beside the structs, the numbers the engines and the shaders must agree on: the dispatch
+//! geometry ([`dispatch`]), the neighbour grid's sizes ([`grid`]) and the rk45 tableau
+//! ([`rk45`]). This is the bottom of the house: it imports nothing from motes but [`Real`].
+
+pub mod dispatch;
+pub mod grid;
+pub mod rk45;
 
 use bytemuck::{Pod, Zeroable};
 

@@ -7,6 +7,7 @@
 //! [`Plan`]: crate::plan::Plan
 
 pub mod file;
+pub mod stability;
 
 use glam::Vec3;
 
@@ -660,7 +661,7 @@ impl Scene {
             cg_tolerance: self.solver.cg_tolerance,
             cg_max_iterations: self.solver.cg_max_iterations,
             partial_count: {
-                let (x, y) = crate::plan::dispatch_groups(self.particles.len() as u32);
+                let (x, y) = crate::layout::dispatch::dispatch_groups(self.particles.len() as u32);
                 x * y
             },
             velocity_lag: self.integrator.velocity_lag() * self.dt,
@@ -679,11 +680,11 @@ impl Scene {
         let mut p = layout::InteractionParams {
             range: i.range,
             range2: i.range * i.range,
-            cell_scale: crate::engine::cpu::grid::cell_scale(i.range),
+            cell_scale: crate::layout::grid::cell_scale(i.range),
             density_coeff: (315.0 / (64.0 * pi * h.powi(9))) as f32,
             grad_coeff: (45.0 / (pi * h.powi(6))) as f32,
             lap_coeff: (45.0 / (pi * h.powi(6))) as f32,
-            slots: crate::engine::cpu::grid::table_size(self.particles.len()) as u32,
+            slots: crate::layout::grid::table_size(self.particles.len()) as u32,
             ..Default::default()
         };
         match i.law {

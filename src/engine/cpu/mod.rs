@@ -18,6 +18,7 @@ pub use passes::*;
 use solve::ImplicitSolve;
 
 use crate::engine::Engine;
+pub use crate::engine::SolveStats;
 use crate::error::{Error, Result};
 use crate::layout::{
     Attractor, CastReal, Control, InteractionParams, Params, Particle, Plane, SpringEntry, State,
@@ -75,25 +76,6 @@ pub struct CpuEngine<T: Real = f32> {
     checked: Option<Option<u32>>,
     /// The particles the free-flight kernel found at rest ([`fused::Resting`]).
     resting: fused::Resting<T>,
-}
-
-/// `implicit_euler`'s conjugate-gradient work over a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SolveStats {
-    /// Solves (one per step or sub-step).
-    pub solves: u64,
-    pub total_iterations: u64,
-    pub max_iterations: u32,
-}
-
-impl SolveStats {
-    pub fn mean_iterations(&self) -> f64 {
-        if self.solves == 0 {
-            0.0
-        } else {
-            self.total_iterations as f64 / self.solves as f64
-        }
-    }
 }
 
 impl CpuEngine {
@@ -569,7 +551,7 @@ impl<T: Real> CpuEngine<T> {
     /// Runs `steps` steps timing each pass (or fused kernel), summed over the steps, in the
     /// order a step first runs them (`motes bench --profile`); the finite check is timed as
     /// `check_finite`.
-    pub fn profile(&mut self, steps: u64) -> Result<crate::engine::gpu::Profile> {
+    pub fn profile(&mut self, steps: u64) -> Result<crate::engine::Profile> {
         if self.plan.adaptive {
             return Err(Error::Option {
                 option: "--profile".into(),
@@ -577,7 +559,7 @@ impl<T: Real> CpuEngine<T> {
                 allowed: "a fixed-step integrator: rk45's attempts per step vary (time it without --profile)".into(),
             });
         }
-        let mut profile = crate::engine::gpu::Profile {
+        let mut profile = crate::engine::Profile {
             kernels: Vec::new(),
             source: "wall clock around each pass",
         };

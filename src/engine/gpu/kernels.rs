@@ -493,8 +493,8 @@ pub fn hex_f32(x: f32) -> String {
 /// The generated part of `rk45.wgsl`: the coefficients with the CPU's bits, the step-size
 /// factor table, and the stage functions, in `cpu::rk45::stage`'s order of operations.
 pub fn rk45_functions() -> String {
-    use crate::engine::cpu::rk45::{coefficient, factor, A, E, FACTORS, H_FLOOR};
-    let mut out = String::from("\n// ---- generated from engine::cpu::rk45 ----\n");
+    use crate::layout::rk45::{coefficient, factor, A, E, FACTORS, H_FLOOR};
+    let mut out = String::from("\n// ---- generated from layout::rk45 ----\n");
     out.push_str(&format!(
         "const RK45_H_FLOOR: f32 = {};\n",
         hex_f32(H_FLOOR)

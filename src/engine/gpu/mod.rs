@@ -15,6 +15,7 @@ mod context;
 pub mod kernels;
 pub mod pacing;
 
+pub use crate::engine::Profile;
 pub use context::*;
 pub use pacing::Pacing;
 
@@ -299,7 +300,7 @@ impl GpuEngine {
             attempts_seen: 0,
             current: 0,
             step_stride,
-            slots: crate::engine::cpu::grid::table_size(n) as u32,
+            slots: crate::layout::grid::table_size(n) as u32,
             step: 0,
             pacer: Pacer::new(ctx.info.backend == wgpu::Backend::Gl, n as u64),
         })
@@ -973,33 +974,15 @@ impl Engine for GpuEngine {
         self.control()
     }
 
-    fn solve_stats(&mut self) -> Result<Option<crate::engine::cpu::SolveStats>> {
+    fn solve_stats(&mut self) -> Result<Option<crate::engine::SolveStats>> {
         if !self.plan.uses(Buffer::Solve) {
             return Ok(None);
         }
         let s: SolveState = self.read_one(Buffer::Solve)?;
-        Ok(Some(crate::engine::cpu::SolveStats {
+        Ok(Some(crate::engine::SolveStats {
             solves: s.solves as u64,
             total_iterations: s.total_iterations as u64,
             max_iterations: s.max_iterations,
         }))
-    }
-}
-
-/// Where a step's time goes: each kernel's total over the profiled steps, in seconds.
-#[derive(Clone, Debug)]
-pub struct Profile {
-    pub kernels: Vec<(String, f64)>,
-    /// How the times were taken.
-    pub source: &'static str,
-}
-
-impl Profile {
-    /// Adds `secs` to kernel `name`'s total (a new row, in first-use order).
-    pub fn add(&mut self, name: String, secs: f64) {
-        match self.kernels.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, t)) => *t += secs,
-            None => self.kernels.push((name, secs)),
-        }
     }
 }

@@ -1,0 +1,141 @@
+//! `motes plan`: the plan as text (each pass, its workgroups and buffers, the traffic).
+
+use std::fmt;
+
+use super::{Kernels, Pass, Plan, WORKGROUP_SIZE};
+
+impl fmt::Display for Plan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (x, y) = self.workgroups();
+        let listed = match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        };
+        writeln!(
+            f,
+            "plan: {} passes per {} over {} particles, workgroups {}x{} of {} threads, {}",
+            self.passes.len(),
+            if self.adaptive {
+                "attempt (rk45 repeats attempts until each output interval dt is covered)"
+            } else {
+                "step"
+            },
+            self.particle_count,
+            x,
+            y,
+            WORKGROUP_SIZE,
+            match self.kernels {
+                Kernels::PerPass => "one kernel per pass (--kernels per_pass)".to_string(),
+                Kernels::Fused => {
+                    let n = listed
+                        .iter()
+                        .filter(|p| !matches!(p, Pass::SolveImplicit))
+                        .count();
+                    format!(
+                        "run as {n} kernel{} (--kernels fused)",
+                        if n == 1 { "" } else { "s" }
+                    )
+                }
+            }
+        )?;
+        if self.substeps > 1 {
+            writeln!(
+                f,
+                "  each step is {} sub-steps of dt / {}",
+                self.substeps, self.substeps
+            )?;
+        }
+        let line = |f: &mut fmt::Formatter<'_>, i: String, p: Pass| {
+            let names: Vec<&str> = p.buffers().iter().map(|b| b.name()).collect();
+            let (gx, gy) = if p.single_workgroup() { (1, 1) } else { (x, y) };
+            let t = p.traffic();
+            let traffic = if p == Pass::SolveImplicit {
+                String::new()
+            } else {
+                format!(
+                    "  moves {} B/particle{}",
+                    t.particle_read + t.particle_written,
+                    if t.spring_read > 0 {
+                        format!(" + {} B/spring", t.spring_read)
+                    } else {
+                        String::new()
+                    }
+                )
+            };
+            writeln!(
+                f,
+                "  {:>4} {:<32} workgroups {}x{}  binds {}{}",
+                i,
+                p.entry_point(),
+                gx,
+                gy,
+                names.join(", "),
+                traffic
+            )
+        };
+        for (i, p) in listed.iter().enumerate() {
+            if let Pass::Fused(k) = p {
+                line(f, format!("{}.", i + 1), *p)?;
+                let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                writeln!(
+                    f,
+                    "         does {}{}",
+                    does.join(", "),
+                    if k.ping_pong() {
+                        " (reads particles, writes particles_out: springs read the stage's input)"
+                    } else {
+                        " (in place)"
+                    }
+                )?;
+                continue;
+            }
+            if *p == Pass::SolveImplicit {
+                writeln!(
+                    f,
+                    "  {:>3}. solve_implicit: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
+                    i + 1,
+                    self.solver.cg_max_iterations,
+                    self.solver.cg_tolerance
+                )?;
+                let kernels =
+                    Pass::solve_kernels(self.solver.cg_max_iterations, self.particle_count);
+                if kernels.contains(&Pass::CgSolveSmall) {
+                    for k in kernels {
+                        line(f, "-".into(), k)?;
+                    }
+                } else {
+                    for k in [Pass::ImplicitRhs, Pass::CgStart, Pass::CgDirection] {
+                        line(f, "-".into(), k)?;
+                    }
+                    writeln!(f, "       then each iteration:")?;
+                    for k in [
+                        Pass::CgApply,
+                        Pass::CgAlpha,
+                        Pass::CgUpdate,
+                        Pass::CgBeta,
+                        Pass::CgDirection,
+                    ] {
+                        line(f, "*".into(), k)?;
+                    }
+                    line(f, "-".into(), Pass::CgFinish)?;
+                }
+            } else {
+                line(f, format!("{}.", i + 1), *p)?;
+            }
+        }
+        if !self.prologue.is_empty() {
+            writeln!(
+                f,
+                "  once before the first step (and whenever the state is replaced), the force the first step starts from:"
+            )?;
+            for p in self.prologue_dispatches() {
+                line(f, "-".into(), p)?;
+                if let Pass::Fused(k) = p {
+                    let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                    writeln!(f, "         does {}", does.join(", "))?;
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,319 @@
+//! The plan: the ordered passes of one simulation step, decided from the scene and nothing
+//! else. Both engines walk it, the GPU engine builds pipelines only for the passes in it, and
+//! `motes plan` prints it. A pass's `name()` is its shader's file stem and its CPU function.
+//!
+//! By concern: what runs is here ([`Plan::for_scene`] and the kernel grouping); the passes'
+//! facts in [`pass`], the buffers in [`buffer`], fusion in [`fusion`], the traffic model in
+//! [`traffic`], and the printed plan in [`display`].
+
+pub mod buffer;
+pub mod display;
+pub mod fusion;
+pub mod pass;
+pub mod traffic;
+
+pub use buffer::{Access, Buffer, Counts};
+use fusion::fuse;
+pub use fusion::{Fused, Stage, Terms};
+pub use pass::*;
+pub use traffic::Traffic;
+
+use crate::scene::{Integrator, Scene, Solver, Substeps};
+
+pub use crate::layout::dispatch::{
+    dispatch_groups, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, STEPS_PER_SUBMIT,
+    WORKGROUP_SIZE,
+};
+
+/// Which kernels the GPU runs for a plan's passes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Kernels {
+    /// One generated kernel per integrator stage ([`Fused`]): the default.
+    #[default]
+    Fused,
+    /// One kernel per pass, the plan's passes one by one (`--kernels per_pass`): a second
+    /// reference for the fused kernels.
+    PerPass,
+}
+
+impl Kernels {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernels::Fused => "fused",
+            Kernels::PerPass => "per_pass",
+        }
+    }
+}
+
+/// The passes of one step, in order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub passes: Vec<Pass>,
+    /// Passes run once before the first step and after the state is replaced: verlet's first
+    /// force evaluation, stored for its first kick-drift. Empty for the other integrators.
+    pub prologue: Vec<Pass>,
+    pub particle_count: u32,
+    /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved: `auto`
+    /// becomes the smallest count the stability advisor finds stable).
+    pub substeps: u32,
+    /// The CG settings of `implicit_euler`'s solve.
+    pub solver: Solver,
+    /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
+    pub adaptive: bool,
+    /// How the GPU groups the passes into kernels.
+    pub kernels: Kernels,
+}
+
+impl Plan {
+    /// Exactly the work the scene's effects need: a force pass per effect present, repeated
+    /// before each integrator stage, then the collision response only when there are planes;
+    /// all of it once per sub-step, and the finite check once per step.
+    pub fn for_scene(scene: &Scene) -> Plan {
+        // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
+        // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
+        // (`Scene::inert_sections`).
+        // The neighbour grid (and sph's densities) of the stage's state, before its forces.
+        let mut neighbours = Vec::new();
+        if let Some(i) = scene.interaction {
+            neighbours.push(Pass::BuildGrid);
+            if matches!(i.law, crate::scene::InteractionLaw::Sph { .. }) {
+                neighbours.push(Pass::SphDensity);
+            }
+        }
+        let mut forces = vec![Pass::ClearForces];
+        // The force terms that add (all but the plane contact, which acts on their sum).
+        let mut additive = Vec::new();
+        if scene.acting_gravity().is_some() {
+            forces.push(Pass::AccumulateGravity);
+        }
+        if !scene.attractors.is_empty() {
+            forces.push(Pass::AccumulateAttractors);
+        }
+        if scene.acting_drag().is_some() {
+            forces.push(Pass::AccumulateDrag);
+        }
+        if scene.springs_act() {
+            forces.push(Pass::AccumulateSprings);
+        }
+        if scene.interaction.is_some() {
+            forces.push(Pass::AccumulateInteraction);
+        }
+        additive.extend(forces[1..].iter().copied());
+        if !scene.planes.is_empty() {
+            forces.push(Pass::ApplyPlaneContact);
+        }
+        let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
+        let contact: &[Pass] = if scene.planes.is_empty() {
+            &[]
+        } else {
+            &[Pass::ApplyPlaneContact]
+        };
+        let mut substep = Vec::new();
+        let mut prologue = Vec::new();
+        let rk45 = |index| {
+            Pass::Integrate(Stage {
+                integrator: Integrator::Rk45,
+                index,
+            })
+        };
+        if scene.integrator == Integrator::Rk45 {
+            // One attempt: k_1 from the last accepted attempt (first same as last), or
+            // evaluated afresh where the collision response may have moved the particle since;
+            // six evaluations; the controller; keeping or undoing the attempt.
+            let planes = !scene.planes.is_empty();
+            if planes {
+                substep.extend_from_slice(&forces);
+                substep.push(rk45(8));
+            } else {
+                substep.push(rk45(0));
+                prologue.extend_from_slice(&forces);
+                prologue.push(rk45(7));
+            }
+            for index in 1..crate::scene::RK45_STAGES {
+                substep.extend_from_slice(&forces);
+                substep.push(rk45(index));
+            }
+            substep.push(Pass::Rk45Control);
+            substep.push(Pass::Rk45Finish { resolve: planes });
+        }
+        if scene.integrator == Integrator::Verlet {
+            // Kick-drift with the stored force (the plane contact acts on it at the current
+            // state), then the force at the new state, stored before the contact for the
+            // next step, and the closing kick.
+            let stage = |index| {
+                Pass::Integrate(Stage {
+                    integrator: Integrator::Verlet,
+                    index,
+                })
+            };
+            substep.push(Pass::LoadForces);
+            substep.extend_from_slice(contact);
+            substep.push(stage(0));
+            substep.extend_from_slice(&neighbours);
+            substep.push(Pass::ClearForces);
+            substep.extend_from_slice(&additive);
+            substep.push(Pass::StoreForces);
+            substep.extend_from_slice(contact);
+            substep.push(stage(1));
+            prologue.extend_from_slice(&neighbours);
+            prologue.push(Pass::ClearForces);
+            prologue.extend_from_slice(&additive);
+            prologue.push(Pass::StoreForces);
+        }
+        for index in 0..scene.integrator.stages() {
+            if matches!(scene.integrator, Integrator::Verlet | Integrator::Rk45) {
+                break;
+            }
+            substep.extend_from_slice(&forces);
+            if scene.integrator == Integrator::ImplicitEuler {
+                substep.push(Pass::SolveImplicit);
+            }
+            substep.push(Pass::Integrate(Stage {
+                integrator: scene.integrator,
+                index,
+            }));
+        }
+        if !scene.planes.is_empty() && scene.integrator != Integrator::Rk45 {
+            substep.push(Pass::ResolvePlaneCollisions);
+        }
+        let substeps = match scene.substeps {
+            Substeps::Fixed(n) => n.max(1),
+            Substeps::Auto => crate::scene::stability::advise(scene).auto_substeps(scene),
+        };
+        let mut passes = Vec::with_capacity(substep.len() * substeps as usize + 1);
+        for _ in 0..substeps {
+            passes.extend_from_slice(&substep);
+        }
+        let adaptive = scene.integrator.adaptive();
+        // rk45's finish checks the state it keeps (`rk45_finish`).
+        if !adaptive {
+            passes.push(Pass::CheckFinite);
+        }
+        Plan {
+            adaptive,
+            passes,
+            prologue,
+            particle_count: scene.particle_count() as u32,
+            substeps,
+            solver: scene.solver,
+            kernels: Kernels::Fused,
+        }
+    }
+
+    /// The same plan with its passes grouped into `kernels` on the GPU.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Plan {
+        self.kernels = kernels;
+        self
+    }
+
+    /// A plan of exactly these passes (for tests and tools; scenes use [`Plan::for_scene`]).
+    pub fn with_passes(passes: Vec<Pass>, particle_count: u32) -> Plan {
+        Plan {
+            passes,
+            prologue: Vec::new(),
+            adaptive: false,
+            particle_count,
+            substeps: 1,
+            solver: Solver::default(),
+            kernels: Kernels::PerPass,
+        }
+    }
+
+    /// The uniform the passes see: the scene's, with the sub-step as `dt`.
+    pub fn params(&self, scene: &Scene) -> crate::layout::Params {
+        let mut params = scene.params();
+        if self.substeps > 1 {
+            params.dt = scene.dt / self.substeps as f32;
+            params.rest_speed = scene.rest_speed_for(params.dt);
+            params.velocity_lag = scene.integrator.velocity_lag() * params.dt;
+        }
+        params
+    }
+
+    /// The GPU's dispatches of one step. Per pass: the passes, with `SolveImplicit` expanded into
+    /// its kernels. Fused: [`Plan::fused_passes`], the solve likewise expanded.
+    pub fn dispatches(&self) -> Vec<Pass> {
+        self.expand(match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        })
+    }
+
+    /// The GPU's dispatches of the prologue ([`Plan::prologue`]), grouped as the step's are.
+    pub fn prologue_dispatches(&self) -> Vec<Pass> {
+        self.expand(match self.kernels {
+            Kernels::PerPass => self.prologue.clone(),
+            Kernels::Fused => fuse(&self.prologue),
+        })
+    }
+
+    fn expand(&self, passes: Vec<Pass>) -> Vec<Pass> {
+        let mut out = Vec::with_capacity(passes.len());
+        for p in passes {
+            match p {
+                Pass::SolveImplicit => out.extend(Pass::solve_kernels(
+                    self.solver.cg_max_iterations,
+                    self.particle_count,
+                )),
+                Pass::BuildGrid => out.extend(Pass::grid_kernels()),
+                other => out.push(other),
+            }
+        }
+        out
+    }
+
+    /// The step's passes with each stage's passes grouped into one [`Fused`] kernel: its force
+    /// terms and its update, the collision response and the finite check joining the stage
+    /// that precedes them; `SolveImplicit` stays between its stage's forces and update.
+    pub fn fused_passes(&self) -> Vec<Pass> {
+        fuse(&self.passes)
+    }
+
+    /// The distinct dispatched passes (one pipeline each), in first-use order: the prologue's,
+    /// then the step's.
+    pub fn distinct_passes(&self) -> Vec<Pass> {
+        let mut out: Vec<Pass> = Vec::new();
+        for p in self
+            .prologue_dispatches()
+            .into_iter()
+            .chain(self.dispatches())
+        {
+            if !out.contains(&p) {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    /// Every buffer some pass binds.
+    pub fn buffers(&self) -> Vec<Buffer> {
+        let mut out: Vec<Buffer> = self
+            .distinct_passes()
+            .iter()
+            .flat_map(|p| p.buffers())
+            .collect();
+        out.sort();
+        out.dedup();
+        out
+    }
+
+    pub fn uses(&self, buffer: Buffer) -> bool {
+        self.distinct_passes()
+            .iter()
+            .any(|p| p.buffers().contains(&buffer))
+    }
+
+    /// Workgroups (x, y) of every per-particle dispatch: one thread per particle, split over
+    /// y when x would exceed the per-dimension limit.
+    pub fn workgroups(&self) -> (u32, u32) {
+        dispatch_groups(self.particle_count)
+    }
+
+    /// The kernels of one step as listed by `motes plan` (the implicit solve as one entry).
+    pub fn listed(&self) -> Vec<Pass> {
+        match self.kernels {
+            Kernels::PerPass => self.passes.clone(),
+            Kernels::Fused => self.fused_passes(),
+        }
+    }
+}
