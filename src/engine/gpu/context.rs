@@ -216,14 +216,20 @@ impl GpuContext {
         }
     }
 
-    /// Waits for everything submitted so far, in slices of at most
-    /// [`WAIT_SLICE`](super::pacing::WAIT_SLICE): on GL a wait holds the one context lock,
-    /// and between slices another thread can take it ([`pacing`](super::pacing)).
+    /// Waits for everything submitted so far. On GL in slices of at most
+    /// [`WAIT_SLICE`](super::pacing::WAIT_SLICE): a wait holds the one context lock, and
+    /// between slices another thread can take it ([`pacing`](super::pacing)). Elsewhere in one
+    /// wait with no timeout: wgpu-core 30 can panic ("If the queue is empty, the current
+    /// submission index ... should be at least the wait submission index") when a wait times
+    /// out while another thread's poll empties the queue (gfx-rs/wgpu#9958, fixed after 30);
+    /// `tests/render.rs` met it on lavapipe with tests side by side. On GL the pacing keeps a
+    /// submission near 0.25 s, so a slice rarely times out.
     pub fn wait(&self) -> Result<()> {
+        let timeout = (self.info.backend == wgpu::Backend::Gl).then_some(super::pacing::WAIT_SLICE);
         loop {
             match self.device.poll(wgpu::PollType::Wait {
                 submission_index: None,
-                timeout: Some(super::pacing::WAIT_SLICE),
+                timeout,
             }) {
                 Ok(_) => return Ok(()),
                 Err(wgpu::PollError::Timeout) => continue,
