@@ -123,29 +123,127 @@ pub(crate) fn padded_row_bytes(width: u32) -> u32 {
     (width * 4).div_ceil(align) * align
 }
 
+/// The render's limits on this device: the image's size, and the storage buffers its vertex
+/// shader reads (the particles, and the springs' pairs when there are springs).
+fn check_render_limits(ctx: &GpuContext, view: &View, scene: &Scene) -> Result<()> {
+    let (width, height) = (view.width, view.height);
+    let max_dim = ctx.limits.max_texture_dimension_2d;
+    if width > max_dim || height > max_dim {
+        return Err(Error::DeviceLimit {
+            adapter: ctx.describe(),
+            what: "the image width or height in pixels".into(),
+            needed: width.max(height) as u64,
+            limit: max_dim as u64,
+        });
+    }
+    let storage_needed = if scene.springs.is_empty() { 1 } else { 2 };
+    if ctx.limits.max_storage_buffers_per_shader_stage < storage_needed {
+        return Err(Error::DeviceLimit {
+            adapter: ctx.describe(),
+            what: "storage buffers read by the render's vertex shader".into(),
+            needed: storage_needed as u64,
+            limit: ctx.limits.max_storage_buffers_per_shader_stage as u64,
+        });
+    }
+    Ok(())
+}
+
+/// Builds one draw (a pipeline and its bind groups for either particle buffer holding the
+/// current state) of the render module.
+struct DrawBuilder<'a> {
+    device: &'a wgpu::Device,
+    module: &'a wgpu::ShaderModule,
+    /// The engine's second particle buffer, when it has one.
+    second: Option<&'a wgpu::Buffer>,
+}
+
+impl DrawBuilder<'_> {
+    fn draw(
+        &self,
+        label: &str,
+        entries: &[(u32, wgpu::BufferBindingType, &wgpu::Buffer)],
+        vs: &str,
+        fs: &str,
+        topology: wgpu::PrimitiveTopology,
+        vertex_buffers: &[Option<wgpu::VertexBufferLayout>],
+    ) -> Draw {
+        let layout_entries: Vec<_> = entries
+            .iter()
+            .map(|(b, ty, _)| layout_entry(*b, *ty))
+            .collect();
+        let bgl = self
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(label),
+                entries: &layout_entries,
+            });
+        let layout = self
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(&bgl)],
+                immediate_size: 0,
+            });
+        let pipeline = self
+            .device
+            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: self.module,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: vertex_buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: self.module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+        let group = |particles: Option<&wgpu::Buffer>| {
+            let group_entries: Vec<_> = entries
+                .iter()
+                .map(|(b, _, buffer)| wgpu::BindGroupEntry {
+                    binding: *b,
+                    resource: match (*b, particles) {
+                        (PARTICLES, Some(other)) => other.as_entire_binding(),
+                        _ => buffer.as_entire_binding(),
+                    },
+                })
+                .collect();
+            self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &bgl,
+                entries: &group_entries,
+            })
+        };
+        Draw {
+            pipeline,
+            bind_groups: [group(None), group(self.second)],
+        }
+    }
+}
+
 impl GpuRenderer {
     pub(super) fn new(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<GpuRenderer> {
         let ctx = engine.context().clone();
         let device = &ctx.device;
         let (width, height) = (view.width, view.height);
-        let max_dim = ctx.limits.max_texture_dimension_2d;
-        if width > max_dim || height > max_dim {
-            return Err(Error::DeviceLimit {
-                adapter: ctx.describe(),
-                what: "the image width or height in pixels".into(),
-                needed: width.max(height) as u64,
-                limit: max_dim as u64,
-            });
-        }
-        let storage_needed = if scene.springs.is_empty() { 1 } else { 2 };
-        if ctx.limits.max_storage_buffers_per_shader_stage < storage_needed {
-            return Err(Error::DeviceLimit {
-                adapter: ctx.describe(),
-                what: "storage buffers read by the render's vertex shader".into(),
-                needed: storage_needed as u64,
-                limit: ctx.limits.max_storage_buffers_per_shader_stage as u64,
-            });
-        }
+        check_render_limits(&ctx, view, scene)?;
         let ([first, second], _) = engine.particle_buffers();
         let particles =
             first.ok_or_else(|| Error::Gpu("the engine has no particle buffer".into()))?;
@@ -184,78 +282,12 @@ impl GpuRenderer {
             mapped_at_creation: false,
         });
 
-        let make = |label: &str,
-                    entries: &[(u32, wgpu::BufferBindingType, &wgpu::Buffer)],
-                    vs: &str,
-                    fs: &str,
-                    topology: wgpu::PrimitiveTopology,
-                    vertex_buffers: &[Option<wgpu::VertexBufferLayout>]|
-         -> Draw {
-            let layout_entries: Vec<_> = entries
-                .iter()
-                .map(|(b, ty, _)| layout_entry(*b, *ty))
-                .collect();
-            let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some(label),
-                entries: &layout_entries,
-            });
-            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[Some(&bgl)],
-                immediate_size: 0,
-            });
-            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some(vs),
-                    compilation_options: Default::default(),
-                    buffers: vertex_buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology,
-                    ..Default::default()
-                },
-                depth_stencil: None,
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: FORMAT,
-                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            });
-            let group = |particles: Option<&wgpu::Buffer>| {
-                let group_entries: Vec<_> = entries
-                    .iter()
-                    .map(|(b, _, buffer)| wgpu::BindGroupEntry {
-                        binding: *b,
-                        resource: match (*b, particles) {
-                            (PARTICLES, Some(other)) => other.as_entire_binding(),
-                            _ => buffer.as_entire_binding(),
-                        },
-                    })
-                    .collect();
-                device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some(label),
-                    layout: &bgl,
-                    entries: &group_entries,
-                })
-            };
-            Draw {
-                pipeline,
-                bind_groups: [group(None), group(second)],
-            }
+        let make = DrawBuilder {
+            device,
+            module: &module,
+            second,
         };
-
-        let points = make(
+        let points = make.draw(
             "motes.render.points",
             &[(UNIFORMS, UNIFORM, &uniforms), (PARTICLES, READ, particles)],
             "vs_point",
@@ -273,7 +305,7 @@ impl GpuRenderer {
                 contents: bytemuck::cast_slice(pairs),
                 usage: wgpu::BufferUsages::STORAGE,
             });
-            let draw = make(
+            let draw = make.draw(
                 "motes.render.springs",
                 &[
                     (UNIFORMS, UNIFORM, &uniforms),
@@ -314,7 +346,7 @@ impl GpuRenderer {
                 contents: bytemuck::cast_slice(grid_vertices),
                 usage: wgpu::BufferUsages::VERTEX,
             });
-            let draw = make(
+            let draw = make.draw(
                 "motes.render.grid",
                 &[(UNIFORMS, UNIFORM, &uniforms)],
                 "vs_grid",
@@ -336,7 +368,7 @@ impl GpuRenderer {
                 contents: bytemuck::cast_slice(&geometry.markers),
                 usage: wgpu::BufferUsages::VERTEX,
             });
-            let draw = make(
+            let draw = make.draw(
                 "motes.render.markers",
                 &[(UNIFORMS, UNIFORM, &uniforms)],
                 "vs_marker",
