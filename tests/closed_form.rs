@@ -4,91 +4,89 @@
 mod common;
 mod physics;
 
-use common::{cpu, cpu_fused};
-
-#[test]
-fn projectile_with_linear_drag_cpu() {
-    physics::projectile_with_linear_drag(cpu);
+/// The closed-form checks of `physics` on the serial CPU reference, one test each.
+mod cpu {
+    crate::physics::engine_tests!(crate::common::cpu;
+        projectile_with_linear_drag,
+        integrators_converge_at_their_order,
+        spring_pair_matches_the_damped_oscillator,
+        spring_pair_period_is_the_methods_period,
+        circular_orbit_returns_after_one_period,
+        softened_and_min_distance_attractor,
+        bounce_apex_is_r_squared_drop_height,
+        resting_particle_stays_for_10000_steps,
+        dropped_particle_comes_to_rest,
+        sliding_particle_stops_at_friction_distance,
+        pinned_particles_never_move,
+        zero_length_spring_adds_no_force,
+        non_finite_state_names_step_and_particle,
+        bounces_come_to_rest_for_every_restitution,
+        incline_slide_accelerates_at_g_sin_minus_kf_cos,
+        incline_launch_stops_at_friction_distance,
+        incline_resting_particle_stays_put,
+        non_finite_report_shows_the_failing_steps_state,
+        non_finite_detected_after_the_first_submission,
+        non_finite_first_step_then_lowest_id,
+        spring_network_conserves_momentum,
+        friction_stops_in_one_step_or_decays_geometrically,
+        restitution_cap_keeps_real_bounces,
+        crease_holds_or_slides_along_its_line,
+        crease_drops_never_gain_energy,
+        crease_bounce_is_a_wedge_billiard,
+        leaving_a_crease_along_a_wall_keeps_its_velocity,
+        friction_is_k_f_times_the_normal_force_leaving_too,
+        corner_bounce_reflects_each_normal,
+        walls_that_leave_no_room_end_on_one,
+        crease_impact_ends_on_the_line,
+        narrow_corner_holds_every_particle,
+        crease_stops_slow_departures_in_one_step,
+        impact_time_bounce_apexes_are_r_to_the_2k,
+        verlet_energy_stays_bounded_over_1e5_steps,
+    );
 }
 
-#[test]
-fn integrators_converge_at_their_order_cpu() {
-    physics::integrators_converge_at_their_order(cpu);
+/// The same checks on the CPU engine `motes run` uses (fused kernels over every core), whose
+/// fast paths (free flight, the finite check inside the last stage, springs by lanes) stand in
+/// for the general per-particle code wherever no plane is near.
+mod cpu_fused {
+    crate::physics::engine_tests!(crate::common::cpu_fused;
+        projectile_with_linear_drag,
+        bounce_apex_is_r_squared_drop_height,
+        resting_particle_stays_for_10000_steps,
+        dropped_particle_comes_to_rest,
+        sliding_particle_stops_at_friction_distance,
+        pinned_particles_never_move,
+        non_finite_state_names_step_and_particle,
+        non_finite_report_shows_the_failing_steps_state,
+        non_finite_detected_after_the_first_submission,
+        non_finite_first_step_then_lowest_id,
+        incline_slide_accelerates_at_g_sin_minus_kf_cos,
+        incline_resting_particle_stays_put,
+        spring_network_conserves_momentum,
+        crease_holds_or_slides_along_its_line,
+        corner_bounce_reflects_each_normal,
+        impact_time_bounce_apexes_are_r_to_the_2k,
+    );
 }
 
-#[test]
-fn spring_pair_matches_the_damped_oscillator_cpu() {
-    physics::spring_pair_matches_the_damped_oscillator(cpu);
-}
-
-#[test]
-fn spring_pair_period_is_the_methods_period_cpu() {
-    physics::spring_pair_period_is_the_methods_period(cpu);
-}
-
-#[test]
-fn circular_orbit_returns_after_one_period_cpu() {
-    physics::circular_orbit_returns_after_one_period(cpu);
-}
-
-#[test]
-fn softened_and_min_distance_attractor_cpu() {
-    physics::softened_and_min_distance_attractor(cpu);
-}
-
-#[test]
-fn bounce_apex_is_r_squared_drop_height_cpu() {
-    physics::bounce_apex_is_r_squared_drop_height(cpu);
-}
-
-#[test]
-fn resting_particle_stays_for_10000_steps_cpu() {
-    physics::resting_particle_stays_for_10000_steps(cpu);
-}
-
-#[test]
-fn dropped_particle_comes_to_rest_cpu() {
-    physics::dropped_particle_comes_to_rest(cpu);
-}
-
-#[test]
-fn sliding_particle_stops_at_friction_distance_cpu() {
-    physics::sliding_particle_stops_at_friction_distance(cpu);
-}
-
-#[test]
-fn pinned_particles_never_move_cpu() {
-    physics::pinned_particles_never_move(cpu);
-}
-
-#[test]
-fn zero_length_spring_adds_no_force_cpu() {
-    physics::zero_length_spring_adds_no_force(cpu);
-}
-
-#[test]
-fn non_finite_state_names_step_and_particle_cpu() {
-    physics::non_finite_state_names_step_and_particle(cpu);
-}
-
-#[test]
-fn bounces_come_to_rest_for_every_restitution_cpu() {
-    physics::bounces_come_to_rest_for_every_restitution(cpu);
-}
-
-#[test]
-fn incline_slide_accelerates_at_g_sin_minus_kf_cos_cpu() {
-    physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu);
-}
-
-#[test]
-fn incline_launch_stops_at_friction_distance_cpu() {
-    physics::incline_launch_stops_at_friction_distance(cpu);
-}
-
-#[test]
-fn incline_resting_particle_stays_put_cpu() {
-    physics::incline_resting_particle_stays_put(cpu);
+/// The resting, sliding and tilted-plane contacts hold under `contact = "impact_time"` too
+/// (none of them crosses a plane faster than the rest speed, so the response is the after-step
+/// one wherever they touch).
+mod impact_time {
+    crate::physics::engine_tests!(crate::common::cpu_impact;
+        resting_particle_stays_for_10000_steps,
+        dropped_particle_comes_to_rest,
+        sliding_particle_stops_at_friction_distance,
+        incline_slide_accelerates_at_g_sin_minus_kf_cos,
+        incline_launch_stops_at_friction_distance,
+        incline_resting_particle_stays_put,
+        crease_holds_or_slides_along_its_line,
+        bounces_come_to_rest_for_every_restitution,
+        crease_drops_never_gain_energy,
+        restitution_cap_keeps_real_bounces,
+        friction_is_k_f_times_the_normal_force_leaving_too,
+        narrow_corner_holds_every_particle,
+    );
 }
 
 /// The contact band covers what putting a particle back onto a plane leaves behind: over many
@@ -146,86 +144,6 @@ fn contact_band_covers_the_projection_residual() {
         worst <= CONTACT_BAND / 2.0,
         "projection leaves {worst} EPSILON, the band is {CONTACT_BAND}"
     );
-}
-
-#[test]
-fn non_finite_report_shows_the_failing_steps_state_cpu() {
-    physics::non_finite_report_shows_the_failing_steps_state(cpu);
-}
-
-#[test]
-fn non_finite_detected_after_the_first_submission_cpu() {
-    physics::non_finite_detected_after_the_first_submission(cpu);
-}
-
-#[test]
-fn non_finite_first_step_then_lowest_id_cpu() {
-    physics::non_finite_first_step_then_lowest_id(cpu);
-}
-
-#[test]
-fn spring_network_conserves_momentum_cpu() {
-    physics::spring_network_conserves_momentum(cpu);
-}
-
-#[test]
-fn friction_stops_in_one_step_or_decays_geometrically_cpu() {
-    physics::friction_stops_in_one_step_or_decays_geometrically(cpu);
-}
-
-#[test]
-fn restitution_cap_keeps_real_bounces_cpu() {
-    physics::restitution_cap_keeps_real_bounces(cpu);
-}
-
-#[test]
-fn crease_holds_or_slides_along_its_line_cpu() {
-    physics::crease_holds_or_slides_along_its_line(cpu);
-}
-
-#[test]
-fn crease_drops_never_gain_energy_cpu() {
-    physics::crease_drops_never_gain_energy(cpu);
-}
-
-#[test]
-fn crease_bounce_is_a_wedge_billiard_cpu() {
-    physics::crease_bounce_is_a_wedge_billiard(cpu);
-}
-
-#[test]
-fn leaving_a_crease_along_a_wall_keeps_its_velocity_cpu() {
-    physics::leaving_a_crease_along_a_wall_keeps_its_velocity(cpu);
-}
-
-#[test]
-fn friction_is_k_f_times_the_normal_force_leaving_too_cpu() {
-    physics::friction_is_k_f_times_the_normal_force_leaving_too(cpu);
-}
-
-#[test]
-fn corner_bounce_reflects_each_normal_cpu() {
-    physics::corner_bounce_reflects_each_normal(cpu);
-}
-
-#[test]
-fn walls_that_leave_no_room_end_on_one_cpu() {
-    physics::walls_that_leave_no_room_end_on_one(cpu);
-}
-
-#[test]
-fn crease_impact_ends_on_the_line_cpu() {
-    physics::crease_impact_ends_on_the_line(cpu);
-}
-
-#[test]
-fn narrow_corner_holds_every_particle_cpu() {
-    physics::narrow_corner_holds_every_particle(cpu);
-}
-
-#[test]
-fn crease_stops_slow_departures_in_one_step_cpu() {
-    physics::crease_stops_slow_departures_in_one_step(cpu);
 }
 
 /// One step under a constant force pins each update formula bit for bit on the reference
@@ -681,155 +599,4 @@ fn crease_and_corner_points_lie_on_their_planes() {
         creases > 10_000 && corners > 5_000,
         "{creases} creases, {corners} corners"
     );
-}
-
-#[test]
-fn impact_time_bounce_apexes_are_r_to_the_2k_cpu() {
-    physics::impact_time_bounce_apexes_are_r_to_the_2k(cpu);
-}
-
-#[test]
-fn verlet_energy_stays_bounded_over_1e5_steps_cpu() {
-    physics::verlet_energy_stays_bounded_over_1e5_steps(cpu);
-}
-
-/// The resting, sliding and tilted-plane contacts hold under `contact = "impact_time"` too
-/// (none of them crosses a plane faster than the rest speed, so the response is the after-step
-/// one wherever they touch).
-mod impact_time {
-    use super::common::cpu_impact;
-    use super::physics;
-
-    #[test]
-    fn resting_particle_stays_for_10000_steps() {
-        physics::resting_particle_stays_for_10000_steps(cpu_impact);
-    }
-    #[test]
-    fn dropped_particle_comes_to_rest() {
-        physics::dropped_particle_comes_to_rest(cpu_impact);
-    }
-    #[test]
-    fn sliding_particle_stops_at_friction_distance() {
-        physics::sliding_particle_stops_at_friction_distance(cpu_impact);
-    }
-    #[test]
-    fn incline_slide_accelerates_at_g_sin_minus_kf_cos() {
-        physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu_impact);
-    }
-    #[test]
-    fn incline_launch_stops_at_friction_distance() {
-        physics::incline_launch_stops_at_friction_distance(cpu_impact);
-    }
-    #[test]
-    fn incline_resting_particle_stays_put() {
-        physics::incline_resting_particle_stays_put(cpu_impact);
-    }
-    #[test]
-    fn crease_holds_or_slides_along_its_line() {
-        physics::crease_holds_or_slides_along_its_line(cpu_impact);
-    }
-    #[test]
-    fn bounces_come_to_rest_for_every_restitution() {
-        physics::bounces_come_to_rest_for_every_restitution(cpu_impact);
-    }
-    #[test]
-    fn crease_drops_never_gain_energy() {
-        physics::crease_drops_never_gain_energy(cpu_impact);
-    }
-    #[test]
-    fn restitution_cap_keeps_real_bounces() {
-        physics::restitution_cap_keeps_real_bounces(cpu_impact);
-    }
-    #[test]
-    fn friction_is_k_f_times_the_normal_force_leaving_too() {
-        physics::friction_is_k_f_times_the_normal_force_leaving_too(cpu_impact);
-    }
-    #[test]
-    fn narrow_corner_holds_every_particle() {
-        physics::narrow_corner_holds_every_particle(cpu_impact);
-    }
-}
-
-// The same checks on the CPU engine `motes run` uses (fused kernels over every core), whose
-// fast paths (free flight, the finite check inside the last stage, springs by lanes) stand in
-// for the general per-particle code wherever no plane is near.
-
-#[test]
-fn projectile_with_linear_drag_cpu_fused() {
-    physics::projectile_with_linear_drag(cpu_fused);
-}
-
-#[test]
-fn bounce_apex_is_r_squared_drop_height_cpu_fused() {
-    physics::bounce_apex_is_r_squared_drop_height(cpu_fused);
-}
-
-#[test]
-fn resting_particle_stays_for_10000_steps_cpu_fused() {
-    physics::resting_particle_stays_for_10000_steps(cpu_fused);
-}
-
-#[test]
-fn dropped_particle_comes_to_rest_cpu_fused() {
-    physics::dropped_particle_comes_to_rest(cpu_fused);
-}
-
-#[test]
-fn sliding_particle_stops_at_friction_distance_cpu_fused() {
-    physics::sliding_particle_stops_at_friction_distance(cpu_fused);
-}
-
-#[test]
-fn pinned_particles_never_move_cpu_fused() {
-    physics::pinned_particles_never_move(cpu_fused);
-}
-
-#[test]
-fn non_finite_state_names_step_and_particle_cpu_fused() {
-    physics::non_finite_state_names_step_and_particle(cpu_fused);
-}
-
-#[test]
-fn non_finite_report_shows_the_failing_steps_state_cpu_fused() {
-    physics::non_finite_report_shows_the_failing_steps_state(cpu_fused);
-}
-
-#[test]
-fn non_finite_detected_after_the_first_submission_cpu_fused() {
-    physics::non_finite_detected_after_the_first_submission(cpu_fused);
-}
-
-#[test]
-fn non_finite_first_step_then_lowest_id_cpu_fused() {
-    physics::non_finite_first_step_then_lowest_id(cpu_fused);
-}
-
-#[test]
-fn incline_slide_accelerates_at_g_sin_minus_kf_cos_cpu_fused() {
-    physics::incline_slide_accelerates_at_g_sin_minus_kf_cos(cpu_fused);
-}
-
-#[test]
-fn incline_resting_particle_stays_put_cpu_fused() {
-    physics::incline_resting_particle_stays_put(cpu_fused);
-}
-
-#[test]
-fn spring_network_conserves_momentum_cpu_fused() {
-    physics::spring_network_conserves_momentum(cpu_fused);
-}
-
-#[test]
-fn crease_holds_or_slides_along_its_line_cpu_fused() {
-    physics::crease_holds_or_slides_along_its_line(cpu_fused);
-}
-
-#[test]
-fn corner_bounce_reflects_each_normal_cpu_fused() {
-    physics::corner_bounce_reflects_each_normal(cpu_fused);
-}
-
-#[test]
-fn impact_time_bounce_apexes_are_r_to_the_2k_cpu_fused() {
-    physics::impact_time_bounce_apexes_are_r_to_the_2k(cpu_fused);
 }

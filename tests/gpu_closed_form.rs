@@ -5,21 +5,7 @@ mod physics;
 
 use common::{gpu, gpu_context};
 
-macro_rules! gpu_test {
-    ($($name:ident),* $(,)?) => {
-        $(
-            #[test]
-            fn $name() {
-                if gpu_context().is_none() {
-                    return;
-                }
-                physics::$name(gpu);
-            }
-        )*
-    };
-}
-
-gpu_test!(
+physics::engine_tests!(gpu, if gpu_context().is_some();
     projectile_with_linear_drag,
     integrators_converge_at_their_order,
     spring_pair_matches_the_damped_oscillator,
@@ -108,23 +94,8 @@ fn dispatch_folds_above_65535_workgroups() {
 /// (`tests/closed_form.rs` runs these and more on the CPU).
 mod impact_time {
     use super::common::{gpu_context, gpu_impact};
-    use super::physics;
 
-    macro_rules! gpu_impact_test {
-        ($($name:ident),* $(,)?) => {
-            $(
-                #[test]
-                fn $name() {
-                    if gpu_context().is_none() {
-                        return;
-                    }
-                    physics::$name(gpu_impact);
-                }
-            )*
-        };
-    }
-
-    gpu_impact_test!(
+    crate::physics::engine_tests!(gpu_impact, if gpu_context().is_some();
         resting_particle_stays_for_10000_steps,
         dropped_particle_comes_to_rest,
         sliding_particle_stops_at_friction_distance,

@@ -3,7 +3,34 @@
 //! exact error on it (`common::linear`); where it is not, the method's exact-arithmetic
 //! trajectory (`common::reference`) checked against its theory; in both cases plus the f32
 //! rounding floor of `common::rounding_floor`, written next to the assertion.
+
 #![allow(dead_code)]
+
+/// One `#[test]` per named check of this module, each run on the engines `$make` builds:
+/// `engine_tests!(factory; check, ...)`, or `engine_tests!(factory, if ready; check, ...)` for
+/// a check that returns at once unless `ready` (the GPU tests' adapter).
+macro_rules! engine_tests {
+    ($make:expr; $($name:ident),* $(,)?) => {
+        $(
+            #[test]
+            fn $name() {
+                crate::physics::$name($make);
+            }
+        )*
+    };
+    ($make:expr, if $ready:expr; $($name:ident),* $(,)?) => {
+        $(
+            #[test]
+            fn $name() {
+                if !$ready {
+                    return;
+                }
+                crate::physics::$name($make);
+            }
+        )*
+    };
+}
+pub(crate) use engine_tests;
 
 use glam::{DVec3, Vec3};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
