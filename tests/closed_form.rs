@@ -4,45 +4,10 @@
 mod common;
 mod physics;
 
-/// The closed-form checks of `physics` on the serial CPU reference, one test each.
+/// Every closed-form check of `physics` on the serial CPU reference, one test each
+/// (`tests/gpu_closed_form.rs` runs the same list on the GPU).
 mod cpu {
-    crate::physics::engine_tests!(crate::common::cpu;
-        projectile_with_linear_drag,
-        integrators_converge_at_their_order,
-        spring_pair_matches_the_damped_oscillator,
-        spring_pair_period_is_the_methods_period,
-        circular_orbit_returns_after_one_period,
-        softened_and_min_distance_attractor,
-        bounce_apex_is_r_squared_drop_height,
-        resting_particle_stays_for_10000_steps,
-        dropped_particle_comes_to_rest,
-        sliding_particle_stops_at_friction_distance,
-        pinned_particles_never_move,
-        zero_length_spring_adds_no_force,
-        non_finite_state_names_step_and_particle,
-        bounces_come_to_rest_for_every_restitution,
-        incline_slide_accelerates_at_g_sin_minus_kf_cos,
-        incline_launch_stops_at_friction_distance,
-        incline_resting_particle_stays_put,
-        non_finite_report_shows_the_failing_steps_state,
-        non_finite_detected_after_the_first_submission,
-        non_finite_first_step_then_lowest_id,
-        spring_network_conserves_momentum,
-        friction_stops_in_one_step_or_decays_geometrically,
-        restitution_cap_keeps_real_bounces,
-        crease_holds_or_slides_along_its_line,
-        crease_drops_never_gain_energy,
-        crease_bounce_is_a_wedge_billiard,
-        leaving_a_crease_along_a_wall_keeps_its_velocity,
-        friction_is_k_f_times_the_normal_force_leaving_too,
-        corner_bounce_reflects_each_normal,
-        walls_that_leave_no_room_end_on_one,
-        crease_impact_ends_on_the_line,
-        narrow_corner_holds_every_particle,
-        crease_stops_slow_departures_in_one_step,
-        impact_time_bounce_apexes_are_r_to_the_2k,
-        verlet_energy_stays_bounded_over_1e5_steps,
-    );
+    crate::physics::every_engine_check!(crate::common::cpu);
 }
 
 /// The same checks on the CPU engine `motes run` uses (fused kernels over every core), whose
