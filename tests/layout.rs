@@ -952,3 +952,40 @@ fn broken_bindings_are_reported() {
         "{errors:?}"
     );
 }
+
+/// The engine skips WGSL's zeroing of workgroup memory (`engine/gpu/build.rs`), which is sound
+/// only while every kernel writes its workgroup memory before reading it. These are the
+/// workgroup variables of every planned kernel, each written first by the code named beside
+/// it; a new one fails here until its author has checked the same and listed it.
+#[test]
+fn workgroup_memory_is_written_before_it_is_read() {
+    let known: BTreeSet<&str> = [
+        "rk45_wide",   // rk45_control: every thread stores its strided sum, then the tree
+        "rk45_idle",   // rk45_control: thread 0 stores it before workgroupUniformLoad
+        "scan_totals", // grid_scan: every thread stores its chunk total before the barrier
+        "shared2",     // implicit solve partial_sum: every thread stores its value first
+        "wide",        // implicit solve reduce_partials and small_pass: all 256 store first
+        "group_sums",  // cg_solve_small: groups g < count stored, only those read
+        "done",        // converged_uniform: thread 0 stores it before workgroupUniformLoad
+    ]
+    .into_iter()
+    .collect();
+    let mut seen = BTreeSet::new();
+    for (scene_name, pass) in planned_kernels() {
+        let (module, _) = module_of(pass);
+        for (_, var) in module.global_variables.iter() {
+            if var.space == AddressSpace::WorkGroup {
+                let name = var.name.clone().unwrap_or_default();
+                assert!(
+                    known.contains(name.as_str()),
+                    "[{scene_name}] {}: workgroup variable `{name}` is not in the list of those \
+                     written before they are read (the engine does not zero workgroup memory)",
+                    pass.entry_point()
+                );
+                seen.insert(name);
+            }
+        }
+    }
+    let unseen: Vec<_> = known.iter().filter(|k| !seen.contains(**k)).collect();
+    assert!(unseen.is_empty(), "listed but never planned: {unseen:?}");
+}

@@ -152,7 +152,16 @@ pub(super) fn build_pipelines(
             layout: Some(&pipeline_layout),
             module,
             entry_point: Some(&entry),
-            compilation_options: Default::default(),
+            // Every kernel writes its workgroup memory before it reads it (the reductions'
+            // trees, the scan's totals, the flags thread 0 sets), so the zeroing WGSL
+            // promises is skipped: on GL, naga writes it as one thread storing every element
+            // at each dispatch, which took 0.22 of cg_solve_small's 0.30 ms on llvmpipe
+            // (docs/performance.md). tests/layout.rs lists the workgroup variables, so a
+            // new one is checked against this rule when it lands.
+            compilation_options: wgpu::PipelineCompilationOptions {
+                zero_initialize_workgroup_memory: false,
+                ..Default::default()
+            },
             cache: None,
         });
         // With the current state in particle buffer `current`: `particles` is that buffer,
