@@ -238,6 +238,110 @@ impl DrawBuilder<'_> {
     }
 }
 
+impl DrawBuilder<'_> {
+    /// The spring lines, drawn from the particle buffer through the (a, b) pairs.
+    fn spring_layer(
+        &self,
+        uniforms: &wgpu::Buffer,
+        particles: &wgpu::Buffer,
+        pairs: &[[u32; 2]],
+    ) -> (Draw, u32) {
+        let buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("motes.render.springs"),
+                contents: bytemuck::cast_slice(pairs),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
+        let draw = self.draw(
+            "motes.render.springs",
+            &[
+                (UNIFORMS, UNIFORM, uniforms),
+                (PARTICLES, READ, particles),
+                (SPRINGS, READ, &buffer),
+            ],
+            "vs_spring",
+            "fs_line",
+            wgpu::PrimitiveTopology::TriangleList,
+            &[],
+        );
+        (draw, pairs.len() as u32)
+    }
+
+    /// A layer of fixed geometry: one instance per `attributes.len()` float4s of `data`
+    /// (each attribute an (offset, shader location)), drawn by `vs` and `fs`.
+    fn instanced_layer(
+        &self,
+        name: &str,
+        uniforms: &wgpu::Buffer,
+        data: &[u8],
+        attributes: &[(u64, u32)],
+        (vs, fs): (&str, &str),
+    ) -> (Draw, wgpu::Buffer) {
+        let label = format!("motes.render.{name}");
+        let buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(&label),
+                contents: data,
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+        let attributes: Vec<wgpu::VertexAttribute> = attributes
+            .iter()
+            .map(|&(offset, shader_location)| wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset,
+                shader_location,
+            })
+            .collect();
+        let draw = self.draw(
+            &label,
+            &[(UNIFORMS, UNIFORM, uniforms)],
+            vs,
+            fs,
+            wgpu::PrimitiveTopology::TriangleList,
+            &[Some(wgpu::VertexBufferLayout {
+                array_stride: 16 * attributes.len() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &attributes,
+            })],
+        );
+        (draw, buffer)
+    }
+}
+
+/// The image the passes draw into, its view, and the buffer it is copied to for reading
+/// (rows padded to wgpu's copy alignment, `padded_row` bytes each).
+fn render_target(
+    device: &wgpu::Device,
+    width: u32,
+    height: u32,
+) -> (wgpu::Texture, wgpu::TextureView, wgpu::Buffer, u32) {
+    let target = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("motes.render.target"),
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: FORMAT,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
+    let padded_row = padded_row_bytes(width);
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("motes.render.readback"),
+        size: padded_row as u64 * height as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    (target, target_view, readback, padded_row)
+}
+
 impl GpuRenderer {
     pub(super) fn new(engine: &GpuEngine, scene: &Scene, view: &View) -> Result<GpuRenderer> {
         let ctx = engine.context().clone();
@@ -259,29 +363,7 @@ impl GpuRenderer {
             contents: bytemuck::bytes_of(&RenderUniforms::new(view, particle_count)),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let target = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("motes.render.target"),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let target_view = target.create_view(&wgpu::TextureViewDescriptor::default());
-        let padded_row = padded_row_bytes(width);
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("motes.render.readback"),
-            size: padded_row as u64 * height as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-
+        let (target, target_view, readback, padded_row) = render_target(device, width, height);
         let make = DrawBuilder {
             device,
             module: &module,
@@ -296,92 +378,29 @@ impl GpuRenderer {
             &[],
         );
         let geometry = Geometry::new(scene, view);
-        let springs = if geometry.springs.is_empty() || !view.layers.springs {
-            None
-        } else {
-            let pairs = &geometry.springs;
-            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("motes.render.springs"),
-                contents: bytemuck::cast_slice(pairs),
-                usage: wgpu::BufferUsages::STORAGE,
-            });
-            let draw = make.draw(
-                "motes.render.springs",
-                &[
-                    (UNIFORMS, UNIFORM, &uniforms),
-                    (PARTICLES, READ, particles),
-                    (SPRINGS, READ, &buffer),
-                ],
-                "vs_spring",
-                "fs_line",
-                wgpu::PrimitiveTopology::TriangleList,
-                &[],
+        let springs = (!geometry.springs.is_empty() && view.layers.springs)
+            .then(|| make.spring_layer(&uniforms, particles, &geometry.springs));
+        let grid = (geometry.grid.len() >= 2 && view.layers.grid).then(|| {
+            // A grid segment's two ends, [x, y, z, fade] each.
+            let (draw, buffer) = make.instanced_layer(
+                "grid",
+                &uniforms,
+                bytemuck::cast_slice(&geometry.grid),
+                &[(0, 0), (16, 1)],
+                ("vs_grid", "fs_line"),
             );
-            Some((draw, pairs.len() as u32))
-        };
-        let float4 = [wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: 0,
-            shader_location: 0,
-        }];
-        // A grid segment's two ends, [x, y, z, fade] each.
-        let segment_ends = [
-            wgpu::VertexAttribute {
-                format: wgpu::VertexFormat::Float32x4,
-                offset: 0,
-                shader_location: 0,
-            },
-            wgpu::VertexAttribute {
-                format: wgpu::VertexFormat::Float32x4,
-                offset: 16,
-                shader_location: 1,
-            },
-        ];
-        let grid_vertices = &geometry.grid;
-        let grid = if grid_vertices.len() < 2 || !view.layers.grid {
-            None
-        } else {
-            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("motes.render.grid"),
-                contents: bytemuck::cast_slice(grid_vertices),
-                usage: wgpu::BufferUsages::VERTEX,
-            });
-            let draw = make.draw(
-                "motes.render.grid",
-                &[(UNIFORMS, UNIFORM, &uniforms)],
-                "vs_grid",
-                "fs_line",
-                wgpu::PrimitiveTopology::TriangleList,
-                &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 32,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &segment_ends,
-                })],
+            (draw, buffer, geometry.grid.len() as u32 / 2)
+        });
+        let markers = (!geometry.markers.is_empty() && view.layers.markers).then(|| {
+            let (draw, buffer) = make.instanced_layer(
+                "markers",
+                &uniforms,
+                bytemuck::cast_slice(&geometry.markers),
+                &[(0, 0)],
+                ("vs_marker", "fs_marker"),
             );
-            Some((draw, buffer, grid_vertices.len() as u32 / 2))
-        };
-        let markers = if geometry.markers.is_empty() || !view.layers.markers {
-            None
-        } else {
-            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("motes.render.markers"),
-                contents: bytemuck::cast_slice(&geometry.markers),
-                usage: wgpu::BufferUsages::VERTEX,
-            });
-            let draw = make.draw(
-                "motes.render.markers",
-                &[(UNIFORMS, UNIFORM, &uniforms)],
-                "vs_marker",
-                "fs_marker",
-                wgpu::PrimitiveTopology::TriangleList,
-                &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 16,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &float4,
-                })],
-            );
-            Some((draw, buffer, geometry.markers.len() as u32))
-        };
+            (draw, buffer, geometry.markers.len() as u32)
+        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!(
                 "building the render pipelines on `{}`: {e}",

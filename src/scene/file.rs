@@ -457,8 +457,37 @@ fn interaction(i: InteractionFile) -> Result<Interaction> {
     })
 }
 
+/// A `[[particles]]` group into the builder: its shape checked, then its positions,
+/// velocities, masses and pins, then its lattice springs, each step naming the key it reads.
 fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Result<SceneBuilder> {
     let key = format!("particles[{g}]");
+    let (velocity, spread) = check_group_shape(&key, &group)?;
+    let placed = group_positions(&key, g, &group, seed, velocity, spread)?;
+    let n = placed.positions.len();
+    let velocities = group_velocities(
+        &key,
+        group.velocities,
+        placed.random_velocities,
+        velocity,
+        n,
+    )?;
+    let masses = group_masses(&key, group.mass, n)?;
+    let pinned = group_pins(&key, &group.pinned, placed.lattice, n)?;
+    let base = b.next_id();
+    for i in 0..n {
+        let mut p = ParticleInit::new(placed.positions[i], masses[i]).with_velocity(velocities[i]);
+        p.pinned = pinned[i];
+        b = b.particle(p);
+    }
+    if let (Some(ls), Some(lattice)) = (group.springs, placed.lattice) {
+        b = lattice_springs(b, &key, &ls, base, lattice)?;
+    }
+    Ok(b)
+}
+
+/// Exactly one kind of group, and the velocity keys that go with it: the group's velocity and
+/// velocity spread (zero when absent).
+fn check_group_shape(key: &str, group: &GroupFile) -> Result<(Vec3, Vec3)> {
     let kinds = [
         group.positions.is_some(),
         group.box_.is_some(),
@@ -466,7 +495,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
     ];
     if kinds.iter().filter(|k| **k).count() != 1 {
         return Err(Error::invalid(
-            &key,
+            key,
             "(group)",
             "give exactly one of `positions`, `box` or `grid`",
         ));
@@ -512,13 +541,35 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             ));
         }
     }
-    let mut random_velocities = Vec::new();
+    Ok((velocity, spread))
+}
 
-    // Positions, and the lattice shape for grid groups.
+/// A group's positions, with its lattice shape (grid groups) and the velocities a box or grid
+/// group draws when it has a spread.
+struct Placed {
+    positions: Vec<Vec3>,
+    lattice: Option<(usize, usize)>,
+    random_velocities: Vec<Vec3>,
+}
+
+/// The group's random stream: one per group, from the scene's seed.
+fn group_rng(seed: u64, g: usize) -> SplitMix64 {
+    SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03))
+}
+
+fn group_positions(
+    key: &str,
+    g: usize,
+    group: &GroupFile,
+    seed: u64,
+    velocity: Vec3,
+    spread: Vec3,
+) -> Result<Placed> {
+    let mut random_velocities = Vec::new();
     let mut lattice = None;
-    let positions: Vec<Vec3> = if let Some(ps) = group.positions {
-        ps.into_iter().map(Vec3::from_array).collect()
-    } else if let Some(bx) = group.box_ {
+    let positions: Vec<Vec3> = if let Some(ps) = &group.positions {
+        ps.iter().copied().map(Vec3::from_array).collect()
+    } else if let Some(bx) = &group.box_ {
         let n = count(&format!("{key}.box.count"), bx.count, MAX_PARTICLES)?;
         let (lo, hi) = (Vec3::from_array(bx.min), Vec3::from_array(bx.max));
         check_finite3(&format!("{key}.box.min"), lo)?;
@@ -530,7 +581,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
                 format!("every component must be >= box.min {:?}", bx.min),
             ));
         }
-        let mut rng = SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        let mut rng = group_rng(seed, g);
         let mut unit = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         let positions = (0..n).map(|_| lo + (hi - lo) * unit()).collect();
         if spread != Vec3::ZERO {
@@ -540,7 +591,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         }
         positions
     } else {
-        let grid = group.grid.expect("one kind is present");
+        let grid = group.grid.as_ref().expect("one kind is present");
         let nu = count(&format!("{key}.grid.nu"), grid.nu, MAX_PARTICLES)?;
         let nv = count(&format!("{key}.grid.nv"), grid.nv, MAX_PARTICLES)?;
         if (nu as i64) * (nv as i64) > MAX_PARTICLES {
@@ -561,7 +612,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         lattice = Some((nu, nv));
         if spread != Vec3::ZERO {
             // The same stream as a box group's, velocities only (a grid draws no positions).
-            let mut rng = SplitMix64(seed ^ (g as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            let mut rng = group_rng(seed, g);
             let mut unit = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
             random_velocities = (0..nu * nv)
                 .map(|_| velocity + spread * (2.0 * unit() - Vec3::ONE))
@@ -571,8 +622,7 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             .flat_map(|j| (0..nu).map(move |i| o + u * i as f32 + v * j as f32))
             .collect()
     };
-    let n = positions.len();
-    if n == 0 {
+    if positions.is_empty() {
         return Err(Error::invalid(
             format!("{key}.positions"),
             "[]",
@@ -582,7 +632,22 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
     for (i, p) in positions.iter().enumerate() {
         check_finite3(&format!("{key}.positions[{i}]"), *p)?;
     }
-    let velocities: Vec<Vec3> = match group.velocities {
+    Ok(Placed {
+        positions,
+        lattice,
+        random_velocities,
+    })
+}
+
+/// Per-particle velocities, the drawn ones, or the group's one velocity for all `n`.
+fn group_velocities(
+    key: &str,
+    given: Option<Vec<[f32; 3]>>,
+    random: Vec<Vec3>,
+    velocity: Vec3,
+    n: usize,
+) -> Result<Vec<Vec3>> {
+    Ok(match given {
         Some(vs) => {
             if vs.len() != n {
                 return Err(Error::invalid(
@@ -597,10 +662,14 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             }
             vs
         }
-        None if !random_velocities.is_empty() => random_velocities,
+        None if !random.is_empty() => random,
         None => vec![velocity; n],
-    };
-    let masses: Vec<f32> = match group.mass {
+    })
+}
+
+/// One mass for the group or one per particle, each positive.
+fn group_masses(key: &str, mass: MassFile, n: usize) -> Result<Vec<f32>> {
+    Ok(match mass {
         MassFile::One(m) => {
             check_positive(&format!("{key}.mass"), m)?;
             vec![m; n]
@@ -618,9 +687,18 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
             }
             ms
         }
-    };
+    })
+}
+
+/// Which of the group's `n` particles are pinned: by index, or by lattice cell in a grid group.
+fn group_pins(
+    key: &str,
+    pins: &[PinFile],
+    lattice: Option<(usize, usize)>,
+    n: usize,
+) -> Result<Vec<bool>> {
     let mut pinned = vec![false; n];
-    for (k, pin) in group.pinned.iter().enumerate() {
+    for (k, pin) in pins.iter().enumerate() {
         let pkey = format!("{key}.pinned[{k}]");
         let index = match (pin, lattice) {
             (PinFile::Index(i), None) => {
@@ -660,46 +738,49 @@ fn add_group(mut b: SceneBuilder, g: usize, group: GroupFile, seed: u64) -> Resu
         };
         pinned[index] = true;
     }
+    Ok(pinned)
+}
 
-    let base = b.next_id();
-    for i in 0..n {
-        let mut p = ParticleInit::new(positions[i], masses[i]).with_velocity(velocities[i]);
-        p.pinned = pinned[i];
-        b = b.particle(p);
-    }
-    if let (Some(ls), Some((nu, nv))) = (group.springs, lattice) {
-        b = b.spring_group(format!("{key}.springs"));
-        check_non_negative(&format!("{key}.springs.ks"), ls.ks)?;
-        check_non_negative(&format!("{key}.springs.kd"), ls.kd)?;
-        let shear_ks = ls.shear_ks.unwrap_or(ls.ks);
-        let bend_ks = ls.bend_ks.unwrap_or(ls.ks);
-        check_non_negative(&format!("{key}.springs.shear_ks"), shear_ks)?;
-        check_non_negative(&format!("{key}.springs.bend_ks"), bend_ks)?;
-        let id = |i: usize, j: usize| base + (j * nu + i) as u32;
-        let link = |b: SceneBuilder, ks: f32, i0: usize, j0: usize, i1: usize, j1: usize| {
-            b.spring(Spring::new(id(i0, j0), id(i1, j1), ks, ls.kd))
-        };
-        for j in 0..nv {
-            for i in 0..nu {
-                if ls.structural {
-                    if i + 1 < nu {
-                        b = link(b, ls.ks, i, j, i + 1, j);
-                    }
-                    if j + 1 < nv {
-                        b = link(b, ls.ks, i, j, i, j + 1);
-                    }
+/// A grid group's lattice springs (structural, shear, bend) between its particles, whose ids
+/// start at `base`.
+fn lattice_springs(
+    mut b: SceneBuilder,
+    key: &str,
+    ls: &LatticeSpringsFile,
+    base: u32,
+    (nu, nv): (usize, usize),
+) -> Result<SceneBuilder> {
+    b = b.spring_group(format!("{key}.springs"));
+    check_non_negative(&format!("{key}.springs.ks"), ls.ks)?;
+    check_non_negative(&format!("{key}.springs.kd"), ls.kd)?;
+    let shear_ks = ls.shear_ks.unwrap_or(ls.ks);
+    let bend_ks = ls.bend_ks.unwrap_or(ls.ks);
+    check_non_negative(&format!("{key}.springs.shear_ks"), shear_ks)?;
+    check_non_negative(&format!("{key}.springs.bend_ks"), bend_ks)?;
+    let id = |i: usize, j: usize| base + (j * nu + i) as u32;
+    let link = |b: SceneBuilder, ks: f32, i0: usize, j0: usize, i1: usize, j1: usize| {
+        b.spring(Spring::new(id(i0, j0), id(i1, j1), ks, ls.kd))
+    };
+    for j in 0..nv {
+        for i in 0..nu {
+            if ls.structural {
+                if i + 1 < nu {
+                    b = link(b, ls.ks, i, j, i + 1, j);
                 }
-                if ls.shear && i + 1 < nu && j + 1 < nv {
-                    b = link(b, shear_ks, i, j, i + 1, j + 1);
-                    b = link(b, shear_ks, i + 1, j, i, j + 1);
+                if j + 1 < nv {
+                    b = link(b, ls.ks, i, j, i, j + 1);
                 }
-                if ls.bend {
-                    if i + 2 < nu {
-                        b = link(b, bend_ks, i, j, i + 2, j);
-                    }
-                    if j + 2 < nv {
-                        b = link(b, bend_ks, i, j, i, j + 2);
-                    }
+            }
+            if ls.shear && i + 1 < nu && j + 1 < nv {
+                b = link(b, shear_ks, i, j, i + 1, j + 1);
+                b = link(b, shear_ks, i + 1, j, i, j + 1);
+            }
+            if ls.bend {
+                if i + 2 < nu {
+                    b = link(b, bend_ks, i, j, i + 2, j);
+                }
+                if j + 2 < nv {
+                    b = link(b, bend_ks, i, j, i, j + 2);
                 }
             }
         }

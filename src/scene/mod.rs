@@ -910,8 +910,8 @@ impl SceneBuilder {
         self
     }
 
-    /// Validates every value and resolves defaults (spring rest lengths, unit normals).
-    pub fn build(self) -> Result<Scene> {
+    /// `[simulation]`: the step, substeps, tolerances and the solver's limits.
+    fn check_simulation(&self) -> Result<()> {
         check_positive("simulation.dt", self.dt)?;
         if self.substeps == Substeps::Fixed(0) {
             return Err(Error::invalid(
@@ -940,6 +940,11 @@ impl SceneBuilder {
                 "must be an integer >= 1",
             ));
         }
+        Ok(())
+    }
+
+    /// At least one particle, at most u32::MAX / 2, each finite with a positive mass.
+    fn check_particles(&self) -> Result<()> {
         if self.particles.is_empty() {
             return Err(Error::invalid(
                 "particles",
@@ -959,6 +964,12 @@ impl SceneBuilder {
             check_finite3(&format!("particle {i} velocity"), p.velocity)?;
             check_positive(&format!("particle {i} mass"), p.mass)?;
         }
+        Ok(())
+    }
+
+    /// Each spring between two different existing particles, with its rest length (the
+    /// particles' initial distance when none is given).
+    fn resolve_springs(&self) -> Result<Vec<ResolvedSpring>> {
         let n = self.particles.len() as u64;
         let mut springs = Vec::with_capacity(self.springs.len());
         for (k, s) in self.springs.iter().enumerate() {
@@ -998,6 +1009,11 @@ impl SceneBuilder {
                 rest_length,
             });
         }
+        Ok(springs)
+    }
+
+    /// The force terms: gravity, the attractors, drag and `[interaction]`.
+    fn check_terms(&self) -> Result<()> {
         if let Some(g) = self.gravity {
             check_finite3("gravity.g", g)?;
         }
@@ -1016,22 +1032,18 @@ impl SceneBuilder {
         if let Some(i) = &self.interaction {
             i.validate()?;
         }
-        let mut planes = self.planes;
-        for (k, p) in planes.iter_mut().enumerate() {
-            check_finite3(&format!("planes[{k}].point"), p.point)?;
-            check_finite3(&format!("planes[{k}].normal"), p.normal)?;
-            let len = p.normal.length();
-            if !(len > 1e-20 && len.is_finite()) {
-                return Err(Error::invalid(
-                    format!("planes[{k}].normal"),
-                    format!("{:?}", p.normal.to_array()),
-                    "must be a non-zero vector (it is normalised by the engine)",
-                ));
-            }
-            p.normal /= len;
-            check_unit_interval(&format!("planes[{k}].restitution"), p.restitution)?;
-            check_non_negative(&format!("planes[{k}].friction"), p.friction)?;
-        }
+        Ok(())
+    }
+
+    /// Validates every value and resolves defaults (spring rest lengths, unit normals), in
+    /// the order of the file's sections: the simulation, the particles, the springs, the
+    /// force terms, the planes.
+    pub fn build(self) -> Result<Scene> {
+        self.check_simulation()?;
+        self.check_particles()?;
+        let springs = self.resolve_springs()?;
+        self.check_terms()?;
+        let planes = unit_normal_planes(self.planes)?;
         let particles = self
             .particles
             .into_iter()
@@ -1075,4 +1087,25 @@ impl SceneBuilder {
             },
         })
     }
+}
+
+/// Each plane finite, with its normal made unit length (a zero normal is an error), its
+/// restitution in [0, 1] and its friction non-negative.
+fn unit_normal_planes(mut planes: Vec<Plane>) -> Result<Vec<Plane>> {
+    for (k, p) in planes.iter_mut().enumerate() {
+        check_finite3(&format!("planes[{k}].point"), p.point)?;
+        check_finite3(&format!("planes[{k}].normal"), p.normal)?;
+        let len = p.normal.length();
+        if !(len > 1e-20 && len.is_finite()) {
+            return Err(Error::invalid(
+                format!("planes[{k}].normal"),
+                format!("{:?}", p.normal.to_array()),
+                "must be a non-zero vector (it is normalised by the engine)",
+            ));
+        }
+        p.normal /= len;
+        check_unit_interval(&format!("planes[{k}].restitution"), p.restitution)?;
+        check_non_negative(&format!("planes[{k}].friction"), p.friction)?;
+    }
+    Ok(planes)
 }
