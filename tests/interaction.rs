@@ -305,7 +305,9 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
 /// The column starts on a simple cubic lattice, which is not its rest state: the surface
 /// layers (whose kernels are cut off) fall in and the lattice packs down, then viscosity
 /// settles it. sph's k = 400 m^2/s^2 makes the sound speed 20 m/s, so dt = 1e-4 s is a
-/// tenth of h / c; the hydrostatic compression at the bottom is rho0 g H / k, 0.3%.
+/// tenth of h / c (an upper bound: Mueller's pressure term pushes with about half of grad p, so
+/// the fluid's sound speed is lower); the hydrostatic compression at the bottom is about
+/// 1.6 rho0 g H / k, 0.5% (see `a_settled_sph_layer_is_held_up_by_its_pressure`).
 #[test]
 fn an_sph_column_at_rest_stays_at_rest() {
     let scene = sph_column(10, 12, 10, 0.1, 0.1);
@@ -1082,7 +1084,7 @@ fn soft_sphere_forces_are_the_published_spring_dashpot() {
 /// does not, wherever the pair lies against the cell boundaries (its first particle at 512
 /// offsets over two cell widths, each pair along x, y or z), at h = 2 cm and at h = 3 m (so
 /// cells of a fixed width below h would show too). Soft spheres at rest, so each pair's force
-/// is k (h - d).
+/// is k (h - d). And the grid parameters the GPU builds its grid from are the CPU grid's.
 #[test]
 fn pairs_just_inside_the_range_interact_and_just_outside_do_not() {
     for h in [0.02f32, 3.0] {
@@ -1111,6 +1113,18 @@ fn pairs_just_inside_the_range_interact_and_just_outside_do_not() {
         let scene = b.build().unwrap();
         let state = scene.initial_particles();
         let hf = h as f64;
+        // The GPU builds its grid from the parameters' cell scale and slot count: the same
+        // cells and table as the CPU's grid (which takes them from the range and the count).
+        let ip = scene.interaction_params().unwrap();
+        let mut cpu = CpuEngine::new(&scene);
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        assert_eq!(ip.cell_scale.to_bits(), cpu.grid().scale.to_bits(), "h {h}");
+        assert_eq!(ip.slots, cpu.grid().mask + 1, "h {h}");
+        assert!(
+            cpu.grid().scale < 1.0 / h,
+            "h {h}: cells {} wide",
+            1.0 / cpu.grid().scale
+        );
         for (name, forces, _) in interaction_passes(&scene) {
             for &(a, d) in &pairs {
                 let r = f64s(state[a].position) - f64s(state[a + 1].position);
