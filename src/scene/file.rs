@@ -251,8 +251,55 @@ impl SplitMix64 {
 
 const MAX_PARTICLES: i64 = 1 << 30;
 
+/// The file's sections into a scene, in file order: `[simulation]`, the particle groups, the
+/// springs, the force terms, the planes; then the builder checks the whole.
 fn build(file: SceneFile) -> Result<Scene> {
-    let sim = file.simulation;
+    let (mut b, seed) = simulation(file.simulation)?;
+    if file.particles.is_empty() {
+        return Err(Error::invalid(
+            "particles",
+            "(none)",
+            "a scene needs at least one [[particles]] group",
+        ));
+    }
+    for (g, group) in file.particles.into_iter().enumerate() {
+        b = add_group(b, g, group, seed)?;
+    }
+    for (k, s) in file.springs.into_iter().enumerate() {
+        b = add_springs(b, k, s)?;
+    }
+    if let Some(g) = file.gravity {
+        b = b.gravity(g.g.map_or(Vec3::new(0.0, -9.81, 0.0), Vec3::from_array));
+    }
+    for a in file.attractors {
+        let mut att = Attractor::new(Vec3::from_array(a.center), a.mass);
+        att.g_const = a.g_const.unwrap_or(1.0);
+        att.min_distance = a.min_distance.unwrap_or(0.0);
+        att.softening = a.softening.unwrap_or(0.0);
+        b = b.attractor(att);
+    }
+    if let Some(d) = file.drag {
+        b = b.drag(d.kd, d.wind.map_or(Vec3::ZERO, Vec3::from_array));
+    }
+    if let Some(i) = file.interaction {
+        b = b.interaction(interaction(i)?);
+    }
+    for p in file.planes {
+        let mut plane = Plane::new(Vec3::from_array(p.point), Vec3::from_array(p.normal));
+        if let Some(r) = p.restitution {
+            plane.restitution = r;
+        }
+        if let Some(f) = p.friction {
+            plane.friction = f;
+        }
+        b = b.plane(plane);
+    }
+    b.build()
+}
+
+/// `[simulation]`: a builder with its step, length, integrator, seed, substeps, contact
+/// mode, tolerance and solver; and the seed, which the particle groups draw from.
+fn simulation(sim: SimulationFile) -> Result<(SceneBuilder, u64)> {
     let mut b = Scene::builder().dt(sim.dt);
     check_positive("simulation.dt", sim.dt)?;
     if let Some(steps) = sim.steps {
@@ -319,84 +366,48 @@ fn build(file: SceneFile) -> Result<Scene> {
         }
         solver.cg_max_iterations = n as u32;
     }
-    b = b.solver(solver);
+    Ok((b.solver(solver), seed))
+}
 
-    if file.particles.is_empty() {
+/// A `[[springs]]` table: its pairs between existing, different particles.
+fn add_springs(mut b: SceneBuilder, k: usize, s: SpringsFile) -> Result<SceneBuilder> {
+    let key = format!("springs[{k}]");
+    b = b.spring_group(key.clone());
+    if s.pairs.is_empty() {
         return Err(Error::invalid(
-            "particles",
-            "(none)",
-            "a scene needs at least one [[particles]] group",
+            format!("{key}.pairs"),
+            "[]",
+            "needs at least one [a, b] pair",
         ));
     }
-    for (g, group) in file.particles.into_iter().enumerate() {
-        b = add_group(b, g, group, seed)?;
+    check_non_negative(&format!("{key}.ks"), s.ks)?;
+    check_non_negative(&format!("{key}.kd"), s.kd)?;
+    if let Some(r) = s.rest_length {
+        check_non_negative(&format!("{key}.rest_length"), r)?;
     }
-
-    for (k, s) in file.springs.into_iter().enumerate() {
-        let key = format!("springs[{k}]");
-        b = b.spring_group(key.clone());
-        if s.pairs.is_empty() {
-            return Err(Error::invalid(
-                format!("{key}.pairs"),
-                "[]",
-                "needs at least one [a, b] pair",
-            ));
-        }
-        check_non_negative(&format!("{key}.ks"), s.ks)?;
-        check_non_negative(&format!("{key}.kd"), s.kd)?;
-        if let Some(r) = s.rest_length {
-            check_non_negative(&format!("{key}.rest_length"), r)?;
-        }
-        let n = b.next_id() as i64;
-        for (p, [i, j]) in s.pairs.into_iter().enumerate() {
-            for id in [i, j] {
-                if !(0..n).contains(&id) {
-                    return Err(Error::invalid(
-                        format!("{key}.pairs[{p}]"),
-                        format!("[{i}, {j}]"),
-                        format!("particle id {id} does not exist; ids are 0..={}", n - 1),
-                    ));
-                }
-            }
-            if i == j {
+    let n = b.next_id() as i64;
+    for (p, [i, j]) in s.pairs.into_iter().enumerate() {
+        for id in [i, j] {
+            if !(0..n).contains(&id) {
                 return Err(Error::invalid(
                     format!("{key}.pairs[{p}]"),
                     format!("[{i}, {j}]"),
-                    "a spring needs two different particles",
+                    format!("particle id {id} does not exist; ids are 0..={}", n - 1),
                 ));
             }
-            let mut spring = Spring::new(i as u32, j as u32, s.ks, s.kd);
-            spring.rest_length = s.rest_length;
-            b = b.spring(spring);
         }
-    }
-    if let Some(g) = file.gravity {
-        b = b.gravity(g.g.map_or(Vec3::new(0.0, -9.81, 0.0), Vec3::from_array));
-    }
-    for a in file.attractors {
-        let mut att = Attractor::new(Vec3::from_array(a.center), a.mass);
-        att.g_const = a.g_const.unwrap_or(1.0);
-        att.min_distance = a.min_distance.unwrap_or(0.0);
-        att.softening = a.softening.unwrap_or(0.0);
-        b = b.attractor(att);
-    }
-    if let Some(d) = file.drag {
-        b = b.drag(d.kd, d.wind.map_or(Vec3::ZERO, Vec3::from_array));
-    }
-    if let Some(i) = file.interaction {
-        b = b.interaction(interaction(i)?);
-    }
-    for p in file.planes {
-        let mut plane = Plane::new(Vec3::from_array(p.point), Vec3::from_array(p.normal));
-        if let Some(r) = p.restitution {
-            plane.restitution = r;
+        if i == j {
+            return Err(Error::invalid(
+                format!("{key}.pairs[{p}]"),
+                format!("[{i}, {j}]"),
+                "a spring needs two different particles",
+            ));
         }
-        if let Some(f) = p.friction {
-            plane.friction = f;
-        }
-        b = b.plane(plane);
+        let mut spring = Spring::new(i as u32, j as u32, s.ks, s.kd);
+        spring.rest_length = s.rest_length;
+        b = b.spring(spring);
     }
-    b.build()
+    Ok(b)
 }
 
 /// `[interaction]`: the kind decides which keys belong; a key of the other kind is an error

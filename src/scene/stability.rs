@@ -156,29 +156,38 @@ pub fn contact_rate(scene: &Scene) -> Option<(f64, f64)> {
     Some((omega, damping as f64 / stiffness as f64 * omega * omega))
 }
 
-/// The advisor for `scene` (no stepping).
-pub fn advise(scene: &Scene) -> Advice {
+/// What the springs add at each particle, for the advisor's bounds.
+struct SpringSums {
+    /// Sum of k_s max(1, |e|) and of k_d over the particle's springs.
+    ks_sum: Vec<f64>,
+    kd_sum: Vec<f64>,
+    /// 3 x 3 blocks: the sum at each particle of k_s [n n^T + |e| (I - n n^T)] (e = 1 - d0/L,
+    /// the geometric stiffness of a spring off its rest length) and of k_d n n^T.
+    k_block: Vec<DMat3>,
+    d_block: Vec<DMat3>,
+    /// Whether some oscillation is damped only by drag: a spring off its rest length (or one
+    /// that gravity or an attractor will stretch) is stiff across its axis, and its k_d acts
+    /// along the axis only.
+    transverse: bool,
+    /// The least k_d / k_s over the springs.
+    ratio_min: f64,
+    /// The stiffest spring at each particle (w k_s factor), for naming its group.
+    strongest: Vec<Option<(f64, usize)>>,
+}
+
+fn spring_sums(scene: &Scene) -> SpringSums {
     let n = scene.particle_count();
-    let w: Vec<f64> = scene
-        .particles
-        .iter()
-        .map(|p| if p.pinned { 0.0 } else { 1.0 / p.mass as f64 })
-        .collect();
-    let mut ks_sum = vec![0f64; n];
-    let mut kd_sum = vec![0f64; n];
-    // 3 x 3 blocks: the sum at each particle of k_s [n n^T + |e| (I - n n^T)] (e = 1 - d0/L,
-    // the geometric stiffness of a spring off its rest length) and of k_d n n^T.
-    let mut k_block = vec![DMat3::ZERO; n];
-    let mut d_block = vec![DMat3::ZERO; n];
-    // Whether some oscillation is damped only by drag: a spring off its rest length (or one
-    // that gravity or an attractor will stretch) is stiff across its axis, and its k_d acts
-    // along the axis only.
     let loaded = !scene.springs.is_empty()
         && (scene.gravity.is_some_and(|g| g != glam::Vec3::ZERO) || !scene.attractors.is_empty());
-    let mut transverse = loaded;
-    let mut ratio_min = f64::INFINITY;
-    // The stiffest spring at each particle (w k_s factor), for naming its group.
-    let mut strongest: Vec<Option<(f64, usize)>> = vec![None; n];
+    let mut sums = SpringSums {
+        ks_sum: vec![0f64; n],
+        kd_sum: vec![0f64; n],
+        k_block: vec![DMat3::ZERO; n],
+        d_block: vec![DMat3::ZERO; n],
+        transverse: loaded,
+        ratio_min: f64::INFINITY,
+        strongest: vec![None; n],
+    };
     for (k, s) in scene.springs.iter().enumerate() {
         let (a, b) = (s.a as usize, s.b as usize);
         let d = (scene.particles[a].position - scene.particles[b].position).as_dvec3();
@@ -189,7 +198,7 @@ pub fn advise(scene: &Scene) -> Advice {
             0.0
         };
         if e.abs() > 1e-6 || length == 0.0 {
-            transverse = true;
+            sums.transverse = true;
         }
         let factor = e.abs().max(1.0);
         let ks = s.ks as f64 * factor;
@@ -202,22 +211,28 @@ pub fn advise(scene: &Scene) -> Advice {
         };
         let kb = s.ks as f64 * (nn + e.abs() * (DMat3::IDENTITY - nn));
         let db = s.kd as f64 * nn;
-        ratio_min = ratio_min.min(if s.ks > 0.0 {
+        sums.ratio_min = sums.ratio_min.min(if s.ks > 0.0 {
             s.kd as f64 / s.ks as f64
         } else {
             f64::INFINITY
         });
         for i in [a, b] {
-            ks_sum[i] += ks;
-            kd_sum[i] += s.kd as f64;
-            k_block[i] += kb;
-            d_block[i] += db;
-            if strongest[i].is_none_or(|(best, _)| ks > best) {
-                strongest[i] = Some((ks, k));
+            sums.ks_sum[i] += ks;
+            sums.kd_sum[i] += s.kd as f64;
+            sums.k_block[i] += kb;
+            sums.d_block[i] += db;
+            if sums.strongest[i].is_none_or(|(best, _)| ks > best) {
+                sums.strongest[i] = Some((ks, k));
             }
         }
     }
-    let attractors: Vec<AttractorRate> = scene
+    sums
+}
+
+/// Each attractor's rate at its closest approach, sqrt(G M / r^3) with r its minimum
+/// distance or softening (none when both are 0).
+fn attractor_rates(scene: &Scene) -> Vec<AttractorRate> {
+    scene
         .attractors
         .iter()
         .enumerate()
@@ -230,7 +245,27 @@ pub fn advise(scene: &Scene) -> Advice {
                 r,
             }
         })
+        .collect()
+}
+
+/// The advisor for `scene` (no stepping).
+pub fn advise(scene: &Scene) -> Advice {
+    let n = scene.particle_count();
+    let w: Vec<f64> = scene
+        .particles
+        .iter()
+        .map(|p| if p.pinned { 0.0 } else { 1.0 / p.mass as f64 })
         .collect();
+    let SpringSums {
+        ks_sum,
+        kd_sum,
+        k_block,
+        d_block,
+        transverse,
+        ratio_min,
+        strongest,
+    } = spring_sums(scene);
+    let attractors = attractor_rates(scene);
     let attractor_omega2: f64 = attractors
         .iter()
         .map(|a| a.omega.map_or(0.0, |o| o * o))

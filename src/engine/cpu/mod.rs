@@ -183,6 +183,7 @@ impl<T: Real> CpuEngine<T> {
     }
 
     /// Runs one pass on the current buffers; `SolveImplicit` fails when CG does not converge.
+    /// Long as a table is long: one arm per pass, each calling that pass's function.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
         if !matches!(pass, Pass::Fused(k) if k.stage.is_none()) {
             // Every pass but a fused force kernel may write the particles.

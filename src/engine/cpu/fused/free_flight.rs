@@ -127,6 +127,10 @@ pub(super) fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYM
 /// [`Resting`], in place only) says the last run left them so, and `rest` is updated. The
 /// result is bit-identical to the general path. Returns the first particle of the block that is not
 /// finite.
+///
+/// One long function on purpose: the column loops and the redo of the exceptions share the
+/// columns and the const-generic terms, and it is written as one inlined body for the loops
+/// to vectorize (not measured split; the fast path's bit-identity tests would hold either way).
 #[inline(always)]
 pub(super) fn free_flight<T: Real, const G: bool, const D: bool, const SYMPLECTIC: bool>(
     t: &Tables<T>,
