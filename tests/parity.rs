@@ -13,8 +13,8 @@ use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::study::parity::{self, compare_step, force_scale, Slack, POLICY};
 use motes::{Engine, Plan, Scene, SceneBuilder};
 
-use common::gpu_context;
 use common::scenes::example_scenes;
+use common::{expected, gpu_context};
 
 /// A small deterministic generator for test states.
 struct Lcg(u64);
@@ -603,6 +603,15 @@ fn parity_example_scenes_every_integrator_lockstep() {
                 .unwrap();
                 assert!(report.passed(), "{name} {}: {report}", integrator.name());
                 assert_eq!(report.compared, 25 * 6 * scene.particle_count());
+                if expected(&ctx.info).lockstep_identical(integrator) {
+                    assert_eq!(
+                        report.identical,
+                        report.compared,
+                        "{name} {} from step {from}: not bit-identical on {}: {report}",
+                        integrator.name(),
+                        ctx.describe()
+                    );
+                }
             }
         }
     }
@@ -648,6 +657,15 @@ fn parity_example_scenes_impact_time_lockstep() {
                     "{name} {} impact_time: {report}",
                     integrator.name()
                 );
+                if expected(&ctx.info).lockstep_identical(integrator) {
+                    assert_eq!(
+                        report.identical,
+                        report.compared,
+                        "{name} {} impact_time from step {from}: not bit-identical on {}: {report}",
+                        integrator.name(),
+                        ctx.describe()
+                    );
+                }
             }
         }
     }
@@ -864,6 +882,15 @@ fn fused_and_per_pass_kernels_agree() {
                 "{name} {}: fused = per-pass in {identical} of {compared} components",
                 integrator.name()
             );
+            if expected(&ctx.info).bit_identical {
+                assert_eq!(
+                    identical,
+                    compared,
+                    "{name} {}: fused and per-pass kernels not bit-identical on {}",
+                    integrator.name(),
+                    ctx.describe()
+                );
+            }
         }
     }
 }
@@ -1234,4 +1261,140 @@ fn gpu_record_is_step_and_readback() {
             .collect::<Vec<_>>()
     );
     assert_eq!(engine.steps_done(), step);
+}
+
+/// The force terms are summed in one order on every path: `Terms::ORDER`, which the plan, the
+/// per-pass reference, the CPU's fused kernels and the generated WGSL all follow (issue 22).
+/// One free particle of unit mass at rest, a step of dt = 1 under symplectic Euler, so its new
+/// velocity is exactly the f32 sum of its terms. The terms are read one by one from the
+/// reference's passes, and are of such sizes (0.3 to 3e8) that every other order of summing
+/// them rounds to a different vector (checked here, so the test can fail: only the first two
+/// terms commute, since the sum starts from zero). Run with gravity, attractor, drag and a
+/// spring (the general path), and with gravity, drag and the spring (the spring fast path).
+#[test]
+fn force_terms_sum_in_one_order_on_every_path() {
+    let gravity = Vec3::new(1e8, 3e8, 0.7);
+    let attraction = Vec3::new(-0.3, 1e4, -3e8);
+    let drag = Vec3::new(-1e8, 70.0, -70.0);
+    let spring = Vec3::new(-300.0, -10.0, -30.0);
+    let ctx = gpu_context();
+    for with_attractor in [true, false] {
+        let mut b = Scene::builder()
+            .dt(1.0)
+            .integrator(Integrator::SymplecticEuler)
+            .gravity(gravity)
+            // Drag -kd (v - wind) on a particle at rest: kd wind.
+            .drag(1.0, drag)
+            .particle(ParticleInit::new(Vec3::ZERO, 1.0));
+        // The spring's far end pinned at |S| + 1 along S, rest length 1: k_s (L - 1) = |S|.
+        let mut anchor = ParticleInit::new(spring.normalize() * (spring.length() + 1.0), 1.0);
+        anchor.pinned = true;
+        b = b.particle(anchor);
+        let mut s = Spring::new(0, 1, 1.0, 0.0);
+        s.rest_length = Some(1.0);
+        b = b.spring(s);
+        if with_attractor {
+            // G M / r^2 toward a centre at distance 1: |A| along A.
+            b = b.attractor(Attractor::new(attraction.normalize(), attraction.length()));
+        }
+        let scene = b.build().unwrap();
+        let plan = Plan::for_scene(&scene);
+        // The plan's force passes are Terms::ORDER's, filtered to what acts.
+        let term_passes: Vec<Pass> = plan
+            .passes
+            .iter()
+            .copied()
+            .filter(|p| motes::plan::Terms::of(*p).is_some())
+            .collect();
+        let order: Vec<Pass> = motes::plan::Terms::ORDER
+            .iter()
+            .map(|(_, p)| *p)
+            .filter(|p| term_passes.contains(p))
+            .collect();
+        assert_eq!(
+            term_passes, order,
+            "the plan's force passes out of Terms::ORDER"
+        );
+        // Each term alone, as the reference's pass computes it for particle 0.
+        let mut reference = CpuEngine::with_kernels(&scene, Kernels::PerPass);
+        let terms: Vec<Vec3> = order
+            .iter()
+            .map(|p| {
+                reference.run_pass(Pass::ClearForces).unwrap();
+                reference.run_pass(*p).unwrap();
+                let f = reference.forces()[0];
+                Vec3::new(f[0], f[1], f[2])
+            })
+            .collect();
+        let sum_in = |perm: &[usize]| perm.iter().fold(Vec3::ZERO, |acc, k| acc + terms[*k]);
+        let identity: Vec<usize> = (0..terms.len()).collect();
+        let expected_sum = sum_in(&identity);
+        for perm in permutations(terms.len()) {
+            let commuted = perm[..2] == [identity[1], identity[0]] && perm[2..] == identity[2..];
+            if perm != identity && !commuted {
+                assert_ne!(
+                    sum_in(&perm),
+                    expected_sum,
+                    "summing in the order {perm:?} rounds alike: these terms cannot tell orders apart"
+                );
+            }
+        }
+        let mut engines: Vec<(String, Box<dyn Engine>)> = vec![
+            (
+                "the per-pass reference".into(),
+                Box::new(CpuEngine::with_kernels(&scene, Kernels::PerPass)),
+            ),
+            (
+                "the fused CPU kernels".into(),
+                Box::new(CpuEngine::with_kernels(&scene, Kernels::Fused)),
+            ),
+        ];
+        if let Some(ctx) = &ctx {
+            for kernels in [Kernels::PerPass, Kernels::Fused] {
+                engines.push((
+                    format!("the GPU's {} kernels", kernels.name()),
+                    Box::new(GpuEngine::with_kernels(ctx, &scene, kernels).unwrap()),
+                ));
+            }
+        }
+        let exact_gpu = ctx
+            .as_ref()
+            .is_some_and(|c| expected(&c.info).lockstep_identical(Integrator::SymplecticEuler));
+        for (name, mut engine) in engines {
+            engine.step(1).unwrap();
+            let v = Vec3::from_array(engine.particles().unwrap()[0].velocity);
+            if name.contains("GPU") && !exact_gpu {
+                // Elsewhere the parity policy: each term's rounding, relative to the sum of the
+                // terms' magnitudes.
+                let scale: Vec3 = terms.iter().map(|t| t.abs()).sum();
+                let allowed = scale * (16.0 * f32::EPSILON) + Vec3::splat(1e-9);
+                assert!(
+                    (v - expected_sum).abs().cmple(allowed).all(),
+                    "{name}: {v:?}, the terms in plan order sum to {expected_sum:?}"
+                );
+            } else {
+                assert_eq!(
+                    v.to_array().map(f32::to_bits),
+                    expected_sum.to_array().map(f32::to_bits),
+                    "{name} (attractor: {with_attractor}): v = {v:?}, the terms in plan order sum to {expected_sum:?}"
+                );
+            }
+        }
+    }
+}
+
+/// Every ordering of 0..n.
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return vec![Vec::new()];
+    }
+    let mut out = Vec::new();
+    for p in permutations(n - 1) {
+        for at in 0..=p.len() {
+            let mut q = p.clone();
+            q.insert(at, n - 1);
+            out.push(q);
+        }
+    }
+    out
 }

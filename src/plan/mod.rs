@@ -67,7 +67,8 @@ pub struct Plan {
 impl Plan {
     /// Exactly the work the scene's effects need: a force pass per effect present, repeated
     /// before each integrator stage, then the collision response only when there are planes;
-    /// all of it once per sub-step, and the finite check once per step.
+    /// all of it once per sub-step, and the finite check once per step. One function, read
+    /// top to bottom in the order a step runs.
     pub fn for_scene(scene: &Scene) -> Plan {
         // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
         // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
@@ -80,28 +81,22 @@ impl Plan {
                 neighbours.push(Pass::SphDensity);
             }
         }
+        // The force terms in `Terms::ORDER`, the one order every path sums them in (the
+        // per-pass reference, the fused CPU kernels and the generated WGSL): the ones that add,
+        // then the plane contact, which acts on their sum.
+        let acting = acting_terms(scene);
         let mut forces = vec![Pass::ClearForces];
-        // The force terms that add (all but the plane contact, which acts on their sum).
-        let mut additive = Vec::new();
-        if scene.acting_gravity().is_some() {
-            forces.push(Pass::AccumulateGravity);
-        }
-        if !scene.attractors.is_empty() {
-            forces.push(Pass::AccumulateAttractors);
-        }
-        if scene.acting_drag().is_some() {
-            forces.push(Pass::AccumulateDrag);
-        }
-        if scene.springs_act() {
-            forces.push(Pass::AccumulateSprings);
-        }
-        if scene.interaction.is_some() {
-            forces.push(Pass::AccumulateInteraction);
-        }
-        additive.extend(forces[1..].iter().copied());
-        if !scene.planes.is_empty() {
-            forces.push(Pass::ApplyPlaneContact);
-        }
+        forces.extend(
+            Terms::ORDER
+                .iter()
+                .filter(|(t, _)| acting.contains(*t))
+                .map(|(_, p)| *p),
+        );
+        let additive: Vec<Pass> = forces[1..]
+            .iter()
+            .copied()
+            .filter(|p| *p != Pass::ApplyPlaneContact)
+            .collect();
         let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
         let contact: &[Pass] = if scene.planes.is_empty() {
             &[]
@@ -316,4 +311,22 @@ impl Plan {
             Kernels::Fused => self.fused_passes(),
         }
     }
+}
+
+/// The force terms that act in `scene`: a section present at zero strength adds nothing.
+pub fn acting_terms(scene: &Scene) -> Terms {
+    let mut t = Terms::default();
+    for (term, acts) in [
+        (Terms::GRAVITY, scene.acting_gravity().is_some()),
+        (Terms::ATTRACTORS, !scene.attractors.is_empty()),
+        (Terms::DRAG, scene.acting_drag().is_some()),
+        (Terms::SPRINGS, scene.springs_act()),
+        (Terms::INTERACTION, scene.interaction.is_some()),
+        (Terms::CONTACT, !scene.planes.is_empty()),
+    ] {
+        if acts {
+            t = t.with(term);
+        }
+    }
+    t
 }
