@@ -202,7 +202,7 @@ fn cpu_and_gpu_write_the_same_csv() {
     let Some(ctx) = common::gpu_context() else {
         return;
     };
-    let lavapipe = ctx.info.backend == wgpu::Backend::Vulkan && ctx.info.name.contains("llvmpipe");
+    let lavapipe = common::expected(&ctx.info).bit_identical;
     let dir = std::env::temp_dir().join(format!("motes-csv-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for name in ["cloth.toml", "fountain.toml", "orbit.toml", "rain.toml"] {

@@ -14,7 +14,7 @@ use motes::study::parity::{self, POLICY};
 use motes::study::stability::{advise, Limit};
 use motes::{Engine, Error, Integrator, Scene};
 
-use common::{cpu, gpu, gpu_context, rounding_floor, MakeEngine};
+use common::{cpu, expected, gpu, gpu_context, rounding_floor, MakeEngine};
 
 fn scene(name: &str) -> Scene {
     let path = format!("{}/examples/hard/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -772,6 +772,14 @@ fn gpu_window(
     )
     .unwrap();
     assert!(report.passed(), "window from step {from}: {report}");
+    if expected(&ctx.info).lockstep_identical(scene.integrator) {
+        assert_eq!(
+            report.identical,
+            report.compared,
+            "window from step {from}: not bit-identical on {}: {report}",
+            ctx.describe()
+        );
+    }
     eprintln!(
         "GPU window from step {from}: {len} lockstep steps, {} of {} components bit-identical",
         report.identical, report.compared

@@ -118,6 +118,37 @@ pub fn gpu_context() -> Option<motes::engine::gpu::GpuContext> {
     context(Llvmpipe::Inline)
 }
 
+/// What an adapter was measured to do beyond the parity policy (docs/testing.md, the parity
+/// policy's table), keyed on its info, so that the tests assert it where it was measured and
+/// the policy alone elsewhere.
+#[allow(dead_code)] // each test binary uses what it needs
+pub struct Expected {
+    /// Lockstep steps bit-identical to the CPU reference (see [`Expected::lockstep_identical`])
+    /// and every fused kernel bit-identical to its per-pass twin: the same f32 operations in
+    /// the same order, rounded the same way. Measured on lavapipe (Mesa's llvmpipe through
+    /// Vulkan) with LLVM 15; GL llvmpipe rounds some results differently (98% of the cloth's
+    /// components bit-identical under rk4), and other adapters may too.
+    pub bit_identical: bool,
+}
+
+#[allow(dead_code)]
+impl Expected {
+    /// Whether lockstep steps under `integrator` are bit-identical to the CPU's: every
+    /// integrator but `implicit_euler`, whose solve (within its slack, the same iterations)
+    /// left 135,885 of the cloth's 153,600 components bit-identical in 25 steps on lavapipe.
+    pub fn lockstep_identical(&self, integrator: motes::Integrator) -> bool {
+        self.bit_identical && integrator != motes::Integrator::ImplicitEuler
+    }
+}
+
+#[allow(dead_code)]
+pub fn expected(info: &wgpu::AdapterInfo) -> Expected {
+    Expected {
+        bit_identical: info.backend == wgpu::Backend::Vulkan
+            && info.name.starts_with("llvmpipe (LLVM 15."),
+    }
+}
+
 /// [`gpu_context`] with the software rasterisers' worker threads as they come (one per core),
 /// so that workgroups run concurrently: for the tests of determinism and of threads. A test
 /// binary uses one of the two, for the whole process.
