@@ -1120,10 +1120,12 @@ fn pairs_just_inside_the_range_interact_and_just_outside_do_not() {
         cpu.run_pass(Pass::BuildGrid).unwrap();
         assert_eq!(ip.cell_scale.to_bits(), cpu.grid().scale.to_bits(), "h {h}");
         assert_eq!(ip.slots, cpu.grid().mask + 1, "h {h}");
+        // Cells (1 + 1/64) h wide (engine::cpu::grid says why), to the f32 rounding of the
+        // scale (u; 1 / scale here is in f64).
+        let cell = 1.0 / cpu.grid().scale as f64;
         assert!(
-            cpu.grid().scale < 1.0 / h,
-            "h {h}: cells {} wide",
-            1.0 / cpu.grid().scale
+            (cell / (hf * (1.0 + 1.0 / 64.0)) - 1.0).abs() <= 2.0 * U,
+            "h {h}: cells {cell} m wide"
         );
         for (name, forces, _) in interaction_passes(&scene) {
             for &(a, d) in &pairs {
