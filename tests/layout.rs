@@ -10,6 +10,7 @@ use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
+use motes::engine::gpu::kernel::{dispatches, Kernel};
 use motes::engine::gpu::kernels::{self, COMMON, FILES};
 use motes::plan::{Access, Buffer, Kernels, Stage, WORKGROUP_SIZE};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
@@ -81,18 +82,18 @@ fn shader_files() -> Vec<(String, String, String)> {
 }
 
 /// A pass's generated module, validated.
-fn module_of(pass: Pass) -> (Module, ModuleInfo) {
+fn module_of(pass: Kernel) -> (Module, ModuleInfo) {
     let source = kernels::module(pass);
     validate(&format!("{}.wgsl", pass.entry_point()), &source).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Every distinct kernel the test scenes plan, in both kernel modes, with the scene that
 /// planned it first.
-fn planned_kernels() -> Vec<(String, Pass)> {
-    let mut out: Vec<(String, Pass)> = Vec::new();
+fn planned_kernels() -> Vec<(String, Kernel)> {
+    let mut out: Vec<(String, Kernel)> = Vec::new();
     for (name, scene) in scenes() {
         for kernels in [Kernels::Fused, Kernels::PerPass] {
-            for pass in Plan::for_scene(&scene).with_kernels(kernels).dispatches() {
+            for pass in dispatches(&Plan::for_scene(&scene).with_kernels(kernels)) {
                 if !out.iter().any(|(_, p)| *p == pass) {
                     out.push((format!("{name} {}", kernels.name()), pass));
                 }
@@ -733,7 +734,7 @@ fn expected_space_ok(access: Access, space: AddressSpace) -> bool {
 /// entry point uses that the plan does not bind or the reverse (usage is naga's per-entry-point
 /// global usage, which includes the functions it calls), or an address space or access mode
 /// that disagrees with `pass.access`.
-fn pass_mismatches(label: &str, module: &Module, info: &ModuleInfo, pass: Pass) -> Vec<String> {
+fn pass_mismatches(label: &str, module: &Module, info: &ModuleInfo, pass: Kernel) -> Vec<String> {
     let mut errors = Vec::new();
     let entry = pass.entry_point();
     let Some(index) = module.entry_points.iter().position(|ep| ep.name == entry) else {
@@ -812,10 +813,10 @@ fn every_planned_entry_point_exists_with_its_bindings() {
     let mut errors = Vec::new();
     for (scene_name, pass) in planned_kernels() {
         match pass {
-            Pass::Integrate(stage) => {
+            Kernel::Pass(Pass::Integrate(stage)) => {
                 integrators_seen.insert(stage.integrator.name());
             }
-            Pass::Fused(_) => fused_seen += 1,
+            Kernel::Pass(Pass::Fused(_)) => fused_seen += 1,
             _ => {}
         }
         let (module, info) = module_of(pass);
@@ -869,7 +870,7 @@ fn broken_bindings_are_reported() {
     });
 
     // forces declared read_write where the plan binds it read-only.
-    let source = kernels::module(euler);
+    let source = kernels::module(Kernel::Pass(euler));
     let rw_forces = source.replacen(
         "var<storage, read> forces",
         "var<storage, read_write> forces",
@@ -877,7 +878,7 @@ fn broken_bindings_are_reported() {
     );
     assert_ne!(rw_forces, source, "the mutation must apply");
     let (module, info) = validate("integrate.wgsl", &rw_forces).unwrap();
-    let errors = pass_mismatches("mutated", &module, &info, euler);
+    let errors = pass_mismatches("mutated", &module, &info, Kernel::Pass(euler));
     assert!(
         errors
             .iter()
@@ -886,7 +887,7 @@ fn broken_bindings_are_reported() {
     );
 
     // An entry point that reads particles although the plan does not bind them.
-    let source = kernels::module(Pass::ClearForces);
+    let source = kernels::module(Kernel::Pass(Pass::ClearForces));
     let reads_particles = source
         .replacen(
             "forces[i] = vec4<f32>(cleared_force(), 0.0);",
@@ -900,7 +901,7 @@ fn broken_bindings_are_reported() {
         );
     assert_ne!(reads_particles, source, "the mutation must apply");
     let (module, info) = validate("clear_forces.wgsl", &reads_particles).unwrap();
-    let errors = pass_mismatches("mutated", &module, &info, Pass::ClearForces);
+    let errors = pass_mismatches("mutated", &module, &info, Kernel::Pass(Pass::ClearForces));
     assert!(
         errors
             .iter()
@@ -913,7 +914,7 @@ fn broken_bindings_are_reported() {
         integrator: Integrator::Midpoint,
         index: 1,
     });
-    let source = kernels::module(midpoint_1);
+    let source = kernels::module(Kernel::Pass(midpoint_1));
     let no_base = source.replacen(
         "    let b = base[i];\n    return StageOut(b.position + dt * v, b.velocity + dt * a);",
         "    return StageOut(x + dt * v, v + dt * a);",
@@ -921,7 +922,7 @@ fn broken_bindings_are_reported() {
     );
     assert_ne!(no_base, source, "the mutation must apply");
     let (module, info) = validate("integrate.wgsl", &no_base).unwrap();
-    let errors = pass_mismatches("mutated", &module, &info, midpoint_1);
+    let errors = pass_mismatches("mutated", &module, &info, Kernel::Pass(midpoint_1));
     assert!(
         errors
             .iter()
@@ -930,21 +931,26 @@ fn broken_bindings_are_reported() {
     );
 
     // A missing entry point.
-    let (module, info) = module_of(midpoint_1);
-    assert!(pass_mismatches("unmutated", &module, &info, midpoint_1).is_empty());
+    let (module, info) = module_of(Kernel::Pass(midpoint_1));
+    assert!(pass_mismatches("unmutated", &module, &info, Kernel::Pass(midpoint_1)).is_empty());
     let rk4_4 = Pass::Integrate(Stage {
         integrator: Integrator::Rk4,
         index: 4,
     });
-    let errors = pass_mismatches("rk4 stage 4", &module, &info, rk4_4);
+    let errors = pass_mismatches("rk4 stage 4", &module, &info, Kernel::Pass(rk4_4));
     assert!(
         errors
             .iter()
             .any(|e| e.contains("has no entry point integrate_rk4_4")),
         "{errors:?}"
     );
-    let (module, info) = module_of(Pass::ClearForces);
-    let errors = pass_mismatches("as check_finite", &module, &info, Pass::CheckFinite);
+    let (module, info) = module_of(Kernel::Pass(Pass::ClearForces));
+    let errors = pass_mismatches(
+        "as check_finite",
+        &module,
+        &info,
+        Kernel::Pass(Pass::CheckFinite),
+    );
     assert!(
         errors
             .iter()

@@ -1,6 +1,7 @@
 //! The plan holds exactly the passes a scene's effects need, in order.
 
 use glam::Vec3;
+use motes::engine::gpu::kernel::{dispatches, distinct, Kernel};
 use motes::plan::{Buffer, Fused, Kernels, Pass, Stage, Terms};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::{Plan, Scene, SceneBuilder};
@@ -63,8 +64,8 @@ fn gravity_only_is_clear_gravity_integrate() {
         ]
     );
     assert_eq!(
-        plan.dispatches(),
-        vec![Pass::Fused(Fused {
+        dispatches(&plan),
+        vec![Kernel::Pass(Pass::Fused(Fused {
             terms: Terms::GRAVITY,
             stage: Some(Stage {
                 integrator: Integrator::SymplecticEuler,
@@ -74,7 +75,7 @@ fn gravity_only_is_clear_gravity_integrate() {
             check: true,
             load: false,
             store: false,
-        })]
+        }))]
     );
 }
 
@@ -200,13 +201,13 @@ fn example_scene_plans() {
         orbit
             .clone()
             .with_kernels(Kernels::PerPass)
-            .distinct_passes()
+            .distinct_listed()
             .len(),
         2 + 4 + 1,
         "clear, attractors, 4 rk4 stages, check"
     );
     assert_eq!(
-        orbit.distinct_passes().len(),
+        orbit.distinct_listed().len(),
         4,
         "one fused kernel per rk4 stage"
     );
@@ -253,9 +254,11 @@ fn fused_kernels_group_each_stage() {
         Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
     };
     let rain = load("rain.toml");
-    let kernels = rain.dispatches();
+    let kernels = dispatches(&rain);
     assert_eq!(kernels.len(), 1, "{kernels:?}");
-    let Pass::Fused(f) = kernels[0] else { panic!() };
+    let Kernel::Pass(Pass::Fused(f)) = kernels[0] else {
+        panic!()
+    };
     assert!(f.resolve && f.check && !f.ping_pong());
     assert_eq!(
         f.terms,
@@ -264,10 +267,12 @@ fn fused_kernels_group_each_stage() {
     assert!(!rain.uses(Buffer::Forces) && !rain.uses(Buffer::ParticlesOut));
 
     let cloth = load("cloth.toml");
-    let kernels = cloth.dispatches();
+    let kernels = dispatches(&cloth);
     assert_eq!(kernels.len(), 4);
     for (k, pass) in kernels.iter().enumerate() {
-        let Pass::Fused(f) = *pass else { panic!() };
+        let Kernel::Pass(Pass::Fused(f)) = *pass else {
+            panic!()
+        };
         assert!(f.ping_pong(), "springs read the stage's input");
         assert_eq!((f.resolve, f.check), (k == 3, k == 3));
         assert_eq!(f.stage.unwrap().index, k as u32);
@@ -282,19 +287,23 @@ fn fused_kernels_group_each_stage() {
         .build()
         .unwrap();
     let plan = Plan::for_scene(&implicit);
-    let kernels = plan.dispatches();
-    let Pass::Fused(forces) = kernels[0] else {
+    let kernels = dispatches(&plan);
+    let Kernel::Pass(Pass::Fused(forces)) = kernels[0] else {
         panic!()
     };
     assert!(forces.stage.is_none() && forces.terms.contains(Terms::SPRINGS));
-    assert_eq!(kernels[1], Pass::ImplicitRhs);
-    let Pass::Fused(update) = *kernels.last().unwrap() else {
+    assert_eq!(kernels[1], Kernel::ImplicitRhs);
+    let Kernel::Pass(Pass::Fused(update)) = *kernels.last().unwrap() else {
         panic!()
     };
     assert!(update.resolve && update.check && update.terms.is_empty() && !update.ping_pong());
     assert_eq!(
         plan.fused_passes(),
-        vec![kernels[0], Pass::SolveImplicit, *kernels.last().unwrap()]
+        vec![
+            Pass::Fused(forces),
+            Pass::SolveImplicit,
+            Pass::Fused(update)
+        ]
     );
 }
 
@@ -492,5 +501,49 @@ fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
     }
     for b in grid_buffers.into_iter().chain([Buffer::Density]) {
         assert!(!plan.buffers().contains(&b), "{b:?} without [interaction]");
+    }
+}
+
+/// The GPU's kernels of a plan pass bind the buffers the pass names, and no other: all of
+/// them for the grid build's five kernels and the large solve's (the small solve's one
+/// workgroup has no indirect dispatch arguments), as for a pass that is one kernel; and what
+/// the GPU allocates for a plan is what its kernels bind.
+#[test]
+fn a_passs_kernels_bind_what_the_pass_names() {
+    use std::collections::BTreeSet;
+    for particles in [10u32, 100_000] {
+        for pass in [
+            Pass::BuildGrid,
+            Pass::SolveImplicit,
+            Pass::AccumulateSprings,
+        ] {
+            let named: BTreeSet<Buffer> = pass.buffers().into_iter().collect();
+            let bound: BTreeSet<Buffer> = Kernel::of(pass, 100, particles)
+                .iter()
+                .flat_map(|k| k.buffers())
+                .collect();
+            let mut expected = named.clone();
+            if pass == Pass::SolveImplicit && particles <= motes::plan::SMALL_SOLVE_PARTICLES {
+                expected.remove(&Buffer::CgArgs);
+            }
+            assert_eq!(bound, expected, "{pass} with {particles} particles");
+        }
+    }
+    let implicit = two()
+        .integrator(Integrator::ImplicitEuler)
+        .gravity(Vec3::NEG_Y)
+        .spring(Spring::new(0, 1, 10.0, 0.1))
+        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+        .build()
+        .unwrap();
+    for kernels in [Kernels::Fused, Kernels::PerPass] {
+        let plan = Plan::for_scene(&implicit).with_kernels(kernels);
+        let mut bound: Vec<Buffer> = distinct(&plan).iter().flat_map(|k| k.buffers()).collect();
+        bound.sort();
+        bound.dedup();
+        assert_eq!(bound, motes::engine::gpu::kernel::buffers(&plan));
+        let mut planned = plan.buffers();
+        planned.retain(|b| *b != Buffer::CgArgs);
+        assert_eq!(bound, planned, "{}", kernels.name());
     }
 }

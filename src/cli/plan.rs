@@ -14,10 +14,10 @@ pub fn plan(path: &Path, kernels: KernelsChoice) -> Result<()> {
     let mut o = String::new();
     let scene = load(path)?;
     let plan = Plan::for_scene(&scene).with_kernels(kernels.kernels());
-    write!(o, "{plan}")?;
+    write!(o, "{}", motes::engine::gpu::Listing(&plan))?;
     writeln!(o, "buffers:")?;
     let counts = Counts::of(&scene);
-    for b in plan.buffers() {
+    for b in motes::engine::gpu::kernel::buffers(&plan) {
         writeln!(
             o,
             "  {:>2} {:<16} {} x {} bytes",
@@ -44,7 +44,7 @@ pub fn plan(path: &Path, kernels: KernelsChoice) -> Result<()> {
         min.per_particle(&counts),
         t.per_particle(&counts) / min.per_particle(&counts)
     )?;
-    if let Some(cg) = plan.solve_traffic() {
+    if let Some(cg) = motes::engine::gpu::solve_traffic(&plan) {
         writeln!(
             o,
             "  plus per CG iteration of the implicit solve: {:.1} B per particle",

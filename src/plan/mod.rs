@@ -3,11 +3,11 @@
 //! `motes plan` prints it. A pass's `name()` is its shader's file stem and its CPU function.
 //!
 //! By concern: what runs is here ([`Plan::for_scene`] and the kernel grouping); the passes'
-//! facts in [`pass`], the buffers in [`buffer`], fusion in [`fusion`], the traffic model in
-//! [`traffic`], and the printed plan in [`display`].
+//! facts in [`pass`], the buffers in [`buffer`], fusion in [`fusion`] and the traffic model in
+//! [`traffic`]. The GPU expands the plan into its kernels (`engine::gpu::Kernel`), and its
+//! listing of them is what `motes plan` prints.
 
 pub mod buffer;
-pub mod display;
 pub mod fusion;
 pub mod pass;
 pub mod traffic;
@@ -225,38 +225,6 @@ impl Plan {
         params
     }
 
-    /// The GPU's dispatches of one step. Per pass: the passes, with `SolveImplicit` expanded into
-    /// its kernels. Fused: [`Plan::fused_passes`], the solve likewise expanded.
-    pub fn dispatches(&self) -> Vec<Pass> {
-        self.expand(match self.kernels {
-            Kernels::PerPass => self.passes.clone(),
-            Kernels::Fused => self.fused_passes(),
-        })
-    }
-
-    /// The GPU's dispatches of the prologue ([`Plan::prologue`]), grouped as the step's are.
-    pub fn prologue_dispatches(&self) -> Vec<Pass> {
-        self.expand(match self.kernels {
-            Kernels::PerPass => self.prologue.clone(),
-            Kernels::Fused => fuse(&self.prologue),
-        })
-    }
-
-    fn expand(&self, passes: Vec<Pass>) -> Vec<Pass> {
-        let mut out = Vec::with_capacity(passes.len());
-        for p in passes {
-            match p {
-                Pass::SolveImplicit => out.extend(Pass::solve_kernels(
-                    self.solver.cg_max_iterations,
-                    self.particle_count,
-                )),
-                Pass::BuildGrid => out.extend(Pass::grid_kernels()),
-                other => out.push(other),
-            }
-        }
-        out
-    }
-
     /// The step's passes with each stage's passes grouped into one [`Fused`] kernel: its force
     /// terms and its update, the collision response and the finite check joining the stage
     /// that precedes them; `SolveImplicit` stays between its stage's forces and update.
@@ -264,15 +232,19 @@ impl Plan {
         fuse(&self.passes)
     }
 
-    /// The distinct dispatched passes (one pipeline each), in first-use order: the prologue's,
-    /// then the step's.
-    pub fn distinct_passes(&self) -> Vec<Pass> {
+    /// The passes of the prologue ([`Plan::prologue`]), grouped into kernels as the step's are.
+    pub fn prologue_listed(&self) -> Vec<Pass> {
+        match self.kernels {
+            Kernels::PerPass => self.prologue.clone(),
+            Kernels::Fused => fuse(&self.prologue),
+        }
+    }
+
+    /// The distinct passes of the prologue and of the step as grouped into kernels, in
+    /// first-use order.
+    pub fn distinct_listed(&self) -> Vec<Pass> {
         let mut out: Vec<Pass> = Vec::new();
-        for p in self
-            .prologue_dispatches()
-            .into_iter()
-            .chain(self.dispatches())
-        {
+        for p in self.prologue_listed().into_iter().chain(self.listed()) {
             if !out.contains(&p) {
                 out.push(p);
             }
@@ -283,7 +255,7 @@ impl Plan {
     /// Every buffer some pass binds.
     pub fn buffers(&self) -> Vec<Buffer> {
         let mut out: Vec<Buffer> = self
-            .distinct_passes()
+            .distinct_listed()
             .iter()
             .flat_map(|p| p.buffers())
             .collect();
@@ -293,7 +265,7 @@ impl Plan {
     }
 
     pub fn uses(&self, buffer: Buffer) -> bool {
-        self.distinct_passes()
+        self.distinct_listed()
             .iter()
             .any(|p| p.buffers().contains(&buffer))
     }

@@ -40,76 +40,66 @@ impl Traffic {
     }
 }
 
-impl Pass {
-    /// This kernel's memory traffic by a simple count (see [`Traffic`]).
-    pub fn traffic(self) -> Traffic {
-        let mut t = Traffic::default();
-        for b in self.buffers() {
-            let per_particle = matches!(
-                b,
-                Buffer::Particles
-                    | Buffer::ParticlesOut
-                    | Buffer::Forces
-                    | Buffer::Base
-                    | Buffer::Accum
-                    | Buffer::Cg
-                    | Buffer::SpringOffsets
-                    | Buffer::Stages
-            );
-            let access = self.access(b);
-            if per_particle {
-                let size = b.element_size();
-                match access {
-                    Access::Read => t.particle_read += size,
-                    Access::ReadWrite => {
-                        // particles_out and the forces a fused kernel hands on are written
-                        // without being read first.
-                        if b == Buffer::ParticlesOut
-                            || (b == Buffer::Forces
-                                && matches!(self, Pass::Fused(_) | Pass::ClearForces))
-                        {
-                            t.particle_written += size;
-                        } else {
-                            t.particle_read += size;
-                            t.particle_written += size;
-                        }
+/// The traffic of a kernel binding these buffers with this access; `forces_unread`: it writes
+/// the forces without reading them first (a fused kernel's, `clear_forces`).
+pub fn count(bindings: impl IntoIterator<Item = (Buffer, Access)>, forces_unread: bool) -> Traffic {
+    let mut t = Traffic::default();
+    for (b, access) in bindings {
+        let per_particle = matches!(
+            b,
+            Buffer::Particles
+                | Buffer::ParticlesOut
+                | Buffer::Forces
+                | Buffer::Base
+                | Buffer::Accum
+                | Buffer::Cg
+                | Buffer::SpringOffsets
+                | Buffer::Stages
+        );
+        if per_particle {
+            let size = b.element_size();
+            match access {
+                Access::Read => t.particle_read += size,
+                Access::ReadWrite => {
+                    // particles_out and the forces a fused kernel hands on are written
+                    // without being read first.
+                    if b == Buffer::ParticlesOut || (b == Buffer::Forces && forces_unread) {
+                        t.particle_written += size;
+                    } else {
+                        t.particle_read += size;
+                        t.particle_written += size;
                     }
-                    _ => {}
                 }
-            } else if b == Buffer::SpringEntries {
-                // Two CSR entries per spring, and the particle at the other end of each.
-                t.spring_read += 2 * (b.element_size() + Buffer::Particles.element_size());
+                _ => {}
             }
+        } else if b == Buffer::SpringEntries {
+            // Two CSR entries per spring, and the particle at the other end of each.
+            t.spring_read += 2 * (b.element_size() + Buffer::Particles.element_size());
         }
-        t
+    }
+    t
+}
+
+impl Pass {
+    /// This pass's memory traffic by a simple count (see [`Traffic`]), run as one kernel.
+    pub fn traffic(self) -> Traffic {
+        count(
+            self.buffers().into_iter().map(|b| (b, self.access(b))),
+            matches!(self, Pass::Fused(_) | Pass::ClearForces),
+        )
     }
 }
 
 impl Plan {
     /// The memory traffic of one step by a simple count ([`Pass::traffic`]), without the
-    /// implicit solve's CG iterations (their number varies; [`Plan::solve_traffic`] gives one).
+    /// implicit solve (its CG iterations vary in number; `engine::gpu::solve_traffic` gives
+    /// one iteration's).
     pub fn traffic(&self) -> Traffic {
         self.listed()
             .iter()
             .filter(|p| **p != Pass::SolveImplicit)
             .map(|p| p.traffic())
             .fold(Traffic::default(), std::ops::Add::add)
-    }
-
-    /// One CG iteration's traffic (`implicit_euler` only).
-    pub fn solve_traffic(&self) -> Option<Traffic> {
-        self.passes.contains(&Pass::SolveImplicit).then(|| {
-            [
-                Pass::CgApply,
-                Pass::CgAlpha,
-                Pass::CgUpdate,
-                Pass::CgBeta,
-                Pass::CgDirection,
-            ]
-            .iter()
-            .map(|p| p.traffic())
-            .fold(Traffic::default(), std::ops::Add::add)
-        })
     }
 
     /// The least a step of this scene must move: every particle's state read and written once,

@@ -93,7 +93,7 @@ impl CpuEngine {
             Kernels::PerPass => engine.plan.passes.clone(),
             Kernels::Fused => engine.plan.fused_passes(),
         };
-        engine.prologue = engine.plan.prologue_dispatches();
+        engine.prologue = engine.plan.prologue_listed();
         if engine.plan.adaptive || scene.interaction.is_some() {
             // rk45's stages run per pass on the CPU (its stage buffer is not in the fused
             // CPU kernels); the GPU fuses them. So does `[interaction]`, whose two passes
@@ -213,16 +213,6 @@ impl<T: Real> CpuEngine<T> {
             Pass::BuildGrid => {
                 self.grid = interaction::build_grid(&self.interaction, &self.particles);
             }
-            // The GPU's kernels of the grid build; the CPU builds it whole.
-            Pass::GridClear
-            | Pass::GridCount
-            | Pass::GridScan
-            | Pass::GridScatter
-            | Pass::GridSort => {
-                return Err(Error::Gpu(format!(
-                    "{pass} is a GPU kernel of build_grid; run build_grid"
-                )))
-            }
             Pass::SphDensity => {
                 let pass = if self.parallel_interaction {
                     interaction::sph_density_parallel
@@ -313,17 +303,6 @@ impl<T: Real> CpuEngine<T> {
                         tolerance: self.plan.solver.cg_tolerance,
                     });
                 }
-            }
-            Pass::ImplicitRhs
-            | Pass::CgStart
-            | Pass::CgApply
-            | Pass::CgAlpha
-            | Pass::CgUpdate
-            | Pass::CgBeta
-            | Pass::CgDirection
-            | Pass::CgFinish
-            | Pass::CgSolveSmall => {
-                unreachable!("the CPU runs the solve as one pass (SolveImplicit)")
             }
             Pass::Fused(k) => self.run_fused(k),
         }

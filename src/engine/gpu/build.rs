@@ -1,6 +1,6 @@
 //! Building a GPU engine for a plan, in named steps: the buffers the plan uses, with the
 //! scene's data uploaded ([`create_buffers`]); one pipeline per distinct kernel, each with an
-//! explicit bind group layout from [`Pass::buffers`] and its bind groups for either particle
+//! explicit bind group layout from [`Kernel::buffers`] and its bind groups for either particle
 //! buffer holding the current state ([`build_pipelines`]); and a dispatch sequence as indices
 //! into those pipelines ([`index_dispatches`]). Nothing here runs per step.
 
@@ -8,9 +8,9 @@ use std::collections::HashMap;
 
 use wgpu::util::DeviceExt;
 
-use super::{kernels, Pipeline, STEPS_PER_SUBMIT};
+use super::{kernels, Kernel, Pipeline, STEPS_PER_SUBMIT};
 use crate::layout::{Control, SolveState, State, Status, StepIndex};
-use crate::plan::{Access, Buffer, Counts, Pass, Plan};
+use crate::plan::{Access, Buffer, Counts, Plan};
 use crate::scene::Scene;
 
 /// The plan's buffers, keyed by role, and the two particle buffers (the second only when
@@ -29,7 +29,7 @@ pub(super) fn create_buffers(
     let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
     let mut buffers = HashMap::new();
     let mut particles = [None, None];
-    for b in plan.buffers() {
+    for b in super::kernel::buffers(plan) {
         let label = format!("motes.{}", b.name());
         // An empty table (no springs in an implicit scene) still needs a binding of one
         // element: wgpu allows no zero-sized bindings.
@@ -108,35 +108,35 @@ pub(super) fn build_pipelines(
 ) -> Vec<Pipeline> {
     let mut modules: HashMap<String, wgpu::ShaderModule> = HashMap::new();
     let mut pipelines = Vec::new();
-    for pass in plan.distinct_passes() {
-        let source = kernels::module(pass);
+    for kernel in super::kernel::distinct(plan) {
+        let source = kernels::module(kernel);
         let module = modules.entry(source.clone()).or_insert_with(|| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(&pass.label()),
+                label: Some(&kernel.label()),
                 source: wgpu::ShaderSource::Wgsl(source.into()),
             })
         });
-        let bound = pass.buffers();
+        let bound = kernel.buffers();
         let layout_entries: Vec<wgpu::BindGroupLayoutEntry> = bound
             .iter()
             .map(|b| wgpu::BindGroupLayoutEntry {
                 binding: b.binding(),
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
-                    ty: match pass.access(*b) {
+                    ty: match kernel.access(*b) {
                         Access::Uniform | Access::DynamicUniform => {
                             wgpu::BufferBindingType::Uniform
                         }
                         Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
                         Access::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
                     },
-                    has_dynamic_offset: pass.access(*b) == Access::DynamicUniform,
+                    has_dynamic_offset: kernel.access(*b) == Access::DynamicUniform,
                     min_binding_size: None,
                 },
                 count: None,
             })
             .collect();
-        let label = pass.label();
+        let label = kernel.label();
         let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some(&label),
             entries: &layout_entries,
@@ -146,7 +146,7 @@ pub(super) fn build_pipelines(
             bind_group_layouts: &[Some(&bind_group_layout)],
             immediate_size: 0,
         });
-        let entry = pass.entry_point();
+        let entry = kernel.entry_point();
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(&label),
             layout: Some(&pipeline_layout),
@@ -203,7 +203,7 @@ pub(super) fn build_pipelines(
             [group_for(0), group_for(0)]
         };
         pipelines.push(Pipeline {
-            pass,
+            kernel,
             pipeline,
             bind_groups,
             swaps,
@@ -212,14 +212,14 @@ pub(super) fn build_pipelines(
     pipelines
 }
 
-/// `passes` as indices into `pipelines` (every planned kernel has one).
-pub(super) fn index_dispatches(pipelines: &[Pipeline], passes: &[Pass]) -> Vec<usize> {
-    passes
+/// `kernels` as indices into `pipelines` (every planned kernel has one).
+pub(super) fn index_dispatches(pipelines: &[Pipeline], kernels: &[Kernel]) -> Vec<usize> {
+    kernels
         .iter()
         .map(|p| {
             pipelines
                 .iter()
-                .position(|q| q.pass == *p)
+                .position(|q| q.kernel == *p)
                 .expect("every planned pass has a pipeline")
         })
         .collect()

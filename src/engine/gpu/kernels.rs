@@ -10,6 +10,7 @@
 
 use std::collections::BTreeMap;
 
+use super::Kernel;
 use crate::plan::{Access, Buffer, Fused, Pass, Stage, Terms};
 use crate::scene::Integrator;
 
@@ -172,9 +173,24 @@ pub fn file(stem: &str) -> &'static ShaderFile {
 }
 
 /// The files a kernel's passes use, in a fixed order.
-fn files_of(pass: Pass) -> Vec<&'static str> {
-    let mut out: Vec<&'static str> = match pass {
-        Pass::Fused(f) => f.passes().into_iter().flat_map(files_of).collect(),
+fn files_of(kernel: Kernel) -> Vec<&'static str> {
+    let mut out: Vec<&'static str> = match kernel {
+        Kernel::Pass(pass) => files_of_pass(pass),
+        k if k.is_grid() => vec!["grid_cells", "build_grid"],
+        _ => vec!["implicit_euler"],
+    };
+    let mut seen = Vec::new();
+    out.retain(|f| {
+        let new = !seen.contains(f);
+        seen.push(*f);
+        new
+    });
+    out
+}
+
+fn files_of_pass(pass: Pass) -> Vec<&'static str> {
+    match pass {
+        Pass::Fused(f) => f.passes().into_iter().flat_map(files_of_pass).collect(),
         Pass::Integrate(s) if s.integrator == Integrator::Rk45 => vec!["integrate", "rk45"],
         Pass::Integrate(_) => vec!["integrate"],
         Pass::Rk45Finish { resolve: true } => vec![
@@ -190,18 +206,9 @@ fn files_of(pass: Pass) -> Vec<&'static str> {
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::AccumulateInteraction => vec!["grid_cells", "accumulate_interaction"],
         Pass::SphDensity => vec!["grid_cells", "sph_density"],
-        p if p.shader() == "build_grid" => vec!["grid_cells", "build_grid"],
-        Pass::SolveImplicit => vec![],
-        p if p.shader() == "implicit_euler" => vec!["implicit_euler"],
+        Pass::BuildGrid | Pass::SolveImplicit => vec![],
         p => vec![p.shader()],
-    };
-    let mut seen = Vec::new();
-    out.retain(|f| {
-        let new = !seen.contains(f);
-        seen.push(*f);
-        new
-    });
-    out
+    }
 }
 
 /// The WGSL type of a buffer's binding and its variable name.
@@ -244,8 +251,8 @@ fn declaration(b: Buffer, access: Access) -> String {
 }
 
 /// The composed module of a kernel.
-pub fn module(pass: Pass) -> String {
-    let files = files_of(pass);
+pub fn module(kernel: Kernel) -> String {
+    let files = files_of(kernel);
     // The bindings: those the pass binds, with its access, and those its files' functions
     // name (declared with the access they need; an entry point that never calls them leaves
     // them out of its interface).
@@ -255,10 +262,10 @@ pub fn module(pass: Pass) -> String {
             declared.insert(*b, *access);
         }
     }
-    for b in pass.buffers() {
-        declared.insert(b, pass.access(b));
+    for b in kernel.buffers() {
+        declared.insert(b, kernel.access(b));
     }
-    declared.insert(Buffer::Params, Pass::access(pass, Buffer::Params));
+    declared.insert(Buffer::Params, kernel.access(Buffer::Params));
     let mut out = String::with_capacity(16 * 1024);
     out.push_str(COMMON);
     out.push_str("\n// ---- bindings of this kernel (generated from the plan) ----\n");
@@ -286,7 +293,7 @@ pub fn module(pass: Pass) -> String {
             out.push_str(&rk45_functions());
         }
     }
-    if let Some(entry) = entry_point(pass) {
+    if let Some(entry) = entry_point(kernel) {
         out.push_str("\n// ---- the kernel (generated) ----\n");
         out.push_str(&entry);
     }
@@ -354,7 +361,10 @@ fn stage_call(stage: Stage) -> String {
 }
 
 /// The generated entry point of a kernel, or `None` for one written in its file.
-fn entry_point(pass: Pass) -> Option<String> {
+fn entry_point(of: Kernel) -> Option<String> {
+    let Kernel::Pass(pass) = of else {
+        return None;
+    };
     let name = pass.entry_point();
     let kernel = if walks_grid(pass) {
         kernel_in_grid_order

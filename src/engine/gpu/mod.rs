@@ -1,11 +1,12 @@
 //! The GPU engine: the scene's plan as WGSL compute kernels over storage buffers.
 //!
 //! State is uploaded once and stays on the GPU; a step records the plan's dispatches in order
-//! ([`Plan::dispatches`]: one fused kernel per stage by default, or one kernel per pass),
+//! ([`kernel::dispatches`]: one fused kernel per stage by default, or one kernel per pass;
+//! the grid build and the implicit solve as several [`Kernel`]s each),
 //! many steps go into one submission, and data comes back only when asked for
 //! ([`Engine::particles`], a parity comparison). Pipelines are built once, only for the
 //! kernels in the plan, each from its generated module ([`kernels`]) with an explicit bind
-//! group layout derived from [`Pass::buffers`].
+//! group layout derived from [`Kernel::buffers`].
 //!
 //! A fused stage kernel whose terms read other particles (springs) reads the stage's input
 //! from one particle buffer and writes the other; the two swap roles kernel by kernel, and the
@@ -13,8 +14,13 @@
 
 mod build;
 mod context;
+pub mod kernel;
 pub mod kernels;
+pub mod listing;
 pub mod pacing;
+
+pub use kernel::{solve_traffic, Kernel};
+pub use listing::Listing;
 
 pub use crate::engine::Profile;
 pub use context::*;
@@ -33,7 +39,7 @@ use crate::scene::Scene;
 pub use crate::plan::STEPS_PER_SUBMIT;
 
 struct Pipeline {
-    pass: Pass,
+    kernel: Kernel,
     pipeline: wgpu::ComputePipeline,
     /// The bind groups for the current state in particle buffer 0 and in buffer 1 (the same
     /// group twice for a kernel that binds neither role's swap).
@@ -57,9 +63,9 @@ pub struct GpuEngine {
     /// The two particle buffers (the second only when some kernel swaps them).
     particles: [Option<wgpu::Buffer>; 2],
     pipelines: Vec<Pipeline>,
-    /// `plan.dispatches()` as indices into `pipelines`.
+    /// `kernel::dispatches(&plan)` as indices into `pipelines`.
     sequence: Vec<usize>,
-    /// `plan.prologue_dispatches()` likewise.
+    /// `kernel::prologue_dispatches(&plan)` likewise.
     prologue: Vec<usize>,
     /// The prologue has run on the current state (verlet's stored force is its force).
     primed: bool,
@@ -97,8 +103,8 @@ impl GpuEngine {
 
         let (buffers, particles) = build::create_buffers(device, scene, &plan, step_stride);
         let pipelines = build::build_pipelines(device, &plan, &buffers, &particles);
-        let sequence = build::index_dispatches(&pipelines, &plan.dispatches());
-        let prologue = build::index_dispatches(&pipelines, &plan.prologue_dispatches());
+        let sequence = build::index_dispatches(&pipelines, &kernel::dispatches(&plan));
+        let prologue = build::index_dispatches(&pipelines, &kernel::prologue_dispatches(&plan));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("building the plan's pipelines: {e}")));
         }
@@ -155,21 +161,15 @@ impl GpuEngine {
         current: usize,
         step_slot: u32,
     ) {
-        let (x, y) = if p.pass.single_workgroup() {
-            (1, 1)
-        } else if p.pass.over_slots() {
-            crate::plan::dispatch_groups(self.slots)
-        } else {
-            self.plan.workgroups()
-        };
+        let (x, y) = p.kernel.workgroups(self.plan.particle_count, self.slots);
         pass.set_pipeline(&p.pipeline);
         let group = &p.bind_groups[current];
-        if p.pass.buffers().contains(&Buffer::StepIndex) {
+        if p.kernel.buffers().contains(&Buffer::StepIndex) {
             pass.set_bind_group(0, group, &[(step_slot as u64 * self.step_stride) as u32]);
         } else {
             pass.set_bind_group(0, group, &[]);
         }
-        if p.pass.until_converged() {
+        if p.kernel.until_converged() {
             pass.dispatch_workgroups_indirect(&self.buffers[&Buffer::CgArgs], 0);
         } else {
             pass.dispatch_workgroups(x, y, 1);
@@ -291,14 +291,14 @@ impl GpuEngine {
                     let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
                     for (k, &i) in chunk.iter().enumerate() {
                         let dt = ticks[2 * k + 1].saturating_sub(ticks[2 * k]) as f64 * period;
-                        profile.add(self.pipelines[i].pass.entry_point(), dt);
+                        profile.add(self.pipelines[i].kernel.entry_point(), dt);
                     }
                 } else {
                     let start = std::time::Instant::now();
                     self.ctx.queue.submit([encoder.finish()]);
                     self.ctx.wait()?;
                     profile.add(
-                        self.pipelines[chunk[0]].pass.entry_point(),
+                        self.pipelines[chunk[0]].kernel.entry_point(),
                         start.elapsed().as_secs_f64(),
                     );
                 }
@@ -685,13 +685,11 @@ impl GpuEngine {
     /// Runs one pass alone on the current buffers (for per-pass parity tests); the pass must
     /// be in the plan. `SolveImplicit` runs its kernels.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
-        let kernels = match pass {
-            Pass::SolveImplicit => {
-                Pass::solve_kernels(self.plan.solver.cg_max_iterations, self.plan.particle_count)
-            }
-            Pass::BuildGrid => Pass::grid_kernels().to_vec(),
-            other => vec![other],
-        };
+        let kernels = Kernel::of(
+            pass,
+            self.plan.solver.cg_max_iterations,
+            self.plan.particle_count,
+        );
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let mut current = self.current;
         {
@@ -700,7 +698,7 @@ impl GpuEngine {
                 let p = self
                     .pipelines
                     .iter()
-                    .find(|p| p.pass == kernel)
+                    .find(|p| p.kernel == kernel)
                     .ok_or_else(|| {
                         Error::Gpu(format!("pass {kernel} is not in this scene's plan"))
                     })?;

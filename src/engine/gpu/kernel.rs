@@ -1,0 +1,304 @@
+//! The GPU's kernels: what the GPU engine expands a plan into. A plan pass runs as one
+//! kernel (`Kernel::Pass`, per pass or a fused stage), except the two whose work the GPU
+//! splits: the neighbour grid's build (`BuildGrid`: five kernels) and `implicit_euler`'s solve
+//! (`SolveImplicit`: the right-hand side, CG's kernels, the bookkeeping). The CPU runs each of
+//! those two as one pass, so these kernels are the GPU's alone.
+
+use crate::plan::{
+    dispatch_groups, traffic, Access, Buffer, Pass, Plan, Traffic, SMALL_SOLVE_PARTICLES,
+};
+
+/// One GPU kernel: a compute entry point with its bindings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// A plan pass as one kernel.
+    Pass(Pass),
+    /// `BuildGrid` (`shaders/grid/build_grid.wgsl`): cursors to zero, cells and counts, the
+    /// prefix sum, the scatter, each slot sorted by id.
+    GridClear,
+    GridCount,
+    GridScan,
+    GridScatter,
+    GridSort,
+    /// r = b = h (f0 + h df/dx v0), the preconditioner 1 / diag(A), and each workgroup's
+    /// partial sums of b.b and r.z.
+    ImplicitRhs,
+    /// |b|^2 and r.z from the partial sums; the iteration count and flags reset.
+    CgStart,
+    /// q = A p, and each workgroup's partial sum of p.q.
+    CgApply,
+    /// alpha = (r.z) / (p.q), the partial sums reduced in a fixed order.
+    CgAlpha,
+    /// dv += alpha p, r -= alpha q, z = r / diag(A), and partial sums of r.r and r.z.
+    CgUpdate,
+    /// beta = (r.z)' / (r.z), the convergence test |r| <= tol |b|, the iteration count.
+    CgBeta,
+    /// p = z + beta p (p = z and dv = 0 before the first iteration).
+    CgDirection,
+    /// The step's iteration count into the run's totals; a solve that did not converge stops
+    /// the run with its step and residual.
+    CgFinish,
+    /// The whole of CG (cg_start, then every iteration) in one workgroup, for scenes of up to
+    /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
+    /// kernels it replaces, without a dispatch per iteration.
+    CgSolveSmall,
+}
+
+impl Kernel {
+    /// The kernels a plan pass runs as: the grid's five, the solve's for a scene of
+    /// `particles` with at most `max_iterations` CG iterations, or the pass itself.
+    pub fn of(pass: Pass, max_iterations: u32, particles: u32) -> Vec<Kernel> {
+        match pass {
+            Pass::BuildGrid => Kernel::GRID.to_vec(),
+            Pass::SolveImplicit => Kernel::solve(max_iterations, particles),
+            other => vec![Kernel::Pass(other)],
+        }
+    }
+
+    /// The kernels `BuildGrid` runs.
+    pub const GRID: [Kernel; 5] = [
+        Kernel::GridClear,
+        Kernel::GridCount,
+        Kernel::GridScan,
+        Kernel::GridScatter,
+        Kernel::GridSort,
+    ];
+
+    /// The kernels of one CG iteration over many particles.
+    pub const CG_ITERATION: [Kernel; 5] = [
+        Kernel::CgApply,
+        Kernel::CgAlpha,
+        Kernel::CgUpdate,
+        Kernel::CgBeta,
+        Kernel::CgDirection,
+    ];
+
+    /// The kernels `SolveImplicit` runs: the right-hand side (and the first direction),
+    /// then CG whole in one workgroup for a small scene; else CG's start, up to
+    /// `max_iterations` rounds of CG kernels (dispatched with no workgroups once converged,
+    /// [`Kernel::until_converged`]); then the bookkeeping.
+    pub fn solve(max_iterations: u32, particles: u32) -> Vec<Kernel> {
+        if particles <= SMALL_SOLVE_PARTICLES {
+            return vec![Kernel::ImplicitRhs, Kernel::CgSolveSmall, Kernel::CgFinish];
+        }
+        let mut out = vec![Kernel::ImplicitRhs, Kernel::CgStart];
+        for _ in 0..max_iterations {
+            out.extend(Kernel::CG_ITERATION);
+        }
+        out.push(Kernel::CgFinish);
+        out
+    }
+
+    /// The entry point's name, and the shader file stem of the pass's functions.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Pass(p) => p.name(),
+            Kernel::GridClear => "grid_clear",
+            Kernel::GridCount => "grid_count",
+            Kernel::GridScan => "grid_scan",
+            Kernel::GridScatter => "grid_scatter",
+            Kernel::GridSort => "grid_sort",
+            Kernel::ImplicitRhs => "implicit_rhs",
+            Kernel::CgStart => "cg_start",
+            Kernel::CgApply => "cg_apply",
+            Kernel::CgAlpha => "cg_alpha",
+            Kernel::CgUpdate => "cg_update",
+            Kernel::CgBeta => "cg_beta",
+            Kernel::CgDirection => "cg_direction",
+            Kernel::CgFinish => "cg_finish",
+            Kernel::CgSolveSmall => "cg_solve_small",
+        }
+    }
+
+    /// The shader file stem the entry point lives in: the grid's kernels in
+    /// `grid/build_grid.wgsl`, the solve's in `solve/implicit_euler.wgsl`.
+    pub fn shader(self) -> &'static str {
+        match self {
+            Kernel::Pass(p) => p.shader(),
+            k if k.is_grid() => "build_grid",
+            _ => "implicit_euler",
+        }
+    }
+
+    pub fn is_grid(self) -> bool {
+        Kernel::GRID.contains(&self)
+    }
+
+    /// The WGSL entry point.
+    pub fn entry_point(self) -> String {
+        match self {
+            Kernel::Pass(p) => p.entry_point(),
+            other => other.name().to_string(),
+        }
+    }
+
+    /// Pipeline label, `motes.<entry point>`.
+    pub fn label(self) -> String {
+        format!("motes.{}", self.entry_point())
+    }
+
+    /// The buffers the kernel binds, in binding order.
+    pub fn buffers(self) -> Vec<Buffer> {
+        use Buffer::*;
+        let fixed: &[Buffer] = match self {
+            Kernel::Pass(p) => return p.buffers(),
+            Kernel::GridClear => &[Interaction, GridCursor],
+            Kernel::GridCount => &[Params, Particles, Interaction, GridCells, GridCursor],
+            Kernel::GridScan => &[Params, Interaction, GridStarts, GridCursor],
+            Kernel::GridScatter => &[
+                Params,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+                GridCursor,
+            ],
+            Kernel::GridSort => &[Interaction, GridStarts, GridIds],
+            Kernel::ImplicitRhs => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+            ],
+            Kernel::CgStart | Kernel::CgAlpha | Kernel::CgBeta => {
+                &[Params, Partials, Solve, CgArgs]
+            }
+            Kernel::CgApply | Kernel::CgSolveSmall => &[
+                Params,
+                Particles,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+                Solve,
+            ],
+            Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
+            Kernel::CgDirection => &[Params, Cg, Solve],
+            Kernel::CgFinish => &[Status, StepIndex, Solve],
+        };
+        fixed.to_vec()
+    }
+
+    /// How the kernel binds `buffer` (one of `self.buffers()`): as its pass does, the solve's
+    /// right-hand side reading the forces.
+    pub fn access(self, buffer: Buffer) -> Access {
+        match (self, buffer) {
+            (Kernel::Pass(p), b) => p.access(b),
+            (Kernel::ImplicitRhs, Buffer::Forces) => Access::Read,
+            (k, b) if k.is_grid() => Pass::BuildGrid.access(b),
+            (_, b) => Pass::SolveImplicit.access(b),
+        }
+    }
+
+    /// A reduction or a scan run by one workgroup.
+    pub fn single_workgroup(self) -> bool {
+        matches!(
+            self,
+            Kernel::CgStart
+                | Kernel::CgAlpha
+                | Kernel::CgBeta
+                | Kernel::CgFinish
+                | Kernel::CgSolveSmall
+                | Kernel::Pass(Pass::Rk45Control)
+                | Kernel::GridScan
+        )
+    }
+
+    /// A dispatch over the grid's hash slots rather than over the particles.
+    pub fn over_slots(self) -> bool {
+        matches!(self, Kernel::GridClear | Kernel::GridSort)
+    }
+
+    /// A kernel of the CG loop over the particles: dispatched indirectly from
+    /// [`Buffer::CgArgs`], which hold no workgroups once the solve has converged (the
+    /// one-workgroup kernels of the loop, which write those arguments, return at once).
+    pub fn until_converged(self) -> bool {
+        matches!(
+            self,
+            Kernel::CgApply | Kernel::CgUpdate | Kernel::CgDirection
+        )
+    }
+
+    /// This kernel's memory traffic by the plan's simple count ([`Traffic`]).
+    pub fn traffic(self) -> Traffic {
+        match self {
+            Kernel::Pass(p) => p.traffic(),
+            k => traffic::count(k.buffers().into_iter().map(|b| (b, k.access(b))), false),
+        }
+    }
+
+    /// Workgroups (x, y) of one dispatch for a plan of `particles` over `slots` hash slots.
+    pub fn workgroups(self, particles: u32, slots: u32) -> (u32, u32) {
+        if self.single_workgroup() {
+            (1, 1)
+        } else if self.over_slots() {
+            dispatch_groups(slots)
+        } else {
+            dispatch_groups(particles)
+        }
+    }
+}
+
+impl std::fmt::Display for Kernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.entry_point())
+    }
+}
+
+/// `passes` as the GPU runs them.
+fn expand(plan: &Plan, passes: Vec<Pass>) -> Vec<Kernel> {
+    passes
+        .into_iter()
+        .flat_map(|p| Kernel::of(p, plan.solver.cg_max_iterations, plan.particle_count))
+        .collect()
+}
+
+/// The GPU's dispatches of one step: the plan's passes, one by one or grouped into fused
+/// kernels ([`Plan::listed`]), with the grid build and the solve expanded into theirs.
+pub fn dispatches(plan: &Plan) -> Vec<Kernel> {
+    expand(plan, plan.listed())
+}
+
+/// The GPU's dispatches of the plan's prologue, grouped as the step's are.
+pub fn prologue_dispatches(plan: &Plan) -> Vec<Kernel> {
+    expand(plan, plan.prologue_listed())
+}
+
+/// The distinct kernels (one pipeline each), in first-use order: the prologue's, then the
+/// step's.
+pub fn distinct(plan: &Plan) -> Vec<Kernel> {
+    let mut out: Vec<Kernel> = Vec::new();
+    for k in prologue_dispatches(plan)
+        .into_iter()
+        .chain(dispatches(plan))
+    {
+        if !out.contains(&k) {
+            out.push(k);
+        }
+    }
+    out
+}
+
+/// Every buffer the plan's kernels bind, in binding order: what the GPU engine allocates.
+/// The plan's own list ([`Plan::buffers`]) less what a kernel variant leaves out (the small
+/// solve's one workgroup has no indirect dispatch arguments).
+pub fn buffers(plan: &Plan) -> Vec<Buffer> {
+    let mut out: Vec<Buffer> = distinct(plan).iter().flat_map(|k| k.buffers()).collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// One CG iteration's traffic (`implicit_euler` with more than [`SMALL_SOLVE_PARTICLES`]
+/// particles runs it as these kernels; a smaller scene runs the same arithmetic in one).
+pub fn solve_traffic(plan: &Plan) -> Option<Traffic> {
+    plan.passes.contains(&Pass::SolveImplicit).then(|| {
+        Kernel::CG_ITERATION
+            .iter()
+            .map(|k| k.traffic())
+            .fold(Traffic::default(), std::ops::Add::add)
+    })
+}

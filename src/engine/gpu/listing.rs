@@ -1,0 +1,152 @@
+//! `motes plan`: the plan as the GPU runs it, as text (each kernel, its workgroups and
+//! buffers, the traffic).
+
+use std::fmt;
+
+use super::kernel::{self, Kernel};
+use crate::plan::{Kernels, Pass, Plan, WORKGROUP_SIZE};
+
+/// The plan as the GPU runs it: each pass's kernel (or kernels) with its workgroups, its
+/// bindings and its traffic, as `motes plan` prints it.
+pub struct Listing<'a>(pub &'a Plan);
+
+impl fmt::Display for Listing<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let plan = self.0;
+        let listed = plan.listed();
+        header(plan, f, &listed)?;
+        let groups = plan.workgroups();
+        for (i, p) in listed.iter().enumerate() {
+            match p {
+                Pass::Fused(k) => {
+                    kernel_line(f, groups, format!("{}.", i + 1), Kernel::Pass(*p))?;
+                    let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                    writeln!(
+                        f,
+                        "         does {}{}",
+                        does.join(", "),
+                        if k.ping_pong() {
+                            " (reads particles, writes particles_out: springs read the stage's input)"
+                        } else {
+                            " (in place)"
+                        }
+                    )?;
+                }
+                Pass::SolveImplicit => solve_lines(plan, f, i + 1)?,
+                _ => kernel_line(f, groups, format!("{}.", i + 1), Kernel::Pass(*p))?,
+            }
+        }
+        if !plan.prologue.is_empty() {
+            writeln!(
+                f,
+                "  once before the first step (and whenever the state is replaced), the force the first step starts from:"
+            )?;
+            for p in kernel::prologue_dispatches(plan) {
+                kernel_line(f, groups, "-".into(), p)?;
+                if let Kernel::Pass(Pass::Fused(k)) = p {
+                    let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
+                    writeln!(f, "         does {}", does.join(", "))?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The first line (passes, particles, workgroups, kernels) and the sub-steps.
+fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Result {
+    let (x, y) = plan.workgroups();
+    writeln!(
+        f,
+        "plan: {} passes per {} over {} particles, workgroups {}x{} of {} threads, {}",
+        plan.passes.len(),
+        if plan.adaptive {
+            "attempt (rk45 repeats attempts until each output interval dt is covered)"
+        } else {
+            "step"
+        },
+        plan.particle_count,
+        x,
+        y,
+        WORKGROUP_SIZE,
+        match plan.kernels {
+            Kernels::PerPass => "one kernel per pass (--kernels per_pass)".to_string(),
+            Kernels::Fused => {
+                let n = listed
+                    .iter()
+                    .filter(|p| !matches!(p, Pass::SolveImplicit))
+                    .count();
+                format!(
+                    "run as {n} kernel{} (--kernels fused)",
+                    if n == 1 { "" } else { "s" }
+                )
+            }
+        }
+    )?;
+    if plan.substeps > 1 {
+        writeln!(
+            f,
+            "  each step is {} sub-steps of dt / {}",
+            plan.substeps, plan.substeps
+        )?;
+    }
+    Ok(())
+}
+
+/// The implicit solve, entry `number` of the list, and its kernels.
+fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize) -> fmt::Result {
+    let groups = plan.workgroups();
+    writeln!(
+        f,
+        "  {:>3}. solve_implicit: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
+        number, plan.solver.cg_max_iterations, plan.solver.cg_tolerance
+    )?;
+    let kernels = Kernel::solve(plan.solver.cg_max_iterations, plan.particle_count);
+    if kernels.contains(&Kernel::CgSolveSmall) {
+        for k in kernels {
+            kernel_line(f, groups, "-".into(), k)?;
+        }
+        return Ok(());
+    }
+    for k in [Kernel::ImplicitRhs, Kernel::CgStart, Kernel::CgDirection] {
+        kernel_line(f, groups, "-".into(), k)?;
+    }
+    writeln!(f, "       then each iteration:")?;
+    for k in Kernel::CG_ITERATION {
+        kernel_line(f, groups, "*".into(), k)?;
+    }
+    kernel_line(f, groups, "-".into(), Kernel::CgFinish)
+}
+
+/// One kernel: its mark `i`, entry point, workgroups, bindings and traffic.
+fn kernel_line(
+    f: &mut fmt::Formatter<'_>,
+    (x, y): (u32, u32),
+    i: String,
+    p: Kernel,
+) -> fmt::Result {
+    let names: Vec<&str> = p.buffers().iter().map(|b| b.name()).collect();
+    let (gx, gy) = if p.single_workgroup() { (1, 1) } else { (x, y) };
+    let t = p.traffic();
+    let traffic = {
+        format!(
+            "  moves {} B/particle{}",
+            t.particle_read + t.particle_written,
+            if t.spring_read > 0 {
+                format!(" + {} B/spring", t.spring_read)
+            } else {
+                String::new()
+            }
+        )
+    };
+    writeln!(
+        f,
+        "  {:>4} {:<32} workgroups {}x{}  binds {}{}",
+        i,
+        p.entry_point(),
+        gx,
+        gy,
+        names.join(", "),
+        traffic
+    )
+}
