@@ -34,15 +34,16 @@ impl Terms {
     pub const SPRINGS: Terms = Terms(8);
     pub const CONTACT: Terms = Terms(16);
     pub const INTERACTION: Terms = Terms(32);
-    /// Every term, in the order a stage evaluates them.
-    pub const ORDER: [(Terms, Pass); 6] = [
-        (Terms::GRAVITY, Pass::AccumulateGravity),
-        (Terms::ATTRACTORS, Pass::AccumulateAttractors),
-        (Terms::DRAG, Pass::AccumulateDrag),
-        (Terms::SPRINGS, Pass::AccumulateSprings),
-        (Terms::INTERACTION, Pass::AccumulateInteraction),
-        (Terms::CONTACT, Pass::ApplyPlaneContact),
-    ];
+    /// Every term, in the order a stage evaluates them ([`TERMS`]'s order).
+    pub const ORDER: [(Terms, Pass); 6] = {
+        let mut out = [(Terms(0), Pass::ClearForces); 6];
+        let mut k = 0;
+        while k < TERMS.len() {
+            out[k] = (TERMS[k].set, TERMS[k].pass);
+            k += 1;
+        }
+        out
+    };
     /// The terms that read other particles' state of the same stage.
     pub const READS_OTHERS: Terms = Terms(8 | 32);
     pub fn contains(self, t: Terms) -> bool {
@@ -72,6 +73,89 @@ impl Terms {
             .filter(|(t, _)| self.contains(*t))
             .map(|(_, p)| *p)
             .collect()
+    }
+}
+
+/// A force term's facts, one row each, in the order every path sums them: its bit in
+/// [`Terms`], its pass (whose name is its WGSL function's file stem and its CPU function), the
+/// shader files its function needs, the call a generated kernel makes on particle `p` (index
+/// `i`) with the force so far `f`, and the buffers it binds beyond `params`, `particles` and
+/// `forces`. The plan's passes and buffers, and the GPU's generated kernels (their files,
+/// bindings and calls), are read from here.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    pub set: Terms,
+    pub pass: Pass,
+    pub files: &'static [&'static str],
+    pub call: &'static str,
+    pub reads: &'static [Buffer],
+}
+
+/// The force terms ([`Term`]): gravity, attractors, drag, springs, interaction, then the
+/// plane contact, which acts on the sum of the others.
+pub const TERMS: [Term; 6] = [
+    Term {
+        set: Terms::GRAVITY,
+        pass: Pass::AccumulateGravity,
+        files: &["accumulate_gravity"],
+        call: "gravity_force(p, f)",
+        reads: &[],
+    },
+    Term {
+        set: Terms::ATTRACTORS,
+        pass: Pass::AccumulateAttractors,
+        files: &["accumulate_attractors"],
+        call: "attractor_force(p, f)",
+        reads: &[Buffer::Attractors],
+    },
+    Term {
+        set: Terms::DRAG,
+        pass: Pass::AccumulateDrag,
+        files: &["accumulate_drag"],
+        call: "drag_force(p, f)",
+        reads: &[],
+    },
+    Term {
+        set: Terms::SPRINGS,
+        pass: Pass::AccumulateSprings,
+        files: &["accumulate_springs"],
+        call: "spring_force(i, p, f)",
+        reads: &[Buffer::SpringOffsets, Buffer::SpringEntries],
+    },
+    Term {
+        set: Terms::INTERACTION,
+        pass: Pass::AccumulateInteraction,
+        files: &["grid_cells", "accumulate_interaction"],
+        call: "interaction_force(i, p, f)",
+        reads: &[
+            Buffer::Interaction,
+            Buffer::GridCells,
+            Buffer::GridStarts,
+            Buffer::GridIds,
+            Buffer::Density,
+        ],
+    },
+    Term {
+        set: Terms::CONTACT,
+        pass: Pass::ApplyPlaneContact,
+        files: &["plane_support", "apply_plane_contact"],
+        call: "contact_force(p, f)",
+        reads: &[Buffer::Planes],
+    },
+];
+
+impl Term {
+    /// The row of a force pass.
+    pub fn of(pass: Pass) -> Option<&'static Term> {
+        TERMS.iter().find(|t| t.pass == pass)
+    }
+
+    /// The buffers its pass binds, in binding order.
+    pub fn buffers(&self) -> Vec<Buffer> {
+        let mut out = vec![Buffer::Params, Buffer::Particles, Buffer::Forces];
+        out.extend_from_slice(self.reads);
+        out.sort();
+        out
     }
 }
 
@@ -153,9 +237,9 @@ impl Fused {
         use Buffer::*;
         let mut out = vec![Params, Particles];
         for p in self.passes() {
-            for b in p.fixed_buffers() {
-                if !out.contains(b) && *b != Forces {
-                    out.push(*b);
+            for b in p.buffers() {
+                if !out.contains(&b) && b != Forces {
+                    out.push(b);
                 }
             }
         }

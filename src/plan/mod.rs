@@ -14,7 +14,7 @@ pub mod traffic;
 
 pub use buffer::{Access, Buffer, Counts};
 use fusion::fuse;
-pub use fusion::{Fused, Stage, Terms};
+pub use fusion::{Fused, Stage, Term, Terms, TERMS};
 pub use pass::*;
 pub use traffic::Traffic;
 

@@ -162,27 +162,23 @@ impl Pass {
         if let Pass::Fused(f) = self {
             return f.buffers();
         }
+        if let Some(term) = super::fusion::Term::of(self) {
+            return term.buffers();
+        }
         self.fixed_buffers().to_vec()
     }
 
-    pub(super) fn fixed_buffers(self) -> &'static [Buffer] {
+    fn fixed_buffers(self) -> &'static [Buffer] {
         use Buffer::*;
         match self {
             Pass::Fused(_) => unreachable!("a fused kernel's buffers depend on its terms"),
             Pass::ClearForces => &[Params, Forces],
-            Pass::AccumulateGravity | Pass::AccumulateDrag => &[Params, Particles, Forces],
-            Pass::AccumulateAttractors => &[Params, Particles, Forces, Attractors],
-            Pass::AccumulateSprings => &[Params, Particles, Forces, SpringOffsets, SpringEntries],
-            Pass::AccumulateInteraction => &[
-                Params,
-                Particles,
-                Forces,
-                Interaction,
-                GridCells,
-                GridStarts,
-                GridIds,
-                Density,
-            ],
+            Pass::AccumulateGravity
+            | Pass::AccumulateAttractors
+            | Pass::AccumulateDrag
+            | Pass::AccumulateSprings
+            | Pass::AccumulateInteraction
+            | Pass::ApplyPlaneContact => unreachable!("a force term's buffers are its row's"),
             Pass::BuildGrid => &[
                 Params,
                 Particles,
@@ -201,7 +197,6 @@ impl Pass {
                 GridIds,
                 Density,
             ],
-            Pass::ApplyPlaneContact => &[Params, Particles, Forces, Planes],
             Pass::LoadForces | Pass::StoreForces => &[Params, Forces, Base],
             // The passes that write particles read `status` and do nothing once a step has gone
             // non-finite, so the state stays at that step (as the CPU engine's does).

@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 
 use super::Kernel;
-use crate::plan::{Access, Buffer, Fused, Pass, Stage, Terms};
+use crate::plan::{Access, Buffer, Fused, Pass, Stage, Term, Terms};
 use crate::scene::Integrator;
 
 /// `shaders/common.wgsl`: the shared structs and helpers, first in every module.
@@ -202,9 +202,8 @@ fn files_of_pass(pass: Pass) -> Vec<&'static str> {
         Pass::Rk45Finish { resolve: false } => vec!["rk45", "check_finite"],
         // The collision response returns a `StageOut` like the stages.
         Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
-        Pass::ApplyPlaneContact => vec!["plane_support", "apply_plane_contact"],
+        p if Term::of(p).is_some() => Term::of(p).unwrap().files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
-        Pass::AccumulateInteraction => vec!["grid_cells", "accumulate_interaction"],
         Pass::SphDensity => vec!["grid_cells", "sph_density"],
         Pass::BuildGrid | Pass::SolveImplicit => vec![],
         p => vec![p.shader()],
@@ -335,16 +334,11 @@ fn walks_grid(pass: Pass) -> bool {
     }
 }
 
-/// The force term call of a pass on `p` (a particle) and `f` (the force so far).
+/// The force term call of a pass on `p` (a particle) and `f` (the force so far): its row's.
 fn term_call(pass: Pass) -> &'static str {
-    match pass {
-        Pass::AccumulateGravity => "gravity_force(p, f)",
-        Pass::AccumulateAttractors => "attractor_force(p, f)",
-        Pass::AccumulateDrag => "drag_force(p, f)",
-        Pass::AccumulateSprings => "spring_force(i, p, f)",
-        Pass::AccumulateInteraction => "interaction_force(i, p, f)",
-        Pass::ApplyPlaneContact => "contact_force(p, f)",
-        other => unreachable!("{other} is not a force term"),
+    match Term::of(pass) {
+        Some(term) => term.call,
+        None => unreachable!("{pass} is not a force term"),
     }
 }
 
