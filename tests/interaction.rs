@@ -835,7 +835,21 @@ fn sph_density_is_the_published_poly6_sum() {
         let scene = sph_cluster(rest_density, stiffness, 0.0, negative);
         let state = scene.initial_particles();
         let h2 = k.h * k.h;
-        for (name, _, density) in interaction_passes(&scene) {
+        let passes = interaction_passes(&scene);
+        // `density_of` (one particle's density, which the GPU parity tolerance reads) is the
+        // pass's, bit for bit.
+        let ip = scene.interaction_params().unwrap();
+        let mut cpu = CpuEngine::new(&scene);
+        cpu.run_pass(Pass::BuildGrid).unwrap();
+        for i in 0..state.len() {
+            let one = motes::engine::cpu::interaction::density_of(&ip, cpu.grid(), &state, i);
+            assert_eq!(
+                one.map(f32::to_bits),
+                passes[0].2[i].map(f32::to_bits),
+                "particle {i}"
+            );
+        }
+        for (name, _, density) in passes {
             let (mut below, mut above) = (0, 0);
             for (i, pi) in state.iter().enumerate() {
                 // rho_i = sum_j m_j W(|x_i - x_j|), i itself at r = 0 (Mueller et al. eq. 3).
@@ -1028,6 +1042,7 @@ fn soft_sphere_forces_are_the_published_spring_dashpot() {
     let scene = b.build().unwrap();
     let state = scene.initial_particles();
     let (hf, k, c) = (h as f64, stiffness as f64, damping as f64);
+    let ip = scene.interaction_params().unwrap();
     let at_h = f64s(state[3].position) - f64s(state[1].position);
     assert_eq!(
         at_h.length_squared(),
@@ -1056,7 +1071,17 @@ fn soft_sphere_forces_are_the_published_spring_dashpot() {
                 // 10.5 u of c |v_i - v_j| (the differences, the dot product, n's 5.5 u, the
                 // product); their difference u; times n, 6.5 u of both.
                 let dv = (f64s(pi.velocity) - f64s(pj.velocity)).length();
-                tol += spring * (8.5 * U + spiky_q_rounding(hf, d)) + c * dv * 18.0 * U;
+                let pair_tol = spring * (8.5 * U + spiky_q_rounding(hf, d)) + c * dv * 18.0 * U;
+                // `pair_force` (one pair's force, which the momentum test's bound reads) too.
+                let one = motes::engine::cpu::interaction::pair_force(&ip, &state, &[], i, j);
+                let one = [one.x, one.y, one.z, 0.0];
+                assert_close(
+                    &format!("pair {i} {j}"),
+                    one,
+                    (spring - dashpot) * n,
+                    pair_tol,
+                );
+                tol += pair_tol;
                 scale += spring + c * dv;
                 pairs += 1;
                 contacts += 1;
