@@ -60,6 +60,9 @@ enum Command {
         /// How the passes of a step are grouped into kernels, on either engine.
         #[arg(long, value_enum, default_value_t = KernelsChoice::Fused)]
         kernels: KernelsChoice,
+        /// Print the generated WGSL module of every kernel instead (what the GPU compiles)
+        #[arg(long)]
+        wgsl: bool,
     },
     /// Compare the GPU engine with the CPU reference in lockstep; non-zero exit on disagreement.
     Parity {
@@ -223,7 +226,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             kernels,
         ),
         Command::Check { scene, blow_up } => cli::check::check(&scene, blow_up),
-        Command::Plan { scene, kernels } => cli::plan::plan(&scene, kernels),
+        Command::Plan {
+            scene,
+            kernels,
+            wgsl,
+        } => cli::plan::plan(&scene, kernels, wgsl),
         Command::Parity {
             scene,
             steps,

@@ -576,3 +576,56 @@ fn example_scenes_run_and_stay_finite() {
         }
     }
 }
+
+/// `motes plan --wgsl` prints what the GPU compiles: one module per distinct kernel of the
+/// plan, in first-use order, each exactly the generator's text, each valid WGSL with its
+/// kernel's entry point (per pass and fused, on a scene with springs and planes and on an
+/// implicit one, whose solve is several kernels).
+#[test]
+fn plan_wgsl_prints_every_kernel_module() {
+    use motes::engine::gpu::{kernel, kernels};
+    use motes::plan::Kernels;
+    let root = env!("CARGO_MANIFEST_DIR");
+    let cloth = format!("{root}/examples/scenes/cloth.toml");
+    let dir = TempDir::new();
+    let implicit = std::fs::read_to_string(&cloth)
+        .unwrap()
+        .replace("integrator = \"rk4\"", "integrator = \"implicit_euler\"");
+    assert!(implicit.contains("implicit_euler"));
+    let implicit = dir.write("implicit.toml", &implicit);
+    for path in [PathBuf::from(&cloth), implicit] {
+        let scene = motes::scene::file::load(&path).unwrap();
+        for (flag, kernels) in [("fused", Kernels::Fused), ("per_pass", Kernels::PerPass)] {
+            let out = motes(&["plan", path.to_str().unwrap(), "--wgsl", "--kernels", flag]);
+            assert!(out.status.success(), "{}", stderr(&out));
+            let text = stdout(&out);
+            let plan = motes::Plan::for_scene(&scene).with_kernels(kernels);
+            let expected = kernel::distinct(&plan);
+            let chunks: Vec<&str> = text.split("// ==== kernel ").skip(1).collect();
+            assert_eq!(
+                chunks.len(),
+                expected.len(),
+                "{flag}: one module per kernel"
+            );
+            for (chunk, k) in chunks.iter().zip(&expected) {
+                let (head, module) = chunk.split_once(" ====\n").unwrap();
+                assert!(head.starts_with(&k.label()), "{flag}: {head} is not {k}");
+                assert_eq!(
+                    module.trim_end(),
+                    kernels::module(*k).trim_end(),
+                    "{flag} {k}"
+                );
+                let parsed = naga::front::wgsl::parse_str(module)
+                    .unwrap_or_else(|e| panic!("{flag} {k}: {}", e.emit_to_string(module)));
+                assert!(
+                    parsed
+                        .entry_points
+                        .iter()
+                        .any(|e| e.name == k.entry_point()),
+                    "{flag}: module of {k} has no entry point {}",
+                    k.entry_point()
+                );
+            }
+        }
+    }
+}

@@ -1,4 +1,5 @@
-//! `motes plan`: the passes of one step, their workgroups and the buffers they bind.
+//! `motes plan`: the passes of one step, their workgroups and the buffers they bind; with
+//! `--wgsl`, the generated module of each kernel.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -10,10 +11,23 @@ use motes::Plan;
 
 use super::{emit, load, KernelsChoice};
 
-pub fn plan(path: &Path, kernels: KernelsChoice) -> Result<()> {
+pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
     let mut o = String::new();
     let scene = load(path)?;
     let plan = Plan::for_scene(&scene).with_kernels(kernels.kernels());
+    if wgsl {
+        // Each distinct kernel's module, in first-use order, as the GPU engine compiles it.
+        for kernel in motes::engine::gpu::kernel::distinct(&plan) {
+            writeln!(
+                o,
+                "// ==== kernel {} (entry point `{}`) ====",
+                kernel.label(),
+                kernel.entry_point()
+            )?;
+            writeln!(o, "{}", motes::engine::gpu::kernels::module(kernel))?;
+        }
+        return emit(o);
+    }
     write!(o, "{}", motes::engine::gpu::Listing(&plan))?;
     writeln!(o, "buffers:")?;
     let counts = Counts::of(&scene);
