@@ -195,21 +195,21 @@ impl<T: Real> CpuEngine<T> {
         }
         match pass {
             Pass::ClearForces => clear_forces(&mut self.forces),
-            Pass::AccumulateGravity => {
-                accumulate_gravity(&self.params, &self.particles, &mut self.forces)
+            Pass::AccumulateGravity
+            | Pass::AccumulateAttractors
+            | Pass::AccumulateDrag
+            | Pass::AccumulateSprings
+            | Pass::ApplyPlaneContact => {
+                let term = crate::plan::Term::of(pass).expect("a force term's row").set;
+                let tables = Tables {
+                    params: &self.params,
+                    attractors: &self.attractors,
+                    planes: &self.planes,
+                    offsets: &self.spring_offsets,
+                    entries: &self.spring_entries,
+                };
+                accumulate_term(term, &tables, &self.particles, &mut self.forces)
             }
-            Pass::AccumulateAttractors => {
-                accumulate_attractors(&self.attractors, &self.particles, &mut self.forces)
-            }
-            Pass::AccumulateDrag => {
-                accumulate_drag(&self.params, &self.particles, &mut self.forces)
-            }
-            Pass::AccumulateSprings => accumulate_springs(
-                &self.spring_offsets,
-                &self.spring_entries,
-                &self.particles,
-                &mut self.forces,
-            ),
             Pass::BuildGrid => {
                 self.grid = interaction::build_grid(&self.interaction, &self.particles);
             }
@@ -242,12 +242,6 @@ impl<T: Real> CpuEngine<T> {
             }
             Pass::LoadForces => load_forces(&self.base, &mut self.forces),
             Pass::StoreForces => store_forces(&self.forces, &mut self.base),
-            Pass::ApplyPlaneContact => apply_plane_contact(
-                &self.params,
-                &self.planes,
-                &self.particles,
-                &mut self.forces,
-            ),
             Pass::Integrate(stage)
                 if stage.integrator == crate::scene::Integrator::ImplicitEuler =>
             {
@@ -323,7 +317,7 @@ impl<T: Real> CpuEngine<T> {
 
     /// Runs fused kernel `k`; a stage kernel returns its finite check of what it wrote.
     fn fused_kernel(&mut self, k: crate::plan::Fused) -> Option<Option<u32>> {
-        let tables = fused::Tables {
+        let tables = Tables {
             params: &self.params,
             attractors: &self.attractors,
             planes: &self.planes,

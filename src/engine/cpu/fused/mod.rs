@@ -75,29 +75,22 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
-use crate::layout::{Attractor, Params, Particle, Plane, SpringEntry, State};
+use crate::layout::{Params, Particle, SpringEntry, State};
 use crate::plan::Fused;
 use crate::plan::Terms;
 use crate::real::{Real, V3};
 use crate::scene::Integrator;
 
 use super::passes::{
-    attractor_force, contact_force, drag_force, gravity_force, integrate_particle,
-    resolve_particle, set_force, spring_force_of, springs_force, v3, Force,
+    drag_force, gravity_force, integrate_particle, resolve_particle, set_force, spring_force_of,
+    term_force, v3, Force,
 };
 use crate::layout::{band_scale, reach};
 
 /// Particles per rayon task: enough work that a task's overhead does not show.
 pub(super) const CHUNK: usize = 4096;
 
-/// What a fused kernel reads: the scene's tables and the stage's input.
-pub struct Tables<'a, T: Real> {
-    pub params: &'a Params<T>,
-    pub attractors: &'a [Attractor<T>],
-    pub planes: &'a [Plane<T>],
-    pub offsets: &'a [u32],
-    pub entries: &'a [SpringEntry<T>],
-}
+pub use super::passes::Tables;
 
 /// Which particles a free-flight kernel found at rest: one bit per particle (a word per block
 /// of 64), set where the kernel's last run left the particle exactly as it found it (position
@@ -164,33 +157,24 @@ pub(super) fn stage_force_with<T: Real>(
     stored: &mut State<T>,
     springs: Option<&[V3<T>]>,
 ) -> V3<T> {
-    let terms = k.terms;
-    let p = &input[i];
     let mut f = if k.load {
         v3(stored.position)
     } else {
         V3::zero()
     };
-    if terms.contains(Terms::GRAVITY) {
-        f = gravity_force(t.params, p, f);
-    }
-    if terms.contains(Terms::ATTRACTORS) {
-        f = attractor_force(t.attractors, p, f);
-    }
-    if terms.contains(Terms::DRAG) {
-        f = drag_force(t.params, p, f);
-    }
-    if terms.contains(Terms::SPRINGS) {
-        f = match springs {
-            Some(row) => add_row(f, row),
-            None => springs_force(t.offsets, t.entries, input, i, f),
+    // The rows of plan::TERMS in order, as the per-pass reference runs them; the sum of the
+    // additive terms stored before the plane contact acts on it.
+    for row in crate::plan::TERMS {
+        if row.set == Terms::CONTACT && k.store {
+            stored.position = f.to_array();
+        }
+        if !k.terms.contains(row.set) {
+            continue;
+        }
+        f = match (row.set, springs) {
+            (Terms::SPRINGS, Some(rowed)) => add_row(f, rowed),
+            (term, _) => term_force(term, t, input, i, f),
         };
-    }
-    if k.store {
-        stored.position = f.to_array();
-    }
-    if terms.contains(Terms::CONTACT) {
-        f = contact_force(t.params, t.planes, p, f);
     }
     f
 }

@@ -5,7 +5,52 @@
 use super::collide::*;
 use super::{force, set_force, v3, Force};
 use crate::layout::{reach, Attractor, Params, Particle, Plane, SpringEntry, State};
+use crate::plan::Terms;
 use crate::real::{Real, V3};
+
+/// What the force terms read: the scene's tables (and the stage's input, passed beside them).
+pub struct Tables<'a, T: Real> {
+    pub params: &'a Params<T>,
+    pub attractors: &'a [Attractor<T>],
+    pub planes: &'a [Plane<T>],
+    pub offsets: &'a [u32],
+    pub entries: &'a [SpringEntry<T>],
+}
+
+/// One particle's force term `term` (a row of `plan::TERMS`) on particle `i` of `input`, added
+/// to `f`: the term's CPU function, which the per-pass reference ([`accumulate_term`]) and the
+/// fused kernels' `stage_force` both call. `[interaction]`'s term reads the neighbour grid and
+/// is the interaction pass's own (`engine::cpu::interaction`).
+#[inline(always)]
+pub fn term_force<T: Real>(
+    term: Terms,
+    t: &Tables<T>,
+    input: &[Particle<T>],
+    i: usize,
+    f: V3<T>,
+) -> V3<T> {
+    match term {
+        Terms::GRAVITY => gravity_force(t.params, &input[i], f),
+        Terms::ATTRACTORS => attractor_force(t.attractors, &input[i], f),
+        Terms::DRAG => drag_force(t.params, &input[i], f),
+        Terms::SPRINGS => springs_force(t.offsets, t.entries, input, i, f),
+        Terms::CONTACT => contact_force(t.params, t.planes, &input[i], f),
+        other => unreachable!("{other:?} is not a per-particle term of the tables"),
+    }
+}
+
+/// A force pass of the per-pass reference: [`term_force`] of `term` added to every particle's
+/// force.
+pub fn accumulate_term<T: Real>(
+    term: Terms,
+    t: &Tables<T>,
+    particles: &[Particle<T>],
+    forces: &mut [Force<T>],
+) {
+    for (i, f) in forces.iter_mut().enumerate() {
+        set_force(f, term_force(term, t, particles, i, force(f)));
+    }
+}
 
 /// F = 0 for every particle.
 pub fn clear_forces<T: Real>(forces: &mut [Force<T>]) {
@@ -26,36 +71,15 @@ pub fn store_forces<T: Real>(forces: &[Force<T>], base: &mut [State<T>]) {
     }
 }
 
-/// F += m g.
-pub fn accumulate_gravity<T: Real>(
-    params: &Params<T>,
-    particles: &[Particle<T>],
-    forces: &mut [Force<T>],
-) {
-    for (p, f) in particles.iter().zip(forces) {
-        set_force(f, gravity_force(params, p, force(f)));
-    }
-}
-
-/// One particle's [`accumulate_gravity`] (`gravity_force` in WGSL).
+/// F += m g (`accumulate_gravity`, `gravity_force` in WGSL).
 #[inline(always)]
 pub fn gravity_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
     f + p.mass * v3(params.gravity)
 }
 
 /// F += G M m (S - x) / |S - x|^3, or the Plummer form (|S - x|^2 + eps^2)^(3/2) when
-/// softened; nothing within the minimum distance.
-pub fn accumulate_attractors<T: Real>(
-    attractors: &[Attractor<T>],
-    particles: &[Particle<T>],
-    forces: &mut [Force<T>],
-) {
-    for (p, f) in particles.iter().zip(forces) {
-        set_force(f, attractor_force(attractors, p, force(f)));
-    }
-}
-
-/// One particle's [`accumulate_attractors`] (`attractor_force` in WGSL).
+/// softened; nothing within the minimum distance (`accumulate_attractors`, `attractor_force`
+/// in WGSL).
 #[inline(always)]
 pub fn attractor_force<T: Real>(attractors: &[Attractor<T>], p: &Particle<T>, f: V3<T>) -> V3<T> {
     let mut total = f;
@@ -71,18 +95,7 @@ pub fn attractor_force<T: Real>(attractors: &[Attractor<T>], p: &Particle<T>, f:
     total
 }
 
-/// F += kd (V - v).
-pub fn accumulate_drag<T: Real>(
-    params: &Params<T>,
-    particles: &[Particle<T>],
-    forces: &mut [Force<T>],
-) {
-    for (p, f) in particles.iter().zip(forces) {
-        set_force(f, drag_force(params, p, force(f)));
-    }
-}
-
-/// One particle's [`accumulate_drag`] (`drag_force` in WGSL).
+/// F += kd (V - v) (`accumulate_drag`, `drag_force` in WGSL).
 #[inline(always)]
 pub fn drag_force<T: Real>(params: &Params<T>, p: &Particle<T>, f: V3<T>) -> V3<T> {
     f + params.drag_kd * (v3(params.wind) - v3(p.velocity))
@@ -113,19 +126,8 @@ pub fn spring_force_of<T: Real>(e: &SpringEntry<T>, d: V3<T>, ddot: V3<T>) -> V3
     }
 }
 
-/// Each particle gathers the force of each of its springs from its CSR row, in row order.
-pub fn accumulate_springs<T: Real>(
-    offsets: &[u32],
-    entries: &[SpringEntry<T>],
-    particles: &[Particle<T>],
-    forces: &mut [Force<T>],
-) {
-    for (i, f) in forces.iter_mut().enumerate() {
-        set_force(f, springs_force(offsets, entries, particles, i, force(f)));
-    }
-}
-
-/// One particle's [`accumulate_springs`] (`spring_force` in WGSL): its CSR row's springs, in
+/// Each particle gathers the force of each of its springs from its CSR row, in row order
+/// (`accumulate_springs`, `spring_force` in WGSL): its CSR row's springs, in
 /// order, the other ends read from `particles`.
 #[inline(always)]
 pub fn springs_force<T: Real>(
@@ -145,26 +147,17 @@ pub fn springs_force<T: Real>(
 
 /// For each plane the particle rests on ([`Plane::in_contact`]: N.x - c within the contact band)
 /// and presses into (N.F < 0): Coulomb friction with the seed's one coefficient, then the
-/// normal component of F is cancelled. The friction that would stop the tangential motion
-/// within one step is F_stop = -(F_t + m v_par / dt), F_t the tangential force. When
-/// |F_stop| <= k_f |N.F| it is applied whole (the particle sticks: a box on a slope shallower
-/// than its friction angle stays put, and a sliding one stops instead of reversing); otherwise
-/// the seed's sliding friction k_f (N.F) v_par/|v_par| acts (against F_t when v_par = 0).
-/// The plane pushes back only as far as the particle does not leave it: with an outward normal
-/// velocity v_n > 0 the cancelled force is reduced by up to m v_n / dt, so that rounding noise
-/// in v_n (which projection onto the plane never removes) is stopped within a step, while a
-/// particle leaving faster (a bounce) feels the whole pressing force.
-pub fn apply_plane_contact<T: Real>(
-    params: &Params<T>,
-    planes: &[Plane<T>],
-    particles: &[Particle<T>],
-    forces: &mut [Force<T>],
-) {
-    for (p, f) in particles.iter().zip(forces) {
-        set_force(f, contact_force(params, planes, p, force(f)));
-    }
-}
-
+/// normal component of F is cancelled (`apply_plane_contact`, `contact_force` in WGSL). The
+/// friction that would stop the tangential motion within one step is
+/// F_stop = -(F_t + m v_par / dt), F_t the tangential force. When |F_stop| <= k_f |N.F| it is
+/// applied whole (the particle sticks: a box on a slope shallower than its friction angle
+/// stays put, and a sliding one stops instead of reversing); otherwise the seed's sliding
+/// friction k_f (N.F) v_par/|v_par| acts (against F_t when v_par = 0). The plane pushes back
+/// only as far as the particle does not leave it: with an outward normal velocity v_n > 0 the
+/// cancelled force is reduced by up to m v_n / dt, so that rounding noise in v_n (which
+/// projection onto the plane never removes) is stopped within a step, while a particle leaving
+/// faster (a bounce) feels the whole pressing force.
+///
 /// Every plane's contact on one particle's force. The planes that push are found first
 /// ([`contact_support`]); one plane acts as [`plane_contact_force`] says, two meeting in a
 /// crease as [`crease_contact_force`] does. At a corner of three or more planes the force is
@@ -237,7 +230,7 @@ pub(super) fn coulomb<T: Real>(stop: V3<T>, limit: T, slide: V3<T>) -> V3<T> {
     }
 }
 
-/// One plane's contact on one particle's accumulated force (see [`apply_plane_contact`]).
+/// One plane's contact on one particle's accumulated force (see [`contact_force`]).
 #[inline(always)]
 pub fn plane_contact_force<T: Real>(
     params: &Params<T>,
