@@ -77,7 +77,7 @@ impl Terms {
 }
 
 /// A force term's facts, one row each, in the order every path sums them: its bit in
-/// [`Terms`], its pass (whose name is its WGSL function's file stem and its CPU function), the
+/// [`Terms`], its pass and that pass's name (its WGSL function's file stem), the
 /// shader files its function needs, the call a generated kernel makes on particle `p` (index
 /// `i`) with the force so far `f`, and the buffers it binds beyond `params`, `particles` and
 /// `forces`. The plan's passes and buffers, and the GPU's generated kernels (their files,
@@ -86,6 +86,8 @@ impl Terms {
 pub struct Term {
     pub set: Terms,
     pub pass: Pass,
+    /// The pass's name: its WGSL function's file stem, its CPU function's name.
+    pub name: &'static str,
     pub files: &'static [&'static str],
     pub call: &'static str,
     pub reads: &'static [Buffer],
@@ -97,6 +99,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::GRAVITY,
         pass: Pass::AccumulateGravity,
+        name: "accumulate_gravity",
         files: &["accumulate_gravity"],
         call: "gravity_force(p, f)",
         reads: &[],
@@ -104,6 +107,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::ATTRACTORS,
         pass: Pass::AccumulateAttractors,
+        name: "accumulate_attractors",
         files: &["accumulate_attractors"],
         call: "attractor_force(p, f)",
         reads: &[Buffer::Attractors],
@@ -111,6 +115,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::DRAG,
         pass: Pass::AccumulateDrag,
+        name: "accumulate_drag",
         files: &["accumulate_drag"],
         call: "drag_force(p, f)",
         reads: &[],
@@ -118,6 +123,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::SPRINGS,
         pass: Pass::AccumulateSprings,
+        name: "accumulate_springs",
         files: &["accumulate_springs"],
         call: "spring_force(i, p, f)",
         reads: &[Buffer::SpringOffsets, Buffer::SpringEntries],
@@ -125,6 +131,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::INTERACTION,
         pass: Pass::AccumulateInteraction,
+        name: "accumulate_interaction",
         files: &["grid_cells", "accumulate_interaction"],
         call: "interaction_force(i, p, f)",
         reads: &[
@@ -138,6 +145,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::CONTACT,
         pass: Pass::ApplyPlaneContact,
+        name: "apply_plane_contact",
         files: &["plane_support", "apply_plane_contact"],
         call: "contact_force(p, f)",
         reads: &[Buffer::Planes],

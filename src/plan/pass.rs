@@ -108,16 +108,19 @@ impl Pass {
 
     /// Shader file stem, CPU function name and pipeline label suffix.
     pub fn name(self) -> &'static str {
+        if let Some(term) = super::fusion::Term::of(self) {
+            return term.name;
+        }
         match self {
             Pass::ClearForces => "clear_forces",
-            Pass::AccumulateGravity => "accumulate_gravity",
-            Pass::AccumulateAttractors => "accumulate_attractors",
-            Pass::AccumulateDrag => "accumulate_drag",
-            Pass::AccumulateSprings => "accumulate_springs",
-            Pass::AccumulateInteraction => "accumulate_interaction",
+            Pass::AccumulateGravity
+            | Pass::AccumulateAttractors
+            | Pass::AccumulateDrag
+            | Pass::AccumulateSprings
+            | Pass::AccumulateInteraction
+            | Pass::ApplyPlaneContact => unreachable!("a force term's name is its row's"),
             Pass::BuildGrid => "build_grid",
             Pass::SphDensity => "sph_density",
-            Pass::ApplyPlaneContact => "apply_plane_contact",
             Pass::LoadForces => "load_forces",
             Pass::StoreForces => "store_forces",
             Pass::Integrate(_) => "integrate",
