@@ -288,6 +288,9 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
         cpu.step(200).unwrap();
         cpu.run_pass(Pass::BuildGrid).unwrap();
         let brute = brute_force_neighbours(&ip, cpu.state());
+        assert_eq!(brute.len(), cpu.state().len());
+        let pairs: usize = brute.iter().map(Vec::len).sum();
+        assert!(pairs > 0, "{pairs} neighbour entries");
         for (i, want) in brute.iter().enumerate() {
             let mut got = Vec::new();
             let x = cpu.state()[i].position;
