@@ -46,7 +46,7 @@ pub enum Buffer {
     /// The GPU grid build's per-slot counters (atomic), table size entries.
     GridCursor,
     /// The indirect dispatch arguments of the CG loop's kernels over the particles
-    /// ([`Pass::until_converged`](super::Pass::until_converged)): their workgroups (x, y, 1) at 0..3 while the solve runs,
+    /// (`engine::gpu::Kernel::until_converged`): their workgroups (x, y, 1) at 0..3 while the solve runs,
     /// zeros once it has converged; the counts kept at 3..6 (u32 each).
     CgArgs,
 }
