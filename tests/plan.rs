@@ -279,13 +279,7 @@ fn fused_kernels_group_each_stage() {
     }
     assert!(cloth.uses(Buffer::ParticlesOut) && !cloth.uses(Buffer::Forces));
 
-    let implicit = two()
-        .integrator(Integrator::ImplicitEuler)
-        .gravity(Vec3::NEG_Y)
-        .spring(Spring::new(0, 1, 10.0, 0.1))
-        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
-        .build()
-        .unwrap();
+    let implicit = implicit_spring_on_a_plane();
     let plan = Plan::for_scene(&implicit);
     let kernels = dispatches(&plan);
     let Kernel::Pass(Pass::Fused(forces)) = kernels[0] else {
@@ -529,13 +523,7 @@ fn a_passs_kernels_bind_what_the_pass_names() {
             assert_eq!(bound, expected, "{pass} with {particles} particles");
         }
     }
-    let implicit = two()
-        .integrator(Integrator::ImplicitEuler)
-        .gravity(Vec3::NEG_Y)
-        .spring(Spring::new(0, 1, 10.0, 0.1))
-        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
-        .build()
-        .unwrap();
+    let implicit = implicit_spring_on_a_plane();
     for kernels in [Kernels::Fused, Kernels::PerPass] {
         let plan = Plan::for_scene(&implicit).with_kernels(kernels);
         let mut bound: Vec<Buffer> = distinct(&plan).iter().flat_map(|k| k.buffers()).collect();
@@ -546,4 +534,15 @@ fn a_passs_kernels_bind_what_the_pass_names() {
         planned.retain(|b| *b != Buffer::CgArgs);
         assert_eq!(bound, planned, "{}", kernels.name());
     }
+}
+
+/// Two particles on a spring under gravity above a plane, stepped by implicit Euler.
+fn implicit_spring_on_a_plane() -> Scene {
+    two()
+        .integrator(Integrator::ImplicitEuler)
+        .gravity(Vec3::NEG_Y)
+        .spring(Spring::new(0, 1, 10.0, 0.1))
+        .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+        .build()
+        .unwrap()
 }
