@@ -117,7 +117,8 @@ pub(super) fn free_flight_chunk<T: Real, const G: bool, const D: bool, const SYM
 /// kernel reads other particles: then `springs` holds the block's spring forces in CSR order,
 /// [`block_springs`]) is first turned into columns, one per field, and every particle is
 /// computed as if no plane were near: the
-/// same calls as the general path ([`stage_force`]'s terms, [`integrate_particle`]), which is
+/// same term calls as the general path ([`stage_force`]'s) and [`integrate_particle`]'s update
+/// written out in the column loop (asserted equal bit for bit), which is
 /// exactly what it computes for a particle that is in contact with no plane at the start (the
 /// contact force is then the force itself) and touches none after the update (the collision
 /// response then leaves it as it is). These loops read and write columns, with no calls and
