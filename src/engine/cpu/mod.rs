@@ -78,6 +78,20 @@ pub struct CpuEngine<T: Real = f32> {
     resting: fused::Resting<T>,
 }
 
+/// The force terms' tables of an engine (`Tables`), borrowing only those fields, so that the
+/// particle and force buffers stay free to borrow mutably beside them.
+macro_rules! tables {
+    ($engine:ident) => {
+        Tables {
+            params: &$engine.params,
+            attractors: &$engine.attractors,
+            planes: &$engine.planes,
+            offsets: &$engine.spring_offsets,
+            entries: &$engine.spring_entries,
+        }
+    };
+}
+
 impl CpuEngine {
     /// The f32 reference engine for `scene`: the plan's passes one by one, serially.
     pub fn new(scene: &Scene) -> CpuEngine {
@@ -201,13 +215,7 @@ impl<T: Real> CpuEngine<T> {
             | Pass::AccumulateSprings
             | Pass::ApplyPlaneContact => {
                 let term = crate::plan::Term::of(pass).expect("a force term's row").set;
-                let tables = Tables {
-                    params: &self.params,
-                    attractors: &self.attractors,
-                    planes: &self.planes,
-                    offsets: &self.spring_offsets,
-                    entries: &self.spring_entries,
-                };
+                let tables = tables!(self);
                 accumulate_term(term, &tables, &self.particles, &mut self.forces)
             }
             Pass::BuildGrid => {
@@ -317,13 +325,7 @@ impl<T: Real> CpuEngine<T> {
 
     /// Runs fused kernel `k`; a stage kernel returns its finite check of what it wrote.
     fn fused_kernel(&mut self, k: crate::plan::Fused) -> Option<Option<u32>> {
-        let tables = Tables {
-            params: &self.params,
-            attractors: &self.attractors,
-            planes: &self.planes,
-            offsets: &self.spring_offsets,
-            entries: &self.spring_entries,
-        };
+        let tables = tables!(self);
         if k.stage.is_none() {
             fused::forces(
                 &tables,
