@@ -551,6 +551,11 @@ fn every_shader_validates() {
         .expect("the plane support file")
         .2;
     for (file, _, text) in &files {
+        if file.starts_with("roofline/") {
+            // The roofline's kernels are not the engine's: tests/roofline.rs validates them
+            // as engine::gpu::roofline composes them.
+            continue;
+        }
         if file.starts_with("render/") {
             // The render shader declares its own bindings.
             if let Err(e) = validate(file, &compose(text)) {
@@ -586,7 +591,7 @@ fn every_shader_validates() {
     }
     // Every file is one the generator knows, with the text it compiles in.
     for (file, _, text) in &files {
-        if file.starts_with("render/") {
+        if file.starts_with("render/") || file.starts_with("roofline/") {
             continue;
         }
         match FILES.iter().find(|f| f.path == file.as_str()) {

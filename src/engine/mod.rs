@@ -4,6 +4,7 @@
 //! other.
 
 pub mod cpu;
+pub mod cpu_roofline;
 pub mod gpu;
 
 use crate::error::Result;

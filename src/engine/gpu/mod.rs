@@ -18,6 +18,7 @@ pub mod kernel;
 pub mod kernels;
 pub mod listing;
 pub mod pacing;
+pub mod roofline;
 
 pub use kernel::{solve_traffic, Kernel};
 pub use listing::Listing;
