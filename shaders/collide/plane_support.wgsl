@@ -4,16 +4,11 @@
 // and the crease settling of the collision response (collide/resolve_plane_collisions.wgsl)
 // both use it.
 
-// Feasibility slack and parallel-normal limit of the support search (cpu::CONE_SLACK,
-// cpu::PARALLEL).
-const CONE_SLACK: f32 = 1e-5;
+// Parallel-normal limit of the support search (cpu::PARALLEL); its feasibility slack
+// (CONE_SLACK) and each plane's release are the one-plane contact's
+// (terms/apply_plane_contact.wgsl).
 const PARALLEL: f32 = 1e-3;
 const NO_PLANE: u32 = 0xffffffffu;
-
-// The release b = max(n.lead, 0) of one plane (cpu::release).
-fn plane_release(plane: Plane, lead: vec3<f32>) -> f32 {
-    return max(dot(plane.normal, lead), 0.0);
-}
 
 // The point of the line where two planes meet, as a force (cpu::crease_point).
 fn crease_point(ni: vec3<f32>, nj: vec3<f32>, u: vec3<f32>, total: vec3<f32>, bi: f32, bj: f32) -> vec3<f32> {
@@ -29,7 +24,7 @@ fn crease_point(ni: vec3<f32>, nj: vec3<f32>, u: vec3<f32>, total: vec3<f32>, bi
 // the threads of a workgroup took different branches; Vulkan lavapipe was right.)
 fn contact_feasible(x: vec3<f32>, r: f32, lead: vec3<f32>, f: vec3<f32>, slack: f32) -> bool {
     var ok = true;
-    for (var k = 0u; k < params.plane_count; k++) {
+    for (var k = 0u; k < PLANE_COUNT; k++) {
         let plane = planes[k];
         if plane_in_contact(plane, x, r) && dot(plane.normal, f) < -plane_release(plane, lead) - slack {
             ok = false;
@@ -48,7 +43,7 @@ fn contact_support(x: vec3<f32>, r: f32, lead: vec3<f32>, total: vec3<f32>) -> v
     var best = vec2<u32>(NO_PLANE, 0u);
     var found = false;
     var best_d = 0.0;
-    for (var i = 0u; i < params.plane_count; i++) {
+    for (var i = 0u; i < PLANE_COUNT; i++) {
         let pi = planes[i];
         let fi = dot(pi.normal, total) + plane_release(pi, lead);
         if plane_in_contact(pi, x, r) && fi < 0.0 {
@@ -62,10 +57,10 @@ fn contact_support(x: vec3<f32>, r: f32, lead: vec3<f32>, total: vec3<f32>) -> v
             }
         }
     }
-    for (var i = 0u; i < params.plane_count; i++) {
+    for (var i = 0u; i < PLANE_COUNT; i++) {
         let pi = planes[i];
         let in_i = plane_in_contact(pi, x, r);
-        for (var j = i + 1u; j < params.plane_count; j++) {
+        for (var j = i + 1u; j < PLANE_COUNT; j++) {
             let pj = planes[j];
             if in_i && plane_in_contact(pj, x, r) {
                 let line = cross(pi.normal, pj.normal);

@@ -94,7 +94,7 @@ fn rhs_of(i: u32) -> vec2<f32> {
     let h = params.dt;
     let h2 = h * h;
     let me = particles[i];
-    if me.inv_mass == 0.0 {
+    if PINNED && me.inv_mass == 0.0 {
         cg[i].r = vec4<f32>(0.0);
         cg[i].pinv = vec4<f32>(0.0);
         cg[i].p = vec4<f32>(0.0);
@@ -132,7 +132,7 @@ fn apply_of(i: u32) -> f32 {
     let h = params.dt;
     let h2 = h * h;
     let me = particles[i];
-    if me.inv_mass == 0.0 {
+    if PINNED && me.inv_mass == 0.0 {
         cg[i].q = vec4<f32>(0.0);
         return 0.0;
     }
@@ -298,6 +298,8 @@ fn cg_finish(@builtin(local_invocation_id) lid: vec3<u32>) {
             status.reason = 1u;
             solve.failed_residual = sqrt(solve.rr / solve.bb);
         }
+        // The step's update and the rest of the run stop here (shaders/gate.wgsl).
+        halt[0] = atomicLoad(&status.step);
     }
 }
 

@@ -6,6 +6,16 @@
 // normal velocity v_n > 0 reduces the cancelled force by up to m v_n / dt (the plane does not
 // hold a particle that leaves it, and stops rounding noise in v_n within a step).
 
+// Feasibility slack of the contact (cpu::CONE_SLACK): how far past a plane's release a force
+// may press and still count as held.
+const CONE_SLACK: f32 = 1e-5;
+
+// The release b = max(n.lead, 0) of one plane (cpu::release): the part of the momentum
+// force m v / dt leaving the plane that the contact does not hold back.
+fn plane_release(plane: Plane, lead: vec3<f32>) -> f32 {
+    return max(dot(plane.normal, lead), 0.0);
+}
+
 // Coulomb friction with one coefficient, as a force to add (cpu::coulomb): `stop` whole when
 // |stop| <= limit (sticking), else `limit` against `slide`, or along `stop` without one.
 fn coulomb(stop: vec3<f32>, limit: f32, slide: vec3<f32>) -> vec3<f32> {
@@ -45,53 +55,4 @@ fn plane_contact_force(plane: Plane, p: Particle, total_in: vec3<f32>) -> vec3<f
         }
     }
     return total;
-}
-
-// Two planes' contact in a crease (cpu::crease_contact_force).
-fn crease_contact_force(pi: Plane, pj: Plane, lead: vec3<f32>, total_in: vec3<f32>) -> vec3<f32> {
-    let ni = pi.normal;
-    let nj = pj.normal;
-    let line = cross(ni, nj);
-    let u = line / sqrt(dot(line, line));
-    let held = crease_point(ni, nj, u, total_in, plane_release(pi, lead), plane_release(pj, lead));
-    let push = held - total_in;
-    let cos = dot(ni, nj);
-    let det = 1.0 - cos * cos;
-    let ri = dot(ni, push);
-    let rj = dot(nj, push);
-    let n_i = max((ri - cos * rj) / det, 0.0);
-    let n_j = max((rj - cos * ri) / det, 0.0);
-    let lead_line = dot(u, lead) * u;
-    let stop = -(dot(u, held) * u + lead_line);
-    let limit = pi.friction * n_i + pj.friction * n_j;
-    return held + coulomb(stop, limit, lead_line);
-}
-
-// Every plane's contact on one particle's force (cpu::contact_force): the planes that push,
-// then one plane's contact, a crease's, or a corner's (the force cancelled whole).
-// Free flight, the common case (no plane in contact), returns the force as it is: what
-// contact_support finds then, without its square roots.
-fn contact_force(p: Particle, total: vec3<f32>) -> vec3<f32> {
-    let r = reach(params.dt, p.velocity);
-    var near = false;
-    for (var k = 0u; k < params.plane_count; k++) {
-        if plane_in_contact(planes[k], p.position, r) {
-            near = true;
-        }
-    }
-    if !near {
-        return total;
-    }
-    let lead = (p.mass / params.dt) * p.velocity;
-    let s = contact_support(p.position, r, lead, total);
-    if s.x == NO_PLANE {
-        if s.y == NO_PLANE {
-            return total;
-        }
-        return vec3<f32>(0.0);
-    }
-    if s.y == NO_PLANE {
-        return plane_contact_force(planes[s.x], p, total);
-    }
-    return crease_contact_force(planes[s.x], planes[s.y], lead, total);
 }

@@ -24,7 +24,11 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
                 kernel.label(),
                 kernel.entry_point()
             )?;
-            writeln!(o, "{}", motes::engine::gpu::kernels::module(kernel))?;
+            writeln!(
+                o,
+                "{}",
+                motes::engine::gpu::kernels::module(kernel, plan.fixed)
+            )?;
         }
         return emit(o);
     }

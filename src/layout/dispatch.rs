@@ -10,6 +10,12 @@ pub const REDUCE_SIZE: u32 = 256;
 /// The most particles `implicit_euler` solves in one workgroup (`cg_solve_small`; 256 groups of
 /// 64, the size of its shared partial sums).
 pub const SMALL_SOLVE_PARTICLES: u32 = 16_384;
+/// The fewest particles for which the GPU runs a fused stage kernel with plane contact as a
+/// free sweep and a kernel over the particles near a plane (`engine::gpu::Kernel::Free`).
+/// Below it the two more dispatches cost more than the contact code they spare: on
+/// llvmpipe a dispatch costs about 27 us and the contact code about 0.09 us a particle
+/// (docs/performance.md).
+pub const SPLIT_PARTICLES: u32 = 4096;
 /// The most workgroups per dispatch dimension that every wgpu backend allows.
 pub const MAX_GROUPS_PER_DIM: u32 = 65_535;
 

@@ -49,6 +49,17 @@ pub enum Buffer {
     /// (`engine::gpu::Kernel::until_converged`): their workgroups (x, y, 1) at 0..3 while the solve runs,
     /// zeros once it has converged; the counts kept at 3..6 (u32 each).
     CgArgs,
+    /// The halt word the kernels that write particles read (`halted()`): a plain copy of
+    /// `status.step`, taken by the gate kernel at the start of each step (and by `cg_finish`
+    /// after a failed solve), 4 u32 with the copy at 0. Read as a plain load, where reading
+    /// `status.step` itself is an atomic load, which naga's GLSL writes as `atomicOr(x, 0)`:
+    /// one read-modify-write of the same word by every invocation (14 ms of a 1M-particle W1
+    /// step on GL llvmpipe).
+    Halt,
+    /// The particles a split fused kernel's free sweep left for its contact kernel
+    /// (`engine::gpu::Kernel::Free`): the indirect dispatch arguments (x, y, z) at 0..3, the
+    /// append counter at 3, the list's length at 4, then the ids (u32 each).
+    Deferred,
 }
 
 impl Buffer {
@@ -79,7 +90,7 @@ impl Buffer {
             Buffer::GridCells => size_of::<[i32; 4]>(),
             Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
-            Buffer::CgArgs => size_of::<u32>(),
+            Buffer::CgArgs | Buffer::Halt | Buffer::Deferred => size_of::<u32>(),
         }) as u64
     }
 
@@ -113,6 +124,8 @@ impl Buffer {
             Buffer::SpringEntries => 2 * counts.springs,
             Buffer::StepIndex => STEPS_PER_SUBMIT as u64,
             Buffer::CgArgs => 6,
+            Buffer::Halt => 4,
+            Buffer::Deferred => 5 + counts.particles,
         }
     }
 
@@ -142,6 +155,8 @@ impl Buffer {
             Buffer::Density => "density",
             Buffer::GridCursor => "grid_cursor",
             Buffer::CgArgs => "cg_args",
+            Buffer::Halt => "halt",
+            Buffer::Deferred => "deferred",
         }
     }
 }

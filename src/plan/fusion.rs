@@ -146,7 +146,8 @@ pub const TERMS: [Term; 6] = [
         set: Terms::CONTACT,
         pass: Pass::ApplyPlaneContact,
         name: "apply_plane_contact",
-        files: &["plane_support", "apply_plane_contact"],
+        // With the files of the scene's planes (`engine::gpu::kernels`, by `Fixed`).
+        files: &["apply_plane_contact"],
         call: "contact_force(p, f)",
         reads: &[Buffer::Planes],
     },

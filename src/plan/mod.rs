@@ -21,8 +21,8 @@ pub use traffic::Traffic;
 use crate::scene::{Integrator, Scene, Solver, Substeps};
 
 pub use crate::layout::dispatch::{
-    dispatch_groups, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, STEPS_PER_SUBMIT,
-    WORKGROUP_SIZE,
+    dispatch_groups, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
+    STEPS_PER_SUBMIT, WORKGROUP_SIZE,
 };
 
 /// Which kernels the GPU runs for a plan's passes.
@@ -45,6 +45,51 @@ impl Kernels {
     }
 }
 
+/// What the scene fixes for its whole run beyond the passes, which the GPU compiles into its
+/// kernels as constants and as the code it generates (`engine::gpu::kernels`): with one plane
+/// the contact and the response are one plane's, with no loop over planes and none of the
+/// crease and corner handling; with none there is no contact code at all. (The passes already
+/// fix the rest: which terms act, the integrator and its stage.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Fixed {
+    /// `[[planes]]`: how many.
+    pub planes: u32,
+    /// `contact = "impact_time"`.
+    pub impact_time: bool,
+    /// Some particle is pinned (inverse mass 0): without one, the kernels carry no test for it.
+    pub pinned: bool,
+}
+
+impl Fixed {
+    pub fn of(scene: &Scene) -> Fixed {
+        Fixed {
+            planes: scene.planes.len() as u32,
+            impact_time: scene.contact == crate::scene::Contact::ImpactTime,
+            pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
+        }
+    }
+
+    /// Whether two planes can hold a particle at once: a crease, or a corner of three. Two
+    /// planes always can somewhere (the contact band is relative to |x|, so even two parallel
+    /// planes facing each other across a gap meet far enough from the origin), so this is
+    /// two planes or more.
+    pub fn creases(self) -> bool {
+        self.planes >= 2
+    }
+}
+
+impl Default for Fixed {
+    /// No planes, and pinning tested for: what a plan of bare passes ([`Plan::with_passes`])
+    /// assumes.
+    fn default() -> Fixed {
+        Fixed {
+            planes: 0,
+            impact_time: false,
+            pinned: true,
+        }
+    }
+}
+
 /// The passes of one step, in order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
@@ -62,6 +107,8 @@ pub struct Plan {
     pub adaptive: bool,
     /// How the GPU groups the passes into kernels.
     pub kernels: Kernels,
+    /// What else the scene fixes, compiled into the GPU's kernels.
+    pub fixed: Fixed,
 }
 
 impl Plan {
@@ -192,6 +239,7 @@ impl Plan {
             substeps,
             solver: scene.solver,
             kernels: Kernels::Fused,
+            fixed: Fixed::of(scene),
         }
     }
 
@@ -211,6 +259,7 @@ impl Plan {
             substeps: 1,
             solver: Solver::default(),
             kernels: Kernels::PerPass,
+            fixed: Fixed::default(),
         }
     }
 

@@ -103,6 +103,10 @@ impl Pass {
                 | Buffer::Density,
             ) => Access::Read,
             (_, Buffer::GridCursor) => Access::ReadWrite,
+            // Written by the gate and cg_finish (`engine::gpu::Kernel`), read by the passes.
+            (Pass::SolveImplicit, Buffer::Halt) => Access::ReadWrite,
+            (_, Buffer::Halt) => Access::Read,
+            (_, Buffer::Deferred) => Access::ReadWrite,
         }
     }
 
@@ -201,30 +205,28 @@ impl Pass {
                 Density,
             ],
             Pass::LoadForces | Pass::StoreForces => &[Params, Forces, Base],
-            // The passes that write particles read `status` and do nothing once a step has gone
-            // non-finite, so the state stays at that step (as the CPU engine's does).
+            // The passes that write particles read the halt word and do nothing once a step
+            // has gone non-finite, so the state stays at that step (as the CPU engine's does).
             Pass::Integrate(s) => match (s.integrator, s.index) {
                 (Integrator::Euler | Integrator::SymplecticEuler, _) => {
-                    &[Params, Particles, Forces, Status]
+                    &[Params, Particles, Forces, Halt]
                 }
-                (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Status],
-                (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Status],
-                (Integrator::Rk45, _) => {
-                    &[Params, Particles, Forces, Base, Status, Stages, Control]
-                }
-                (Integrator::Verlet, 0) => &[Params, Particles, Forces, Status],
-                (Integrator::Verlet, _) => &[Params, Particles, Forces, Base, Status],
-                (Integrator::ImplicitEuler, _) => &[Params, Particles, Status, Cg],
+                (Integrator::Midpoint, _) => &[Params, Particles, Forces, Base, Halt],
+                (Integrator::Rk4, _) => &[Params, Particles, Forces, Base, Accum, Halt],
+                (Integrator::Rk45, _) => &[Params, Particles, Forces, Base, Stages, Control, Halt],
+                (Integrator::Verlet, 0) => &[Params, Particles, Forces, Halt],
+                (Integrator::Verlet, _) => &[Params, Particles, Forces, Base, Halt],
+                (Integrator::ImplicitEuler, _) => &[Params, Particles, Cg, Halt],
             },
-            Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Status],
+            Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Halt],
             Pass::CheckFinite => &[Params, Particles, Status, StepIndex],
             Pass::Rk45Control => &[Params, Stages, Control],
             Pass::Rk45Finish { resolve: false } => {
-                &[Params, Particles, Base, Status, Stages, Control]
+                &[Params, Particles, Base, Status, Stages, Control, Halt]
             }
-            Pass::Rk45Finish { resolve: true } => {
-                &[Params, Particles, Planes, Base, Status, Stages, Control]
-            }
+            Pass::Rk45Finish { resolve: true } => &[
+                Params, Particles, Planes, Base, Status, Stages, Control, Halt,
+            ],
             Pass::SolveImplicit => &[
                 Params,
                 Particles,
@@ -237,6 +239,7 @@ impl Pass {
                 Partials,
                 Solve,
                 CgArgs,
+                Halt,
             ],
         }
     }

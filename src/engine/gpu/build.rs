@@ -73,6 +73,14 @@ pub(super) fn create_buffers(
             | Buffer::GridIds
             | Buffer::Density
             | Buffer::GridCursor => init(&zeros(), storage),
+            Buffer::Halt => init(bytemuck::cast_slice(&[u32::MAX; 4]), storage),
+            Buffer::Deferred => init(
+                bytemuck::cast_slice(&vec![
+                    0u32;
+                    Buffer::Deferred.element_count(&counts) as usize
+                ]),
+                storage | wgpu::BufferUsages::INDIRECT,
+            ),
             Buffer::CgArgs => {
                 let (x, y) = plan.workgroups();
                 init(
@@ -109,7 +117,7 @@ pub(super) fn build_pipelines(
     let mut modules: HashMap<String, wgpu::ShaderModule> = HashMap::new();
     let mut pipelines = Vec::new();
     for kernel in super::kernel::distinct(plan) {
-        let source = kernels::module(kernel);
+        let source = kernels::module(kernel, plan.fixed);
         let module = modules.entry(source.clone()).or_insert_with(|| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(&kernel.label()),
@@ -196,7 +204,9 @@ pub(super) fn build_pipelines(
                 entries: &group_entries,
             })
         };
-        let swaps = bound.contains(&Buffer::ParticlesOut);
+        // A split kernel's swap comes after its last part (the free sweep writes only the
+        // particles it does).
+        let swaps = bound.contains(&Buffer::ParticlesOut) && !matches!(kernel, Kernel::Free(_));
         let bind_groups = if particles[1].is_some() {
             [group_for(0), group_for(1)]
         } else {

@@ -5,8 +5,10 @@
 //! those two as one pass, so these kernels are the GPU's alone.
 
 use crate::plan::{
-    dispatch_groups, traffic, Access, Buffer, Pass, Plan, Traffic, SMALL_SOLVE_PARTICLES,
+    dispatch_groups, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
+    SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
 };
+use crate::scene::Integrator;
 
 /// One GPU kernel: a compute entry point with its bindings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -42,6 +44,22 @@ pub enum Kernel {
     /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
     /// kernels it replaces, without a dispatch per iteration.
     CgSolveSmall,
+    /// One thread, first in every step: copies `status.step` into the halt word
+    /// ([`Buffer::Halt`]) that the step's kernels read, so that every kernel of a step sees
+    /// the steps before it flagged (and none of the step's own finite-check flags, which a
+    /// later invocation of the same dispatch used to see or not by its timing).
+    Gate,
+    /// A fused stage kernel with plane contact, first of its three ([`Kernel::splits`]): the
+    /// sweep over every particle. A particle that no plane holds at the start of the stage and
+    /// that touches none after the update is done here, by the same functions, the contact
+    /// force and the response being identities for it; any other is left as it is and its id
+    /// appended to the deferred list ([`Buffer::Deferred`]).
+    Free(Fused),
+    /// One thread: the deferred list's length into the indirect dispatch arguments of
+    /// [`Kernel::Deferred`], and the append counter back to zero.
+    DeferArgs,
+    /// The fused kernel itself over the deferred particles only (dispatched indirectly).
+    Deferred(Fused),
 }
 
 impl Kernel {
@@ -51,8 +69,40 @@ impl Kernel {
         match pass {
             Pass::BuildGrid => Kernel::GRID.to_vec(),
             Pass::SolveImplicit => Kernel::solve(max_iterations, particles),
+            Pass::Fused(f) if Kernel::splits(f, particles) => {
+                vec![Kernel::Free(f), Kernel::DeferArgs, Kernel::Deferred(f)]
+            }
             other => vec![Kernel::Pass(other)],
         }
+    }
+
+    /// Whether the GPU runs a fused kernel as three ([`Kernel::Free`], [`Kernel::DeferArgs`],
+    /// [`Kernel::Deferred`]), so that the contact code runs only for the particles near a
+    /// plane: a stage kernel with the plane contact or the response, whose stage function
+    /// writes nothing it reads (so a deferred particle's stage can be done again from its
+    /// input), and which does not store verlet's force. A GPU without divergent
+    /// branches (llvmpipe runs every branch of a SIMD group, taken or not) otherwise pays for
+    /// the contact code on every particle; a real one, for every warp that has one particle
+    /// near a plane. Only past [`SPLIT_PARTICLES`] particles: below, the two more dispatches
+    /// cost more than the contact code they save.
+    pub fn splits(f: Fused, particles: u32) -> bool {
+        let Some(stage) = f.stage else {
+            return false;
+        };
+        if particles < SPLIT_PARTICLES {
+            return false;
+        }
+        let idempotent = match stage.integrator {
+            Integrator::Euler
+            | Integrator::SymplecticEuler
+            | Integrator::Midpoint
+            | Integrator::ImplicitEuler => true,
+            // rk4's middle stages add to `accum`; verlet's closing kick corrects `base`.
+            Integrator::Rk4 => stage.index == 0 || stage.index == 3,
+            Integrator::Verlet => stage.index == 0,
+            Integrator::Rk45 => false,
+        };
+        (f.terms.contains(Terms::CONTACT) || f.resolve) && idempotent && !f.store
     }
 
     /// The kernels `BuildGrid` runs.
@@ -107,6 +157,9 @@ impl Kernel {
             Kernel::CgDirection => "cg_direction",
             Kernel::CgFinish => "cg_finish",
             Kernel::CgSolveSmall => "cg_solve_small",
+            Kernel::Gate => "gate",
+            Kernel::Free(f) | Kernel::Deferred(f) => Pass::Fused(f).name(),
+            Kernel::DeferArgs => "defer_args",
         }
     }
 
@@ -115,6 +168,9 @@ impl Kernel {
     pub fn shader(self) -> &'static str {
         match self {
             Kernel::Pass(p) => p.shader(),
+            Kernel::Gate => "gate",
+            Kernel::Free(f) | Kernel::Deferred(f) => Pass::Fused(f).shader(),
+            Kernel::DeferArgs => "defer",
             k if k.is_grid() => "build_grid",
             _ => "implicit_euler",
         }
@@ -128,6 +184,8 @@ impl Kernel {
     pub fn entry_point(self) -> String {
         match self {
             Kernel::Pass(p) => p.entry_point(),
+            Kernel::Free(f) => format!("{}_free", f.entry_point()),
+            Kernel::Deferred(f) => format!("{}_deferred", f.entry_point()),
             other => other.name().to_string(),
         }
     }
@@ -142,6 +200,13 @@ impl Kernel {
         use Buffer::*;
         let fixed: &[Buffer] = match self {
             Kernel::Pass(p) => return p.buffers(),
+            Kernel::Free(f) | Kernel::Deferred(f) => {
+                let mut out = Pass::Fused(f).buffers();
+                out.push(Deferred);
+                out.sort();
+                return out;
+            }
+            Kernel::DeferArgs => &[Deferred],
             Kernel::GridClear => &[Interaction, GridCursor],
             Kernel::GridCount => &[Params, Particles, Interaction, GridCells, GridCursor],
             Kernel::GridScan => &[Params, Interaction, GridStarts, GridCursor],
@@ -177,7 +242,8 @@ impl Kernel {
             ],
             Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
             Kernel::CgDirection => &[Params, Cg, Solve],
-            Kernel::CgFinish => &[Status, StepIndex, Solve],
+            Kernel::CgFinish => &[Status, StepIndex, Solve, Halt],
+            Kernel::Gate => &[Status, Halt],
         };
         fixed.to_vec()
     }
@@ -188,6 +254,12 @@ impl Kernel {
         match (self, buffer) {
             (Kernel::Pass(p), b) => p.access(b),
             (Kernel::ImplicitRhs, Buffer::Forces) => Access::Read,
+            (Kernel::Gate | Kernel::DeferArgs | Kernel::Free(_), Buffer::Deferred) => {
+                Access::ReadWrite
+            }
+            (Kernel::Deferred(_), Buffer::Deferred) => Access::Read,
+            (Kernel::Free(f) | Kernel::Deferred(f), b) => Pass::Fused(f).access(b),
+            (Kernel::Gate, _) => Access::ReadWrite,
             (k, b) if k.is_grid() => Pass::BuildGrid.access(b),
             (_, b) => Pass::SolveImplicit.access(b),
         }
@@ -204,6 +276,8 @@ impl Kernel {
                 | Kernel::CgSolveSmall
                 | Kernel::Pass(Pass::Rk45Control)
                 | Kernel::GridScan
+                | Kernel::Gate
+                | Kernel::DeferArgs
         )
     }
 
@@ -222,10 +296,26 @@ impl Kernel {
         )
     }
 
+    /// The buffer holding this kernel's indirect dispatch arguments (at offset 0), for one
+    /// dispatched indirectly: the CG loop's, and the deferred particles'.
+    pub fn indirect(self) -> Option<Buffer> {
+        if self.until_converged() {
+            Some(Buffer::CgArgs)
+        } else if matches!(self, Kernel::Deferred(_)) {
+            Some(Buffer::Deferred)
+        } else {
+            None
+        }
+    }
+
     /// This kernel's memory traffic by the plan's simple count ([`Traffic`]).
     pub fn traffic(self) -> Traffic {
         match self {
             Kernel::Pass(p) => p.traffic(),
+            Kernel::Free(f) => Pass::Fused(f).traffic(),
+            // How many particles are deferred varies step by step; the free sweep's count is
+            // the step's.
+            Kernel::Deferred(_) | Kernel::DeferArgs => Traffic::default(),
             k => traffic::count(k.buffers().into_iter().map(|b| (b, k.access(b))), false),
         }
     }
@@ -258,8 +348,17 @@ fn expand(plan: &Plan, passes: Vec<Pass>) -> Vec<Kernel> {
 
 /// The GPU's dispatches of one step: the plan's passes, one by one or grouped into fused
 /// kernels ([`Plan::listed`]), with the grid build and the solve expanded into theirs.
+/// The gate comes first where any of them reads the halt word.
 pub fn dispatches(plan: &Plan) -> Vec<Kernel> {
-    expand(plan, plan.listed())
+    let kernels = expand(plan, plan.listed());
+    let halts = kernels
+        .iter()
+        .any(|k| k.buffers().contains(&Buffer::Halt) && k.access(Buffer::Halt) == Access::Read);
+    if halts {
+        std::iter::once(Kernel::Gate).chain(kernels).collect()
+    } else {
+        kernels
+    }
 }
 
 /// The GPU's dispatches of the plan's prologue, grouped as the step's are.

@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 
 use super::Kernel;
-use crate::plan::{Access, Buffer, Fused, Pass, Stage, Term, Terms};
+use crate::plan::{Access, Buffer, Fixed, Fused, Pass, Stage, Term, Terms};
 use crate::scene::Integrator;
 
 /// `shaders/common.wgsl`: the shared structs and helpers, first in every module.
@@ -105,14 +105,25 @@ pub const FILES: &[ShaderFile] = &[
             (Buffer::GridIds, Read)
         ]
     ),
+    file!("plane", "collide/plane.wgsl", &[]),
+    file!(
+        "apply_plane_contact",
+        "terms/apply_plane_contact.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
+        "contact_one_plane",
+        "terms/contact_one_plane.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
     file!(
         "plane_support",
         "collide/plane_support.wgsl",
         &[(Buffer::Planes, Read)]
     ),
     file!(
-        "apply_plane_contact",
-        "terms/apply_plane_contact.wgsl",
+        "contact_planes",
+        "terms/contact_planes.wgsl",
         &[(Buffer::Planes, Read)]
     ),
     file!(
@@ -139,12 +150,28 @@ pub const FILES: &[ShaderFile] = &[
         &[(Buffer::Planes, Read)]
     ),
     file!(
+        "resolve_one_plane",
+        "collide/resolve_one_plane.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
+        "resolve_planes",
+        "collide/resolve_planes.wgsl",
+        &[(Buffer::Planes, Read)]
+    ),
+    file!(
         "check_finite",
         "check_finite.wgsl",
         &[
             (Buffer::Status, ReadWrite),
             (Buffer::StepIndex, Access::DynamicUniform)
         ]
+    ),
+    file!("defer", "defer.wgsl", &[(Buffer::Deferred, ReadWrite)]),
+    file!(
+        "gate",
+        "gate.wgsl",
+        &[(Buffer::Status, ReadWrite), (Buffer::Halt, ReadWrite)]
     ),
     file!(
         "implicit_euler",
@@ -159,7 +186,8 @@ pub const FILES: &[ShaderFile] = &[
             (Buffer::Partials, ReadWrite),
             (Buffer::Solve, ReadWrite),
             (Buffer::Status, ReadWrite),
-            (Buffer::CgArgs, ReadWrite)
+            (Buffer::CgArgs, ReadWrite),
+            (Buffer::Halt, ReadWrite)
         ]
     ),
 ];
@@ -172,10 +200,49 @@ pub fn file(stem: &str) -> &'static ShaderFile {
         .unwrap_or_else(|| panic!("no shader file {stem}"))
 }
 
+/// The files of the plane contact for the scene's planes: one plane's, or the search over
+/// several with creases and corners.
+fn contact_files(fixed: Fixed) -> Vec<&'static str> {
+    if fixed.creases() {
+        vec![
+            "plane",
+            "apply_plane_contact",
+            "plane_support",
+            "contact_planes",
+        ]
+    } else {
+        vec!["plane", "apply_plane_contact", "contact_one_plane"]
+    }
+}
+
+/// The files of the collision response for the scene's planes (several: the rounds and the
+/// crease velocities, which use the contact's support search).
+fn response_files(fixed: Fixed) -> Vec<&'static str> {
+    if fixed.creases() {
+        vec![
+            "plane",
+            "apply_plane_contact",
+            "plane_support",
+            "resolve_plane_collisions",
+            "resolve_planes",
+        ]
+    } else {
+        vec!["plane", "resolve_plane_collisions", "resolve_one_plane"]
+    }
+}
+
 /// The files a kernel's passes use, in a fixed order.
-fn files_of(kernel: Kernel) -> Vec<&'static str> {
+fn files_of(kernel: Kernel, fixed: Fixed) -> Vec<&'static str> {
     let mut out: Vec<&'static str> = match kernel {
-        Kernel::Pass(pass) => files_of_pass(pass),
+        Kernel::Pass(pass) => files_of_pass(pass, fixed),
+        Kernel::Gate => vec!["gate"],
+        Kernel::DeferArgs => vec!["defer"],
+        Kernel::Free(f) => {
+            let mut files = files_of_pass(Pass::Fused(f), fixed);
+            files.push("defer");
+            files
+        }
+        Kernel::Deferred(f) => files_of_pass(Pass::Fused(f), fixed),
         k if k.is_grid() => vec!["grid_cells", "build_grid"],
         _ => vec!["implicit_euler"],
     };
@@ -188,20 +255,24 @@ fn files_of(kernel: Kernel) -> Vec<&'static str> {
     out
 }
 
-fn files_of_pass(pass: Pass) -> Vec<&'static str> {
+fn files_of_pass(pass: Pass, fixed: Fixed) -> Vec<&'static str> {
     match pass {
-        Pass::Fused(f) => f.passes().into_iter().flat_map(files_of_pass).collect(),
+        Pass::Fused(f) => f
+            .passes()
+            .into_iter()
+            .flat_map(|p| files_of_pass(p, fixed))
+            .collect(),
         Pass::Integrate(s) if s.integrator == Integrator::Rk45 => vec!["integrate", "rk45"],
         Pass::Integrate(_) => vec!["integrate"],
-        Pass::Rk45Finish { resolve: true } => vec![
-            "rk45",
-            "check_finite",
-            "plane_support",
-            "resolve_plane_collisions",
-        ],
+        Pass::Rk45Finish { resolve: true } => {
+            let mut files = vec!["rk45", "check_finite"];
+            files.extend(response_files(fixed));
+            files
+        }
         Pass::Rk45Finish { resolve: false } => vec!["rk45", "check_finite"],
         // The collision response returns a `StageOut` like the stages.
-        Pass::ResolvePlaneCollisions => vec!["plane_support", "resolve_plane_collisions"],
+        Pass::ResolvePlaneCollisions => response_files(fixed),
+        Pass::ApplyPlaneContact => contact_files(fixed),
         p if Term::of(p).is_some() => Term::of(p).unwrap().files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::SphDensity => vec!["grid_cells", "sph_density"],
@@ -229,13 +300,21 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Control => "Control",
         Buffer::Interaction => "InteractionParams",
         Buffer::GridCells => "array<vec4<i32>>",
-        Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs => "array<u32>",
+        Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs | Buffer::Halt | Buffer::Deferred => {
+            "array<u32>"
+        }
         Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
     }
 }
 
 fn declaration(b: Buffer, access: Access) -> String {
+    // The deferred list is appended to with atomics, and read plainly by the kernel of the
+    // particles on it.
+    let ty = match (b, access) {
+        (Buffer::Deferred, Access::ReadWrite) => "array<atomic<u32>>",
+        _ => binding_type(b),
+    };
     let space = match access {
         Access::Uniform | Access::DynamicUniform => "uniform".to_string(),
         Access::Read => "storage, read".to_string(),
@@ -245,13 +324,13 @@ fn declaration(b: Buffer, access: Access) -> String {
         "@group(0) @binding({}) var<{space}> {}: {};\n",
         b.binding(),
         b.name(),
-        binding_type(b)
+        ty
     )
 }
 
-/// The composed module of a kernel.
-pub fn module(kernel: Kernel) -> String {
-    let files = files_of(kernel);
+/// The composed module of a kernel, for what the scene fixes.
+pub fn module(kernel: Kernel, fixed: Fixed) -> String {
+    let files = files_of(kernel, fixed);
     // The bindings: those the pass binds, with its access, and those its files' functions
     // name (declared with the access they need; an entry point that never calls them leaves
     // them out of its interface).
@@ -271,11 +350,12 @@ pub fn module(kernel: Kernel) -> String {
     for (b, access) in &declared {
         out.push_str(&declaration(*b, *access));
     }
-    if declared.contains_key(&Buffer::Status) {
+    if declared.get(&Buffer::Halt) == Some(&Access::Read) {
         out.push_str(
             "\n// Once a step went non-finite (or a solve failed), the kernels that write particles\n\
-             // stop, so the particle buffer keeps that step's state for the report.\n\
-             fn halted() -> bool {\n    return atomicLoad(&status.step) != 0xffffffffu;\n}\n",
+             // stop, so the particle buffer keeps that step's state for the report (the halt\n\
+             // word: shaders/gate.wgsl).\n\
+             fn halted() -> bool {\n    return halt[0] != 0xffffffffu;\n}\n",
         );
     }
     if declared.contains_key(&Buffer::Control) {
@@ -283,6 +363,27 @@ pub fn module(kernel: Kernel) -> String {
             "\n// rk45: every attempt after the output intervals asked for is done does nothing.\n\
              fn idle() -> bool {\n    return control.idle != 0u;\n}\n",
         );
+    }
+    if files.contains(&"implicit_euler") {
+        out.push_str(&format!(
+            "\n// ---- what the scene fixes for its whole run (generated from the plan) ----\n\
+             const PINNED: bool = {};\n",
+            fixed.pinned
+        ));
+    }
+    if files.contains(&"plane") {
+        out.push_str(
+            "\n// ---- what the scene fixes for its whole run (generated from the plan) ----\n",
+        );
+        if fixed.creases() {
+            out.push_str(&format!("const PLANE_COUNT: u32 = {}u;\n", fixed.planes));
+        }
+        if files.contains(&"resolve_plane_collisions") {
+            out.push_str(&format!(
+                "const IMPACT_TIME: bool = {};\n",
+                fixed.impact_time
+            ));
+        }
     }
     for stem in &files {
         let f = file(stem);
@@ -292,9 +393,77 @@ pub fn module(kernel: Kernel) -> String {
             out.push_str(&rk45_functions());
         }
     }
-    if let Some(entry) = entry_point(kernel) {
+    if let Some(entry) = entry_point(kernel, fixed) {
         out.push_str("\n// ---- the kernel (generated) ----\n");
         out.push_str(&entry);
+    }
+    only_what_is_called(&out, &kernel.entry_point())
+}
+
+/// The module less every function its entry point never calls (with the comment lines right
+/// above each): a file's other functions, such as the other integrators' stages, are not
+/// compiled into a kernel that does not use them. Functions are written from a line starting
+/// `fn ` to the next line that is `}` (every shader file is formatted so; the module is
+/// validated by naga in `tests/layout.rs`). Structs, constants and bindings stay.
+fn only_what_is_called(module: &str, entry: &str) -> String {
+    let lines: Vec<&str> = module.lines().collect();
+    // Each function: its name and its lines [comment start, first, last].
+    let mut functions: Vec<(&str, usize, usize, usize)> = Vec::new();
+    let mut k = 0;
+    while k < lines.len() {
+        if let Some(rest) = lines[k].strip_prefix("fn ") {
+            let name = rest.split('(').next().unwrap_or("").trim();
+            let end = (k..lines.len())
+                .find(|&j| lines[j] == "}")
+                .unwrap_or(lines.len() - 1);
+            let mut start = k;
+            while start > 0
+                && (lines[start - 1].starts_with("//") || lines[start - 1].starts_with('@'))
+            {
+                start -= 1;
+            }
+            functions.push((name, start, k, end));
+            k = end + 1;
+        } else {
+            k += 1;
+        }
+    }
+    let words = |text: &str| -> Vec<String> {
+        text.lines()
+            .map(|l| l.split("//").next().unwrap_or(""))
+            .flat_map(|l| {
+                l.split(|c: char| !(c.is_alphanumeric() || c == '_'))
+                    .filter(|w| !w.is_empty())
+                    .map(str::to_string)
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let mut called: Vec<&str> = vec![entry];
+    let mut todo: Vec<&str> = vec![entry];
+    while let Some(name) = todo.pop() {
+        let Some(&(_, _, first, last)) = functions.iter().find(|f| f.0 == name) else {
+            continue;
+        };
+        for w in words(&lines[first..=last].join("\n")) {
+            if let Some(f) = functions.iter().find(|f| f.0 == w) {
+                if !called.contains(&f.0) {
+                    called.push(f.0);
+                    todo.push(f.0);
+                }
+            }
+        }
+    }
+    let mut keep = vec![true; lines.len()];
+    for &(name, start, _, last) in &functions {
+        if !called.contains(&name) {
+            keep[start..=last].iter_mut().for_each(|k| *k = false);
+        }
+    }
+    let mut out = String::with_capacity(module.len());
+    for (line, _) in lines.iter().zip(&keep).filter(|(_, k)| **k) {
+        out.push_str(line);
+        out.push('\n');
     }
     out
 }
@@ -323,6 +492,16 @@ fn kernel_in_grid_order(name: &str, body: &str) -> String {
         .replace("let i = particle_index", "let t = particle_index")
         .replace("if i >= params", "if t >= params");
     format!("{header}    let i = grid_ids[t];\n{body}}}\n")
+}
+
+/// A kernel over the particles a free sweep deferred: invocation t works on the t-th id of
+/// the list ([`Buffer::Deferred`]), dispatched with the list's length.
+fn kernel_over_deferred(name: &str, body: &str) -> String {
+    let header = HEADER
+        .replace("{name}", name)
+        .replace("let i = particle_index", "let t = particle_index")
+        .replace("if i >= params.particle_count", "if t >= deferred[4]");
+    format!("{header}    let i = deferred[5u + t];\n{body}}}\n")
 }
 
 /// Whether a kernel evaluates the local interaction (and so walks the grid's order).
@@ -354,10 +533,36 @@ fn stage_call(stage: Stage) -> String {
     }
 }
 
+/// `p.inv_mass == 0.0 || `, the start of the test that leaves a pinned particle as it is, in
+/// a scene that pins some; nothing in one that pins none.
+fn pinned_or(fixed: Fixed) -> &'static str {
+    if fixed.pinned {
+        "p.inv_mass == 0.0 || "
+    } else {
+        ""
+    }
+}
+
 /// The generated entry point of a kernel, or `None` for one written in its file.
-fn entry_point(of: Kernel) -> Option<String> {
-    let Kernel::Pass(pass) = of else {
-        return None;
+fn entry_point(of: Kernel, fixed: Fixed) -> Option<String> {
+    let pass = match of {
+        Kernel::Pass(pass) => pass,
+        Kernel::Free(f) => {
+            let body = free_body(f, fixed);
+            let name = of.entry_point();
+            return Some(if walks_grid(Pass::Fused(f)) {
+                kernel_in_grid_order(&name, &body)
+            } else {
+                kernel(&name, &body)
+            });
+        }
+        Kernel::Deferred(f) => {
+            return Some(kernel_over_deferred(
+                &of.entry_point(),
+                &fused_body(f, fixed),
+            ));
+        }
+        _ => return None,
     };
     let name = pass.entry_point();
     let kernel = if walks_grid(pass) {
@@ -382,7 +587,7 @@ fn entry_point(of: Kernel) -> Option<String> {
         | Pass::AccumulateInteraction
         | Pass::ApplyPlaneContact => kernel(&name, &term(pass)),
         Pass::SphDensity => kernel(&name, "    density[i] = density_of(i, particles[i]);\n"),
-        Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve)),
+        Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve, fixed)),
         Pass::Integrate(stage) => {
             let force = if stage.integrator == Integrator::ImplicitEuler {
                 ""
@@ -392,7 +597,8 @@ fn entry_point(of: Kernel) -> Option<String> {
             kernel(
                 &name,
                 &format!(
-                    "    let p = particles[i];\n    if p.inv_mass == 0.0 || {} {{\n        return;\n    }}\n{force}    let s = {};\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+                    "    let p = particles[i];\n    if {}{} {{\n        return;\n    }}\n{force}    let s = {};\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+                    pinned_or(fixed),
                     stop(stage),
                     stage_call(stage)
                 ),
@@ -400,15 +606,15 @@ fn entry_point(of: Kernel) -> Option<String> {
         }
         Pass::ResolvePlaneCollisions => kernel(
             &name,
-            "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() {\n        return;\n    }\n    let s = resolve_particle(p.position, p.velocity);\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n",
+            &format!("    let p = particles[i];\n    if {}halted() {{\n        return;\n    }}\n    let s = resolve_particle(p.position, p.velocity);\n    particles[i].position = s.x;\n    particles[i].velocity = s.v;\n", pinned_or(fixed)),
         ),
         Pass::CheckFinite => kernel(&name, "    flag_non_finite(i, particles[i]);\n"),
-        Pass::Fused(f) => kernel(&name, &fused_body(f)),
+        Pass::Fused(f) => kernel(&name, &fused_body(f, fixed)),
         _ => return None,
     })
 }
 
-fn fused_body(f: Fused) -> String {
+fn fused_body(f: Fused, fixed: Fixed) -> String {
     let mut b = String::new();
     b.push_str("    let p = particles[i];\n");
     let Some(stage) = f.stage else {
@@ -436,7 +642,12 @@ fn fused_body(f: Fused) -> String {
     if stage.integrator != Integrator::ImplicitEuler {
         terms(&mut b, f);
     }
-    b.push_str("    var next = p;\n    if p.inv_mass != 0.0 {\n");
+    // Pinned particles keep their state; with none pinned, a plain block.
+    b.push_str(if fixed.pinned {
+        "    var next = p;\n    if p.inv_mass != 0.0 {\n"
+    } else {
+        "    var next = p;\n    {\n"
+    });
     b.push_str(&format!(
         "        let s = {};\n        next.position = s.x;\n        next.velocity = s.v;\n",
         stage_call(stage)
@@ -447,6 +658,64 @@ fn fused_body(f: Fused) -> String {
         );
     }
     b.push_str("    }\n");
+    b.push_str(&format!("    {out}[i] = next;\n"));
+    if f.check {
+        b.push_str("    flag_non_finite(i, next);\n");
+    }
+    b
+}
+
+/// A split fused kernel's free sweep ([`Kernel::Free`]): the fused body, with the plane
+/// contact replaced by the test that it would leave the force as it is (no plane holds the
+/// particle) and the response by the test that it would leave the particle as it is (none is
+/// touched); a particle that fails either is deferred, with nothing written.
+fn free_body(f: Fused, fixed: Fixed) -> String {
+    let stage = f.stage.expect("a split kernel has a stage");
+    let mut b = String::from("    let p = particles[i];\n");
+    let stop = stop(stage);
+    if f.ping_pong() {
+        b.push_str(&format!(
+            "    if {stop} {{\n        particles_out[i] = p;\n        return;\n    }}\n"
+        ));
+    } else {
+        b.push_str(&format!("    if {stop} {{\n        return;\n    }}\n"));
+    }
+    if stage.integrator != Integrator::ImplicitEuler {
+        b.push_str(if f.load {
+            "    var f = stored_force(i);\n"
+        } else {
+            "    var f = cleared_force();\n"
+        });
+        for pass in f.passes() {
+            match pass {
+                Pass::ApplyPlaneContact => b.push_str(
+                    "    if held_by_a_plane(p) {\n        defer(i);\n        return;\n    }\n",
+                ),
+                p if Terms::of(p).is_some() => b.push_str(&format!("    f = {};\n", term_call(p))),
+                _ => {}
+            }
+        }
+    }
+    b.push_str(if fixed.pinned {
+        "    var next = p;\n    if p.inv_mass != 0.0 {\n"
+    } else {
+        "    var next = p;\n    {\n"
+    });
+    b.push_str(&format!(
+        "        let s = {};\n        next.position = s.x;\n        next.velocity = s.v;\n",
+        stage_call(stage)
+    ));
+    if f.resolve {
+        b.push_str(
+            "        if touches_a_plane(next.position, next.velocity) {\n            defer(i);\n            return;\n        }\n",
+        );
+    }
+    b.push_str("    }\n");
+    let out = if f.ping_pong() {
+        "particles_out"
+    } else {
+        "particles"
+    };
     b.push_str(&format!("    {out}[i] = next;\n"));
     if f.check {
         b.push_str("    flag_non_finite(i, next);\n");
@@ -579,9 +848,10 @@ pub fn rk45_functions() -> String {
 /// `rk45_finish`'s body (cpu::CpuEngine::rk45_finish): keep the accepted attempt, k_1 = k_7,
 /// with the collision response when the scene has planes, and flag a non-finite state at the
 /// output step it falls in; or restore the state before a rejected attempt.
-fn rk45_finish_body(resolve: bool) -> String {
-    let mut b = String::from(
-        "    let p = particles[i];\n    if p.inv_mass == 0.0 || halted() || control.outcome == 0u {\n        return;\n    }\n",
+fn rk45_finish_body(resolve: bool, fixed: Fixed) -> String {
+    let mut b = format!(
+        "    let p = particles[i];\n    if {}halted() || control.outcome == 0u {{\n        return;\n    }}\n",
+        pinned_or(fixed)
     );
     b.push_str("    if control.outcome == 2u {\n        let y0 = base[i];\n        particles[i].position = y0.position;\n        particles[i].velocity = y0.velocity;\n        return;\n    }\n");
     b.push_str("    stages[rk45_slot(0u, i)] = stages[rk45_slot(6u, i)];\n    var next = p;\n");

@@ -16,10 +16,23 @@ impl fmt::Display for Listing<'_> {
         let listed = plan.listed();
         header(plan, f, &listed)?;
         let groups = plan.workgroups();
+        if kernel::dispatches(plan).first() == Some(&Kernel::Gate) {
+            kernel_line(f, groups, "0.".into(), Kernel::Gate)?;
+            writeln!(
+                f,
+                "         copies the finite check's flag into the halt word the step's kernels read"
+            )?;
+        }
         for (i, p) in listed.iter().enumerate() {
             match p {
                 Pass::Fused(k) => {
-                    kernel_line(f, groups, format!("{}.", i + 1), Kernel::Pass(*p))?;
+                    let split = Kernel::splits(*k, plan.particle_count);
+                    let first = if split {
+                        Kernel::Free(*k)
+                    } else {
+                        Kernel::Pass(*p)
+                    };
+                    kernel_line(f, groups, format!("{}.", i + 1), first)?;
                     let does: Vec<String> = k.passes().iter().map(|q| q.entry_point()).collect();
                     writeln!(
                         f,
@@ -31,6 +44,18 @@ impl fmt::Display for Listing<'_> {
                             " (in place)"
                         }
                     )?;
+                    if split {
+                        writeln!(
+                            f,
+                            "         for the particles no plane holds and none is touched after the update; the others it defers to:"
+                        )?;
+                        kernel_line(f, groups, "-".into(), Kernel::DeferArgs)?;
+                        kernel_line(f, groups, "-".into(), Kernel::Deferred(*k))?;
+                        writeln!(
+                            f,
+                            "         (over the deferred particles only, dispatched indirectly with their count)"
+                        )?;
+                    }
                 }
                 Pass::SolveImplicit => solve_lines(plan, f, i + 1)?,
                 _ => kernel_line(f, groups, format!("{}.", i + 1), Kernel::Pass(*p))?,
@@ -139,13 +164,16 @@ fn kernel_line(
             }
         )
     };
+    let groups = if p.indirect().is_some() {
+        "workgroups indirect".to_string()
+    } else {
+        format!("workgroups {gx}x{gy}")
+    };
     writeln!(
         f,
-        "  {:>4} {:<32} workgroups {}x{}  binds {}{}",
+        "  {:>4} {:<32} {groups}  binds {}{}",
         i,
         p.entry_point(),
-        gx,
-        gy,
         names.join(", "),
         traffic
     )

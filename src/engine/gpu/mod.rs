@@ -103,20 +103,17 @@ impl GpuEngine {
         let step_stride = (ctx.limits.min_uniform_buffer_offset_alignment as u64).max(16);
 
         let (buffers, particles) = build::create_buffers(device, scene, &plan, step_stride);
-        let pipelines = build::build_pipelines(device, &plan, &buffers, &particles);
-        let sequence = build::index_dispatches(&pipelines, &kernel::dispatches(&plan));
-        let prologue = build::index_dispatches(&pipelines, &kernel::prologue_dispatches(&plan));
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu(format!("building the plan's pipelines: {e}")));
+            return Err(Error::Gpu(format!("creating the plan's buffers: {e}")));
         }
-        Ok(GpuEngine {
+        let mut engine = GpuEngine {
             ctx: ctx.clone(),
             plan,
             buffers,
             particles,
-            pipelines,
-            sequence,
-            prologue,
+            pipelines: Vec::new(),
+            sequence: Vec::new(),
+            prologue: Vec::new(),
             primed: false,
             readbacks: Default::default(),
             attempts_per_step: 2.0,
@@ -126,7 +123,24 @@ impl GpuEngine {
             slots: crate::layout::grid::table_size(n) as u32,
             step: 0,
             pacer: Pacer::new(ctx.info.backend == wgpu::Backend::Gl, n as u64),
-        })
+        };
+        engine.build_pipelines()?;
+        Ok(engine)
+    }
+
+    /// The pipelines of the plan's kernels, generated for what the plan fixes, and the step's
+    /// and the prologue's dispatches as indices into them.
+    fn build_pipelines(&mut self) -> Result<()> {
+        let device = &self.ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.pipelines = build::build_pipelines(device, &self.plan, &self.buffers, &self.particles);
+        self.sequence = build::index_dispatches(&self.pipelines, &kernel::dispatches(&self.plan));
+        self.prologue =
+            build::index_dispatches(&self.pipelines, &kernel::prologue_dispatches(&self.plan));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("building the plan's pipelines: {e}")));
+        }
+        Ok(())
     }
 
     pub fn plan(&self) -> &Plan {
@@ -170,8 +184,8 @@ impl GpuEngine {
         } else {
             pass.set_bind_group(0, group, &[]);
         }
-        if p.kernel.until_converged() {
-            pass.dispatch_workgroups_indirect(&self.buffers[&Buffer::CgArgs], 0);
+        if let Some(args) = p.kernel.indirect() {
+            pass.dispatch_workgroups_indirect(&self.buffers[&args], 0);
         } else {
             pass.dispatch_workgroups(x, y, 1);
         }
@@ -777,6 +791,12 @@ impl Engine for GpuEngine {
     }
 
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
+        if !self.plan.fixed.pinned && particles.iter().any(|p| p.inv_mass == 0.0) {
+            // The kernels were built for a scene that pins nothing, with no test for it:
+            // build them again with the test (once; pipelines are never built per step).
+            self.plan.fixed.pinned = true;
+            self.build_pipelines()?;
+        }
         self.primed = false;
         self.write(Buffer::Particles, particles)
     }
