@@ -612,7 +612,7 @@ fn plan_wgsl_prints_every_kernel_module() {
                 assert!(head.starts_with(&k.label()), "{flag}: {head} is not {k}");
                 assert_eq!(
                     module.trim_end(),
-                    kernels::module(*k).trim_end(),
+                    kernels::module(*k, plan.fixed).trim_end(),
                     "{flag} {k}"
                 );
                 let parsed = naga::front::wgsl::parse_str(module)

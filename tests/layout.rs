@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use motes::engine::gpu::kernel::{dispatches, Kernel};
 use motes::engine::gpu::kernels::{self, COMMON, FILES};
-use motes::plan::{Access, Buffer, Kernels, Stage, WORKGROUP_SIZE};
+use motes::plan::{Access, Buffer, Fixed, Kernels, Stage, WORKGROUP_SIZE};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
 use motes::{Integrator, Pass, Plan, Scene};
 use naga::proc::Layouter;
@@ -82,20 +82,21 @@ fn shader_files() -> Vec<(String, String, String)> {
 }
 
 /// A pass's generated module, validated.
-fn module_of(pass: Kernel) -> (Module, ModuleInfo) {
-    let source = kernels::module(pass);
+fn module_of(pass: Kernel, fixed: Fixed) -> (Module, ModuleInfo) {
+    let source = kernels::module(pass, fixed);
     validate(&format!("{}.wgsl", pass.entry_point()), &source).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Every distinct kernel the test scenes plan, in both kernel modes, with the scene that
-/// planned it first.
-fn planned_kernels() -> Vec<(String, Kernel)> {
-    let mut out: Vec<(String, Kernel)> = Vec::new();
+/// Every distinct kernel the test scenes plan, in both kernel modes, for what each scene
+/// fixes (its modules differ by that), with the scene that planned it first.
+fn planned_kernels() -> Vec<(String, Kernel, Fixed)> {
+    let mut out: Vec<(String, Kernel, Fixed)> = Vec::new();
     for (name, scene) in scenes() {
         for kernels in [Kernels::Fused, Kernels::PerPass] {
-            for pass in dispatches(&Plan::for_scene(&scene).with_kernels(kernels)) {
-                if !out.iter().any(|(_, p)| *p == pass) {
-                    out.push((format!("{name} {}", kernels.name()), pass));
+            let plan = Plan::for_scene(&scene).with_kernels(kernels);
+            for pass in dispatches(&plan) {
+                if !out.iter().any(|(_, p, f)| *p == pass && *f == plan.fixed) {
+                    out.push((format!("{name} {}", kernels.name()), pass, plan.fixed));
                 }
             }
         }
@@ -458,14 +459,17 @@ fn workgroup_size_matches() {
         "WGSL const WORKGROUP_SIZE != motes::plan::WORKGROUP_SIZE"
     );
     let mut errors = Vec::new();
-    for (_, pass) in planned_kernels() {
-        let (module, _) = module_of(pass);
+    for (_, pass, fixed) in planned_kernels() {
+        let (module, _) = module_of(pass, fixed);
         let entry = pass.entry_point();
         let Some(ep) = module.entry_points.iter().find(|ep| ep.name == entry) else {
             continue;
         };
-        // The single-workgroup reductions run REDUCE_SIZE threads; the rest one per particle.
-        let expected = if pass.single_workgroup() {
+        // The single-workgroup reductions run REDUCE_SIZE threads, the gate and defer_args one;
+        // the rest one per particle.
+        let expected = if matches!(pass, Kernel::Gate | Kernel::DeferArgs) {
+            1
+        } else if pass.single_workgroup() {
             motes::plan::REDUCE_SIZE
         } else {
             WORKGROUP_SIZE
@@ -521,7 +525,9 @@ fn everything_declared() -> String {
             Buffer::Control => "Control",
             Buffer::Interaction => "InteractionParams",
             Buffer::GridCells => "array<vec4<i32>>",
-            Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs => "array<u32>",
+            Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs | Buffer::Halt => "array<u32>",
+            // Appended to with atomics (shaders/defer.wgsl).
+            Buffer::Deferred => "array<atomic<u32>>",
             Buffer::GridCursor => "array<atomic<u32>>",
             Buffer::Density => "array<vec2<f32>>",
         };
@@ -532,7 +538,11 @@ fn everything_declared() -> String {
             b.name()
         );
     }
-    out.push_str("fn halted() -> bool { return atomicLoad(&status.step) != 0xffffffffu; }\n");
+    out.push_str("fn halted() -> bool { return halt[0] != 0xffffffffu; }\n");
+    // What the generator declares for a scene's planes (kernels::module).
+    out.push_str(
+        "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n",
+    );
     out
 }
 
@@ -541,15 +551,15 @@ fn every_shader_validates() {
     let files = shader_files();
     assert!(!files.is_empty(), "no shader files found");
     let mut failures = Vec::new();
-    // Each file alone, with every buffer declared, after the one file of functions that
-    // others build on (the generator composes it before the plane passes).
+    // Each file alone, with every buffer declared, after the files of functions that others
+    // build on (the generator composes them before the plane passes), less itself.
     let header = everything_declared();
-    let shared = "collide/plane_support.wgsl";
-    let support = &files
-        .iter()
-        .find(|(file, _, _)| file == shared)
-        .expect("the plane support file")
-        .2;
+    let shared = [
+        "collide/plane.wgsl",
+        "terms/apply_plane_contact.wgsl",
+        "collide/plane_support.wgsl",
+        "collide/resolve_plane_collisions.wgsl",
+    ];
     for (file, _, text) in &files {
         if file.starts_with("roofline/") {
             // The roofline's kernels are not the engine's: tests/roofline.rs validates them
@@ -563,12 +573,25 @@ fn every_shader_validates() {
             }
             continue;
         }
+        let support: String = shared
+            .iter()
+            .filter(|s| **s != file.as_str())
+            .map(|s| {
+                files
+                    .iter()
+                    .find(|(f, _, _)| f == s)
+                    .unwrap_or_else(|| panic!("shaders/{s}"))
+                    .2
+                    .clone()
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
         let cells = &files
             .iter()
             .find(|(file, _, _)| file == "grid/grid_cells.wgsl")
             .expect("the grid cell file")
             .2;
-        let source = if file == shared || file == "grid/grid_cells.wgsl" {
+        let source = if file == "grid/grid_cells.wgsl" {
             compose(&format!("{header}\n{text}"))
         } else if file.starts_with("grid/")
             || file.ends_with("interaction.wgsl")
@@ -611,10 +634,10 @@ fn every_shader_validates() {
         }
     }
     // Every generated module the test scenes plan, per pass and fused.
-    for (scene, pass) in planned_kernels() {
+    for (scene, pass, fixed) in planned_kernels() {
         if let Err(e) = validate(
             &format!("{} ({scene})", pass.entry_point()),
-            &kernels::module(pass),
+            &kernels::module(pass, fixed),
         ) {
             failures.push(e);
         }
@@ -686,6 +709,44 @@ fn scenes() -> Vec<(String, Scene)> {
             .build()
             .expect("bare scene builds");
         out.push((format!("bare {}", integrator.name()), bare));
+    }
+    // What else a scene fixes: three planes (creases and corners), the contact at the time
+    // of impact, a pinned particle.
+    for integrator in Integrator::ALL {
+        let planes = Scene::builder()
+            .particle(ParticleInit::new(Vec3::new(0.5, 0.5, 0.5), 1.0))
+            .particle(ParticleInit::new(Vec3::new(1.0, 1.0, 0.5), 1.0).pinned())
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .spring(Spring::new(0, 1, 10.0, 0.5))
+            .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+            .plane(Plane::new(Vec3::ZERO, Vec3::X))
+            .plane(Plane::new(Vec3::ZERO, Vec3::Z))
+            .contact(motes::scene::Contact::ImpactTime)
+            .integrator(integrator)
+            .build()
+            .expect("three-plane scene builds");
+        out.push((format!("three planes {}", integrator.name()), planes));
+    }
+    // Past plan::SPLIT_PARTICLES the stage kernels with plane contact run as a free sweep,
+    // the deferred list's arguments and the kernel over the deferred particles.
+    let n = motes::plan::SPLIT_PARTICLES as usize;
+    for integrator in Integrator::ALL {
+        for planes in [1, 3] {
+            let mut b = Scene::builder()
+                .particles((0..n).map(|i| ParticleInit::new(Vec3::new(i as f32, 1.0, 0.0), 1.0)))
+                .gravity(Vec3::new(0.0, -9.81, 0.0))
+                .drag(0.1, Vec3::ZERO)
+                .spring(Spring::new(0, 1, 10.0, 0.5))
+                .integrator(integrator);
+            for normal in [Vec3::Y, Vec3::X, Vec3::Z].iter().take(planes) {
+                b = b.plane(Plane::new(Vec3::ZERO, *normal));
+            }
+            let scene = b.build().expect("large scene with planes builds");
+            out.push((
+                format!("{n} particles, {planes} planes, {}", integrator.name()),
+                scene,
+            ));
+        }
     }
     // Past plan::SMALL_SOLVE_PARTICLES the implicit solve runs as one kernel per CG step.
     let n = motes::plan::SMALL_SOLVE_PARTICLES + 1;
@@ -816,7 +877,7 @@ fn every_planned_entry_point_exists_with_its_bindings() {
     let mut integrators_seen = BTreeSet::new();
     let mut fused_seen = 0;
     let mut errors = Vec::new();
-    for (scene_name, pass) in planned_kernels() {
+    for (scene_name, pass, fixed) in planned_kernels() {
         match pass {
             Kernel::Pass(Pass::Integrate(stage)) => {
                 integrators_seen.insert(stage.integrator.name());
@@ -824,7 +885,7 @@ fn every_planned_entry_point_exists_with_its_bindings() {
             Kernel::Pass(Pass::Fused(_)) => fused_seen += 1,
             _ => {}
         }
-        let (module, info) = module_of(pass);
+        let (module, info) = module_of(pass, fixed);
         errors.extend(pass_mismatches(&scene_name, &module, &info, pass));
     }
     for integrator in Integrator::ALL {
@@ -839,7 +900,7 @@ fn every_planned_entry_point_exists_with_its_bindings() {
     // planned by some scene, so none is dead code and none escaped the checks above.
     let planned: BTreeSet<String> = planned_kernels()
         .iter()
-        .map(|(_, p)| p.entry_point())
+        .map(|(_, p, _)| p.entry_point())
         .collect();
     for f in FILES {
         let Ok(module) = naga::front::wgsl::parse_str(&compose(&format!(
@@ -875,7 +936,7 @@ fn broken_bindings_are_reported() {
     });
 
     // forces declared read_write where the plan binds it read-only.
-    let source = kernels::module(Kernel::Pass(euler));
+    let source = kernels::module(Kernel::Pass(euler), Fixed::default());
     let rw_forces = source.replacen(
         "var<storage, read> forces",
         "var<storage, read_write> forces",
@@ -892,7 +953,7 @@ fn broken_bindings_are_reported() {
     );
 
     // An entry point that reads particles although the plan does not bind them.
-    let source = kernels::module(Kernel::Pass(Pass::ClearForces));
+    let source = kernels::module(Kernel::Pass(Pass::ClearForces), Fixed::default());
     let reads_particles = source
         .replacen(
             "forces[i] = vec4<f32>(cleared_force(), 0.0);",
@@ -919,7 +980,7 @@ fn broken_bindings_are_reported() {
         integrator: Integrator::Midpoint,
         index: 1,
     });
-    let source = kernels::module(Kernel::Pass(midpoint_1));
+    let source = kernels::module(Kernel::Pass(midpoint_1), Fixed::default());
     let no_base = source.replacen(
         "    let b = base[i];\n    return StageOut(b.position + dt * v, b.velocity + dt * a);",
         "    return StageOut(x + dt * v, v + dt * a);",
@@ -936,7 +997,7 @@ fn broken_bindings_are_reported() {
     );
 
     // A missing entry point.
-    let (module, info) = module_of(Kernel::Pass(midpoint_1));
+    let (module, info) = module_of(Kernel::Pass(midpoint_1), Fixed::default());
     assert!(pass_mismatches("unmutated", &module, &info, Kernel::Pass(midpoint_1)).is_empty());
     let rk4_4 = Pass::Integrate(Stage {
         integrator: Integrator::Rk4,
@@ -949,7 +1010,7 @@ fn broken_bindings_are_reported() {
             .any(|e| e.contains("has no entry point integrate_rk4_4")),
         "{errors:?}"
     );
-    let (module, info) = module_of(Kernel::Pass(Pass::ClearForces));
+    let (module, info) = module_of(Kernel::Pass(Pass::ClearForces), Fixed::default());
     let errors = pass_mismatches(
         "as check_finite",
         &module,
@@ -982,8 +1043,8 @@ fn workgroup_memory_is_written_before_it_is_read() {
     .into_iter()
     .collect();
     let mut seen = BTreeSet::new();
-    for (scene_name, pass) in planned_kernels() {
-        let (module, _) = module_of(pass);
+    for (scene_name, pass, fixed) in planned_kernels() {
+        let (module, _) = module_of(pass, fixed);
         for (_, var) in module.global_variables.iter() {
             if var.space == AddressSpace::WorkGroup {
                 let name = var.name.clone().unwrap_or_default();
@@ -999,4 +1060,143 @@ fn workgroup_memory_is_written_before_it_is_read() {
     }
     let unseen: Vec<_> = known.iter().filter(|k| !seen.contains(**k)).collect();
     assert!(unseen.is_empty(), "listed but never planned: {unseen:?}");
+}
+
+/// Every distinct module of a scene's kernels, both kernel modes.
+fn modules_of(scene: &Scene) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for kernels in [Kernels::Fused, Kernels::PerPass] {
+        let plan = Plan::for_scene(scene).with_kernels(kernels);
+        for k in motes::engine::gpu::kernel::distinct(&plan) {
+            out.push((
+                format!("{} {}", kernels.name(), k.entry_point()),
+                kernels::module(k, plan.fixed),
+            ));
+        }
+    }
+    out
+}
+
+/// What a one-plane scene never needs is not in its kernels: no crease or corner code, no
+/// loop over the planes, no plane count; and a scene with no plane has no contact code at
+/// all. Read from the generated WGSL of every integrator, both kernel modes, both contact
+/// modes; a three-plane scene's kernels do carry the creases, so the test can fail.
+#[test]
+fn kernels_carry_only_the_contact_code_the_scene_needs() {
+    let crease_code = [
+        "crease",
+        "corner",
+        "RESOLVE_ROUNDS",
+        "PLANE_COUNT",
+        "contact_support",
+        "settle_velocity",
+        "plane_count",
+        "planes[k]",
+    ];
+    let contact_code = [
+        "plane_depth",
+        "plane_touches",
+        "plane_in_contact",
+        "contact_force",
+        "resolve_particle",
+        "planes[",
+        "var<storage, read> planes",
+    ];
+    let one_plane = |integrator, contact, normal: Vec3| {
+        Scene::builder()
+            .particle(ParticleInit::new(Vec3::new(0.0, 1.0, 0.0), 1.0))
+            .particle(ParticleInit::new(Vec3::new(1.0, 1.0, 0.0), 2.0))
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .drag(0.1, Vec3::ZERO)
+            .spring(Spring::new(0, 1, 10.0, 0.5))
+            .plane(Plane::new(Vec3::ZERO, normal))
+            .contact(contact)
+            .integrator(integrator)
+            .build()
+            .expect("one-plane scene builds")
+    };
+    let mut errors = Vec::new();
+    let mut planes_seen = 0;
+    for integrator in Integrator::ALL {
+        for contact in [
+            motes::scene::Contact::AfterStep,
+            motes::scene::Contact::ImpactTime,
+        ] {
+            let scene = one_plane(integrator, contact, Vec3::new(0.3, 1.0, -0.2).normalize());
+            for (name, module) in modules_of(&scene) {
+                // The module's own text, past the shared structs (`struct Params` names
+                // plane_count, the field the engine fills for every scene).
+                let own = &module[COMMON.len()..];
+                planes_seen += own.contains("planes[0]") as usize;
+                for word in crease_code {
+                    if own.to_lowercase().contains(&word.to_lowercase()) {
+                        errors.push(format!(
+                            "one plane, {} {name}: has {word}",
+                            integrator.name()
+                        ));
+                    }
+                }
+                let impact = format!(
+                    "const IMPACT_TIME: bool = {};",
+                    contact == motes::scene::Contact::ImpactTime
+                );
+                if own.contains("IMPACT_TIME") && !own.contains(&impact) {
+                    errors.push(format!(
+                        "one plane {name}: IMPACT_TIME is not the scene's ({impact})"
+                    ));
+                }
+            }
+        }
+        let bare = Scene::builder()
+            .particle(ParticleInit::new(Vec3::new(0.0, 1.0, 0.0), 1.0))
+            .particle(ParticleInit::new(Vec3::new(1.0, 1.0, 0.0), 2.0))
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .spring(Spring::new(0, 1, 10.0, 0.5))
+            .integrator(integrator)
+            .build()
+            .unwrap();
+        for (name, module) in modules_of(&bare) {
+            let own = &module[COMMON.len()..];
+            for word in contact_code.iter().chain(&crease_code) {
+                if own.contains(word) {
+                    errors.push(format!(
+                        "no plane, {} {name}: has {word}",
+                        integrator.name()
+                    ));
+                }
+            }
+            // Nothing pinned: no test for it in the generated kernels (the solve's file tests
+            // under a constant, false here).
+            let tests = own.contains("inv_mass == 0.0") || own.contains("inv_mass != 0.0");
+            if tests && !own.contains("const PINNED: bool = false;") {
+                errors.push(format!(
+                    "nothing pinned, {} {name}: tests for pinning",
+                    integrator.name()
+                ));
+            }
+        }
+    }
+    assert!(
+        planes_seen > 20,
+        "only {planes_seen} one-plane modules read the plane"
+    );
+    // Three planes: the crease code and the count are there.
+    let three = scenes()
+        .into_iter()
+        .find(|(n, _)| n == "three planes symplectic_euler")
+        .unwrap()
+        .1;
+    let modules = modules_of(&three);
+    assert!(modules
+        .iter()
+        .any(|(_, m)| m.contains("const PLANE_COUNT: u32 = 3u;")
+            && m.contains("fn onto_crease(")
+            && m.contains("fn crease_contact_force(")));
+    assert!(
+        modules
+            .iter()
+            .any(|(_, m)| m.contains("inv_mass != 0.0") || m.contains("inv_mass == 0.0")),
+        "a scene that pins a particle tests for it"
+    );
+    assert!(errors.is_empty(), "{}", errors.join("\n"));
 }

@@ -519,6 +519,126 @@ fn parity_check_finite() {
     }
 }
 
+/// The GPU compiles what the scene fixes into its kernels: a scene that pins nothing gets
+/// kernels with no test for pinning. Given a state that pins particles (`set_particles`), the
+/// engine builds them again with the test: the pinned particles stay where they are, on and
+/// off the plane, and the others step as the CPU steps them, bit for bit on every adapter
+/// whose lockstep is identical for the integrator.
+#[test]
+fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
+    let Some(ctx) = gpu_context() else { return };
+    let mut rng = Lcg(31);
+    let mut b = Scene::builder().dt(2e-3);
+    for i in 0..N {
+        let mut x = rng.vec(-1.0, 1.0);
+        if i % 7 == 0 {
+            x.y = 0.0;
+        }
+        b = b.particle(ParticleInit::new(x, rng.range(0.2, 2.0)).with_velocity(rng.vec(-3.0, 3.0)));
+    }
+    let scene = planes(b)
+        .drag(0.1, Vec3::ZERO)
+        .integrator(Integrator::SymplecticEuler)
+        .build()
+        .unwrap();
+    assert!(scene.initial_particles().iter().all(|p| p.inv_mass != 0.0));
+    for kernels in [Kernels::Fused, Kernels::PerPass] {
+        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, kernels).unwrap();
+        assert!(!gpu.plan().fixed.pinned);
+        let mut cpu = CpuEngine::new(&scene);
+        let mut state = scene.initial_particles();
+        for k in (0..state.len()).step_by(7) {
+            state[k].inv_mass = 0.0;
+            state[k].velocity = [0.0; 3];
+        }
+        cpu.set_particles(&state).unwrap();
+        gpu.set_particles(&state).unwrap();
+        assert!(gpu.plan().fixed.pinned, "rebuilt with the test for pinning");
+        cpu.step(20).unwrap();
+        gpu.step(20).unwrap();
+        let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
+        for k in (0..state.len()).step_by(7) {
+            assert_eq!(
+                g[k].position, state[k].position,
+                "pinned particle {k} moved"
+            );
+            assert_eq!(g[k].velocity, [0.0; 3], "pinned particle {k}");
+        }
+        let moved = (0..state.len())
+            .filter(|&k| g[k].position != state[k].position)
+            .count();
+        assert!(moved > state.len() / 2, "only {moved} particles moved");
+        if expected(&ctx.info).lockstep_identical(Integrator::SymplecticEuler) {
+            let differ = (0..c.len()).filter(|&k| c[k] != g[k]).count();
+            assert_eq!(
+                differ,
+                0,
+                "{}: {differ} particles differ from the CPU",
+                kernels.name()
+            );
+        }
+    }
+}
+
+/// Past SPLIT_PARTICLES the GPU runs a stage kernel with plane contact as a free sweep and a
+/// kernel over the particles near a plane. Lockstep against the CPU on a cloud that rests on,
+/// penetrates and flies near two planes (a crease between them), for every integrator whose
+/// stages split and the ones that stay whole: the same bits where the adapter's lockstep is
+/// identical for the integrator, and within the policy everywhere.
+#[test]
+fn gpu_split_contact_kernels_keep_lockstep() {
+    let Some(ctx) = gpu_context() else { return };
+    let mut rng = Lcg(77);
+    let n = motes::plan::SPLIT_PARTICLES as usize + 904;
+    let mut b = Scene::builder().dt(2e-3);
+    for i in 0..n {
+        let mut x = rng.vec(-1.0, 1.0);
+        if i % 5 == 0 {
+            x.y = 0.0;
+        }
+        let mut p = ParticleInit::new(x, rng.range(0.2, 2.0)).with_velocity(rng.vec(-3.0, 3.0));
+        if i % 3 == 0 {
+            p.velocity *= 0.002;
+        }
+        p.pinned = i % 97 == 0;
+        b = b.particle(p);
+    }
+    let base = planes(b).drag(0.1, Vec3::ZERO).build().unwrap();
+    for integrator in Integrator::ALL {
+        let mut scene = base.clone();
+        scene.integrator = integrator;
+        let plan = motes::Plan::for_scene(&scene);
+        let split = motes::engine::gpu::kernel::dispatches(&plan)
+            .iter()
+            .any(|k| matches!(k, motes::engine::gpu::Kernel::Free(_)));
+        // rk45 keeps its own kernels (its stages write the attempt's slots).
+        let splits = !matches!(integrator, Integrator::Rk45);
+        assert_eq!(split, splits, "{} splits", integrator.name());
+        let mut cpu = CpuEngine::new(&scene);
+        let report = parity::lockstep(
+            &ctx,
+            &scene,
+            0,
+            &mut cpu,
+            10,
+            POLICY,
+            Kernels::Fused,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(report.passed(), "{}: {report}", integrator.name());
+        if expected(&ctx.info).lockstep_identical(integrator) {
+            assert_eq!(
+                report.identical,
+                report.compared,
+                "{}: not bit-identical on {}: {report}",
+                integrator.name(),
+                ctx.describe()
+            );
+        }
+    }
+}
+
 fn touching(scene: &Scene, state: &[Particle]) -> usize {
     state
         .iter()

@@ -51,7 +51,8 @@ fn gravity_only_is_clear_gravity_integrate() {
             Buffer::Particles,
             Buffer::Forces,
             Buffer::Status,
-            Buffer::StepIndex
+            Buffer::StepIndex,
+            Buffer::Halt
         ]
     );
     assert_eq!(
@@ -60,11 +61,12 @@ fn gravity_only_is_clear_gravity_integrate() {
             Buffer::Params,
             Buffer::Particles,
             Buffer::Status,
-            Buffer::StepIndex
+            Buffer::StepIndex,
+            Buffer::Halt
         ]
     );
     assert_eq!(
-        dispatches(&plan),
+        step_kernels(&plan),
         vec![Kernel::Pass(Pass::Fused(Fused {
             terms: Terms::GRAVITY,
             stage: Some(Stage {
@@ -244,6 +246,14 @@ fn workgroups_cover_every_particle_within_dimension_limits() {
     }
 }
 
+/// A step's kernels after the gate, which comes first (it copies the finite check's flag for
+/// the step's kernels to read).
+fn step_kernels(plan: &Plan) -> Vec<Kernel> {
+    let kernels = dispatches(plan);
+    assert_eq!(kernels[0], Kernel::Gate, "{kernels:?}");
+    kernels[1..].to_vec()
+}
+
 /// Fused kernels: one per stage, the collision response and the finite check joining the last;
 /// in place where no term reads another particle, from one particle buffer into the other
 /// where springs do; `implicit_euler`'s forces and update on either side of its solve.
@@ -254,11 +264,14 @@ fn fused_kernels_group_each_stage() {
         Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
     };
     let rain = load("rain.toml");
-    let kernels = dispatches(&rain);
-    assert_eq!(kernels.len(), 1, "{kernels:?}");
-    let Kernel::Pass(Pass::Fused(f)) = kernels[0] else {
-        panic!()
+    // On the GPU one fused kernel, run as a free sweep, the deferred list's arguments and
+    // the fused kernel over the particles near the plane.
+    let kernels = step_kernels(&rain);
+    assert_eq!(kernels.len(), 3, "{kernels:?}");
+    let Kernel::Free(f) = kernels[0] else {
+        panic!("{kernels:?}")
     };
+    assert_eq!(kernels[1..], [Kernel::DeferArgs, Kernel::Deferred(f)]);
     assert!(f.resolve && f.check && !f.ping_pong());
     assert_eq!(
         f.terms,
@@ -267,28 +280,40 @@ fn fused_kernels_group_each_stage() {
     assert!(!rain.uses(Buffer::Forces) && !rain.uses(Buffer::ParticlesOut));
 
     let cloth = load("cloth.toml");
-    let kernels = dispatches(&cloth);
-    assert_eq!(kernels.len(), 4);
-    for (k, pass) in kernels.iter().enumerate() {
-        let Kernel::Pass(Pass::Fused(f)) = *pass else {
-            panic!()
-        };
+    // The example cloth's 1024 particles are below SPLIT_PARTICLES: four kernels, whole.
+    assert_eq!(step_kernels(&cloth).len(), 4);
+    // Past it, rk4's first and last stages split (their stage functions write nothing they
+    // read); the middle two add to `accum`, and run whole.
+    let mut cloth = cloth;
+    cloth.particle_count = motes::plan::SPLIT_PARTICLES;
+    let kernels = step_kernels(&cloth);
+    let fused: Vec<Fused> = kernels
+        .iter()
+        .filter_map(|k| match *k {
+            Kernel::Pass(Pass::Fused(f)) | Kernel::Deferred(f) => Some(f),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(fused.len(), 4, "{kernels:?}");
+    assert_eq!(kernels.len(), 8, "{kernels:?}");
+    for (k, f) in fused.iter().enumerate() {
         assert!(f.ping_pong(), "springs read the stage's input");
         assert_eq!((f.resolve, f.check), (k == 3, k == 3));
         assert_eq!(f.stage.unwrap().index, k as u32);
+        assert_eq!(Kernel::splits(*f, cloth.particle_count), k == 0 || k == 3);
     }
     assert!(cloth.uses(Buffer::ParticlesOut) && !cloth.uses(Buffer::Forces));
 
     let implicit = implicit_spring_on_a_plane();
     let plan = Plan::for_scene(&implicit);
-    let kernels = dispatches(&plan);
+    let kernels = step_kernels(&plan);
     let Kernel::Pass(Pass::Fused(forces)) = kernels[0] else {
         panic!()
     };
     assert!(forces.stage.is_none() && forces.terms.contains(Terms::SPRINGS));
     assert_eq!(kernels[1], Kernel::ImplicitRhs);
     let Kernel::Pass(Pass::Fused(update)) = *kernels.last().unwrap() else {
-        panic!()
+        panic!("{kernels:?}")
     };
     assert!(update.resolve && update.check && update.terms.is_empty() && !update.ping_pong());
     assert_eq!(
@@ -532,6 +557,8 @@ fn a_passs_kernels_bind_what_the_pass_names() {
         assert_eq!(bound, motes::engine::gpu::kernel::buffers(&plan));
         let mut planned = plan.buffers();
         planned.retain(|b| *b != Buffer::CgArgs);
+        // The deferred list is the GPU's, for the fused kernels it splits.
+        bound.retain(|b| *b != Buffer::Deferred);
         assert_eq!(bound, planned, "{}", kernels.name());
     }
 }
