@@ -625,11 +625,6 @@ fn fused_body(f: Fused, fixed: Fixed) -> String {
         }
         return b;
     };
-    let out = if f.ping_pong() {
-        "particles_out"
-    } else {
-        "particles"
-    };
     let stop = stop(stage);
     if f.ping_pong() {
         // The input must reach the output even where nothing changes it.
@@ -658,11 +653,22 @@ fn fused_body(f: Fused, fixed: Fixed) -> String {
         );
     }
     b.push_str("    }\n");
-    b.push_str(&format!("    {out}[i] = next;\n"));
+    b.push_str(&store_next(f));
     if f.check {
         b.push_str("    flag_non_finite(i, next);\n");
     }
     b
+}
+
+/// The store of a stage kernel's result: in place, the position and velocity alone (the
+/// masses do not change: a quarter less to write); into the other buffer, the whole particle.
+fn store_next(f: Fused) -> String {
+    if f.ping_pong() {
+        "    particles_out[i] = next;\n".into()
+    } else {
+        "    particles[i].position = next.position;\n    particles[i].velocity = next.velocity;\n"
+            .into()
+    }
 }
 
 /// A split fused kernel's free sweep ([`Kernel::Free`]): the fused body, with the plane
@@ -711,12 +717,7 @@ fn free_body(f: Fused, fixed: Fixed) -> String {
         );
     }
     b.push_str("    }\n");
-    let out = if f.ping_pong() {
-        "particles_out"
-    } else {
-        "particles"
-    };
-    b.push_str(&format!("    {out}[i] = next;\n"));
+    b.push_str(&store_next(f));
     if f.check {
         b.push_str("    flag_non_finite(i, next);\n");
     }
