@@ -20,10 +20,19 @@ fn scene(name: &str) -> String {
 
 #[test]
 fn plan_prints_passes_workgroups_and_buffers() {
-    // Fused (the default): one kernel doing the seven passes, with no force buffer.
+    // Fused (the default): one kernel doing the seven passes, with no force buffer, run on
+    // the GPU after the gate as the free sweep, the deferred list's arguments and the kernel
+    // over the particles near the plane.
     let (ok, out, err) = motes(&["plan", &scene("rain.toml")]);
     assert!(ok, "{err}");
-    assert!(out.contains("run as 1 kernel (--kernels fused)"), "{out}");
+    assert!(out.contains("run as 4 kernels (--kernels fused)"), "{out}");
+    assert!(
+        out.contains("0. gate")
+            && out.contains("1. fused_symplectic_euler_resolve_check_free")
+            && out.contains("- defer_args")
+            && out.contains("- fused_symplectic_euler_resolve_check_deferred workgroups indirect"),
+        "{out}"
+    );
     assert!(
         out.contains("fused_symplectic_euler_resolve_check")
             && out.contains("does clear_forces, accumulate_gravity, accumulate_drag, apply_plane_contact, integrate_symplectic_euler, resolve_plane_collisions, check_finite (in place)"),

@@ -96,9 +96,13 @@ impl Timed {
         profiled: &[String],
     ) -> Vec<(String, u64)> {
         match self {
+            // Kernels with no per-particle traffic by the count (the gate, the deferred
+            // list's arguments, the kernel over a varying number of deferred particles) get
+            // no fraction.
             Timed::Gpu(e) => motes::engine::gpu::kernel::distinct(e.plan())
                 .into_iter()
                 .map(|k| (k.entry_point(), k.traffic().bytes(counts)))
+                .filter(|(_, b)| *b > 0)
                 .collect(),
             Timed::Cpu(_) => {
                 let passes: Vec<Pass> = plan

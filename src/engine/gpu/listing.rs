@@ -97,10 +97,17 @@ fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Resu
         match plan.kernels {
             Kernels::PerPass => "one kernel per pass (--kernels per_pass)".to_string(),
             Kernels::Fused => {
-                let n = listed
-                    .iter()
-                    .filter(|p| !matches!(p, Pass::SolveImplicit))
-                    .count();
+                // The gate and each split kernel's three count; the solve is listed apart.
+                let gate = kernel::dispatches(plan).first() == Some(&Kernel::Gate);
+                let n = usize::from(gate)
+                    + listed
+                        .iter()
+                        .map(|p| match p {
+                            Pass::SolveImplicit => 0,
+                            Pass::Fused(f) if Kernel::splits(*f, plan.particle_count) => 3,
+                            _ => 1,
+                        })
+                        .sum::<usize>();
                 format!(
                     "run as {n} kernel{} (--kernels fused)",
                     if n == 1 { "" } else { "s" }
