@@ -385,7 +385,9 @@ fn bench_prints_each_engines_ceilings() {
         "{out}"
     );
     // --profile: every kernel row of both engines has its fraction of the copy, but the CPU's
-    // check_finite after a fused kernel that checked (it reads that kernel's finding).
+    // check_finite after a fused kernel that checked (it reads that kernel's finding) and the
+    // GPU's kernels the traffic model counts no bytes for (the gate, the deferred list's
+    // arguments and the kernel over a varying number of deferred particles).
     for profile in out.split("  profile of ").skip(1) {
         let cpu = profile.starts_with("cpu ");
         let rows: Vec<&str> = profile
@@ -395,7 +397,13 @@ fn bench_prints_each_engines_ceilings() {
             .collect();
         assert!(rows.len() >= 2, "{profile}");
         for row in rows {
-            if cpu && row.trim_start().starts_with("check_finite ") {
+            let name = row.split_whitespace().next().unwrap_or("");
+            let uncounted = if cpu {
+                name == "check_finite"
+            } else {
+                name == "gate" || name == "defer_args" || name.ends_with("_deferred")
+            };
+            if uncounted {
                 assert!(!row.contains("GB/s"), "{row}");
                 continue;
             }
