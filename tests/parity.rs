@@ -40,8 +40,14 @@ const N: usize = 300;
 /// Particles around the ground plane: some above, some on it (y = 0 exactly), some inside;
 /// every tenth pinned.
 fn particles(rng: &mut Lcg) -> SceneBuilder {
+    cloud(rng, N)
+}
+
+/// `n` particles in the cube of side 2 about the origin, every 7th on y = 0, every 3rd slow,
+/// every 10th pinned.
+fn cloud(rng: &mut Lcg, n: usize) -> SceneBuilder {
     let mut b = Scene::builder().dt(2e-3);
-    for i in 0..N {
+    for i in 0..n {
         let mut x = rng.vec(-1.0, 1.0);
         if i % 7 == 0 {
             x.y = 0.0;
@@ -528,19 +534,14 @@ fn parity_check_finite() {
 fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
     let Some(ctx) = gpu_context() else { return };
     let mut rng = Lcg(31);
-    let mut b = Scene::builder().dt(2e-3);
-    for i in 0..N {
-        let mut x = rng.vec(-1.0, 1.0);
-        if i % 7 == 0 {
-            x.y = 0.0;
-        }
-        b = b.particle(ParticleInit::new(x, rng.range(0.2, 2.0)).with_velocity(rng.vec(-3.0, 3.0)));
-    }
-    let scene = planes(b)
+    let mut scene = planes(particles(&mut rng))
         .drag(0.1, Vec3::ZERO)
         .integrator(Integrator::SymplecticEuler)
         .build()
         .unwrap();
+    for p in &mut scene.particles {
+        p.pinned = false;
+    }
     assert!(scene.initial_particles().iter().all(|p| p.inv_mass != 0.0));
     for kernels in [Kernels::Fused, Kernels::PerPass] {
         let mut gpu = GpuEngine::with_kernels(&ctx, &scene, kernels).unwrap();
@@ -589,20 +590,7 @@ fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
 fn gpu_split_contact_kernels_keep_lockstep() {
     let Some(ctx) = gpu_context() else { return };
     let mut rng = Lcg(77);
-    let n = motes::plan::SPLIT_PARTICLES as usize + 904;
-    let mut b = Scene::builder().dt(2e-3);
-    for i in 0..n {
-        let mut x = rng.vec(-1.0, 1.0);
-        if i % 5 == 0 {
-            x.y = 0.0;
-        }
-        let mut p = ParticleInit::new(x, rng.range(0.2, 2.0)).with_velocity(rng.vec(-3.0, 3.0));
-        if i % 3 == 0 {
-            p.velocity *= 0.002;
-        }
-        p.pinned = i % 97 == 0;
-        b = b.particle(p);
-    }
+    let b = cloud(&mut rng, motes::plan::SPLIT_PARTICLES as usize + 904);
     let base = planes(b).drag(0.1, Vec3::ZERO).build().unwrap();
     for integrator in Integrator::ALL {
         let mut scene = base.clone();

@@ -548,7 +548,7 @@ fn entry_point(of: Kernel, fixed: Fixed) -> Option<String> {
     let pass = match of {
         Kernel::Pass(pass) => pass,
         Kernel::Free(f) => {
-            let body = free_body(f, fixed);
+            let body = stage_body(f, fixed, true);
             let name = of.entry_point();
             return Some(if walks_grid(Pass::Fused(f)) {
                 kernel_in_grid_order(&name, &body)
@@ -615,16 +615,28 @@ fn entry_point(of: Kernel, fixed: Fixed) -> Option<String> {
 }
 
 fn fused_body(f: Fused, fixed: Fixed) -> String {
-    let mut b = String::new();
-    b.push_str("    let p = particles[i];\n");
-    let Some(stage) = f.stage else {
-        // The forces of the stage, for the implicit solve (or stored, verlet's prologue).
-        terms(&mut b, f);
-        if !f.store {
-            b.push_str("    forces[i] = vec4<f32>(f, 0.0);\n");
+    match f.stage {
+        Some(_) => stage_body(f, fixed, false),
+        None => {
+            // The forces of the stage, for the implicit solve (or stored, verlet's prologue).
+            let mut b = String::from("    let p = particles[i];\n");
+            terms(&mut b, f, false);
+            if !f.store {
+                b.push_str("    forces[i] = vec4<f32>(f, 0.0);\n");
+            }
+            b
         }
-        return b;
-    };
+    }
+}
+
+/// A fused stage kernel's body: its terms, its stage update, the response and the finite
+/// check. `free`: the free sweep of a split kernel ([`Kernel::Free`]), with the plane contact
+/// replaced by the test that it would leave the force as it is (no plane holds the particle)
+/// and the response by the test that it would leave the particle as it is (none is touched);
+/// a particle that fails either is deferred, with nothing written.
+fn stage_body(f: Fused, fixed: Fixed, free: bool) -> String {
+    let stage = f.stage.expect("a stage kernel");
+    let mut b = String::from("    let p = particles[i];\n");
     let stop = stop(stage);
     if f.ping_pong() {
         // The input must reach the output even where nothing changes it.
@@ -635,7 +647,7 @@ fn fused_body(f: Fused, fixed: Fixed) -> String {
         b.push_str(&format!("    if {stop} {{\n        return;\n    }}\n"));
     }
     if stage.integrator != Integrator::ImplicitEuler {
-        terms(&mut b, f);
+        terms(&mut b, f, free);
     }
     // Pinned particles keep their state; with none pinned, a plain block.
     b.push_str(if fixed.pinned {
@@ -647,7 +659,11 @@ fn fused_body(f: Fused, fixed: Fixed) -> String {
         "        let s = {};\n        next.position = s.x;\n        next.velocity = s.v;\n",
         stage_call(stage)
     ));
-    if f.resolve {
+    if f.resolve && free {
+        b.push_str(
+            "        if touches_a_plane(next.position, next.velocity) {\n            defer(i);\n            return;\n        }\n",
+        );
+    } else if f.resolve {
         b.push_str(
             "        let r = resolve_particle(next.position, next.velocity);\n        next.position = r.x;\n        next.velocity = r.v;\n",
         );
@@ -671,62 +687,10 @@ fn store_next(f: Fused) -> String {
     }
 }
 
-/// A split fused kernel's free sweep ([`Kernel::Free`]): the fused body, with the plane
-/// contact replaced by the test that it would leave the force as it is (no plane holds the
-/// particle) and the response by the test that it would leave the particle as it is (none is
-/// touched); a particle that fails either is deferred, with nothing written.
-fn free_body(f: Fused, fixed: Fixed) -> String {
-    let stage = f.stage.expect("a split kernel has a stage");
-    let mut b = String::from("    let p = particles[i];\n");
-    let stop = stop(stage);
-    if f.ping_pong() {
-        b.push_str(&format!(
-            "    if {stop} {{\n        particles_out[i] = p;\n        return;\n    }}\n"
-        ));
-    } else {
-        b.push_str(&format!("    if {stop} {{\n        return;\n    }}\n"));
-    }
-    if stage.integrator != Integrator::ImplicitEuler {
-        b.push_str(if f.load {
-            "    var f = stored_force(i);\n"
-        } else {
-            "    var f = cleared_force();\n"
-        });
-        for pass in f.passes() {
-            match pass {
-                Pass::ApplyPlaneContact => b.push_str(
-                    "    if held_by_a_plane(p) {\n        defer(i);\n        return;\n    }\n",
-                ),
-                p if Terms::of(p).is_some() => b.push_str(&format!("    f = {};\n", term_call(p))),
-                _ => {}
-            }
-        }
-    }
-    b.push_str(if fixed.pinned {
-        "    var next = p;\n    if p.inv_mass != 0.0 {\n"
-    } else {
-        "    var next = p;\n    {\n"
-    });
-    b.push_str(&format!(
-        "        let s = {};\n        next.position = s.x;\n        next.velocity = s.v;\n",
-        stage_call(stage)
-    ));
-    if f.resolve {
-        b.push_str(
-            "        if touches_a_plane(next.position, next.velocity) {\n            defer(i);\n            return;\n        }\n",
-        );
-    }
-    b.push_str("    }\n");
-    b.push_str(&store_next(f));
-    if f.check {
-        b.push_str("    flag_non_finite(i, next);\n");
-    }
-    b
-}
-
 /// `var f`: the stage's force, its terms summed from zero (or from the stored force), the sum
 /// before the plane contact stored when the kernel stores.
-fn terms(b: &mut String, f: Fused) {
+/// `free` (a split kernel's free sweep): the plane contact is the test that defers.
+fn terms(b: &mut String, f: Fused, free: bool) {
     b.push_str(if f.load {
         "    var f = stored_force(i);\n"
     } else {
@@ -735,6 +699,9 @@ fn terms(b: &mut String, f: Fused) {
     for pass in f.passes() {
         match pass {
             Pass::StoreForces => b.push_str("    store_force(i, f);\n"),
+            Pass::ApplyPlaneContact if free => b.push_str(
+                "    if held_by_a_plane(p) {\n        defer(i);\n        return;\n    }\n",
+            ),
             p if Terms::of(p).is_some() => b.push_str(&format!("    f = {};\n", term_call(p))),
             _ => {}
         }
