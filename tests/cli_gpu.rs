@@ -2,17 +2,7 @@
 
 mod common;
 
-fn motes(args: &[&str]) -> (bool, String, String) {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_motes"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::motes;
 
 fn scene(name: &str) -> String {
     format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"))

@@ -7,6 +7,8 @@
 
 mod common;
 
+use common::motes;
+
 use motes::engine::cpu::grid::slot_of;
 use motes::engine::cpu_roofline::{self, copy_into, gather_springs_into, Layout};
 use motes::engine::gpu::roofline::{self as gpu_roofline, Gather, GpuCopy, GpuGather};
@@ -311,18 +313,6 @@ fn cpu_ceilings_measure_the_bytes_they_say() {
             .bytes(&Counts::of(&scene)) as f64
     );
     assert!(g.gbps > 0.0 && g.gbps.is_finite());
-}
-
-fn motes(args: &[&str]) -> (bool, String, String) {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_motes"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// The percentage a ceiling line ends with: "... this step at 41% of ...".

@@ -9,6 +9,19 @@ use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::{Engine, Scene};
 
+/// Runs the built `motes` binary: (success, stdout, stderr).
+pub fn motes(args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_motes"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// f32 unit roundoff.
 pub const EPS: f32 = f32::EPSILON / 2.0;
 
