@@ -64,6 +64,11 @@ struct Params {
     rtol: f32,
     atol: f32,
     moving: u32,
+    // implicit_euler: CG's f32 residual floor (Scene::solve_floor), block descent's sweeps.
+    cg_floor: f32,
+    descent_iterations: u32,
+    pad0: u32,
+    pad1: u32,
 }
 
 struct Status {
@@ -80,7 +85,9 @@ struct CgRow {
     r: vec4<f32>,
     p: vec4<f32>,
     q: vec4<f32>,
+    b: vec4<f32>,
     pinv: vec4<f32>,
+    pinv_off: vec4<f32>,
 }
 
 // The solve's scalars and the run's totals.
@@ -96,7 +103,14 @@ struct SolveState {
     total_iterations: u32,
     max_iterations: u32,
     failed_residual: f32,
+    accepted: u32,
+    best_rr: f32,
+    stalls: u32,
+    change: f32,
+    bound2: f32,
     pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 struct StepIndex {

@@ -41,13 +41,15 @@ pub enum Error {
     },
     /// `implicit_euler`'s conjugate-gradient solve did not reach its tolerance.
     #[error(
-        "the implicit solve at step {step} did not converge: relative residual {residual:.3e} after {iterations} iterations, tolerance {tolerance:e} (raise simulation.cg_max_iterations, loosen simulation.cg_tolerance, or use a smaller dt)"
+        "the implicit solve at step {step} did not converge: relative residual {residual:.3e} after {iterations} iterations, above both the tolerance {tolerance:e} and the accept bound {bound:.3e} (try implicit_solver = \"block_descent\", raise simulation.cg_max_iterations, or use a smaller dt or substeps)"
     )]
     Solve {
         step: u64,
         iterations: u32,
         residual: f64,
         tolerance: f32,
+        /// The accept bound (relative residual) the solve was judged by.
+        bound: f64,
     },
     /// No usable GPU adapter.
     #[error("no GPU adapter found ({0}); on headless Linux install the Mesa Vulkan driver (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers`), or use `--backend cpu`")]

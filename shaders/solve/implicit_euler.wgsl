@@ -1,26 +1,37 @@
-// implicit_euler's solve (cpu::solve, kernel for kernel): Baraff and Witkin's linearised
-// backward Euler, (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), by Jacobi-preconditioned
-// conjugate gradients, matrix-free over the CSR spring rows. For a spring with n = d / |d|,
-// phi = max(0, 1 - d0 / |d|): S u = k_s [n (n.u) + phi (u - n (n.u))], and
-// (A p)_a = (m_a + h k_drag) p_a + sum h k_d n (n.u) + h^2 S u, u = p_a - p_b.
+// implicit_euler's CG solve (cpu::solve, kernel for kernel): Baraff and Witkin's linearised
+// backward Euler, (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), by block-Jacobi
+// preconditioned conjugate gradients, matrix-free over the CSR spring rows. For a spring with
+// n = d / |d|, phi = max(0, 1 - d0 / |d|): S u = k_s [n (n.u) + phi (u - n (n.u))], and
+// (A p)_a = (m_a + h k_drag) p_a + sum h k_d n (n.u) + h^2 S u, u = p_a - p_b. The
+// preconditioner is the inverse of each particle's 3 x 3 diagonal block of A.
+//
+// The solve starts from the last step's dv (warm start: r = b - A dv), recomputes the true
+// residual every REPLACE_EVERY iterations (residual replacement), and stops early when the
+// true residual stagnates below the accept bound (STALLS replacements in a row without
+// falling below 0.99 of the
+// best). A solve that stops short of the tolerance is taken when |r| is below the accept
+// bound (accept_bound2), with a counted warning; above it the run stops.
 //
 // Dot products are reduced in a fixed order, with no float atomics: each 64-wide group of
-// particles is summed by a halving tree into one partial sum, and one 256-wide workgroup adds
-// the partial sums t, t + 256, ... per thread and halves again (cpu::solve::tree_sum). The
-// scalars live in `solve`, so a step needs no readback. A scene of up to
-// plan::SMALL_SOLVE_PARTICLES runs all of CG in one workgroup (cg_solve_small); a larger one
-// runs it as kernels, one dispatch each per iteration. The ones over the particles (cg_apply,
-// cg_update, cg_direction) are dispatched indirectly from `cg_args`, which cg_start fills with
-// their workgroup counts and cg_alpha or cg_beta zero when the solve converges, so the
-// iterations left launch no workgroups there; the one-workgroup kernels return at once. Both
-// paths do the same arithmetic in the same order.
+// particles is summed by a halving tree into one partial sum (vec4), and one 256-wide
+// workgroup adds the partial sums t, t + 256, ... per thread and halves again
+// (cpu::solve::tree_sum). The scalars live in `solve`, so a step needs no readback. A scene
+// of up to plan::SMALL_SOLVE_PARTICLES runs all of CG in one workgroup (cg_solve_small); a
+// larger one runs it as kernels, one dispatch each per iteration. The ones over the
+// particles (cg_apply, cg_update, cg_replace, cg_direction) are dispatched indirectly from
+// `cg_args`, which cg_start fills with their workgroup counts and cg_alpha or cg_beta zero
+// when the solve stops, so the iterations left launch no workgroups there; the
+// one-workgroup kernels return at once. Both paths do the same arithmetic in the same order.
 
 const REDUCE_SIZE: u32 = 256u; // plan::REDUCE_SIZE
 const SMALL_GROUPS: u32 = 256u; // plan::SMALL_SOLVE_PARTICLES / WORKGROUP_SIZE
+const REPLACE_EVERY: u32 = 32u; // cpu::solve::REPLACE_EVERY
+const STALLS: u32 = 2u; // cpu::solve::STALLS
+const ACCEPT_CAP: f32 = 1e-2; // cpu::solve::ACCEPT_CAP
 
-var<workgroup> shared2: array<vec2<f32>, 64>;
-var<workgroup> wide: array<vec2<f32>, 256>;
-var<workgroup> group_sums: array<vec2<f32>, 256>;
+var<workgroup> shared4: array<vec4<f32>, 64>;
+var<workgroup> wide: array<vec4<f32>, 256>;
+var<workgroup> group_sums: array<vec4<f32>, 256>;
 var<workgroup> done: u32;
 
 // The workgroup's linear index, the same as cpu::solve::tree_sum's group number.
@@ -28,7 +39,8 @@ fn group_index(wid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return wid.x + wid.y * groups.x;
 }
 
-// Whether the step's solve has converged, as a value uniform over the workgroup.
+// Whether the step's solve has stopped (converged, or stopped short), as a value uniform
+// over the workgroup.
 fn converged_uniform(t: u32) -> bool {
     if t == 0u {
         done = solve.converged;
@@ -36,24 +48,24 @@ fn converged_uniform(t: u32) -> bool {
     return workgroupUniformLoad(&done) != 0u;
 }
 
-// This workgroup's halving-tree sum of `value`, written to partials[g].xy by thread 0.
-fn partial_sum(t: u32, g: u32, value: vec2<f32>) {
-    shared2[t] = value;
+// This workgroup's halving-tree sum of `value`, written to partials[g] by thread 0.
+fn partial_sum(t: u32, g: u32, value: vec4<f32>) {
+    shared4[t] = value;
     workgroupBarrier();
     for (var stride = WORKGROUP_SIZE / 2u; stride > 0u; stride = stride / 2u) {
         if t < stride {
-            shared2[t] = shared2[t] + shared2[t + stride];
+            shared4[t] = shared4[t] + shared4[t + stride];
         }
         workgroupBarrier();
     }
     if t == 0u {
-        partials[g] = vec4<f32>(shared2[0], 0.0, 0.0);
+        partials[g] = shared4[0];
     }
 }
 
 // The halving tree over `wide` after thread t put its strided sum there; the sum, uniform
 // over the workgroup.
-fn wide_tree(t: u32) -> vec2<f32> {
+fn wide_tree(t: u32) -> vec4<f32> {
     workgroupBarrier();
     for (var stride = REDUCE_SIZE / 2u; stride > 0u; stride = stride / 2u) {
         if t < stride {
@@ -64,11 +76,11 @@ fn wide_tree(t: u32) -> vec2<f32> {
     return workgroupUniformLoad(&wide[0]);
 }
 
-// The sum of every workgroup's partial (xy), by the 256 threads of one workgroup.
-fn reduce_partials(t: u32) -> vec2<f32> {
-    var acc = vec2<f32>(0.0);
+// The sum of every workgroup's partial, by the 256 threads of one workgroup.
+fn reduce_partials(t: u32) -> vec4<f32> {
+    var acc = vec4<f32>(0.0);
     for (var k = t; k < params.partial_count; k += REDUCE_SIZE) {
-        acc = acc + partials[k].xy;
+        acc = acc + partials[k];
     }
     wide[t] = acc;
     return wide_tree(t);
@@ -89,21 +101,48 @@ fn spring_geometry(me: Particle, other: Particle, e: SpringEntry) -> Geometry {
     return Geometry(vec3<f32>(0.0), 0.0, false);
 }
 
-// r = b for particle i, the preconditioner, and (b.b, r.z); zero for a pinned particle.
-fn rhs_of(i: u32) -> vec2<f32> {
+// Particle i's preconditioner z = P r.
+fn precondition(i: u32, r: vec3<f32>) -> vec3<f32> {
+    return block_mul(Block(cg[i].pinv.xyz, cg[i].pinv_off.xyz), r);
+}
+
+// Row i of A applied to the dv of the last solve (or of this one, for the replacement).
+fn dv_product(i: u32, me: Particle) -> vec3<f32> {
+    let h = params.dt;
+    let h2 = h * h;
+    let xa = cg[i].dv.xyz;
+    var q = (me.mass + h * params.drag_kd) * xa;
+    let end = spring_offsets[i + 1u];
+    for (var k = spring_offsets[i]; k < end; k++) {
+        let e = spring_entries[k];
+        let geo = spring_geometry(me, particles[e.other], e);
+        if geo.ok {
+            let u = xa - cg[e.other].dv.xyz;
+            let nn = dot(geo.n, u) * geo.n;
+            let su = nn + geo.phi * (u - nn);
+            q += (h * e.kd) * nn + (h2 * e.ks) * su;
+        }
+    }
+    return q;
+}
+
+// b, the preconditioner, r = b - A dv (dv the last step's), p = z for particle i, and
+// (b.b, r.r, r.z, |b - b_last|^2); zero for a pinned particle.
+fn rhs_of(i: u32) -> vec4<f32> {
     let h = params.dt;
     let h2 = h * h;
     let me = particles[i];
     if PINNED && me.inv_mass == 0.0 {
         cg[i].r = vec4<f32>(0.0);
         cg[i].pinv = vec4<f32>(0.0);
+        cg[i].pinv_off = vec4<f32>(0.0);
         cg[i].p = vec4<f32>(0.0);
-        cg[i].dv = vec4<f32>(0.0);
-        return vec2<f32>(0.0);
+        cg[i].b = vec4<f32>(0.0);
+        return vec4<f32>(0.0);
     }
     let va = me.velocity;
     var b = h * forces[i].xyz;
-    var diag = vec3<f32>(me.mass + h * params.drag_kd);
+    var diag = Block(vec3<f32>(me.mass + h * params.drag_kd), vec3<f32>(0.0));
     let end = spring_offsets[i + 1u];
     for (var k = spring_offsets[i]; k < end; k++) {
         let e = spring_entries[k];
@@ -114,17 +153,27 @@ fn rhs_of(i: u32) -> vec2<f32> {
             let nn = dot(geo.n, u) * geo.n;
             let su = nn + geo.phi * (u - nn);
             b -= (h2 * e.ks) * su;
-            let n2 = geo.n * geo.n;
-            diag += (h * e.kd) * n2 + (h2 * e.ks) * (n2 + geo.phi * (vec3<f32>(1.0) - n2));
+            let ks = h2 * e.ks;
+            diag = block_add_spring(diag, geo.n, h * e.kd + ks * (1.0 - geo.phi), ks * geo.phi);
         }
     }
-    cg[i].r = vec4<f32>(b, 0.0);
-    let pinv = vec3<f32>(1.0 / diag.x, 1.0 / diag.y, 1.0 / diag.z);
-    cg[i].pinv = vec4<f32>(pinv, 0.0);
-    // The first direction: p = z, dv = 0.
-    cg[i].p = vec4<f32>(b * pinv, 0.0);
-    cg[i].dv = vec4<f32>(0.0);
-    return vec2<f32>(dot(b, b), dot(b, b * pinv));
+    let w = dv_product(i, me);
+    let change = b - cg[i].b.xyz;
+    cg[i].b = vec4<f32>(b, 0.0);
+    let r = b - w;
+    cg[i].r = vec4<f32>(r, 0.0);
+    let adj = block_adjugate(diag);
+    let det = block_det(diag, adj);
+    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
+    if det > 0.0 {
+        let inv = 1.0 / det;
+        pinv = Block(inv * adj.d, inv * adj.o);
+    }
+    cg[i].pinv = vec4<f32>(pinv.d, 0.0);
+    cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
+    let z = block_mul(pinv, r);
+    cg[i].p = vec4<f32>(z, 0.0);
+    return vec4<f32>(dot(b, b), dot(r, r), dot(r, z), dot(change, change));
 }
 
 // q = A p for particle i (written to cg[i].q), and p.q.
@@ -155,19 +204,29 @@ fn apply_of(i: u32) -> f32 {
 }
 
 // dv += alpha p, r -= alpha q for particle i, and (r.r, r.z).
-fn update_of(i: u32, alpha: f32) -> vec2<f32> {
+fn update_of(i: u32, alpha: f32) -> vec4<f32> {
     let row = cg[i];
     cg[i].dv = vec4<f32>(row.dv.xyz + alpha * row.p.xyz, 0.0);
     let r = row.r.xyz - alpha * row.q.xyz;
     cg[i].r = vec4<f32>(r, 0.0);
-    return vec2<f32>(dot(r, r), dot(r, r * row.pinv.xyz));
+    return vec4<f32>(dot(r, r), dot(r, precondition(i, r)), 0.0, 0.0);
+}
+
+// The true residual r = b - A dv for particle i, and (r.r, r.z).
+fn replace_of(i: u32) -> vec4<f32> {
+    let me = particles[i];
+    var r = vec3<f32>(0.0);
+    if !(PINNED && me.inv_mass == 0.0) {
+        r = cg[i].b.xyz - dv_product(i, me);
+    }
+    cg[i].r = vec4<f32>(r, 0.0);
+    return vec4<f32>(dot(r, r), dot(r, precondition(i, r)), 0.0, 0.0);
 }
 
 // p = z + beta p for particle i (the first direction, p = z, is rhs_of's).
 fn direction_of(i: u32, beta: f32) {
-    let row = cg[i];
-    let z = row.r.xyz * row.pinv.xyz;
-    cg[i].p = vec4<f32>(z + beta * row.p.xyz, 0.0);
+    let z = precondition(i, cg[i].r.xyz);
+    cg[i].p = vec4<f32>(z + beta * cg[i].p.xyz, 0.0);
 }
 
 // The CG loop's dispatches stop: no workgroups for the kernels of the iterations left.
@@ -177,28 +236,67 @@ fn stop_iterations() {
     cg_args[2] = 0u;
 }
 
+// The accept bound on |r|^2 (cpu::solve::accept_bound2): the larger of the f32 floor and
+// the step's own truncation error, |b - b_last| / 2, that capped at ACCEPT_CAP |b|.
+fn accept_bound2(floor: f32, bb: f32, change: f32) -> f32 {
+    let truncation = min(0.25 * change, ACCEPT_CAP * ACCEPT_CAP * bb);
+    return max(floor * floor * bb, truncation);
+}
+
+// After an iteration's (r.r, r.z): the convergence test, and at a replacement the
+// stagnation test (below the accept bound only). 0: go on; 1: converged; 2: stopped short.
+fn judge(rr: f32, iterations: u32, bb: f32) -> u32 {
+    let tol = params.cg_tolerance;
+    if rr <= tol * tol * bb {
+        return 1u;
+    }
+    if iterations % REPLACE_EVERY == 0u {
+        if rr < 0.99 * solve.best_rr {
+            solve.best_rr = rr;
+            solve.stalls = 0u;
+        } else if rr <= solve.bound2 {
+            solve.stalls += 1u;
+            if solve.stalls >= STALLS {
+                return 2u;
+            }
+        }
+    }
+    return 0u;
+}
+
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn implicit_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = particle_index(gid, groups);
-    var sums = vec2<f32>(0.0);
+    var sums = vec4<f32>(0.0);
     if i < params.particle_count {
         sums = rhs_of(i);
     }
     partial_sum(lid.x, group_index(wid, groups), sums);
 }
 
+// The start's scalars from the right-hand side's sums (cg_start and cg_solve_small).
+fn start_solve(total: vec4<f32>) -> bool {
+    solve.bb = total.x;
+    solve.rr = total.y;
+    solve.rz = total.z;
+    solve.change = select(total.w, 0.0, solve.solves == 0u);
+    solve.bound2 = accept_bound2(params.cg_floor, total.x, solve.change);
+    solve.best_rr = total.y;
+    solve.stalls = 0u;
+    solve.alpha = 0.0;
+    solve.beta = 0.0;
+    solve.iterations = 0u;
+    let tol = params.cg_tolerance;
+    let converged = total.x == 0.0 || total.y <= tol * tol * total.x;
+    solve.converged = select(0u, 1u, converged);
+    return converged;
+}
+
 @compute @workgroup_size(256)
 fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
     let total = reduce_partials(lid.x);
     if lid.x == 0u {
-        solve.bb = total.x;
-        solve.rz = total.y;
-        solve.rr = total.x;
-        solve.alpha = 0.0;
-        solve.beta = 0.0;
-        solve.iterations = 0u;
-        solve.converged = select(0u, 1u, total.x == 0.0);
-        if total.x == 0.0 {
+        if start_solve(total) {
             stop_iterations();
         } else {
             // Over the particles: the counts kept at 3..5.
@@ -230,7 +328,7 @@ fn cg_apply(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invoca
     if i < params.particle_count {
         pq = apply_of(i);
     }
-    partial_sum(lid.x, group_index(wid, groups), vec2<f32>(pq, 0.0));
+    partial_sum(lid.x, group_index(wid, groups), vec4<f32>(pq, 0.0, 0.0, 0.0));
 }
 
 @compute @workgroup_size(256)
@@ -241,7 +339,7 @@ fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
     let pq = reduce_partials(lid.x).x;
     if lid.x == 0u {
         if pq <= 0.0 {
-            solve.converged = 1u;
+            solve.converged = 2u;
             stop_iterations();
         } else {
             solve.alpha = solve.rz / pq;
@@ -255,9 +353,22 @@ fn cg_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invoc
         return;
     }
     let i = particle_index(gid, groups);
-    var sums = vec2<f32>(0.0);
+    var sums = vec4<f32>(0.0);
     if i < params.particle_count {
         sums = update_of(i, solve.alpha);
+    }
+    partial_sum(lid.x, group_index(wid, groups), sums);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn cg_replace(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let i = particle_index(gid, groups);
+    var sums = vec4<f32>(0.0);
+    if i < params.particle_count {
+        sums = replace_of(i);
     }
     partial_sum(lid.x, group_index(wid, groups), sums);
 }
@@ -272,9 +383,9 @@ fn cg_beta(@builtin(local_invocation_id) lid: vec3<u32>) {
         let rr = total.x;
         solve.iterations += 1u;
         solve.rr = rr;
-        let tol = params.cg_tolerance;
-        if rr <= tol * tol * solve.bb {
-            solve.converged = 1u;
+        let verdict = judge(rr, solve.iterations, solve.bb);
+        if verdict != 0u {
+            solve.converged = verdict;
             stop_iterations();
         } else {
             solve.beta = total.y / solve.rz;
@@ -291,34 +402,41 @@ fn cg_finish(@builtin(local_invocation_id) lid: vec3<u32>) {
     solve.solves += 1u;
     solve.total_iterations += solve.iterations;
     solve.max_iterations = max(solve.max_iterations, solve.iterations);
-    if solve.converged == 0u {
-        let step = status.base_step + step_index.index;
-        let first = atomicMin(&status.step, step);
-        if first > step {
-            status.reason = 1u;
-            solve.failed_residual = sqrt(solve.rr / solve.bb);
+    if solve.converged != 1u {
+        if solve.rr <= solve.bound2 {
+            solve.accepted += 1u;
+        } else {
+            let step = status.base_step + step_index.index;
+            let first = atomicMin(&status.step, step);
+            if first > step {
+                status.reason = 1u;
+                solve.failed_residual = sqrt(solve.rr / solve.bb);
+            }
+            // The step's update and the rest of the run stop here (shaders/gate.wgsl).
+            halt[0] = atomicLoad(&status.step);
         }
-        // The step's update and the rest of the run stop here (shaders/gate.wgsl).
-        halt[0] = atomicLoad(&status.step);
     }
 }
 
 // The 64-wide groups' partial sums of `kind` (0: p.q after q = A p; 1: (r.r, r.z) after the
-// update with `alpha`), each by its own halving tree as partial_sum does, four groups at a time
-// across the 256 threads; then their 256-wide reduction as reduce_partials does.
-fn small_pass(t: u32, kind: u32, alpha: f32) -> vec2<f32> {
+// update with `alpha`; 2: (r.r, r.z) of the true residual), each by its own halving tree as
+// partial_sum does, four groups at a time across the 256 threads; then their 256-wide
+// reduction as reduce_partials does.
+fn small_pass(t: u32, kind: u32, alpha: f32) -> vec4<f32> {
     let groups = (params.particle_count + WORKGROUP_SIZE - 1u) / WORKGROUP_SIZE;
     let lane = t % WORKGROUP_SIZE;
     let sub = t / WORKGROUP_SIZE;
     for (var first = 0u; first < groups; first += 4u) {
         let g = first + sub;
         let i = g * WORKGROUP_SIZE + lane;
-        var value = vec2<f32>(0.0);
+        var value = vec4<f32>(0.0);
         if g < groups && i < params.particle_count {
             if kind == 0u {
-                value = vec2<f32>(apply_of(i), 0.0);
-            } else {
+                value = vec4<f32>(apply_of(i), 0.0, 0.0, 0.0);
+            } else if kind == 1u {
                 value = update_of(i, alpha);
+            } else {
+                value = replace_of(i);
             }
         }
         wide[t] = value;
@@ -334,7 +452,7 @@ fn small_pass(t: u32, kind: u32, alpha: f32) -> vec2<f32> {
         }
         workgroupBarrier();
     }
-    var acc = vec2<f32>(0.0);
+    var acc = vec4<f32>(0.0);
     for (var k = t; k < groups; k += REDUCE_SIZE) {
         acc = acc + group_sums[k];
     }
@@ -343,36 +461,48 @@ fn small_pass(t: u32, kind: u32, alpha: f32) -> vec2<f32> {
 }
 
 // All of CG for a scene of up to SMALL_GROUPS * 64 particles in one workgroup (the first
-// direction is implicit_rhs's): cg_start, then
-// per iteration cg_apply + cg_alpha, cg_update + cg_beta and cg_direction, with barriers for
-// the steps that read other particles' values.
+// direction is implicit_rhs's): the start, then per iteration cg_apply + cg_alpha,
+// cg_update (+ cg_replace) + cg_beta and cg_direction, with barriers for the steps that read
+// other particles' values. Thread 0 keeps the solve's scalars in `solve`; the others read
+// them after a barrier.
+var<workgroup> verdict_shared: u32;
+
 @compute @workgroup_size(256)
 fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
     let t = lid.x;
     let n = params.particle_count;
     let start = reduce_partials(t);
+    if t == 0u {
+        verdict_shared = select(0u, 1u, start_solve(start));
+    }
+    var verdict = workgroupUniformLoad(&verdict_shared);
     let bb = start.x;
-    var rz = start.y;
-    var rr = bb;
+    var rz = start.z;
     var iterations = 0u;
-    var converged = bb == 0.0;
-    let tol = params.cg_tolerance;
     for (var it = 0u; it < params.cg_max_iterations; it++) {
-        if converged {
+        if verdict != 0u {
             break;
         }
         let pq = small_pass(t, 0u, 0.0).x;
         if pq <= 0.0 {
-            converged = true;
+            verdict = 2u;
             break;
         }
         let alpha = rz / pq;
         storageBarrier();
-        let sums = small_pass(t, 1u, alpha);
+        var sums = small_pass(t, 1u, alpha);
         iterations += 1u;
-        rr = sums.x;
-        if rr <= tol * tol * bb {
-            converged = true;
+        if iterations % REPLACE_EVERY == 0u {
+            storageBarrier();
+            sums = small_pass(t, 2u, 0.0);
+        }
+        storageBarrier();
+        if t == 0u {
+            solve.rr = sums.x;
+            verdict_shared = judge(sums.x, iterations, bb);
+        }
+        verdict = workgroupUniformLoad(&verdict_shared);
+        if verdict != 0u {
             break;
         }
         let beta = sums.y / rz;
@@ -384,10 +514,8 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
         storageBarrier();
     }
     if t == 0u {
-        solve.bb = bb;
         solve.rz = rz;
-        solve.rr = rr;
         solve.iterations = iterations;
-        solve.converged = select(0u, 1u, converged);
+        solve.converged = verdict;
     }
 }

@@ -11,12 +11,17 @@ use crate::error::Result;
 use crate::layout::Particle;
 
 /// `implicit_euler`'s conjugate-gradient work over a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SolveStats {
     /// Solves (one per step or sub-step).
     pub solves: u64,
     pub total_iterations: u64,
     pub max_iterations: u32,
+    /// CG solves that stopped short of the tolerance and were taken under the accept bound.
+    pub accepted: u64,
+    /// The largest relative residual such a solve was taken at (CPU engine; the GPU reports
+    /// 0).
+    pub worst_accepted: f64,
 }
 
 impl SolveStats {

@@ -12,6 +12,7 @@
 //! geometry ([`dispatch`]), the neighbour grid's sizes ([`grid`]) and the rk45 tableau
 //! ([`rk45`]). This is the bottom of the house: it imports nothing from motes but [`Real`].
 
+pub mod colour;
 pub mod dispatch;
 pub mod grid;
 pub mod rk45;
@@ -266,6 +267,10 @@ impl<T: Real> CastReal for Params<T> {
             rtol: c(self.rtol),
             atol: c(self.atol),
             moving: self.moving,
+            cg_floor: c(self.cg_floor),
+            descent_iterations: self.descent_iterations,
+            pad0: 0,
+            pad1: 0,
         }
     }
 }
@@ -318,6 +323,13 @@ pub struct Params<T = f32> {
     pub atol: T,
     /// Particles that are not pinned: `rk45`'s error norm is the RMS over their components.
     pub moving: u32,
+    /// `implicit_euler` (CG): the f32 floor of the relative residual, the least accept bound
+    /// (`Scene::solve_floor`).
+    pub cg_floor: T,
+    /// `implicit_euler` (block descent): sweeps over all colours per step.
+    pub descent_iterations: u32,
+    pub pad0: u32,
+    pub pad1: u32,
 }
 
 /// `[interaction]` as the passes read it: the range, the law's constants, and the kernels'
@@ -415,8 +427,13 @@ pub struct CgRow {
     pub p: [f32; 4],
     /// The product q = A p.
     pub q: [f32; 4],
-    /// The Jacobi preconditioner 1 / diag(A) (0 for a pinned particle).
+    /// The right-hand side b (kept for the residual replacement, and as the last step's b
+    /// for the accept bound).
+    pub b: [f32; 4],
+    /// The block-Jacobi preconditioner, the inverse of A's 3 x 3 diagonal block: xx, yy, zz
+    /// here, xy, xz, yz in `pinv_off` (0 for a pinned particle).
     pub pinv: [f32; 4],
+    pub pinv_off: [f32; 4],
 }
 
 /// The scalars of `implicit_euler`'s conjugate-gradient solve, and the run's totals (WGSL
@@ -446,7 +463,20 @@ pub struct SolveState {
     pub max_iterations: u32,
     /// The relative residual |r| / |b| the first unconverged solve stopped at.
     pub failed_residual: f32,
+    /// Solves this run that stopped short of the tolerance and were taken under the accept
+    /// bound (the run summary's warning).
+    pub accepted: u32,
+    /// The least true |r|^2 at a replacement so far this step.
+    pub best_rr: f32,
+    /// Replacements in a row without progress this step.
+    pub stalls: u32,
+    /// |b - b_last|^2 this step (0 at the first solve).
+    pub change: f32,
+    /// The accept bound on |r|^2 the last solve was judged by.
+    pub bound2: f32,
     pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
 }
 
 /// Which step of a submission a `check_finite` dispatch belongs to; one per 256-byte slot of

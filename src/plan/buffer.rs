@@ -60,6 +60,8 @@ pub enum Buffer {
     /// (`engine::gpu::Kernel::Free`): the indirect dispatch arguments (x, y, z) at 0..3, the
     /// append counter at 3, the list's length at 4, then the ids (u32 each).
     Deferred,
+    /// `block_descent`'s particle ids in colour order (`layout::colour::Colouring::order`).
+    Colours,
 }
 
 impl Buffer {
@@ -90,7 +92,7 @@ impl Buffer {
             Buffer::GridCells => size_of::<[i32; 4]>(),
             Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
-            Buffer::CgArgs | Buffer::Halt | Buffer::Deferred => size_of::<u32>(),
+            Buffer::CgArgs | Buffer::Halt | Buffer::Deferred | Buffer::Colours => size_of::<u32>(),
         }) as u64
     }
 
@@ -113,7 +115,8 @@ impl Buffer {
             | Buffer::Forces
             | Buffer::Base
             | Buffer::Accum
-            | Buffer::Cg => counts.particles,
+            | Buffer::Cg
+            | Buffer::Colours => counts.particles,
             Buffer::Partials => {
                 let (x, y) = dispatch_groups(counts.particles.min(u32::MAX as u64) as u32);
                 x as u64 * y as u64
@@ -157,6 +160,7 @@ impl Buffer {
             Buffer::CgArgs => "cg_args",
             Buffer::Halt => "halt",
             Buffer::Deferred => "deferred",
+            Buffer::Colours => "colours",
         }
     }
 }

@@ -265,7 +265,7 @@ impl Fused {
 
 /// Passes grouped into [`Fused`] kernels: each stage's force terms and update in one, the
 /// collision response and the finite check joining the stage that precedes them;
-/// `SolveImplicit` stays between its stage's forces and update; forces with no stage after
+/// `SolveImplicit` (or `SolveDescent`) stays between its stage's forces and update; forces with no stage after
 /// them (verlet's prologue) become one forces kernel.
 pub(super) fn fuse(passes: &[Pass]) -> Vec<Pass> {
     let mut out = Vec::with_capacity(passes.len());
@@ -290,9 +290,9 @@ pub(super) fn fuse(passes: &[Pass]) -> Vec<Pass> {
                 open = true;
             }
             Pass::StoreForces => store = true,
-            Pass::SolveImplicit => {
+            Pass::SolveImplicit | Pass::SolveDescent => {
                 out.push(kernel(terms, None, load, store));
-                out.push(Pass::SolveImplicit);
+                out.push(*p);
                 terms = Terms::default();
                 (load, store, open) = (false, false, false);
             }

@@ -101,8 +101,11 @@ pub struct Plan {
     /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved: `auto`
     /// becomes the smallest count the stability advisor finds stable).
     pub substeps: u32,
-    /// The CG settings of `implicit_euler`'s solve.
+    /// The settings of `implicit_euler`'s solve.
     pub solver: Solver,
+    /// `block_descent`: where each colour starts in the colour order
+    /// (`layout::colour::Colouring::starts`); empty for the other solvers.
+    pub colours: Vec<u32>,
     /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
     pub adaptive: bool,
     /// How the GPU groups the passes into kernels.
@@ -202,13 +205,25 @@ impl Plan {
             prologue.extend_from_slice(&additive);
             prologue.push(Pass::StoreForces);
         }
+        let descent = scene.integrator == Integrator::ImplicitEuler
+            && scene.solver.method == crate::scene::ImplicitSolver::BlockDescent;
         for index in 0..scene.integrator.stages() {
             if matches!(scene.integrator, Integrator::Verlet | Integrator::Rk45) {
                 break;
             }
-            substep.extend_from_slice(&forces);
-            if scene.integrator == Integrator::ImplicitEuler {
-                substep.push(Pass::SolveImplicit);
+            if descent {
+                // Springs and drag are the solve's, inside the incremental potential.
+                substep.extend(
+                    forces
+                        .iter()
+                        .filter(|p| !matches!(p, Pass::AccumulateSprings | Pass::AccumulateDrag)),
+                );
+                substep.push(Pass::SolveDescent);
+            } else {
+                substep.extend_from_slice(&forces);
+                if scene.integrator == Integrator::ImplicitEuler {
+                    substep.push(Pass::SolveImplicit);
+                }
             }
             substep.push(Pass::Integrate(Stage {
                 integrator: scene.integrator,
@@ -238,6 +253,11 @@ impl Plan {
             particle_count: scene.particle_count() as u32,
             substeps,
             solver: scene.solver,
+            colours: if descent {
+                scene.colouring().starts
+            } else {
+                Vec::new()
+            },
             kernels: Kernels::Fused,
             fixed: Fixed::of(scene),
         }
@@ -258,6 +278,7 @@ impl Plan {
             particle_count,
             substeps: 1,
             solver: Solver::default(),
+            colours: Vec::new(),
             kernels: Kernels::PerPass,
             fixed: Fixed::default(),
         }
@@ -270,6 +291,7 @@ impl Plan {
             params.dt = scene.dt / self.substeps as f32;
             params.rest_speed = scene.rest_speed_for(params.dt);
             params.velocity_lag = scene.integrator.velocity_lag() * params.dt;
+            params.cg_floor = scene.solve_floor(params.dt);
         }
         params
     }

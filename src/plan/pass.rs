@@ -39,6 +39,11 @@ pub enum Pass {
     /// Jacobi-preconditioned conjugate gradients. One entry in the plan; on the GPU it is the
     /// kernels of `engine::gpu::Kernel::solve` (`shaders/solve/implicit_euler.wgsl`).
     SolveImplicit,
+    /// `implicit_euler`'s other solver, vertex block descent: the warm start, then
+    /// `iterations` Gauss-Seidel sweeps colour by colour, each particle's 3 x 3 Newton step on
+    /// the incremental potential, then dv (`engine::cpu::descent`; on the GPU the kernels of
+    /// `engine::gpu::Kernel::descent`, `shaders/solve/descent_*.wgsl`).
+    SolveDescent,
     /// One generated kernel for several passes of a stage ([`Fused`]).
     Fused(Fused),
     /// `rk45`: the attempt's error norm (its particles' error sums reduced in a fixed order),
@@ -72,6 +77,7 @@ impl Pass {
             (_, Buffer::Particles) => Access::Read,
             (Pass::Integrate(_) | Pass::StoreForces, Buffer::Forces) => Access::Read,
             (Pass::Integrate(_), Buffer::Cg) => Access::Read,
+            (_, Buffer::Colours) => Access::Read,
             (
                 _,
                 Buffer::Forces
@@ -131,6 +137,7 @@ impl Pass {
             Pass::ResolvePlaneCollisions => "resolve_plane_collisions",
             Pass::CheckFinite => "check_finite",
             Pass::SolveImplicit => "solve_implicit",
+            Pass::SolveDescent => "solve_descent",
             Pass::Fused(_) => "fused",
             Pass::Rk45Control => "rk45_control",
             Pass::Rk45Finish { .. } => "rk45_finish",
@@ -142,6 +149,7 @@ impl Pass {
     pub fn shader(self) -> &'static str {
         match self {
             Pass::SolveImplicit => "implicit_euler",
+            Pass::SolveDescent => "block_descent",
             Pass::LoadForces | Pass::StoreForces => "stored_force",
             Pass::Rk45Control | Pass::Rk45Finish { .. } => "rk45",
             Pass::Fused(_) => "fused",
@@ -240,6 +248,15 @@ impl Pass {
                 Solve,
                 CgArgs,
                 Halt,
+            ],
+            Pass::SolveDescent => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Colours,
             ],
         }
     }

@@ -54,6 +54,8 @@ struct SimulationFile {
     tolerance: Option<ToleranceFile>,
     cg_tolerance: Option<f32>,
     cg_max_iterations: Option<i64>,
+    implicit_solver: Option<String>,
+    iterations: Option<i64>,
 }
 
 #[derive(Deserialize)]
@@ -365,6 +367,29 @@ fn simulation(sim: SimulationFile) -> Result<(SceneBuilder, u64)> {
             ));
         }
         solver.cg_max_iterations = n as u32;
+    }
+    if let Some(name) = sim.implicit_solver {
+        solver.method = crate::scene::ImplicitSolver::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| {
+                Error::invalid(
+                    "simulation.implicit_solver",
+                    format!("{name:?}"),
+                    "must be \"cg\" or \"block_descent\"",
+                )
+            })?;
+    }
+    if let Some(n) = sim.iterations {
+        let max = crate::scene::MAX_DESCENT_ITERATIONS as i64;
+        if !(1..=max).contains(&n) {
+            return Err(Error::invalid(
+                "simulation.iterations",
+                n,
+                format!("must be an integer in 1..={max}"),
+            ));
+        }
+        solver.iterations = n as u32;
     }
     Ok((b.solver(solver), seed))
 }

@@ -479,20 +479,55 @@ pub enum Substeps {
     Auto,
 }
 
-/// The conjugate-gradient settings of `implicit_euler`.
+/// The most `block_descent` sweeps a step may take (`simulation.iterations`).
+pub const MAX_DESCENT_ITERATIONS: u32 = 10_000;
+
+/// How `implicit_euler` solves its backward-Euler step (`implicit_solver`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ImplicitSolver {
+    /// Baraff and Witkin's linearised step, solved by block-Jacobi preconditioned conjugate
+    /// gradients (`engine::cpu::solve`).
+    #[default]
+    Cg,
+    /// Vertex block descent (Chen et al. 2024): Gauss-Seidel over a colouring of the spring
+    /// graph, each particle's 3 x 3 Newton step on the incremental potential with its
+    /// neighbours held (`engine::cpu::descent`).
+    BlockDescent,
+}
+
+impl ImplicitSolver {
+    pub const ALL: [ImplicitSolver; 2] = [ImplicitSolver::Cg, ImplicitSolver::BlockDescent];
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImplicitSolver::Cg => "cg",
+            ImplicitSolver::BlockDescent => "block_descent",
+        }
+    }
+}
+
+/// The settings of `implicit_euler`'s solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solver {
+    /// Which solver takes the step (default conjugate gradients).
+    pub method: ImplicitSolver,
     /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
     pub cg_tolerance: f32,
-    /// Iterations before a solve that has not converged is an error, >= 1 (default 100).
+    /// Iterations before a solve stops short of its tolerance, >= 1 (default 200). A solve
+    /// that stops short (or stagnates) is still taken, with a counted warning, when its
+    /// residual is below the accept bound (`Solver::accept_floor`, `engine::cpu::solve`).
     pub cg_max_iterations: u32,
+    /// `block_descent`: Gauss-Seidel sweeps over all colours per step, >= 1 (default 20).
+    pub iterations: u32,
 }
 
 impl Default for Solver {
     fn default() -> Self {
         Solver {
+            method: ImplicitSolver::Cg,
             cg_tolerance: 1e-5,
-            cg_max_iterations: 100,
+            cg_max_iterations: 200,
+            iterations: 20,
         }
     }
 }
@@ -643,6 +678,38 @@ impl Scene {
         4.0 * self.gravity.map_or(0.0, |g| g.length()) * dt
     }
 
+    /// The f32 floor of `implicit_euler`'s relative CG residual at step `h`: eps32 sqrt(kappa),
+    /// with kappa bounded by Gershgorin on M^-1 A, the largest over particles of
+    /// 1 + (2 h^2 sum k_s + 2 h sum k_d) / (m + h k_drag). Rounding the matrix-vector product
+    /// perturbs r by about eps |A| |dv|, i.e. eps kappa |b| in the worst direction, but CG's
+    /// recurrences stagnate near eps sqrt(kappa) |b| in practice (measured: 1.6e-5 to 3e-5 on
+    /// the stiff cloths, where eps sqrt(kappa) is 8e-5); below that a solve cannot be asked
+    /// to go, and it is the least a stopped-short solve is taken at.
+    pub fn solve_floor(&self, h: f32) -> f32 {
+        let h = h as f64;
+        let kdrag = self.drag.map_or(0.0, |d| d.kd as f64);
+        let mut row = vec![0.0f64; self.particles.len()];
+        for s in &self.springs {
+            let k = 2.0 * h * h * s.ks as f64 + 2.0 * h * s.kd as f64;
+            row[s.a as usize] += k;
+            row[s.b as usize] += k;
+        }
+        let kappa = self
+            .particles
+            .iter()
+            .zip(&row)
+            .filter(|(p, _)| !p.pinned)
+            .map(|(p, k)| 1.0 + k / (p.mass as f64 + h * kdrag))
+            .fold(1.0f64, f64::max);
+        (f32::EPSILON as f64 * kappa.sqrt()) as f32
+    }
+
+    /// `block_descent`'s colouring of the spring graph.
+    pub fn colouring(&self) -> layout::colour::Colouring {
+        let (offsets, entries) = self.spring_csr();
+        layout::colour::Colouring::greedy(&offsets, |k| entries[k].other)
+    }
+
     /// The per-scene uniform.
     pub fn params(&self) -> layout::Params {
         let drag = self.drag.unwrap_or(Drag {
@@ -660,6 +727,10 @@ impl Scene {
             rest_speed: self.rest_speed(),
             cg_tolerance: self.solver.cg_tolerance,
             cg_max_iterations: self.solver.cg_max_iterations,
+            cg_floor: self.solve_floor(self.dt),
+            descent_iterations: self.solver.iterations,
+            pad0: 0,
+            pad1: 0,
             partial_count: {
                 let (x, y) = crate::layout::dispatch::dispatch_groups(self.particles.len() as u32);
                 x * y
@@ -938,6 +1009,13 @@ impl SceneBuilder {
                 "simulation.cg_max_iterations",
                 0,
                 "must be an integer >= 1",
+            ));
+        }
+        if !(1..=crate::scene::MAX_DESCENT_ITERATIONS).contains(&self.solver.iterations) {
+            return Err(Error::invalid(
+                "simulation.iterations",
+                self.solver.iterations,
+                format!("must be an integer in 1..={MAX_DESCENT_ITERATIONS}"),
             ));
         }
         Ok(())

@@ -288,6 +288,25 @@ pub fn solve_slack(scene: &Scene, b_norm: f64) -> f32 {
     (2.0 * scene.solver.cg_tolerance as f64 * b_norm / m_min as f64) as f32
 }
 
+/// The velocity slack of a `block_descent` step: its velocity is a difference of positions
+/// over the step, v1 = (x1 - x0) / h, so one rounding of a position that an adapter does
+/// differently (measured on GL llvmpipe: one ulp, at a few particles in a hundred steps;
+/// Vulkan lavapipe was bit-identical) shows in v as ulp(|x|) / h. Four ulps of the largest
+/// coordinate, over the sub-step.
+pub fn descent_slack(scene: &Scene, start: &[crate::layout::Particle]) -> f32 {
+    if scene.integrator != crate::scene::Integrator::ImplicitEuler
+        || scene.solver.method != crate::scene::ImplicitSolver::BlockDescent
+    {
+        return 0.0;
+    }
+    let h = crate::plan::Plan::for_scene(scene).params(scene).dt;
+    let x = start
+        .iter()
+        .flat_map(|p| p.position)
+        .fold(0.0f32, |m, c| m.max(c.abs()));
+    4.0 * f32::EPSILON * x.max(f32::MIN_POSITIVE) / h
+}
+
 /// The outcome of [`compare_step`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct StepComparison {
@@ -490,6 +509,9 @@ pub fn lockstep(
     ) = (None, 0, 0, 0, 0);
     for step in from + 1..=from + steps {
         let start = cpu.state().to_vec();
+        // Both engines take the state afresh, and so both forget the implicit solve's warm
+        // start: each step starts from the same guess on both.
+        cpu.set_particles(&start)?;
         gpu.set_particles(&start)?;
         if scene.integrator.carries_force() {
             cpu.prime()?;
@@ -503,7 +525,7 @@ pub fn lockstep(
         let g = gpu.particles()?;
         inspect(step, &g);
         let mut slack = Slack {
-            solve: solve_slack(scene, cpu.last_solve_norm()),
+            solve: solve_slack(scene, cpu.last_solve_norm()).max(descent_slack(scene, &start)),
             ..Slack::none()
         };
         if scene.integrator.adaptive() {

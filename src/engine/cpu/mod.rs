@@ -6,6 +6,7 @@
 //! checked against, and `CpuEngine<f64>` runs the very same passes in double precision as the
 //! accuracy reference of `motes accuracy`.
 
+pub mod descent;
 pub mod fused;
 pub mod grid;
 pub mod interaction;
@@ -49,6 +50,8 @@ pub struct CpuEngine<T: Real = f32> {
     base: Vec<State<T>>,
     accum: Vec<State<T>>,
     solve: ImplicitSolve<T>,
+    /// `block_descent`'s colouring of the spring graph.
+    colouring: crate::layout::colour::Colouring,
     stats: SolveStats,
     /// The largest |b| of the solves of the last `step` call.
     last_b_norm: f64,
@@ -143,6 +146,11 @@ impl<T: Real> CpuEngine<T> {
                 ImplicitSolve::new(n)
             } else {
                 ImplicitSolve::default()
+            },
+            colouring: if plan.colours.is_empty() {
+                Default::default()
+            } else {
+                scene.colouring()
             },
             stats: SolveStats::default(),
             last_b_norm: 0.0,
@@ -286,6 +294,7 @@ impl<T: Real> CpuEngine<T> {
             Pass::SolveImplicit => {
                 let outcome = self.solve.solve(
                     &self.plan.solver,
+                    self.params.cg_floor,
                     self.params.dt,
                     self.params.drag_kd,
                     &self.particles,
@@ -297,14 +306,34 @@ impl<T: Real> CpuEngine<T> {
                 self.last_b_norm = self.last_b_norm.max(outcome.b_norm);
                 self.stats.total_iterations += outcome.iterations as u64;
                 self.stats.max_iterations = self.stats.max_iterations.max(outcome.iterations);
-                if !outcome.converged {
+                self.stats.accepted += u64::from(outcome.accepted);
+                self.stats.worst_accepted = self.stats.worst_accepted.max(if outcome.accepted {
+                    outcome.residual
+                } else {
+                    0.0
+                });
+                if !outcome.converged && !outcome.accepted {
                     return Err(Error::Solve {
                         step: self.step + 1,
                         iterations: outcome.iterations,
                         residual: outcome.residual,
                         tolerance: self.plan.solver.cg_tolerance,
+                        bound: outcome.bound,
                     });
                 }
+            }
+            Pass::SolveDescent => {
+                self.solve.descend(
+                    &self.params,
+                    &self.colouring,
+                    &self.particles,
+                    &self.forces,
+                    &self.spring_offsets,
+                    &self.spring_entries,
+                );
+                self.stats.solves += 1;
+                self.stats.total_iterations += self.params.descent_iterations as u64;
+                self.stats.max_iterations = self.params.descent_iterations;
             }
             Pass::Fused(k) => self.run_fused(k),
         }
@@ -630,6 +659,7 @@ impl<T: Real> Engine for CpuEngine<T> {
         self.primed = false;
         self.checked = None;
         self.resting.forget();
+        self.solve.forget();
         Ok(())
     }
 

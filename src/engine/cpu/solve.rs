@@ -78,29 +78,117 @@ fn halving_tree<T: Real>(shared: &mut [T]) {
     }
 }
 
+/// Iterations between recomputations of the true residual r = b - A dv (residual
+/// replacement): the recurrence r -= alpha q drifts from it in f32, and a drifted r can fake
+/// convergence. Each replacement is also where the solve checks for stagnation.
+pub const REPLACE_EVERY: u32 = 32;
+
+/// Replacements in a row whose true residual, already below the accept bound, did not fall
+/// below 0.99 times the best so far before the solve counts as stagnated and stops iterating
+/// (above the bound a slow solve is not stagnation, and it goes on to its iteration limit).
+pub const STALLS: u32 = 2;
+
+/// The largest relative residual a solve that stopped short is ever taken at.
+pub const ACCEPT_CAP: f32 = 1e-2;
+
 /// How one implicit step's solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SolveOutcome {
     pub iterations: u32,
+    /// |r| <= tolerance |b|.
     pub converged: bool,
+    /// Stopped short of the tolerance (stagnated, or out of iterations) with |r| below the
+    /// accept bound: the step is taken, with a counted warning.
+    pub accepted: bool,
     /// |r| / |b| at the end (0 when b = 0).
     pub residual: f64,
     /// |b|, the right-hand side's norm.
     pub b_norm: f64,
+    /// The accept bound this solve was judged by, as a relative residual.
+    pub bound: f64,
 }
 
-/// The solve's vectors, kept between steps so that no step allocates.
+/// A symmetric 3 x 3 block: xx, yy, zz, xy, xz, yz.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Block<T: Real> {
+    pub d: V3<T>,
+    pub o: V3<T>,
+}
+
+impl<T: Real> Block<T> {
+    /// s I.
+    pub fn scalar(s: T) -> Self {
+        Block {
+            d: V3::splat(s),
+            o: V3::zero(),
+        }
+    }
+    /// self += a n n^T + c I (`add_spring` in WGSL).
+    pub fn add_spring(&mut self, n: V3<T>, a: T, c: T) {
+        self.d += (a * n).mul_elem(n) + V3::splat(c);
+        self.o += a * V3::new(n.x * n.y, n.x * n.z, n.y * n.z);
+    }
+    /// The adjugate and determinant: inverse = adjugate / det (`block_inverse` in WGSL).
+    pub fn adjugate(self) -> (Block<T>, T) {
+        let (xx, yy, zz) = (self.d.x, self.d.y, self.d.z);
+        let (xy, xz, yz) = (self.o.x, self.o.y, self.o.z);
+        let a00 = yy * zz - yz * yz;
+        let a11 = xx * zz - xz * xz;
+        let a22 = xx * yy - xy * xy;
+        let a01 = xz * yz - xy * zz;
+        let a02 = xy * yz - xz * yy;
+        let a12 = xy * xz - xx * yz;
+        let det = xx * a00 + xy * a01 + xz * a02;
+        (
+            Block {
+                d: V3::new(a00, a11, a22),
+                o: V3::new(a01, a02, a12),
+            },
+            det,
+        )
+    }
+    /// The inverse (zero where the block is singular).
+    pub fn inverse(self) -> Block<T> {
+        let (adj, det) = self.adjugate();
+        if det > T::ZERO {
+            let inv = T::ONE / det;
+            Block {
+                d: inv * adj.d,
+                o: inv * adj.o,
+            }
+        } else {
+            Block::default()
+        }
+    }
+    /// self r.
+    pub fn mul(self, r: V3<T>) -> V3<T> {
+        V3::new(
+            self.d.x * r.x + self.o.x * r.y + self.o.y * r.z,
+            self.o.x * r.x + self.d.y * r.y + self.o.z * r.z,
+            self.o.y * r.x + self.o.z * r.y + self.d.z * r.z,
+        )
+    }
+}
+
+/// The solve's vectors, kept between steps so that no step allocates. `dv` is also the next
+/// step's first guess (warm start); block descent keeps its iterate in `p`.
 #[derive(Clone, Debug, Default)]
 pub struct ImplicitSolve<T: Real> {
     pub dv: Vec<V3<T>>,
     r: Vec<V3<T>>,
-    p: Vec<V3<T>>,
+    pub(crate) p: Vec<V3<T>>,
     q: Vec<V3<T>>,
-    pinv: Vec<V3<T>>,
+    b: Vec<V3<T>>,
+    pinv: Vec<Block<T>>,
+    /// Each spring entry's geometry at the stage's state (the GPU recomputes it; the same
+    /// bits either way).
+    geometry: Vec<Option<(V3<T>, T)>>,
+    /// Solves so far (the first one has no previous right-hand side to compare with).
+    solves: u64,
 }
 
 /// One spring's geometry at the stage's state: the unit direction and phi.
-fn spring_geometry<T: Real>(
+pub(crate) fn spring_geometry<T: Real>(
     me: &Particle<T>,
     other: &Particle<T>,
     e: &SpringEntry<T>,
@@ -115,13 +203,40 @@ fn spring_geometry<T: Real>(
     }
 }
 
+/// Row `i` of A applied to `x`: (m_i + h k_drag) x_i + sum h k_d n (n.u) + h^2 S u with
+/// u = x_i - x_b (`apply_row` in WGSL).
+#[allow(clippy::too_many_arguments)]
+fn apply_row<T: Real>(
+    h: T,
+    kdrag: T,
+    me: &Particle<T>,
+    i: usize,
+    x: &[V3<T>],
+    row: &[SpringEntry<T>],
+    geometry: &[Option<(V3<T>, T)>],
+) -> V3<T> {
+    let h2 = h * h;
+    let xa = x[i];
+    let mut q = (me.mass + h * kdrag) * xa;
+    for (e, g) in row.iter().zip(geometry) {
+        if let Some((nrm, phi)) = *g {
+            let u = xa - x[e.other as usize];
+            let nn = nrm.dot(u) * nrm;
+            let su = nn + phi * (u - nn);
+            q += (h * e.kd) * nn + (h2 * e.ks) * su;
+        }
+    }
+    q
+}
+
 impl<T: Real> ImplicitSolve<T> {
     /// The residual r after the last solve (b - A dv).
     pub fn residual(&self) -> &[V3<T>] {
         &self.r
     }
-    /// The Jacobi preconditioner 1 / diag(A) of the last solve.
-    pub fn preconditioner(&self) -> &[V3<T>] {
+    /// The block-Jacobi preconditioner (the inverse of A's 3 x 3 diagonal blocks) of the
+    /// last solve.
+    pub fn preconditioner(&self) -> &[Block<T>] {
         &self.pinv
     }
 
@@ -131,16 +246,26 @@ impl<T: Real> ImplicitSolve<T> {
             r: vec![V3::zero(); n],
             p: vec![V3::zero(); n],
             q: vec![V3::zero(); n],
-            pinv: vec![V3::zero(); n],
+            b: vec![V3::zero(); n],
+            pinv: vec![Block::default(); n],
+            geometry: Vec::new(),
+            solves: 0,
         }
     }
 
+    /// Forgets the warm start (a state set from outside starts from dv = 0, as on the GPU).
+    pub fn forget(&mut self) {
+        self.dv.iter_mut().for_each(|d| *d = V3::zero());
+        self.b.iter_mut().for_each(|d| *d = V3::zero());
+    }
+
     /// Solves for dv at the state `particles` with forces `f0` (`h` the step, `kdrag` the
-    /// drag coefficient); the result is in `self.dv`.
+    /// drag coefficient), from the last step's dv; the result is in `self.dv`.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
         solver: &Solver,
+        floor: T,
         h: T,
         kdrag: T,
         particles: &[Particle<T>],
@@ -150,45 +275,65 @@ impl<T: Real> ImplicitSolve<T> {
     ) -> SolveOutcome {
         let n = particles.len();
         let h2 = h * h;
-        let row = |i: usize| &entries[offsets[i] as usize..offsets[i + 1] as usize];
-        // implicit_rhs: r = b, the preconditioner, the first direction.
+        let rows = |i: usize| offsets[i] as usize..offsets[i + 1] as usize;
+        self.geometry.clear();
+        for (i, me) in particles.iter().enumerate() {
+            for e in &entries[rows(i)] {
+                self.geometry
+                    .push(spring_geometry(me, &particles[e.other as usize], e));
+            }
+        }
+        let geo = |i: usize| &self.geometry[rows(i)];
+        // implicit_rhs: b, the block preconditioner, r = b - A dv from the last step's dv,
+        // the first direction p = z; and |b - b_last|^2, the right-hand side's change.
+        let mut db = vec![T::ZERO; n];
         for i in 0..n {
             let me = &particles[i];
             if me.inv_mass == T::ZERO {
                 self.r[i] = V3::zero();
-                self.pinv[i] = V3::zero();
+                self.pinv[i] = Block::default();
                 self.p[i] = V3::zero();
-                self.dv[i] = V3::zero();
+                self.b[i] = V3::zero();
                 continue;
             }
             let va = v3(me.velocity);
             let mut b = h * force(&f0[i]);
-            let mut diag = V3::splat(me.mass + h * kdrag);
-            for e in row(i) {
+            let mut diag = Block::scalar(me.mass + h * kdrag);
+            for (e, g) in entries[rows(i)].iter().zip(geo(i)) {
                 let other = &particles[e.other as usize];
-                if let Some((nrm, phi)) = spring_geometry(me, other, e) {
+                if let Some((nrm, phi)) = *g {
                     let u = va - v3(other.velocity);
                     let nn = nrm.dot(u) * nrm;
                     let su = nn + phi * (u - nn);
                     b -= (h2 * e.ks) * su;
-                    let n2 = nrm.mul_elem(nrm);
-                    diag += (h * e.kd) * n2 + (h2 * e.ks) * (n2 + phi * (V3::splat(T::ONE) - n2));
+                    let ks = h2 * e.ks;
+                    diag.add_spring(nrm, h * e.kd + ks * (T::ONE - phi), ks * phi);
                 }
             }
-            self.r[i] = b;
-            self.pinv[i] = V3::new(T::ONE / diag.x, T::ONE / diag.y, T::ONE / diag.z);
-            // The first direction: p = z, dv = 0.
-            self.p[i] = self.r[i].mul_elem(self.pinv[i]);
-            self.dv[i] = V3::zero();
+            let w = apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i));
+            let change = b - self.b[i];
+            db[i] = change.dot(change);
+            self.b[i] = b;
+            self.r[i] = b - w;
+            self.pinv[i] = diag.inverse();
+            self.p[i] = self.pinv[i].mul(self.r[i]);
         }
         // cg_start
-        let r = &self.r;
-        let pinv = &self.pinv;
-        let bb = tree_sum(n, |i| r[i].dot(r[i]));
-        let mut rz = tree_sum(n, |i| r[i].dot(r[i].mul_elem(pinv[i])));
+        let (b, r, p) = (&self.b, &self.r, &self.p);
+        let bb = tree_sum(n, |i| b[i].dot(b[i]));
+        let mut rr = tree_sum(n, |i| r[i].dot(r[i]));
+        let mut rz = tree_sum(n, |i| r[i].dot(p[i]));
+        let change = if self.solves == 0 {
+            T::ZERO
+        } else {
+            tree_sum(n, |i| db[i])
+        };
+        self.solves += 1;
+        let bound2 = accept_bound2(floor, bb, change);
         let tol = T::from_f32(solver.cg_tolerance);
-        let mut converged = bb == T::ZERO;
-        let mut rr = bb;
+        let mut converged = bb == T::ZERO || rr <= tol * tol * bb;
+        let mut best = rr;
+        let mut stalls = 0u32;
         let mut iterations = 0u32;
         for _ in 0..solver.cg_max_iterations {
             if converged {
@@ -197,28 +342,16 @@ impl<T: Real> ImplicitSolve<T> {
             // cg_apply: q = A p.
             for i in 0..n {
                 let me = &particles[i];
-                if me.inv_mass == T::ZERO {
-                    self.q[i] = V3::zero();
-                    continue;
-                }
-                let pa = self.p[i];
-                let mut q = (me.mass + h * kdrag) * pa;
-                for e in row(i) {
-                    let other = &particles[e.other as usize];
-                    if let Some((nrm, phi)) = spring_geometry(me, other, e) {
-                        let u = pa - self.p[e.other as usize];
-                        let nn = nrm.dot(u) * nrm;
-                        let su = nn + phi * (u - nn);
-                        q += (h * e.kd) * nn + (h2 * e.ks) * su;
-                    }
-                }
-                self.q[i] = q;
+                self.q[i] = if me.inv_mass == T::ZERO {
+                    V3::zero()
+                } else {
+                    apply_row(h, kdrag, me, i, &self.p, &entries[rows(i)], geo(i))
+                };
             }
             // cg_alpha
             let (p, q) = (&self.p, &self.q);
             let pq = tree_sum(n, |i| p[i].dot(q[i]));
             if pq <= T::ZERO {
-                converged = true;
                 break;
             }
             let alpha = rz / pq;
@@ -227,31 +360,72 @@ impl<T: Real> ImplicitSolve<T> {
                 self.dv[i] += alpha * self.p[i];
                 self.r[i] -= alpha * self.q[i];
             }
+            iterations += 1;
+            if iterations % REPLACE_EVERY == 0 {
+                // cg_replace: the true residual.
+                for i in 0..n {
+                    let me = &particles[i];
+                    self.r[i] = if me.inv_mass == T::ZERO {
+                        V3::zero()
+                    } else {
+                        self.b[i] - apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i))
+                    };
+                }
+            }
             let (r, pinv) = (&self.r, &self.pinv);
             rr = tree_sum(n, |i| r[i].dot(r[i]));
-            let rz_new = tree_sum(n, |i| r[i].dot(r[i].mul_elem(pinv[i])));
+            let rz_new = tree_sum(n, |i| r[i].dot(pinv[i].mul(r[i])));
             // cg_beta
-            iterations += 1;
             if rr <= tol * tol * bb {
                 converged = true;
                 break;
+            }
+            if iterations % REPLACE_EVERY == 0 {
+                if rr < T::from_f32(0.99) * best {
+                    best = rr;
+                    stalls = 0;
+                } else if rr <= bound2 {
+                    stalls += 1;
+                    if stalls >= STALLS {
+                        break;
+                    }
+                }
             }
             let beta = rz_new / rz;
             rz = rz_new;
             // cg_direction
             for i in 0..n {
-                self.p[i] = self.r[i].mul_elem(self.pinv[i]) + beta * self.p[i];
+                self.p[i] = self.pinv[i].mul(self.r[i]) + beta * self.p[i];
             }
         }
+        // cg_finish: a solve that stopped short is taken below the accept bound.
+        let accepted = !converged && rr <= bound2;
         SolveOutcome {
             iterations,
             converged,
+            accepted,
             residual: if bb > T::ZERO {
                 (rr.to_f64() / bb.to_f64()).sqrt()
             } else {
                 0.0
             },
             b_norm: bb.to_f64().sqrt(),
+            bound: if bb > T::ZERO {
+                (bound2.to_f64() / bb.to_f64()).sqrt()
+            } else {
+                0.0
+            },
         }
     }
+}
+
+/// The accept bound on |r|^2 (`accept_bound2` in WGSL): the larger of the f32 floor
+/// (`floor`, relative, from the conditioning: `Scene::solve_floor`) and the step's own
+/// truncation error, half the right-hand side's change since the last step (|b - b_last| / 2,
+/// BE's O(h) local error relative to the impulse it applies), that capped at
+/// [`ACCEPT_CAP`] |b|.
+pub fn accept_bound2<T: Real>(floor: T, bb: T, change: T) -> T {
+    let cap = T::from_f32(ACCEPT_CAP);
+    let truncation = (T::from_f32(0.25) * change).min(cap * cap * bb);
+    (floor * floor * bb).max(truncation)
 }

@@ -74,6 +74,7 @@ pub(super) fn create_buffers(
             | Buffer::Density
             | Buffer::GridCursor => init(&zeros(), storage),
             Buffer::Halt => init(bytemuck::cast_slice(&[u32::MAX; 4]), storage),
+            Buffer::Colours => init(bytemuck::cast_slice(&scene.colouring().order), storage),
             Buffer::Deferred => init(
                 bytemuck::cast_slice(&vec![
                     0u32;

@@ -4,6 +4,7 @@
 //! (`SolveImplicit`: the right-hand side, CG's kernels, the bookkeeping). The CPU runs each of
 //! those two as one pass, so these kernels are the GPU's alone.
 
+use crate::engine::cpu::solve::REPLACE_EVERY;
 use crate::plan::{
     dispatch_groups, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
     SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
@@ -33,7 +34,11 @@ pub enum Kernel {
     CgAlpha,
     /// dv += alpha p, r -= alpha q, z = r / diag(A), and partial sums of r.r and r.z.
     CgUpdate,
-    /// beta = (r.z)' / (r.z), the convergence test |r| <= tol |b|, the iteration count.
+    /// Every [`REPLACE_EVERY`] iterations, after the update: the true residual r = b - A dv
+    /// and its partial sums of r.r and r.z, in place of the update's.
+    CgReplace,
+    /// beta = (r.z)' / (r.z), the convergence test |r| <= tol |b|, the stagnation test at a
+    /// replacement, the iteration count.
     CgBeta,
     /// p = z + beta p (p = z and dv = 0 before the first iteration).
     CgDirection,
@@ -60,15 +65,27 @@ pub enum Kernel {
     DeferArgs,
     /// The fused kernel itself over the deferred particles only (dispatched indirectly).
     Deferred(Fused),
+    /// Block descent's first guess x = x0 + h (v0 + dv_last) (`solve/descent_start.wgsl`).
+    DescentStart,
+    /// One colour of a block descent sweep: the `count` particles at `first` of the colour
+    /// order (`solve/descent_sweep.wgsl`, with the range compiled in).
+    DescentSweep {
+        first: u32,
+        count: u32,
+    },
+    /// Block descent's dv = (x - x0) / h - v0 (`solve/descent_finish.wgsl`).
+    DescentFinish,
 }
 
 impl Kernel {
     /// The kernels a plan pass runs as: the grid's five, the solve's for a scene of
     /// `particles` with at most `max_iterations` CG iterations, or the pass itself.
-    pub fn of(pass: Pass, max_iterations: u32, particles: u32) -> Vec<Kernel> {
+    pub fn of(pass: Pass, plan: &Plan) -> Vec<Kernel> {
+        let particles = plan.particle_count;
         match pass {
             Pass::BuildGrid => Kernel::GRID.to_vec(),
-            Pass::SolveImplicit => Kernel::solve(max_iterations, particles),
+            Pass::SolveImplicit => Kernel::solve(plan.solver.cg_max_iterations, particles),
+            Pass::SolveDescent => Kernel::descent(plan.solver.iterations, &plan.colours),
             Pass::Fused(f) if Kernel::splits(f, particles) => {
                 vec![Kernel::Free(f), Kernel::DeferArgs, Kernel::Deferred(f)]
             }
@@ -132,10 +149,35 @@ impl Kernel {
             return vec![Kernel::ImplicitRhs, Kernel::CgSolveSmall, Kernel::CgFinish];
         }
         let mut out = vec![Kernel::ImplicitRhs, Kernel::CgStart];
-        for _ in 0..max_iterations {
-            out.extend(Kernel::CG_ITERATION);
+        for it in 1..=max_iterations {
+            if it % REPLACE_EVERY == 0 {
+                out.extend([
+                    Kernel::CgApply,
+                    Kernel::CgAlpha,
+                    Kernel::CgUpdate,
+                    Kernel::CgReplace,
+                    Kernel::CgBeta,
+                    Kernel::CgDirection,
+                ]);
+            } else {
+                out.extend(Kernel::CG_ITERATION);
+            }
         }
         out.push(Kernel::CgFinish);
+        out
+    }
+
+    /// The kernels `SolveDescent` runs: the first guess, `iterations` sweeps of one kernel
+    /// per colour (`starts` as [`Plan::colours`]), and dv.
+    pub fn descent(iterations: u32, starts: &[u32]) -> Vec<Kernel> {
+        let mut out = vec![Kernel::DescentStart];
+        for _ in 0..iterations {
+            out.extend(starts.windows(2).map(|w| Kernel::DescentSweep {
+                first: w[0],
+                count: w[1] - w[0],
+            }));
+        }
+        out.push(Kernel::DescentFinish);
         out
     }
 
@@ -153,6 +195,10 @@ impl Kernel {
             Kernel::CgApply => "cg_apply",
             Kernel::CgAlpha => "cg_alpha",
             Kernel::CgUpdate => "cg_update",
+            Kernel::CgReplace => "cg_replace",
+            Kernel::DescentStart => "descent_start",
+            Kernel::DescentSweep { .. } => "descent_sweep",
+            Kernel::DescentFinish => "descent_finish",
             Kernel::CgBeta => "cg_beta",
             Kernel::CgDirection => "cg_direction",
             Kernel::CgFinish => "cg_finish",
@@ -171,6 +217,9 @@ impl Kernel {
             Kernel::Gate => "gate",
             Kernel::Free(f) | Kernel::Deferred(f) => Pass::Fused(f).shader(),
             Kernel::DeferArgs => "defer",
+            Kernel::DescentStart | Kernel::DescentSweep { .. } | Kernel::DescentFinish => {
+                self.name()
+            }
             k if k.is_grid() => "build_grid",
             _ => "implicit_euler",
         }
@@ -231,7 +280,17 @@ impl Kernel {
             Kernel::CgStart | Kernel::CgAlpha | Kernel::CgBeta => {
                 &[Params, Partials, Solve, CgArgs]
             }
-            Kernel::CgApply | Kernel::CgSolveSmall => &[
+            Kernel::DescentStart | Kernel::DescentFinish => &[Params, Particles, Cg],
+            Kernel::DescentSweep { .. } => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Colours,
+            ],
+            Kernel::CgApply | Kernel::CgReplace | Kernel::CgSolveSmall => &[
                 Params,
                 Particles,
                 SpringOffsets,
@@ -254,6 +313,9 @@ impl Kernel {
         match (self, buffer) {
             (Kernel::Pass(p), b) => p.access(b),
             (Kernel::ImplicitRhs, Buffer::Forces) => Access::Read,
+            (Kernel::DescentStart | Kernel::DescentSweep { .. } | Kernel::DescentFinish, b) => {
+                Pass::SolveDescent.access(b)
+            }
             (Kernel::Gate | Kernel::DeferArgs | Kernel::Free(_), Buffer::Deferred) => {
                 Access::ReadWrite
             }
@@ -292,7 +354,7 @@ impl Kernel {
     pub fn until_converged(self) -> bool {
         matches!(
             self,
-            Kernel::CgApply | Kernel::CgUpdate | Kernel::CgDirection
+            Kernel::CgApply | Kernel::CgUpdate | Kernel::CgReplace | Kernel::CgDirection
         )
     }
 
@@ -322,7 +384,9 @@ impl Kernel {
 
     /// Workgroups (x, y) of one dispatch for a plan of `particles` over `slots` hash slots.
     pub fn workgroups(self, particles: u32, slots: u32) -> (u32, u32) {
-        if self.single_workgroup() {
+        if let Kernel::DescentSweep { count, .. } = self {
+            dispatch_groups(count)
+        } else if self.single_workgroup() {
             (1, 1)
         } else if self.over_slots() {
             dispatch_groups(slots)
@@ -342,7 +406,7 @@ impl std::fmt::Display for Kernel {
 fn expand(plan: &Plan, passes: Vec<Pass>) -> Vec<Kernel> {
     passes
         .into_iter()
-        .flat_map(|p| Kernel::of(p, plan.solver.cg_max_iterations, plan.particle_count))
+        .flat_map(|p| Kernel::of(p, plan))
         .collect()
 }
 

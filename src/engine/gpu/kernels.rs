@@ -173,6 +173,29 @@ pub const FILES: &[ShaderFile] = &[
         "gate.wgsl",
         &[(Buffer::Status, ReadWrite), (Buffer::Halt, ReadWrite)]
     ),
+    file!("block", "solve/block.wgsl", &[]),
+    file!(
+        "descent_start",
+        "solve/descent_start.wgsl",
+        &[(Buffer::Particles, Read), (Buffer::Cg, ReadWrite)]
+    ),
+    file!(
+        "descent_sweep",
+        "solve/descent_sweep.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::Forces, Read),
+            (Buffer::SpringOffsets, Read),
+            (Buffer::SpringEntries, Read),
+            (Buffer::Cg, ReadWrite),
+            (Buffer::Colours, Read)
+        ]
+    ),
+    file!(
+        "descent_finish",
+        "solve/descent_finish.wgsl",
+        &[(Buffer::Particles, Read), (Buffer::Cg, ReadWrite)]
+    ),
     file!(
         "implicit_euler",
         "solve/implicit_euler.wgsl",
@@ -244,7 +267,9 @@ fn files_of(kernel: Kernel, fixed: Fixed) -> Vec<&'static str> {
         }
         Kernel::Deferred(f) => files_of_pass(Pass::Fused(f), fixed),
         k if k.is_grid() => vec!["grid_cells", "build_grid"],
-        _ => vec!["implicit_euler"],
+        Kernel::DescentSweep { .. } => vec!["block", "descent_sweep"],
+        Kernel::DescentStart | Kernel::DescentFinish => vec![kernel.name()],
+        _ => vec!["block", "implicit_euler"],
     };
     let mut seen = Vec::new();
     out.retain(|f| {
@@ -276,7 +301,7 @@ fn files_of_pass(pass: Pass, fixed: Fixed) -> Vec<&'static str> {
         p if Term::of(p).is_some() => Term::of(p).unwrap().files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::SphDensity => vec!["grid_cells", "sph_density"],
-        Pass::BuildGrid | Pass::SolveImplicit => vec![],
+        Pass::BuildGrid | Pass::SolveImplicit | Pass::SolveDescent => vec![],
         p => vec![p.shader()],
     }
 }
@@ -300,9 +325,12 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Control => "Control",
         Buffer::Interaction => "InteractionParams",
         Buffer::GridCells => "array<vec4<i32>>",
-        Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs | Buffer::Halt | Buffer::Deferred => {
-            "array<u32>"
-        }
+        Buffer::GridStarts
+        | Buffer::GridIds
+        | Buffer::CgArgs
+        | Buffer::Halt
+        | Buffer::Deferred
+        | Buffer::Colours => "array<u32>",
         Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
     }
@@ -364,11 +392,21 @@ pub fn module(kernel: Kernel, fixed: Fixed) -> String {
              fn idle() -> bool {\n    return control.idle != 0u;\n}\n",
         );
     }
-    if files.contains(&"implicit_euler") {
+    if files.iter().any(|f| {
+        matches!(
+            *f,
+            "implicit_euler" | "descent_start" | "descent_sweep" | "descent_finish"
+        )
+    }) {
         out.push_str(&format!(
             "\n// ---- what the scene fixes for its whole run (generated from the plan) ----\n\
              const PINNED: bool = {};\n",
             fixed.pinned
+        ));
+    }
+    if let Kernel::DescentSweep { first, count } = kernel {
+        out.push_str(&format!(
+            "const SWEEP_FIRST: u32 = {first}u;\nconst SWEEP_COUNT: u32 = {count}u;\n"
         ));
     }
     if files.contains(&"plane") {

@@ -685,6 +685,7 @@ impl GpuEngine {
                 iterations: solve.iterations,
                 residual: solve.failed_residual as f64,
                 tolerance: self.plan.solver.cg_tolerance,
+                bound: (solve.bound2 as f64 / solve.bb as f64).sqrt(),
             });
         }
         self.step = status.step as u64;
@@ -700,11 +701,7 @@ impl GpuEngine {
     /// Runs one pass alone on the current buffers (for per-pass parity tests); the pass must
     /// be in the plan. `SolveImplicit` runs its kernels.
     pub fn run_pass(&mut self, pass: Pass) -> Result<()> {
-        let kernels = Kernel::of(
-            pass,
-            self.plan.solver.cg_max_iterations,
-            self.plan.particle_count,
-        );
+        let kernels = Kernel::of(pass, &self.plan);
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let mut current = self.current;
         {
@@ -798,6 +795,11 @@ impl Engine for GpuEngine {
             self.build_pipelines()?;
         }
         self.primed = false;
+        if self.plan.uses(Buffer::Cg) {
+            // The solve's warm start is forgotten, as on the CPU.
+            let rows = vec![crate::layout::CgRow::default(); particles.len()];
+            self.write(Buffer::Cg, &rows)?;
+        }
         self.write(Buffer::Particles, particles)
     }
 
@@ -810,6 +812,19 @@ impl Engine for GpuEngine {
     }
 
     fn solve_stats(&mut self) -> Result<Option<crate::engine::SolveStats>> {
+        if self.plan.passes.contains(&Pass::SolveDescent) {
+            // A fixed number of sweeps per solve, one solve per sub-step.
+            let solves = self.step * self.plan.substeps as u64;
+            if solves == 0 {
+                return Ok(None);
+            }
+            return Ok(Some(crate::engine::SolveStats {
+                solves,
+                total_iterations: solves * self.plan.solver.iterations as u64,
+                max_iterations: self.plan.solver.iterations,
+                ..Default::default()
+            }));
+        }
         if !self.plan.uses(Buffer::Solve) {
             return Ok(None);
         }
@@ -818,6 +833,8 @@ impl Engine for GpuEngine {
             solves: s.solves as u64,
             total_iterations: s.total_iterations as u64,
             max_iterations: s.max_iterations,
+            accepted: s.accepted as u64,
+            worst_accepted: 0.0,
         }))
     }
 }
