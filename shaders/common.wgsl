@@ -108,7 +108,7 @@ struct SolveState {
     stalls: u32,
     change: f32,
     bound2: f32,
-    pad0: u32,
+    cold: u32,
     pad1: u32,
     pad2: u32,
 }

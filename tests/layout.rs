@@ -185,9 +185,21 @@ fn rust_structs() -> Vec<RustStruct> {
             impact_time,
             rtol,
             atol,
-            moving
+            moving,
+            cg_floor,
+            descent_iterations,
+            pad0,
+            pad1
         }),
-        rust_struct!(CgRow { dv, r, p, q, pinv }),
+        rust_struct!(CgRow {
+            dv,
+            r,
+            p,
+            q,
+            b,
+            pinv,
+            pinv_off
+        }),
         rust_struct!(SolveState {
             bb,
             rz,
@@ -200,7 +212,14 @@ fn rust_structs() -> Vec<RustStruct> {
             total_iterations,
             max_iterations,
             failed_residual,
-            pad0
+            accepted,
+            best_rr,
+            stalls,
+            change,
+            bound2,
+            cold,
+            pad1,
+            pad2
         }),
         rust_struct!(Status {
             step,
@@ -398,7 +417,9 @@ fn broken_layout_is_reported() {
         "{errors:?}"
     );
     assert!(
-        errors.iter().any(|e| e.starts_with("Params: WGSL span 96")),
+        errors
+            .iter()
+            .any(|e| e.starts_with("Params: WGSL span 112")),
         "{errors:?}"
     );
 
@@ -525,7 +546,11 @@ fn everything_declared() -> String {
             Buffer::Control => "Control",
             Buffer::Interaction => "InteractionParams",
             Buffer::GridCells => "array<vec4<i32>>",
-            Buffer::GridStarts | Buffer::GridIds | Buffer::CgArgs | Buffer::Halt => "array<u32>",
+            Buffer::GridStarts
+            | Buffer::GridIds
+            | Buffer::CgArgs
+            | Buffer::Halt
+            | Buffer::Colours => "array<u32>",
             // Appended to with atomics (shaders/defer.wgsl).
             Buffer::Deferred => "array<atomic<u32>>",
             Buffer::GridCursor => "array<atomic<u32>>",
@@ -541,7 +566,8 @@ fn everything_declared() -> String {
     out.push_str("fn halted() -> bool { return halt[0] != 0xffffffffu; }\n");
     // What the generator declares for a scene's planes (kernels::module).
     out.push_str(
-        "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n",
+        "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n\
+         const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\n",
     );
     out
 }
@@ -555,6 +581,7 @@ fn every_shader_validates() {
     // build on (the generator composes them before the plane passes), less itself.
     let header = everything_declared();
     let shared = [
+        "solve/block.wgsl",
         "collide/plane.wgsl",
         "terms/apply_plane_contact.wgsl",
         "collide/plane_support.wgsl",
@@ -756,7 +783,33 @@ fn scenes() -> Vec<(String, Scene)> {
         .integrator(Integrator::ImplicitEuler)
         .build()
         .expect("large scene builds");
-    out.push(("large implicit_euler".into(), large));
+    out.push(("large implicit_euler".into(), large.clone()));
+    // implicit_euler's block descent: its start, one sweep kernel per colour, its finish,
+    // with and without a pinned particle, and on the large scene.
+    for pinned in [false, true] {
+        let mut first = ParticleInit::new(Vec3::new(0.0, 1.0, 0.0), 1.0);
+        if pinned {
+            first = first.pinned();
+        }
+        let mut scene = Scene::builder()
+            .particle(first)
+            .particle(ParticleInit::new(Vec3::new(1.0, 1.0, 0.0), 2.0))
+            .particle(ParticleInit::new(Vec3::new(2.0, 1.0, 0.0), 2.0))
+            .gravity(Vec3::new(0.0, -9.81, 0.0))
+            .attractor(Attractor::new(Vec3::new(0.0, 10.0, 0.0), 1.0e6))
+            .drag(0.1, Vec3::new(1.0, 0.0, 0.0))
+            .spring(Spring::new(0, 1, 10.0, 0.5))
+            .spring(Spring::new(1, 2, 10.0, 0.5))
+            .plane(Plane::new(Vec3::ZERO, Vec3::Y))
+            .integrator(Integrator::ImplicitEuler)
+            .build()
+            .expect("block descent scene builds");
+        scene.solver.method = motes::scene::ImplicitSolver::BlockDescent;
+        out.push((format!("block descent, pinned {pinned}"), scene));
+    }
+    let mut large_descent = large;
+    large_descent.solver.method = motes::scene::ImplicitSolver::BlockDescent;
+    out.push(("large block descent".into(), large_descent));
     for (kind, interaction) in [
         (
             "soft_sphere",
@@ -1032,13 +1085,14 @@ fn broken_bindings_are_reported() {
 #[test]
 fn workgroup_memory_is_written_before_it_is_read() {
     let known: BTreeSet<&str> = [
-        "rk45_wide",   // rk45_control: every thread stores its strided sum, then the tree
-        "rk45_idle",   // rk45_control: thread 0 stores it before workgroupUniformLoad
-        "scan_totals", // grid_scan: every thread stores its chunk total before the barrier
-        "shared2",     // implicit solve partial_sum: every thread stores its value first
-        "wide",        // implicit solve reduce_partials and small_pass: all 256 store first
-        "group_sums",  // cg_solve_small: groups g < count stored, only those read
-        "done",        // converged_uniform: thread 0 stores it before workgroupUniformLoad
+        "rk45_wide",      // rk45_control: every thread stores its strided sum, then the tree
+        "rk45_idle",      // rk45_control: thread 0 stores it before workgroupUniformLoad
+        "scan_totals",    // grid_scan: every thread stores its chunk total before the barrier
+        "shared4",        // implicit solve partial_sum: every thread stores its value first
+        "wide",           // implicit solve reduce_partials and small_pass: all 256 store first
+        "group_sums",     // cg_solve_small: groups g < count stored, only those read
+        "done",           // converged_uniform: thread 0 stores it before workgroupUniformLoad
+        "verdict_shared", // cg_solve_small: thread 0 stores it before workgroupUniformLoad
     ]
     .into_iter()
     .collect();

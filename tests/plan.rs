@@ -534,10 +534,14 @@ fn a_passs_kernels_bind_what_the_pass_names() {
         for pass in [
             Pass::BuildGrid,
             Pass::SolveImplicit,
+            Pass::SolveDescent,
             Pass::AccumulateSprings,
         ] {
             let named: BTreeSet<Buffer> = pass.buffers().into_iter().collect();
-            let bound: BTreeSet<Buffer> = Kernel::of(pass, 100, particles)
+            let mut plan = Plan::with_passes(vec![pass], particles);
+            // Two colours, for block descent's sweeps.
+            plan.colours = vec![0, particles / 2, particles];
+            let bound: BTreeSet<Buffer> = Kernel::of(pass, &plan)
                 .iter()
                 .flat_map(|k| k.buffers())
                 .collect();

@@ -78,9 +78,14 @@ fn wide_tree(t: u32) -> vec4<f32> {
 
 // The sum of every workgroup's partial, by the 256 threads of one workgroup.
 fn reduce_partials(t: u32) -> vec4<f32> {
+    return reduce_partials_at(t, 0u);
+}
+
+// The same over the second set of partial sums (at `offset`).
+fn reduce_partials_at(t: u32, offset: u32) -> vec4<f32> {
     var acc = vec4<f32>(0.0);
     for (var k = t; k < params.partial_count; k += REDUCE_SIZE) {
-        acc = acc + partials[k];
+        acc = acc + partials[offset + k];
     }
     wide[t] = acc;
     return wide_tree(t);
@@ -127,8 +132,13 @@ fn dv_product(i: u32, me: Particle) -> vec3<f32> {
 }
 
 // b, the preconditioner, r = b - A dv (dv the last step's), p = z for particle i, and
-// (b.b, r.r, r.z, |b - b_last|^2); zero for a pinned particle.
-fn rhs_of(i: u32) -> vec4<f32> {
+// (b.b, r.r, r.z, b.P b) and |b - b_last|^2; zero for a pinned particle.
+struct RhsSums {
+    first: vec4<f32>,
+    change: f32,
+}
+
+fn rhs_of(i: u32) -> RhsSums {
     let h = params.dt;
     let h2 = h * h;
     let me = particles[i];
@@ -138,7 +148,7 @@ fn rhs_of(i: u32) -> vec4<f32> {
         cg[i].pinv_off = vec4<f32>(0.0);
         cg[i].p = vec4<f32>(0.0);
         cg[i].b = vec4<f32>(0.0);
-        return vec4<f32>(0.0);
+        return RhsSums(vec4<f32>(0.0), 0.0);
     }
     let va = me.velocity;
     var b = h * forces[i].xyz;
@@ -173,7 +183,15 @@ fn rhs_of(i: u32) -> vec4<f32> {
     cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
     let z = block_mul(pinv, r);
     cg[i].p = vec4<f32>(z, 0.0);
-    return vec4<f32>(dot(b, b), dot(r, r), dot(r, z), dot(change, change));
+    return RhsSums(vec4<f32>(dot(b, b), dot(r, r), dot(r, z), dot(b, block_mul(pinv, b))), dot(change, change));
+}
+
+// A cold start for particle i: dv = 0, r = b, p = P b.
+fn cold_of(i: u32) {
+    cg[i].dv = vec4<f32>(0.0);
+    let b = cg[i].b.xyz;
+    cg[i].r = vec4<f32>(b, 0.0);
+    cg[i].p = vec4<f32>(precondition(i, b), 0.0);
 }
 
 // q = A p for particle i (written to cg[i].q), and p.q.
@@ -267,27 +285,33 @@ fn judge(rr: f32, iterations: u32, bb: f32) -> u32 {
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn implicit_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = particle_index(gid, groups);
-    var sums = vec4<f32>(0.0);
+    var sums = RhsSums(vec4<f32>(0.0), 0.0);
     if i < params.particle_count {
         sums = rhs_of(i);
     }
-    partial_sum(lid.x, group_index(wid, groups), sums);
+    let g = group_index(wid, groups);
+    partial_sum(lid.x, g, sums.first);
+    workgroupBarrier();
+    partial_sum(lid.x, params.partial_count + g, vec4<f32>(sums.change, 0.0, 0.0, 0.0));
 }
 
-// The start's scalars from the right-hand side's sums (cg_start and cg_solve_small).
-fn start_solve(total: vec4<f32>) -> bool {
+// The start's scalars from the right-hand side's sums (cg_start and cg_solve_small): a cold
+// start where the last step's dv is no better a guess than none (|r| >= |b|).
+fn start_solve(total: vec4<f32>, change: f32) -> bool {
+    let cold = total.y >= total.x;
+    solve.cold = select(0u, 1u, cold);
     solve.bb = total.x;
-    solve.rr = total.y;
-    solve.rz = total.z;
-    solve.change = select(total.w, 0.0, solve.solves == 0u);
+    solve.rr = select(total.y, total.x, cold);
+    solve.rz = select(total.z, total.w, cold);
+    solve.change = select(change, 0.0, solve.solves == 0u);
     solve.bound2 = accept_bound2(params.cg_floor, total.x, solve.change);
     solve.best_rr = total.y;
     solve.stalls = 0u;
     solve.alpha = 0.0;
     solve.beta = 0.0;
     solve.iterations = 0u;
-    let tol = params.cg_tolerance;
-    let converged = total.x == 0.0 || total.y <= tol * tol * total.x;
+    // At least one iteration unless b = 0 (cpu::solve: a warm start taken unchanged lags).
+    let converged = total.x == 0.0;
     solve.converged = select(0u, 1u, converged);
     return converged;
 }
@@ -295,8 +319,9 @@ fn start_solve(total: vec4<f32>) -> bool {
 @compute @workgroup_size(256)
 fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
     let total = reduce_partials(lid.x);
+    let change = reduce_partials_at(lid.x, params.partial_count).x;
     if lid.x == 0u {
-        if start_solve(total) {
+        if start_solve(total, change) {
             stop_iterations();
         } else {
             // Over the particles: the counts kept at 3..5.
@@ -304,6 +329,19 @@ fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
             cg_args[1] = cg_args[4];
             cg_args[2] = cg_args[5];
         }
+    }
+}
+
+// After cg_start: the cold start's vectors, where it chose one (also when the solve is
+// already done: dv = 0 is then the solution).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn cg_cold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+    if i >= params.particle_count {
+        return;
+    }
+    if solve.cold != 0u {
+        cold_of(i);
     }
 }
 
@@ -339,7 +377,9 @@ fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
     let pq = reduce_partials(lid.x).x;
     if lid.x == 0u {
         if pq <= 0.0 {
-            solve.converged = 2u;
+            // No direction left: r = 0 (or rounding of it).
+            let tol = params.cg_tolerance;
+            solve.converged = select(2u, 1u, solve.rr <= tol * tol * solve.bb);
             stop_iterations();
         } else {
             solve.alpha = solve.rz / pq;
@@ -472,12 +512,20 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
     let t = lid.x;
     let n = params.particle_count;
     let start = reduce_partials(t);
+    let change = reduce_partials_at(t, params.partial_count).x;
     if t == 0u {
-        verdict_shared = select(0u, 1u, start_solve(start));
+        verdict_shared = select(0u, 1u, start_solve(start, change));
     }
     var verdict = workgroupUniformLoad(&verdict_shared);
+    if start.y >= start.x {
+        for (var i = t; i < n; i += REDUCE_SIZE) {
+            cold_of(i);
+        }
+        storageBarrier();
+    }
     let bb = start.x;
-    var rz = start.z;
+    var rz = select(start.z, start.w, start.y >= start.x);
+    var rr = select(start.y, start.x, start.y >= start.x);
     var iterations = 0u;
     for (var it = 0u; it < params.cg_max_iterations; it++) {
         if verdict != 0u {
@@ -485,7 +533,8 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
         }
         let pq = small_pass(t, 0u, 0.0).x;
         if pq <= 0.0 {
-            verdict = 2u;
+            let tol = params.cg_tolerance;
+            verdict = select(2u, 1u, rr <= tol * tol * bb);
             break;
         }
         let alpha = rz / pq;
@@ -497,6 +546,7 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
             sums = small_pass(t, 2u, 0.0);
         }
         storageBarrier();
+        rr = sums.x;
         if t == 0u {
             solve.rr = sums.x;
             verdict_shared = judge(sums.x, iterations, bb);

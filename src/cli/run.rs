@@ -101,13 +101,33 @@ pub fn run(
         engine.backend()
     );
     if let Some(stats) = engine.solve_stats()? {
-        eprintln!(
-            "motes: implicit solve: {} solves, {:.1} CG iterations on average, {} at most (tolerance {:e})",
-            stats.solves,
-            stats.mean_iterations(),
-            stats.max_iterations,
-            scene.solver.cg_tolerance
-        );
+        match scene.solver.method {
+            motes::scene::ImplicitSolver::Cg => eprintln!(
+                "motes: implicit solve (cg): {} solves, {:.1} CG iterations on average, {} at most (tolerance {:e})",
+                stats.solves,
+                stats.mean_iterations(),
+                stats.max_iterations,
+                scene.solver.cg_tolerance
+            ),
+            motes::scene::ImplicitSolver::BlockDescent => eprintln!(
+                "motes: implicit solve (block_descent): {} solves, {} sweeps each",
+                stats.solves, stats.max_iterations
+            ),
+        }
+        if stats.accepted > 0 {
+            let worst = if stats.worst_accepted > 0.0 {
+                format!(
+                    ", the worst at a relative residual of {:.2e}",
+                    stats.worst_accepted
+                )
+            } else {
+                String::new()
+            };
+            eprintln!(
+                "motes: warning: {} of {} implicit solves stopped short of cg_tolerance {:e} (stagnated in f32, or at cg_max_iterations) and were taken under the accept bound{worst} (docs/numerics.md, \"The accept bound\")",
+                stats.accepted, stats.solves, scene.solver.cg_tolerance
+            );
+        }
     }
     if let Some(c) = engine.adaptive_stats()? {
         eprintln!(

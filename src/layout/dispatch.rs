@@ -10,6 +10,11 @@ pub const REDUCE_SIZE: u32 = 256;
 /// The most particles `implicit_euler` solves in one workgroup (`cg_solve_small`; 256 groups of
 /// 64, the size of its shared partial sums).
 pub const SMALL_SOLVE_PARTICLES: u32 = 16_384;
+/// Iterations between CG's recomputations of the true residual r = b - A dv (residual
+/// replacement, `REPLACE_EVERY` in WGSL): the recurrence r -= alpha q drifts from it in f32,
+/// and a drifted r can fake convergence. Each replacement is also where the solve checks for
+/// stagnation. The GPU dispatches its replacement kernel at these iterations.
+pub const CG_REPLACE_EVERY: u32 = 32;
 /// The fewest particles for which the GPU runs a fused stage kernel with plane contact as a
 /// free sweep and a kernel over the particles near a plane (`engine::gpu::Kernel::Free`).
 /// Below it the two more dispatches cost more than the contact code they spare: on

@@ -474,7 +474,9 @@ pub struct SolveState {
     pub change: f32,
     /// The accept bound on |r|^2 the last solve was judged by.
     pub bound2: f32,
-    pub pad0: u32,
+    /// 1: this step's solve starts from dv = 0, the last step's dv being no better a guess
+    /// (|b - A dv_last| >= |b|).
+    pub cold: u32,
     pub pad1: u32,
     pub pad2: u32,
 }

@@ -20,7 +20,8 @@ pub enum Buffer {
     /// CG's per-particle vectors: the solution dv, residual r, direction p, product q = A p
     /// and the Jacobi preconditioner 1 / diag(A) (`layout::CgRow`).
     Cg,
-    /// One partial sum per workgroup (vec4), reduced by the single-workgroup passes.
+    /// Partial sums per workgroup (vec4; two for the solve's right-hand side, the second set
+    /// after the first), reduced by the single-workgroup passes.
     Partials,
     /// The solve's scalars and the run's iteration totals (`layout::SolveState`).
     Solve,
@@ -117,9 +118,10 @@ impl Buffer {
             | Buffer::Accum
             | Buffer::Cg
             | Buffer::Colours => counts.particles,
+            // Two per workgroup: the right-hand side's eight sums (the rest use the first).
             Buffer::Partials => {
                 let (x, y) = dispatch_groups(counts.particles.min(u32::MAX as u64) as u32);
-                x as u64 * y as u64
+                2 * x as u64 * y as u64
             }
             Buffer::Attractors => counts.attractors,
             Buffer::Planes => counts.planes,

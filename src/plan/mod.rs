@@ -21,8 +21,8 @@ pub use traffic::Traffic;
 use crate::scene::{Integrator, Scene, Solver, Substeps};
 
 pub use crate::layout::dispatch::{
-    dispatch_groups, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
-    STEPS_PER_SUBMIT, WORKGROUP_SIZE,
+    dispatch_groups, CG_REPLACE_EVERY, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES,
+    SPLIT_PARTICLES, STEPS_PER_SUBMIT, WORKGROUP_SIZE,
 };
 
 /// Which kernels the GPU runs for a plan's passes.

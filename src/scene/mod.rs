@@ -513,7 +513,7 @@ pub struct Solver {
     pub method: ImplicitSolver,
     /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
     pub cg_tolerance: f32,
-    /// Iterations before a solve stops short of its tolerance, >= 1 (default 200). A solve
+    /// Iterations before a solve stops short of its tolerance, >= 1 (default 1000). A solve
     /// that stops short (or stagnates) is still taken, with a counted warning, when its
     /// residual is below the accept bound (`Solver::accept_floor`, `engine::cpu::solve`).
     pub cg_max_iterations: u32,
@@ -526,7 +526,7 @@ impl Default for Solver {
         Solver {
             method: ImplicitSolver::Cg,
             cg_tolerance: 1e-5,
-            cg_max_iterations: 200,
+            cg_max_iterations: 1000,
             iterations: 20,
         }
     }

@@ -658,6 +658,9 @@ impl Advice {
                 )),
             }
         }
+        if scene.integrator == Integrator::ImplicitEuler && !scene.springs.is_empty() {
+            out.push_str(&implicit_solve_line(scene, h));
+        }
         out.push_str("    largest stable dt:");
         for integrator in Integrator::ALL {
             out.push_str(&format!(
@@ -678,6 +681,32 @@ impl Advice {
         }
         out
     }
+}
+
+/// Which of `implicit_euler`'s solvers holds the scene at sub-step `h`, and about how many
+/// iterations it takes, from kappa, the Gershgorin bound on M^-1 A's condition
+/// (`Scene::solve_floor` is eps sqrt(kappa)). CG: at most sqrt(kappa) / 2 ln(2 / tol)
+/// iterations from a cold start (the Chebyshev bound on CG's error; warm starts and the accept
+/// bound stop it sooner). Block descent: Gauss-Seidel's error falls about 1 - 1/kappa a sweep,
+/// so it follows the motion only where kappa is small; above 1e3 its sweeps lag (measured on
+/// the light cloth and W3, kappa ~ 4e5: the cloth barely falls).
+fn implicit_solve_line(scene: &Scene, h: f64) -> String {
+    let floor = scene.solve_floor(h as f32) as f64;
+    let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
+    let tol = scene.solver.cg_tolerance as f64;
+    let cg = (kappa.sqrt() / 2.0 * (2.0 / tol).ln()).ceil();
+    let descent = if kappa > 1e3 {
+        "block_descent lags the motion at this kappa (its error falls about 1/kappa a sweep): use cg, or substeps until kappa is below 1e3".to_string()
+    } else {
+        format!(
+            "block_descent takes about {:.0} sweeps to cut its error 1e3-fold (kappa ln 1e3)",
+            (kappa * 1e3f64.ln()).ceil()
+        )
+    };
+    format!(
+        "    implicit solve: kappa <= {kappa:.3e} (Gershgorin on M^-1 A); cg (the default) takes at most about {cg:.0} iterations to cg_tolerance {:e} from a cold start (sqrt(kappa)/2 ln(2/tol); warm starts fewer; cg_max_iterations = {}), its f32 floor eps sqrt(kappa) = {floor:.2e}; {descent}\n",
+        scene.solver.cg_tolerance, scene.solver.cg_max_iterations
+    )
 }
 
 /// The largest eigenvalue of a symmetric 3 x 3 matrix (the trigonometric closed form).

@@ -16,9 +16,9 @@
 //!
 //! Each sweep visits the colours of [`Colouring`] in turn; each particle of a colour takes
 //! one Newton step on G in its own position with every other particle held,
-//! dx = H_i^-1 f_i, where H_i is m_i / h^2 I + k_drag / h I + sum k_s [n n^T + phi (I - n n^T)]
-//! + (k_d / h) n n^T, phi = max(0, 1 - d0 / L) (clamped, so H_i is positive definite and the
-//! step descends), and f_i = -grad_i G; the step is halved until the particle's part of G
+//! dx = H_i^-1 f_i, where H_i is m_i / h^2 I + k_drag / h I plus, over its springs,
+//! k_s [n n^T + phi (I - n n^T)] and (k_d / h) n n^T, phi = max(0, 1 - d0 / L) (clamped, so
+//! H_i is positive definite and the step descends), and f_i = -grad_i G; the step is halved until the particle's part of G
 //! does not rise ([`LINE_SEARCH`]). Particles of one colour share no spring, so they step at
 //! once, in any order, with the same bits. The result is dv = (x - x0) / h - v0, which the
 //! integrate pass turns into v1 = v0 + dv, x1 = x0 + h v1 as for CG.
@@ -134,7 +134,7 @@ pub fn descent_step<T: Real>(
     if det <= T::ZERO {
         return xi;
     }
-    let mut step = adj.mul(f) / det;
+    let mut step = adj.apply(f) / det;
     let e0 = local_energy(params, particles, fe, i, x, row, V3::zero());
     let limit = e0 + T::from_f32(LINE_SLACK) * e0.abs();
     for _ in 0..LINE_SEARCH {

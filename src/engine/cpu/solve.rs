@@ -17,6 +17,8 @@
 //! through f0 only. Pinned particles (w = 0) have r = z = p = 0 throughout, which takes their
 //! rows and columns out of the solve.
 
+use rayon::prelude::*;
+
 use crate::layout::{Particle, SpringEntry};
 use crate::plan::WORKGROUP_SIZE;
 use crate::real::{Real, V3};
@@ -26,28 +28,25 @@ use super::passes::{force, v3, Force};
 
 const REDUCE_SIZE: usize = crate::plan::REDUCE_SIZE as usize;
 
+/// Rows per task of the solve's loops over the cores.
+const PAR_ROWS: usize = 1024;
+
 /// The sum of `value(i)` for i in 0..n in the GPU's order: each run of 64 values is summed by
 /// a halving tree (t += t + 32, ..., t += t + 1), then thread t of one 256-wide workgroup adds
 /// the partial sums t, t + 256, t + 512, ... in turn, and a halving tree sums the 256.
 pub fn tree_sum<T: Real>(n: usize, value: impl Fn(usize) -> T) -> T {
-    let group = WORKGROUP_SIZE as usize;
-    let groups = n.div_ceil(group).max(1);
-    let partial: Vec<T> = (0..groups)
-        .map(|g| {
-            let mut shared: Vec<T> = (0..group)
-                .map(|t| {
-                    let i = g * group + t;
-                    if i < n {
-                        value(i)
-                    } else {
-                        T::ZERO
-                    }
-                })
-                .collect();
-            halving_tree(&mut shared);
-            shared[0]
-        })
-        .collect();
+    const GROUP: usize = WORKGROUP_SIZE as usize;
+    let groups = n.div_ceil(GROUP).max(1);
+    let mut partial = Vec::with_capacity(groups);
+    let mut shared = [T::ZERO; GROUP];
+    for g in 0..groups {
+        for (t, slot) in shared.iter_mut().enumerate() {
+            let i = g * GROUP + t;
+            *slot = if i < n { value(i) } else { T::ZERO };
+        }
+        halving_tree(&mut shared);
+        partial.push(shared[0]);
+    }
     reduce_partials(&partial)
 }
 
@@ -78,10 +77,7 @@ fn halving_tree<T: Real>(shared: &mut [T]) {
     }
 }
 
-/// Iterations between recomputations of the true residual r = b - A dv (residual
-/// replacement): the recurrence r -= alpha q drifts from it in f32, and a drifted r can fake
-/// convergence. Each replacement is also where the solve checks for stagnation.
-pub const REPLACE_EVERY: u32 = 32;
+pub use crate::plan::CG_REPLACE_EVERY as REPLACE_EVERY;
 
 /// Replacements in a row whose true residual, already below the accept bound, did not fall
 /// below 0.99 times the best so far before the solve counts as stagnated and stops iterating
@@ -161,7 +157,7 @@ impl<T: Real> Block<T> {
         }
     }
     /// self r.
-    pub fn mul(self, r: V3<T>) -> V3<T> {
+    pub fn apply(self, r: V3<T>) -> V3<T> {
         V3::new(
             self.d.x * r.x + self.o.x * r.y + self.o.y * r.z,
             self.o.x * r.x + self.d.y * r.y + self.o.z * r.z,
@@ -287,6 +283,7 @@ impl<T: Real> ImplicitSolve<T> {
         // implicit_rhs: b, the block preconditioner, r = b - A dv from the last step's dv,
         // the first direction p = z; and |b - b_last|^2, the right-hand side's change.
         let mut db = vec![T::ZERO; n];
+        let mut rz_cold = vec![T::ZERO; n];
         for i in 0..n {
             let me = &particles[i];
             if me.inv_mass == T::ZERO {
@@ -316,22 +313,39 @@ impl<T: Real> ImplicitSolve<T> {
             self.b[i] = b;
             self.r[i] = b - w;
             self.pinv[i] = diag.inverse();
-            self.p[i] = self.pinv[i].mul(self.r[i]);
+            self.p[i] = self.pinv[i].apply(self.r[i]);
+            rz_cold[i] = b.dot(self.pinv[i].apply(b));
         }
         // cg_start
         let (b, r, p) = (&self.b, &self.r, &self.p);
         let bb = tree_sum(n, |i| b[i].dot(b[i]));
         let mut rr = tree_sum(n, |i| r[i].dot(r[i]));
         let mut rz = tree_sum(n, |i| r[i].dot(p[i]));
+        let rz_b = tree_sum(n, |i| rz_cold[i]);
         let change = if self.solves == 0 {
             T::ZERO
         } else {
             tree_sum(n, |i| db[i])
         };
+        // cg_cold: the last step's dv is no better than none (a contact or a release changed
+        // the step): start from dv = 0.
+        if rr >= bb {
+            for i in 0..n {
+                self.dv[i] = V3::zero();
+                self.r[i] = self.b[i];
+                self.p[i] = self.pinv[i].apply(self.b[i]);
+            }
+            rr = bb;
+            rz = rz_b;
+        }
         self.solves += 1;
         let bound2 = accept_bound2(floor, bb, change);
         let tol = T::from_f32(solver.cg_tolerance);
-        let mut converged = bb == T::ZERO || rr <= tol * tol * bb;
+        // At least one iteration unless b = 0: a warm start that already meets the tolerance
+        // is the last step's solution, and taking it unchanged step after step lags the
+        // forces by a step, an error that adds up over a contact of many steps (measured: a
+        // soft-sphere pair's restitution off by 13% at dt = 1e-5).
+        let mut converged = bb == T::ZERO;
         let mut best = rr;
         let mut stalls = 0u32;
         let mut iterations = 0u32;
@@ -339,29 +353,45 @@ impl<T: Real> ImplicitSolve<T> {
             if converged {
                 break;
             }
-            // cg_apply: q = A p.
-            for i in 0..n {
-                let me = &particles[i];
-                self.q[i] = if me.inv_mass == T::ZERO {
-                    V3::zero()
-                } else {
-                    apply_row(h, kdrag, me, i, &self.p, &entries[rows(i)], geo(i))
-                };
+            // cg_apply: q = A p (over the cores; each row is its own, so the bits are the
+            // same as in order).
+            {
+                let (p, geometry) = (&self.p, &self.geometry);
+                self.q
+                    .par_iter_mut()
+                    .enumerate()
+                    .with_min_len(PAR_ROWS)
+                    .for_each(|(i, q)| {
+                        let me = &particles[i];
+                        *q = if me.inv_mass == T::ZERO {
+                            V3::zero()
+                        } else {
+                            let r = rows(i);
+                            apply_row(h, kdrag, me, i, p, &entries[r.clone()], &geometry[r])
+                        };
+                    });
             }
             // cg_alpha
             let (p, q) = (&self.p, &self.q);
             let pq = tree_sum(n, |i| p[i].dot(q[i]));
             if pq <= T::ZERO {
+                // No direction left: r = 0 (or rounding of it).
+                converged = rr <= tol * tol * bb;
                 break;
             }
             let alpha = rz / pq;
             // cg_update
-            for i in 0..n {
-                self.dv[i] += alpha * self.p[i];
-                self.r[i] -= alpha * self.q[i];
-            }
+            self.dv
+                .par_iter_mut()
+                .zip(self.r.par_iter_mut())
+                .zip(self.p.par_iter().zip(self.q.par_iter()))
+                .with_min_len(PAR_ROWS)
+                .for_each(|((dv, r), (p, q))| {
+                    *dv += alpha * *p;
+                    *r -= alpha * *q;
+                });
             iterations += 1;
-            if iterations % REPLACE_EVERY == 0 {
+            if iterations.is_multiple_of(REPLACE_EVERY) {
                 // cg_replace: the true residual.
                 for i in 0..n {
                     let me = &particles[i];
@@ -374,13 +404,13 @@ impl<T: Real> ImplicitSolve<T> {
             }
             let (r, pinv) = (&self.r, &self.pinv);
             rr = tree_sum(n, |i| r[i].dot(r[i]));
-            let rz_new = tree_sum(n, |i| r[i].dot(pinv[i].mul(r[i])));
+            let rz_new = tree_sum(n, |i| r[i].dot(pinv[i].apply(r[i])));
             // cg_beta
             if rr <= tol * tol * bb {
                 converged = true;
                 break;
             }
-            if iterations % REPLACE_EVERY == 0 {
+            if iterations.is_multiple_of(REPLACE_EVERY) {
                 if rr < T::from_f32(0.99) * best {
                     best = rr;
                     stalls = 0;
@@ -394,9 +424,11 @@ impl<T: Real> ImplicitSolve<T> {
             let beta = rz_new / rz;
             rz = rz_new;
             // cg_direction
-            for i in 0..n {
-                self.p[i] = self.pinv[i].mul(self.r[i]) + beta * self.p[i];
-            }
+            self.p
+                .par_iter_mut()
+                .zip(self.pinv.par_iter().zip(self.r.par_iter()))
+                .with_min_len(PAR_ROWS)
+                .for_each(|(p, (pinv, r))| *p = pinv.apply(*r) + beta * *p);
         }
         // cg_finish: a solve that stopped short is taken below the accept bound.
         let accepted = !converged && rr <= bound2;

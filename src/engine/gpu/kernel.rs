@@ -4,10 +4,9 @@
 //! (`SolveImplicit`: the right-hand side, CG's kernels, the bookkeeping). The CPU runs each of
 //! those two as one pass, so these kernels are the GPU's alone.
 
-use crate::engine::cpu::solve::REPLACE_EVERY;
 use crate::plan::{
     dispatch_groups, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
-    SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
+    CG_REPLACE_EVERY as REPLACE_EVERY, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
 };
 use crate::scene::Integrator;
 
@@ -28,6 +27,8 @@ pub enum Kernel {
     ImplicitRhs,
     /// |b|^2 and r.z from the partial sums; the iteration count and flags reset.
     CgStart,
+    /// After cg_start: dv = 0, r = b, p = P b where cg_start chose a cold start.
+    CgCold,
     /// q = A p, and each workgroup's partial sum of p.q.
     CgApply,
     /// alpha = (r.z) / (p.q), the partial sums reduced in a fixed order.
@@ -148,9 +149,9 @@ impl Kernel {
         if particles <= SMALL_SOLVE_PARTICLES {
             return vec![Kernel::ImplicitRhs, Kernel::CgSolveSmall, Kernel::CgFinish];
         }
-        let mut out = vec![Kernel::ImplicitRhs, Kernel::CgStart];
+        let mut out = vec![Kernel::ImplicitRhs, Kernel::CgStart, Kernel::CgCold];
         for it in 1..=max_iterations {
-            if it % REPLACE_EVERY == 0 {
+            if it.is_multiple_of(REPLACE_EVERY) {
                 out.extend([
                     Kernel::CgApply,
                     Kernel::CgAlpha,
@@ -196,6 +197,7 @@ impl Kernel {
             Kernel::CgAlpha => "cg_alpha",
             Kernel::CgUpdate => "cg_update",
             Kernel::CgReplace => "cg_replace",
+            Kernel::CgCold => "cg_cold",
             Kernel::DescentStart => "descent_start",
             Kernel::DescentSweep { .. } => "descent_sweep",
             Kernel::DescentFinish => "descent_finish",
@@ -300,7 +302,7 @@ impl Kernel {
                 Solve,
             ],
             Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
-            Kernel::CgDirection => &[Params, Cg, Solve],
+            Kernel::CgDirection | Kernel::CgCold => &[Params, Cg, Solve],
             Kernel::CgFinish => &[Status, StepIndex, Solve, Halt],
             Kernel::Gate => &[Status, Halt],
         };

@@ -1,0 +1,336 @@
+//! `implicit_euler`'s two solvers against closed forms and each other, on both engines: the
+//! block-Jacobi CG with its warm start, replacement and accept bound, and vertex block
+//! descent with its colouring and line search.
+
+mod common;
+
+use glam::Vec3;
+use motes::engine::cpu::CpuEngine;
+use motes::layout::Particle;
+use motes::plan::Kernels;
+use motes::scene::file::load;
+use motes::scene::{ImplicitSolver, ParticleInit, Spring};
+use motes::study::parity::{self, POLICY};
+use motes::{Engine, Error, Integrator, Scene};
+
+use common::{cpu, expected, gpu, gpu_context, MakeEngine};
+
+fn hard(name: &str) -> Scene {
+    let path = format!("{}/examples/hard/{name}", env!("CARGO_MANIFEST_DIR"));
+    load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn with_solver(mut scene: Scene, method: ImplicitSolver) -> Scene {
+    scene.solver.method = method;
+    scene
+}
+
+/// A particle on a spring to a pinned anchor, moving along the spring's axis, with spring
+/// damping, drag and gravity along it: there the spring is linear in x and backward Euler's
+/// step has a closed form (below), and both solvers must reach it: CG's linearised system is the exact one, and block descent's
+/// potential is a quadratic whose one Newton step is its minimum. Soft (k h^2 / m = 0.1) and
+/// stiff (1e4) alike, each to a few ulps of the velocity's scale.
+fn axial_spring_steps_as_backward_euler(make: MakeEngine) {
+    for method in ImplicitSolver::ALL {
+        for (k, kd) in [(10.0f32, 0.5f32), (1.0e6, 20.0)] {
+            let (m, h, drag, d0) = (1.0f32, 0.01f32, 0.3f32, 1.0f32);
+            let (x0, v0) = (-1.2f32, 0.7f32);
+            let mut scene = Scene::builder()
+                .dt(h)
+                .integrator(Integrator::ImplicitEuler)
+                .particle(ParticleInit::new(Vec3::ZERO, 1.0).pinned())
+                .particle(
+                    ParticleInit::new(Vec3::new(0.0, x0, 0.0), m)
+                        .with_velocity(Vec3::new(0.0, v0, 0.0)),
+                )
+                .spring(Spring::new(0, 1, k, kd).with_rest_length(d0))
+                .gravity(Vec3::new(0.0, -9.81, 0.0))
+                .drag(drag, Vec3::ZERO)
+                .build()
+                .unwrap();
+            scene.solver.method = method;
+            scene.solver.iterations = 1;
+            let mut engine = make(&scene);
+            engine.step(1).unwrap();
+            let p = engine.particles().unwrap()[1];
+            // m (v1 - v0) = h (m g - k (|x1| - d0) s - kd v1 - drag v1), x1 = x0 + h v1, with
+            // the spring along y below the anchor: |x1| = -x1, its force +k (-x1 - d0).
+            let (m, h, k, kd, drag) = (m as f64, h as f64, k as f64, kd as f64, drag as f64);
+            let (x0, v0, d0) = (x0 as f64, v0 as f64, d0 as f64);
+            let v1 =
+                (m * v0 + h * (-9.81 * m + k * (-x0 - d0))) / (m + h * kd + h * drag + h * h * k);
+            let scale = v0.abs() + v1.abs() + h * 9.81;
+            let err = (p.velocity[1] as f64 - v1).abs();
+            assert!(
+                err <= 64.0 * f32::EPSILON as f64 * scale * (1.0 + h * h * k / m),
+                "{} k {k}: v1 {} against backward Euler's {v1} ({err:e})",
+                method.name(),
+                p.velocity[1]
+            );
+            assert_eq!(p.velocity[0], 0.0);
+            assert_eq!(p.velocity[2], 0.0);
+        }
+    }
+}
+
+/// Kinetic + gravitational + spring energy, in f64.
+fn energy(scene: &Scene, state: &[Particle]) -> f64 {
+    let g = scene.gravity.unwrap_or(Vec3::ZERO).as_dvec3();
+    let x = |p: &Particle| Vec3::from_array(p.position).as_dvec3();
+    let mut e = 0.0;
+    for (p, init) in state.iter().zip(&scene.particles) {
+        let m = init.mass as f64;
+        if !init.pinned {
+            e += 0.5 * m * Vec3::from_array(p.velocity).as_dvec3().length_squared();
+        }
+        e -= m * g.dot(x(p));
+    }
+    for s in &scene.springs {
+        let len = x(&state[s.a as usize]).distance(x(&state[s.b as usize]));
+        e += 0.5 * s.ks as f64 * (len - s.rest_length as f64).powi(2);
+    }
+    e
+}
+
+/// The largest |L - d0| / d0 over the springs.
+fn strain(scene: &Scene, state: &[Particle]) -> f64 {
+    let x = |i: u32| Vec3::from_array(state[i as usize].position).as_dvec3();
+    scene
+        .springs
+        .iter()
+        .map(|s| ((x(s.a).distance(x(s.b)) - s.rest_length as f64) / s.rest_length as f64).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Block descent's every step lowers the incremental potential from the state it starts at,
+/// so on the light cloth (10 g, k = 1e6, dt = 1/60, k h^2 / m = 2.8e4) it never gains
+/// energy, stays finite for the 10 s, and its strain stays under 1%. (Its sweeps lag the fall
+/// at this stiffness: docs/numerics.md, "Block descent".)
+fn block_descent_never_gains_energy_on_the_light_cloth(make: MakeEngine) {
+    let scene = with_solver(hard("light_cloth.toml"), ImplicitSolver::BlockDescent);
+    let e0 = energy(&scene, &scene.initial_particles());
+    let mut engine = make(&scene);
+    let (mut worst, mut worst_strain) = (f64::NEG_INFINITY, 0.0f64);
+    for _ in 0..scene.steps / 20 {
+        engine.step(20).unwrap();
+        let state = engine.particles().unwrap();
+        worst = worst.max(energy(&scene, &state) - e0);
+        worst_strain = worst_strain.max(strain(&scene, &state));
+    }
+    // Rounding: the energy's terms are about m g y ~ 28 J in all; f32 positions carry
+    // 1.2e-7 of that.
+    assert!(
+        worst <= 1e-6 * e0.abs(),
+        "block descent raised the energy by {worst:e} J"
+    );
+    assert!(worst_strain <= 0.01, "strain {worst_strain}");
+}
+
+/// The light cloth at the defaults (CG) runs its 10 s: its solves stop short of the 1e-5
+/// tolerance, which f32 cannot reach at this conditioning, and are taken under the accept
+/// bound with a counted warning instead of stopping the run; it ends hanging at rest, its
+/// strain under 1%.
+fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
+    let scene = hard("light_cloth.toml");
+    assert_eq!(scene.solver.method, ImplicitSolver::Cg);
+    let mut engine = make(&scene);
+    engine.step(scene.steps).unwrap();
+    let state = engine.particles().unwrap();
+    assert!(state
+        .iter()
+        .all(|p| p.position.iter().chain(&p.velocity).all(|c| c.is_finite())));
+    let s = strain(&scene, &state);
+    assert!(s <= 0.01, "strain at the end {s}");
+    let ke: f64 = state
+        .iter()
+        .map(|p| 0.5 * 0.01 * Vec3::from_array(p.velocity).as_dvec3().length_squared())
+        .sum();
+    // Released 2 m up with 14 J of fall in it: at rest by 10 s under backward Euler's damping.
+    assert!(ke < 1e-3, "still moving: kinetic energy {ke:e} J");
+    let stats = engine.solve_stats().unwrap().expect("an implicit solve");
+    assert_eq!(stats.solves, scene.steps);
+    eprintln!(
+        "light cloth (cg): {:.1} iterations on average, {} at most, {} solves taken under the accept bound",
+        stats.mean_iterations(),
+        stats.max_iterations,
+        stats.accepted
+    );
+}
+
+/// A solve that stays above the accept bound stops the run at its step, with the residual,
+/// the bound and what to change in the message.
+fn a_useless_solve_stops_the_run_and_says_what_to_change(make: MakeEngine) {
+    let mut scene = hard("w3_cloth.toml");
+    scene.solver.cg_max_iterations = 2;
+    let mut engine = make(&scene);
+    match engine.step(5) {
+        Err(e @ Error::Solve { .. }) => {
+            let Error::Solve {
+                step,
+                residual,
+                bound,
+                ..
+            } = e
+            else {
+                unreachable!()
+            };
+            assert!((1..=5).contains(&step), "{e}");
+            assert!(residual > bound && bound > 0.0, "{e}");
+            let text = e.to_string();
+            assert!(
+                text.contains("accept bound") && text.contains("block_descent"),
+                "{text}"
+            );
+        }
+        other => panic!("two CG iterations cannot hold W3: {other:?}"),
+    }
+}
+
+/// The heavy-light chain (masses 1 kg and 1e-4 kg, k = 1e4, dt = 1/60) hangs at the defaults
+/// with each spring stretched by the weight below it over k.
+fn mass_ratio_chain_hangs_by_its_weights(make: MakeEngine) {
+    let scene = hard("heavy_light_chain.toml");
+    let mut engine = make(&scene);
+    engine.step(scene.steps).unwrap();
+    let state = engine.particles().unwrap();
+    let masses: Vec<f64> = scene.particles.iter().map(|p| p.mass as f64).collect();
+    for (j, s) in scene.springs.iter().enumerate() {
+        let a = Vec3::from_array(state[s.a as usize].position).as_dvec3();
+        let b = Vec3::from_array(state[s.b as usize].position).as_dvec3();
+        let stretch = a.distance(b) - s.rest_length as f64;
+        let load: f64 = masses[j + 1..].iter().sum::<f64>() * 9.81 / s.ks as f64;
+        // f32 positions near 1 m resolve 6e-8 m; the lightest load is 1e-7 m.
+        assert!(
+            (stretch - load).abs() <= 0.02 * load + 2e-7,
+            "spring {j}: stretched {stretch:e} m, the load below over k is {load:e} m"
+        );
+    }
+}
+
+mod on_cpu {
+    #[test]
+    fn axial_spring_steps_as_backward_euler() {
+        super::axial_spring_steps_as_backward_euler(super::cpu);
+    }
+    #[test]
+    fn block_descent_never_gains_energy_on_the_light_cloth() {
+        super::block_descent_never_gains_energy_on_the_light_cloth(super::cpu);
+    }
+    #[test]
+    fn cg_holds_the_light_cloth_at_its_defaults() {
+        super::cg_holds_the_light_cloth_at_its_defaults(super::cpu);
+    }
+    #[test]
+    fn a_useless_solve_stops_the_run_and_says_what_to_change() {
+        super::a_useless_solve_stops_the_run_and_says_what_to_change(super::cpu);
+    }
+    #[test]
+    fn mass_ratio_chain_hangs_by_its_weights() {
+        super::mass_ratio_chain_hangs_by_its_weights(super::cpu);
+    }
+}
+
+mod on_gpu {
+    macro_rules! on_gpu {
+        ($($name:ident),*) => {
+            $(
+                #[test]
+                fn $name() {
+                    if super::gpu_context().is_none() {
+                        return;
+                    }
+                    super::$name(super::gpu);
+                }
+            )*
+        };
+    }
+    on_gpu!(
+        axial_spring_steps_as_backward_euler,
+        block_descent_never_gains_energy_on_the_light_cloth,
+        cg_holds_the_light_cloth_at_its_defaults,
+        a_useless_solve_stops_the_run_and_says_what_to_change,
+        mass_ratio_chain_hangs_by_its_weights
+    );
+}
+
+/// Block descent in lockstep with the CPU on the example cloth (32 x 32, bend springs: eight
+/// colours), fused and per pass: within the parity policy and block descent's slack on every
+/// adapter, bit for bit where the adapter's lockstep is (lavapipe through Vulkan); and two
+/// GPU runs of the same steps are bit-identical (no atomics: each colour writes its own
+/// particles).
+#[test]
+fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
+    let Some(ctx) = gpu_context() else {
+        return;
+    };
+    let path = format!("{}/examples/scenes/cloth.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut scene = load(std::path::Path::new(&path)).unwrap();
+    scene.integrator = Integrator::ImplicitEuler;
+    scene.solver.method = ImplicitSolver::BlockDescent;
+    scene.solver.iterations = 10;
+    assert!(scene.colouring().colours() >= 4);
+    for kernels in [Kernels::Fused, Kernels::PerPass] {
+        let mut cpu_engine = CpuEngine::with_kernels(&scene, kernels);
+        let report = parity::lockstep(
+            &ctx,
+            &scene,
+            0,
+            &mut cpu_engine,
+            20,
+            POLICY,
+            kernels,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(report.passed(), "{kernels:?}: {report}");
+        if expected(&ctx.info).bit_identical {
+            assert_eq!(
+                report.identical,
+                report.compared,
+                "{kernels:?}: not bit-identical on {}: {report}",
+                ctx.describe()
+            );
+        }
+    }
+    let run = || {
+        let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+        g.step(30).unwrap();
+        g.particles().unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(p, q)| p.position == q.position && p.velocity == q.velocity),
+        "two GPU runs differ"
+    );
+}
+
+/// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU:
+/// its first steps, the release, stay finite and stretch no spring past 1%. (The whole 10 s
+/// is in docs/numerics.md; at about a second a step on llvmpipe it is no CI test.)
+#[test]
+fn gpu_holds_a_256_square_cloth_through_its_release() {
+    let Some(ctx) = gpu_context() else {
+        return;
+    };
+    let w3 = std::fs::read_to_string(format!(
+        "{}/examples/hard/w3_cloth.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let text = w3
+        .replace("nu = 64, nv = 64", "nu = 256, nv = 256")
+        .replace("pinned = [[0, 0], [63, 0]]", "pinned = [[0, 0], [255, 0]]");
+    assert_ne!(text, w3);
+    let scene = motes::scene::file::parse(&text, "w3 at 256 x 256").unwrap();
+    assert_eq!(scene.particle_count(), 65_536);
+    let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+    g.step(3).unwrap();
+    let state = g.particles().unwrap();
+    assert!(state
+        .iter()
+        .all(|p| p.position.iter().chain(&p.velocity).all(|c| c.is_finite())));
+    let s = strain(&scene, &state);
+    assert!(s <= 0.01, "strain {s}");
+}
