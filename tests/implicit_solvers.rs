@@ -307,8 +307,12 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
 }
 
 /// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU:
-/// its first steps, the release, stay finite and stretch no spring past 1%. (The whole 10 s
-/// is in docs/numerics.md; at about a second a step on llvmpipe it is no CI test.)
+/// its first three steps, the release, stay finite, every solve is taken, and its far edge,
+/// 5 m from the pins, falls as backward Euler's free fall does, v = -3 h g after three steps
+/// (the springs there are still at rest length): the mean within 0.5%, each particle within
+/// 1% (the solves are taken at relative residuals up to 4e-3; measured on the CPU: the mean
+/// 0.01% off, each particle within 0.15%). The whole 10 s is no CI test at about a second a
+/// step on llvmpipe.
 #[test]
 fn gpu_holds_a_256_square_cloth_through_its_release() {
     let Some(ctx) = gpu_context() else {
@@ -331,6 +335,18 @@ fn gpu_holds_a_256_square_cloth_through_its_release() {
     assert!(state
         .iter()
         .all(|p| p.position.iter().chain(&p.velocity).all(|c| c.is_finite())));
-    let s = strain(&scene, &state);
-    assert!(s <= 0.01, "strain {s}");
+    let free_fall = -3.0 * scene.dt as f64 * 9.81;
+    let edge = &state[255 * 256..];
+    let mean = edge.iter().map(|p| p.velocity[1] as f64).sum::<f64>() / 256.0;
+    assert!(
+        (mean / free_fall - 1.0).abs() <= 5e-3,
+        "far edge falls at {mean} m/s, free fall {free_fall}"
+    );
+    for (i, p) in edge.iter().enumerate() {
+        let v = p.velocity[1] as f64;
+        assert!(
+            (v / free_fall - 1.0).abs() <= 1e-2,
+            "far edge particle {i}: {v} m/s, free fall {free_fall}"
+        );
+    }
 }
