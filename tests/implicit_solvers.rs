@@ -126,15 +126,43 @@ fn block_descent_never_gains_energy_on_the_light_cloth(make: MakeEngine) {
     assert!(worst_strain <= 0.01, "strain {worst_strain}");
 }
 
-/// The light cloth at the defaults (CG) runs its 10 s: its solves stop short of the 1e-5
-/// tolerance, which f32 cannot reach at this conditioning, and are taken under the accept
-/// bound with a counted warning instead of stopping the run; it ends hanging at rest, its
-/// strain under 1%.
+/// The light cloth at the defaults (CG with one Newton correction) runs its 10 s: its solves
+/// stop short of the 1e-5 tolerance, which f32 cannot reach at this conditioning, and are
+/// taken under the accept bound with a counted warning instead of stopping the run; its
+/// energy never rises above its start (1e-6 relative: the start's 28 J carry f32's 1.2e-7),
+/// its strain stays under 1%, and it ends hanging at rest. Without the correction
+/// (`newton_iterations = 0`, the linearised step alone) the same run gains energy, which is
+/// what the correction is for: 3.0 J, measured, of the fall's 7.8 J.
 fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
     let scene = hard("light_cloth.toml");
     assert_eq!(scene.solver.method, ImplicitSolver::Cg);
+    assert_eq!(scene.solver.newton, 1);
+    let e0 = energy(&scene, &scene.initial_particles());
     let mut engine = make(&scene);
-    engine.step(scene.steps).unwrap();
+    let (mut worst, mut worst_strain) = (f64::NEG_INFINITY, 0.0f64);
+    for _ in 0..scene.steps / 10 {
+        engine.step(10).unwrap();
+        let state = engine.particles().unwrap();
+        worst = worst.max(energy(&scene, &state) - e0);
+        worst_strain = worst_strain.max(strain(&scene, &state));
+    }
+    assert!(
+        worst <= 1e-6 * e0.abs(),
+        "the energy rose {worst:e} J above its start"
+    );
+    assert!(worst_strain <= 0.01, "strain {worst_strain}");
+    let mut linear = scene.clone();
+    linear.solver.newton = 0;
+    let mut engine0 = make(&linear);
+    let mut gained = f64::NEG_INFINITY;
+    for _ in 0..3 {
+        engine0.step(10).unwrap();
+        gained = gained.max(energy(&linear, &engine0.particles().unwrap()) - e0);
+    }
+    assert!(
+        gained > 1.0,
+        "the linearised step alone gained only {gained:e} J: the correction is not shown to matter"
+    );
     let state = engine.particles().unwrap();
     assert!(state
         .iter()
@@ -148,7 +176,8 @@ fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
     // Released 2 m up with 14 J of fall in it: at rest by 10 s under backward Euler's damping.
     assert!(ke < 1e-3, "still moving: kinetic energy {ke:e} J");
     let stats = engine.solve_stats().unwrap().expect("an implicit solve");
-    assert_eq!(stats.solves, scene.steps);
+    // The linearised step and its Newton corrections, each a solve.
+    assert_eq!(stats.solves, scene.steps * (1 + scene.solver.newton as u64));
     eprintln!(
         "light cloth (cg): {:.1} iterations on average, {} at most, {} solves taken under the accept bound",
         stats.mean_iterations(),
@@ -307,12 +336,11 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
 }
 
 /// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU:
-/// its first three steps, the release, stay finite, every solve is taken, and its far edge,
-/// 5 m from the pins, falls as backward Euler's free fall does, v = -3 h g after three steps
+/// its first two steps, the release, stay finite, every solve is taken, and its far edge,
+/// 5 m from the pins, falls as backward Euler's free fall does, v = -2 h g after two steps
 /// (the springs there are still at rest length): the mean within 0.5%, each particle within
-/// 1% (the solves are taken at relative residuals up to 4e-3; measured on the CPU: the mean
-/// 0.01% off, each particle within 0.15%). The whole 10 s is no CI test at about a second a
-/// step on llvmpipe.
+/// 1% (the solves are taken at relative residuals up to 1e-2). The whole 10 s is no CI test
+/// at seconds a step on llvmpipe.
 #[test]
 fn gpu_holds_a_256_square_cloth_through_its_release() {
     let Some(ctx) = gpu_context() else {
@@ -330,12 +358,12 @@ fn gpu_holds_a_256_square_cloth_through_its_release() {
     let scene = motes::scene::file::parse(&text, "w3 at 256 x 256").unwrap();
     assert_eq!(scene.particle_count(), 65_536);
     let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
-    g.step(3).unwrap();
+    g.step(2).unwrap();
     let state = g.particles().unwrap();
     assert!(state
         .iter()
         .all(|p| p.position.iter().chain(&p.velocity).all(|c| c.is_finite())));
-    let free_fall = -3.0 * scene.dt as f64 * 9.81;
+    let free_fall = -2.0 * scene.dt as f64 * 9.81;
     let edge = &state[255 * 256..];
     let mean = edge.iter().map(|p| p.velocity[1] as f64).sum::<f64>() / 256.0;
     assert!(

@@ -59,10 +59,23 @@ fn stage_rk4_3(i: u32, x: vec3<f32>, v: vec3<f32>, a: vec3<f32>) -> StageOut {
     return StageOut(b.position + sixth * (acc.position + v), b.velocity + sixth * (acc.velocity + a));
 }
 
-// implicit_euler: v1 = v0 + dv (the solve's), x1 = x0 + h v1 (cpu::integrate_implicit).
+// implicit_euler: v1 = v0 + dv (the solve's), x1 = x0 + h v1 (cpu::implicit_update).
 fn stage_implicit_euler(i: u32, x: vec3<f32>, v: vec3<f32>) -> StageOut {
     let nv = v + cg[i].dv.xyz;
     return StageOut(x + params.dt * nv, nv);
+}
+
+// The same, keeping (x0, v0) in `base` for the Newton corrections.
+fn stage_implicit_euler_1(i: u32, x: vec3<f32>, v: vec3<f32>) -> StageOut {
+    base[i] = State(x, 0.0, v, 0.0);
+    let nv = v + cg[i].dv.xyz;
+    return StageOut(x + params.dt * nv, nv);
+}
+
+// A Newton correction: v = v_k + delta, x = x0 + h v.
+fn stage_implicit_euler_2(i: u32, x: vec3<f32>, v: vec3<f32>) -> StageOut {
+    let nv = v + cg[i].dv.xyz;
+    return StageOut(base[i].position + params.dt * nv, nv);
 }
 
 // verlet, kick-drift with the stored force (a): v' = v + h/2 a, x1 = x + h v'

@@ -186,6 +186,52 @@ fn rhs_of(i: u32) -> RhsSums {
     return RhsSums(vec4<f32>(dot(b, b), dot(r, r), dot(r, z), dot(b, block_mul(pinv, b))), dot(change, change));
 }
 
+// A Newton correction's b = h f(x_k, v_k) - M (v_k - v0) for particle i (v0 in `base`),
+// the preconditioner at x_k, dv = 0, r = b, p = z; its "change" is 4 ACCEPT_CAP^2 |b|^2, so
+// that the correction is taken at the cap (cpu::solve: an inexact Newton step converges for
+// any forcing term below 1).
+fn newton_rhs_of(i: u32) -> RhsSums {
+    let h = params.dt;
+    let h2 = h * h;
+    let me = particles[i];
+    if PINNED && me.inv_mass == 0.0 {
+        cg[i].r = vec4<f32>(0.0);
+        cg[i].pinv = vec4<f32>(0.0);
+        cg[i].pinv_off = vec4<f32>(0.0);
+        cg[i].p = vec4<f32>(0.0);
+        cg[i].b = vec4<f32>(0.0);
+        return RhsSums(vec4<f32>(0.0), 0.0);
+    }
+    var b = h * forces[i].xyz;
+    b -= me.mass * (me.velocity - base[i].velocity);
+    var diag = Block(vec3<f32>(me.mass + h * params.drag_kd), vec3<f32>(0.0));
+    let end = spring_offsets[i + 1u];
+    for (var k = spring_offsets[i]; k < end; k++) {
+        let e = spring_entries[k];
+        let geo = spring_geometry(me, particles[e.other], e);
+        if geo.ok {
+            let ks = h2 * e.ks;
+            diag = block_add_spring(diag, geo.n, h * e.kd + ks * (1.0 - geo.phi), ks * geo.phi);
+        }
+    }
+    cg[i].dv = vec4<f32>(0.0);
+    cg[i].b = vec4<f32>(b, 0.0);
+    cg[i].r = vec4<f32>(b, 0.0);
+    let adj = block_adjugate(diag);
+    let det = block_det(diag, adj);
+    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
+    if det > 0.0 {
+        let inv = 1.0 / det;
+        pinv = Block(inv * adj.d, inv * adj.o);
+    }
+    cg[i].pinv = vec4<f32>(pinv.d, 0.0);
+    cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
+    let z = block_mul(pinv, b);
+    cg[i].p = vec4<f32>(z, 0.0);
+    let bz = dot(b, z);
+    return RhsSums(vec4<f32>(dot(b, b), dot(b, b), bz, bz), 4.0 * ACCEPT_CAP * ACCEPT_CAP * dot(b, b));
+}
+
 // A cold start for particle i: dv = 0, r = b, p = P b.
 fn cold_of(i: u32) {
     cg[i].dv = vec4<f32>(0.0);
@@ -288,6 +334,19 @@ fn implicit_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_in
     var sums = RhsSums(vec4<f32>(0.0), 0.0);
     if i < params.particle_count {
         sums = rhs_of(i);
+    }
+    let g = group_index(wid, groups);
+    partial_sum(lid.x, g, sums.first);
+    workgroupBarrier();
+    partial_sum(lid.x, params.partial_count + g, vec4<f32>(sums.change, 0.0, 0.0, 0.0));
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn newton_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = particle_index(gid, groups);
+    var sums = RhsSums(vec4<f32>(0.0), 0.0);
+    if i < params.particle_count {
+        sums = newton_rhs_of(i);
     }
     let g = group_index(wid, groups);
     partial_sum(lid.x, g, sums.first);

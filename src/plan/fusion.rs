@@ -15,7 +15,7 @@ pub struct Stage {
 impl Stage {
     /// The WGSL entry point in `shaders/integrate.wgsl`.
     pub fn entry_point(self) -> String {
-        if self.integrator.stages() == 1 {
+        if self.integrator.stages() == 1 && self.index == 0 {
             format!("integrate_{}", self.integrator.name())
         } else {
             format!("integrate_{}_{}", self.integrator.name(), self.index)
@@ -290,7 +290,7 @@ pub(super) fn fuse(passes: &[Pass]) -> Vec<Pass> {
                 open = true;
             }
             Pass::StoreForces => store = true,
-            Pass::SolveImplicit | Pass::SolveDescent => {
+            Pass::SolveImplicit | Pass::SolveNewton | Pass::SolveDescent => {
                 out.push(kernel(terms, None, load, store));
                 out.push(*p);
                 terms = Terms::default();

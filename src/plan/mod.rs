@@ -219,11 +219,27 @@ impl Plan {
                         .filter(|p| !matches!(p, Pass::AccumulateSprings | Pass::AccumulateDrag)),
                 );
                 substep.push(Pass::SolveDescent);
+            } else if scene.integrator == Integrator::ImplicitEuler {
+                // The linearised step (stage 1 also keeps (x0, v0) for the corrections),
+                // then each Newton correction at the state it reached (stage 2).
+                let newton = scene.solver.newton;
+                substep.extend_from_slice(&forces);
+                substep.push(Pass::SolveImplicit);
+                substep.push(Pass::Integrate(Stage {
+                    integrator: Integrator::ImplicitEuler,
+                    index: u32::from(newton > 0),
+                }));
+                for _ in 0..newton {
+                    substep.extend_from_slice(&forces);
+                    substep.push(Pass::SolveNewton);
+                    substep.push(Pass::Integrate(Stage {
+                        integrator: Integrator::ImplicitEuler,
+                        index: 2,
+                    }));
+                }
+                continue;
             } else {
                 substep.extend_from_slice(&forces);
-                if scene.integrator == Integrator::ImplicitEuler {
-                    substep.push(Pass::SolveImplicit);
-                }
             }
             substep.push(Pass::Integrate(Stage {
                 integrator: scene.integrator,

@@ -39,6 +39,10 @@ pub enum Pass {
     /// Jacobi-preconditioned conjugate gradients. One entry in the plan; on the GPU it is the
     /// kernels of `engine::gpu::Kernel::solve` (`shaders/solve/implicit_euler.wgsl`).
     SolveImplicit,
+    /// A Newton correction of `implicit_euler`'s CG step at the state the step reached:
+    /// (M - h df/dv - h^2 df/dx) delta = h f(x_k, v_k) - M (v_k - v0), with (x0, v0) in `base`,
+    /// by the same CG (the kernels of `engine::gpu::Kernel::solve` from `newton_rhs`).
+    SolveNewton,
     /// `implicit_euler`'s other solver, vertex block descent: the warm start, then
     /// `iterations` Gauss-Seidel sweeps colour by colour, each particle's 3 x 3 Newton step on
     /// the incremental potential, then dv (`engine::cpu::descent`; on the GPU the kernels of
@@ -77,6 +81,12 @@ impl Pass {
             (_, Buffer::Particles) => Access::Read,
             (Pass::Integrate(_) | Pass::StoreForces, Buffer::Forces) => Access::Read,
             (Pass::Integrate(_), Buffer::Cg) => Access::Read,
+            (Pass::SolveNewton, Buffer::Base) => Access::Read,
+            (Pass::Integrate(s), Buffer::Base)
+                if s.integrator == Integrator::ImplicitEuler && s.index == 2 =>
+            {
+                Access::Read
+            }
             (_, Buffer::Colours) => Access::Read,
             (
                 _,
@@ -110,7 +120,7 @@ impl Pass {
             ) => Access::Read,
             (_, Buffer::GridCursor) => Access::ReadWrite,
             // Written by the gate and cg_finish (`engine::gpu::Kernel`), read by the passes.
-            (Pass::SolveImplicit, Buffer::Halt) => Access::ReadWrite,
+            (Pass::SolveImplicit | Pass::SolveNewton, Buffer::Halt) => Access::ReadWrite,
             (_, Buffer::Halt) => Access::Read,
             (_, Buffer::Deferred) => Access::ReadWrite,
         }
@@ -138,6 +148,7 @@ impl Pass {
             Pass::CheckFinite => "check_finite",
             Pass::SolveImplicit => "solve_implicit",
             Pass::SolveDescent => "solve_descent",
+            Pass::SolveNewton => "solve_newton",
             Pass::Fused(_) => "fused",
             Pass::Rk45Control => "rk45_control",
             Pass::Rk45Finish { .. } => "rk45_finish",
@@ -148,7 +159,7 @@ impl Pass {
     /// the stored force's two passes and rk45's, which share theirs.
     pub fn shader(self) -> &'static str {
         match self {
-            Pass::SolveImplicit => "implicit_euler",
+            Pass::SolveImplicit | Pass::SolveNewton => "implicit_euler",
             Pass::SolveDescent => "block_descent",
             Pass::LoadForces | Pass::StoreForces => "stored_force",
             Pass::Rk45Control | Pass::Rk45Finish { .. } => "rk45",
@@ -224,7 +235,8 @@ impl Pass {
                 (Integrator::Rk45, _) => &[Params, Particles, Forces, Base, Stages, Control, Halt],
                 (Integrator::Verlet, 0) => &[Params, Particles, Forces, Halt],
                 (Integrator::Verlet, _) => &[Params, Particles, Forces, Base, Halt],
-                (Integrator::ImplicitEuler, _) => &[Params, Particles, Cg, Halt],
+                (Integrator::ImplicitEuler, 0) => &[Params, Particles, Cg, Halt],
+                (Integrator::ImplicitEuler, _) => &[Params, Particles, Base, Cg, Halt],
             },
             Pass::ResolvePlaneCollisions => &[Params, Particles, Planes, Halt],
             Pass::CheckFinite => &[Params, Particles, Status, StepIndex],
@@ -249,15 +261,22 @@ impl Pass {
                 CgArgs,
                 Halt,
             ],
-            Pass::SolveDescent => &[
+            Pass::SolveNewton => &[
                 Params,
                 Particles,
                 Forces,
                 SpringOffsets,
                 SpringEntries,
+                Base,
+                Status,
+                StepIndex,
                 Cg,
-                Colours,
+                Partials,
+                Solve,
+                CgArgs,
+                Halt,
             ],
+            Pass::SolveDescent => &[Particles, Forces, SpringOffsets, SpringEntries, Cg, Colours],
         }
     }
 }

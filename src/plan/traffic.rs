@@ -97,7 +97,7 @@ impl Plan {
     pub fn traffic(&self) -> Traffic {
         self.listed()
             .iter()
-            .filter(|p| **p != Pass::SolveImplicit)
+            .filter(|p| !matches!(p, Pass::SolveImplicit | Pass::SolveNewton))
             .map(|p| p.traffic())
             .fold(Traffic::default(), std::ops::Add::add)
     }

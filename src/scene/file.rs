@@ -56,6 +56,7 @@ struct SimulationFile {
     cg_max_iterations: Option<i64>,
     implicit_solver: Option<String>,
     iterations: Option<i64>,
+    newton_iterations: Option<i64>,
 }
 
 #[derive(Deserialize)]
@@ -390,6 +391,17 @@ fn simulation(sim: SimulationFile) -> Result<(SceneBuilder, u64)> {
             ));
         }
         solver.iterations = n as u32;
+    }
+    if let Some(n) = sim.newton_iterations {
+        let max = crate::scene::MAX_NEWTON as i64;
+        if !(0..=max).contains(&n) {
+            return Err(Error::invalid(
+                "simulation.newton_iterations",
+                n,
+                format!("must be an integer in 0..={max}"),
+            ));
+        }
+        solver.newton = n as u32;
     }
     Ok((b.solver(solver), seed))
 }

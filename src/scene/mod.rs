@@ -479,6 +479,9 @@ pub enum Substeps {
     Auto,
 }
 
+/// The most Newton corrections a `cg` step may take (`simulation.newton_iterations`).
+pub const MAX_NEWTON: u32 = 8;
+
 /// The most `block_descent` sweeps a step may take (`simulation.iterations`).
 pub const MAX_DESCENT_ITERATIONS: u32 = 10_000;
 
@@ -513,12 +516,18 @@ pub struct Solver {
     pub method: ImplicitSolver,
     /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
     pub cg_tolerance: f32,
-    /// Iterations before a solve stops short of its tolerance, >= 1 (default 1000). A solve
+    /// Iterations before a solve stops short of its tolerance, >= 1. By default (0 in the
+    /// builder) the scene's own bound, [`Scene::auto_cg_iterations`]. A solve
     /// that stops short (or stagnates) is still taken, with a counted warning, when its
     /// residual is below the accept bound (`Solver::accept_floor`, `engine::cpu::solve`).
     pub cg_max_iterations: u32,
     /// `block_descent`: Gauss-Seidel sweeps over all colours per step, >= 1 (default 20).
     pub iterations: u32,
+    /// `cg`: Newton corrections after the linearised step, 0..=8 (default 1): each solves
+    /// (M - h df/dv - h^2 df/dx) delta = h f(x1, v1) - M (v1 - v0) at the corrected state, so
+    /// that the step is backward Euler's, not only its linearisation (which gains energy
+    /// where stiff springs turn: docs/numerics.md).
+    pub newton: u32,
 }
 
 impl Default for Solver {
@@ -526,8 +535,9 @@ impl Default for Solver {
         Solver {
             method: ImplicitSolver::Cg,
             cg_tolerance: 1e-5,
-            cg_max_iterations: 1000,
+            cg_max_iterations: 0,
             iterations: 20,
+            newton: 1,
         }
     }
 }
@@ -702,6 +712,19 @@ impl Scene {
             .map(|(p, k)| 1.0 + k / (p.mass as f64 + h * kdrag))
             .fold(1.0f64, f64::max);
         (f32::EPSILON as f64 * kappa.sqrt()) as f32
+    }
+
+    /// `cg_max_iterations` when the scene gives none: CG's iteration bound for the scene's
+    /// conditioning, sqrt(kappa) / 2 ln(2 / tol) (the Chebyshev bound on CG's error, kappa by
+    /// Gershgorin as in [`Scene::solve_floor`]), at least 32 and at most 1000. The GPU records
+    /// every iteration's dispatches of a step up front (those after convergence launch no
+    /// workgroups but still cost a dispatch), so a scene that converges in a few iterations
+    /// should not carry a thousand.
+    pub fn auto_cg_iterations(&self) -> u32 {
+        let floor = self.solve_floor(self.dt) as f64;
+        let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
+        let bound = kappa.sqrt() / 2.0 * (2.0 / self.solver.cg_tolerance as f64).ln();
+        bound.ceil().clamp(32.0, 1000.0) as u32
     }
 
     /// `block_descent`'s colouring of the spring graph.
@@ -1004,11 +1027,11 @@ impl SceneBuilder {
                 "must be 1 with integrator \"rk45\", which chooses its own steps",
             ));
         }
-        if self.solver.cg_max_iterations == 0 {
+        if self.solver.newton > MAX_NEWTON {
             return Err(Error::invalid(
-                "simulation.cg_max_iterations",
-                0,
-                "must be an integer >= 1",
+                "simulation.newton_iterations",
+                self.solver.newton,
+                format!("must be an integer in 0..={MAX_NEWTON}"),
             ));
         }
         if !(1..=crate::scene::MAX_DESCENT_ITERATIONS).contains(&self.solver.iterations) {
@@ -1130,7 +1153,7 @@ impl SceneBuilder {
                 ..p
             })
             .collect();
-        Ok(Scene {
+        let mut scene = Scene {
             dt: self.dt,
             steps: self.steps,
             integrator: self.integrator,
@@ -1163,7 +1186,11 @@ impl SceneBuilder {
                 }
                 groups
             },
-        })
+        };
+        if scene.solver.cg_max_iterations == 0 {
+            scene.solver.cg_max_iterations = scene.auto_cg_iterations();
+        }
+        Ok(scene)
     }
 }
 

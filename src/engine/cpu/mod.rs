@@ -261,7 +261,13 @@ impl<T: Real> CpuEngine<T> {
             Pass::Integrate(stage)
                 if stage.integrator == crate::scene::Integrator::ImplicitEuler =>
             {
-                integrate_implicit(&self.params, &mut self.particles, &self.solve.dv)
+                integrate_implicit(
+                    stage.index,
+                    &self.params,
+                    &mut self.particles,
+                    &mut self.base,
+                    &self.solve.dv,
+                )
             }
             Pass::Integrate(stage) if stage.integrator == crate::scene::Integrator::Rk45 => {
                 self.rk45_stage(stage.index)
@@ -291,7 +297,7 @@ impl<T: Real> CpuEngine<T> {
             }
             // The step loop checks after every step; as a lone pass it changes nothing.
             Pass::CheckFinite => {}
-            Pass::SolveImplicit => {
+            Pass::SolveImplicit | Pass::SolveNewton => {
                 let outcome = self.solve.solve(
                     &self.plan.solver,
                     self.params.cg_floor,
@@ -301,6 +307,7 @@ impl<T: Real> CpuEngine<T> {
                     &self.forces,
                     &self.spring_offsets,
                     &self.spring_entries,
+                    (pass == Pass::SolveNewton).then_some(self.base.as_slice()),
                 );
                 self.stats.solves += 1;
                 self.last_b_norm = self.last_b_norm.max(outcome.b_norm);

@@ -19,7 +19,7 @@
 
 use rayon::prelude::*;
 
-use crate::layout::{Particle, SpringEntry};
+use crate::layout::{Particle, SpringEntry, State};
 use crate::plan::WORKGROUP_SIZE;
 use crate::real::{Real, V3};
 use crate::scene::Solver;
@@ -268,6 +268,7 @@ impl<T: Real> ImplicitSolve<T> {
         f0: &[Force<T>],
         offsets: &[u32],
         entries: &[SpringEntry<T>],
+        newton: Option<&[State<T>]>,
     ) -> SolveOutcome {
         let n = particles.len();
         let h2 = h * h;
@@ -295,21 +296,36 @@ impl<T: Real> ImplicitSolve<T> {
             }
             let va = v3(me.velocity);
             let mut b = h * force(&f0[i]);
+            if let Some(base) = newton {
+                // newton_rhs: the nonlinear step's residual at (x_k, v_k).
+                b -= me.mass * (va - v3(base[i].velocity));
+            }
             let mut diag = Block::scalar(me.mass + h * kdrag);
             for (e, g) in entries[rows(i)].iter().zip(geo(i)) {
                 let other = &particles[e.other as usize];
                 if let Some((nrm, phi)) = *g {
                     let u = va - v3(other.velocity);
                     let nn = nrm.dot(u) * nrm;
-                    let su = nn + phi * (u - nn);
-                    b -= (h2 * e.ks) * su;
+                    if newton.is_none() {
+                        let su = nn + phi * (u - nn);
+                        b -= (h2 * e.ks) * su;
+                    }
                     let ks = h2 * e.ks;
                     diag.add_spring(nrm, h * e.kd + ks * (T::ONE - phi), ks * phi);
                 }
             }
-            let w = apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i));
-            let change = b - self.b[i];
-            db[i] = change.dot(change);
+            let (w, change) = if newton.is_some() {
+                // A correction starts from 0, and is taken at the cap (`accept_bound2`): an
+                // inexact Newton step converges for any forcing term below 1.
+                self.dv[i] = V3::zero();
+                let cap = T::from_f32(ACCEPT_CAP);
+                (V3::zero(), T::from_f32(4.0) * cap * cap * b.dot(b))
+            } else {
+                let w = apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i));
+                let change = b - self.b[i];
+                (w, change.dot(change))
+            };
+            db[i] = change;
             self.b[i] = b;
             self.r[i] = b - w;
             self.pinv[i] = diag.inverse();

@@ -25,6 +25,9 @@ pub enum Kernel {
     /// r = b = h (f0 + h df/dx v0), the preconditioner 1 / diag(A), and each workgroup's
     /// partial sums of b.b and r.z.
     ImplicitRhs,
+    /// A Newton correction's right-hand side, b = h f(x_k, v_k) - M (v_k - v0), the
+    /// preconditioner at x_k, dv = 0, r = b, p = z, and the partial sums as `ImplicitRhs`'s.
+    NewtonRhs,
     /// |b|^2 and r.z from the partial sums; the iteration count and flags reset.
     CgStart,
     /// After cg_start: dv = 0, r = b, p = P b where cg_start chose a cold start.
@@ -85,7 +88,14 @@ impl Kernel {
         let particles = plan.particle_count;
         match pass {
             Pass::BuildGrid => Kernel::GRID.to_vec(),
-            Pass::SolveImplicit => Kernel::solve(plan.solver.cg_max_iterations, particles),
+            Pass::SolveImplicit => Kernel::solve(
+                Kernel::ImplicitRhs,
+                plan.solver.cg_max_iterations,
+                particles,
+            ),
+            Pass::SolveNewton => {
+                Kernel::solve(Kernel::NewtonRhs, plan.solver.cg_max_iterations, particles)
+            }
             Pass::SolveDescent => Kernel::descent(plan.solver.iterations, &plan.colours),
             Pass::Fused(f) if Kernel::splits(f, particles) => {
                 vec![Kernel::Free(f), Kernel::DeferArgs, Kernel::Deferred(f)]
@@ -145,11 +155,11 @@ impl Kernel {
     /// then CG whole in one workgroup for a small scene; else CG's start, up to
     /// `max_iterations` rounds of CG kernels (dispatched with no workgroups once converged,
     /// [`Kernel::until_converged`]); then the bookkeeping.
-    pub fn solve(max_iterations: u32, particles: u32) -> Vec<Kernel> {
+    pub fn solve(rhs: Kernel, max_iterations: u32, particles: u32) -> Vec<Kernel> {
         if particles <= SMALL_SOLVE_PARTICLES {
-            return vec![Kernel::ImplicitRhs, Kernel::CgSolveSmall, Kernel::CgFinish];
+            return vec![rhs, Kernel::CgSolveSmall, Kernel::CgFinish];
         }
-        let mut out = vec![Kernel::ImplicitRhs, Kernel::CgStart, Kernel::CgCold];
+        let mut out = vec![rhs, Kernel::CgStart, Kernel::CgCold];
         for it in 1..=max_iterations {
             if it.is_multiple_of(REPLACE_EVERY) {
                 out.extend([
@@ -192,6 +202,7 @@ impl Kernel {
             Kernel::GridScatter => "grid_scatter",
             Kernel::GridSort => "grid_sort",
             Kernel::ImplicitRhs => "implicit_rhs",
+            Kernel::NewtonRhs => "newton_rhs",
             Kernel::CgStart => "cg_start",
             Kernel::CgApply => "cg_apply",
             Kernel::CgAlpha => "cg_alpha",
@@ -279,6 +290,16 @@ impl Kernel {
                 Cg,
                 Partials,
             ],
+            Kernel::NewtonRhs => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Base,
+                Cg,
+                Partials,
+            ],
             Kernel::CgStart | Kernel::CgAlpha | Kernel::CgBeta => {
                 &[Params, Partials, Solve, CgArgs]
             }
@@ -314,7 +335,8 @@ impl Kernel {
     pub fn access(self, buffer: Buffer) -> Access {
         match (self, buffer) {
             (Kernel::Pass(p), b) => p.access(b),
-            (Kernel::ImplicitRhs, Buffer::Forces) => Access::Read,
+            (Kernel::ImplicitRhs | Kernel::NewtonRhs, Buffer::Forces) => Access::Read,
+            (Kernel::NewtonRhs, b) => Pass::SolveNewton.access(b),
             (Kernel::DescentStart | Kernel::DescentSweep { .. } | Kernel::DescentFinish, b) => {
                 Pass::SolveDescent.access(b)
             }

@@ -57,7 +57,8 @@ impl fmt::Display for Listing<'_> {
                         )?;
                     }
                 }
-                Pass::SolveImplicit => solve_lines(plan, f, i + 1)?,
+                Pass::SolveImplicit => solve_lines(plan, f, i + 1, Kernel::ImplicitRhs)?,
+                Pass::SolveNewton => solve_lines(plan, f, i + 1, Kernel::NewtonRhs)?,
                 _ => kernel_line(f, groups, format!("{}.", i + 1), Kernel::Pass(*p))?,
             }
         }
@@ -103,7 +104,7 @@ fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Resu
                     + listed
                         .iter()
                         .map(|p| match p {
-                            Pass::SolveImplicit => 0,
+                            Pass::SolveImplicit | Pass::SolveNewton => 0,
                             Pass::Fused(f) if Kernel::splits(*f, plan.particle_count) => 3,
                             _ => 1,
                         })
@@ -126,21 +127,28 @@ fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Resu
 }
 
 /// The implicit solve, entry `number` of the list, and its kernels.
-fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize) -> fmt::Result {
+fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kernel) -> fmt::Result {
     let groups = plan.workgroups();
     writeln!(
         f,
-        "  {:>3}. solve_implicit: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
-        number, plan.solver.cg_max_iterations, plan.solver.cg_tolerance
+        "  {:>3}. {}: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
+        number,
+        if rhs == Kernel::NewtonRhs {
+            "solve_newton (a Newton correction)"
+        } else {
+            "solve_implicit"
+        },
+        plan.solver.cg_max_iterations,
+        plan.solver.cg_tolerance
     )?;
-    let kernels = Kernel::solve(plan.solver.cg_max_iterations, plan.particle_count);
+    let kernels = Kernel::solve(rhs, plan.solver.cg_max_iterations, plan.particle_count);
     if kernels.contains(&Kernel::CgSolveSmall) {
         for k in kernels {
             kernel_line(f, groups, "-".into(), k)?;
         }
         return Ok(());
     }
-    for k in [Kernel::ImplicitRhs, Kernel::CgStart, Kernel::CgDirection] {
+    for k in [rhs, Kernel::CgStart, Kernel::CgCold] {
         kernel_line(f, groups, "-".into(), k)?;
     }
     writeln!(f, "       then each iteration:")?;

@@ -82,8 +82,8 @@ use crate::real::{Real, V3};
 use crate::scene::Integrator;
 
 use super::passes::{
-    drag_force, gravity_force, integrate_particle, resolve_particle, set_force, spring_force_of,
-    term_force, v3, Force,
+    drag_force, gravity_force, implicit_update, integrate_particle, resolve_particle, set_force,
+    spring_force_of, term_force, v3, Force,
 };
 use crate::layout::{band_scale, reach};
 
@@ -353,8 +353,14 @@ pub(super) fn update<T: Real>(
     let mut next = *p;
     if p.inv_mass != T::ZERO {
         let (mut x, mut v) = if stage.integrator == Integrator::ImplicitEuler {
-            let v = v3(p.velocity) + dv[i];
-            (v3(p.position) + t.params.dt * v, v)
+            implicit_update(
+                stage.index,
+                t.params.dt,
+                v3(p.position),
+                v3(p.velocity),
+                dv[i],
+                b,
+            )
         } else {
             integrate_particle(
                 stage,

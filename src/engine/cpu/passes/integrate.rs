@@ -112,19 +112,48 @@ pub fn integrate_particle<T: Real>(
     }
 }
 
-/// `implicit_euler`'s update with the solve's dv: v1 = v0 + dv, x1 = x0 + h v1. Pinned
-/// particles are never written.
+/// `implicit_euler`'s update with the solve's dv (`stage_implicit_euler*` in WGSL), stage by
+/// stage: 0, the linearised step, v1 = v0 + dv, x1 = x0 + h v1; 1, the same keeping (x0, v0)
+/// in `base` for the Newton corrections; 2, a correction, v = v_k + delta,
+/// x = x0 + h v. Pinned particles are never written.
+pub fn implicit_update<T: Real>(
+    index: u32,
+    h: T,
+    x: V3<T>,
+    v: V3<T>,
+    dv: V3<T>,
+    base: &mut State<T>,
+) -> (V3<T>, V3<T>) {
+    let nv = v + dv;
+    match index {
+        0 => (x + h * nv, nv),
+        1 => {
+            *base = State {
+                position: x.to_array(),
+                pad0: T::ZERO,
+                velocity: v.to_array(),
+                pad1: T::ZERO,
+            };
+            (x + h * nv, nv)
+        }
+        _ => (v3(base.position) + h * nv, nv),
+    }
+}
+
+/// [`implicit_update`] over the particles (the per-pass reference).
 pub fn integrate_implicit<T: Real>(
+    index: u32,
     params: &Params<T>,
     particles: &mut [Particle<T>],
+    base: &mut [State<T>],
     dv: &[V3<T>],
 ) {
-    for (p, dv) in particles.iter_mut().zip(dv) {
+    for ((p, dv), b) in particles.iter_mut().zip(dv).zip(base) {
         if p.inv_mass == T::ZERO {
             continue;
         }
-        let v = v3(p.velocity) + *dv;
-        p.position = (v3(p.position) + params.dt * v).to_array();
+        let (x, v) = implicit_update(index, params.dt, v3(p.position), v3(p.velocity), *dv, b);
+        p.position = x.to_array();
         p.velocity = v.to_array();
     }
 }
