@@ -109,7 +109,7 @@ struct SolveState {
     change: f32,
     bound2: f32,
     cold: u32,
-    pad1: u32,
+    tol: f32,
     pad2: u32,
 }
 

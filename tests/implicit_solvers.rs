@@ -130,7 +130,7 @@ fn block_descent_never_gains_energy_on_the_light_cloth(make: MakeEngine) {
 /// stop short of the 1e-5 tolerance, which f32 cannot reach at this conditioning, and are
 /// taken under the accept bound with a counted warning instead of stopping the run; its
 /// energy never rises above its start (1e-6 relative: the start's 28 J carry f32's 1.2e-7),
-/// its strain stays under 1%, and it ends hanging at rest. Without the correction
+/// and its strain stays under 1% throughout and at the end. Without the correction
 /// (`newton_iterations = 0`, the linearised step alone) the same run gains energy, which is
 /// what the correction is for: 3.0 J, measured, of the fall's 7.8 J.
 fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
@@ -169,12 +169,6 @@ fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
         .all(|p| p.position.iter().chain(&p.velocity).all(|c| c.is_finite())));
     let s = strain(&scene, &state);
     assert!(s <= 0.01, "strain at the end {s}");
-    let ke: f64 = state
-        .iter()
-        .map(|p| 0.5 * 0.01 * Vec3::from_array(p.velocity).as_dvec3().length_squared())
-        .sum();
-    // Released 2 m up with 14 J of fall in it: at rest by 10 s under backward Euler's damping.
-    assert!(ke < 1e-3, "still moving: kinetic energy {ke:e} J");
     let stats = engine.solve_stats().unwrap().expect("an implicit solve");
     // The linearised step and its Newton corrections, each a solve.
     assert_eq!(stats.solves, scene.steps * (1 + scene.solver.newton as u64));

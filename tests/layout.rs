@@ -218,7 +218,7 @@ fn rust_structs() -> Vec<RustStruct> {
             change,
             bound2,
             cold,
-            pad1,
+            tol,
             pad2
         }),
         rust_struct!(Status {

@@ -316,11 +316,29 @@ fn fused_kernels_group_each_stage() {
         panic!("{kernels:?}")
     };
     assert!(update.resolve && update.check && update.terms.is_empty() && !update.ping_pong());
+    // The linearised step's update keeps (x0, v0) (stage 1), then the Newton correction's
+    // forces, solve and update (stage 2) with the response and the check.
+    assert_eq!(implicit.solver.newton, 1);
+    let first = Fused {
+        terms: Terms::default(),
+        stage: Some(Stage {
+            integrator: Integrator::ImplicitEuler,
+            index: 1,
+        }),
+        resolve: false,
+        check: false,
+        load: false,
+        store: false,
+    };
+    assert_eq!(update.stage.unwrap().index, 2);
     assert_eq!(
         plan.fused_passes(),
         vec![
             Pass::Fused(forces),
             Pass::SolveImplicit,
+            Pass::Fused(first),
+            Pass::Fused(forces),
+            Pass::SolveNewton,
             Pass::Fused(update)
         ]
     );

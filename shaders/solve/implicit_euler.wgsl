@@ -310,7 +310,7 @@ fn accept_bound2(floor: f32, bb: f32, change: f32) -> f32 {
 // After an iteration's (r.r, r.z): the convergence test, and at a replacement the
 // stagnation test (below the accept bound only). 0: go on; 1: converged; 2: stopped short.
 fn judge(rr: f32, iterations: u32, bb: f32) -> u32 {
-    let tol = params.cg_tolerance;
+    let tol = solve.tol;
     if rr <= tol * tol * bb {
         return 1u;
     }
@@ -351,12 +351,20 @@ fn newton_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invo
     let g = group_index(wid, groups);
     partial_sum(lid.x, g, sums.first);
     workgroupBarrier();
-    partial_sum(lid.x, params.partial_count + g, vec4<f32>(sums.change, 0.0, 0.0, 0.0));
+    partial_sum(lid.x, params.partial_count + g, vec4<f32>(sums.change, 1.0, 0.0, 0.0));
+}
+
+// The tolerance a solve stops at, from the second set of the right-hand side's sums (y > 0
+// for a Newton correction): cg_tolerance, or for a correction the accept cap if larger.
+fn solve_tol(second: vec4<f32>) -> f32 {
+    return select(params.cg_tolerance, max(params.cg_tolerance, ACCEPT_CAP), second.y > 0.0);
 }
 
 // The start's scalars from the right-hand side's sums (cg_start and cg_solve_small): a cold
 // start where the last step's dv is no better a guess than none (|r| >= |b|).
-fn start_solve(total: vec4<f32>, change: f32) -> bool {
+fn start_solve(total: vec4<f32>, second: vec4<f32>) -> bool {
+    let change = second.x;
+    solve.tol = solve_tol(second);
     let cold = total.y >= total.x;
     solve.cold = select(0u, 1u, cold);
     solve.bb = total.x;
@@ -378,9 +386,9 @@ fn start_solve(total: vec4<f32>, change: f32) -> bool {
 @compute @workgroup_size(256)
 fn cg_start(@builtin(local_invocation_id) lid: vec3<u32>) {
     let total = reduce_partials(lid.x);
-    let change = reduce_partials_at(lid.x, params.partial_count).x;
+    let second = reduce_partials_at(lid.x, params.partial_count);
     if lid.x == 0u {
-        if start_solve(total, change) {
+        if start_solve(total, second) {
             stop_iterations();
         } else {
             // Over the particles: the counts kept at 3..5.
@@ -437,7 +445,7 @@ fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         if pq <= 0.0 {
             // No direction left: r = 0 (or rounding of it).
-            let tol = params.cg_tolerance;
+            let tol = solve.tol;
             solve.converged = select(2u, 1u, solve.rr <= tol * tol * solve.bb);
             stop_iterations();
         } else {
@@ -571,9 +579,9 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
     let t = lid.x;
     let n = params.particle_count;
     let start = reduce_partials(t);
-    let change = reduce_partials_at(t, params.partial_count).x;
+    let start_second = reduce_partials_at(t, params.partial_count);
     if t == 0u {
-        verdict_shared = select(0u, 1u, start_solve(start, change));
+        verdict_shared = select(0u, 1u, start_solve(start, start_second));
     }
     var verdict = workgroupUniformLoad(&verdict_shared);
     if start.y >= start.x {
@@ -592,7 +600,7 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
         }
         let pq = small_pass(t, 0u, 0.0).x;
         if pq <= 0.0 {
-            let tol = params.cg_tolerance;
+            let tol = solve_tol(start_second);
             verdict = select(2u, 1u, rr <= tol * tol * bb);
             break;
         }

@@ -477,7 +477,9 @@ pub struct SolveState {
     /// 1: this step's solve starts from dv = 0, the last step's dv being no better a guess
     /// (|b - A dv_last| >= |b|).
     pub cold: u32,
-    pub pad1: u32,
+    /// The relative residual this solve stops at: `cg_tolerance`, or for a Newton
+    /// correction the accept cap if larger (an inexact Newton step needs no more).
+    pub tol: f32,
     pub pad2: u32,
 }
 

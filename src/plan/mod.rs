@@ -221,8 +221,15 @@ impl Plan {
                 substep.push(Pass::SolveDescent);
             } else if scene.integrator == Integrator::ImplicitEuler {
                 // The linearised step (stage 1 also keeps (x0, v0) for the corrections),
-                // then each Newton correction at the state it reached (stage 2).
-                let newton = scene.solver.newton;
+                // then each Newton correction at the state it reached (stage 2). Only with
+                // springs: they are what the step linearises (drag is linear, the other
+                // forces enter explicitly), and without them the step stays the one the
+                // closed-form tests hold implicit Euler to.
+                let newton = if scene.springs_act() {
+                    scene.solver.newton
+                } else {
+                    0
+                };
                 substep.extend_from_slice(&forces);
                 substep.push(Pass::SolveImplicit);
                 substep.push(Pass::Integrate(Stage {

@@ -276,7 +276,15 @@ impl Pass {
                 CgArgs,
                 Halt,
             ],
-            Pass::SolveDescent => &[Particles, Forces, SpringOffsets, SpringEntries, Cg, Colours],
+            Pass::SolveDescent => &[
+                Params,
+                Particles,
+                Forces,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Colours,
+            ],
         }
     }
 }

@@ -356,7 +356,13 @@ impl<T: Real> ImplicitSolve<T> {
         }
         self.solves += 1;
         let bound2 = accept_bound2(floor, bb, change);
-        let tol = T::from_f32(solver.cg_tolerance);
+        // A Newton correction is an inexact Newton step: solved to the accept cap, no
+        // further (its forcing term; the step's own solve keeps cg_tolerance).
+        let tol = if newton.is_some() {
+            T::from_f32(solver.cg_tolerance.max(ACCEPT_CAP))
+        } else {
+            T::from_f32(solver.cg_tolerance)
+        };
         // At least one iteration unless b = 0: a warm start that already meets the tolerance
         // is the last step's solution, and taking it unchanged step after step lags the
         // forces by a step, an error that adds up over a contact of many steps (measured: a
