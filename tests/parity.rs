@@ -688,6 +688,19 @@ fn engine_at(scene: &Scene, state: Option<&[Particle]>) -> CpuEngine {
     cpu
 }
 
+/// Lockstep steps in a window of `steps`: as many, but for rk45 on a scene with springs
+/// (the cloth) a fifth. There its controller takes dozens to hundreds of attempts a step,
+/// down to 6.5e-7 s of the cloth's 1e-3 s step, each through every kernel, so a fifth of
+/// the steps still runs each kernel hundreds of times; the whole window took 127 s of
+/// `fused_and_per_pass_kernels_agree`'s 157 s on lavapipe.
+fn window_steps(scene: &Scene, steps: u64) -> u64 {
+    if scene.integrator == Integrator::Rk45 && !scene.springs.is_empty() {
+        steps / 5
+    } else {
+        steps
+    }
+}
+
 #[test]
 fn parity_example_scenes_every_integrator_lockstep() {
     let Some(ctx) = gpu_context() else { return };
@@ -695,6 +708,7 @@ fn parity_example_scenes_every_integrator_lockstep() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
             scene.integrator = integrator;
+            let steps = window_steps(&scene, 25);
             // From the start, and late in the run where particles bounce, slide and rest.
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
                 let mut cpu = engine_at(&scene, at);
@@ -703,14 +717,14 @@ fn parity_example_scenes_every_integrator_lockstep() {
                     &scene,
                     from,
                     &mut cpu,
-                    25,
+                    steps,
                     POLICY,
                     Kernels::Fused,
                     |_, _| {},
                 )
                 .unwrap();
                 assert!(report.passed(), "{name} {}: {report}", integrator.name());
-                assert_eq!(report.compared, 25 * 6 * scene.particle_count());
+                assert_eq!(report.compared, steps as usize * 6 * scene.particle_count());
                 if expected(&ctx.info).lockstep_identical(integrator) {
                     assert_eq!(
                         report.identical,
@@ -747,6 +761,7 @@ fn parity_example_scenes_impact_time_lockstep() {
             let mut params = scene.params();
             params.impact_time = 1;
             assert_eq!(scene.params(), params, "the scene asks for impact_time");
+            let steps = window_steps(&scene, 25);
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
                 let mut cpu = engine_at(&scene, at);
                 let report = parity::lockstep(
@@ -754,7 +769,7 @@ fn parity_example_scenes_impact_time_lockstep() {
                     &scene,
                     from,
                     &mut cpu,
-                    25,
+                    steps,
                     POLICY,
                     Kernels::Fused,
                     |_, _| {},
@@ -956,8 +971,9 @@ fn fused_and_per_pass_kernels_agree() {
             let (mut identical, mut compared) = (0, 0);
             // From the start and mid-run (with contact), 20 lockstep steps each.
             let start = CpuEngine::new(&scene).state().to_vec();
+            let steps = window_steps(&scene, 20);
             for (from, mut state) in [(0u64, start), (*late, late_state.clone())] {
-                for step in from..from + 20 {
+                for step in from..from + steps {
                     fused.set_particles(&state).unwrap();
                     per_pass.set_particles(&state).unwrap();
                     fused.step(1).unwrap();
