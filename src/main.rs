@@ -122,6 +122,10 @@ enum Command {
         /// Relative tolerances for adaptive integrators, comma-separated (none yet).
         #[arg(long, value_delimiter = ',')]
         tolerances: Option<Vec<f64>>,
+        /// implicit_euler by block descent at these sweeps a step, beside its CG runs,
+        /// comma-separated, or `none` [default: 5,20,80 for a scene with springs].
+        #[arg(long, value_name = "N,N,...")]
+        descent_iterations: Option<String>,
         /// Which engines to measure.
         #[arg(long, value_enum, default_value_t = BenchBackend::Cpu)]
         backend: BenchBackend,
@@ -283,6 +287,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             dt,
             points,
             tolerances,
+            descent_iterations,
             backend,
             repeats,
             out,
@@ -293,6 +298,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             dt,
             points,
             tolerances,
+            descent: descent_iterations,
             backend,
             repeats,
             out,

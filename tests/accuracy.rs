@@ -86,6 +86,7 @@ fn report_error_is_the_closed_form_error() {
         points: 4,
         repeats: 1,
         tolerances: vec![],
+        descent: Vec::new(),
     };
     let (reference, scales, runs) = run_sweep(&scene, &sweep);
     assert!(
@@ -162,6 +163,7 @@ fn observed_orders_are_nominal_on_smooth_scenes() {
             points: 7,
             repeats: 1,
             tolerances: vec![],
+            descent: Vec::new(),
         };
         let (_, _, runs) = run_sweep(scene, &sweep);
         let summary = accuracy::summarise("cpu", integrator, &runs);
@@ -188,6 +190,7 @@ fn no_order_is_claimed_at_the_f32_floor() {
         points: 4,
         repeats: 1,
         tolerances: vec![],
+        descent: Vec::new(),
     };
     let (_, _, runs) = run_sweep(&scene, &sweep);
     let summary = accuracy::summarise("cpu", Integrator::Rk4, &runs);
@@ -329,6 +332,14 @@ fn accuracy_rejects_bad_options() {
             "`--tolerances` = -1: relative tolerances > 0",
         ),
         (vec!["--tolerances", "0"], "`--tolerances` = 0"),
+        (
+            vec!["--descent-iterations", "0"],
+            "`--descent-iterations` = 0: block descent's sweeps a step, each in 1..=10000",
+        ),
+        (
+            vec!["--descent-iterations", "5,many"],
+            "`--descent-iterations` = many",
+        ),
     ] {
         let mut all = vec!["accuracy", s, "--out", o];
         all.extend(&args);
@@ -353,6 +364,7 @@ fn rk45_error_follows_its_tolerance() {
         points: 2,
         repeats: 1,
         tolerances: vec![1e-3, 1e-4, 1e-5, 1e-6],
+        descent: Vec::new(),
     };
     let (_, _, runs) = run_sweep(&orbit, &sweep);
     assert_eq!(runs.len(), 4);
@@ -376,4 +388,68 @@ fn rk45_error_follows_its_tolerance() {
             "no more work for a tighter tolerance"
         );
     }
+}
+
+/// A small hanging cloth (8 x 8, bend springs, damping and drag; k h^2 / m = 0.02 at 1 ms).
+fn small_cloth() -> Scene {
+    motes::scene::file::parse(
+        "[simulation]\ndt = 0.001\nsteps = 100\nintegrator = \"implicit_euler\"\n\n\
+         [[particles]]\n\
+         grid = { origin = [0.0, 1.0, 0.0], u = [0.1, 0.0, 0.0], v = [0.0, 0.0, 0.1], nu = 8, nv = 8 }\n\
+         mass = 0.01\n\
+         springs = { ks = 200.0, kd = 0.5, structural = true, shear = true, bend = true }\n\
+         pinned = [[0, 0], [7, 0]]\n\n\
+         [gravity]\ng = [0.0, -9.81, 0.0]\n\n[drag]\nkd = 0.001\n",
+        "small cloth",
+    )
+    .unwrap()
+}
+
+/// Block descent in the sweep: one run per sweep count at every step, its work the steps
+/// times the sweeps, and at 40 sweeps (each sweep contracts the step's error by about
+/// k h^2 / m = 0.02 here, so the step is converged) it is backward Euler: first order in dt,
+/// its error falling at least 3x over the 4x range of dt, and within 25% of CG's at each dt
+/// (CG takes the linearised step and one Newton correction solved to 1e-2, backward Euler
+/// only to that forcing term; measured 5% apart). A position iterate, whose f32 rounding puts
+/// ulp(|x|) / h into v, failed this: its error grew as dt fell.
+#[test]
+fn block_descent_runs_beside_cg_and_is_backward_euler() {
+    let scene = small_cloth();
+    let sweep = Sweep {
+        integrators: vec![Integrator::ImplicitEuler],
+        dt: (2.5e-4, 1e-3),
+        points: 3,
+        repeats: 1,
+        tolerances: vec![],
+        descent: vec![2, 40],
+    };
+    assert_eq!(
+        sweep.methods().iter().map(|m| m.name()).collect::<Vec<_>>(),
+        ["implicit_euler", "block_descent x2", "block_descent x40"]
+    );
+    let (_, _, runs) = run_sweep(&scene, &sweep);
+    assert_eq!(runs.len(), 9, "{runs:#?}");
+    let cg: Vec<&accuracy::Run> = runs.iter().filter(|r| r.descent.is_none()).collect();
+    for r in runs.iter().filter(|r| r.descent.is_some()) {
+        assert_eq!(r.evaluations, r.steps * r.descent.unwrap() as u64);
+        assert_eq!(r.cg_iterations, 0);
+    }
+    for r in runs.iter().filter(|r| r.descent == Some(40)) {
+        let twin = cg.iter().find(|c| c.steps == r.steps).unwrap();
+        let (e, e_cg) = (r.error.unwrap().x_rms, twin.error.unwrap().x_rms);
+        assert!(
+            (e - e_cg).abs() <= 0.25 * e_cg,
+            "dt {:e}: block descent x40 {e:e}, cg {e_cg:e}",
+            r.dt
+        );
+    }
+    let x40: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.descent == Some(40))
+        .map(|r| r.error.unwrap().x_rms)
+        .collect();
+    assert!(x40[2] * 3.0 <= x40[0], "errors by falling dt: {x40:?}");
+    let summary = accuracy::summarise("cpu", accuracy::Method::descent(40), &runs);
+    let (order, ..) = summary.order.expect("an order for block descent x40");
+    assert!((order - 1.0).abs() <= 0.3, "observed order {order}");
 }

@@ -13,7 +13,7 @@ use motes::scene::{ImplicitSolver, ParticleInit, Spring};
 use motes::study::parity::{self, POLICY};
 use motes::{Engine, Error, Integrator, Scene};
 
-use common::{cpu, expected, gpu, gpu_context, MakeEngine};
+use common::{cpu, gpu, gpu_context, MakeEngine};
 
 fn hard(name: &str) -> Scene {
     let path = format!("{}/examples/hard/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -278,8 +278,9 @@ mod on_gpu {
 
 /// Block descent in lockstep with the CPU on the example cloth (32 x 32, bend springs: eight
 /// colours), fused and per pass: within the parity policy and block descent's slack on every
-/// adapter, bit for bit where the adapter's lockstep is (lavapipe through Vulkan); and two
-/// GPU runs of the same steps are bit-identical (no atomics: each colour writes its own
+/// adapter (not bit for bit: lavapipe and llvmpipe contract multiply-adds into fma, which
+/// the CPU does not, and the displacement iterate makes that visible; docs/numerics.md); and
+/// two GPU runs of the same steps are bit-identical (no atomics: each colour writes its own
 /// particles).
 #[test]
 fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
@@ -306,14 +307,6 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
         )
         .unwrap();
         assert!(report.passed(), "{kernels:?}: {report}");
-        if expected(&ctx.info).bit_identical {
-            assert_eq!(
-                report.identical,
-                report.compared,
-                "{kernels:?}: not bit-identical on {}: {report}",
-                ctx.describe()
-            );
-        }
     }
     let run = || {
         let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();

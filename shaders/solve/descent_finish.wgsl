@@ -10,7 +10,7 @@ fn descent_finish(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wo
     let me = particles[i];
     var dv = vec3<f32>(0.0);
     if !(PINNED && me.inv_mass == 0.0) {
-        dv = (1.0 / params.dt) * (cg[i].p.xyz - me.position) - me.velocity;
+        dv = (1.0 / params.dt) * cg[i].p.xyz - me.velocity;
     }
     cg[i].dv = vec4<f32>(dv, 0.0);
 }

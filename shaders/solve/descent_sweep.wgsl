@@ -1,36 +1,36 @@
 // One colour of a block descent sweep (cpu::descent::descent_step): each particle of the
-// colour takes one Newton step on the incremental potential in its own position, its
+// colour takes one Newton step on the incremental potential in its own displacement over
+// the step (the iterate cg[i].p is x - x0), its
 // neighbours (of other colours) held at their iterates. The colour is `colours[SWEEP_FIRST
 // .. SWEEP_FIRST + SWEEP_COUNT]`, constants of the generated module.
 
 const LINE_SEARCH: u32 = 8u; // cpu::descent::LINE_SEARCH
 const LINE_SLACK: f32 = 1e-5; // cpu::descent::LINE_SLACK
 
-// Particle i's part of the incremental potential at x_i + delta, less what does not depend
+// Particle i's part of the incremental potential at displacement x_i + delta, less what does not depend
 // on x_i (cpu::descent::local_energy).
 fn local_energy(i: u32, f_ext: vec3<f32>, delta: vec3<f32>) -> f32 {
     let h = params.dt;
     let inv_h = 1.0 / h;
     let me = particles[i];
     let x0 = me.position;
-    let xi = cg[i].p.xyz;
+    let di = cg[i].p.xyz;
     let m_h2 = me.mass / (h * h);
-    let inertial = x0 + h * me.velocity;
-    let u = (xi - inertial) + delta;
-    let moved = (xi - x0) + delta;
+    let u = (di - h * me.velocity) + delta;
+    let moved = di + delta;
     let w = moved - h * params.wind;
     var e = 0.5 * m_h2 * dot(u, u) - dot(f_ext, delta) + 0.5 * params.drag_kd * inv_h * dot(w, w);
     let end = spring_offsets[i + 1u];
     for (var k = spring_offsets[i]; k < end; k++) {
         let s = spring_entries[k];
-        let xb = cg[s.other].p.xyz;
-        let d = (xi + delta) - xb;
+        let db = cg[s.other].p.xyz;
+        let d = (x0 - particles[s.other].position) + (moved - db);
         let len = sqrt(dot(d, d));
         let stretch = len - s.rest_length;
         e += 0.5 * s.ks * stretch * stretch;
         if len > 0.0 {
             let n = d / len;
-            let rel = dot(n, moved - (xb - particles[s.other].position));
+            let rel = dot(n, moved - db);
             e += 0.5 * s.kd * inv_h * rel * rel;
         }
     }
@@ -43,24 +43,22 @@ fn descent_step(i: u32) -> vec3<f32> {
     let inv_h = 1.0 / h;
     let me = particles[i];
     let x0 = me.position;
-    let xi = cg[i].p.xyz;
+    let di = cg[i].p.xyz;
     let m_h2 = me.mass / (h * h);
     let kdrag = params.drag_kd;
-    let moved = xi - x0;
     let fe = forces[i].xyz;
-    let inertial = x0 + h * me.velocity;
-    var f = m_h2 * (inertial - xi) + fe - kdrag * (inv_h * moved - params.wind);
+    var f = m_h2 * (h * me.velocity - di) + fe - kdrag * (inv_h * di - params.wind);
     var hess = Block(vec3<f32>(m_h2 + kdrag * inv_h), vec3<f32>(0.0));
     let end = spring_offsets[i + 1u];
     for (var k = spring_offsets[i]; k < end; k++) {
         let e = spring_entries[k];
-        let xb = cg[e.other].p.xyz;
-        let d = xi - xb;
+        let db = cg[e.other].p.xyz;
+        let d = (x0 - particles[e.other].position) + (di - db);
         let len = sqrt(dot(d, d));
         if len > 0.0 {
             let n = d / len;
             let phi = max(1.0 - e.rest_length / len, 0.0);
-            let rel = moved - (xb - particles[e.other].position);
+            let rel = di - db;
             let pull = e.ks * (len - e.rest_length) + e.kd * inv_h * dot(n, rel);
             f -= pull * n;
             hess = block_add_spring(hess, n, e.ks * (1.0 - phi) + e.kd * inv_h, e.ks * phi);
@@ -69,18 +67,18 @@ fn descent_step(i: u32) -> vec3<f32> {
     let adj = block_adjugate(hess);
     let det = block_det(hess, adj);
     if det <= 0.0 {
-        return xi;
+        return di;
     }
     var step = block_mul(adj, f) / det;
     let e0 = local_energy(i, fe, vec3<f32>(0.0));
     let limit = e0 + LINE_SLACK * abs(e0);
     for (var t = 0u; t < LINE_SEARCH; t++) {
         if local_energy(i, fe, step) <= limit {
-            return xi + step;
+            return di + step;
         }
         step = 0.5 * step;
     }
-    return xi;
+    return di;
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)

@@ -24,6 +24,8 @@ pub struct Options {
     pub dt: Option<String>,
     pub points: u32,
     pub tolerances: Option<Vec<f64>>,
+    /// Block descent's sweep counts (`none`: no block descent runs).
+    pub descent: Option<String>,
     pub backend: BenchBackend,
     pub repeats: u32,
     pub out: PathBuf,
@@ -50,6 +52,29 @@ pub fn parse_range(s: &str) -> motes::Result<(f64, f64)> {
     Ok((lo, hi))
 }
 
+/// `--descent-iterations`: comma-separated sweep counts, or `none`.
+pub fn parse_descent(s: &str) -> motes::Result<Vec<u32>> {
+    if s.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    let max = motes::scene::MAX_DESCENT_ITERATIONS;
+    s.split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<u32>()
+                .ok()
+                .filter(|n| (1..=max).contains(n))
+                .ok_or_else(|| {
+                    bad(
+                        "--descent-iterations",
+                        t.trim(),
+                        &format!("block descent's sweeps a step, each in 1..={max}, comma-separated, or none"),
+                    )
+                })
+        })
+        .collect()
+}
+
 /// The sweep the options ask for, validated.
 pub fn sweep(scene: &motes::Scene, o: &Options) -> motes::Result<Sweep> {
     let mut sweep = Sweep::default_for(scene);
@@ -70,6 +95,9 @@ pub fn sweep(scene: &motes::Scene, o: &Options) -> motes::Result<Sweep> {
     }
     if let Some(range) = &o.dt {
         sweep.dt = parse_range(range)?;
+    }
+    if let Some(list) = &o.descent {
+        sweep.descent = parse_descent(list)?;
     }
     sweep.points = o.points;
     sweep.repeats = o.repeats;
@@ -96,6 +124,14 @@ pub fn accuracy(o: &Options) -> Result<()> {
     if o.tolerances.is_some() && !sweep.integrators.contains(&Integrator::Rk45) {
         eprintln!("motes: --tolerances apply to rk45, which this sweep does not run");
     }
+    if o.descent.is_some()
+        && !sweep.descent.is_empty()
+        && !sweep.integrators.contains(&Integrator::ImplicitEuler)
+    {
+        eprintln!(
+            "motes: --descent-iterations apply to implicit_euler, which this sweep does not run"
+        );
+    }
     if sweep.integrators.contains(&Integrator::Rk45) {
         for t in sweep
             .tolerances
@@ -116,10 +152,10 @@ pub fn accuracy(o: &Options) -> Result<()> {
         BenchBackend::Both => vec!["cpu", "gpu"],
     };
     let per_backend: usize = sweep
-        .integrators
+        .methods()
         .iter()
-        .map(|i| {
-            if i.adaptive() {
+        .map(|m| {
+            if m.integrator.adaptive() {
                 sweep.tolerances.len()
             } else {
                 steps.len()
@@ -184,9 +220,9 @@ pub fn accuracy(o: &Options) -> Result<()> {
         .iter()
         .flat_map(|b| {
             sweep
-                .integrators
-                .iter()
-                .map(|&i| accuracy::summarise(b, i, &runs))
+                .methods()
+                .into_iter()
+                .map(|m| accuracy::summarise(b, m, &runs))
                 .collect::<Vec<_>>()
         })
         .collect();
@@ -236,13 +272,13 @@ fn write(path: &Path, text: &str) -> Result<()> {
 
 pub fn csv(r: &Report) -> String {
     let mut s = String::from(
-        "backend,integrator,tolerance,dt,steps,substeps,evaluations,rejected,cg_iterations,seconds,time_source,x_rms,x_max,v_rms,v_max\n",
+        "backend,integrator,tolerance,dt,steps,substeps,evaluations,rejected,cg_iterations,seconds,time_source,x_rms,x_max,v_rms,v_max,solver,descent_iterations\n",
     );
     for run in &r.runs {
         let e = |f: fn(&accuracy::Errors) -> f64| run.error.as_ref().map_or(f64::NAN, f);
         let _ = writeln!(
             s,
-            "{},{},{},{:e},{},{},{},{},{},{:e},{},{:e},{:e},{:e},{:e}",
+            "{},{},{},{:e},{},{},{},{},{},{:e},{},{:e},{:e},{:e},{:e},{},{}",
             run.backend.replace(',', ";"),
             run.integrator.name(),
             run.tolerance.map_or(String::new(), |t| format!("{t:e}")),
@@ -258,6 +294,8 @@ pub fn csv(r: &Report) -> String {
             e(|e| e.x_max),
             e(|e| e.v_rms),
             e(|e| e.v_max),
+            run.method().solver(),
+            run.descent.map_or(String::new(), |n| n.to_string()),
         );
     }
     s
@@ -335,7 +373,7 @@ pub fn markdown(r: &Report) -> String {
             run.backend,
             match run.tolerance {
                 Some(t) => format!("{} (rtol {})", run.integrator.name(), sci(t)),
-                None => run.integrator.name().to_string(),
+                None => run.method().name(),
             },
             match run.tolerance {
                 Some(_) => format!("{} (mean)", sci(run.dt)),
@@ -388,7 +426,7 @@ pub fn markdown(r: &Report) -> String {
             s,
             "| {} | {} | {order} | {floor} | {} |",
             m.backend,
-            m.integrator.name(),
+            m.method.name(),
             reach.join(" | ")
         );
     }
@@ -405,10 +443,10 @@ pub fn markdown(r: &Report) -> String {
 /// The two-panel figure: error against time and against force evaluations, one line per
 /// backend and integrator, the smallest error reached marked dashed.
 pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
-    let mut keys: Vec<(String, Integrator)> = Vec::new();
+    let mut keys: Vec<(String, accuracy::Method)> = Vec::new();
     for run in &r.runs {
-        if !keys.contains(&(run.backend.clone(), run.integrator)) {
-            keys.push((run.backend.clone(), run.integrator));
+        if !keys.contains(&(run.backend.clone(), run.method())) {
+            keys.push((run.backend.clone(), run.method()));
         }
     }
     let floor = smallest_error(r);
@@ -419,7 +457,7 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
             if several {
                 format!("{} {}", i.name(), b.split(':').next().unwrap_or(b))
             } else {
-                i.name().to_string()
+                i.name()
             }
         })
         .collect();
@@ -431,7 +469,7 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
                 points: r
                     .runs
                     .iter()
-                    .filter(|run| &run.backend == b && run.integrator == *i)
+                    .filter(|run| &run.backend == b && run.method() == *i)
                     .filter_map(|run| run.error.map(|e| (x(run), e.x_rms)))
                     .collect(),
             })

@@ -26,12 +26,74 @@
 //!   0.5 (where the error stops falling at its rate, the f32 floor is near); the floor, the
 //!   smallest error the sweep reached and its dt; and for each of 1e-2, 1e-4 and 1e-6 the
 //!   cheapest run that reached it.
+//! - **Block descent** (`implicit_euler` by vertex block descent, [`Method::descent`]) runs
+//!   beside the integrators wherever the sweep has `implicit_euler` and the scene has springs,
+//!   once per sweep count of [`Sweep::descent`]: the same backward-Euler step as CG's,
+//!   solved to a fixed number of Gauss-Seidel sweeps, so the figure shows what each sweep
+//!   count buys. Its work is one evaluation per sweep (each sweep evaluates every particle's
+//!   springs and forces once); the plain `implicit_euler` runs solve by CG.
 
 use crate::engine::cpu::CpuEngine;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::layout::Particle;
-use crate::scene::{Integrator, Scene};
+use crate::scene::{ImplicitSolver, Integrator, Scene};
+
+/// What a run steps by: an integrator (`implicit_euler` solving by CG), or `implicit_euler`
+/// by block descent at a number of sweeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Method {
+    pub integrator: Integrator,
+    /// Block descent's sweeps a step (`None`: the integrator alone, CG for implicit_euler).
+    pub descent: Option<u32>,
+}
+
+impl From<Integrator> for Method {
+    fn from(integrator: Integrator) -> Self {
+        Method {
+            integrator,
+            descent: None,
+        }
+    }
+}
+
+impl Method {
+    /// `implicit_euler` by block descent at `iterations` sweeps a step.
+    pub fn descent(iterations: u32) -> Method {
+        Method {
+            integrator: Integrator::ImplicitEuler,
+            descent: Some(iterations),
+        }
+    }
+    /// The name in tables and legends: the integrator's, or `block_descent x N`.
+    pub fn name(&self) -> String {
+        match self.descent {
+            None => self.integrator.name().to_string(),
+            Some(n) => format!("block_descent x{n}"),
+        }
+    }
+    /// The solver column of the CSV: `cg` or `block_descent` for implicit_euler, empty for
+    /// the others.
+    pub fn solver(&self) -> &'static str {
+        match (self.integrator, self.descent) {
+            (Integrator::ImplicitEuler, None) => "cg",
+            (_, Some(_)) => "block_descent",
+            _ => "",
+        }
+    }
+    /// The scene under this method.
+    pub fn apply(&self, scene: &Scene) -> Scene {
+        let mut s = with_integrator(scene, self.integrator);
+        match self.descent {
+            Some(n) => {
+                s.solver.method = ImplicitSolver::BlockDescent;
+                s.solver.iterations = n;
+            }
+            None => s.solver.method = ImplicitSolver::Cg,
+        }
+        s
+    }
+}
 
 /// The error targets of the summary.
 pub const TARGETS: [f64; 3] = [1e-2, 1e-4, 1e-6];
@@ -49,7 +111,13 @@ pub struct Sweep {
     /// `rk45`'s relative tolerances, each one run (atol the scene's), with the output interval
     /// the sweep's largest dt: the controller, not the interval, sets its steps.
     pub tolerances: Vec<f64>,
+    /// Block descent's sweep counts, each one run at every step of the sweep where the
+    /// sweep has `implicit_euler` (empty: none).
+    pub descent: Vec<u32>,
 }
+
+/// Block descent's default sweep counts (scenes with springs).
+pub const DESCENT: [u32; 3] = [5, 20, 80];
 
 /// `rk45`'s default tolerances.
 pub const TOLERANCES: [f64; 5] = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7];
@@ -64,7 +132,25 @@ impl Sweep {
             points: 5,
             repeats: 3,
             tolerances: TOLERANCES.to_vec(),
+            descent: if scene.springs.is_empty() {
+                Vec::new()
+            } else {
+                DESCENT.to_vec()
+            },
         }
+    }
+
+    /// The methods run: the integrators in order, each followed, for `implicit_euler`, by
+    /// block descent at each of [`Sweep::descent`].
+    pub fn methods(&self) -> Vec<Method> {
+        let mut out = Vec::new();
+        for &i in &self.integrators {
+            out.push(Method::from(i));
+            if i == Integrator::ImplicitEuler {
+                out.extend(self.descent.iter().map(|&n| Method::descent(n)));
+            }
+        }
+        out
     }
 
     /// Rejects what cannot be swept, naming the option, its value and what is allowed.
@@ -97,6 +183,16 @@ impl Sweep {
                 "--tolerances",
                 t.to_string(),
                 "relative tolerances > 0",
+            ));
+        }
+        let max = crate::scene::MAX_DESCENT_ITERATIONS;
+        if let Some(n) = self.descent.iter().find(|n| !(1..=max).contains(*n)) {
+            return Err(bad(
+                "--descent-iterations",
+                n.to_string(),
+                &format!(
+                    "block descent's sweeps a step, each in 1..={max}, comma-separated, or none"
+                ),
             ));
         }
         if self.integrators.is_empty() {
@@ -145,10 +241,13 @@ pub struct Run {
     /// `cpu` or the GPU adapter's description.
     pub backend: String,
     pub integrator: Integrator,
+    /// Block descent's sweeps a step (`None`: the integrator alone; CG for implicit_euler).
+    pub descent: Option<u32>,
     pub dt: f64,
     pub steps: u64,
     pub substeps: u32,
-    /// Force evaluations: steps x sub-steps x the integrator's stages.
+    /// Force evaluations: steps x sub-steps x the integrator's stages (block descent: x its
+    /// sweeps).
     pub evaluations: u64,
     /// Rejected steps (rk45; 0 for the fixed-step integrators).
     pub rejected: u64,
@@ -182,11 +281,20 @@ pub struct Scales {
     pub speed_from: &'static str,
 }
 
-/// The derived numbers of one backend and integrator.
+impl Run {
+    pub fn method(&self) -> Method {
+        Method {
+            integrator: self.integrator,
+            descent: self.descent,
+        }
+    }
+}
+
+/// The derived numbers of one backend and method.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Summary {
     pub backend: String,
-    pub integrator: Integrator,
+    pub method: Method,
     /// The observed order and the dt range it was fitted over.
     pub order: Option<(f64, f64, f64)>,
     /// The smallest error reached and its dt.
@@ -338,11 +446,12 @@ pub fn errors(got: &[Particle], reference: &[Particle<f64>], scales: &Scales) ->
     }
 }
 
-/// The derived numbers of one backend and integrator's runs.
-pub fn summarise(backend: &str, integrator: Integrator, runs: &[Run]) -> Summary {
+/// The derived numbers of one backend and method's runs.
+pub fn summarise(backend: &str, method: impl Into<Method>, runs: &[Run]) -> Summary {
+    let method = method.into();
     let mut pts: Vec<(f64, f64)> = runs
         .iter()
-        .filter(|r| r.backend == backend && r.integrator == integrator)
+        .filter(|r| r.backend == backend && r.method() == method)
         .filter_map(|r| r.error.map(|e| (r.dt, e.x_rms)))
         .filter(|(_, e)| *e > 0.0 && e.is_finite())
         .collect();
@@ -374,7 +483,7 @@ pub fn summarise(backend: &str, integrator: Integrator, runs: &[Run]) -> Summary
         .iter()
         .map(|&t| {
             runs.iter()
-                .filter(|r| r.backend == backend && r.integrator == integrator)
+                .filter(|r| r.backend == backend && r.method() == method)
                 .filter(|r| r.error.is_some_and(|e| e.x_rms <= t))
                 .min_by(|a, b| a.seconds.total_cmp(&b.seconds))
                 .map(|r| (r.seconds, r.evaluations))
@@ -382,7 +491,7 @@ pub fn summarise(backend: &str, integrator: Integrator, runs: &[Run]) -> Summary
         .collect();
     Summary {
         backend: backend.to_string(),
-        integrator,
+        method,
         order,
         floor,
         reach,
@@ -440,7 +549,8 @@ pub fn measure<E: Engine + ?Sized>(
         let _ = make(&with_step(&with_integrator(scene, integrator), dt, 1))?.step(1);
     }
     let points = sweep.steps(end);
-    for &integrator in &sweep.integrators {
+    for method in sweep.methods() {
+        let integrator = method.integrator;
         // rk45: one run per tolerance, at the sweep's largest step as its output interval.
         let runs_of: Vec<(f64, u64, Option<f64>)> = if integrator.adaptive() {
             let (dt, steps) = points[0];
@@ -456,7 +566,7 @@ pub fn measure<E: Engine + ?Sized>(
                 .collect()
         };
         for (dt, steps, tolerance) in runs_of {
-            let mut s = with_step(&with_integrator(scene, integrator), dt, steps);
+            let mut s = with_step(&method.apply(scene), dt, steps);
             if let Some(t) = tolerance {
                 s.tolerance.rtol = (t as f32).max(crate::scene::RK45_MIN_RTOL);
                 s.requested_rtol = t as f32;
@@ -474,7 +584,11 @@ pub fn measure<E: Engine + ?Sized>(
                         seconds.push(t);
                         source = from;
                         error = Some(errors(&engine.particles()?, &reference.particles, scales));
-                        cg_iterations = engine.solve_stats()?.map_or(0, |st| st.total_iterations);
+                        // Block descent's stats count its sweeps, which `evaluations` has.
+                        cg_iterations = match method.descent {
+                            Some(_) => 0,
+                            None => engine.solve_stats()?.map_or(0, |st| st.total_iterations),
+                        };
                         adaptive = engine.adaptive_stats()?;
                     }
                     // Unstable at this step: no error, no time.
@@ -499,13 +613,17 @@ pub fn measure<E: Engine + ?Sized>(
                 }
                 None => (
                     s.dt as f64,
-                    steps * plan.substeps as u64 * integrator.evaluations() as u64,
+                    steps
+                        * plan.substeps as u64
+                        * integrator.evaluations() as u64
+                        * method.descent.unwrap_or(1) as u64,
                     0,
                 ),
             };
             runs.push(Run {
                 backend: backend.to_string(),
                 integrator,
+                descent: method.descent,
                 dt,
                 steps,
                 substeps: plan.substeps,

@@ -23,6 +23,12 @@
 //! once, in any order, with the same bits. The result is dv = (x - x0) / h - v0, which the
 //! integrate pass turns into v1 = v0 + dv, x1 = x0 + h v1 as for CG.
 //!
+//! The iterate is each particle's displacement over the step, x - x0, not its position: a
+//! position in f32 rounds to ulp(|x|), which dv = (x - x0) / h - v0 turns into ulp(|x|) / h
+//! of velocity, growing as h shrinks (measured by `motes accuracy` on the example cloth: the
+//! position error rose from 5.4e-4 at dt = 1e-3 to 0.14 at 6.25e-5, where CG's fell to
+//! 2.7e-5). Spring vectors are formed as (x0_a - x0_b) + (d_a - d_b).
+//!
 //! The first guess is x0, the state at the start of the step. It is the one guess from which
 //! descent alone bounds the step: G(x1) <= G(x0) = the step's starting kinetic energy plus
 //! U(x0), whatever the sweeps leave undone. The paper's guesses that run ahead with the
@@ -50,7 +56,8 @@ pub const LINE_SEARCH: u32 = 8;
 /// round one operation differently would part there).
 pub const LINE_SLACK: f32 = 1e-5;
 
-/// Particle `i`'s part of the incremental potential at x_i + `delta`, less its value's part
+/// Particle `i`'s part of the incremental potential at displacement x_i + `delta` (`x` holds
+/// each particle's x - x0), less its value's part
 /// that does not depend on x_i (`local_energy` in WGSL): inertia, the external forces' work,
 /// drag, and its springs with their damping (with n at the trial position).
 #[allow(clippy::too_many_arguments)]
@@ -68,31 +75,30 @@ fn local_energy<T: Real>(
     let half = T::from_f32(0.5);
     let me = &particles[i];
     let x0 = v3(me.position);
-    let xi = x[i];
+    let di = x[i];
     let m_h2 = me.mass / (h * h);
-    let inertial = x0 + h * v3(me.velocity);
-    let u = (xi - inertial) + delta;
-    let moved = (xi - x0) + delta;
+    let u = (di - h * v3(me.velocity)) + delta;
+    let moved = di + delta;
     let w = moved - h * v3(params.wind);
     let mut e =
         half * m_h2 * u.dot(u) - f_ext.dot(delta) + half * params.drag_kd * inv_h * w.dot(w);
     for s in row {
         let b = s.other as usize;
-        let d = (xi + delta) - x[b];
+        let d = (x0 - v3(particles[b].position)) + (moved - x[b]);
         let len = d.dot(d).sqrt();
         let stretch = len - s.rest_length;
         e += half * s.ks * stretch * stretch;
         if len > T::ZERO {
             let n = d / len;
-            let rel = n.dot(moved - (x[b] - v3(particles[b].position)));
+            let rel = n.dot(moved - x[b]);
             e += half * s.kd * inv_h * rel * rel;
         }
     }
     e
 }
 
-/// One particle's block step (`descent_step` in WGSL): its new position from the current
-/// positions `x` of its neighbours. The Newton step dx = H^-1 f, then halved until the local
+/// One particle's block step (`descent_step` in WGSL): its new displacement over the step
+/// from the current displacements `x` (x - x0, the iterate) of its neighbours. The Newton step dx = H^-1 f, then halved until the local
 /// incremental potential does not rise ([`LINE_SEARCH`] tries), so that every step descends
 /// and the sweep can only lower the potential.
 #[allow(clippy::too_many_arguments)]
@@ -108,23 +114,21 @@ pub fn descent_step<T: Real>(
     let inv_h = T::ONE / h;
     let me = &particles[i];
     let x0 = v3(me.position);
-    let xi = x[i];
+    let di = x[i];
     let m_h2 = me.mass / (h * h);
     let kdrag = params.drag_kd;
-    let moved = xi - x0;
     let fe = force(&f_ext[i]);
     // Inertia against the step's external forces, and the drag.
-    let inertial = x0 + h * v3(me.velocity);
-    let mut f = m_h2 * (inertial - xi) + fe - kdrag * (inv_h * moved - v3(params.wind));
+    let mut f = m_h2 * (h * v3(me.velocity) - di) + fe - kdrag * (inv_h * di - v3(params.wind));
     let mut hess = Block::scalar(m_h2 + kdrag * inv_h);
     for e in row {
         let b = e.other as usize;
-        let d = xi - x[b];
+        let d = (x0 - v3(particles[b].position)) + (di - x[b]);
         let len = d.dot(d).sqrt();
         if len > T::ZERO {
             let n = d / len;
             let phi = (T::ONE - e.rest_length / len).max(T::ZERO);
-            let rel = moved - (x[b] - v3(particles[b].position));
+            let rel = di - x[b];
             let pull = e.ks * (len - e.rest_length) + e.kd * inv_h * n.dot(rel);
             f -= pull * n;
             hess.add_spring(n, e.ks * (T::ONE - phi) + e.kd * inv_h, e.ks * phi);
@@ -132,18 +136,18 @@ pub fn descent_step<T: Real>(
     }
     let (adj, det) = hess.adjugate();
     if det <= T::ZERO {
-        return xi;
+        return di;
     }
     let mut step = adj.apply(f) / det;
     let e0 = local_energy(params, particles, fe, i, x, row, V3::zero());
     let limit = e0 + T::from_f32(LINE_SLACK) * e0.abs();
     for _ in 0..LINE_SEARCH {
         if local_energy(params, particles, fe, i, x, row, step) <= limit {
-            return xi + step;
+            return di + step;
         }
         step = T::from_f32(0.5) * step;
     }
-    xi
+    di
 }
 
 impl<T: Real> ImplicitSolve<T> {
@@ -159,10 +163,8 @@ impl<T: Real> ImplicitSolve<T> {
         entries: &[SpringEntry<T>],
     ) {
         let h = params.dt;
-        // descent_start: the first guess.
-        for (i, me) in particles.iter().enumerate() {
-            self.p[i] = v3(me.position);
-        }
+        // descent_start: the first guess, x = x0 (the iterate is x - x0).
+        self.p.iter_mut().for_each(|d| *d = V3::zero());
         // descent_sweep, colour by colour.
         for _ in 0..params.descent_iterations {
             for c in 0..colouring.colours() {
@@ -182,7 +184,7 @@ impl<T: Real> ImplicitSolve<T> {
             self.dv[i] = if me.inv_mass == T::ZERO {
                 V3::zero()
             } else {
-                inv_h * (self.p[i] - v3(me.position)) - v3(me.velocity)
+                inv_h * self.p[i] - v3(me.velocity)
             };
         }
     }

@@ -303,7 +303,9 @@ impl Kernel {
             Kernel::CgStart | Kernel::CgAlpha | Kernel::CgBeta => {
                 &[Params, Partials, Solve, CgArgs]
             }
-            Kernel::DescentStart | Kernel::DescentFinish => &[Params, Particles, Cg],
+            // The first guess, a zero displacement, reads no particle.
+            Kernel::DescentStart => &[Params, Cg],
+            Kernel::DescentFinish => &[Params, Particles, Cg],
             Kernel::DescentSweep { .. } => &[
                 Params,
                 Particles,
