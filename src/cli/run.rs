@@ -1,12 +1,13 @@
-//! `motes run`: step a scene and write its final state or trajectory as CSV.
+//! `motes run`: step a scene and write its final state (CSV or `.npy`) or its trajectory
+//! (CSV), by the extension of `--out`, through a temporary file renamed when complete.
 
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
-use motes::output;
+use motes::output::{self, AtomicFile, Format};
 
 use super::{load, make_engine, stability_gate, BackendChoice, KernelsChoice};
 
@@ -22,6 +23,7 @@ pub fn run(
     let scene = load(path)?;
     stability_gate(&scene, strict)?;
     let steps = steps.unwrap_or(scene.steps);
+    let format = out.map(Format::of).transpose()?;
     if let Some(k) = every {
         if k == 0 {
             return Err(motes::Error::Option {
@@ -39,26 +41,31 @@ pub fn run(
             }
             .into());
         }
+        if let (Some(p), Some(f)) = (out, format) {
+            if !f.trajectory() {
+                return Err(motes::Error::Option {
+                    option: "--out".into(),
+                    value: p.display().to_string(),
+                    allowed:
+                        "a trajectory (--every) goes to a .csv file; .npy holds the final state"
+                            .into(),
+                }
+                .into());
+            }
+        }
     }
     for note in scene.notes() {
         eprintln!("motes: {note}");
     }
     let mut engine = make_engine(&scene, backend, kernels)?;
-    let mut writer = match out {
-        Some(p) => Some((
-            p,
-            BufWriter::new(
-                std::fs::File::create(p)
-                    .with_context(|| format!("cannot create {}", p.display()))?,
-            ),
-        )),
-        None => None,
-    };
+    let mut file = out.map(AtomicFile::create).transpose()?;
     let start = Instant::now();
-    match (every, writer.as_mut()) {
-        (Some(k), Some((p, w))) => {
+    match (every, file.as_mut()) {
+        (Some(k), Some(f)) => {
+            let p = f.target().to_path_buf();
+            let w = f.writer();
             let io = |e| motes::Error::Write {
-                path: p.to_path_buf(),
+                path: p.clone(),
                 reason: e,
             };
             // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.
@@ -77,19 +84,30 @@ pub fn run(
         _ => engine.step(steps)?,
     }
     let wall = start.elapsed();
-    if let Some((p, mut w)) = writer {
+    if let Some(mut f) = file {
+        let written = Instant::now();
         if every.is_none() {
-            output::write_state(&mut w, &engine.particles()?)
-                .and_then(|_| w.flush())
-                .map_err(|e| motes::Error::Write {
-                    path: p.to_path_buf(),
-                    reason: e,
-                })?;
-        } else {
-            w.flush().map_err(|e| motes::Error::Write {
-                path: p.to_path_buf(),
+            let state = engine.particles()?;
+            let w = f.writer();
+            match format {
+                Some(Format::Npy) => output::write_npy_state(w, &state),
+                _ => output::write_state(w, &state),
+            }
+            .and_then(|_| w.flush())
+            .map_err(|e| motes::Error::Write {
+                path: f.target().to_path_buf(),
                 reason: e,
             })?;
+        }
+        let p = f.target().to_path_buf();
+        f.commit()?;
+        if every.is_none() {
+            eprintln!(
+                "motes: wrote {} ({:.1} MB) in {:.3} s",
+                p.display(),
+                std::fs::metadata(&p).map_or(0.0, |m| m.len() as f64 / 1e6),
+                written.elapsed().as_secs_f64()
+            );
         }
     }
     eprintln!(
