@@ -3,9 +3,9 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::process::Command;
 
+use common::TempDir;
 use glam::{DVec3, Vec3};
 use motes::engine::cpu::CpuEngine;
 use motes::scene::{Attractor, Integrator, ParticleInit};
@@ -210,23 +210,6 @@ fn no_order_is_claimed_at_the_f32_floor() {
     assert_eq!(summary.reach[2].map(|r| r.0), Some(cheapest));
 }
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("motes-accuracy-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 const DRAG_TOML: &str = "[simulation]\ndt = 0.01\nsteps = 100\nintegrator = \"rk4\"\n\n\
 [[particles]]\npositions = [[0.0, 1.0, 0.0]]\nvelocities = [[3.0, 4.0, 0.5]]\nmass = 0.5\n\n\
 [gravity]\ng = [0.0, -9.81, 0.0]\n\n[drag]\nkd = 0.2\nwind = [1.0, 0.0, -0.5]\n";
@@ -242,7 +225,7 @@ fn motes(args: &[&str]) -> std::process::Output {
 /// the figure: a PNG of the requested size with coloured (series) pixels in both panels.
 #[test]
 fn accuracy_writes_the_csv_tables_and_figure() {
-    let dir = TempDir::new("files");
+    let dir = TempDir::new("accuracy-files");
     let scene = dir.0.join("drag.toml");
     std::fs::write(&scene, DRAG_TOML).unwrap();
     let out = dir.0.join("out");
@@ -310,7 +293,7 @@ fn accuracy_writes_the_csv_tables_and_figure() {
 /// Bad options: each a non-zero exit naming the option, the value and what is allowed.
 #[test]
 fn accuracy_rejects_bad_options() {
-    let dir = TempDir::new("bad");
+    let dir = TempDir::new("accuracy-bad");
     let scene = dir.0.join("drag.toml");
     std::fs::write(&scene, DRAG_TOML).unwrap();
     let s = scene.to_str().unwrap();

@@ -4,43 +4,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
+mod common;
+
+use common::TempDir;
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::{Engine, Scene};
-
-/// A directory of its own under the system temp dir, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!("motes-cli-{}-{n}", std::process::id()));
-        // A leftover from an earlier process with the same id.
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create temp dir");
-        TempDir(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    /// Writes `text` to `name` in this directory and returns its path.
-    fn write(&self, name: &str, text: &str) -> PathBuf {
-        let path = self.path(name);
-        std::fs::write(&path, text).expect("write scene file");
-        path
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn motes(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_motes"))
@@ -169,7 +139,7 @@ friction = 0.25
 
 #[test]
 fn run_writes_final_state_equal_to_the_library() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let out = dir.path("state.csv");
     let steps = 60;
@@ -206,7 +176,7 @@ fn run_writes_final_state_equal_to_the_library() {
 
 #[test]
 fn run_free_fall_matches_the_closed_form() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write(
         "fall.toml",
         "[simulation]\ndt = 0.02\nintegrator = \"rk4\"\n\n\
@@ -242,7 +212,7 @@ fn run_free_fall_matches_the_closed_form() {
 
 /// Runs `--every every` for `steps` and checks the trajectory CSV against the library.
 fn check_trajectory(steps: u64, every: u64, expected_steps: &[u64]) {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let out = dir.path("trajectory.csv");
     let o = motes(&[
@@ -300,7 +270,7 @@ fn run_every_with_zero_steps_writes_the_initial_state() {
 
 #[test]
 fn run_prints_a_summary_on_stderr() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let o = motes(&["run", s(&scene_path), "--backend", "cpu", "--steps", "7"]);
     assert_ok(&o);
@@ -317,7 +287,7 @@ fn run_prints_a_summary_on_stderr() {
 
 #[test]
 fn run_defaults_to_the_scene_steps() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let out = dir.path("state.csv");
     let o = motes(&["run", s(&scene_path), "--backend", "cpu", "--out", s(&out)]);
@@ -333,7 +303,7 @@ fn run_defaults_to_the_scene_steps() {
 
 #[test]
 fn check_prints_counts_forces_and_colliders() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let o = motes(&["check", s(&scene_path)]);
     assert_ok(&o);
@@ -361,7 +331,7 @@ fn check_prints_counts_forces_and_colliders() {
 
 #[test]
 fn check_reports_no_forces_and_no_colliders() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write(
         "still.toml",
         "[simulation]\ndt = 0.01\n[[particles]]\npositions = [[0.0, 0.0, 0.0]]\nmass = 1.0\n",
@@ -391,7 +361,7 @@ restitutoin = 0.5
 
 #[test]
 fn unknown_key_fails_naming_key_and_file() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("typo.toml", TYPO_SCENE);
     for args in [
         vec!["run", s(&scene_path), "--backend", "cpu"],
@@ -408,7 +378,7 @@ fn unknown_key_fails_naming_key_and_file() {
 
 #[test]
 fn out_of_range_value_fails_naming_key_and_file() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write(
         "heavy.toml",
         "[simulation]\ndt = 0.01\n[[particles]]\npositions = [[0.0, 1.0, 0.0]]\nmass = -3.0\n",
@@ -424,7 +394,7 @@ fn out_of_range_value_fails_naming_key_and_file() {
 
 #[test]
 fn missing_scene_file_fails_clearly() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let missing = dir.path("no-such-scene.toml");
     let os_message = std::fs::read_to_string(&missing)
         .expect_err("the file does not exist")
@@ -447,7 +417,7 @@ fn missing_scene_file_fails_clearly() {
 
 #[test]
 fn every_zero_is_rejected() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let out = dir.path("trajectory.csv");
     let o = motes(&[
@@ -467,7 +437,7 @@ fn every_zero_is_rejected() {
 
 #[test]
 fn every_without_out_is_rejected() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let o = motes(&["run", s(&scene_path), "--backend", "cpu", "--every", "5"]);
     let err = assert_error_exit(&o);
@@ -477,7 +447,7 @@ fn every_without_out_is_rejected() {
 
 #[test]
 fn unwritable_output_fails_naming_the_path() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     let out = dir.path("no-such-dir").join("state.csv");
     let o = motes(&["run", s(&scene_path), "--backend", "cpu", "--out", s(&out)]);
@@ -487,7 +457,7 @@ fn unwritable_output_fails_naming_the_path() {
 
 #[test]
 fn bad_command_line_is_a_usage_error_not_a_panic() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let scene_path = dir.write("springs.toml", SPRING_SCENE);
     for args in [
         vec!["run"],
@@ -538,7 +508,7 @@ fn example_scenes_run_and_stay_finite() {
     scenes.sort();
     assert!(!scenes.is_empty(), "no scenes in {}", scenes_dir.display());
 
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     for scene_path in &scenes {
         let name = scene_path.file_stem().unwrap().to_string_lossy();
         let scene = motes::scene::file::load(scene_path)
@@ -587,7 +557,7 @@ fn plan_wgsl_prints_every_kernel_module() {
     use motes::plan::Kernels;
     let root = env!("CARGO_MANIFEST_DIR");
     let cloth = format!("{root}/examples/scenes/cloth.toml");
-    let dir = TempDir::new();
+    let dir = TempDir::new("cli");
     let implicit = std::fs::read_to_string(&cloth)
         .unwrap()
         .replace("integrator = \"rk4\"", "integrator = \"implicit_euler\"");

@@ -10,33 +10,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{cpu_fused, motes};
+use common::{cpu_fused, motes, TempDir};
 use motes::scene::file::load;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("motes-output-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn entries(&self) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// Runs `python3 -c script args...`: its stdout, or `None` where python3 or numpy is missing
 /// (then SKIPPED is printed; with MOTES_REQUIRE_NUMPY=1 that is a failure).
@@ -77,7 +52,7 @@ fn fountain() -> PathBuf {
 /// particles, some on the ground); the directory holds only the file afterwards.
 #[test]
 fn npy_state_is_what_numpy_loads_bit_for_bit() {
-    let dir = TempDir::new("npy");
+    let dir = TempDir::new("output-npy");
     let out = dir.0.join("state.npy");
     let scene_path = fountain();
     let (ok, _, err) = motes(&[
@@ -130,7 +105,7 @@ fn npy_state_is_what_numpy_loads_bit_for_bit() {
 /// file already under the target name as it was, and no temporary file behind.
 #[test]
 fn a_failed_run_leaves_the_target_untouched() {
-    let dir = TempDir::new("failed");
+    let dir = TempDir::new("output-failed");
     let scene = dir.0.join("blows_up.toml");
     // k = m (omega / h)^2 / 2 with omega h = 100: |1 - i h omega| > 1 grows every step.
     std::fs::write(
@@ -169,7 +144,7 @@ fn a_failed_run_leaves_the_target_untouched() {
 /// `--out`, the path and what is allowed, and nothing written.
 #[test]
 fn out_formats_it_cannot_write_are_errors() {
-    let dir = TempDir::new("bad");
+    let dir = TempDir::new("output-bad");
     let scene = fountain();
     for (args, expect) in [
         (vec!["--out", "x.vtk"], "a file ending in .csv"),
