@@ -52,25 +52,21 @@ pub fn parse_range(s: &str) -> motes::Result<(f64, f64)> {
     Ok((lo, hi))
 }
 
-/// `--descent-iterations`: comma-separated sweep counts, or `none`.
+/// `--descent-iterations`: comma-separated sweep counts, or `none` (their range is
+/// [`Sweep::validate`]'s).
 pub fn parse_descent(s: &str) -> motes::Result<Vec<u32>> {
     if s.trim() == "none" {
         return Ok(Vec::new());
     }
-    let max = motes::scene::MAX_DESCENT_ITERATIONS;
     s.split(',')
         .map(|t| {
-            t.trim()
-                .parse::<u32>()
-                .ok()
-                .filter(|n| (1..=max).contains(n))
-                .ok_or_else(|| {
-                    bad(
-                        "--descent-iterations",
-                        t.trim(),
-                        &format!("block descent's sweeps a step, each in 1..={max}, comma-separated, or none"),
-                    )
-                })
+            t.trim().parse::<u32>().map_err(|_| {
+                bad(
+                    "--descent-iterations",
+                    t.trim(),
+                    &accuracy::descent_allowed(),
+                )
+            })
         })
         .collect()
 }

@@ -116,6 +116,14 @@ pub struct Sweep {
     pub descent: Vec<u32>,
 }
 
+/// What `--descent-iterations` allows, for its errors.
+pub fn descent_allowed() -> String {
+    format!(
+        "block descent's sweeps a step, each in 1..={}, comma-separated, or none",
+        crate::scene::MAX_DESCENT_ITERATIONS
+    )
+}
+
 /// Block descent's default sweep counts (scenes with springs).
 pub const DESCENT: [u32; 3] = [5, 20, 80];
 
@@ -190,9 +198,7 @@ impl Sweep {
             return Err(bad(
                 "--descent-iterations",
                 n.to_string(),
-                &format!(
-                    "block descent's sweeps a step, each in 1..={max}, comma-separated, or none"
-                ),
+                &descent_allowed(),
             ));
         }
         if self.integrators.is_empty() {
