@@ -138,17 +138,37 @@ struct RhsSums {
     change: f32,
 }
 
+// A pinned particle's row of the right-hand side's pass: zeros, out of the solve.
+fn pinned_rhs(i: u32) -> RhsSums {
+    cg[i].r = vec4<f32>(0.0);
+    cg[i].pinv = vec4<f32>(0.0);
+    cg[i].pinv_off = vec4<f32>(0.0);
+    cg[i].p = vec4<f32>(0.0);
+    cg[i].b = vec4<f32>(0.0);
+    return RhsSums(vec4<f32>(0.0), 0.0);
+}
+
+// The block-Jacobi preconditioner of particle i, the inverse of its diagonal block (zero
+// where singular: cpu::solve::Block::inverse), stored in cg[i] and returned.
+fn store_preconditioner(i: u32, diag: Block) -> Block {
+    let adj = block_adjugate(diag);
+    let det = block_det(diag, adj);
+    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
+    if det > 0.0 {
+        let inv = 1.0 / det;
+        pinv = Block(inv * adj.d, inv * adj.o);
+    }
+    cg[i].pinv = vec4<f32>(pinv.d, 0.0);
+    cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
+    return pinv;
+}
+
 fn rhs_of(i: u32) -> RhsSums {
     let h = params.dt;
     let h2 = h * h;
     let me = particles[i];
     if PINNED && me.inv_mass == 0.0 {
-        cg[i].r = vec4<f32>(0.0);
-        cg[i].pinv = vec4<f32>(0.0);
-        cg[i].pinv_off = vec4<f32>(0.0);
-        cg[i].p = vec4<f32>(0.0);
-        cg[i].b = vec4<f32>(0.0);
-        return RhsSums(vec4<f32>(0.0), 0.0);
+        return pinned_rhs(i);
     }
     let va = me.velocity;
     var b = h * forces[i].xyz;
@@ -172,15 +192,7 @@ fn rhs_of(i: u32) -> RhsSums {
     cg[i].b = vec4<f32>(b, 0.0);
     let r = b - w;
     cg[i].r = vec4<f32>(r, 0.0);
-    let adj = block_adjugate(diag);
-    let det = block_det(diag, adj);
-    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
-    if det > 0.0 {
-        let inv = 1.0 / det;
-        pinv = Block(inv * adj.d, inv * adj.o);
-    }
-    cg[i].pinv = vec4<f32>(pinv.d, 0.0);
-    cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
+    let pinv = store_preconditioner(i, diag);
     let z = block_mul(pinv, r);
     cg[i].p = vec4<f32>(z, 0.0);
     return RhsSums(vec4<f32>(dot(b, b), dot(r, r), dot(r, z), dot(b, block_mul(pinv, b))), dot(change, change));
@@ -195,12 +207,7 @@ fn newton_rhs_of(i: u32) -> RhsSums {
     let h2 = h * h;
     let me = particles[i];
     if PINNED && me.inv_mass == 0.0 {
-        cg[i].r = vec4<f32>(0.0);
-        cg[i].pinv = vec4<f32>(0.0);
-        cg[i].pinv_off = vec4<f32>(0.0);
-        cg[i].p = vec4<f32>(0.0);
-        cg[i].b = vec4<f32>(0.0);
-        return RhsSums(vec4<f32>(0.0), 0.0);
+        return pinned_rhs(i);
     }
     var b = h * forces[i].xyz;
     b -= me.mass * (me.velocity - base[i].velocity);
@@ -217,15 +224,7 @@ fn newton_rhs_of(i: u32) -> RhsSums {
     cg[i].dv = vec4<f32>(0.0);
     cg[i].b = vec4<f32>(b, 0.0);
     cg[i].r = vec4<f32>(b, 0.0);
-    let adj = block_adjugate(diag);
-    let det = block_det(diag, adj);
-    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
-    if det > 0.0 {
-        let inv = 1.0 / det;
-        pinv = Block(inv * adj.d, inv * adj.o);
-    }
-    cg[i].pinv = vec4<f32>(pinv.d, 0.0);
-    cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
+    let pinv = store_preconditioner(i, diag);
     let z = block_mul(pinv, b);
     cg[i].p = vec4<f32>(z, 0.0);
     let bz = dot(b, z);
