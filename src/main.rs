@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a scene and optionally write its final state or trajectory as CSV.
+    /// Run a scene and optionally write its final state or trajectory (CSV, NumPy, VTK, PLY).
     Run {
         /// Scene file (TOML).
         scene: PathBuf,
@@ -30,10 +30,13 @@ enum Command {
         /// Which engine runs the scene.
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
-        /// Write CSV here: the final state (id,x,y,z,vx,vy,vz), or with --every the trajectory.
+        /// Write the final state, or with --every the trajectory, here; the extension picks the
+        /// format: .csv (state or trajectory), .npy (state), .npz (trajectory, NumPy), .vtp
+        /// (state, ParaView), .pvd (trajectory, ParaView), .ply (state, Blender/Houdini).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Write the trajectory every K steps and at the end (step,t,id,x,y,z,vx,vy,vz); needs --out.
+        /// Write the trajectory every K steps and at the end (from step 0); needs --out as .csv,
+        /// .npz or .pvd.
         #[arg(long, value_name = "K")]
         every: Option<u64>,
         /// Make the stability advisor's warning (dt beyond the integrator's stable step) an
@@ -139,7 +142,8 @@ enum Command {
         #[arg(long, value_name = "WxH", value_parser = size_arg, default_value = "1200x480")]
         size: (u32, u32),
     },
-    /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless).
+    /// Render the running scene to PNG frames DIR/frame_0000.png, ... (headless), and
+    /// optionally an animated GIF or APNG of them.
     Render {
         /// Scene file (TOML).
         scene: PathBuf,
@@ -171,6 +175,16 @@ enum Command {
         /// Also write DIR/sheet.png, a contact sheet of a few frames.
         #[arg(long)]
         sheet: bool,
+        /// Also write DIR/animation.gif, the frames as an animated GIF (256 colours a frame).
+        #[arg(long)]
+        gif: bool,
+        /// Also write DIR/animation.apng, the frames as an animated PNG (lossless).
+        #[arg(long)]
+        apng: bool,
+        /// The animations' frames a second, 1 to 50 [default: the simulation's own speed,
+        /// within 1 to 50].
+        #[arg(long)]
+        fps: Option<f64>,
         /// Which engine runs and draws the scene (cpu: the CPU splatter).
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
@@ -261,6 +275,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             color_max,
             point_size,
             sheet,
+            gif,
+            apng,
+            fps,
             backend,
             strict,
             kernels,
@@ -277,6 +294,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 color_max,
                 point_size,
                 sheet,
+                gif,
+                apng,
+                fps,
                 ..defaults
             };
             cli::render::render_frames(&scene, &out, &opts, backend, strict, kernels)

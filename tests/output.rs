@@ -1,45 +1,82 @@
-//! `motes run --out`: the files other programs read, read back by those programs (NumPy's
-//! `numpy.load`, not motes' own parser), with the values compared bit for bit against the
-//! engine's state; the temporary-file-and-rename that keeps a failed run from truncating the
-//! target; and the errors for an extension or an `--every` the format cannot hold.
+//! `motes run --out`: the files other programs read, read back by those programs, not by
+//! motes' own code: NumPy's `numpy.load` (`.npy`, `.npz`), VTK's own XML reader, the one
+//! ParaView uses (`.vtp`, and each frame of a `.pvd` collection, whose XML Python's standard
+//! library parses), and meshio (`.ply`), with the values compared bit for bit against the
+//! engine's state. Then the temporary-file-and-rename that keeps a failed run from
+//! truncating a target, and the errors for an extension or an `--every` a format cannot hold.
 //!
-//! Where python3 with numpy is missing the NumPy test says SKIPPED on the terminal and
-//! passes, unless `MOTES_REQUIRE_NUMPY=1` (CI sets it, and installs numpy), where it fails.
+//! Where python3 or one of its modules (numpy, vtk, meshio) is missing, a test says SKIPPED
+//! on the terminal and passes, unless `MOTES_REQUIRE_READERS=1` (CI sets it, and
+//! pip-installs them), where it fails.
 
 mod common;
 
 use std::path::{Path, PathBuf};
 
+use common::readers::python;
 use common::{cpu_fused, motes, TempDir};
+use motes::layout::Particle;
 use motes::scene::file::load;
 
-/// Runs `python3 -c script args...`: its stdout, or `None` where python3 or numpy is missing
-/// (then SKIPPED is printed; with MOTES_REQUIRE_NUMPY=1 that is a failure).
-fn numpy(script: &str, args: &[&Path]) -> Option<String> {
-    let has = std::process::Command::new("python3")
-        .args(["-c", "import numpy"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has {
-        assert!(
-            std::env::var_os("MOTES_REQUIRE_NUMPY").is_none(),
-            "MOTES_REQUIRE_NUMPY is set but python3 with numpy is missing"
-        );
-        eprintln!("motes-test: SKIPPED: python3 with numpy is missing (pip install numpy)");
-        return None;
-    }
-    let out = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .args(args)
-        .output()
+/// `values` as 8-digit hex of their bits, space-separated (how the scripts print arrays).
+fn hex(values: impl IntoIterator<Item = u32>) -> String {
+    values
+        .into_iter()
+        .map(|v| format!("{v:08x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn bits(v: &[f32]) -> impl Iterator<Item = u32> + '_ {
+    v.iter().map(|x| x.to_bits())
+}
+
+/// Positions, then velocities, of every particle, as [`hex`].
+fn xv_hex(state: &[Particle]) -> (String, String) {
+    let x: Vec<f32> = state.iter().flat_map(|p| p.position).collect();
+    let v: Vec<f32> = state.iter().flat_map(|p| p.velocity).collect();
+    (hex(bits(&x)), hex(bits(&v)))
+}
+
+/// `motes run SCENE --backend cpu --steps STEPS --out OUT [extra...]`, which must succeed.
+fn run_to(scene: &Path, steps: u64, out: &Path, extra: &[&str]) {
+    let steps = steps.to_string();
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--steps",
+        &steps,
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    let (ok, _, err) = motes(&args);
+    assert!(ok, "{err}");
+    assert!(err.contains("wrote"), "{err}");
+}
+
+/// The CPU engine's state after `steps` steps of `scene`, as `motes run` computes it.
+fn final_state(scene: &Path, steps: u64) -> Vec<Particle> {
+    let scene = load(scene).unwrap();
+    let mut engine = cpu_fused(&scene);
+    engine.step(steps).unwrap();
+    engine.particles().unwrap()
+}
+
+/// The frames `motes run --every K` samples: (step, state), the initial state first.
+fn recorded(scene: &Path, steps: u64, every: u64) -> Vec<(u64, Vec<Particle>)> {
+    let scene = load(scene).unwrap();
+    let mut engine = cpu_fused(&scene);
+    let mut frames = vec![(0, engine.particles().unwrap())];
+    engine
+        .record(steps, every, &mut |s, state| {
+            frames.push((s, state.to_vec()));
+            Ok(())
+        })
         .unwrap();
-    assert!(
-        out.status.success(),
-        "python: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(String::from_utf8_lossy(&out.stdout).into_owned())
+    frames
 }
 
 fn fountain() -> PathBuf {
@@ -77,7 +114,7 @@ fn npy_state_is_what_numpy_loads_bit_for_bit() {
                   print(a.shape[0], ','.join(a.dtype.names), ','.join(a.dtype[k].str for k in a.dtype.names))\n\
                   for row in a.view(np.uint32).reshape(a.shape[0], 8):\n\
                   \x20   print(' '.join('%08x' % v for v in row))\n";
-    let Some(text) = numpy(script, &[&out]) else {
+    let Some(text) = python(&["numpy"], script, &[&out]) else {
         return;
     };
     let mut lines = text.lines();
@@ -115,7 +152,14 @@ fn a_failed_run_leaves_the_target_untouched() {
          [[springs]]\npairs = [[0, 1]]\nks = 500000.0\nkd = 0.0\nrest_length = 1.0\n",
     )
     .unwrap();
-    for name in ["state.npy", "state.csv"] {
+    for name in [
+        "state.npy",
+        "state.csv",
+        "state.npz",
+        "state.vtp",
+        "state.pvd",
+        "state.ply",
+    ] {
         let out = dir.0.join(name);
         std::fs::write(&out, "the last good result\n").unwrap();
         let (ok, _, err) = motes(&[
@@ -137,7 +181,18 @@ fn a_failed_run_leaves_the_target_untouched() {
             "{name}"
         );
     }
-    assert_eq!(dir.entries(), ["blows_up.toml", "state.csv", "state.npy"]);
+    assert_eq!(
+        dir.entries(),
+        [
+            "blows_up.toml",
+            "state.csv",
+            "state.npy",
+            "state.npz",
+            "state.ply",
+            "state.pvd",
+            "state.vtp"
+        ]
+    );
 }
 
 /// An extension motes does not write, or a trajectory to a state format: an error naming
@@ -148,10 +203,22 @@ fn out_formats_it_cannot_write_are_errors() {
     let scene = fountain();
     for (args, expect) in [
         (vec!["--out", "x.vtk"], "a file ending in .csv"),
+        (
+            vec!["--out", "x.vtu"],
+            ".pvd (the trajectory, for ParaView)",
+        ),
+        (
+            vec!["--every", "5", "--out", "x.vtp"],
+            "a trajectory (--every) goes to a .csv, .npz or .pvd file",
+        ),
+        (
+            vec!["--every", "5", "--out", "x.ply"],
+            ".npy, .vtp and .ply hold the final state",
+        ),
         (vec!["--out", "noextension"], "a file ending in .csv"),
         (
             vec!["--every", "5", "--out", "x.npy"],
-            "a trajectory (--every) goes to a .csv file",
+            "a trajectory (--every) goes to a .csv, .npz or .pvd file",
         ),
     ] {
         let args: Vec<String> = args
@@ -182,4 +249,210 @@ fn out_formats_it_cannot_write_are_errors() {
         assert!(!err.contains("panicked"), "{err}");
     }
     assert!(dir.entries().is_empty(), "{:?}", dir.entries());
+}
+
+/// A trajectory as `.npz`: `numpy.load` reads positions and velocities as (frames, N, 3)
+/// float32 arrays, step (uint64) and t (float64) per frame, id and mass per particle, and
+/// every value has the bits of the CPU engine's frames (the fountain, 50 steps sampled every
+/// 15: steps 0, 15, 30, 45 and 50, the last interval cut short); `zipfile` finds every
+/// member's CRC right.
+#[test]
+fn npz_trajectory_is_what_numpy_loads_bit_for_bit() {
+    let dir = TempDir::new("output-npz");
+    let out = dir.0.join("trajectory.npz");
+    let scene = fountain();
+    run_to(&scene, 50, &out, &["--every", "15"]);
+    assert_eq!(dir.entries(), ["trajectory.npz"]);
+    let frames = recorded(&scene, 50, 15);
+    let script = "import sys, zipfile, numpy as np\n\
+                  assert zipfile.ZipFile(sys.argv[1]).testzip() is None\n\
+                  z = np.load(sys.argv[1])\n\
+                  print(' '.join('%s:%s:%s' % (k, z[k].dtype.str, 'x'.join(map(str, z[k].shape))) for k in sorted(z.files)))\n\
+                  print(' '.join(map(str, z['step'])))\n\
+                  print(' '.join(float(t).hex() for t in z['t']))\n\
+                  print(' '.join('%08x' % v for v in z['id']))\n\
+                  print(' '.join('%08x' % v for v in z['mass'].view(np.uint32)))\n\
+                  for f in range(z['step'].shape[0]):\n\
+                  \x20   print(' '.join('%08x' % v for v in z['positions'][f].reshape(-1).view(np.uint32)))\n\
+                  \x20   print(' '.join('%08x' % v for v in z['velocities'][f].reshape(-1).view(np.uint32)))\n";
+    let Some(text) = python(&["numpy"], script, &[&out]) else {
+        return;
+    };
+    let n = frames[0].1.len();
+    let f = frames.len();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        format!("id:<u4:{n} mass:<f4:{n} positions:<f4:{f}x{n}x3 step:<u8:{f} t:<f8:{f} velocities:<f4:{f}x{n}x3")
+    );
+    let steps: Vec<String> = frames.iter().map(|(s, _)| s.to_string()).collect();
+    assert_eq!(lines.next().unwrap(), steps.join(" "));
+    assert_eq!(steps.join(" "), "0 15 30 45 50");
+    // t = step x dt as the scene writes dt (0.001): exactly the f64 nearest each product.
+    let dt: f64 = load(&scene).unwrap().dt.to_string().parse().unwrap();
+    let times: Vec<String> = frames
+        .iter()
+        .map(|(s, _)| python_hex(*s as f64 * dt))
+        .collect();
+    assert_eq!(lines.next().unwrap(), times.join(" "));
+    assert_eq!(lines.next().unwrap(), hex(0..n as u32));
+    let mass: Vec<f32> = frames[0].1.iter().map(|p| p.mass).collect();
+    assert_eq!(lines.next().unwrap(), hex(bits(&mass)));
+    for (step, state) in &frames {
+        let (x, v) = xv_hex(state);
+        assert_eq!(lines.next().unwrap(), x, "positions at step {step}");
+        assert_eq!(lines.next().unwrap(), v, "velocities at step {step}");
+    }
+    assert!(lines.next().is_none());
+}
+
+/// Python's `float.hex()` of `v`: `0x1.<13 hex digits>p<exp>` (normal values and zero).
+fn python_hex(v: f64) -> String {
+    if v == 0.0 {
+        return "0x0.0p+0".into();
+    }
+    let b = v.to_bits();
+    let exp = ((b >> 52) & 0x7ff) as i64 - 1023;
+    let mant = b & ((1u64 << 52) - 1);
+    let sign = if v < 0.0 { "-" } else { "" };
+    format!("{sign}0x1.{mant:013x}p{exp:+}")
+}
+
+/// The VTK reader's view of a `.vtp` file (argv[1]): the point count, the vertex cells, the
+/// point-data arrays' names and types, then the points, velocity, speed, mass and id as hex.
+const VTK_READ: &str = "import sys, numpy as np\n\
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader\n\
+    from vtkmodules.util.numpy_support import vtk_to_numpy\n\
+    def show(path):\n\
+    \x20   r = vtkXMLPolyDataReader()\n\
+    \x20   r.SetFileName(path)\n\
+    \x20   r.Update()\n\
+    \x20   o = r.GetOutput()\n\
+    \x20   pd = o.GetPointData()\n\
+    \x20   names = [pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())]\n\
+    \x20   print(o.GetNumberOfPoints(), o.GetNumberOfVerts(), o.GetVerts().GetNumberOfConnectivityIds(), ' '.join('%s:%s:%d' % (k, pd.GetArray(k).GetDataTypeAsString(), pd.GetArray(k).GetNumberOfComponents()) for k in names), pd.GetScalars().GetName(), pd.GetVectors().GetName())\n\
+    \x20   arrays = [vtk_to_numpy(o.GetPoints().GetData())] + [vtk_to_numpy(pd.GetArray(k)) for k in ('velocity', 'speed', 'mass', 'id')]\n\
+    \x20   for a in arrays:\n\
+    \x20       print(' '.join('%08x' % v for v in np.ascontiguousarray(a).reshape(-1).view(np.uint32)))\n";
+
+/// What [`VTK_READ`] prints for `state`.
+fn vtk_expect(state: &[Particle]) -> Vec<String> {
+    let n = state.len();
+    let (x, v) = xv_hex(state);
+    let speed: Vec<f32> = state
+        .iter()
+        .map(|p| motes::output::vtk::speed(p.velocity))
+        .collect();
+    let mass: Vec<f32> = state.iter().map(|p| p.mass).collect();
+    vec![
+        format!("{n} {n} {n} velocity:float:3 speed:float:1 mass:float:1 id:unsigned int:1 speed velocity"),
+        x,
+        v,
+        hex(bits(&speed)),
+        hex(bits(&mass)),
+        hex(0..n as u32),
+    ]
+}
+
+/// The final state as `.vtp`: VTK's XML PolyData reader (ParaView's) finds N points in N
+/// vertex cells, with velocity (3 components), speed, mass and id as point data (speed the
+/// active scalars, velocity the active vectors), every value with the bits of the CPU
+/// engine's state, and speed = |v| as motes computes it.
+#[test]
+fn vtp_state_is_what_vtk_reads_bit_for_bit() {
+    let dir = TempDir::new("output-vtp");
+    let out = dir.0.join("state.vtp");
+    let scene = fountain();
+    run_to(&scene, 50, &out, &[]);
+    assert_eq!(dir.entries(), ["state.vtp"]);
+    let script = format!("{VTK_READ}show(sys.argv[1])\n");
+    let Some(text) = python(&["numpy", "vtk"], &script, &[&out]) else {
+        return;
+    };
+    let state = final_state(&scene, 50);
+    // |v| itself, checked here in f64 (the f32 rounding of a sqrt of a sum of three squares
+    // is within 2 ulp of it), so speed is the speed and not just motes' own formula twice.
+    for p in &state {
+        let v = p.velocity.map(|c| c as f64);
+        let exact = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let s = motes::output::vtk::speed(p.velocity) as f64;
+        assert!(
+            (s - exact).abs() <= 2.0 * f32::EPSILON as f64 * exact,
+            "{s} {exact}"
+        );
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines, vtk_expect(&state));
+}
+
+/// A trajectory as `.pvd`: the collection (parsed as XML by Python's standard library) lists
+/// one dataset a frame with t = step x dt, in order, each a file under `STEM/` that VTK's
+/// reader reads with the bits of the CPU engine's frame (the fountain, 30 steps every 10).
+#[test]
+fn pvd_collection_is_a_time_series_of_vtp_frames() {
+    let dir = TempDir::new("output-pvd");
+    let out = dir.0.join("run.pvd");
+    let scene = fountain();
+    run_to(&scene, 30, &out, &["--every", "10"]);
+    assert_eq!(dir.entries(), ["run", "run.pvd"]);
+    let script = format!(
+        "{VTK_READ}import os, xml.etree.ElementTree as ET\n\
+         root = ET.parse(sys.argv[1]).getroot()\n\
+         assert root.get('type') == 'Collection'\n\
+         for d in root.iter('DataSet'):\n\
+         \x20   print('frame', float(d.get('timestep')).hex(), d.get('file'))\n\
+         \x20   show(os.path.join(os.path.dirname(sys.argv[1]), d.get('file')))\n"
+    );
+    let Some(text) = python(&["numpy", "vtk"], &script, &[&out]) else {
+        return;
+    };
+    let dt: f64 = load(&scene).unwrap().dt.to_string().parse().unwrap();
+    let mut expect = Vec::new();
+    for (step, state) in recorded(&scene, 30, 10) {
+        expect.push(format!(
+            "frame {} run/run_{step:06}.vtp",
+            python_hex(step as f64 * dt)
+        ));
+        expect.extend(vtk_expect(&state));
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4 * 7);
+    assert_eq!(lines, expect);
+}
+
+/// The final state as `.ply`: meshio reads N float32 points and vx, vy, vz, mass (float32)
+/// and id (uint32) as point data, with the bits of the CPU engine's state.
+#[test]
+fn ply_state_is_what_meshio_reads_bit_for_bit() {
+    let dir = TempDir::new("output-ply");
+    let out = dir.0.join("state.ply");
+    let scene = fountain();
+    run_to(&scene, 50, &out, &[]);
+    assert_eq!(dir.entries(), ["state.ply"]);
+    let script = "import sys, meshio, numpy as np\n\
+                  m = meshio.read(sys.argv[1])\n\
+                  print(m.points.shape[0], m.points.dtype.str, ' '.join('%s:%s' % (k, v.dtype.str) for k, v in m.point_data.items()))\n\
+                  print(' '.join('%08x' % v for v in np.ascontiguousarray(m.points).reshape(-1).view(np.uint32)))\n\
+                  v = np.stack([m.point_data[k] for k in ('vx', 'vy', 'vz')], axis=1)\n\
+                  print(' '.join('%08x' % x for x in v.reshape(-1).view(np.uint32)))\n\
+                  print(' '.join('%08x' % x for x in m.point_data['mass'].view(np.uint32)))\n\
+                  print(' '.join('%08x' % x for x in m.point_data['id']))\n";
+    let Some(text) = python(&["numpy", "meshio"], script, &[&out]) else {
+        return;
+    };
+    let state = final_state(&scene, 50);
+    let n = state.len();
+    let (x, v) = xv_hex(&state);
+    let mass: Vec<f32> = state.iter().map(|p| p.mass).collect();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines,
+        [
+            format!("{n} <f4 vx:<f4 vy:<f4 vz:<f4 mass:<f4 id:<u4"),
+            x,
+            v,
+            hex(bits(&mass)),
+            hex(0..n as u32),
+        ]
+    );
 }

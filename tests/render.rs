@@ -16,6 +16,7 @@ use motes::engine::gpu::GpuEngine;
 use motes::render::{
     contact_sheet, list_frames, parse_size, render_cpu, render_gpu, render_image_cpu,
     render_image_gpu, sheet_from_dir, Camera, ColorMode, Layers, RenderOptions, View, BACKGROUND,
+    POINT_ALPHA,
 };
 use motes::scene::{ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
@@ -721,12 +722,36 @@ fn gpu_render_writes_frames_and_sheet() {
     let opts = RenderOptions {
         width: 333,
         height: 100,
+        gif: true,
+        apng: true,
         ..small_opts()
     };
     let rendered = render_gpu(&mut engine, &scene, &opts, &dir).unwrap();
     check_frames(&rendered.frames, 3, (333, 100));
     assert_eq!(engine.steps_done(), 4);
     assert!(rendered.sheet.is_some());
+    // The animations of the GPU's frames, decoded by the `image` crate: three frames each,
+    // the APNG's the PNG frames themselves (Pillow checks the CPU render's, above).
+    use image::AnimationDecoder;
+    let open = |p: &PathBuf| std::io::BufReader::new(std::fs::File::open(p).unwrap());
+    let gif = image::codecs::gif::GifDecoder::new(open(rendered.gif.as_ref().unwrap())).unwrap();
+    assert_eq!(gif.into_frames().count(), 3);
+    let apng = image::codecs::png::PngDecoder::new(open(rendered.apng.as_ref().unwrap()))
+        .unwrap()
+        .apng()
+        .unwrap();
+    let frames: Vec<RgbaImage> = apng
+        .into_frames()
+        .map(|f| f.unwrap().into_buffer())
+        .collect();
+    assert_eq!(frames.len(), 3);
+    for (f, png) in frames.iter().zip(&rendered.frames) {
+        assert!(
+            *f == image::open(png).unwrap().to_rgba8(),
+            "{}",
+            png.display()
+        );
+    }
     // The last frame is the engine's final state, as the CPU splatter draws it.
     let last = image::open(&rendered.frames[2]).unwrap().to_rgba8();
     let cpu = render_image_cpu(&engine.particles().unwrap(), &scene, &rendered.view);
@@ -861,4 +886,143 @@ fn default_framing_sees_the_whole_motion() {
         "{:?}",
         view.color_range
     );
+}
+
+/// `motes render --gif --apng`: Pillow (an independent decoder) finds one animation frame per
+/// PNG frame in each, looping forever, each shown for the same delay; every APNG frame is its
+/// PNG frame bit for bit; and each GIF frame, quantised to its own 256 colours, keeps the
+/// colour map readable: on the pixels of a PNG frame that lie on the map (a disc's interior,
+/// viridis at [`POINT_ALPHA`] over the background), the GIF pixel reads back as a point of the
+/// map within [`GIF_MAP_SLACK`] of the PNG's. The same render with the two animations forced to
+/// disagree (frame 4 of the GIF against frame 1 of the PNGs) fails that check.
+#[test]
+fn animations_hold_every_frame_and_keep_the_colour_map() {
+    let scene = sheet_scene();
+    let dir = temp_dir("animation");
+    let opts = RenderOptions {
+        frames: 5,
+        steps_per_frame: Some(3),
+        width: 240,
+        height: 160,
+        sheet: false,
+        gif: true,
+        apng: true,
+        point_size: Some(12.0),
+        ..small_opts()
+    };
+    let rendered = render_cpu(&mut CpuEngine::new(&scene), &scene, &opts, &dir).unwrap();
+    check_frames(&rendered.frames, 5, (240, 120 + 40));
+    let (gif, apng) = (
+        rendered.gif.clone().unwrap(),
+        rendered.apng.clone().unwrap(),
+    );
+    assert_eq!(
+        (gif.file_name().unwrap(), apng.file_name().unwrap()),
+        ("animation.gif".as_ref(), "animation.apng".as_ref())
+    );
+    // 3 steps of 2 ms a frame is 167 frames a second of simulated time: held at 50, 20 ms.
+    assert_eq!(rendered.fps, 50.0);
+    let script = "import sys, os\n\
+                  from PIL import Image, ImageSequence\n\
+                  d = sys.argv[1]\n\
+                  for name in ('animation.gif', 'animation.apng'):\n\
+                  \x20   im = Image.open(os.path.join(d, name))\n\
+                  \x20   print(name, im.format, im.n_frames, im.info.get('loop'), ' '.join(str(round(f.info['duration'])) for f in ImageSequence.Iterator(im)))\n\
+                  \x20   for i, f in enumerate(ImageSequence.Iterator(Image.open(os.path.join(d, name)))):\n\
+                  \x20       rgb = f.convert('RGB').tobytes()\n\
+                  \x20       if name.endswith('apng'):\n\
+                  \x20           print(i, rgb == Image.open(os.path.join(d, 'frame_%04d.png' % i)).convert('RGB').tobytes())\n\
+                  \x20       else:\n\
+                  \x20           open(os.path.join(d, 'gif_%d.rgb' % i), 'wb').write(rgb)\n";
+    let Some(text) = common::readers::python(&["PIL"], script, &[&dir]) else {
+        let _ = std::fs::remove_dir_all(&dir);
+        return;
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines,
+        [
+            "animation.gif GIF 5 0 20 20 20 20 20",
+            "animation.apng PNG 5 0 20 20 20 20 20",
+            "0 True",
+            "1 True",
+            "2 True",
+            "3 True",
+            "4 True"
+        ]
+    );
+    let gif_frames: Vec<Vec<u8>> = (0..5)
+        .map(|i| std::fs::read(dir.join(format!("gif_{i}.rgb"))).unwrap())
+        .collect();
+    let png_frames: Vec<RgbaImage> = rendered
+        .frames
+        .iter()
+        .map(|f| image::open(f).unwrap().to_rgba8())
+        .collect();
+    let mut checked = 0;
+    for (i, (png, gif)) in png_frames.iter().zip(&gif_frames).enumerate() {
+        let (on_map, worst) = map_readback(png, gif);
+        eprintln!("frame {i}: {on_map} pixels on the map, the worst reads {worst:.4} away");
+        assert!(
+            worst <= GIF_MAP_SLACK,
+            "frame {i}: a map colour reads back {worst:.4} of the map away"
+        );
+        checked += on_map;
+    }
+    assert!(checked > 500, "only {checked} pixels on the colour map");
+    // The check can fail: frame 4's GIF against frame 1's PNG.
+    let (_, worst) = map_readback(&png_frames[1], &gif_frames[4]);
+    eprintln!("frame 4's GIF against frame 1: {worst:.4}");
+    assert!(worst > GIF_MAP_SLACK, "{worst}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// How far a GIF colour may read back along the map from its PNG colour, as a fraction of the
+/// map: 1/32, a colour bar read to 3%.
+const GIF_MAP_SLACK: f64 = 1.0 / 32.0;
+
+/// The colour map as a disc's interior draws it (viridis at [`POINT_ALPHA`] over the
+/// background, 8-bit), sampled at 1,024 points.
+fn map_samples() -> Vec<[f64; 3]> {
+    let bg = background();
+    (0..1024)
+        .map(|k| {
+            let c = motes::render::colormap(k as f32 / 1023.0);
+            let a = POINT_ALPHA as f64;
+            [0, 1, 2].map(|j| a * c[j] as f64 * 255.0 + (1.0 - a) * bg[j] as f64)
+        })
+        .collect()
+}
+
+/// The nearest map sample to `rgb` and its distance (largest channel difference, levels).
+fn nearest_on_map(map: &[[f64; 3]], rgb: [f64; 3]) -> (usize, f64) {
+    map.iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let d = (0..3).map(|j| (m[j] - rgb[j]).abs()).fold(0.0, f64::max);
+            (k, d)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap()
+}
+
+/// The PNG pixels within 2 levels of the map (`png`), and the largest distance along the
+/// map, as a fraction of it, between where each reads and where the GIF's pixel (`gif`, RGB
+/// bytes) reads.
+fn map_readback(png: &RgbaImage, gif: &[u8]) -> (usize, f64) {
+    let map = map_samples();
+    let mut on_map = 0;
+    let mut worst: f64 = 0.0;
+    for (k, p) in png.pixels().enumerate() {
+        let rgb = [0, 1, 2].map(|j| p.0[j] as f64);
+        let (t, d) = nearest_on_map(&map, rgb);
+        if d > 2.0 {
+            continue;
+        }
+        on_map += 1;
+        let g = [0, 1, 2].map(|j| gif[3 * k + j] as f64);
+        let (tg, _) = nearest_on_map(&map, g);
+        worst = worst.max((t as f64 - tg as f64).abs() / 1023.0);
+    }
+    (on_map, worst)
 }

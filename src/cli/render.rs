@@ -55,8 +55,16 @@ pub fn render_frames(
         start.elapsed().as_secs_f64(),
         name
     );
-    if let Some(sheet) = rendered.sheet {
+    if let Some(sheet) = &rendered.sheet {
         eprintln!("motes: contact sheet {}", sheet.display());
+    }
+    for animation in rendered.gif.iter().chain(&rendered.apng) {
+        eprintln!(
+            "motes: animation {} ({} frames at {:.3} frames a second)",
+            animation.display(),
+            rendered.frames.len(),
+            1000.0 / motes::render::frame_delay_ms(rendered.fps) as f64
+        );
     }
     eprintln!("motes: camera \"{}\"", rendered.view.camera);
     Ok(())

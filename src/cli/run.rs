@@ -1,13 +1,12 @@
-//! `motes run`: step a scene and write its final state (CSV or `.npy`) or its trajectory
-//! (CSV), by the extension of `--out`, through a temporary file renamed when complete.
+//! `motes run`: step a scene and write its final state or its trajectory, in the format of
+//! the extension of `--out` (`motes::output`), through temporary files renamed when complete.
 
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
 
-use motes::output::{self, AtomicFile, Format};
+use motes::output::{self, Format};
 
 use super::{load, make_engine, stability_gate, BackendChoice, KernelsChoice};
 
@@ -43,14 +42,7 @@ pub fn run(
         }
         if let (Some(p), Some(f)) = (out, format) {
             if !f.trajectory() {
-                return Err(motes::Error::Option {
-                    option: "--out".into(),
-                    value: p.display().to_string(),
-                    allowed:
-                        "a trajectory (--every) goes to a .csv file; .npy holds the final state"
-                            .into(),
-                }
-                .into());
+                return Err(output::not_a_trajectory(p).into());
             }
         }
     }
@@ -58,57 +50,51 @@ pub fn run(
         eprintln!("motes: {note}");
     }
     let mut engine = make_engine(&scene, backend, kernels)?;
-    let mut file = out.map(AtomicFile::create).transpose()?;
+    let frames = output::frame_count(steps, every);
+    let mut sink = match (out, format) {
+        (Some(p), Some(f)) => Some(output::create(p, f, scene.particle_count(), frames)?),
+        _ => None,
+    };
+    // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.
+    let dt_decimal: f64 = scene
+        .dt
+        .to_string()
+        .parse()
+        .expect("an f32 prints as a valid f64");
     let start = Instant::now();
-    match (every, file.as_mut()) {
-        (Some(k), Some(f)) => {
-            let p = f.target().to_path_buf();
-            let w = f.writer();
-            let io = |e| motes::Error::Write {
-                path: p.clone(),
-                reason: e,
-            };
-            // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.
-            let dt_decimal: f64 = scene
-                .dt
-                .to_string()
-                .parse()
-                .expect("an f32 prints as a valid f64");
-            writeln!(w, "{}", output::TRAJECTORY_HEADER).map_err(io)?;
-            output::write_trajectory_rows(w, 0, 0.0, &engine.particles()?).map_err(io)?;
+    match (every, sink.as_mut()) {
+        (Some(k), Some(s)) => {
+            s.frame(0, 0.0, &engine.particles()?)?;
             engine.record(steps, k, &mut |done, state| {
-                let t = done as f64 * dt_decimal;
-                output::write_trajectory_rows(w, done, t, state).map_err(io)
+                s.frame(done, done as f64 * dt_decimal, state)
             })?;
         }
         _ => engine.step(steps)?,
     }
     let wall = start.elapsed();
-    if let Some(mut f) = file {
+    if let (Some(mut s), Some(p)) = (sink, out) {
         let written = Instant::now();
         if every.is_none() {
-            let state = engine.particles()?;
-            let w = f.writer();
-            match format {
-                Some(Format::Npy) => output::write_npy_state(w, &state),
-                _ => output::write_state(w, &state),
+            s.frame(steps, steps as f64 * dt_decimal, &engine.particles()?)?;
+        }
+        s.finish()?;
+        let bytes = std::fs::metadata(p).map_or(0, |m| m.len())
+            + match format {
+                Some(Format::Pvd) => dir_bytes(&p.with_extension("")),
+                _ => 0,
+            };
+        eprintln!(
+            "motes: wrote {} ({} frame{}, {:.1} MB){}",
+            p.display(),
+            frames,
+            if frames == 1 { "" } else { "s" },
+            bytes as f64 / 1e6,
+            if every.is_none() {
+                format!(" in {:.3} s", written.elapsed().as_secs_f64())
+            } else {
+                String::new()
             }
-            .and_then(|_| w.flush())
-            .map_err(|e| motes::Error::Write {
-                path: f.target().to_path_buf(),
-                reason: e,
-            })?;
-        }
-        let p = f.target().to_path_buf();
-        f.commit()?;
-        if every.is_none() {
-            eprintln!(
-                "motes: wrote {} ({:.1} MB) in {:.3} s",
-                p.display(),
-                std::fs::metadata(&p).map_or(0.0, |m| m.len() as f64 / 1e6),
-                written.elapsed().as_secs_f64()
-            );
-        }
+        );
     }
     eprintln!(
         "motes: {} particles, {} steps, {:.6} s simulated, {:.3} s wall, backend {}",
@@ -154,4 +140,17 @@ pub fn run(
         );
     }
     Ok(())
+}
+
+/// The bytes of the files directly in `dir` (a `.pvd`'s frames).
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok()?.metadata().ok())
+                .filter(|m| m.is_file())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
 }

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
 
-use super::{contact_sheet, cpu, gpu, sheet_frames, Geometry, RenderOptions, View};
+use super::{animation, contact_sheet, cpu, gpu, sheet_frames, Geometry, RenderOptions, View};
 use super::{SHEET_COLUMNS, SHEET_FRAMES};
 use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::GpuEngine;
@@ -19,6 +19,12 @@ pub struct Rendered {
     pub frames: Vec<PathBuf>,
     /// `sheet.png` when asked for.
     pub sheet: Option<PathBuf>,
+    /// `animation.gif` when asked for.
+    pub gif: Option<PathBuf>,
+    /// `animation.apng` when asked for.
+    pub apng: Option<PathBuf>,
+    /// The animations' frames a second (whole hundredths of a second a frame).
+    pub fps: f64,
     /// Steps between two frames.
     pub steps_per_frame: u64,
     /// Steps simulated.
@@ -41,7 +47,7 @@ pub fn render_gpu(
     let view = View::resolve(scene, opts)?;
     let renderer = gpu::GpuRenderer::new(engine, scene, &view)?;
     let spf = opts.steps_per_frame_for(scene);
-    run_frames(opts, out_dir, view, spf, |first| {
+    run_frames(opts, out_dir, view, spf, scene.dt as f64, |first| {
         if !first {
             engine.submit_steps(spf)?;
         }
@@ -62,7 +68,7 @@ pub fn render_cpu(
     let spf = opts.steps_per_frame_for(scene);
     let geometry = Geometry::new(scene, &view);
     let v = view.clone();
-    run_frames(opts, out_dir, view, spf, |first| {
+    run_frames(opts, out_dir, view, spf, scene.dt as f64, |first| {
         if !first {
             engine.step(spf)?;
         }
@@ -129,12 +135,13 @@ fn progress_bar(opts: &RenderOptions) -> indicatif::ProgressBar {
 }
 
 /// The frame loop shared by both engines: `frame(first)` advances (unless first) and draws;
-/// a writer thread encodes the PNGs meanwhile.
+/// a writer thread encodes the PNGs, and the animations asked for, meanwhile.
 fn run_frames(
     opts: &RenderOptions,
     out_dir: &Path,
     view: View,
     steps_per_frame: u64,
+    dt: f64,
     mut frame: impl FnMut(bool) -> Result<RgbaImage>,
 ) -> Result<Rendered> {
     std::fs::create_dir_all(out_dir).map_err(|e| Error::Write {
@@ -153,11 +160,17 @@ fn run_frames(
     }
     let bar = progress_bar(opts);
     let (tx, rx) = std::sync::mpsc::sync_channel::<(PathBuf, RgbaImage)>(2);
+    let fps = animation::playback_fps(opts.fps, steps_per_frame as f64 * dt);
+    let delay = animation::frame_delay_ms(fps);
+    let (aopts, adir, count) = (opts.clone(), out_dir.to_path_buf(), opts.frames);
     let writer = std::thread::spawn(move || -> Result<()> {
-        for (path, image) in rx {
-            save_png(&path, &image)?;
-        }
-        Ok(())
+        animation::with_animations(&aopts, &adir, count, delay, |add| {
+            for (path, image) in rx {
+                save_png(&path, &image)?;
+                add(&image)?;
+            }
+            Ok(())
+        })
     });
     let mut frames = Vec::with_capacity(opts.frames as usize);
     let mut result = Ok(());
@@ -199,6 +212,9 @@ fn run_frames(
         steps: steps_per_frame * (frames.len().max(1) as u64 - 1),
         frames,
         sheet,
+        gif: opts.gif.then(|| animation::gif_path(out_dir)),
+        apng: opts.apng.then(|| animation::apng_path(out_dir)),
+        fps,
         steps_per_frame,
         view,
     })

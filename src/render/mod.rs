@@ -1,5 +1,5 @@
-//! Offscreen PNG frames of a running simulation (`motes render`) and contact sheets
-//! (`motes sheet`).
+//! Offscreen PNG frames of a running simulation (`motes render`), animated previews of them
+//! (GIF and APNG, [`animation`]) and contact sheets (`motes sheet`).
 //!
 //! A render resolves its [`RenderOptions`] against the scene once, into a [`View`]: the
 //! camera, the image size, the point size and the colour map's fixed range. Then, frame by
@@ -39,6 +39,7 @@
 //! (or `--color-max` m/s); for [`ColorMode::Height`] the envelope's extent along "up" (minus
 //! gravity, else +y), or from its bottom to `--color-max` metres above it.
 
+mod animation;
 mod camera;
 mod color;
 mod cpu;
@@ -49,6 +50,7 @@ mod options;
 mod sheet;
 mod view;
 
+pub use animation::{apng_path, frame_delay_ms, gif_path, playback_fps, GIF_SPEED};
 pub use camera::{Camera, DEFAULT_FOV_Y, FRAMING_AZIMUTH, FRAMING_ELEVATION, FRAMING_FILL};
 pub use color::{
     colormap, BACKGROUND, GRID_COLOR, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR,

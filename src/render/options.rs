@@ -89,6 +89,12 @@ pub struct RenderOptions {
     pub point_size: Option<f32>,
     /// Also write `sheet.png`, a contact sheet of a few frames.
     pub sheet: bool,
+    /// Also write `animation.gif` (256 colours a frame).
+    pub gif: bool,
+    /// Also write `animation.apng` (lossless).
+    pub apng: bool,
+    /// The animations' frames a second; `None`: the simulation's own speed, within 1 to 50.
+    pub fps: Option<f64>,
     /// A progress bar on stderr (drawn only when stderr is a terminal).
     pub progress: bool,
 }
@@ -105,6 +111,9 @@ impl Default for RenderOptions {
             color_max: None,
             point_size: None,
             sheet: false,
+            gif: false,
+            apng: false,
+            fps: None,
             progress: true,
         }
     }
@@ -136,6 +145,15 @@ impl RenderOptions {
         if let Some(p) = self.point_size {
             if !(p.is_finite() && p > 0.0 && p <= 256.0) {
                 return bad("--point-size", p.to_string(), "must be in (0, 256] pixels");
+            }
+        }
+        if let Some(f) = self.fps {
+            if !(1.0..=super::animation::MAX_FPS).contains(&f) {
+                return bad(
+                    "--fps",
+                    f.to_string(),
+                    "must be in 1..=50 frames a second (GIF counts delays in hundredths of a second)",
+                );
             }
         }
         if let Some(m) = self.color_max {

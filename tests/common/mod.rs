@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod linear;
+pub mod readers;
 pub mod reference;
 pub mod scenes;
 

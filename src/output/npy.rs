@@ -1,0 +1,73 @@
+//! NumPy `.npy` (format 1.0): the header, and the final state as one structured array.
+
+use std::io::Write;
+use std::path::Path;
+
+use super::{write_error, AtomicFile, Sink};
+use crate::error::Result;
+use crate::layout::Particle;
+
+/// The `.npy` state's record: the particle's id, position, velocity and mass, little-endian,
+/// 32 bytes a record (numpy's dtype string).
+pub const NPY_DESCR: &str = "[('id', '<u4'), ('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('vx', '<f4'), ('vy', '<f4'), ('vz', '<f4'), ('mass', '<f4')]";
+
+/// The `.npy` header (format 1.0) of an array of `shape` with elements of `descr` (a dtype
+/// string such as `'<f4'`, quoted, or a structured dtype's list): the magic, the version,
+/// the header's length, and the dict padded with spaces so that the data starts at a
+/// multiple of 64 bytes, as numpy writes it.
+pub fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut dict = format!("{{'descr': {descr}, 'fortran_order': False, 'shape': {shape}, }}");
+    let unpadded = 10 + dict.len() + 1;
+    dict.push_str(&" ".repeat(unpadded.next_multiple_of(64) - unpadded));
+    dict.push('\n');
+    let mut out = Vec::with_capacity(10 + dict.len());
+    out.extend_from_slice(b"\x93NUMPY\x01\x00");
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out
+}
+
+/// The final state as `.npy`: a structured array of [`NPY_DESCR`] records, one per particle
+/// (`numpy.load(path)["x"]` and so on).
+pub fn write_npy_state(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<()> {
+    w.write_all(&npy_header(NPY_DESCR, &[particles.len()]))?;
+    // Records in chunks: one write per 4,096 particles, not eight per particle.
+    let mut buf = Vec::with_capacity(4096 * 32);
+    for (chunk_start, chunk) in particles.chunks(4096).enumerate() {
+        buf.clear();
+        for (k, p) in chunk.iter().enumerate() {
+            let id = (chunk_start * 4096 + k) as u32;
+            buf.extend_from_slice(&id.to_le_bytes());
+            for v in p.position.iter().chain(&p.velocity).chain([&p.mass]) {
+                buf.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        w.write_all(&buf)?;
+    }
+    Ok(())
+}
+
+/// The `.npy` [`Sink`]: its one frame, the final state.
+pub struct NpySink(AtomicFile);
+
+impl NpySink {
+    pub fn create(path: &Path) -> Result<NpySink> {
+        Ok(NpySink(AtomicFile::create(path)?))
+    }
+}
+
+impl Sink for NpySink {
+    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
+        let path = self.0.target().to_path_buf();
+        write_npy_state(self.0.writer(), particles).map_err(write_error(&path))
+    }
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.0.commit()
+    }
+}
