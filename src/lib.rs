@@ -11,6 +11,7 @@
 
 pub mod engine;
 pub mod error;
+pub mod figure;
 pub mod layout;
 pub mod output;
 pub mod plan;

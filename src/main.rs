@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use cli::{BackendChoice, BenchBackend, KernelsChoice};
+use cli::{BackendChoice, BenchBackend, KernelsChoice, ScaleAt};
 use motes::render::{self, Camera, ColorMode, RenderOptions};
 
 #[derive(Parser)]
@@ -105,6 +105,18 @@ enum Command {
         /// the adapter has them) and print where a step's time goes.
         #[arg(long)]
         profile: bool,
+        /// Time the scene resampled to each of these particle counts (its box and grid
+        /// groups), comma-separated, e.g. 1e3,1e4,1e5,1e6; writes DIR/scaling.csv and
+        /// DIR/scaling.png (needs --out). Without --steps, each point runs about 1 s.
+        #[arg(long, value_delimiter = ',', value_name = "N,N,...", requires = "out")]
+        particles: Option<Vec<String>>,
+        /// Directory for scaling.csv and scaling.png (with --particles; created if missing).
+        #[arg(long, value_name = "DIR", requires = "particles")]
+        out: Option<PathBuf>,
+        /// How --particles resamples: each box and grid at its extent (closer particles), or
+        /// at its spacing (a larger region at the same density).
+        #[arg(long, value_enum, default_value_t = ScaleAt::Extent)]
+        scale_at: ScaleAt,
     },
     /// What accuracy costs in time: the scene to its end time under each integrator at time
     /// steps spread logarithmically over a range, each run's error against an f64 reference,
@@ -263,7 +275,22 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             strict,
             kernels,
             profile,
-        } => cli::bench::bench(&scene, steps, warmup, backend, strict, kernels, profile),
+            particles,
+            out,
+            scale_at,
+        } => match (particles, out) {
+            (Some(list), Some(out)) => {
+                let counts = cli::scaling::parse_counts(&list)?;
+                let how = match scale_at {
+                    ScaleAt::Extent => motes::scene::file::Resample::Extent,
+                    ScaleAt::Density => motes::scene::file::Resample::Density,
+                };
+                cli::scaling::scaling(
+                    &scene, &counts, &out, how, steps, warmup, backend, strict, kernels,
+                )
+            }
+            _ => cli::bench::bench(&scene, steps, warmup, backend, strict, kernels, profile),
+        },
         Command::Render {
             scene,
             out,
@@ -297,6 +324,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 gif,
                 apng,
                 fps,
+                scene_name: scene.file_name().map_or(scene.display().to_string(), |n| {
+                    n.to_string_lossy().into_owned()
+                }),
                 ..defaults
             };
             cli::render::render_frames(&scene, &out, &opts, backend, strict, kernels)

@@ -1,7 +1,7 @@
 //! The house has one direction. Each module of the library imports only modules below it:
 //!
 //! ```text
-//! study, render  ->  engine::cpu, engine::gpu  ->  engine  ->  plan  ->  scene, output  ->  layout
+//! study, render  ->  engine::cpu, engine::gpu  ->  engine  ->  plan  ->  scene, output, figure  ->  layout
 //! ```
 //!
 //! `error` and `real` are utilities that every layer uses. The binary (`src/main.rs`,
@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 /// utilities).
 const LAYERS: &[&[&str]] = &[
     &["layout"],
-    &["scene", "output"],
+    &["scene", "output", "figure"],
     &["plan"],
     &["engine"],
     &["engine::cpu", "engine::gpu"],

@@ -599,3 +599,168 @@ fn plan_wgsl_prints_every_kernel_module() {
         }
     }
 }
+
+/// One CSV line's fields: commas inside double quotes belong to the field, `""` is a quote.
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut fields, mut field, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => fields.push(std::mem::take(&mut field)),
+            _ => field.push(c),
+        }
+    }
+    fields.push(field);
+    fields
+}
+
+/// The rows of scaling.csv as header-keyed maps.
+fn scaling_rows(dir: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("scaling.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = csv_fields(lines.next().unwrap());
+    lines
+        .map(|l| {
+            let fields = csv_fields(l);
+            assert_eq!(fields.len(), header.len(), "{l}");
+            header.iter().cloned().zip(fields).collect()
+        })
+        .collect()
+}
+
+/// `motes bench SCENE --particles ... --out DIR` on the CPU: the rain resampled to 300 and
+/// 3,000 particles, a row each in scaling.csv with the counts, the steps, time per step and
+/// particle-steps/s consistent with each other, the copy ceiling and the step's fraction of
+/// it; scaling.png is the labelled figure (a title strip and a footer strip with ink).
+#[test]
+fn bench_particles_writes_scaling_csv_and_figure() {
+    let dir = TempDir::new("cli-scaling");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/rain.toml");
+    let out = dir.path("scaling");
+    let o = motes(&[
+        "bench",
+        s(&scene),
+        "--particles",
+        "3e2,3000",
+        "--steps",
+        "5",
+        "--warmup",
+        "1",
+        "--backend",
+        "cpu",
+        "--out",
+        s(&out),
+    ]);
+    assert_ok(&o);
+    let rows = scaling_rows(&out);
+    assert_eq!(rows.len(), 2);
+    for (row, n) in rows.iter().zip([300u64, 3000]) {
+        assert_eq!(row["scene"], "rain.toml");
+        assert_eq!(row["target_particles"], n.to_string());
+        assert_eq!(row["particles"], n.to_string());
+        assert_eq!(row["engine"], "cpu");
+        assert!(row["adapter"].starts_with("CPU: "), "{row:?}");
+        assert_eq!(row["steps"], "5");
+        let f = |k: &str| {
+            row[k]
+                .parse::<f64>()
+                .unwrap_or_else(|_| panic!("{k}: {row:?}"))
+        };
+        let per = f("seconds") / 5.0;
+        assert!(
+            (f("ms_per_step") / (1e3 * per) - 1.0).abs() < 1e-4,
+            "{row:?}"
+        );
+        assert!(
+            (f("particle_steps_per_s") * per / n as f64 - 1.0).abs() < 1e-4,
+            "{row:?}"
+        );
+        assert!(
+            f("copy_gb_per_s") > 0.0 && f("fraction_of_copy") > 0.0,
+            "{row:?}"
+        );
+        assert!(
+            (f("copy_particle_steps_per_s") * f("copy_ms_per_step") / 1e3 / n as f64 - 1.0).abs()
+                < 1e-3,
+            "{row:?}"
+        );
+        assert_eq!(row["error"], "");
+    }
+    let png = image::open(out.join("scaling.png")).unwrap().to_rgb8();
+    assert_eq!(png.dimensions(), (1200, 520));
+    let dark = |y0: u32, y1: u32| {
+        (y0..y1)
+            .flat_map(|y| (0..png.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| png.get_pixel(x, y).0.iter().map(|&c| c as u32).sum::<u32>() < 400)
+            .count()
+    };
+    assert!(dark(0, 28) > 100, "the title strip is blank");
+    assert!(dark(500, 520) > 50, "the footer strip is blank");
+}
+
+/// `--particles` takes whole counts in 1..=2^30, and needs `--out`; `--out` needs
+/// `--particles`; `--fps` is held to 1..=50: each an error naming the option, never a panic.
+#[test]
+fn bench_particles_and_render_fps_errors() {
+    let dir = TempDir::new("cli-scaling-bad");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/rain.toml");
+    let out = dir.path("x");
+    for (value, shown) in [
+        ("1e3,abc", "abc"),
+        ("0", "0"),
+        ("2.5", "2.5"),
+        ("1e12", "1e12"),
+    ] {
+        let o = motes(&[
+            "bench",
+            s(&scene),
+            "--particles",
+            value,
+            "--out",
+            s(&out),
+            "--backend",
+            "cpu",
+        ]);
+        let err = assert_error_exit(&o);
+        assert!(
+            err.contains(&format!("`--particles` = {shown}")) && err.contains("1..=1073741824"),
+            "{value}: {err}"
+        );
+    }
+    for args in [
+        vec!["bench", s(&scene), "--particles", "100"],
+        vec!["bench", s(&scene), "--out", s(&out)],
+    ] {
+        let o = motes(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("--out") && err.contains("--particles"),
+            "{err}"
+        );
+    }
+    for fps in ["0", "51", "nan"] {
+        let o = motes(&[
+            "render",
+            s(&scene),
+            "--out",
+            s(&out),
+            "--gif",
+            "--fps",
+            fps,
+            "--backend",
+            "cpu",
+        ]);
+        let err = assert_error_exit(&o);
+        assert!(
+            err.contains("`--fps`") && err.contains("1..=50"),
+            "{fps}: {err}"
+        );
+    }
+    assert!(dir.entries().is_empty(), "{:?}", dir.entries());
+}

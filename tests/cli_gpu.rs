@@ -365,3 +365,55 @@ fn accuracy_measures_both_engines() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `motes bench --particles --backend both`: a row per engine and count, the GPU's naming its
+/// adapter, each with its copy ceiling measured on its own machine.
+#[test]
+fn bench_particles_times_both_engines() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    let dir = common::TempDir::new("cli-gpu-scaling");
+    let out = dir.path("scaling");
+    let (ok, _, err) = motes(&[
+        "bench",
+        &scene("rain.toml"),
+        "--particles",
+        "256,1024",
+        "--steps",
+        "3",
+        "--warmup",
+        "1",
+        "--backend",
+        "both",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("scaling.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for (row, (n, engine)) in
+        rows.iter()
+            .zip([(256, "cpu"), (256, "gpu"), (1024, "cpu"), (1024, "gpu")])
+    {
+        assert!(
+            row.starts_with(&format!("\"rain.toml\",{n},{n},0,{engine},")),
+            "{row}"
+        );
+        let adapter = if engine == "gpu" {
+            ",\"GPU: "
+        } else {
+            ",\"CPU: "
+        };
+        assert!(row.contains(adapter), "{row}");
+        // Steps 3, then eight numbers and an empty error column.
+        let tail: Vec<&str> = row.rsplitn(10, ',').collect();
+        assert_eq!(tail[0], "", "{row}");
+        assert_eq!(tail[9].rsplit(',').next(), Some("3"), "{row}");
+        for f in &tail[1..9] {
+            assert!(f.parse::<f64>().is_ok_and(|v| v > 0.0), "{f} in {row}");
+        }
+    }
+    assert!(out.join("scaling.png").exists());
+}

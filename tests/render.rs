@@ -14,9 +14,9 @@ use image::RgbaImage;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::render::{
-    contact_sheet, list_frames, parse_size, render_cpu, render_gpu, render_image_cpu,
-    render_image_gpu, sheet_from_dir, Camera, ColorMode, Layers, RenderOptions, View, BACKGROUND,
-    POINT_ALPHA,
+    captions_for, contact_sheet, draw_sheet, list_frames, parse_size, render_cpu, render_gpu,
+    render_image_cpu, render_image_gpu, sheet_frames, sheet_from_dir, Camera, Captions, ColorMode,
+    Layers, RenderOptions, View, BACKGROUND, GUTTER, POINT_ALPHA,
 };
 use motes::scene::{ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
@@ -694,12 +694,27 @@ fn cpu_render_writes_frames_and_sheet() {
     check_frames(&rendered.frames, 3, (160, 120));
     assert_eq!(engine.steps_done(), 4);
     assert_eq!(rendered.steps, 4);
-    let sheet = image::open(rendered.sheet.as_ref().unwrap()).unwrap();
-    // Three 160 x 120 tiles in one row with 4 px gutters.
+    let sheet = image::open(rendered.sheet.as_ref().unwrap())
+        .unwrap()
+        .to_rgba8();
+    // Three 160 x 120 tiles in one row, captioned from the render.toml the render wrote:
+    // each frame's step and time, the colour map's range in m/s.
+    let record = motes::render::RenderRecord::read(&dir).unwrap().unwrap();
     assert_eq!(
-        (sheet.width(), sheet.height()),
-        (3 * 160 + 4 * 4, 120 + 2 * 4)
+        (record.steps_per_frame, record.dt, record.color.as_str()),
+        (2, 0.002, "speed")
     );
+    assert_eq!(
+        record.color_range,
+        [rendered.view.color_range.0, rendered.view.color_range.1]
+    );
+    let captions = record.captions(&rendered.frames);
+    assert_eq!(captions.tiles[2], "frame 2 · step 4 · t = 0.008 s");
+    assert_eq!(captions.color_bar.as_ref().unwrap().label, "speed (m/s)");
+    let (drawn, layout) = draw_sheet(&rendered.frames, 4, &captions).unwrap();
+    assert!(drawn == sheet, "sheet.png is not the captioned sheet");
+    assert_eq!(layout.tiles.len(), 3);
+    assert!(layout.tiles.iter().all(|t| (t.w, t.h) == (160, 120)));
     // A shorter render into the same directory leaves only its own frames.
     let opts = RenderOptions {
         frames: 2,
@@ -805,14 +820,34 @@ fn sheet_of_a_directory() {
     std::fs::write(dir.join("notes.png.txt"), "not a frame").unwrap();
     let sheet = sheet_from_dir(&dir).unwrap();
     let image = image::open(&sheet).unwrap().to_rgba8();
-    // Eight frames, four columns, two rows.
-    assert_eq!(image.dimensions(), (4 * 64 + 5 * 4, 2 * 48 + 3 * 4));
+    // Eight frames, four columns, two rows, captioned by frame number (no render.toml here):
+    // the PNG is the sheet `draw_sheet` lays out.
+    let picked = sheet_frames(&list_frames(&dir).unwrap(), 8);
+    let captions = captions_for(&dir, &picked).unwrap();
+    assert_eq!(captions.tiles[0], "frame 0");
+    assert_eq!(captions.tiles[7], "frame 10");
+    let (drawn, layout) = draw_sheet(&picked, 4, &captions).unwrap();
+    assert!(drawn == image, "sheet.png is not the drawn sheet");
+    assert_eq!(layout.tiles.len(), 8);
+    let g = GUTTER as i64;
+    assert_eq!(
+        (layout.tiles[0].x, layout.tiles[0].w, layout.tiles[0].h),
+        (g, 64, 48)
+    );
+    assert_eq!(layout.tiles[3].x, g + 3 * (64 + g));
+    assert_eq!(layout.tiles[4].x, g);
+    assert!(layout.tiles[4].y >= layout.tiles[0].y + 48 + g);
     // First tile is frame 0 and the last tile frame 10.
-    assert_eq!(image.get_pixel(4 + 32, 4 + 24).0[0], 0);
-    assert_eq!(image.get_pixel(4 + 3 * 68 + 32, 4 + 52 + 24).0[0], 200);
-    let two = contact_sheet(&frames[..2], &dir.join("two.png"), 4).unwrap();
-    let two = image::open(two).unwrap();
-    assert_eq!((two.width(), two.height()), (2 * 64 + 3 * 4, 48 + 2 * 4));
+    let centre =
+        |t: motes::figure::Rect| image.get_pixel((t.x + 32) as u32, (t.y + 24) as u32).0[0];
+    assert_eq!(centre(layout.tiles[0]), 0);
+    assert_eq!(centre(layout.tiles[7]), 200);
+    let two = contact_sheet(&frames[..2], &dir.join("two.png"), 4, &Captions::default()).unwrap();
+    let two = image::open(two).unwrap().to_rgba8();
+    let (_, two_layout) = draw_sheet(&frames[..2], 4, &Captions::default()).unwrap();
+    assert_eq!(two_layout.tiles.len(), 2);
+    assert_eq!(two_layout.tiles[1].y, two_layout.tiles[0].y);
+    assert!(two.width() >= 2 * 64 + 3 * 4);
     let _ = std::fs::remove_dir_all(&dir);
     assert!(sheet_from_dir(&dir).is_err());
 }

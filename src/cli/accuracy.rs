@@ -10,9 +10,9 @@ use anyhow::{Context, Result};
 
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
+use motes::figure::{footer, Chart, Figure, Series, PALETTE};
 use motes::plan::Kernels;
 use motes::study::accuracy::{self, Report, Run, Summary, Sweep, TARGETS};
-use motes::study::figure::{log_log_panels, Panel, Series, PALETTE};
 use motes::{Engine, Integrator};
 
 use super::{emit, load, BenchBackend};
@@ -459,39 +459,54 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
         .collect();
     let series = |x: fn(&Run) -> f64| -> Vec<Series> {
         keys.iter()
+            .zip(&names)
             .enumerate()
-            .map(|(k, (b, i))| Series {
-                color: PALETTE[k % PALETTE.len()],
-                points: r
-                    .runs
-                    .iter()
-                    .filter(|run| &run.backend == b && run.method() == *i)
-                    .filter_map(|run| run.error.map(|e| (x(run), e.x_rms)))
-                    .collect(),
+            .map(|(k, ((b, i), name))| {
+                Series::new(
+                    name.clone(),
+                    PALETTE[k % PALETTE.len()],
+                    r.runs
+                        .iter()
+                        .filter(|run| &run.backend == b && run.method() == *i)
+                        .filter_map(|run| run.error.map(|e| (x(run), e.x_rms)))
+                        .collect(),
+                )
             })
             .collect()
     };
-    let panels = [
-        Panel {
-            title: "position error against time".into(),
-            x_label: "seconds".into(),
-            series: series(|run| run.seconds),
-            names: names.clone(),
-            marker: floor.is_finite().then_some(floor),
-        },
-        Panel {
-            title: "position error against work".into(),
-            x_label: "force evaluations".into(),
-            series: series(|run| run.evaluations as f64),
-            names,
-            marker: floor.is_finite().then_some(floor),
-        },
-    ];
-    log_log_panels(&panels, size.0, size.1, path).map_err(|e| {
-        motes::Error::Image {
-            path: path.to_path_buf(),
-            message: e.to_string(),
+    let y_label = "position error at T (RMS, relative to L)";
+    let hline = floor
+        .is_finite()
+        .then(|| (floor, "smallest error reached".to_string()));
+    let mut backends: Vec<&str> = Vec::new();
+    for (b, _) in &keys {
+        if !backends.contains(&b.as_str()) {
+            backends.push(b);
         }
-        .into()
-    })
+    }
+    let scene = Path::new(&r.scene)
+        .file_name()
+        .map_or(r.scene.clone(), |n| n.to_string_lossy().into_owned());
+    let fig = Figure {
+        title: format!("What accuracy costs: {scene}, to T = {:.4} s", r.end_time),
+        footer: footer(&backends.join(", ")),
+        charts: vec![
+            Chart {
+                title: "error against wall time".into(),
+                x_label: "wall time of the run (s)".into(),
+                y_label: y_label.into(),
+                series: series(|run| run.seconds),
+                hline: hline.clone(),
+            },
+            Chart {
+                title: "error against work".into(),
+                x_label: "force evaluations".into(),
+                y_label: y_label.into(),
+                series: series(|run| run.evaluations as f64),
+                hline,
+            },
+        ],
+    };
+    fig.save(size.0, size.1, path)?;
+    Ok(())
 }

@@ -18,13 +18,13 @@ use motes::{Engine, Plan, Scene};
 use super::{cpu_engine, emit, gpu_engine, load, stability_gate, BenchBackend, KernelsChoice};
 
 /// An engine to time, and how to profile it.
-enum Timed {
+pub(super) enum Timed {
     Cpu(Box<motes::engine::cpu::CpuEngine>),
     Gpu(Box<motes::engine::gpu::GpuEngine>),
 }
 
 impl Timed {
-    fn engine(&mut self) -> &mut dyn Engine {
+    pub(super) fn engine(&mut self) -> &mut dyn Engine {
         match self {
             Timed::Cpu(e) => e.as_mut(),
             Timed::Gpu(e) => e.as_mut(),
@@ -41,7 +41,7 @@ impl Timed {
     /// The ceilings of this engine's machine for `scene`: the copy, then the gather (if the
     /// scene has one), each with what it stands in for; an error in place of one that could
     /// not be measured.
-    fn ceilings(
+    pub(super) fn ceilings(
         &self,
         scene: &Scene,
         traffic: Traffic,

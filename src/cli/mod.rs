@@ -9,6 +9,7 @@ pub mod parity;
 pub mod plan;
 pub mod render;
 pub mod run;
+pub mod scaling;
 
 use std::io::Write;
 use std::path::Path;
@@ -29,6 +30,15 @@ pub enum BackendChoice {
     Cpu,
     /// The GPU engine; an error when no adapter is available.
     Gpu,
+}
+
+/// `motes bench --scale-at`: how `--particles` resamples the scene's generated groups.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ScaleAt {
+    /// Each box and grid keeps its extent: more particles, closer together.
+    Extent,
+    /// Each keeps its spacing: a larger box or grid at the same density.
+    Density,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]

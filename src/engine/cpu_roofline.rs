@@ -26,6 +26,21 @@ pub const MIN_SECS: f64 = 0.1;
 /// Timed runs of each ceiling; the fastest counts.
 pub const TRIALS: usize = 3;
 
+/// The CPU for reports and figures: its model name (from `/proc/cpuinfo` where there is
+/// one) and the threads the engine spreads over, e.g. `CPU: AMD EPYC 7B13, 2 threads`.
+pub fn cpu_description() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.split_whitespace().collect::<Vec<_>>().join(" "))
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    format!("CPU: {model}, {} threads", rayon::current_num_threads())
+}
+
 /// One ceiling's measurement: the bytes it moves per step by the traffic model's count, the
 /// best time per step, and their ratio.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use image::RgbaImage;
 
 use super::{animation, contact_sheet, cpu, gpu, sheet_frames, Geometry, RenderOptions, View};
-use super::{SHEET_COLUMNS, SHEET_FRAMES};
+use super::{RenderRecord, SHEET_COLUMNS, SHEET_FRAMES};
 use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::GpuEngine;
 use crate::engine::Engine;
@@ -47,14 +47,26 @@ pub fn render_gpu(
     let view = View::resolve(scene, opts)?;
     let renderer = gpu::GpuRenderer::new(engine, scene, &view)?;
     let spf = opts.steps_per_frame_for(scene);
-    run_frames(opts, out_dir, view, spf, scene.dt as f64, |first| {
-        if !first {
-            engine.submit_steps(spf)?;
-        }
-        let image = renderer.frame(engine)?;
-        engine.finish()?;
-        Ok(image)
-    })
+    let b = engine.backend();
+    let adapter = b
+        .strip_prefix("gpu: ")
+        .map_or(b.clone(), |a| format!("GPU: {a}"));
+    run_frames(
+        opts,
+        out_dir,
+        view,
+        spf,
+        decimal(scene.dt),
+        adapter,
+        |first| {
+            if !first {
+                engine.submit_steps(spf)?;
+            }
+            let image = renderer.frame(engine)?;
+            engine.finish()?;
+            Ok(image)
+        },
+    )
 }
 
 /// [`render_gpu`] on the CPU engine, drawing with the CPU splatter.
@@ -68,12 +80,21 @@ pub fn render_cpu(
     let spf = opts.steps_per_frame_for(scene);
     let geometry = Geometry::new(scene, &view);
     let v = view.clone();
-    run_frames(opts, out_dir, view, spf, scene.dt as f64, |first| {
-        if !first {
-            engine.step(spf)?;
-        }
-        Ok(cpu::splat(engine.state(), &geometry, &v))
-    })
+    let adapter = crate::engine::cpu_roofline::cpu_description();
+    run_frames(
+        opts,
+        out_dir,
+        view,
+        spf,
+        decimal(scene.dt),
+        adapter,
+        |first| {
+            if !first {
+                engine.step(spf)?;
+            }
+            Ok(cpu::splat(engine.state(), &geometry, &v))
+        },
+    )
 }
 
 /// `frame_NNNN.png` in `dir`.
@@ -82,7 +103,7 @@ pub fn frame_path(dir: &Path, index: u32) -> PathBuf {
 }
 
 /// The frame index of a `frame_NNNN.png` name.
-fn frame_index(path: &Path) -> Option<u64> {
+pub(super) fn frame_index(path: &Path) -> Option<u64> {
     let name = path.file_name()?.to_str()?;
     let digits = name.strip_prefix("frame_")?.strip_suffix(".png")?;
     (digits.len() >= 4 && digits.bytes().all(|b| b.is_ascii_digit()))
@@ -142,6 +163,7 @@ fn run_frames(
     view: View,
     steps_per_frame: u64,
     dt: f64,
+    adapter: String,
     mut frame: impl FnMut(bool) -> Result<RgbaImage>,
 ) -> Result<Rendered> {
     std::fs::create_dir_all(out_dir).map_err(|e| Error::Write {
@@ -198,12 +220,23 @@ fn run_frames(
     bar.finish_and_clear();
     result?;
     written?;
+    let record = RenderRecord {
+        scene: opts.scene_name.clone(),
+        adapter,
+        date: crate::figure::today(),
+        dt,
+        steps_per_frame,
+        color: view.color.name().to_string(),
+        color_range: [view.color_range.0, view.color_range.1],
+    };
+    record.write(out_dir)?;
     let sheet = if opts.sheet {
         let picked = sheet_frames(&frames, SHEET_FRAMES);
         Some(contact_sheet(
             &picked,
             &out_dir.join("sheet.png"),
             SHEET_COLUMNS,
+            &record.captions(&picked),
         )?)
     } else {
         None
@@ -218,4 +251,9 @@ fn run_frames(
         steps_per_frame,
         view,
     })
+}
+
+/// `dt` as written in the scene (0.001, not 0.0010000000474974513).
+fn decimal(dt: f32) -> f64 {
+    dt.to_string().parse().unwrap_or(dt as f64)
 }

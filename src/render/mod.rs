@@ -61,7 +61,8 @@ pub use geometry::{grid_lines, LINE_WIDTH};
 pub use gpu::render_image_gpu;
 pub use options::{parse_size, ColorMode, RenderOptions, DEFAULT_FRAMES, DEFAULT_SIZE, MAX_SIZE};
 pub use sheet::{
-    contact_sheet, sheet_frames, sheet_from_dir, SHEET_COLUMNS, SHEET_FRAMES, SHEET_TILE_WIDTH,
+    captions_for, contact_sheet, draw_sheet, sheet_frames, sheet_from_dir, Captions, ColorBar,
+    RenderRecord, SheetLayout, GUTTER, RECORD_FILE, SHEET_COLUMNS, SHEET_FRAMES, SHEET_TILE_WIDTH,
 };
 pub use view::{auto_point_size, preview, Envelope, Layers, View, PREVIEW_FRAMING_POINTS};
 

@@ -95,6 +95,8 @@ pub struct RenderOptions {
     pub apng: bool,
     /// The animations' frames a second; `None`: the simulation's own speed, within 1 to 50.
     pub fps: Option<f64>,
+    /// The scene's name, for the contact sheet's title and `render.toml`.
+    pub scene_name: String,
     /// A progress bar on stderr (drawn only when stderr is a terminal).
     pub progress: bool,
 }
@@ -114,6 +116,7 @@ impl Default for RenderOptions {
             gif: false,
             apng: false,
             fps: None,
+            scene_name: "scene".into(),
             progress: true,
         }
     }

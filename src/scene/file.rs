@@ -835,3 +835,161 @@ fn lattice_springs(
     }
     Ok(b)
 }
+
+/// How [`load_resampled`] grows or shrinks a scene's generated groups.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Resample {
+    /// Each `box` and `grid` keeps its extent: more particles, closer together (a finer
+    /// cloth, a denser rain).
+    Extent,
+    /// Each keeps its spacing: a box grows about its centre at the same number density, a
+    /// grid grows from its origin at the same spacing (soft spheres keep their neighbours).
+    Density,
+}
+
+/// Reads `path` with its `box` and `grid` groups resampled so that the scene holds about
+/// `target` particles: `positions` groups keep theirs, the generated groups share the rest in
+/// proportion to their counts (a grid's two sides each by the square root of its share).
+/// Every particle keeps its group's mass and the lattice springs their constants; lattice pins
+/// move to the same place on the resampled lattice, index pins must stay within their group.
+/// A scene with explicit `[[springs]]` pairs is an error (resampling renumbers the particles
+/// they name), as is a box or grid group with one mass per particle.
+pub fn load_resampled(path: &Path, target: u64, how: Resample) -> Result<Scene> {
+    let text = std::fs::read_to_string(path).map_err(|reason| Error::Read {
+        path: path.to_path_buf(),
+        reason,
+    })?;
+    parse_resampled(&text, &path.display().to_string(), target, how)
+}
+
+/// [`load_resampled`] of scene TOML; `origin` names the source in error messages.
+pub fn parse_resampled(text: &str, origin: &str, target: u64, how: Resample) -> Result<Scene> {
+    let mut file: SceneFile = toml::from_str(text).map_err(|e| {
+        let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
+        Error::Syntax {
+            path: origin.to_string(),
+            line,
+            column,
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    resample(&mut file, target, how)?;
+    build(file)
+}
+
+fn resample(file: &mut SceneFile, target: u64, how: Resample) -> Result<()> {
+    let option = |value: String, allowed: String| Error::Option {
+        option: "--particles".into(),
+        value,
+        allowed,
+    };
+    if !file.springs.is_empty() {
+        return Err(Error::invalid(
+            "springs",
+            format!("{} [[springs]] tables", file.springs.len()),
+            "--particles cannot resample a scene with explicit spring pairs (they name particle ids, which resampling moves); give the springs as a grid group's lattice springs",
+        ));
+    }
+    let mut fixed = 0u64;
+    let mut generated = 0u64;
+    for (g, group) in file.particles.iter().enumerate() {
+        let key = format!("particles[{g}]");
+        if let Some(ps) = &group.positions {
+            fixed += ps.len() as u64;
+            continue;
+        }
+        if matches!(group.mass, MassFile::Many(_)) {
+            return Err(Error::invalid(
+                format!("{key}.mass"),
+                "(list)",
+                "--particles resamples a box or grid group with one mass for all its particles",
+            ));
+        }
+        if let Some(bx) = &group.box_ {
+            generated += bx.count.max(0) as u64;
+        } else if let Some(gr) = &group.grid {
+            generated += (gr.nu.max(0) * gr.nv.max(0)) as u64;
+        }
+    }
+    if generated == 0 {
+        return Err(option(
+            target.to_string(),
+            "the scene has no `box` or `grid` group to resample".into(),
+        ));
+    }
+    if target <= fixed {
+        return Err(option(
+            target.to_string(),
+            format!("must exceed the {fixed} particles of the scene's `positions` groups, which keep their count"),
+        ));
+    }
+    let share = (target - fixed) as f64 / generated as f64;
+    for (g, group) in file.particles.iter_mut().enumerate() {
+        let key = format!("particles[{g}]");
+        if let Some(bx) = group.box_.as_mut() {
+            if bx.count < 1 {
+                continue; // build() names it
+            }
+            let n = ((bx.count as f64 * share).round() as i64).max(1);
+            if how == Resample::Density {
+                let grown: Vec<usize> = (0..3).filter(|&k| bx.max[k] > bx.min[k]).collect();
+                let f = (n as f64 / bx.count as f64).powf(1.0 / grown.len().max(1) as f64) as f32;
+                for k in grown {
+                    let (c, r) = ((bx.min[k] + bx.max[k]) / 2.0, (bx.max[k] - bx.min[k]) / 2.0);
+                    bx.min[k] = c - r * f;
+                    bx.max[k] = c + r * f;
+                }
+            }
+            bx.count = n;
+            for (k, pin) in group.pinned.iter().enumerate() {
+                if let PinFile::Index(i) = pin {
+                    if *i >= n {
+                        return Err(Error::invalid(
+                            format!("{key}.pinned[{k}]"),
+                            i,
+                            format!("outside the group resampled to {n} particles by --particles"),
+                        ));
+                    }
+                }
+            }
+        } else if let Some(gr) = group.grid.as_mut() {
+            if gr.nu < 1 || gr.nv < 1 {
+                continue;
+            }
+            let sides = [gr.nu, gr.nv];
+            let grows = sides.iter().filter(|&&s| s > 1).count().max(1);
+            let f = share.powf(1.0 / grows as f64);
+            let new = sides.map(|s| {
+                if s > 1 {
+                    ((s as f64 * f).round() as i64).max(2)
+                } else {
+                    1
+                }
+            });
+            if how == Resample::Extent {
+                for (side, (old, n)) in [&mut gr.u, &mut gr.v]
+                    .into_iter()
+                    .zip(sides.iter().zip(new))
+                {
+                    if *old > 1 {
+                        let r = (*old - 1) as f32 / (n - 1) as f32;
+                        side.iter_mut().for_each(|c| *c *= r);
+                    }
+                }
+            }
+            for pin in group.pinned.iter_mut() {
+                if let PinFile::Cell(cell) = pin {
+                    for k in 0..2 {
+                        if sides[k] > 1 && (0..sides[k]).contains(&cell[k]) {
+                            cell[k] = (cell[k] as f64 * (new[k] - 1) as f64 / (sides[k] - 1) as f64)
+                                .round() as i64;
+                        }
+                    }
+                }
+            }
+            gr.nu = new[0];
+            gr.nv = new[1];
+        }
+    }
+    Ok(())
+}
