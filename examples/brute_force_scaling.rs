@@ -1,5 +1,5 @@
 //! The O(n^2) neighbour search against the grid, timed on the CPU, at the density of
-//! `examples/bench/interaction_scaling.sh`: `cargo run --release --example brute_force_scaling
+//! `examples/bench/cloud.toml`: `cargo run --release --example brute_force_scaling
 //! -- 1000 3000 10000 30000`. Prints N, the pairs found, and both searches' time per particle.
 
 use std::time::Instant;

@@ -132,7 +132,7 @@ pub fn accuracy(o: &Options) -> Result<()> {
         for t in sweep
             .tolerances
             .iter()
-            .filter(|t| **t < motes::scene::RK45_MIN_RTOL as f64)
+            .filter(|t| (**t as f32) < motes::scene::RK45_MIN_RTOL)
         {
             eprintln!(
                 "motes: note: tolerance {t:e} raised to {:e}: below it an f32 error estimate is rounding noise and only burns steps",
@@ -489,7 +489,17 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
         .map_or(r.scene.clone(), |n| n.to_string_lossy().into_owned());
     let fig = Figure {
         title: format!("What accuracy costs: {scene}, to T = {:.4} s", r.end_time),
-        footer: footer(&backends.join(", ")),
+        footer: footer(
+            &backends
+                .iter()
+                .map(|b| match b.strip_prefix("gpu: ") {
+                    Some(a) => format!("GPU: {a}"),
+                    None if *b == "cpu" => motes::engine::cpu_roofline::cpu_description(),
+                    None => b.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+        ),
         charts: vec![
             Chart {
                 title: "error against wall time".into(),

@@ -52,7 +52,13 @@ pub fn run(
     let mut engine = make_engine(&scene, backend, kernels)?;
     let frames = output::frame_count(steps, every);
     let mut sink = match (out, format) {
-        (Some(p), Some(f)) => Some(output::create(p, f, scene.particle_count(), frames)?),
+        (Some(p), Some(f)) => Some(output::create(
+            p,
+            f,
+            scene.particle_count(),
+            frames,
+            every.is_some(),
+        )?),
         _ => None,
     };
     // dt as written (0.005, not 0.004999999888241291), so that t reads as the user wrote it.

@@ -208,7 +208,84 @@ fn decades(values: impl Iterator<Item = f64>) -> Option<(i32, i32)> {
     Some((a, if b > a { b } else { a + 1 }))
 }
 
+/// A chart's log-log axes: its plot rectangle and the decades it spans.
+#[derive(Clone, Copy)]
+struct Axes {
+    plot: Rect,
+    x: (i32, i32),
+    y: (i32, i32),
+}
+
+impl Axes {
+    fn px(&self, x: f64) -> f64 {
+        self.plot.x as f64
+            + (x.log10() - self.x.0 as f64) / (self.x.1 - self.x.0) as f64
+                * (self.plot.w - 1) as f64
+    }
+    fn py(&self, y: f64) -> f64 {
+        (self.plot.y + self.plot.h - 1) as f64
+            - (y.log10() - self.y.0 as f64) / (self.y.1 - self.y.0) as f64
+                * (self.plot.h - 1) as f64
+    }
+}
+
+/// A legend's rows: name, colour, dashed.
+type Rows<'a> = Vec<(&'a str, [u8; 3], bool)>;
+
 impl Chart {
+    /// Each series' drawable points in pixels.
+    fn projected(&self, axes: &Axes) -> Vec<Vec<(f64, f64)>> {
+        self.series
+            .iter()
+            .map(|s| {
+                s.points
+                    .iter()
+                    .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+                    .map(|&(x, y)| (axes.px(x), axes.py(y)))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The points and lines a legend should not cover: every point, and its lines every 4 px.
+    fn samples(&self, axes: &Axes) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        for pts in self.projected(axes) {
+            for seg in pts.windows(2) {
+                let (a, b) = (seg[0], seg[1]);
+                let n = ((b.0 - a.0).hypot(b.1 - a.1) / 4.0).ceil().max(1.0) as usize;
+                out.extend((0..n).map(|k| {
+                    let t = k as f64 / n as f64;
+                    (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
+                }));
+            }
+            out.extend(pts);
+        }
+        if let Some((v, _)) = &self.hline {
+            if *v > 0.0 && v.is_finite() {
+                let y = axes.py(*v);
+                let (x0, x1) = (axes.plot.x, axes.plot.x + axes.plot.w);
+                out.extend((x0..x1).step_by(4).map(|x| (x as f64, y)));
+            }
+        }
+        out
+    }
+
+    fn rows(&self) -> Rows<'_> {
+        let mut rows: Rows<'_> = self
+            .series
+            .iter()
+            .filter(|s| !s.name.is_empty())
+            .map(|s| (s.name.as_str(), s.color, s.dashed))
+            .collect();
+        if let Some((_, name)) = &self.hline {
+            if !name.is_empty() {
+                rows.push((name.as_str(), GREY, true));
+            }
+        }
+        rows
+    }
+
     fn draw(&self, img: &mut RgbImage, area: Rect) -> ChartLayout {
         let mut out = ChartLayout {
             title: draw_text(
@@ -231,36 +308,77 @@ impl Chart {
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.1))
             .chain(self.hline.as_ref().map(|h| h.0));
-        let (Some((x0, x1)), Some((y0, y1))) = (decades(xs), decades(ys)) else {
+        let (Some(dx), Some(dy)) = (decades(xs), decades(ys)) else {
             return out;
         };
-        let tick_w = (y0..=y1)
+        let tick_w = (dy.0..=dy.1)
             .map(|d| text_width(&decade_label(d), TICK_SIZE))
             .fold(0.0, f32::max)
             .ceil() as i64;
         let label_h = line_height(LABEL_SIZE).ceil() as i64;
         let tick_h = line_height(TICK_SIZE).ceil() as i64;
         let left = 8 + label_h + 6 + tick_w + 6;
-        let right = 16;
         let top = line_height(CHART_TITLE_SIZE).ceil() as i64 + 8;
         let bottom = tick_h + 6 + label_h + 8;
-        let plot = Rect::new(
-            area.x + left,
-            area.y + top,
-            (area.w - left - right).max(1),
-            (area.h - top - bottom).max(1),
-        );
+        let axes_for = |right: i64| Axes {
+            plot: Rect::new(
+                area.x + left,
+                area.y + top,
+                (area.w - left - right).max(1),
+                (area.h - top - bottom).max(1),
+            ),
+            x: dx,
+            y: dy,
+        };
+        // The legend inside the axes, in the corner that covers the least of the data; where
+        // every corner covers some, beside the axes on the right (the axes narrowed for it).
+        let rows = self.rows();
+        let row_h = line_height(LEGEND_SIZE).ceil() as i64 + 2;
+        let text_w = rows
+            .iter()
+            .map(|r| text_width(r.0, LEGEND_SIZE))
+            .fold(0.0, f32::max)
+            .ceil() as i64;
+        let (lw, lh) = (6 + 24 + 6 + text_w + 6, 4 + row_h * rows.len() as i64 + 2);
+        let mut axes = axes_for(16);
+        let mut legend_at = None;
+        if !rows.is_empty() {
+            let samples = self.samples(&axes);
+            let p = axes.plot;
+            let corners = [
+                (p.x + p.w - lw - 6, p.y + 6),
+                (p.x + 6, p.y + 6),
+                (p.x + 6, p.y + p.h - lh - 6),
+                (p.x + p.w - lw - 6, p.y + p.h - lh - 6),
+            ];
+            let covered = |&(x, y): &(i64, i64)| {
+                samples
+                    .iter()
+                    .filter(|q| {
+                        q.0 >= (x - 4) as f64
+                            && q.0 <= (x + lw + 4) as f64
+                            && q.1 >= (y - 4) as f64
+                            && q.1 <= (y + lh + 4) as f64
+                    })
+                    .count()
+            };
+            let best = corners
+                .iter()
+                .min_by_key(|c| covered(c))
+                .copied()
+                .expect("four corners");
+            if covered(&best) > 0 && area.w - left - (lw + 24) >= 240 {
+                axes = axes_for(lw + 24);
+                legend_at = Some((axes.plot.x + axes.plot.w + 10, axes.plot.y));
+            } else {
+                legend_at = Some(best);
+            }
+        }
+        let plot = axes.plot;
         out.plot = plot;
-        let px = |x: f64| {
-            plot.x as f64 + (x.log10() - x0 as f64) / (x1 - x0) as f64 * (plot.w - 1) as f64
-        };
-        let py = |y: f64| {
-            (plot.y + plot.h - 1) as f64
-                - (y.log10() - y0 as f64) / (y1 - y0) as f64 * (plot.h - 1) as f64
-        };
         // Grid at the decades, minor ticks at 2..9 of each, tick labels.
-        for d in x0..=x1 {
-            let x = px(10f64.powi(d)).round() as i64;
+        for d in dx.0..=dx.1 {
+            let x = axes.px(10f64.powi(d)).round() as i64;
             vline(img, x, plot.y, plot.y + plot.h, GRID);
             out.x_ticks = out.x_ticks.union(draw_text(
                 img,
@@ -271,23 +389,22 @@ impl Chart {
                 BLACK,
                 Align::Center,
             ));
-            for m in 2..10 {
-                let v = m as f64 * 10f64.powi(d);
-                if d < x1 {
-                    let x = px(v).round() as i64;
+            if d < dx.1 {
+                for m in 2..10 {
+                    let x = axes.px(m as f64 * 10f64.powi(d)).round() as i64;
                     vline(img, x, plot.y + plot.h - 4, plot.y + plot.h, BLACK);
                 }
             }
         }
-        let every = if (plot.h / (y1 - y0).max(1) as i64) >= tick_h + 2 {
+        let every = if (plot.h / (dy.1 - dy.0).max(1) as i64) >= tick_h + 2 {
             1
         } else {
             2
         };
-        for d in y0..=y1 {
-            let y = py(10f64.powi(d)).round() as i64;
+        for d in dy.0..=dy.1 {
+            let y = axes.py(10f64.powi(d)).round() as i64;
             hline(img, plot.x, plot.x + plot.w, y, GRID);
-            if (d - y0) % every == 0 {
+            if (d - dy.0) % every == 0 {
                 out.y_ticks = out.y_ticks.union(draw_text(
                     img,
                     (plot.x - 6) as f32,
@@ -298,9 +415,9 @@ impl Chart {
                     Align::End,
                 ));
             }
-            for m in 2..10 {
-                if d < y1 {
-                    let y = py(m as f64 * 10f64.powi(d)).round() as i64;
+            if d < dy.1 {
+                for m in 2..10 {
+                    let y = axes.py(m as f64 * 10f64.powi(d)).round() as i64;
                     hline(img, plot.x, plot.x + 4, y, BLACK);
                 }
             }
@@ -331,7 +448,7 @@ impl Chart {
         // The reference line, then the series.
         if let Some((v, _)) = &self.hline {
             if *v > 0.0 && v.is_finite() {
-                let y = py(*v);
+                let y = axes.py(*v);
                 dashed(
                     img,
                     (plot.x as f64, y),
@@ -341,14 +458,7 @@ impl Chart {
                 );
             }
         }
-        let mut drawn = Vec::new();
-        for s in &self.series {
-            let pts: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
-                .map(|&(x, y)| (px(x), py(y)))
-                .collect();
+        for (s, pts) in self.series.iter().zip(self.projected(&axes)) {
             for seg in pts.windows(2) {
                 if s.dashed {
                     dashed(img, seg[0], seg[1], s.color, 2.0);
@@ -361,97 +471,48 @@ impl Chart {
                     disc(img, x, y, 3.5, s.color);
                 }
             }
-            // What the legend should not cover: the points and their lines, every 4 px.
-            for seg in pts.windows(2) {
-                let (a, b) = (seg[0], seg[1]);
-                let n = ((b.0 - a.0).hypot(b.1 - a.1) / 4.0).ceil().max(1.0) as usize;
-                drawn.extend((0..n).map(|k| {
-                    let t = k as f64 / n as f64;
-                    (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
-                }));
-            }
-            drawn.extend(pts);
         }
-        out.legend = self.legend(img, plot, &drawn);
+        if let Some((x, y)) = legend_at {
+            out.legend = legend(img, Rect::new(x, y, lw, lh), &rows, row_h);
+        }
         out
     }
+}
 
-    /// The legend in the corner of the axes that covers the fewest drawn points.
-    fn legend(&self, img: &mut RgbImage, plot: Rect, drawn: &[(f64, f64)]) -> Rect {
-        let mut rows: Vec<(&str, [u8; 3], bool)> = self
-            .series
-            .iter()
-            .filter(|s| !s.name.is_empty())
-            .map(|s| (s.name.as_str(), s.color, s.dashed))
-            .collect();
-        if let Some((_, name)) = &self.hline {
-            if !name.is_empty() {
-                rows.push((name.as_str(), GREY, true));
-            }
+/// The legend's box at `rect`: a sample line (with a marker for solid series) and the name
+/// of each row.
+fn legend(img: &mut RgbImage, rect: Rect, rows: &Rows<'_>, row_h: i64) -> Rect {
+    let (x, y, w, h) = (rect.x, rect.y, rect.w, rect.h);
+    for yy in y..y + h {
+        for xx in x..x + w {
+            img.blend(xx, yy, WHITE, 0.9);
         }
-        if rows.is_empty() {
-            return Rect::default();
-        }
-        let row_h = line_height(LEGEND_SIZE).ceil() as i64 + 2;
-        let text_w = rows
-            .iter()
-            .map(|r| text_width(r.0, LEGEND_SIZE))
-            .fold(0.0, f32::max)
-            .ceil() as i64;
-        let (w, h) = (6 + 24 + 6 + text_w + 6, 4 + row_h * rows.len() as i64 + 2);
-        let corners = [
-            (plot.x + plot.w - w - 6, plot.y + 6),
-            (plot.x + 6, plot.y + 6),
-            (plot.x + 6, plot.y + plot.h - h - 6),
-            (plot.x + plot.w - w - 6, plot.y + plot.h - h - 6),
-        ];
-        let covered = |&(x, y): &(i64, i64)| {
-            drawn
-                .iter()
-                .filter(|p| {
-                    p.0 >= (x - 4) as f64
-                        && p.0 <= (x + w + 4) as f64
-                        && p.1 >= (y - 4) as f64
-                        && p.1 <= (y + h + 4) as f64
-                })
-                .count()
-        };
-        let (x, y) = *corners
-            .iter()
-            .min_by_key(|c| covered(c))
-            .expect("four corners");
-        let rect = Rect::new(x, y, w, h);
-        for yy in y..y + h {
-            for xx in x..x + w {
-                img.blend(xx, yy, WHITE, 0.9);
-            }
-        }
-        hline(img, x, x + w, y, GRID);
-        hline(img, x, x + w, y + h, GRID);
-        vline(img, x, y, y + h, GRID);
-        vline(img, x + w, y, y + h, GRID);
-        for (k, (name, color, is_dashed)) in rows.iter().enumerate() {
-            let ry = y + 4 + k as i64 * row_h;
-            let mid = (ry + row_h / 2) as f64;
-            let (a, b) = (((x + 6) as f64, mid), ((x + 30) as f64, mid));
-            if *is_dashed {
-                dashed(img, a, b, *color, 2.0);
-            } else {
-                line(img, a, b, *color, 2.0);
-                disc(img, (x + 18) as f64, mid, 3.5, *color);
-            }
-            draw_text(
-                img,
-                (x + 36) as f32,
-                ry as f32,
-                name,
-                LEGEND_SIZE,
-                BLACK,
-                Align::Start,
-            );
-        }
-        rect
     }
+    hline(img, x, x + w, y, GRID);
+    hline(img, x, x + w, y + h, GRID);
+    vline(img, x, y, y + h, GRID);
+    vline(img, x + w, y, y + h, GRID);
+    for (k, (name, color, is_dashed)) in rows.iter().enumerate() {
+        let ry = y + 4 + k as i64 * row_h;
+        let mid = (ry + row_h / 2) as f64;
+        let (a, b) = (((x + 6) as f64, mid), ((x + 30) as f64, mid));
+        if *is_dashed {
+            dashed(img, a, b, *color, 2.0);
+        } else {
+            line(img, a, b, *color, 2.0);
+            disc(img, (x + 18) as f64, mid, 3.5, *color);
+        }
+        draw_text(
+            img,
+            (x + 36) as f32,
+            ry as f32,
+            name,
+            LEGEND_SIZE,
+            BLACK,
+            Align::Start,
+        );
+    }
+    rect
 }
 
 fn hline(img: &mut RgbImage, x0: i64, x1: i64, y: i64, c: [u8; 3]) {

@@ -116,14 +116,21 @@ pub trait Sink {
     fn finish(self: Box<Self>) -> Result<()>;
 }
 
-/// A sink for `path` in `format` that will be given `frames` frames of `particles` particles
-/// (a state format takes exactly one; `--every` is refused for those before the run).
-pub fn create(path: &Path, format: Format, particles: usize, frames: u64) -> Result<Box<dyn Sink>> {
-    if frames != 1 && !format.trajectory() {
+/// A sink for `path` in `format` that will be given `frames` frames of `particles` particles,
+/// as a trajectory (`--every`: CSV then writes `step,t,...` rows, even of one frame) or as
+/// the final state. A state format takes exactly one frame and no trajectory.
+pub fn create(
+    path: &Path,
+    format: Format,
+    particles: usize,
+    frames: u64,
+    trajectory: bool,
+) -> Result<Box<dyn Sink>> {
+    if (trajectory || frames != 1) && !format.trajectory() {
         return Err(not_a_trajectory(path));
     }
     Ok(match format {
-        Format::Csv => Box::new(csv::CsvSink::create(path, frames > 1)?),
+        Format::Csv => Box::new(csv::CsvSink::create(path, trajectory)?),
         Format::Npy => Box::new(npy::NpySink::create(path)?),
         Format::Npz => Box::new(npz::NpzSink::create(path, particles, frames)?),
         Format::Vtp => Box::new(vtk::VtpSink::create(path)?),

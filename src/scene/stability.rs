@@ -179,6 +179,9 @@ fn spring_sums(scene: &Scene) -> SpringSums {
     let n = scene.particle_count();
     let loaded = !scene.springs.is_empty()
         && (scene.gravity.is_some_and(|g| g != glam::Vec3::ZERO) || !scene.attractors.is_empty());
+    // A scene without springs gets empty sums (read as zero): a million free particles need
+    // no 170 bytes each of zeros.
+    let n = if scene.springs.is_empty() { 0 } else { n };
     let mut sums = SpringSums {
         ks_sum: vec![0f64; n],
         kd_sum: vec![0f64; n],
@@ -278,19 +281,26 @@ pub fn advise(scene: &Scene) -> Advice {
         if w[i] == 0.0 {
             continue;
         }
-        let omega = (2.0 * w[i] * ks_sum[i] + attractor_omega2).sqrt();
-        let damping = w[i] * (2.0 * kd_sum[i] + kdrag);
+        let (ks_i, kd_i) = (
+            ks_sum.get(i).copied().unwrap_or(0.0),
+            kd_sum.get(i).copied().unwrap_or(0.0),
+        );
+        let (kb_i, db_i) = (
+            k_block.get(i).copied().unwrap_or(DMat3::ZERO),
+            d_block.get(i).copied().unwrap_or(DMat3::ZERO),
+        );
+        let omega = (2.0 * w[i] * ks_i + attractor_omega2).sqrt();
+        let damping = w[i] * (2.0 * kd_i + kdrag);
         // Block Gershgorin (Feingold and Varga): every eigenvalue of M^-1 K lies within
         // w_i (lambda_max(K_ii) + sum_j |K_ij|) of 0 for some i, and |K_ij| <= k_s max(1, |e|)
         // for the spring between i and j; likewise for the damping matrix.
-        let omega_block =
-            (w[i] * (sym_max_eigenvalue(k_block[i]) + ks_sum[i]) + attractor_omega2).sqrt();
-        let c_high = w[i] * (sym_max_eigenvalue(d_block[i]) + kd_sum[i] + kdrag);
+        let omega_block = (w[i] * (sym_max_eigenvalue(kb_i) + ks_i) + attractor_omega2).sqrt();
+        let c_high = w[i] * (sym_max_eigenvalue(db_i) + kd_i + kdrag);
         // The least damping an oscillation at omega_block can have: drag alone when some
         // oscillation crosses a spring's axis; else spring damping proportional to stiffness
         // (D >= (k_d / k_s)_min K) adds (k_d / k_s)_min omega^2.
         let c_low = w[i] * kdrag
-            + if transverse || ks_sum[i] == 0.0 || !ratio_min.is_finite() {
+            + if transverse || ks_i == 0.0 || !ratio_min.is_finite() {
                 0.0
             } else {
                 ratio_min * (omega_block * omega_block - attractor_omega2)
@@ -305,7 +315,11 @@ pub fn advise(scene: &Scene) -> Advice {
                 omega,
                 omega_block,
                 damping,
-                group: strongest[i].map(|(_, k)| scene.spring_group_of(k).to_string()),
+                group: strongest
+                    .get(i)
+                    .copied()
+                    .flatten()
+                    .map(|(_, k)| scene.spring_group_of(k).to_string()),
             });
         }
         // Distinct rates, rounded conservatively (omega and c_high up, c_low down) to 4
