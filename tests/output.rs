@@ -17,6 +17,7 @@ use common::readers::python;
 use common::{cpu_fused, motes, TempDir};
 use motes::layout::Particle;
 use motes::scene::file::load;
+use motes::Engine;
 
 /// `values` as 8-digit hex of their bits, space-separated (how the scripts print arrays).
 fn hex(values: impl IntoIterator<Item = u32>) -> String {
@@ -65,10 +66,14 @@ fn final_state(scene: &Path, steps: u64) -> Vec<Particle> {
     engine.particles().unwrap()
 }
 
-/// The frames `motes run --every K` samples: (step, state), the initial state first.
+/// The frames `motes run --every K` samples of the CPU engine: (step, state), the initial
+/// state first.
 fn recorded(scene: &Path, steps: u64, every: u64) -> Vec<(u64, Vec<Particle>)> {
-    let scene = load(scene).unwrap();
-    let mut engine = cpu_fused(&scene);
+    frames_of(cpu_fused(&load(scene).unwrap()).as_mut(), steps, every)
+}
+
+/// The frames `engine` records over `steps` steps every `every`, the initial state first.
+fn frames_of(engine: &mut dyn Engine, steps: u64, every: u64) -> Vec<(u64, Vec<Particle>)> {
     let mut frames = vec![(0, engine.particles().unwrap())];
     engine
         .record(steps, every, &mut |s, state| {
@@ -455,4 +460,49 @@ fn ply_state_is_what_meshio_reads_bit_for_bit() {
             hex(0..n as u32),
         ]
     );
+}
+
+/// The GPU engine's trajectory (`--backend gpu`, its batched `record`, samples copied out
+/// several to a submission) as `.npz`: the frames NumPy reads are, bit for bit, the ones the
+/// GPU engine records in this process (two GPU runs are bit-identical), at steps 0, 7, ...,
+/// 49 and 50.
+#[test]
+fn npz_trajectory_of_the_gpu_engine_is_its_record() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    let dir = TempDir::new("output-npz-gpu");
+    let out = dir.0.join("gpu.npz");
+    let scene_path = fountain();
+    let (ok, _, err) = motes(&[
+        "run",
+        scene_path.to_str().unwrap(),
+        "--steps",
+        "50",
+        "--every",
+        "7",
+        "--backend",
+        "gpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let frames = frames_of(common::gpu(&load(&scene_path).unwrap()).as_mut(), 50, 7);
+    let script = "import sys, numpy as np\n\
+                  z = np.load(sys.argv[1])\n\
+                  print(' '.join(map(str, z['step'])))\n\
+                  for f in range(z['step'].shape[0]):\n\
+                  \x20   print(' '.join('%08x' % v for v in z['positions'][f].reshape(-1).view(np.uint32)))\n\
+                  \x20   print(' '.join('%08x' % v for v in z['velocities'][f].reshape(-1).view(np.uint32)))\n";
+    let Some(text) = python(&["numpy"], script, &[&out]) else {
+        return;
+    };
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "0 7 14 21 28 35 42 49 50");
+    for (step, state) in &frames {
+        let (x, v) = xv_hex(state);
+        assert_eq!(lines.next().unwrap(), x, "positions at step {step}");
+        assert_eq!(lines.next().unwrap(), v, "velocities at step {step}");
+    }
+    assert!(lines.next().is_none());
 }

@@ -492,11 +492,7 @@ pub fn figure(r: &Report, size: (u32, u32), path: &Path) -> Result<()> {
         footer: footer(
             &backends
                 .iter()
-                .map(|b| match b.strip_prefix("gpu: ") {
-                    Some(a) => format!("GPU: {a}"),
-                    None if *b == "cpu" => motes::engine::cpu_roofline::cpu_description(),
-                    None => b.to_string(),
-                })
+                .map(|b| motes::engine::machine_label(b))
                 .collect::<Vec<_>>()
                 .join("; "),
         ),

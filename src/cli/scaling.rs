@@ -121,14 +121,9 @@ pub fn scaling(
         let c = Counts::of(scene);
         let model_bytes = plan.traffic().bytes(&c) as f64;
         for (engine, mut timed) in engines {
-            let adapter = match (&mut timed, engine) {
-                (_, "cpu") => motes::engine::cpu_roofline::cpu_description(),
-                (Ok(t), _) => {
-                    let b = t.engine().backend();
-                    b.strip_prefix("gpu: ")
-                        .map_or(b.clone(), |a| format!("GPU: {a}"))
-                }
-                (Err(_), _) => gpu
+            let adapter = match &mut timed {
+                Ok(t) => motes::engine::machine_label(&t.engine().backend()),
+                Err(_) => gpu
                     .as_ref()
                     .map_or(String::new(), |g| format!("GPU: {}", g.describe())),
             };

@@ -89,6 +89,17 @@ pub trait Engine {
     }
 }
 
+/// What ran, for figures' footers and tables, from [`Engine::backend`]: `GPU: <adapter>` for
+/// the GPU engine's `gpu: <adapter>`, the CPU's model and threads for `cpu`
+/// ([`cpu_roofline::cpu_description`]), anything else as it is.
+pub fn machine_label(backend: &str) -> String {
+    match backend.strip_prefix("gpu: ") {
+        Some(adapter) => format!("GPU: {adapter}"),
+        None if backend == "cpu" => cpu_roofline::cpu_description(),
+        None => backend.to_string(),
+    }
+}
+
 /// [`Engine::record`] as a step and a readback per sample.
 pub fn record_by_steps<E: Engine + ?Sized>(
     engine: &mut E,

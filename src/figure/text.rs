@@ -142,6 +142,14 @@ pub enum Align {
     End,
 }
 
+/// How a line of text lies: along the image's rows, or turned a quarter left (reading
+/// bottom to top).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Turn {
+    Upright,
+    Up,
+}
+
 /// Draws `s` at `size` pixels in `color`, its line's top at `y`, and `x` its left edge,
 /// centre or right edge by `align`. Returns the rectangle it covers (empty for "").
 pub fn draw_text(
@@ -153,26 +161,7 @@ pub fn draw_text(
     color: [u8; 3],
     align: Align,
 ) -> Rect {
-    if s.is_empty() {
-        return Rect::default();
-    }
-    let (w, h, cov) = mask(s, size);
-    let left = match align {
-        Align::Start => x,
-        Align::Center => x - w as f32 / 2.0,
-        Align::End => x - w as f32,
-    }
-    .round() as i64;
-    let top = y.round() as i64;
-    for r in 0..h {
-        for c in 0..w {
-            let a = cov[r * w + c];
-            if a > 0.0 {
-                img.blend(left + c as i64, top + r as i64, color, a);
-            }
-        }
-    }
-    Rect::new(left, top, w as i64, h as i64)
+    draw(img, x, y, s, size, color, align, Turn::Upright)
 }
 
 /// Draws `s` turned a quarter left, reading bottom to top: its line's top towards `x` (the
@@ -186,26 +175,55 @@ pub fn draw_text_up(
     color: [u8; 3],
     align: Align,
 ) -> Rect {
+    draw(img, x, y, s, size, color, align, Turn::Up)
+}
+
+/// The mask of `s` blended onto `img`: upright with its top-left at the aligned (x, y), or
+/// turned, mask column c (along the text) going up from the aligned bottom y and row r (down
+/// the line) going right from x.
+#[allow(clippy::too_many_arguments)]
+fn draw(
+    img: &mut impl Canvas,
+    x: f32,
+    y: f32,
+    s: &str,
+    size: f32,
+    color: [u8; 3],
+    align: Align,
+    turn: Turn,
+) -> Rect {
     if s.is_empty() {
         return Rect::default();
     }
     let (w, h, cov) = mask(s, size);
-    let bottom = match align {
-        Align::Start => y,
-        Align::Center => y + w as f32 / 2.0,
-        Align::End => y + w as f32,
+    let along = match turn {
+        Turn::Upright => x,
+        Turn::Up => -y,
+    };
+    let start = match align {
+        Align::Start => along,
+        Align::Center => along - w as f32 / 2.0,
+        Align::End => along - w as f32,
     }
     .round() as i64;
-    let left = x.round() as i64;
-    // Mask column c (along the text) goes up from the bottom; row r (down the line) goes
-    // right from the left edge.
+    let (x0, y0) = match turn {
+        Turn::Upright => (start, y.round() as i64),
+        Turn::Up => (x.round() as i64, -start),
+    };
     for r in 0..h {
         for c in 0..w {
             let a = cov[r * w + c];
             if a > 0.0 {
-                img.blend(left + r as i64, bottom - c as i64, color, a);
+                let (px, py) = match turn {
+                    Turn::Upright => (x0 + c as i64, y0 + r as i64),
+                    Turn::Up => (x0 + r as i64, y0 - c as i64),
+                };
+                img.blend(px, py, color, a);
             }
         }
     }
-    Rect::new(left, bottom - w as i64 + 1, h as i64, w as i64)
+    match turn {
+        Turn::Upright => Rect::new(x0, y0, w as i64, h as i64),
+        Turn::Up => Rect::new(x0, y0 - w as i64 + 1, h as i64, w as i64),
+    }
 }

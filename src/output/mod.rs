@@ -148,6 +148,25 @@ pub fn frame_count(steps: u64, every: Option<u64>) -> u64 {
     }
 }
 
+/// Each particle's bytes by `record(buf, id, particle)`, written 4,096 particles at a time
+/// (one write per chunk, not one per value).
+pub(crate) fn write_records(
+    w: &mut impl std::io::Write,
+    particles: &[Particle],
+    mut record: impl FnMut(&mut Vec<u8>, u32, &Particle),
+) -> std::io::Result<()> {
+    const CHUNK: usize = 4096;
+    let mut buf = Vec::with_capacity(CHUNK * 32);
+    for (c, chunk) in particles.chunks(CHUNK).enumerate() {
+        buf.clear();
+        for (k, p) in chunk.iter().enumerate() {
+            record(&mut buf, (c * CHUNK + k) as u32, p);
+        }
+        w.write_all(&buf)?;
+    }
+    Ok(())
+}
+
 /// The error of an I/O failure writing `path`.
 pub(crate) fn write_error(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
     move |e| Error::Write {

@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::{write_error, AtomicFile, Sink};
+use super::{write_error, write_records, AtomicFile, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 
@@ -37,20 +37,12 @@ pub fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
 /// (`numpy.load(path)["x"]` and so on).
 pub fn write_npy_state(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<()> {
     w.write_all(&npy_header(NPY_DESCR, &[particles.len()]))?;
-    // Records in chunks: one write per 4,096 particles, not eight per particle.
-    let mut buf = Vec::with_capacity(4096 * 32);
-    for (chunk_start, chunk) in particles.chunks(4096).enumerate() {
-        buf.clear();
-        for (k, p) in chunk.iter().enumerate() {
-            let id = (chunk_start * 4096 + k) as u32;
-            buf.extend_from_slice(&id.to_le_bytes());
-            for v in p.position.iter().chain(&p.velocity).chain([&p.mass]) {
-                buf.extend_from_slice(&v.to_le_bytes());
-            }
+    write_records(w, particles, |buf, id, p| {
+        buf.extend_from_slice(&id.to_le_bytes());
+        for v in p.position.iter().chain(&p.velocity).chain([&p.mass]) {
+            buf.extend_from_slice(&v.to_le_bytes());
         }
-        w.write_all(&buf)?;
-    }
-    Ok(())
+    })
 }
 
 /// The `.npy` [`Sink`]: its one frame, the final state.

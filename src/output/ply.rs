@@ -6,7 +6,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::{write_error, AtomicFile, Sink};
+use super::{write_error, write_records, AtomicFile, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 
@@ -25,18 +25,12 @@ pub fn ply_header(n: usize) -> String {
 /// The final state as PLY: [`ply_header`] and a 32-byte record a particle.
 pub fn write_ply_state(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<()> {
     w.write_all(ply_header(particles.len()).as_bytes())?;
-    let mut buf = Vec::with_capacity(4096 * 32);
-    for (chunk_start, chunk) in particles.chunks(4096).enumerate() {
-        buf.clear();
-        for (k, p) in chunk.iter().enumerate() {
-            for v in p.position.iter().chain(&p.velocity).chain([&p.mass]) {
-                buf.extend_from_slice(&v.to_le_bytes());
-            }
-            buf.extend_from_slice(&((chunk_start * 4096 + k) as u32).to_le_bytes());
+    write_records(w, particles, |buf, id, p| {
+        for v in p.position.iter().chain(&p.velocity).chain([&p.mass]) {
+            buf.extend_from_slice(&v.to_le_bytes());
         }
-        w.write_all(&buf)?;
-    }
-    Ok(())
+        buf.extend_from_slice(&id.to_le_bytes());
+    })
 }
 
 /// The `.ply` [`Sink`]: its one frame, the final state.

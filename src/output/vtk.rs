@@ -11,7 +11,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::{write_error, AtomicFile, Sink};
+use super::{write_error, write_records, AtomicFile, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 
@@ -65,25 +65,17 @@ pub fn write_vtp(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<
         array(5),
         array(6),
     )?;
-    let mut buf = Vec::with_capacity(4096 * 12);
     for (k, (_, _, comps, bytes)) in ARRAYS.iter().enumerate() {
         w.write_all(&((n * comps * bytes) as u64).to_le_bytes())?;
-        for (c, chunk) in particles.chunks(4096).enumerate() {
-            buf.clear();
-            for (j, p) in chunk.iter().enumerate() {
-                let i = (c * 4096 + j) as u64;
-                match k {
-                    0 => p.position.iter().for_each(|v| buf.extend(v.to_le_bytes())),
-                    1 => p.velocity.iter().for_each(|v| buf.extend(v.to_le_bytes())),
-                    2 => buf.extend(speed(p.velocity).to_le_bytes()),
-                    3 => buf.extend(p.mass.to_le_bytes()),
-                    4 => buf.extend((i as u32).to_le_bytes()),
-                    5 => buf.extend((i as i64).to_le_bytes()),
-                    _ => buf.extend((i as i64 + 1).to_le_bytes()),
-                }
-            }
-            w.write_all(&buf)?;
-        }
+        write_records(w, particles, |buf, i, p| match k {
+            0 => p.position.iter().for_each(|v| buf.extend(v.to_le_bytes())),
+            1 => p.velocity.iter().for_each(|v| buf.extend(v.to_le_bytes())),
+            2 => buf.extend(speed(p.velocity).to_le_bytes()),
+            3 => buf.extend(p.mass.to_le_bytes()),
+            4 => buf.extend(i.to_le_bytes()),
+            5 => buf.extend((i as i64).to_le_bytes()),
+            _ => buf.extend((i as i64 + 1).to_le_bytes()),
+        })?;
     }
     w.write_all(b"\n</AppendedData>\n</VTKFile>\n")
 }

@@ -47,10 +47,7 @@ pub fn render_gpu(
     let view = View::resolve(scene, opts)?;
     let renderer = gpu::GpuRenderer::new(engine, scene, &view)?;
     let spf = opts.steps_per_frame_for(scene);
-    let b = engine.backend();
-    let adapter = b
-        .strip_prefix("gpu: ")
-        .map_or(b.clone(), |a| format!("GPU: {a}"));
+    let adapter = crate::engine::machine_label(&engine.backend());
     run_frames(
         opts,
         out_dir,
@@ -80,7 +77,7 @@ pub fn render_cpu(
     let spf = opts.steps_per_frame_for(scene);
     let geometry = Geometry::new(scene, &view);
     let v = view.clone();
-    let adapter = crate::engine::cpu_roofline::cpu_description();
+    let adapter = crate::engine::machine_label(&engine.backend());
     run_frames(
         opts,
         out_dir,

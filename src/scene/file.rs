@@ -203,7 +203,12 @@ pub fn load(path: &Path) -> Result<Scene> {
 
 /// Parses scene TOML; `origin` names the source in error messages.
 pub fn parse(text: &str, origin: &str) -> Result<Scene> {
-    let file: SceneFile = toml::from_str(text).map_err(|e| {
+    build(read_file(text, origin)?)
+}
+
+/// The TOML as the file's structs, a syntax error naming its line and column.
+fn read_file(text: &str, origin: &str) -> Result<SceneFile> {
+    toml::from_str(text).map_err(|e| {
         let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
         Error::Syntax {
             path: origin.to_string(),
@@ -211,8 +216,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Scene> {
             column,
             message: e.message().trim().to_string(),
         }
-    })?;
-    build(file)
+    })
 }
 
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
@@ -864,15 +868,7 @@ pub fn load_resampled(path: &Path, target: u64, how: Resample) -> Result<Scene> 
 
 /// [`load_resampled`] of scene TOML; `origin` names the source in error messages.
 pub fn parse_resampled(text: &str, origin: &str, target: u64, how: Resample) -> Result<Scene> {
-    let mut file: SceneFile = toml::from_str(text).map_err(|e| {
-        let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
-        Error::Syntax {
-            path: origin.to_string(),
-            line,
-            column,
-            message: e.message().trim().to_string(),
-        }
-    })?;
+    let mut file = read_file(text, origin)?;
     resample(&mut file, target, how)?;
     build(file)
 }

@@ -253,7 +253,6 @@ fn attractor_rates(scene: &Scene) -> Vec<AttractorRate> {
 
 /// The advisor for `scene` (no stepping).
 pub fn advise(scene: &Scene) -> Advice {
-    let n = scene.particle_count();
     let w: Vec<f64> = scene
         .particles
         .iter()
@@ -277,8 +276,8 @@ pub fn advise(scene: &Scene) -> Advice {
     let mut stiffest: Option<Stiffest> = None;
     let mut distinct: HashMap<(u64, u64, u64), ()> = HashMap::new();
     let mut drag_rate: Option<f64> = None;
-    for i in 0..n {
-        if w[i] == 0.0 {
+    for (i, &w_i) in w.iter().enumerate() {
+        if w_i == 0.0 {
             continue;
         }
         let (ks_i, kd_i) = (
@@ -289,17 +288,17 @@ pub fn advise(scene: &Scene) -> Advice {
             k_block.get(i).copied().unwrap_or(DMat3::ZERO),
             d_block.get(i).copied().unwrap_or(DMat3::ZERO),
         );
-        let omega = (2.0 * w[i] * ks_i + attractor_omega2).sqrt();
-        let damping = w[i] * (2.0 * kd_i + kdrag);
+        let omega = (2.0 * w_i * ks_i + attractor_omega2).sqrt();
+        let damping = w_i * (2.0 * kd_i + kdrag);
         // Block Gershgorin (Feingold and Varga): every eigenvalue of M^-1 K lies within
         // w_i (lambda_max(K_ii) + sum_j |K_ij|) of 0 for some i, and |K_ij| <= k_s max(1, |e|)
         // for the spring between i and j; likewise for the damping matrix.
-        let omega_block = (w[i] * (sym_max_eigenvalue(kb_i) + ks_i) + attractor_omega2).sqrt();
-        let c_high = w[i] * (sym_max_eigenvalue(db_i) + kd_i + kdrag);
+        let omega_block = (w_i * (sym_max_eigenvalue(kb_i) + ks_i) + attractor_omega2).sqrt();
+        let c_high = w_i * (sym_max_eigenvalue(db_i) + kd_i + kdrag);
         // The least damping an oscillation at omega_block can have: drag alone when some
         // oscillation crosses a spring's axis; else spring damping proportional to stiffness
         // (D >= (k_d / k_s)_min K) adds (k_d / k_s)_min omega^2.
-        let c_low = w[i] * kdrag
+        let c_low = w_i * kdrag
             + if transverse || ks_i == 0.0 || !ratio_min.is_finite() {
                 0.0
             } else {
@@ -307,7 +306,7 @@ pub fn advise(scene: &Scene) -> Advice {
             };
         let c_low = c_low.min(c_high);
         if kdrag > 0.0 {
-            drag_rate = Some(drag_rate.unwrap_or(0.0).max(kdrag * w[i]));
+            drag_rate = Some(drag_rate.unwrap_or(0.0).max(kdrag * w_i));
         }
         if omega > 0.0 && stiffest.as_ref().is_none_or(|s| omega > s.omega) {
             stiffest = Some(Stiffest {

@@ -659,6 +659,34 @@ impl<T: Real> Engine for CpuEngine<T> {
         Ok(self.particles.iter().map(|p| p.cast()).collect())
     }
 
+    /// [`Engine::record`] handing the callback the engine's own f32 state, with no copy per
+    /// sample (an f64 engine's state is cast into one reused buffer): a trajectory of 1M
+    /// particles written frame by frame needs no second 32 MB frame in memory.
+    fn record(
+        &mut self,
+        steps: u64,
+        every: u64,
+        f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
+    ) -> Result<()> {
+        let every = every.max(1);
+        let mut done = 0;
+        let mut cast: Vec<Particle> = Vec::new();
+        while done < steps {
+            let n = every.min(steps - done);
+            self.step(n)?;
+            done += n;
+            match (&self.particles as &dyn std::any::Any).downcast_ref::<Vec<Particle>>() {
+                Some(state) => f(done, state)?,
+                None => {
+                    cast.clear();
+                    cast.extend(self.particles.iter().map(|p| p.cast()));
+                    f(done, &cast)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
         for (mine, p) in self.particles.iter_mut().zip(particles) {
             *mine = p.cast();
