@@ -70,7 +70,7 @@ pub fn run(
     let start = Instant::now();
     match (every, sink.as_mut()) {
         (Some(k), Some(s)) => {
-            s.frame(0, 0.0, &engine.particles()?)?;
+            engine.with_particles(&mut |state| s.frame(0, 0.0, state))?;
             engine.record(steps, k, &mut |done, state| {
                 s.frame(done, done as f64 * dt_decimal, state)
             })?;
@@ -81,7 +81,8 @@ pub fn run(
     if let (Some(mut s), Some(p)) = (sink, out) {
         let written = Instant::now();
         if every.is_none() {
-            s.frame(steps, steps as f64 * dt_decimal, &engine.particles()?)?;
+            let t = steps as f64 * dt_decimal;
+            engine.with_particles(&mut |state| s.frame(steps, t, state))?;
         }
         s.finish()?;
         let bytes = std::fs::metadata(p).map_or(0, |m| m.len())

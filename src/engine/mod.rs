@@ -61,6 +61,11 @@ pub trait Engine {
     fn step(&mut self, steps: u64) -> Result<()>;
     /// The current particle state (a readback on the GPU).
     fn particles(&mut self) -> Result<Vec<Particle>>;
+    /// Hands `f` the current particle state: the engine's own on the CPU (no copy), a
+    /// readback on the GPU.
+    fn with_particles(&mut self, f: &mut dyn FnMut(&[Particle]) -> Result<()>) -> Result<()> {
+        f(&self.particles()?)
+    }
     /// Replaces the particle state (an upload on the GPU); same count as the scene.
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()>;
     /// Steps taken so far.

@@ -192,6 +192,23 @@ impl<T: Real> CpuEngine<T> {
         &self.particles
     }
 
+    /// `f` of the state as f32 particles: the engine's own (an f32 engine), or cast into
+    /// `cast` (an f64 one).
+    fn lend(
+        &self,
+        cast: &mut Vec<Particle>,
+        f: &mut dyn FnMut(&[Particle]) -> Result<()>,
+    ) -> Result<()> {
+        match (&self.particles as &dyn std::any::Any).downcast_ref::<Vec<Particle>>() {
+            Some(state) => f(state),
+            None => {
+                cast.clear();
+                cast.extend(self.particles.iter().map(|p| p.cast()));
+                f(cast)
+            }
+        }
+    }
+
     /// The force buffer as the last pass left it.
     pub fn forces(&self) -> &[Force<T>] {
         &self.forces
@@ -675,16 +692,13 @@ impl<T: Real> Engine for CpuEngine<T> {
             let n = every.min(steps - done);
             self.step(n)?;
             done += n;
-            match (&self.particles as &dyn std::any::Any).downcast_ref::<Vec<Particle>>() {
-                Some(state) => f(done, state)?,
-                None => {
-                    cast.clear();
-                    cast.extend(self.particles.iter().map(|p| p.cast()));
-                    f(done, &cast)?;
-                }
-            }
+            self.lend(&mut cast, &mut |state| f(done, state))?;
         }
         Ok(())
+    }
+
+    fn with_particles(&mut self, f: &mut dyn FnMut(&[Particle]) -> Result<()>) -> Result<()> {
+        self.lend(&mut Vec::new(), f)
     }
 
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()> {
