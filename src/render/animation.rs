@@ -67,9 +67,9 @@ fn image_error(path: &Path, e: impl std::fmt::Display) -> Error {
     }
 }
 
-/// Runs `body` with an [`Animator`] for `opts` in `dir`, of `frames` frames of `width` x
-/// `height` at `delay_ms`: the animations are open while it runs and completed (renamed into
-/// place) only if it succeeds and every frame came.
+/// Runs `body` with the animations `opts` asks for open in `dir` (`frames` frames of
+/// `opts.width` x `opts.height`, `delay_ms` each), handing it the function that adds a frame
+/// to each; they are completed (renamed into place) only if it succeeds and every frame came.
 pub fn with_animations<T>(
     opts: &RenderOptions,
     dir: &Path,

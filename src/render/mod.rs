@@ -39,7 +39,7 @@
 //! (or `--color-max` m/s); for [`ColorMode::Height`] the envelope's extent along "up" (minus
 //! gravity, else +y), or from its bottom to `--color-max` metres above it.
 
-mod animation;
+pub mod animation;
 mod camera;
 mod color;
 mod cpu;
