@@ -41,6 +41,11 @@ fn xv_hex(state: &[Particle]) -> (String, String) {
 
 /// `motes run SCENE --backend cpu --steps STEPS --out OUT [extra...]`, which must succeed.
 fn run_to(scene: &Path, steps: u64, out: &Path, extra: &[&str]) {
+    run_on("cpu", scene, steps, out, extra)
+}
+
+/// [`run_to`] on `backend`.
+fn run_on(backend: &str, scene: &Path, steps: u64, out: &Path, extra: &[&str]) {
     let steps = steps.to_string();
     let mut args = vec![
         "run",
@@ -48,7 +53,7 @@ fn run_to(scene: &Path, steps: u64, out: &Path, extra: &[&str]) {
         "--steps",
         &steps,
         "--backend",
-        "cpu",
+        backend,
         "--out",
         out.to_str().unwrap(),
     ];
@@ -474,19 +479,7 @@ fn npz_trajectory_of_the_gpu_engine_is_its_record() {
     let dir = TempDir::new("output-npz-gpu");
     let out = dir.0.join("gpu.npz");
     let scene_path = fountain();
-    let (ok, _, err) = motes(&[
-        "run",
-        scene_path.to_str().unwrap(),
-        "--steps",
-        "50",
-        "--every",
-        "7",
-        "--backend",
-        "gpu",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
+    run_on("gpu", &scene_path, 50, &out, &["--every", "7"]);
     let frames = frames_of(common::gpu(&load(&scene_path).unwrap()).as_mut(), 50, 7);
     let script = "import sys, numpy as np\n\
                   z = np.load(sys.argv[1])\n\

@@ -105,7 +105,8 @@ pub fn machine_label(backend: &str) -> String {
     }
 }
 
-/// [`Engine::record`] as a step and a readback per sample.
+/// [`Engine::record`] as a step and [`Engine::with_particles`] per sample (the CPU engine's
+/// own state, a readback on the GPU).
 pub fn record_by_steps<E: Engine + ?Sized>(
     engine: &mut E,
     steps: u64,
@@ -118,7 +119,7 @@ pub fn record_by_steps<E: Engine + ?Sized>(
         let n = every.min(steps - done);
         engine.step(n)?;
         done += n;
-        f(done, &engine.particles()?)?;
+        engine.with_particles(&mut |state| f(done, state))?;
     }
     Ok(())
 }

@@ -49,8 +49,10 @@ pub trait Canvas {
     fn blend(&mut self, x: i64, y: i64, color: [u8; 3], alpha: f32);
 }
 
-fn mix(under: u8, over: u8, a: f32) -> u8 {
-    (under as f32 + (over as f32 - under as f32) * a).round() as u8
+/// `color` at opacity `alpha` (clamped to [0, 1]) over the first three channels of `under`.
+fn over(under: &[u8], color: [u8; 3], alpha: f32) -> [u8; 3] {
+    let a = alpha.clamp(0.0, 1.0);
+    [0, 1, 2].map(|k| (under[k] as f32 + (color[k] as f32 - under[k] as f32) * a).round() as u8)
 }
 
 impl Canvas for RgbImage {
@@ -62,8 +64,7 @@ impl Canvas for RgbImage {
             return;
         }
         let p = self.get_pixel_mut(x as u32, y as u32);
-        let a = alpha.clamp(0.0, 1.0);
-        *p = Rgb([0, 1, 2].map(|k| mix(p.0[k], color[k], a)));
+        *p = Rgb(over(&p.0, color, alpha));
     }
 }
 
@@ -76,9 +77,8 @@ impl Canvas for RgbaImage {
             return;
         }
         let p = self.get_pixel_mut(x as u32, y as u32);
-        let a = alpha.clamp(0.0, 1.0);
-        let rgb = [0, 1, 2].map(|k| mix(p.0[k], color[k], a));
-        *p = Rgba([rgb[0], rgb[1], rgb[2], 255]);
+        let [r, g, b] = over(&p.0, color, alpha);
+        *p = Rgba([r, g, b, 255]);
     }
 }
 

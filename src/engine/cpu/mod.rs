@@ -676,27 +676,9 @@ impl<T: Real> Engine for CpuEngine<T> {
         Ok(self.particles.iter().map(|p| p.cast()).collect())
     }
 
-    /// [`Engine::record`] handing the callback the engine's own f32 state, with no copy per
-    /// sample (an f64 engine's state is cast into one reused buffer): a trajectory of 1M
-    /// particles written frame by frame needs no second 32 MB frame in memory.
-    fn record(
-        &mut self,
-        steps: u64,
-        every: u64,
-        f: &mut dyn FnMut(u64, &[Particle]) -> Result<()>,
-    ) -> Result<()> {
-        let every = every.max(1);
-        let mut done = 0;
-        let mut cast: Vec<Particle> = Vec::new();
-        while done < steps {
-            let n = every.min(steps - done);
-            self.step(n)?;
-            done += n;
-            self.lend(&mut cast, &mut |state| f(done, state))?;
-        }
-        Ok(())
-    }
-
+    /// The engine's own f32 state, with no copy ([`Engine::record`]'s samples come through
+    /// here too: a trajectory of 1M particles written frame by frame needs no second 32 MB
+    /// frame in memory).
     fn with_particles(&mut self, f: &mut dyn FnMut(&[Particle]) -> Result<()>) -> Result<()> {
         self.lend(&mut Vec::new(), f)
     }
