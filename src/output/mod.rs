@@ -131,12 +131,41 @@ pub fn create(
     }
     Ok(match format {
         Format::Csv => Box::new(csv::CsvSink::create(path, trajectory)?),
-        Format::Npy => Box::new(npy::NpySink::create(path)?),
+        Format::Npy => Box::new(StateSink::create(path, npy::write_npy_state)?),
         Format::Npz => Box::new(npz::NpzSink::create(path, particles, frames)?),
-        Format::Vtp => Box::new(vtk::VtpSink::create(path)?),
+        Format::Vtp => Box::new(StateSink::create(path, vtk::write_vtp)?),
         Format::Pvd => Box::new(vtk::PvdSink::create(path)?),
-        Format::Ply => Box::new(ply::PlySink::create(path)?),
+        Format::Ply => Box::new(StateSink::create(path, ply::write_ply_state)?),
     })
+}
+
+/// How a state format writes its one frame.
+type WriteState = fn(&mut BufWriter<std::fs::File>, &[Particle]) -> std::io::Result<()>;
+
+/// The [`Sink`] of a format that holds the final state alone (`.npy`, `.vtp`, `.ply`): its
+/// one frame by `write`, into a temporary file renamed at [`Sink::finish`].
+pub struct StateSink {
+    file: AtomicFile,
+    write: WriteState,
+}
+
+impl StateSink {
+    pub fn create(path: &Path, write: WriteState) -> Result<StateSink> {
+        Ok(StateSink {
+            file: AtomicFile::create(path)?,
+            write,
+        })
+    }
+}
+
+impl Sink for StateSink {
+    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
+        let path = self.file.target().to_path_buf();
+        (self.write)(self.file.writer(), particles).map_err(write_error(&path))
+    }
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.file.commit()
+    }
 }
 
 /// The frames a run of `steps` steps samples: the initial state and one every `every` steps

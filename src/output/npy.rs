@@ -1,10 +1,8 @@
 //! NumPy `.npy` (format 1.0): the header, and the final state as one structured array.
 
 use std::io::Write;
-use std::path::Path;
 
-use super::{write_error, write_records, AtomicFile, Sink};
-use crate::error::Result;
+use super::write_records;
 use crate::layout::Particle;
 
 /// The `.npy` state's record: the particle's id, position, velocity and mass, little-endian,
@@ -43,23 +41,4 @@ pub fn write_npy_state(w: &mut impl Write, particles: &[Particle]) -> std::io::R
             buf.extend_from_slice(&v.to_le_bytes());
         }
     })
-}
-
-/// The `.npy` [`Sink`]: its one frame, the final state.
-pub struct NpySink(AtomicFile);
-
-impl NpySink {
-    pub fn create(path: &Path) -> Result<NpySink> {
-        Ok(NpySink(AtomicFile::create(path)?))
-    }
-}
-
-impl Sink for NpySink {
-    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
-        let path = self.0.target().to_path_buf();
-        write_npy_state(self.0.writer(), particles).map_err(write_error(&path))
-    }
-    fn finish(self: Box<Self>) -> Result<()> {
-        self.0.commit()
-    }
 }

@@ -4,10 +4,8 @@
 //! point attribute.
 
 use std::io::Write;
-use std::path::Path;
 
-use super::{write_error, write_records, AtomicFile, Sink};
-use crate::error::Result;
+use super::write_records;
 use crate::layout::Particle;
 
 /// The header of `n` particles.
@@ -31,23 +29,4 @@ pub fn write_ply_state(w: &mut impl Write, particles: &[Particle]) -> std::io::R
         }
         buf.extend_from_slice(&id.to_le_bytes());
     })
-}
-
-/// The `.ply` [`Sink`]: its one frame, the final state.
-pub struct PlySink(AtomicFile);
-
-impl PlySink {
-    pub fn create(path: &Path) -> Result<PlySink> {
-        Ok(PlySink(AtomicFile::create(path)?))
-    }
-}
-
-impl Sink for PlySink {
-    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
-        let path = self.0.target().to_path_buf();
-        write_ply_state(self.0.writer(), particles).map_err(write_error(&path))
-    }
-    fn finish(self: Box<Self>) -> Result<()> {
-        self.0.commit()
-    }
 }

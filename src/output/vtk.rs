@@ -80,25 +80,6 @@ pub fn write_vtp(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<
     w.write_all(b"\n</AppendedData>\n</VTKFile>\n")
 }
 
-/// The `.vtp` [`Sink`]: its one frame, the final state.
-pub struct VtpSink(AtomicFile);
-
-impl VtpSink {
-    pub fn create(path: &Path) -> Result<VtpSink> {
-        Ok(VtpSink(AtomicFile::create(path)?))
-    }
-}
-
-impl Sink for VtpSink {
-    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
-        let path = self.0.target().to_path_buf();
-        write_vtp(self.0.writer(), particles).map_err(write_error(&path))
-    }
-    fn finish(self: Box<Self>) -> Result<()> {
-        self.0.commit()
-    }
-}
-
 /// The `.pvd` [`Sink`]: each frame as `STEM/STEM_<step>.vtp` beside `STEM.pvd` (each renamed
 /// into place when complete), and the collection listing them with their times written
 /// last, so a run that stops early leaves no `.pvd` naming frames that were never written.
