@@ -360,7 +360,8 @@ fn an_sph_dam_break_stays_in_its_tank() {
 }
 
 /// The GPU's grid (cells, slot starts, ids) is the CPU's, integer for integer, on clouds with
-/// the edge cases: boundaries, one cell, negative and far coordinates.
+/// the edge cases: boundaries, one cell, negative and far coordinates, colliding cells, and a
+/// table of 2^23 slots.
 #[test]
 fn gpu_grid_is_the_cpu_grid() {
     let Some(ctx) = common::gpu_context() else {
@@ -400,6 +401,12 @@ fn gpu_grid_is_the_cpu_grid() {
         })
         .collect();
     cases.push(("colliding cells", spread));
+    // 2^21 + 1 particles: a table of 2^23 slots, 32,768 a scan thread, walked twice. One
+    // slot a loop trip went past llvmpipe's 65,535 loop trips an invocation
+    // (`layout::dispatch::LOOP_BUDGET`), which skips the rest of the scan silently.
+    let big = (1 << 21) + 1;
+    assert_eq!(motes::layout::grid::table_size(big), 1 << 23);
+    cases.push(("2^23 slots", cloud(big, 8.0, 0.0, 55)));
     for (name, particles) in cases {
         let mut b = Scene::builder().interaction(Interaction::soft_sphere(h, 100.0, 0.0));
         for p in particles {

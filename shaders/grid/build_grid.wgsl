@@ -28,9 +28,33 @@ fn grid_count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
 const SCAN_THREADS: u32 = 256u;
 var<workgroup> scan_totals: array<u32, 256>;
 
+// A slot's count, 0 past the thread's chunk.
+fn count_at(s: u32, last: u32) -> u32 {
+    if s < last {
+        return atomicLoad(&grid_cursor[s]);
+    }
+    return 0u;
+}
+
+// Slot s's start (`running`, the counts before it), its cursor reset for the scatter; the
+// start of the next. Nothing past the thread's chunk.
+fn start_at(s: u32, last: u32, running: u32) -> u32 {
+    if s >= last {
+        return running;
+    }
+    let count = atomicLoad(&grid_cursor[s]);
+    grid_starts[s] = running;
+    atomicStore(&grid_cursor[s], 0u);
+    return running + count;
+}
+
 // grid_starts[s] = the counts of the slots before s (grid_starts[slots] = N), in one
 // workgroup: each thread sums a contiguous chunk, the chunk totals are scanned, then each
-// thread writes its chunk's prefix sums and resets its cursors for the scatter.
+// thread writes its chunk's prefix sums and resets its cursors for the scatter. Each loop
+// trip takes eight slots: llvmpipe ends an invocation's loops past 65,535 trips in all
+// (layout::dispatch::LOOP_BUDGET), and at eight slots a trip a chunk walked twice stays
+// within it up to 2^25 slots (16.7 million particles); at one a trip, 2^23 slots (past
+// 2.1 million particles) already went past it.
 @compute @workgroup_size(256)
 fn grid_scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     let t = lid.x;
@@ -38,8 +62,9 @@ fn grid_scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     let first = min(t * chunk, interaction.slots);
     let last = min(first + chunk, interaction.slots);
     var sum = 0u;
-    for (var s = first; s < last; s++) {
-        sum += atomicLoad(&grid_cursor[s]);
+    for (var s = first; s < last; s += 8u) {
+        sum += count_at(s, last) + count_at(s + 1u, last) + count_at(s + 2u, last) + count_at(s + 3u, last);
+        sum += count_at(s + 4u, last) + count_at(s + 5u, last) + count_at(s + 6u, last) + count_at(s + 7u, last);
     }
     scan_totals[t] = sum;
     workgroupBarrier();
@@ -54,10 +79,15 @@ fn grid_scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
     workgroupBarrier();
     var running = scan_totals[t];
-    for (var s = first; s < last; s++) {
-        grid_starts[s] = running;
-        running += atomicLoad(&grid_cursor[s]);
-        atomicStore(&grid_cursor[s], 0u);
+    for (var s = first; s < last; s += 8u) {
+        running = start_at(s, last, running);
+        running = start_at(s + 1u, last, running);
+        running = start_at(s + 2u, last, running);
+        running = start_at(s + 3u, last, running);
+        running = start_at(s + 4u, last, running);
+        running = start_at(s + 5u, last, running);
+        running = start_at(s + 6u, last, running);
+        running = start_at(s + 7u, last, running);
     }
     if t == SCAN_THREADS - 1u {
         grid_starts[interaction.slots] = params.particle_count;
