@@ -322,6 +322,59 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
     );
 }
 
+/// W3 (64 x 64, 0.1 g, k = 1e4, dt = 1/60) on the GPU through its release, where the
+/// one-workgroup solve runs hundreds of CG iterations a step (the first step's Newton
+/// correction 166): its first step in lockstep with the CPU, from the same state, within
+/// the parity policy and the solve's slack; and two steps run straight on, the warm start
+/// carried (the second step's solve takes 296), take the CPU's solves and within 1% of its
+/// iterations (lavapipe contracts
+/// multiply-adds into fma, so the two round apart in the last bits and the iteration counts
+/// may differ by a few). One dispatch running the whole solve stopped here after 143
+/// iterations on llvmpipe, which ends an invocation's loops past 65,535 trips, and the run
+/// stopped at its first step as "did not converge after 0 iterations"
+/// (`layout::dispatch::LOOP_BUDGET`).
+#[test]
+fn gpu_holds_w3_through_its_release() {
+    let Some(ctx) = gpu_context() else {
+        return;
+    };
+    let scene = hard("w3_cloth.toml");
+    let mut cpu_engine = CpuEngine::with_kernels(&scene, Kernels::Fused);
+    let report = parity::lockstep(
+        &ctx,
+        &scene,
+        0,
+        &mut cpu_engine,
+        1,
+        POLICY,
+        Kernels::Fused,
+        |_, _| {},
+    )
+    .unwrap();
+    assert!(report.passed(), "{report}");
+    let stats = |e: &mut dyn Engine| {
+        e.step(2).unwrap();
+        e.solve_stats()
+            .unwrap()
+            .expect("an implicit scene has solve statistics")
+    };
+    let on_cpu = stats(&mut CpuEngine::new(&scene));
+    let on_gpu = stats(&mut motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap());
+    assert_eq!(on_gpu.solves, on_cpu.solves);
+    assert!(
+        on_cpu.max_iterations > 143,
+        "W3's solves must run past where one dispatch stopped: {on_cpu:?}"
+    );
+    let (c, g) = (
+        on_cpu.total_iterations as f64,
+        on_gpu.total_iterations as f64,
+    );
+    assert!(
+        (g - c).abs() <= 0.01 * c,
+        "GPU {on_gpu:?} against CPU {on_cpu:?}"
+    );
+}
+
 /// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU:
 /// its first two steps, the release, stay finite, every solve is taken, and its far edge,
 /// 5 m from the pins, falls as backward Euler's free fall does, v = -2 h g after two steps

@@ -567,7 +567,7 @@ fn everything_declared() -> String {
     // What the generator declares for a scene's planes (kernels::module).
     out.push_str(
         "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n\
-         const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\n",
+         const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\nconst SMALL_CHUNK: u32 = 32u;\n",
     );
     out
 }
@@ -1085,14 +1085,15 @@ fn broken_bindings_are_reported() {
 #[test]
 fn workgroup_memory_is_written_before_it_is_read() {
     let known: BTreeSet<&str> = [
-        "rk45_wide",      // rk45_control: every thread stores its strided sum, then the tree
-        "rk45_idle",      // rk45_control: thread 0 stores it before workgroupUniformLoad
-        "scan_totals",    // grid_scan: every thread stores its chunk total before the barrier
-        "shared4",        // implicit solve partial_sum: every thread stores its value first
-        "wide",           // implicit solve reduce_partials and small_pass: all 256 store first
-        "group_sums",     // cg_solve_small: groups g < count stored, only those read
-        "done",           // converged_uniform: thread 0 stores it before workgroupUniformLoad
-        "verdict_shared", // cg_solve_small: thread 0 stores it before workgroupUniformLoad
+        "rk45_wide",         // rk45_control: every thread stores its strided sum, then the tree
+        "rk45_idle",         // rk45_control: thread 0 stores it before workgroupUniformLoad
+        "scan_totals",       // grid_scan: every thread stores its chunk total before the barrier
+        "shared4",           // implicit solve partial_sum: every thread stores its value first
+        "wide",              // implicit solve reduce_partials and small_pass: all 256 store first
+        "group_sums",        // small_pass: groups g < count stored, only those read
+        "done",              // converged_uniform: thread 0 stores it before workgroupUniformLoad
+        "verdict_shared",    // cg_small_iterate: thread 0 stores it before workgroupUniformLoad
+        "iterations_shared", // cg_small_iterate: thread 0 stores it before workgroupUniformLoad
     ]
     .into_iter()
     .collect();

@@ -595,3 +595,60 @@ fn implicit_spring_on_a_plane() -> Scene {
         .build()
         .unwrap()
 }
+
+/// The one-workgroup solve's chunks (`layout::dispatch::small_solve_chunk`): W3 (4,096
+/// particles, eight springs on an interior particle) runs 72 iterations a dispatch, and its
+/// chunks together reach `cg_max_iterations`; the chunk shrinks as the scene grows or its
+/// spring rows lengthen; a spring row too long for one iteration within the loop budget
+/// sends the solve to the kernels per CG step.
+#[test]
+fn the_one_workgroup_solve_runs_in_chunks_that_reach_its_iteration_cap() {
+    use motes::plan::{small_solve_chunk, LOOP_BUDGET, SMALL_SOLVE_PARTICLES};
+    let w3 = motes::scene::file::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/hard/w3_cloth.toml"
+    )))
+    .unwrap();
+    assert_eq!(w3.longest_spring_row(), 8);
+    let plan = Plan::for_scene(&w3);
+    for pass in [Pass::SolveImplicit, Pass::SolveNewton] {
+        let kernels = Kernel::of(pass, &plan);
+        let chunks: Vec<u32> = kernels
+            .iter()
+            .filter_map(|k| match k {
+                Kernel::CgSmallIterate { chunk } => Some(*chunk),
+                _ => None,
+            })
+            .collect();
+        assert!(chunks.iter().all(|&c| c == 72), "{chunks:?}");
+        let reach: u32 = chunks.iter().sum();
+        let cap = plan.solver.cg_max_iterations;
+        assert!(reach >= cap && reach < cap + 72, "{reach} against {cap}");
+        assert_eq!(kernels[1], Kernel::CgSmallStart);
+        assert_eq!(kernels.last(), Some(&Kernel::CgFinish));
+    }
+    assert_eq!(small_solve_chunk(SMALL_SOLVE_PARTICLES, 8), 18);
+    let mut last = u32::MAX;
+    for n in [64, 1024, 4096, SMALL_SOLVE_PARTICLES] {
+        let c = small_solve_chunk(n, 8);
+        assert!(c >= 1 && c < last, "{n} particles: {c}");
+        assert!(small_solve_chunk(n, 64) < c);
+        last = c;
+    }
+    // A hub of 10,000 springs: not one iteration fits, so CG runs as kernels.
+    assert_eq!(small_solve_chunk(1024, LOOP_BUDGET / 2), 0);
+    let n = 1024u32;
+    let mut b = Scene::builder()
+        .dt(1e-3)
+        .integrator(Integrator::ImplicitEuler)
+        .particles((0..n).map(|i| ParticleInit::new(Vec3::new(i as f32, 0.0, 0.0), 1.0)));
+    for i in 1..n {
+        for _ in 0..17 {
+            b = b.spring(Spring::new(0, i, 1.0, 0.0));
+        }
+    }
+    let hub = b.build().unwrap();
+    assert_eq!(hub.longest_spring_row(), 17 * (n - 1));
+    let kernels = Kernel::of(Pass::SolveImplicit, &Plan::for_scene(&hub));
+    assert_eq!(kernels[1], Kernel::CgStart, "{:?}", &kernels[..3]);
+}

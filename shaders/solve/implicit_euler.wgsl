@@ -16,8 +16,9 @@
 // particles is summed by a halving tree into one partial sum (vec4), and one 256-wide
 // workgroup adds the partial sums t, t + 256, ... per thread and halves again
 // (cpu::solve::tree_sum). The scalars live in `solve`, so a step needs no readback. A scene
-// of up to plan::SMALL_SOLVE_PARTICLES runs all of CG in one workgroup (cg_solve_small); a
-// larger one runs it as kernels, one dispatch each per iteration. The ones over the
+// of up to plan::SMALL_SOLVE_PARTICLES runs CG in one workgroup (cg_small_start, then
+// cg_small_iterate a chunk of iterations a dispatch); a larger one runs it as kernels, one
+// dispatch each per iteration. The ones over the
 // particles (cg_apply, cg_update, cg_replace, cg_direction) are dispatched indirectly from
 // `cg_args`, which cg_start fills with their workgroup counts and cg_alpha or cg_beta zero
 // when the solve stops, so the iterations left launch no workgroups there; the
@@ -27,7 +28,7 @@ const REDUCE_SIZE: u32 = 256u; // plan::REDUCE_SIZE
 const SMALL_GROUPS: u32 = 256u; // plan::SMALL_SOLVE_PARTICLES / WORKGROUP_SIZE
 const REPLACE_EVERY: u32 = 32u; // cpu::solve::REPLACE_EVERY
 const STALLS: u32 = 2u; // cpu::solve::STALLS
-const ACCEPT_CAP: f32 = 1e-2; // cpu::solve::ACCEPT_CAP
+const ACCEPT_CAP: f32 = 1e-2; // plan::ACCEPT_CAP
 
 var<workgroup> shared4: array<vec4<f32>, 64>;
 var<workgroup> wide: array<vec4<f32>, 256>;
@@ -359,7 +360,7 @@ fn solve_tol(second: vec4<f32>) -> f32 {
     return select(params.cg_tolerance, max(params.cg_tolerance, ACCEPT_CAP), second.y > 0.0);
 }
 
-// The start's scalars from the right-hand side's sums (cg_start and cg_solve_small): a cold
+// The start's scalars from the right-hand side's sums (cg_start and cg_small_start): a cold
 // start where the last step's dv is no better a guess than none (|r| >= |b|).
 fn start_solve(total: vec4<f32>, second: vec4<f32>) -> bool {
     let change = second.x;
@@ -566,41 +567,60 @@ fn small_pass(t: u32, kind: u32, alpha: f32) -> vec4<f32> {
     return wide_tree(t);
 }
 
-// All of CG for a scene of up to SMALL_GROUPS * 64 particles in one workgroup (the first
-// direction is implicit_rhs's): the start, then per iteration cg_apply + cg_alpha,
-// cg_update (+ cg_replace) + cg_beta and cg_direction, with barriers for the steps that read
-// other particles' values. Thread 0 keeps the solve's scalars in `solve`; the others read
-// them after a barrier.
-var<workgroup> verdict_shared: u32;
-
+// The one-workgroup solve, for a scene of up to SMALL_GROUPS * 64 particles: cg_start and
+// cg_cold in one dispatch (the first direction is implicit_rhs's), then cg_small_iterate,
+// SMALL_CHUNK iterations a dispatch. Its loops are counted by the host
+// (layout::dispatch::small_solve_chunk) so that one dispatch stays within llvmpipe's limit
+// on the loop iterations of an invocation, past which it ends every loop and skips the rest
+// of the invocation, silently.
 @compute @workgroup_size(256)
-fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
+fn cg_small_start(@builtin(local_invocation_id) lid: vec3<u32>) {
     let t = lid.x;
-    let n = params.particle_count;
     let start = reduce_partials(t);
-    let start_second = reduce_partials_at(t, params.partial_count);
+    let second = reduce_partials_at(t, params.partial_count);
     if t == 0u {
-        verdict_shared = select(0u, 1u, start_solve(start, start_second));
+        _ = start_solve(start, second);
     }
-    var verdict = workgroupUniformLoad(&verdict_shared);
     if start.y >= start.x {
-        for (var i = t; i < n; i += REDUCE_SIZE) {
+        for (var i = t; i < params.particle_count; i += REDUCE_SIZE) {
             cold_of(i);
         }
-        storageBarrier();
     }
-    let bb = start.x;
-    var rz = select(start.z, start.w, start.y >= start.x);
-    var rr = select(start.y, start.x, start.y >= start.x);
-    var iterations = 0u;
-    for (var it = 0u; it < params.cg_max_iterations; it++) {
-        if verdict != 0u {
-            break;
-        }
+}
+
+// SMALL_CHUNK iterations of the one-workgroup solve, from the state in `solve` (the start's,
+// or the last chunk's), as cg_apply + cg_alpha, cg_update (+ cg_replace) + cg_beta and
+// cg_direction do, with barriers where a step reads other particles' values. Thread 0 keeps
+// the solve's scalars in `solve`; the others read them after a barrier. Once the solve
+// stops, the later chunks return at once.
+var<workgroup> verdict_shared: u32;
+var<workgroup> iterations_shared: u32;
+
+@compute @workgroup_size(256)
+fn cg_small_iterate(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let t = lid.x;
+    let n = params.particle_count;
+    if t == 0u {
+        verdict_shared = solve.converged;
+        iterations_shared = solve.iterations;
+    }
+    var verdict = workgroupUniformLoad(&verdict_shared);
+    var iterations = workgroupUniformLoad(&iterations_shared);
+    if verdict != 0u {
+        return;
+    }
+    let bb = solve.bb;
+    var rz = solve.rz;
+    let last = min(iterations + SMALL_CHUNK, params.cg_max_iterations);
+    while iterations < last {
         let pq = small_pass(t, 0u, 0.0).x;
         if pq <= 0.0 {
-            let tol = solve_tol(start_second);
-            verdict = select(2u, 1u, rr <= tol * tol * bb);
+            // No direction left: r = 0 (or rounding of it).
+            if t == 0u {
+                let tol = solve.tol;
+                verdict_shared = select(2u, 1u, solve.rr <= tol * tol * bb);
+            }
+            verdict = workgroupUniformLoad(&verdict_shared);
             break;
         }
         let alpha = rz / pq;
@@ -612,7 +632,6 @@ fn cg_solve_small(@builtin(local_invocation_id) lid: vec3<u32>) {
             sums = small_pass(t, 2u, 0.0);
         }
         storageBarrier();
-        rr = sums.x;
         if t == 0u {
             solve.rr = sums.x;
             verdict_shared = judge(sums.x, iterations, bb);

@@ -21,8 +21,9 @@ pub use traffic::Traffic;
 use crate::scene::{Integrator, Scene, Solver, Substeps};
 
 pub use crate::layout::dispatch::{
-    dispatch_groups, CG_REPLACE_EVERY, MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES,
-    SPLIT_PARTICLES, STEPS_PER_SUBMIT, WORKGROUP_SIZE,
+    dispatch_groups, small_solve_chunk, ACCEPT_CAP, CG_REPLACE_EVERY, LOOP_BUDGET,
+    MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES, STEPS_PER_SUBMIT,
+    WORKGROUP_SIZE,
 };
 
 /// Which kernels the GPU runs for a plan's passes.
@@ -58,6 +59,10 @@ pub struct Fixed {
     pub impact_time: bool,
     /// Some particle is pinned (inverse mass 0): without one, the kernels carry no test for it.
     pub pinned: bool,
+    /// The most springs on one particle ([`Scene::longest_spring_row`]): how many CG
+    /// iterations one dispatch of the one-workgroup solve runs
+    /// (`layout::dispatch::small_solve_chunk`).
+    pub longest_row: u32,
 }
 
 impl Fixed {
@@ -66,6 +71,7 @@ impl Fixed {
             planes: scene.planes.len() as u32,
             impact_time: scene.contact == crate::scene::Contact::ImpactTime,
             pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
+            longest_row: scene.longest_spring_row(),
         }
     }
 
@@ -86,6 +92,7 @@ impl Default for Fixed {
             planes: 0,
             impact_time: false,
             pinned: true,
+            longest_row: 0,
         }
     }
 }

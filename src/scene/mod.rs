@@ -852,6 +852,20 @@ impl Scene {
         (offsets, entries)
     }
 
+    /// The most springs on one particle, the longest row of [`Scene::spring_csr`] (0 without
+    /// springs).
+    pub fn longest_spring_row(&self) -> u32 {
+        if self.springs.is_empty() {
+            return 0;
+        }
+        let mut rows = vec![0u32; self.particles.len()];
+        for s in &self.springs {
+            rows[s.a as usize] += 1;
+            rows[s.b as usize] += 1;
+        }
+        rows.into_iter().max().unwrap_or(0)
+    }
+
     /// The name of the group spring `index` came from.
     pub fn spring_group_of(&self, index: usize) -> &str {
         self.spring_groups

@@ -84,8 +84,7 @@ pub use crate::plan::CG_REPLACE_EVERY as REPLACE_EVERY;
 /// (above the bound a slow solve is not stagnation, and it goes on to its iteration limit).
 pub const STALLS: u32 = 2;
 
-/// The largest relative residual a solve that stopped short is ever taken at.
-pub const ACCEPT_CAP: f32 = 1e-2;
+pub use crate::plan::ACCEPT_CAP;
 
 /// How one implicit step's solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

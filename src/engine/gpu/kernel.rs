@@ -5,7 +5,7 @@
 //! those two as one pass, so these kernels are the GPU's alone.
 
 use crate::plan::{
-    dispatch_groups, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
+    dispatch_groups, small_solve_chunk, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
     CG_REPLACE_EVERY as REPLACE_EVERY, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
 };
 use crate::scene::Integrator;
@@ -49,10 +49,17 @@ pub enum Kernel {
     /// The step's iteration count into the run's totals; a solve that did not converge stops
     /// the run with its step and residual.
     CgFinish,
-    /// The whole of CG (cg_start, then every iteration) in one workgroup, for scenes of up to
-    /// [`SMALL_SOLVE_PARTICLES`] particles: the same arithmetic and reduction order as the
-    /// kernels it replaces, without a dispatch per iteration.
-    CgSolveSmall,
+    /// The one-workgroup solve's start, for scenes of up to [`SMALL_SOLVE_PARTICLES`]
+    /// particles: `CgStart` and `CgCold` in one dispatch.
+    CgSmallStart,
+    /// `chunk` iterations of CG in one workgroup, from the state the last dispatch left in
+    /// the solve's scalars (nothing once the solve has stopped): the same arithmetic and
+    /// reduction order as the kernels per CG step, with a dispatch per chunk, not five per
+    /// iteration. The chunk keeps each dispatch's loops within llvmpipe's limit
+    /// (`layout::dispatch::LOOP_BUDGET`).
+    CgSmallIterate {
+        chunk: u32,
+    },
     /// One thread, first in every step: copies `status.step` into the halt word
     /// ([`Buffer::Halt`]) that the step's kernels read, so that every kernel of a step sees
     /// the steps before it flagged (and none of the step's own finite-check flags, which a
@@ -88,14 +95,8 @@ impl Kernel {
         let particles = plan.particle_count;
         match pass {
             Pass::BuildGrid => Kernel::GRID.to_vec(),
-            Pass::SolveImplicit => Kernel::solve(
-                Kernel::ImplicitRhs,
-                plan.solver.cg_max_iterations,
-                particles,
-            ),
-            Pass::SolveNewton => {
-                Kernel::solve(Kernel::NewtonRhs, plan.solver.cg_max_iterations, particles)
-            }
+            Pass::SolveImplicit => Kernel::solve(Kernel::ImplicitRhs, plan),
+            Pass::SolveNewton => Kernel::solve(Kernel::NewtonRhs, plan),
             Pass::SolveDescent => Kernel::descent(plan.solver.iterations, &plan.colours),
             Pass::Fused(f) if Kernel::splits(f, particles) => {
                 vec![Kernel::Free(f), Kernel::DeferArgs, Kernel::Deferred(f)]
@@ -151,13 +152,25 @@ impl Kernel {
         Kernel::CgDirection,
     ];
 
-    /// The kernels `SolveImplicit` runs: the right-hand side (and the first direction),
-    /// then CG whole in one workgroup for a small scene; else CG's start, up to
-    /// `max_iterations` rounds of CG kernels (dispatched with no workgroups once converged,
-    /// [`Kernel::until_converged`]); then the bookkeeping.
-    pub fn solve(rhs: Kernel, max_iterations: u32, particles: u32) -> Vec<Kernel> {
-        if particles <= SMALL_SOLVE_PARTICLES {
-            return vec![rhs, Kernel::CgSolveSmall, Kernel::CgFinish];
+    /// The kernels `SolveImplicit` (or `SolveNewton`, with its `rhs`) runs: the right-hand
+    /// side (and the first direction), then for a small scene CG in one workgroup, its
+    /// start and its iterations in chunks ([`Kernel::CgSmallIterate`], each returning at once
+    /// after the solve stopped); else CG's start and up to `cg_max_iterations` rounds of CG
+    /// kernels (dispatched with no workgroups once converged, [`Kernel::until_converged`]);
+    /// then the bookkeeping.
+    pub fn solve(rhs: Kernel, plan: &Plan) -> Vec<Kernel> {
+        let particles = plan.particle_count;
+        let max_iterations = plan.solver.cg_max_iterations.max(1);
+        let chunk = small_solve_chunk(particles, plan.fixed.longest_row).min(max_iterations);
+        if particles <= SMALL_SOLVE_PARTICLES && chunk > 0 {
+            let mut out = vec![rhs, Kernel::CgSmallStart];
+            let chunks = max_iterations.div_ceil(chunk) as usize;
+            out.extend(std::iter::repeat_n(
+                Kernel::CgSmallIterate { chunk },
+                chunks,
+            ));
+            out.push(Kernel::CgFinish);
+            return out;
         }
         let mut out = vec![rhs, Kernel::CgStart, Kernel::CgCold];
         for it in 1..=max_iterations {
@@ -215,7 +228,8 @@ impl Kernel {
             Kernel::CgBeta => "cg_beta",
             Kernel::CgDirection => "cg_direction",
             Kernel::CgFinish => "cg_finish",
-            Kernel::CgSolveSmall => "cg_solve_small",
+            Kernel::CgSmallStart => "cg_small_start",
+            Kernel::CgSmallIterate { .. } => "cg_small_iterate",
             Kernel::Gate => "gate",
             Kernel::Free(f) | Kernel::Deferred(f) => Pass::Fused(f).name(),
             Kernel::DeferArgs => "defer_args",
@@ -315,7 +329,7 @@ impl Kernel {
                 Cg,
                 Colours,
             ],
-            Kernel::CgApply | Kernel::CgReplace | Kernel::CgSolveSmall => &[
+            Kernel::CgApply | Kernel::CgReplace => &[
                 Params,
                 Particles,
                 SpringOffsets,
@@ -324,6 +338,10 @@ impl Kernel {
                 Partials,
                 Solve,
             ],
+            Kernel::CgSmallStart => &[Params, Cg, Partials, Solve],
+            Kernel::CgSmallIterate { .. } => {
+                &[Params, Particles, SpringOffsets, SpringEntries, Cg, Solve]
+            }
             Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
             Kernel::CgDirection | Kernel::CgCold => &[Params, Cg, Solve],
             Kernel::CgFinish => &[Status, StepIndex, Solve, Halt],
@@ -361,7 +379,8 @@ impl Kernel {
                 | Kernel::CgAlpha
                 | Kernel::CgBeta
                 | Kernel::CgFinish
-                | Kernel::CgSolveSmall
+                | Kernel::CgSmallStart
+                | Kernel::CgSmallIterate { .. }
                 | Kernel::Pass(Pass::Rk45Control)
                 | Kernel::GridScan
                 | Kernel::Gate

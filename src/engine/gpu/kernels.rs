@@ -404,6 +404,9 @@ pub fn module(kernel: Kernel, fixed: Fixed) -> String {
             fixed.pinned
         ));
     }
+    if let Kernel::CgSmallIterate { chunk } = kernel {
+        out.push_str(&format!("const SMALL_CHUNK: u32 = {chunk}u;\n"));
+    }
     if let Kernel::DescentSweep { first, count } = kernel {
         out.push_str(&format!(
             "const SWEEP_FIRST: u32 = {first}u;\nconst SWEEP_COUNT: u32 = {count}u;\n"

@@ -139,14 +139,25 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
             "solve_implicit"
         },
         plan.solver.cg_max_iterations,
-        plan.solver.cg_tolerance
+        if rhs == Kernel::NewtonRhs {
+            // An inexact Newton step, solved to the accept cap (docs/numerics.md).
+            plan.solver.cg_tolerance.max(crate::plan::ACCEPT_CAP)
+        } else {
+            plan.solver.cg_tolerance
+        }
     )?;
-    let kernels = Kernel::solve(rhs, plan.solver.cg_max_iterations, plan.particle_count);
-    if kernels.contains(&Kernel::CgSolveSmall) {
-        for k in kernels {
+    let kernels = Kernel::solve(rhs, plan);
+    if let Some(&chunk @ Kernel::CgSmallIterate { chunk: iterations }) = kernels.get(2) {
+        for k in [rhs, Kernel::CgSmallStart] {
             kernel_line(f, groups, "-".into(), k)?;
         }
-        return Ok(());
+        writeln!(
+            f,
+            "       then {} times, {iterations} iterations each (until it stops):",
+            kernels.len() - 3
+        )?;
+        kernel_line(f, groups, "*".into(), chunk)?;
+        return kernel_line(f, groups, "-".into(), Kernel::CgFinish);
     }
     for k in [rhs, Kernel::CgStart, Kernel::CgCold] {
         kernel_line(f, groups, "-".into(), k)?;
