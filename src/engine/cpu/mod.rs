@@ -13,6 +13,7 @@ pub mod interaction;
 pub mod passes;
 pub mod rk45;
 pub mod solve;
+pub mod team;
 
 pub use passes::*;
 

@@ -17,37 +17,59 @@
 //! through f0 only. Pinned particles (w = 0) have r = z = p = 0 throughout, which takes their
 //! rows and columns out of the solve.
 
-use rayon::prelude::*;
-
 use crate::layout::{Particle, SpringEntry, State};
 use crate::plan::WORKGROUP_SIZE;
 use crate::real::{Real, V3};
 use crate::scene::Solver;
 
 use super::passes::{force, v3, Force};
+use super::team::{self, Shared};
 
 const REDUCE_SIZE: usize = crate::plan::REDUCE_SIZE as usize;
-
-/// Rows per task of the solve's loops over the cores.
-const PAR_ROWS: usize = 1024;
 
 /// The sum of `value(i)` for i in 0..n in the GPU's order: each run of 64 values is summed by
 /// a halving tree (t += t + 32, ..., t += t + 1), then thread t of one 256-wide workgroup adds
 /// the partial sums t, t + 256, t + 512, ... in turn, and a halving tree sums the 256.
 pub fn tree_sum<T: Real>(n: usize, value: impl Fn(usize) -> T) -> T {
-    const GROUP: usize = WORKGROUP_SIZE as usize;
     let groups = n.div_ceil(GROUP).max(1);
-    let mut partial = Vec::with_capacity(groups);
-    let mut shared = [T::ZERO; GROUP];
-    for g in 0..groups {
-        for (t, slot) in shared.iter_mut().enumerate() {
-            let i = g * GROUP + t;
-            *slot = if i < n { value(i) } else { T::ZERO };
-        }
-        halving_tree(&mut shared);
-        partial.push(shared[0]);
-    }
+    let partial: Vec<T> = (0..groups).map(|g| group_sum(g, n, &value)).collect();
     reduce_partials(&partial)
+}
+
+/// Workgroup `g`'s partial sum of `value(i)` for its 64 values of i (those below n): the
+/// halving tree of [`tree_sum`].
+fn group_sum<T: Real>(g: usize, n: usize, value: impl Fn(usize) -> T) -> T {
+    let mut shared = [T::ZERO; GROUP];
+    for (t, slot) in shared.iter_mut().enumerate() {
+        let i = g * GROUP + t;
+        *slot = if i < n { value(i) } else { T::ZERO };
+    }
+    halving_tree(&mut shared);
+    shared[0]
+}
+
+/// One workgroup's values in [`tree_sum`].
+const GROUP: usize = WORKGROUP_SIZE as usize;
+
+/// Workgroups of rows per member of the solve's team, at least: below that a member's phase
+/// is shorter than its barrier.
+const GROUPS_PER_MEMBER: usize = 16;
+
+/// How many threads run a solve over `groups` workgroups of rows: one per rayon thread
+/// (`RAYON_NUM_THREADS`, else a core each), each with at least [`GROUPS_PER_MEMBER`]. The
+/// result is the same for any count.
+fn team_size(groups: usize) -> usize {
+    rayon::current_num_threads()
+        .min(groups / GROUPS_PER_MEMBER)
+        .max(1)
+}
+
+/// Where a CG solve's iterations ended.
+#[derive(Clone, Copy)]
+struct CgEnd<T> {
+    converged: bool,
+    rr: T,
+    iterations: u32,
 }
 
 /// The single-workgroup reduction of partial sums (`reduce_partials` in WGSL).
@@ -173,8 +195,12 @@ pub struct ImplicitSolve<T: Real> {
     r: Vec<V3<T>>,
     pub(crate) p: Vec<V3<T>>,
     q: Vec<V3<T>>,
+    /// The preconditioned residual P r.
+    z: Vec<V3<T>>,
     b: Vec<V3<T>>,
     pinv: Vec<Block<T>>,
+    /// The iterations' partial sums, a workgroup each: p . q, r . r, r . z.
+    partials: Vec<T>,
     /// Each spring entry's geometry at the stage's state (the GPU recomputes it; the same
     /// bits either way).
     geometry: Vec<Option<(V3<T>, T)>>,
@@ -241,8 +267,10 @@ impl<T: Real> ImplicitSolve<T> {
             r: vec![V3::zero(); n],
             p: vec![V3::zero(); n],
             q: vec![V3::zero(); n],
+            z: vec![V3::zero(); n],
             b: vec![V3::zero(); n],
             pinv: vec![Block::default(); n],
+            partials: Vec::new(),
             geometry: Vec::new(),
             solves: 0,
         }
@@ -366,91 +394,147 @@ impl<T: Real> ImplicitSolve<T> {
         // is the last step's solution, and taking it unchanged step after step lags the
         // forces by a step, an error that adds up over a contact of many steps (measured: a
         // soft-sphere pair's restitution off by 13% at dt = 1e-5).
-        let mut converged = bb == T::ZERO;
-        let mut best = rr;
-        let mut stalls = 0u32;
-        let mut iterations = 0u32;
-        for _ in 0..solver.cg_max_iterations {
-            if converged {
-                break;
-            }
-            // cg_apply: q = A p (over the cores; each row is its own, so the bits are the
-            // same as in order).
-            {
-                let (p, geometry) = (&self.p, &self.geometry);
-                self.q
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(PAR_ROWS)
-                    .for_each(|(i, q)| {
-                        let me = &particles[i];
-                        *q = if me.inv_mass == T::ZERO {
-                            V3::zero()
-                        } else {
-                            let r = rows(i);
-                            apply_row(h, kdrag, me, i, p, &entries[r.clone()], &geometry[r])
-                        };
-                    });
-            }
-            // cg_alpha
-            let (p, q) = (&self.p, &self.q);
-            let pq = tree_sum(n, |i| p[i].dot(q[i]));
-            if pq <= T::ZERO {
-                // No direction left: r = 0 (or rounding of it).
-                converged = rr <= tol * tol * bb;
-                break;
-            }
-            let alpha = rz / pq;
-            // cg_update
-            self.dv
-                .par_iter_mut()
-                .zip(self.r.par_iter_mut())
-                .zip(self.p.par_iter().zip(self.q.par_iter()))
-                .with_min_len(PAR_ROWS)
-                .for_each(|((dv, r), (p, q))| {
-                    *dv += alpha * *p;
-                    *r -= alpha * *q;
-                });
-            iterations += 1;
-            if iterations.is_multiple_of(REPLACE_EVERY) {
-                // cg_replace: the true residual.
-                for i in 0..n {
-                    let me = &particles[i];
-                    self.r[i] = if me.inv_mass == T::ZERO {
-                        V3::zero()
-                    } else {
-                        self.b[i] - apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i))
-                    };
+        let converged = bb == T::ZERO;
+        let groups = n.div_ceil(GROUP).max(1);
+        let members = team_size(groups);
+        self.z.resize(n, V3::zero());
+        self.partials.resize(3 * groups, T::ZERO);
+        let end = {
+            let barrier = team::SpinBarrier::new(members);
+            let dv = Shared::new(&mut self.dv);
+            let r = Shared::new(&mut self.r);
+            let p = Shared::new(&mut self.p);
+            let q = Shared::new(&mut self.q);
+            let z = Shared::new(&mut self.z);
+            let partials = Shared::new(&mut self.partials);
+            let (b, pinv, geometry) = (&self.b, &self.pinv, &self.geometry);
+            let max_iterations = solver.cg_max_iterations;
+            let row = |i: usize, x: &[V3<T>]| {
+                let me = &particles[i];
+                if me.inv_mass == T::ZERO {
+                    V3::zero()
+                } else {
+                    let rs = rows(i);
+                    apply_row(h, kdrag, me, i, x, &entries[rs.clone()], &geometry[rs])
                 }
-            }
-            let (r, pinv) = (&self.r, &self.pinv);
-            rr = tree_sum(n, |i| r[i].dot(r[i]));
-            let rz_new = tree_sum(n, |i| r[i].dot(pinv[i].apply(r[i])));
-            // cg_beta
-            if rr <= tol * tol * bb {
-                converged = true;
-                break;
-            }
-            if iterations.is_multiple_of(REPLACE_EVERY) {
-                if rr < T::from_f32(0.99) * best {
-                    best = rr;
-                    stalls = 0;
-                } else if rr <= bound2 {
-                    stalls += 1;
-                    if stalls >= STALLS {
+            };
+            team::run(members, |m, members| {
+                let mine = team::share(groups, m, members);
+                let own = mine.start * GROUP..(mine.end * GROUP).min(n);
+                let (pq_at, rr_at, rz_at) = (0, groups, 2 * groups);
+                // Each member's copy of the loop's scalars, computed alike from the partials.
+                let mut end = CgEnd {
+                    converged,
+                    rr,
+                    iterations: 0,
+                };
+                let mut rz = rz;
+                let mut best = rr;
+                let mut stalls = 0u32;
+                // SAFETY (every access below): a phase writes only this member's rows `own`
+                // and partials `mine`, and reads other rows only after the barrier that ends
+                // the phase writing them (team::Shared).
+                for _ in 0..max_iterations {
+                    if end.converged {
                         break;
                     }
+                    // cg_apply: q = A p, and the partial sums of p . q.
+                    {
+                        let p_all = unsafe { p.all() };
+                        for g in mine.clone() {
+                            let s = group_sum(g, n, |i| {
+                                let qi = row(i, p_all);
+                                unsafe { q.set(i, qi) };
+                                p_all[i].dot(qi)
+                            });
+                            unsafe { partials.set(pq_at + g, s) };
+                        }
+                    }
+                    barrier.wait();
+                    // cg_alpha
+                    let pq = reduce_partials(&unsafe { partials.all() }[pq_at..pq_at + groups]);
+                    if pq <= T::ZERO {
+                        // No direction left: r = 0 (or rounding of it).
+                        end.converged = end.rr <= tol * tol * bb;
+                        break;
+                    }
+                    let alpha = rz / pq;
+                    // cg_update (and cg_replace: the true residual, once every dv is
+                    // updated), then z = P r and the partial sums of r . r and r . z.
+                    end.iterations += 1;
+                    let replace = end.iterations.is_multiple_of(REPLACE_EVERY);
+                    if replace {
+                        for i in own.clone() {
+                            unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+                        }
+                        barrier.wait();
+                    }
+                    // The neighbours' dv, read only where this phase writes none.
+                    let dv_all = replace.then(|| unsafe { dv.all() });
+                    for g in mine.clone() {
+                        let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
+                        for t in 0..GROUP {
+                            let i = g * GROUP + t;
+                            if i >= n {
+                                break;
+                            }
+                            let ri = if let Some(dv_all) = dv_all {
+                                b[i] - row(i, dv_all)
+                            } else {
+                                unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+                                unsafe { r.get(i) - alpha * q.get(i) }
+                            };
+                            let zi = pinv[i].apply(ri);
+                            unsafe {
+                                r.set(i, ri);
+                                z.set(i, zi);
+                            }
+                            rr_g[t] = ri.dot(ri);
+                            rz_g[t] = ri.dot(zi);
+                        }
+                        halving_tree(&mut rr_g);
+                        halving_tree(&mut rz_g);
+                        unsafe {
+                            partials.set(rr_at + g, rr_g[0]);
+                            partials.set(rz_at + g, rz_g[0]);
+                        }
+                    }
+                    barrier.wait();
+                    let all = unsafe { partials.all() };
+                    end.rr = reduce_partials(&all[rr_at..rr_at + groups]);
+                    let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
+                    // cg_beta
+                    if end.rr <= tol * tol * bb {
+                        end.converged = true;
+                        break;
+                    }
+                    if end.iterations.is_multiple_of(REPLACE_EVERY) {
+                        if end.rr < T::from_f32(0.99) * best {
+                            best = end.rr;
+                            stalls = 0;
+                        } else if end.rr <= bound2 {
+                            stalls += 1;
+                            if stalls >= STALLS {
+                                break;
+                            }
+                        }
+                    }
+                    let beta = rz_new / rz;
+                    rz = rz_new;
+                    // cg_direction
+                    for i in own.clone() {
+                        unsafe { p.set(i, z.get(i) + beta * p.get(i)) };
+                    }
+                    barrier.wait();
                 }
-            }
-            let beta = rz_new / rz;
-            rz = rz_new;
-            // cg_direction
-            self.p
-                .par_iter_mut()
-                .zip(self.pinv.par_iter().zip(self.r.par_iter()))
-                .with_min_len(PAR_ROWS)
-                .for_each(|(p, (pinv, r))| *p = pinv.apply(*r) + beta * *p);
-        }
+                end
+            })
+        };
+        let CgEnd {
+            converged,
+            rr,
+            iterations,
+        } = end;
         // cg_finish: a solve that stopped short is taken below the accept bound.
         let accepted = !converged && rr <= bound2;
         SolveOutcome {
