@@ -56,10 +56,11 @@ const GROUP: usize = WORKGROUP_SIZE as usize;
 const GROUPS_PER_MEMBER: usize = 16;
 
 /// How many threads run a solve over `groups` workgroups of rows: one per rayon thread
-/// (`RAYON_NUM_THREADS`, else a core each), each with at least [`GROUPS_PER_MEMBER`]. The
-/// result is the same for any count.
-fn team_size(groups: usize) -> usize {
-    rayon::current_num_threads()
+/// (`RAYON_NUM_THREADS`, else a core each) unless `members` says, each with at least
+/// [`GROUPS_PER_MEMBER`]. The result is the same for any count.
+fn team_size(groups: usize, members: Option<usize>) -> usize {
+    members
+        .unwrap_or_else(rayon::current_num_threads)
         .min(groups / GROUPS_PER_MEMBER)
         .max(1)
 }
@@ -206,6 +207,8 @@ pub struct ImplicitSolve<T: Real> {
     geometry: Vec<Option<(V3<T>, T)>>,
     /// Solves so far (the first one has no previous right-hand side to compare with).
     solves: u64,
+    /// Threads for the iterations; `None`: one a rayon thread ([`team_size`]).
+    members: Option<usize>,
 }
 
 /// One spring's geometry at the stage's state: the unit direction and phi.
@@ -273,6 +276,7 @@ impl<T: Real> ImplicitSolve<T> {
             partials: Vec::new(),
             geometry: Vec::new(),
             solves: 0,
+            members: None,
         }
     }
 
@@ -396,7 +400,7 @@ impl<T: Real> ImplicitSolve<T> {
         // soft-sphere pair's restitution off by 13% at dt = 1e-5).
         let converged = bb == T::ZERO;
         let groups = n.div_ceil(GROUP).max(1);
-        let members = team_size(groups);
+        let members = team_size(groups, self.members);
         self.z.resize(n, V3::zero());
         self.partials.resize(3 * groups, T::ZERO);
         let end = {
@@ -565,4 +569,88 @@ pub fn accept_bound2<T: Real>(floor: T, bb: T, change: T) -> T {
     let cap = T::from_f32(ACCEPT_CAP);
     let truncation = (T::from_f32(0.25) * change).min(cap * cap * bb);
     (floor * floor * bb).max(truncation)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The solve's bits do not depend on how many threads run it: W3 (64 workgroups of rows)
+    /// with a swirl of velocities, three solves in a row (cold, then warm starts, one a Newton
+    /// correction) on teams of 1, 2, 3 and 4, every dv and outcome the same as the lone
+    /// thread's, and the solves long enough to pass replacements and the stagnation test.
+    #[test]
+    fn the_team_size_changes_no_bit() {
+        let text = include_str!("../../../examples/hard/w3_cloth.toml");
+        let scene = crate::scene::file::parse(text, "w3_cloth.toml").unwrap();
+        let (offsets, entries) = scene.spring_csr();
+        let mut particles = scene.initial_particles();
+        for (i, p) in particles.iter_mut().enumerate() {
+            let (x, z) = (p.position[0] - 0.63, p.position[2] - 0.63);
+            let wobble = ((i * 2_654_435_761) % 1000) as f32 * 1e-4;
+            p.velocity = [-z * 2.0 + wobble, 0.3 - wobble, x * 2.0];
+        }
+        let forces: Vec<Force<f32>> = particles
+            .iter()
+            .map(|p| [0.0, -9.81 * p.mass, 0.0, 0.0])
+            .collect();
+        let base: Vec<State<f32>> = particles
+            .iter()
+            .map(|p| State {
+                velocity: [p.velocity[0], p.velocity[1] - 0.01, p.velocity[2]],
+                ..State::default()
+            })
+            .collect();
+        let h = scene.dt;
+        let floor = scene.solve_floor(h);
+        let run = |members: usize| {
+            let mut solve = ImplicitSolve::<f32>::new(particles.len());
+            solve.members = Some(members);
+            let mut state = particles.clone();
+            let mut out = Vec::new();
+            for newton in [None, None, Some(base.as_slice())] {
+                let outcome = solve.solve(
+                    &scene.solver,
+                    floor,
+                    h,
+                    0.0,
+                    &state,
+                    &forces,
+                    &offsets,
+                    &entries,
+                    newton,
+                );
+                let bits: Vec<[u32; 3]> = solve
+                    .dv
+                    .iter()
+                    .map(|d| [d.x.to_bits(), d.y.to_bits(), d.z.to_bits()])
+                    .collect();
+                out.push((outcome, bits));
+                // The step's update, so that the next solve starts somewhere new.
+                for (p, dv) in state.iter_mut().zip(&solve.dv) {
+                    for (k, d) in [dv.x, dv.y, dv.z].into_iter().enumerate() {
+                        p.velocity[k] += d;
+                        p.position[k] += h * p.velocity[k];
+                    }
+                }
+            }
+            out
+        };
+        let lone = run(1);
+        assert!(
+            lone.iter().all(|(o, _)| o.iterations > 2 * REPLACE_EVERY),
+            "{:?}",
+            lone.iter().map(|(o, _)| o.iterations).collect::<Vec<_>>()
+        );
+        for members in [2, 3, 4] {
+            assert_eq!(team_size(64, Some(members)), members);
+            for (k, (one, many)) in lone.iter().zip(run(members)).enumerate() {
+                assert_eq!(one.0, many.0, "solve {k}, {members} threads");
+                assert!(
+                    one.1 == many.1,
+                    "solve {k}: dv differs on {members} threads"
+                );
+            }
+        }
+    }
 }
