@@ -109,8 +109,8 @@ struct SolveState {
     change: f32,
     bound2: f32,
     cold: u32,
-    tol: f32,
-    pad2: u32,
+    tol2: f32,
+    forcing2: f32,
 }
 
 struct StepIndex {

@@ -218,8 +218,8 @@ fn rust_structs() -> Vec<RustStruct> {
             change,
             bound2,
             cold,
-            tol,
-            pad2
+            tol2,
+            forcing2
         }),
         rust_struct!(Status {
             step,

@@ -310,8 +310,7 @@ fn accept_bound2(floor: f32, bb: f32, change: f32) -> f32 {
 // After an iteration's (r.r, r.z): the convergence test, and at a replacement the
 // stagnation test (below the accept bound only). 0: go on; 1: converged; 2: stopped short.
 fn judge(rr: f32, iterations: u32, bb: f32) -> u32 {
-    let tol = solve.tol;
-    if rr <= tol * tol * bb {
+    if rr <= solve.tol2 * bb {
         return 1u;
     }
     if iterations % REPLACE_EVERY == 0u {
@@ -354,17 +353,27 @@ fn newton_rhs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invo
     partial_sum(lid.x, params.partial_count + g, vec4<f32>(sums.change, 1.0, 0.0, 0.0));
 }
 
-// The tolerance a solve stops at, from the second set of the right-hand side's sums (y > 0
-// for a Newton correction): cg_tolerance, or for a correction the accept cap if larger.
-fn solve_tol(second: vec4<f32>) -> f32 {
-    return select(params.cg_tolerance, max(params.cg_tolerance, ACCEPT_CAP), second.y > 0.0);
+// The square of the relative residual a solve stops at (cpu::solve's tol2), from the
+// right-hand side's |b|^2 and its second set of sums (y > 0 for a Newton correction): for a
+// correction the accept cap, or cg_tolerance if larger, and its |b|^2 over the last solve's
+// kept as the forcing; for a step's solve cg_tolerance, or the accept cap times the last
+// correction's forcing if larger (inexact Newton: the correction that follows solves no
+// further than the cap, so the step's solve need not either).
+fn solve_tol2(bb: f32, second: vec4<f32>) -> f32 {
+    if second.y > 0.0 {
+        let tol = max(params.cg_tolerance, ACCEPT_CAP);
+        solve.forcing2 = select(0.0, min(bb / solve.bb, 1.0), solve.bb > 0.0);
+        return tol * tol;
+    }
+    let tol = params.cg_tolerance;
+    return max(tol * tol, ACCEPT_CAP * ACCEPT_CAP * solve.forcing2);
 }
 
 // The start's scalars from the right-hand side's sums (cg_start and cg_small_start): a cold
 // start where the last step's dv is no better a guess than none (|r| >= |b|).
 fn start_solve(total: vec4<f32>, second: vec4<f32>) -> bool {
     let change = second.x;
-    solve.tol = solve_tol(second);
+    solve.tol2 = solve_tol2(total.x, second);
     let cold = total.y >= total.x;
     solve.cold = select(0u, 1u, cold);
     solve.bb = total.x;
@@ -445,8 +454,7 @@ fn cg_alpha(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         if pq <= 0.0 {
             // No direction left: r = 0 (or rounding of it).
-            let tol = solve.tol;
-            solve.converged = select(2u, 1u, solve.rr <= tol * tol * solve.bb);
+            solve.converged = select(2u, 1u, solve.rr <= solve.tol2 * solve.bb);
             stop_iterations();
         } else {
             solve.alpha = solve.rz / pq;
@@ -617,8 +625,7 @@ fn cg_small_iterate(@builtin(local_invocation_id) lid: vec3<u32>) {
         if pq <= 0.0 {
             // No direction left: r = 0 (or rounding of it).
             if t == 0u {
-                let tol = solve.tol;
-                verdict_shared = select(2u, 1u, solve.rr <= tol * tol * bb);
+                verdict_shared = select(2u, 1u, solve.rr <= solve.tol2 * bb);
             }
             verdict = workgroupUniformLoad(&verdict_shared);
             break;

@@ -477,10 +477,16 @@ pub struct SolveState {
     /// 1: this step's solve starts from dv = 0, the last step's dv being no better a guess
     /// (|b - A dv_last| >= |b|).
     pub cold: u32,
-    /// The relative residual this solve stops at: `cg_tolerance`, or for a Newton
-    /// correction the accept cap if larger (an inexact Newton step needs no more).
-    pub tol: f32,
-    pub pad2: u32,
+    /// The square of the relative residual this solve stops at (`cpu::solve`'s `tol2`):
+    /// for a Newton correction the accept cap's, or `cg_tolerance`'s if larger (an inexact
+    /// Newton step needs no more); for a step's solve `cg_tolerance`'s, or the accept cap's
+    /// times `forcing2` if larger.
+    pub tol2: f32,
+    /// The last Newton correction's |b|^2 over that of the solve before it, at most 1: how
+    /// far the linearised step left the nonlinear one, which the correction then solves
+    /// only to the accept cap; the next step's solve need not go further than the cap times
+    /// this (0 before the first correction and in a run without any).
+    pub forcing2: f32,
 }
 
 /// Which step of a submission a `check_finite` dispatch belongs to; one per 256-byte slot of

@@ -209,6 +209,10 @@ pub struct ImplicitSolve<T: Real> {
     solves: u64,
     /// Threads for the iterations; `None`: one a rayon thread ([`team_size`]).
     members: Option<usize>,
+    /// |b|^2 of the last solve.
+    last_bb: T,
+    /// The last Newton correction's |b|^2 over that of the solve before it, at most 1.
+    forcing2: T,
 }
 
 /// One spring's geometry at the stage's state: the unit direction and phi.
@@ -277,6 +281,8 @@ impl<T: Real> ImplicitSolve<T> {
             geometry: Vec::new(),
             solves: 0,
             members: None,
+            last_bb: T::ZERO,
+            forcing2: T::ZERO,
         }
     }
 
@@ -389,11 +395,20 @@ impl<T: Real> ImplicitSolve<T> {
         let bound2 = accept_bound2(floor, bb, change);
         // A Newton correction is an inexact Newton step: solved to the accept cap, no
         // further (its forcing term; the step's own solve keeps cg_tolerance).
-        let tol = if newton.is_some() {
-            T::from_f32(solver.cg_tolerance.max(ACCEPT_CAP))
+        let cap = T::from_f32(ACCEPT_CAP);
+        let tol2 = if newton.is_some() {
+            let tol = T::from_f32(solver.cg_tolerance.max(ACCEPT_CAP));
+            self.forcing2 = if self.last_bb > T::ZERO {
+                (bb / self.last_bb).min(T::ONE)
+            } else {
+                T::ZERO
+            };
+            tol * tol
         } else {
-            T::from_f32(solver.cg_tolerance)
+            let tol = T::from_f32(solver.cg_tolerance);
+            (tol * tol).max(cap * cap * self.forcing2)
         };
+        self.last_bb = bb;
         // At least one iteration unless b = 0: a warm start that already meets the tolerance
         // is the last step's solution, and taking it unchanged step after step lags the
         // forces by a step, an error that adds up over a contact of many steps (measured: a
@@ -459,7 +474,7 @@ impl<T: Real> ImplicitSolve<T> {
                     let pq = reduce_partials(&unsafe { partials.all() }[pq_at..pq_at + groups]);
                     if pq <= T::ZERO {
                         // No direction left: r = 0 (or rounding of it).
-                        end.converged = end.rr <= tol * tol * bb;
+                        end.converged = end.rr <= tol2 * bb;
                         break;
                     }
                     let alpha = rz / pq;
@@ -508,7 +523,7 @@ impl<T: Real> ImplicitSolve<T> {
                     end.rr = reduce_partials(&all[rr_at..rr_at + groups]);
                     let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
                     // cg_beta
-                    if end.rr <= tol * tol * bb {
+                    if end.rr <= tol2 * bb {
                         end.converged = true;
                         break;
                     }
@@ -575,12 +590,17 @@ pub fn accept_bound2<T: Real>(floor: T, bb: T, change: T) -> T {
 mod tests {
     use super::*;
 
-    /// The solve's bits do not depend on how many threads run it: W3 (64 workgroups of rows)
-    /// with a swirl of velocities, three solves in a row (cold, then warm starts, one a Newton
-    /// correction) on teams of 1, 2, 3 and 4, every dv and outcome the same as the lone
-    /// thread's, and the solves long enough to pass replacements and the stagnation test.
-    #[test]
-    fn the_team_size_changes_no_bit() {
+    /// W3 (64 workgroups of rows) with a swirl of velocities, forces of gravity, and a base
+    /// state for a Newton correction.
+    #[allow(clippy::type_complexity)]
+    fn swirling_w3() -> (
+        crate::scene::Scene,
+        Vec<u32>,
+        Vec<SpringEntry<f32>>,
+        Vec<Particle<f32>>,
+        Vec<Force<f32>>,
+        Vec<State<f32>>,
+    ) {
         let text = include_str!("../../../examples/hard/w3_cloth.toml");
         let scene = crate::scene::file::parse(text, "w3_cloth.toml").unwrap();
         let (offsets, entries) = scene.spring_csr();
@@ -588,7 +608,7 @@ mod tests {
         for (i, p) in particles.iter_mut().enumerate() {
             let (x, z) = (p.position[0] - 0.63, p.position[2] - 0.63);
             let wobble = ((i * 2_654_435_761) % 1000) as f32 * 1e-4;
-            p.velocity = [-z * 2.0 + wobble, 0.3 - wobble, x * 2.0];
+            p.velocity = [-z * 30.0 + wobble, 0.3 - wobble, x * 30.0];
         }
         let forces: Vec<Force<f32>> = particles
             .iter()
@@ -601,6 +621,113 @@ mod tests {
                 ..State::default()
             })
             .collect();
+        (scene, offsets, entries, particles, forces, base)
+    }
+
+    /// Gravity and the springs' forces at `state`.
+    fn forces_at(
+        state: &[Particle<f32>],
+        offsets: &[u32],
+        entries: &[SpringEntry<f32>],
+    ) -> Vec<Force<f32>> {
+        (0..state.len())
+            .map(|i| {
+                let me = v3(state[i].position);
+                let mut f = V3::new(0.0, -9.81 * state[i].mass, 0.0);
+                for e in &entries[offsets[i] as usize..offsets[i + 1] as usize] {
+                    let d = me - v3(state[e.other as usize].position);
+                    let len = d.dot(d).sqrt();
+                    f -= (e.ks * (len - e.rest_length) / len) * d;
+                }
+                [f.x, f.y, f.z, 0.0]
+            })
+            .collect()
+    }
+
+    /// A step's update: v += dv, x += h v.
+    fn advance(state: &mut [Particle<f32>], dv: &[V3<f32>], h: f32) {
+        for (p, dv) in state.iter_mut().zip(dv) {
+            for (k, d) in [dv.x, dv.y, dv.z].into_iter().enumerate() {
+                p.velocity[k] += d;
+                p.position[k] += h * p.velocity[k];
+            }
+        }
+    }
+
+    /// After a Newton correction whose |b| is about its step's (W3's linearised step is far
+    /// from backward Euler's), the next step's solve stops at the accept cap times that
+    /// ratio, not at cg_tolerance: converged there, above cg_tolerance, in fewer
+    /// iterations than the same solve held to cg_tolerance, which stagnates in f32 first.
+    #[test]
+    fn the_step_solve_is_as_exact_as_its_correction() {
+        let (scene, offsets, entries, particles, _, _) = swirling_w3();
+        let h = scene.dt;
+        let floor = scene.solve_floor(h);
+        let mut solve = ImplicitSolve::<f32>::new(particles.len());
+        let mut state = particles.clone();
+        let step = |solve: &mut ImplicitSolve<f32>, state: &[Particle<f32>], base| {
+            let forces = forces_at(state, &offsets, &entries);
+            solve.solve(
+                &scene.solver,
+                floor,
+                h,
+                0.0,
+                state,
+                &forces,
+                &offsets,
+                &entries,
+                base,
+            )
+        };
+        let first = step(&mut solve, &state, None);
+        assert_eq!(solve.forcing2, 0.0, "no correction yet");
+        let v0: Vec<State<f32>> = state
+            .iter()
+            .map(|p| State {
+                velocity: p.velocity,
+                ..State::default()
+            })
+            .collect();
+        advance(&mut state, &solve.dv, h);
+        let correction = step(&mut solve, &state, Some(&v0));
+        let ratio2 = (correction.b_norm / first.b_norm).powi(2).min(1.0);
+        assert!(
+            ((solve.forcing2 as f64) / ratio2 - 1.0).abs() < 1e-5,
+            "forcing {} against |b| ratio^2 {ratio2}",
+            solve.forcing2
+        );
+        assert!(
+            ratio2 > 0.1,
+            "W3's correction is about as large as its step: {ratio2}"
+        );
+        advance(&mut state, &solve.dv, h);
+        let mut tight = solve.clone();
+        tight.forcing2 = 0.0;
+        let loose = step(&mut solve, &state, None);
+        let held = step(&mut tight, &state, None);
+        let tol = scene.solver.cg_tolerance as f64;
+        let bound = (ACCEPT_CAP as f64) * ratio2.sqrt();
+        assert!(loose.converged, "{loose:?}");
+        assert!(
+            loose.residual <= bound * (1.0 + 1e-5) && loose.residual > 10.0 * tol,
+            "stopped at {:e}, the forcing's bound {bound:e}",
+            loose.residual
+        );
+        assert!(
+            loose.iterations * 2 < held.iterations,
+            "{} iterations against {} held to cg_tolerance",
+            loose.iterations,
+            held.iterations
+        );
+    }
+
+    /// The solve's bits do not depend on how many threads run it: W3 (64 workgroups of rows)
+    /// with a swirl of velocities, three solves in a row (cold, then warm starts, one a Newton
+    /// correction) on teams of 1, 2, 3 and 4, every dv and outcome the same as the lone
+    /// thread's, and the solves long enough to pass replacements and the stagnation test.
+    #[test]
+    fn the_team_size_changes_no_bit() {
+        let (scene, offsets, entries, particles, forces, base) = swirling_w3();
         let h = scene.dt;
         let floor = scene.solve_floor(h);
         let run = |members: usize| {
@@ -627,12 +754,7 @@ mod tests {
                     .collect();
                 out.push((outcome, bits));
                 // The step's update, so that the next solve starts somewhere new.
-                for (p, dv) in state.iter_mut().zip(&solve.dv) {
-                    for (k, d) in [dv.x, dv.y, dv.z].into_iter().enumerate() {
-                        p.velocity[k] += d;
-                        p.position[k] += h * p.velocity[k];
-                    }
-                }
+                advance(&mut state, &solve.dv, h);
             }
             out
         };

@@ -129,9 +129,10 @@ fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Resu
 /// The implicit solve, entry `number` of the list, and its kernels.
 fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kernel) -> fmt::Result {
     let groups = plan.workgroups();
+    let corrected = plan.passes.contains(&crate::plan::Pass::SolveNewton);
     writeln!(
         f,
-        "  {:>3}. {}: conjugate gradients, up to {} iterations to |r| <= {:e} |b|:",
+        "  {:>3}. {}: conjugate gradients, up to {} iterations to |r| <= {:e} |b|{}:",
         number,
         if rhs == Kernel::NewtonRhs {
             "solve_newton (a Newton correction)"
@@ -144,6 +145,15 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
             plan.solver.cg_tolerance.max(crate::plan::ACCEPT_CAP)
         } else {
             plan.solver.cg_tolerance
+        },
+        if rhs != Kernel::NewtonRhs && corrected {
+            // docs/numerics.md, "The step's solve is as exact as its correction".
+            format!(
+                ", or {:e} times the last correction's |b| over its step's if larger",
+                crate::plan::ACCEPT_CAP
+            )
+        } else {
+            String::new()
         }
     )?;
     let kernels = Kernel::solve(rhs, plan);
