@@ -88,6 +88,7 @@ struct CgRow {
     b: vec4<f32>,
     pinv: vec4<f32>,
     pinv_off: vec4<f32>,
+    b_step: vec4<f32>,
 }
 
 // The solve's scalars and the run's totals.

@@ -198,7 +198,8 @@ fn rust_structs() -> Vec<RustStruct> {
             q,
             b,
             pinv,
-            pinv_off
+            pinv_off,
+            b_step
         }),
         rust_struct!(SolveState {
             bb,

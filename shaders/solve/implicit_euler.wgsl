@@ -189,8 +189,9 @@ fn rhs_of(i: u32) -> RhsSums {
         }
     }
     let w = dv_product(i, me);
-    let change = b - cg[i].b.xyz;
+    let change = b - cg[i].b_step.xyz;
     cg[i].b = vec4<f32>(b, 0.0);
+    cg[i].b_step = vec4<f32>(b, 0.0);
     let r = b - w;
     cg[i].r = vec4<f32>(r, 0.0);
     let pinv = store_preconditioner(i, diag);

@@ -427,13 +427,15 @@ pub struct CgRow {
     pub p: [f32; 4],
     /// The product q = A p.
     pub q: [f32; 4],
-    /// The right-hand side b (kept for the residual replacement, and as the last step's b
-    /// for the accept bound).
+    /// The right-hand side b of the solve (kept for the residual replacement).
     pub b: [f32; 4],
     /// The block-Jacobi preconditioner, the inverse of A's 3 x 3 diagonal block: xx, yy, zz
     /// here, xy, xz, yz in `pinv_off` (0 for a pinned particle).
     pub pinv: [f32; 4],
     pub pinv_off: [f32; 4],
+    /// The last step's own right-hand side (a Newton correction's is not kept here): the
+    /// accept bound's change |b - b_step| is the step's, not a step against a correction.
+    pub b_step: [f32; 4],
 }
 
 /// The scalars of `implicit_euler`'s conjugate-gradient solve, and the run's totals (WGSL

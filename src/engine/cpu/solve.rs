@@ -223,6 +223,9 @@ pub struct ImplicitSolve<T: Real> {
     /// The preconditioned residual P r.
     z: Vec<V3<T>>,
     b: Vec<V3<T>>,
+    /// The last step's own right-hand side, for the accept bound's change (`b_step` of
+    /// `layout::CgRow`: a correction's b is not kept here).
+    b_step: Vec<V3<T>>,
     pinv: Vec<Block<T>>,
     /// The iterations' partial sums, a workgroup each: p . q, r . r, r . z.
     partials: Vec<T>,
@@ -300,6 +303,7 @@ impl<T: Real> ImplicitSolve<T> {
             q: vec![V3::zero(); n],
             z: vec![V3::zero(); n],
             b: vec![V3::zero(); n],
+            b_step: vec![V3::zero(); n],
             pinv: vec![Block::default(); n],
             partials: Vec::new(),
             geometry: Vec::new(),
@@ -314,6 +318,7 @@ impl<T: Real> ImplicitSolve<T> {
     pub fn forget(&mut self) {
         self.dv.iter_mut().for_each(|d| *d = V3::zero());
         self.b.iter_mut().for_each(|d| *d = V3::zero());
+        self.b_step.iter_mut().for_each(|d| *d = V3::zero());
     }
 
     /// Solves for dv at the state `particles` with forces `f0` (`h` the step, `kdrag` the
@@ -383,7 +388,8 @@ impl<T: Real> ImplicitSolve<T> {
                 (V3::zero(), T::from_f32(4.0) * cap * cap * b.dot(b))
             } else {
                 let w = apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i));
-                let change = b - self.b[i];
+                let change = b - self.b_step[i];
+                self.b_step[i] = b;
                 (w, change.dot(change))
             };
             db[i] = change;
@@ -762,6 +768,85 @@ mod tests {
             "{} iterations against {} held to cg_tolerance",
             loose.iterations,
             held.iterations
+        );
+    }
+
+    /// A step's accept bound measures its right-hand side's change against the last step's,
+    /// not against the Newton correction solved in between: on the example stiff cloth at
+    /// dt = 1e-5, the twelfth step's bound is its truncation term |b_12 - b_11| / 2, under
+    /// the cap, where |b_12 - b_correction| / 2 would have put it twice as high or more.
+    #[test]
+    fn the_accept_bound_compares_steps_with_steps() {
+        let text = include_str!("../../../examples/hard/stiff_cloth.toml");
+        let mut scene = crate::scene::file::parse(text, "stiff_cloth.toml").unwrap();
+        // Short steps: the right-hand side changes by well under the cap from one to the next.
+        scene.dt = 1e-5;
+        let (offsets, entries) = scene.spring_csr();
+        let particles = scene.initial_particles();
+        let h = scene.dt;
+        let floor = scene.solve_floor(h);
+        let mut solve = ImplicitSolve::<f32>::new(particles.len());
+        let mut state = particles.clone();
+        let step = |solve: &mut ImplicitSolve<f32>,
+                    state: &[Particle<f32>],
+                    base: Option<&[State<f32>]>| {
+            let forces = forces_at(state, &offsets, &entries);
+            solve.solve(
+                &scene.solver,
+                floor,
+                h,
+                0.0,
+                state,
+                &forces,
+                &offsets,
+                &entries,
+                base,
+            )
+        };
+        let change2 =
+            |a: &[V3<f32>], b: &[V3<f32>]| tree_sum(a.len(), |i| (a[i] - b[i]).dot(a[i] - b[i]));
+        // Steps of (solve, correction), the last one's solve checked.
+        let (mut b_last_step, mut b_correction) = (Vec::new(), Vec::new());
+        let mut third = None;
+        for k in 0..12 {
+            let outcome = step(&mut solve, &state, None);
+            if k == 11 {
+                third = Some(outcome);
+                break;
+            }
+            b_last_step = solve.b.clone();
+            let v0: Vec<State<f32>> = state
+                .iter()
+                .map(|p| State {
+                    velocity: p.velocity,
+                    ..State::default()
+                })
+                .collect();
+            advance(&mut state, &solve.dv, h);
+            step(&mut solve, &state, Some(&v0));
+            b_correction = solve.b.clone();
+            for (p, dv) in state.iter_mut().zip(&solve.dv) {
+                for (c, d) in [dv.x, dv.y, dv.z].into_iter().enumerate() {
+                    p.velocity[c] += d;
+                    p.position[c] += h * d;
+                }
+            }
+        }
+        let third = third.unwrap();
+        let b1 = b_last_step;
+        let b3 = &solve.b;
+        let bb3 = tree_sum(b3.len(), |i| b3[i].dot(b3[i]));
+        let relative = |bound2: f32| (bound2 as f64 / bb3 as f64).sqrt();
+        let against_step = relative(accept_bound2(floor, bb3, change2(b3, &b1)));
+        let against_correction = relative(accept_bound2(floor, bb3, change2(b3, &b_correction)));
+        assert!(
+            (third.bound - against_step).abs() <= 1e-6 * against_step,
+            "bound {:e}, against the last step {against_step:e}, against the correction {against_correction:e}",
+            third.bound
+        );
+        assert!(
+            against_step < 0.5 * against_correction,
+            "against the last step {against_step:e}, against the correction {against_correction:e}"
         );
     }
 
