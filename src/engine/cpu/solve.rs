@@ -704,6 +704,41 @@ mod tests {
         }
     }
 
+    /// One solve at `state` with its forces ([`forces_at`]), `base` for a correction.
+    fn solve_at(
+        solve: &mut ImplicitSolve<f32>,
+        scene: &crate::scene::Scene,
+        (offsets, entries): (&[u32], &[SpringEntry<f32>]),
+        state: &[Particle<f32>],
+        base: Option<&[State<f32>]>,
+    ) -> SolveOutcome {
+        let forces = forces_at(state, offsets, entries);
+        let h = scene.dt;
+        let floor = scene.solve_floor(h);
+        solve.solve(
+            &scene.solver,
+            floor,
+            h,
+            0.0,
+            state,
+            &forces,
+            offsets,
+            entries,
+            base,
+        )
+    }
+
+    /// The state's velocities as a correction's base (v0).
+    fn velocities(state: &[Particle<f32>]) -> Vec<State<f32>> {
+        state
+            .iter()
+            .map(|p| State {
+                velocity: p.velocity,
+                ..State::default()
+            })
+            .collect()
+    }
+
     /// After a Newton correction whose |b| is about its step's (W3's linearised step is far
     /// from backward Euler's), the next step's solve stops at the accept cap times that
     /// ratio, not at cg_tolerance: converged there, above cg_tolerance, in fewer
@@ -712,32 +747,15 @@ mod tests {
     fn the_step_solve_is_as_exact_as_its_correction() {
         let (scene, offsets, entries, particles, _, _) = swirling_w3();
         let h = scene.dt;
-        let floor = scene.solve_floor(h);
+        let rows = (offsets.as_slice(), entries.as_slice());
         let mut solve = ImplicitSolve::<f32>::new(particles.len());
         let mut state = particles.clone();
         let step = |solve: &mut ImplicitSolve<f32>, state: &[Particle<f32>], base| {
-            let forces = forces_at(state, &offsets, &entries);
-            solve.solve(
-                &scene.solver,
-                floor,
-                h,
-                0.0,
-                state,
-                &forces,
-                &offsets,
-                &entries,
-                base,
-            )
+            solve_at(solve, &scene, rows, state, base)
         };
         let first = step(&mut solve, &state, None);
         assert_eq!(solve.forcing2, 0.0, "no correction yet");
-        let v0: Vec<State<f32>> = state
-            .iter()
-            .map(|p| State {
-                velocity: p.velocity,
-                ..State::default()
-            })
-            .collect();
+        let v0 = velocities(&state);
         advance(&mut state, &solve.dv, h);
         let correction = step(&mut solve, &state, Some(&v0));
         let ratio2 = (correction.b_norm / first.b_norm).powi(2).min(1.0);
@@ -785,23 +803,13 @@ mod tests {
         let particles = scene.initial_particles();
         let h = scene.dt;
         let floor = scene.solve_floor(h);
+        let rows = (offsets.as_slice(), entries.as_slice());
         let mut solve = ImplicitSolve::<f32>::new(particles.len());
         let mut state = particles.clone();
         let step = |solve: &mut ImplicitSolve<f32>,
                     state: &[Particle<f32>],
                     base: Option<&[State<f32>]>| {
-            let forces = forces_at(state, &offsets, &entries);
-            solve.solve(
-                &scene.solver,
-                floor,
-                h,
-                0.0,
-                state,
-                &forces,
-                &offsets,
-                &entries,
-                base,
-            )
+            solve_at(solve, &scene, rows, state, base)
         };
         let change2 =
             |a: &[V3<f32>], b: &[V3<f32>]| tree_sum(a.len(), |i| (a[i] - b[i]).dot(a[i] - b[i]));
@@ -815,13 +823,7 @@ mod tests {
                 break;
             }
             b_last_step = solve.b.clone();
-            let v0: Vec<State<f32>> = state
-                .iter()
-                .map(|p| State {
-                    velocity: p.velocity,
-                    ..State::default()
-                })
-                .collect();
+            let v0 = velocities(&state);
             advance(&mut state, &solve.dv, h);
             step(&mut solve, &state, Some(&v0));
             b_correction = solve.b.clone();
