@@ -54,8 +54,8 @@ const GROUP: usize = WORKGROUP_SIZE as usize;
 /// Workgroups of rows a member of the solve's team claims at a time (`team::Phased`'s chunk).
 const CHUNK_GROUPS: usize = 4;
 
-/// Workgroups of rows per member of the solve's team, at least: below that a member's phase
-/// is shorter than its barrier.
+/// Workgroups of rows per member of the solve's team, at least: below that a member's share
+/// of a phase is too short to pay for its thread.
 const GROUPS_PER_MEMBER: usize = 16;
 
 /// How many threads run a solve over `groups` workgroups of rows: one per rayon thread
