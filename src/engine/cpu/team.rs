@@ -1,4 +1,4 @@
-//! A team of threads that run one loop together and meet at barriers, the CPU's analogue of a
+//! A team of threads that run one loop of phases together, the CPU's analogue of a
 //! GPU dispatch sequence without the per-dispatch cost: the implicit solve's CG iterations
 //! take three or four phases each, a thousand iterations a step on a stiff cloth, and one
 //! rayon fork-join per phase cost more than the phase's own work at a few thousand particles
