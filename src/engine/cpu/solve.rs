@@ -52,7 +52,7 @@ fn group_sum<T: Real>(g: usize, n: usize, value: impl Fn(usize) -> T) -> T {
 const GROUP: usize = WORKGROUP_SIZE as usize;
 
 /// Workgroups of rows a member of the solve's team claims at a time (`team::Phased`'s chunk).
-const CHUNK_GROUPS: usize = 8;
+const CHUNK_GROUPS: usize = 4;
 
 /// Workgroups of rows per member of the solve's team, at least: below that a member's share
 /// of a phase is too short to pay for its thread.

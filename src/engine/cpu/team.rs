@@ -13,6 +13,7 @@
 
 use std::cell::UnsafeCell;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// Spins before a waiting member starts yielding its core.
 const SPINS: u32 = 2_000;
@@ -30,28 +31,15 @@ const ENDED: u64 = u32::MAX as u64;
 /// 1.7 times as long on two members as on one).
 pub struct Phased<S> {
     /// (phase << 32) | the next unclaimed chunk.
-    word: Line<AtomicU64>,
+    word: AtomicU64,
     /// Chunks of the current phase completed.
-    done: Line<AtomicUsize>,
-    /// The current phase, on a line of its own: what waiting members read.
-    phase: Line<AtomicU64>,
-    /// The phase's state, written only by the finisher, while every chunk of the phase is
-    /// done and none of the next is claimed; read by members after they load the phase's
-    /// word, which the finisher stores after it (release, then acquire).
-    state: UnsafeCell<S>,
+    done: AtomicUsize,
+    /// The phase's state, written only by the finisher, before the next phase's word.
+    state: Mutex<S>,
     chunks: usize,
 }
 
-/// A value alone on its cache line: the members' claims, completions and waits do not
-/// contend for one line.
-#[repr(align(128))]
-struct Line<T>(T);
-
-// SAFETY: `state` is written only by the finisher while no member reads it (above); the rest
-// is atomics.
-unsafe impl<S: Send> Sync for Phased<S> {}
-
-impl<S: Send> Phased<S> {
+impl<S: Clone + Send> Phased<S> {
     /// Runs phases of `chunks` chunks from `state` on `members` threads: `work(state,
     /// chunk)` for each chunk of a phase (the state as the last `finish` left it), then
     /// `finish(state)` once, which returns false to end the loop. Returns the final state.
@@ -64,55 +52,61 @@ impl<S: Send> Phased<S> {
     ) -> S {
         assert!(chunks > 0 && (chunks as u64) < 1 << 32);
         let phased = Phased {
-            word: Line(AtomicU64::new(0)),
-            done: Line(AtomicUsize::new(0)),
-            phase: Line(AtomicU64::new(0)),
-            state: UnsafeCell::new(state),
+            word: AtomicU64::new(0),
+            done: AtomicUsize::new(0),
+            state: Mutex::new(state),
             chunks,
         };
         run(members, |_, _| phased.member(&work, &finish));
-        phased.state.into_inner()
+        phased.state.into_inner().unwrap()
     }
 
     fn member(&self, work: &impl Fn(&S, usize), finish: &impl Fn(&mut S) -> bool) {
+        let mut seen = u64::MAX;
+        let mut local: Option<S> = None;
+        let (mut spins, mut waiting) = (0u32, u64::MAX);
         loop {
-            let word = self.word.0.load(Ordering::Acquire);
+            let word = self.word.load(Ordering::Acquire);
             let (phase, next) = (word >> 32, (word & 0xffff_ffff) as usize);
             if phase == ENDED {
                 return;
             }
             if next >= self.chunks {
-                // Every chunk is claimed: wait for the next phase.
-                let mut spins = 0u32;
-                while self.phase.0.load(Ordering::Acquire) == phase {
-                    if spins < SPINS {
-                        spins += 1;
-                        std::hint::spin_loop();
-                    } else {
-                        std::thread::yield_now();
-                    }
+                // Every chunk is claimed: wait for the phase to end.
+                if waiting != phase {
+                    (waiting, spins) = (phase, 0);
+                }
+                if spins < SPINS {
+                    spins += 1;
+                    std::hint::spin_loop();
+                } else {
+                    std::thread::yield_now();
                 }
                 continue;
             }
             if self
                 .word
-                .0
                 .compare_exchange_weak(word, word + 1, Ordering::AcqRel, Ordering::Relaxed)
                 .is_err()
             {
                 continue;
             }
-            // SAFETY: this phase's state, complete before its word was stored; the finisher
-            // writes it again only after this chunk is done.
-            work(unsafe { &*self.state.get() }, next);
-            if self.done.0.fetch_add(1, Ordering::AcqRel) + 1 == self.chunks {
-                // The phase's last chunk: every chunk's writes are visible here, and no
-                // member reads the state until the next word.
-                self.done.0.store(0, Ordering::Relaxed);
-                let go_on = finish(unsafe { &mut *self.state.get() });
-                let next_phase = if go_on { phase + 1 } else { ENDED };
-                self.word.0.store(next_phase << 32, Ordering::Release);
-                self.phase.0.store(next_phase, Ordering::Release);
+            if phase != seen {
+                // The finisher wrote the state before it stored this phase's word.
+                local = Some(self.state.lock().unwrap().clone());
+                seen = phase;
+            }
+            work(local.as_ref().unwrap(), next);
+            if self.done.fetch_add(1, Ordering::AcqRel) + 1 == self.chunks {
+                // The phase's last chunk: every chunk's writes are visible here.
+                self.done.store(0, Ordering::Relaxed);
+                let go_on = finish(&mut self.state.lock().unwrap());
+                let next_word = if go_on {
+                    (phase + 1) << 32
+                } else {
+                    ENDED << 32
+                };
+                self.word.store(next_word, Ordering::Release);
             }
         }
     }
