@@ -51,11 +51,8 @@ fn group_sum<T: Real>(g: usize, n: usize, value: impl Fn(usize) -> T) -> T {
 /// One workgroup's values in [`tree_sum`].
 const GROUP: usize = WORKGROUP_SIZE as usize;
 
-/// Workgroups of rows a member of the solve's team claims at a time (`team::Phased`'s chunk).
-const CHUNK_GROUPS: usize = 4;
-
-/// Workgroups of rows per member of the solve's team, at least: below that a member's share
-/// of a phase is too short to pay for its thread.
+/// Workgroups of rows per member of the solve's team, at least: below that a member's phase
+/// is shorter than its barrier.
 const GROUPS_PER_MEMBER: usize = 16;
 
 /// How many threads run a solve over `groups` workgroups of rows: one per rayon thread
@@ -68,33 +65,12 @@ fn team_size(groups: usize, members: Option<usize>) -> usize {
         .max(1)
 }
 
-/// Which kernel's work a phase of the CG loop does (`team::Phased`).
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum CgPhase {
-    /// cg_apply: q = A p and p . q.
-    Apply,
-    /// cg_update: dv, r, z = P r, r . r and r . z.
-    Update,
-    /// cg_update's dv before a replacement.
-    Advance,
-    /// cg_replace: r = b - A dv, z, r . r and r . z.
-    Replace,
-    /// cg_direction: p = z + beta p.
-    Direction,
-}
-
-/// The CG loop's scalars, kept by the phase that finishes (`team::Phased`).
+/// Where a CG solve's iterations ended.
 #[derive(Clone, Copy)]
-struct CgLoop<T> {
-    phase: CgPhase,
-    alpha: T,
-    beta: T,
-    rz: T,
-    rr: T,
-    best: T,
-    stalls: u32,
-    iterations: u32,
+struct CgEnd<T> {
     converged: bool,
+    rr: T,
+    iterations: u32,
 }
 
 /// The single-workgroup reduction of partial sums (`reduce_partials` in WGSL).
@@ -448,21 +424,8 @@ impl<T: Real> ImplicitSolve<T> {
         let members = team_size(groups, self.members);
         self.z.resize(n, V3::zero());
         self.partials.resize(3 * groups, T::ZERO);
-        let start = CgLoop {
-            phase: CgPhase::Apply,
-            alpha: T::ZERO,
-            beta: T::ZERO,
-            rz,
-            rr,
-            best: rr,
-            stalls: 0,
-            iterations: 0,
-            converged,
-        };
-        let max_iterations = solver.cg_max_iterations;
-        let end = if converged || max_iterations == 0 {
-            start
-        } else {
+        let end = {
+            let barrier = team::SpinBarrier::new(members);
             let dv = Shared::new(&mut self.dv);
             let r = Shared::new(&mut self.r);
             let p = Shared::new(&mut self.p);
@@ -470,6 +433,7 @@ impl<T: Real> ImplicitSolve<T> {
             let z = Shared::new(&mut self.z);
             let partials = Shared::new(&mut self.partials);
             let (b, pinv, geometry) = (&self.b, &self.pinv, &self.geometry);
+            let max_iterations = solver.cg_max_iterations;
             let row = |i: usize, x: &[V3<T>]| {
                 let me = &particles[i];
                 if me.inv_mass == T::ZERO {
@@ -479,40 +443,71 @@ impl<T: Real> ImplicitSolve<T> {
                     apply_row(h, kdrag, me, i, x, &entries[rs.clone()], &geometry[rs])
                 }
             };
-            let (pq_at, rr_at, rz_at) = (0, groups, 2 * groups);
-            // SAFETY (every access below): a chunk writes only its own workgroup's rows and
-            // partials, and reads other rows only of vectors no chunk of its phase writes
-            // (team::Shared; the phases follow one another through team::Phased).
-            let phase_work = |st: &CgLoop<T>, g: usize| {
-                let own = g * GROUP..((g + 1) * GROUP).min(n);
-                match st.phase {
-                    // cg_apply: q = A p, and the workgroup's partial sum of p . q.
-                    CgPhase::Apply => {
-                        let p_all = unsafe { p.all() };
-                        let s = group_sum(g, n, |i| {
-                            let qi = row(i, p_all);
-                            unsafe { q.set(i, qi) };
-                            p_all[i].dot(qi)
-                        });
-                        unsafe { partials.set(pq_at + g, s) };
+            team::run(members, |m, members| {
+                let mine = team::share(groups, m, members);
+                let own = mine.start * GROUP..(mine.end * GROUP).min(n);
+                let (pq_at, rr_at, rz_at) = (0, groups, 2 * groups);
+                // Each member's copy of the loop's scalars, computed alike from the partials.
+                let mut end = CgEnd {
+                    converged,
+                    rr,
+                    iterations: 0,
+                };
+                let mut rz = rz;
+                let mut best = rr;
+                let mut stalls = 0u32;
+                // SAFETY (every access below): a phase writes only this member's rows `own`
+                // and partials `mine`, and reads other rows only after the barrier that ends
+                // the phase writing them (team::Shared).
+                for _ in 0..max_iterations {
+                    if end.converged {
+                        break;
                     }
-                    // cg_update before a replacement: dv only.
-                    CgPhase::Advance => {
-                        for i in own {
-                            unsafe { dv.set(i, dv.get(i) + st.alpha * p.get(i)) };
+                    // cg_apply: q = A p, and the partial sums of p . q.
+                    {
+                        let p_all = unsafe { p.all() };
+                        for g in mine.clone() {
+                            let s = group_sum(g, n, |i| {
+                                let qi = row(i, p_all);
+                                unsafe { q.set(i, qi) };
+                                p_all[i].dot(qi)
+                            });
+                            unsafe { partials.set(pq_at + g, s) };
                         }
                     }
-                    // cg_update (or cg_replace: the true residual, every dv updated), then
-                    // z = P r and the partial sums of r . r and r . z.
-                    CgPhase::Update | CgPhase::Replace => {
-                        let dv_all = (st.phase == CgPhase::Replace).then(|| unsafe { dv.all() });
+                    barrier.wait();
+                    // cg_alpha
+                    let pq = reduce_partials(&unsafe { partials.all() }[pq_at..pq_at + groups]);
+                    if pq <= T::ZERO {
+                        // No direction left: r = 0 (or rounding of it).
+                        end.converged = end.rr <= tol2 * bb;
+                        break;
+                    }
+                    let alpha = rz / pq;
+                    // cg_update (and cg_replace: the true residual, once every dv is
+                    // updated), then z = P r and the partial sums of r . r and r . z.
+                    end.iterations += 1;
+                    let replace = end.iterations.is_multiple_of(REPLACE_EVERY);
+                    if replace {
+                        for i in own.clone() {
+                            unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+                        }
+                        barrier.wait();
+                    }
+                    // The neighbours' dv, read only where this phase writes none.
+                    let dv_all = replace.then(|| unsafe { dv.all() });
+                    for g in mine.clone() {
                         let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
-                        for (t, i) in own.enumerate() {
+                        for t in 0..GROUP {
+                            let i = g * GROUP + t;
+                            if i >= n {
+                                break;
+                            }
                             let ri = if let Some(dv_all) = dv_all {
                                 b[i] - row(i, dv_all)
                             } else {
-                                unsafe { dv.set(i, dv.get(i) + st.alpha * p.get(i)) };
-                                unsafe { r.get(i) - st.alpha * q.get(i) }
+                                unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+                                unsafe { r.get(i) - alpha * q.get(i) }
                             };
                             let zi = pinv[i].apply(ri);
                             unsafe {
@@ -529,80 +524,41 @@ impl<T: Real> ImplicitSolve<T> {
                             partials.set(rz_at + g, rz_g[0]);
                         }
                     }
-                    // cg_direction
-                    CgPhase::Direction => {
-                        for i in own {
-                            unsafe { p.set(i, z.get(i) + st.beta * p.get(i)) };
-                        }
+                    barrier.wait();
+                    let all = unsafe { partials.all() };
+                    end.rr = reduce_partials(&all[rr_at..rr_at + groups]);
+                    let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
+                    // cg_beta
+                    if end.rr <= tol2 * bb {
+                        end.converged = true;
+                        break;
                     }
-                }
-            };
-            let work = |st: &CgLoop<T>, chunk: usize| {
-                for g in chunk * CHUNK_GROUPS..((chunk + 1) * CHUNK_GROUPS).min(groups) {
-                    phase_work(st, g);
-                }
-            };
-            // The scalars, once a phase: the reductions over every workgroup's partials in
-            // the GPU's order, and the decisions, as cg_alpha, cg_beta and judge make them.
-            let finish = |st: &mut CgLoop<T>| {
-                let all = unsafe { partials.all() };
-                match st.phase {
-                    CgPhase::Apply => {
-                        // cg_alpha
-                        let pq = reduce_partials(&all[pq_at..pq_at + groups]);
-                        if pq <= T::ZERO {
-                            // No direction left: r = 0 (or rounding of it).
-                            st.converged = st.rr <= tol2 * bb;
-                            return false;
-                        }
-                        st.alpha = st.rz / pq;
-                        st.iterations += 1;
-                        st.phase = if st.iterations.is_multiple_of(REPLACE_EVERY) {
-                            CgPhase::Advance
-                        } else {
-                            CgPhase::Update
-                        };
-                    }
-                    CgPhase::Advance => st.phase = CgPhase::Replace,
-                    CgPhase::Update | CgPhase::Replace => {
-                        st.rr = reduce_partials(&all[rr_at..rr_at + groups]);
-                        let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
-                        // cg_beta
-                        if st.rr <= tol2 * bb {
-                            st.converged = true;
-                            return false;
-                        }
-                        if st.phase == CgPhase::Replace {
-                            if st.rr < T::from_f32(0.99) * st.best {
-                                st.best = st.rr;
-                                st.stalls = 0;
-                            } else if st.rr <= bound2 {
-                                st.stalls += 1;
-                                if st.stalls >= STALLS {
-                                    return false;
-                                }
+                    if end.iterations.is_multiple_of(REPLACE_EVERY) {
+                        if end.rr < T::from_f32(0.99) * best {
+                            best = end.rr;
+                            stalls = 0;
+                        } else if end.rr <= bound2 {
+                            stalls += 1;
+                            if stalls >= STALLS {
+                                break;
                             }
                         }
-                        st.beta = rz_new / st.rz;
-                        st.rz = rz_new;
-                        st.phase = CgPhase::Direction;
                     }
-                    CgPhase::Direction => {
-                        if st.iterations >= max_iterations {
-                            return false;
-                        }
-                        st.phase = CgPhase::Apply;
+                    let beta = rz_new / rz;
+                    rz = rz_new;
+                    // cg_direction
+                    for i in own.clone() {
+                        unsafe { p.set(i, z.get(i) + beta * p.get(i)) };
                     }
+                    barrier.wait();
                 }
-                true
-            };
-            team::Phased::run(members, groups.div_ceil(CHUNK_GROUPS), start, work, finish)
+                end
+            })
         };
-        let CgLoop {
+        let CgEnd {
             converged,
             rr,
             iterations,
-            ..
         } = end;
         // cg_finish: a solve that stopped short is taken below the accept bound.
         let accepted = !converged && rr <= bound2;
