@@ -323,16 +323,15 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
 }
 
 /// W3 (64 x 64, 0.1 g, k = 1e4, dt = 1/60) on the GPU through its release, where the
-/// one-workgroup solve runs hundreds of CG iterations a step (the first step's Newton
-/// correction 166): its first step in lockstep with the CPU, from the same state, within
-/// the parity policy and the solve's slack; and two steps run straight on, the warm start
-/// carried (the second step's solve takes 296), take the CPU's solves and within 1% of its
-/// iterations (lavapipe contracts
-/// multiply-adds into fma, so the two round apart in the last bits and the iteration counts
-/// may differ by a few). One dispatch running the whole solve stopped here after 143
-/// iterations on llvmpipe, which ends an invocation's loops past 65,535 trips, and the run
-/// stopped at its first step as "did not converge after 0 iterations"
-/// (`layout::dispatch::LOOP_BUDGET`).
+/// one-workgroup solve runs its multigrid-preconditioned CG in chunks of iterations, each
+/// with the coarse cycle (`layout::dispatch::small_solve_chunk`): its first step in lockstep
+/// with the CPU, from the same state, within the parity policy and the solve's slack; and
+/// two steps run straight on, the warm start carried, take the CPU's solves, more
+/// iterations than one chunk holds, and within 1% of the CPU's iterations (lavapipe
+/// contracts multiply-adds into fma, so the two round apart in the last bits and the
+/// iteration counts may differ by a few). One dispatch running the whole solve stopped on
+/// llvmpipe, which ends an invocation's loops past 65,535 trips, and the run stopped at its
+/// first step as "did not converge after 0 iterations" (`layout::dispatch::LOOP_BUDGET`).
 #[test]
 fn gpu_holds_w3_through_its_release() {
     let Some(ctx) = gpu_context() else {
@@ -361,9 +360,15 @@ fn gpu_holds_w3_through_its_release() {
     let on_cpu = stats(&mut CpuEngine::new(&scene));
     let on_gpu = stats(&mut motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap());
     assert_eq!(on_gpu.solves, on_cpu.solves);
+    let plan = motes::plan::Plan::for_scene(&scene);
     assert!(
-        on_cpu.max_iterations > 143,
-        "W3's solves must run past where one dispatch stopped: {on_cpu:?}"
+        !plan.multigrid.is_empty(),
+        "W3 takes multigrid at its defaults"
+    );
+    let chunk = motes::plan::small_solve_chunk(4096, 8, plan.fixed.multigrid_trips);
+    assert!(
+        on_cpu.max_iterations > chunk,
+        "W3's solves must run past one chunk of {chunk}: {on_cpu:?}"
     );
     let (c, g) = (
         on_cpu.total_iterations as f64,

@@ -551,7 +551,9 @@ fn everything_declared() -> String {
             | Buffer::GridIds
             | Buffer::CgArgs
             | Buffer::Halt
-            | Buffer::Colours => "array<u32>",
+            | Buffer::Colours
+            | Buffer::MgIndex => "array<u32>",
+            Buffer::Mg => "array<vec4<f32>>",
             // Appended to with atomics (shaders/defer.wgsl).
             Buffer::Deferred => "array<atomic<u32>>",
             Buffer::GridCursor => "array<atomic<u32>>",
@@ -568,7 +570,8 @@ fn everything_declared() -> String {
     // What the generator declares for a scene's planes (kernels::module).
     out.push_str(
         "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n\
-         const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\nconst SMALL_CHUNK: u32 = 32u;\n",
+         const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\nconst SMALL_CHUNK: u32 = 32u;\n\
+         const MULTIGRID: bool = true;\n",
     );
     out
 }
@@ -627,6 +630,16 @@ fn every_shader_validates() {
         {
             // They build on the cell and slot functions.
             compose(&format!("{header}\n{cells}\n{text}"))
+        } else if file == "solve/implicit_euler.wgsl" || file == "solve/multigrid.wgsl" {
+            // The solve's kernels and its multigrid call each other (kernels::module composes
+            // the two).
+            let other = if file == "solve/multigrid.wgsl" {
+                "solve/implicit_euler.wgsl"
+            } else {
+                "solve/multigrid.wgsl"
+            };
+            let other = &files.iter().find(|(f, _, _)| f == other).expect(other).2;
+            compose(&format!("{header}\n{support}\n{text}\n{other}"))
         } else if file == "integrators/rk45.wgsl" {
             // Its stage functions and constants are generated after it.
             compose(&format!(
@@ -811,6 +824,27 @@ fn scenes() -> Vec<(String, Scene)> {
     let mut large_descent = large;
     large_descent.solver.method = motes::scene::ImplicitSolver::BlockDescent;
     out.push(("large block descent".into(), large_descent));
+    // The multigrid preconditioner: W3 in one workgroup, and at 130 x 130 (past
+    // SMALL_SOLVE_PARTICLES) as one kernel per CG step and multigrid stage.
+    let w3 = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/hard/w3_cloth.toml"
+    ))
+    .unwrap();
+    for (name, text) in [
+        ("w3 multigrid", w3.clone()),
+        (
+            "w3 130 x 130 multigrid",
+            w3.replace("nu = 64, nv = 64", "nu = 130, nv = 130"),
+        ),
+    ] {
+        let scene = motes::scene::file::parse(&text, name).unwrap();
+        assert!(
+            !motes::plan::Plan::for_scene(&scene).multigrid.is_empty(),
+            "{name}"
+        );
+        out.push((name.into(), scene));
+    }
     for (kind, interaction) in [
         (
             "soft_sphere",

@@ -597,8 +597,9 @@ fn implicit_spring_on_a_plane() -> Scene {
 }
 
 /// The one-workgroup solve's chunks (`layout::dispatch::small_solve_chunk`): W3 (4,096
-/// particles, eight springs on an interior particle) runs 72 iterations a dispatch, and its
-/// chunks together reach `cg_max_iterations`; the chunk shrinks as the scene grows or its
+/// particles, eight springs on an interior particle) runs 72 iterations a dispatch under
+/// block Jacobi, fewer with its multigrid's coarse cycle in each, and its chunks together
+/// reach `cg_max_iterations`; the chunk shrinks as the scene grows or its
 /// spring rows lengthen; a spring row too long for one iteration within the loop budget
 /// sends the solve to the kernels per CG step.
 #[test]
@@ -610,7 +611,11 @@ fn the_one_workgroup_solve_runs_in_chunks_that_reach_its_iteration_cap() {
     )))
     .unwrap();
     assert_eq!(w3.longest_spring_row(), 8);
+    assert_eq!(small_solve_chunk(4096, 8, 0), 72);
     let plan = Plan::for_scene(&w3);
+    assert!(plan.fixed.multigrid_trips > 0, "W3 takes multigrid");
+    let chunk = small_solve_chunk(4096, 8, plan.fixed.multigrid_trips);
+    assert!((1..72).contains(&chunk), "{chunk}");
     for pass in [Pass::SolveImplicit, Pass::SolveNewton] {
         let kernels = Kernel::of(pass, &plan);
         let chunks: Vec<u32> = kernels
@@ -620,23 +625,24 @@ fn the_one_workgroup_solve_runs_in_chunks_that_reach_its_iteration_cap() {
                 _ => None,
             })
             .collect();
-        assert!(chunks.iter().all(|&c| c == 72), "{chunks:?}");
+        assert!(chunks.iter().all(|&c| c == chunk), "{chunks:?}");
         let reach: u32 = chunks.iter().sum();
         let cap = plan.solver.cg_max_iterations;
-        assert!(reach >= cap && reach < cap + 72, "{reach} against {cap}");
-        assert_eq!(kernels[1], Kernel::CgSmallStart);
+        assert!(reach >= cap && reach < cap + chunk, "{reach} against {cap}");
+        assert_eq!(kernels[1], Kernel::MgBuild);
+        assert_eq!(kernels[2], Kernel::CgSmallStart);
         assert_eq!(kernels.last(), Some(&Kernel::CgFinish));
     }
-    assert_eq!(small_solve_chunk(SMALL_SOLVE_PARTICLES, 8), 18);
+    assert_eq!(small_solve_chunk(SMALL_SOLVE_PARTICLES, 8, 0), 18);
     let mut last = u32::MAX;
     for n in [64, 1024, 4096, SMALL_SOLVE_PARTICLES] {
-        let c = small_solve_chunk(n, 8);
+        let c = small_solve_chunk(n, 8, 0);
         assert!(c >= 1 && c < last, "{n} particles: {c}");
-        assert!(small_solve_chunk(n, 64) < c);
+        assert!(small_solve_chunk(n, 64, 0) < c);
         last = c;
     }
     // A hub of 10,000 springs: not one iteration fits, so CG runs as kernels.
-    assert_eq!(small_solve_chunk(1024, LOOP_BUDGET / 2), 0);
+    assert_eq!(small_solve_chunk(1024, LOOP_BUDGET / 2, 0), 0);
     let n = 1024u32;
     let mut b = Scene::builder()
         .dt(1e-3)

@@ -288,9 +288,15 @@ fn replace_of(i: u32) -> vec4<f32> {
     return vec4<f32>(dot(r, r), dot(r, precondition(i, r)), 0.0, 0.0);
 }
 
-// p = z + beta p for particle i (the first direction, p = z, is rhs_of's).
+// p = z + beta p for particle i (the first direction, p = z, is rhs_of's; with multigrid,
+// cg_first's beta = 0 after the first z). With multigrid z is post_of's, kept in mg.
 fn direction_of(i: u32, beta: f32) {
-    let z = precondition(i, cg[i].r.xyz);
+    var z: vec3<f32>;
+    if MULTIGRID && mg_levels() > 0u {
+        z = mg[i].xyz;
+    } else {
+        z = precondition(i, cg[i].r.xyz);
+    }
     cg[i].p = vec4<f32>(z + beta * cg[i].p.xyz, 0.0);
 }
 
@@ -510,6 +516,48 @@ fn cg_beta(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
 }
 
+// The multigrid's coarse operators at the solve's state (after the right-hand side).
+@compute @workgroup_size(256)
+fn mg_build(@builtin(local_invocation_id) lid: vec3<u32>) {
+    mg_build_all(lid.x);
+}
+
+// The multigrid's coarse cycle from the residual.
+@compute @workgroup_size(256)
+fn mg_coarse(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    mg_cycle(lid.x);
+}
+
+// The multigrid's z, and the partial sums of (r.r, r.z) in place of the update's.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn mg_post(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let i = particle_index(gid, groups);
+    var sums = vec4<f32>(0.0);
+    if i < params.particle_count {
+        sums = post_of(i);
+    }
+    partial_sum(lid.x, group_index(wid, groups), sums);
+}
+
+// With multigrid, the first r.z from mg_post's sums; the first direction is then p = z.
+@compute @workgroup_size(256)
+fn cg_first(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if converged_uniform(lid.x) {
+        return;
+    }
+    let total = reduce_partials(lid.x);
+    if lid.x == 0u {
+        solve.rz = total.y;
+        solve.beta = 0.0;
+    }
+}
+
 @compute @workgroup_size(256)
 fn cg_finish(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x != 0u {
@@ -535,7 +583,8 @@ fn cg_finish(@builtin(local_invocation_id) lid: vec3<u32>) {
 }
 
 // The 64-wide groups' partial sums of `kind` (0: p.q after q = A p; 1: (r.r, r.z) after the
-// update with `alpha`; 2: (r.r, r.z) of the true residual), each by its own halving tree as
+// update with `alpha`; 2: (r.r, r.z) of the true residual; 3: (r.r, r.z) with multigrid's
+// z, after its coarse cycle), each by its own halving tree as
 // partial_sum does, four groups at a time across the 256 threads; then their 256-wide
 // reduction as reduce_partials does.
 fn small_pass(t: u32, kind: u32, alpha: f32) -> vec4<f32> {
@@ -551,8 +600,10 @@ fn small_pass(t: u32, kind: u32, alpha: f32) -> vec4<f32> {
                 value = vec4<f32>(apply_of(i), 0.0, 0.0, 0.0);
             } else if kind == 1u {
                 value = update_of(i, alpha);
-            } else {
+            } else if kind == 2u {
                 value = replace_of(i);
+            } else {
+                value = post_of(i);
             }
         }
         wide[t] = value;
@@ -593,6 +644,19 @@ fn cg_small_start(@builtin(local_invocation_id) lid: vec3<u32>) {
     if start.y >= start.x {
         for (var i = t; i < params.particle_count; i += REDUCE_SIZE) {
             cold_of(i);
+        }
+    }
+    if MULTIGRID {
+        // The first z = M r, r.z, and p = z (mg_coarse, mg_post, cg_first, cg_direction).
+        storageBarrier();
+        mg_cycle(t);
+        let sums = small_pass(t, 3u, 0.0);
+        if t == 0u {
+            solve.rz = sums.y;
+        }
+        storageBarrier();
+        for (var i = t; i < params.particle_count; i += REDUCE_SIZE) {
+            direction_of(i, 0.0);
         }
     }
 }
@@ -638,6 +702,11 @@ fn cg_small_iterate(@builtin(local_invocation_id) lid: vec3<u32>) {
         if iterations % REPLACE_EVERY == 0u {
             storageBarrier();
             sums = small_pass(t, 2u, 0.0);
+        }
+        if MULTIGRID {
+            storageBarrier();
+            mg_cycle(t);
+            sums = small_pass(t, 3u, 0.0);
         }
         storageBarrier();
         if t == 0u {

@@ -29,6 +29,12 @@ pub const CG_REPLACE_EVERY: u32 = 32;
 /// The largest relative residual a CG solve that stopped short is ever taken at, and the
 /// tolerance a Newton correction is solved to (`ACCEPT_CAP` in WGSL; `engine::cpu::solve`).
 pub const ACCEPT_CAP: f32 = 1e-2;
+/// The damping of the multigrid preconditioner's block-Jacobi smoother (`MG_OMEGA` in
+/// WGSL; `engine::cpu::multigrid`): below 1, so that it damps the highest modes (omega D^-1 A
+/// reaches 2 omega), and measured best on W3 among 0.6-1.0.
+pub const MG_OMEGA: f32 = 0.8;
+/// Jacobi sweeps on the multigrid's coarsest level (`MG_SWEEPS` in WGSL).
+pub const MG_SWEEPS: u32 = 32;
 /// The fewest particles for which the GPU runs a fused stage kernel with plane contact as a
 /// free sweep and a kernel over the particles near a plane (`engine::gpu::Kernel::Free`).
 /// Below it the two more dispatches cost more than the contact code they spare: on
@@ -61,9 +67,10 @@ pub fn dispatch_groups(particles: u32) -> (u32, u32) {
 /// iterations runs two of `small_pass`'s reductions (the product q = A p over the particle's
 /// spring row, and the update), the direction over the thread's particles, and at most
 /// K / [`CG_REPLACE_EVERY`] + 1 of K iterations a third reduction, the true residual, with
-/// its spring rows again. 0 where not one iteration fits (a spring row of thousands): such a
+/// its spring rows again; with the multigrid preconditioner, its coarse cycle
+/// (`multigrid_trips`, `Hierarchy::cycle_trips`) and a fourth reduction. 0 where not one iteration fits (a spring row of thousands): such a
 /// scene runs its solve as one kernel per CG step.
-pub fn small_solve_chunk(particles: u32, row: u32) -> u32 {
+pub fn small_solve_chunk(particles: u32, row: u32, multigrid_trips: u32) -> u32 {
     let groups = particles.max(1).div_ceil(WORKGROUP_SIZE);
     // A halving tree over n values: log2 n strides and the exit test.
     let tree = |n: u32| n.ilog2() + 1;
@@ -78,7 +85,13 @@ pub fn small_solve_chunk(particles: u32, row: u32) -> u32 {
     // One particle a round, each its spring row and its exit test.
     let springs = rounds * (row + 1);
     let direction = particles.div_ceil(REDUCE_SIZE) + 1;
-    let iteration = 2 * reduction + springs + direction + 1;
+    // With multigrid: the coarse cycle, and z's own reduction.
+    let multigrid = if multigrid_trips > 0 {
+        multigrid_trips + reduction + 1
+    } else {
+        0
+    };
+    let iteration = 2 * reduction + springs + direction + 1 + multigrid;
     let replacement = reduction + springs;
     LOOP_BUDGET.saturating_sub(replacement) / (iteration + replacement.div_ceil(CG_REPLACE_EVERY))
 }

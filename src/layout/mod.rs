@@ -15,6 +15,7 @@
 pub mod colour;
 pub mod dispatch;
 pub mod grid;
+pub mod multigrid;
 pub mod rk45;
 
 use bytemuck::{Pod, Zeroable};

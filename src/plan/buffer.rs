@@ -63,6 +63,11 @@ pub enum Buffer {
     Deferred,
     /// `block_descent`'s particle ids in colour order (`layout::colour::Colouring::order`).
     Colours,
+    /// The multigrid preconditioner's hierarchy (`layout::multigrid::Hierarchy::gpu_index`,
+    /// u32 each; the header alone without multigrid).
+    MgIndex,
+    /// The multigrid's operators and vectors (vec4 each; `Hierarchy::gpu_data_len`).
+    Mg,
 }
 
 impl Buffer {
@@ -93,7 +98,12 @@ impl Buffer {
             Buffer::GridCells => size_of::<[i32; 4]>(),
             Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
-            Buffer::CgArgs | Buffer::Halt | Buffer::Deferred | Buffer::Colours => size_of::<u32>(),
+            Buffer::CgArgs
+            | Buffer::Halt
+            | Buffer::Deferred
+            | Buffer::Colours
+            | Buffer::MgIndex => size_of::<u32>(),
+            Buffer::Mg => size_of::<[f32; 4]>(),
         }) as u64
     }
 
@@ -131,6 +141,8 @@ impl Buffer {
             Buffer::CgArgs => 6,
             Buffer::Halt => 4,
             Buffer::Deferred => 5 + counts.particles,
+            Buffer::MgIndex => counts.multigrid_index.max(2),
+            Buffer::Mg => counts.multigrid_data.max(1),
         }
     }
 
@@ -163,6 +175,8 @@ impl Buffer {
             Buffer::Halt => "halt",
             Buffer::Deferred => "deferred",
             Buffer::Colours => "colours",
+            Buffer::MgIndex => "mg_index",
+            Buffer::Mg => "mg",
         }
     }
 }
@@ -174,15 +188,31 @@ pub struct Counts {
     pub springs: u64,
     pub attractors: u64,
     pub planes: u64,
+    /// The multigrid's `mg_index` and `mg` lengths (0 without multigrid).
+    pub multigrid_index: u64,
+    pub multigrid_data: u64,
 }
 
 impl Counts {
     pub fn of(scene: &Scene) -> Counts {
+        let hierarchy = scene.multigrid();
+        let fits = super::multigrid_fits(&hierarchy, scene.longest_spring_row());
+        let (offsets, _) = scene.spring_csr();
         Counts {
             particles: scene.particle_count() as u64,
             springs: scene.springs.len() as u64,
             attractors: scene.attractors.len() as u64,
             planes: scene.planes.len() as u64,
+            multigrid_index: if fits {
+                hierarchy.gpu_index(&offsets).len() as u64
+            } else {
+                0
+            },
+            multigrid_data: if fits {
+                hierarchy.gpu_data_len(scene.particle_count()) as u64
+            } else {
+                0
+            },
         }
     }
 }

@@ -22,8 +22,8 @@ use crate::scene::{Integrator, Scene, Solver, Substeps};
 
 pub use crate::layout::dispatch::{
     dispatch_groups, small_solve_chunk, ACCEPT_CAP, CG_REPLACE_EVERY, LOOP_BUDGET,
-    MAX_GROUPS_PER_DIM, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES, STEPS_PER_SUBMIT,
-    WORKGROUP_SIZE,
+    MAX_GROUPS_PER_DIM, MG_OMEGA, MG_SWEEPS, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
+    STEPS_PER_SUBMIT, WORKGROUP_SIZE,
 };
 
 /// Which kernels the GPU runs for a plan's passes.
@@ -63,16 +63,32 @@ pub struct Fixed {
     /// iterations one dispatch of the one-workgroup solve runs
     /// (`layout::dispatch::small_solve_chunk`).
     pub longest_row: u32,
+    /// The solve is preconditioned by multigrid (`Plan::multigrid`): its loop trips per
+    /// thread of one coarse cycle in one workgroup (`Hierarchy::cycle_trips`), 0 without.
+    pub multigrid_trips: u32,
 }
 
 impl Fixed {
     pub fn of(scene: &Scene) -> Fixed {
+        let longest_row = scene.longest_spring_row();
         Fixed {
             planes: scene.planes.len() as u32,
             impact_time: scene.contact == crate::scene::Contact::ImpactTime,
             pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
-            longest_row: scene.longest_spring_row(),
+            longest_row,
+            multigrid_trips: {
+                let hierarchy = scene.multigrid();
+                if multigrid_fits(&hierarchy, longest_row) {
+                    hierarchy.cycle_trips()
+                } else {
+                    0
+                }
+            },
         }
+    }
+
+    pub fn multigrid(&self) -> bool {
+        self.multigrid_trips > 0
     }
 
     /// Whether two planes can hold a particle at once: a crease, or a corner of three. Two
@@ -93,8 +109,19 @@ impl Default for Fixed {
             impact_time: false,
             pinned: true,
             longest_row: 0,
+            multigrid_trips: 0,
         }
     }
+}
+
+/// Whether the GPU can run the multigrid of `hierarchy` (spring rows of at most `row`
+/// entries): a build and a coarse cycle, each in one workgroup, within llvmpipe's loop trips
+/// per invocation ([`LOOP_BUDGET`], half of it for the cycle, which the one-workgroup solve
+/// runs beside its own loops). A larger hierarchy keeps block Jacobi, on both engines.
+pub fn multigrid_fits(hierarchy: &crate::layout::multigrid::Hierarchy, row: u32) -> bool {
+    !hierarchy.is_empty()
+        && hierarchy.build_trips(row) <= LOOP_BUDGET
+        && hierarchy.cycle_trips() <= LOOP_BUDGET / 2
 }
 
 /// The passes of one step, in order.
@@ -113,6 +140,9 @@ pub struct Plan {
     /// `block_descent`: where each colour starts in the colour order
     /// (`layout::colour::Colouring::starts`); empty for the other solvers.
     pub colours: Vec<u32>,
+    /// `cg` with the multigrid preconditioner: the nodes of each coarse level of
+    /// `Scene::multigrid`, finest first; empty where the solve keeps block Jacobi.
+    pub multigrid: Vec<u32>,
     /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
     pub adaptive: bool,
     /// How the GPU groups the passes into kernels.
@@ -288,6 +318,14 @@ impl Plan {
             } else {
                 Vec::new()
             },
+            multigrid: {
+                let hierarchy = scene.multigrid();
+                if multigrid_fits(&hierarchy, scene.longest_spring_row()) {
+                    hierarchy.levels.iter().map(|l| l.nodes).collect()
+                } else {
+                    Vec::new()
+                }
+            },
             kernels: Kernels::Fused,
             fixed: Fixed::of(scene),
         }
@@ -309,6 +347,7 @@ impl Plan {
             substeps: 1,
             solver: Solver::default(),
             colours: Vec::new(),
+            multigrid: Vec::new(),
             kernels: Kernels::PerPass,
             fixed: Fixed::default(),
         }

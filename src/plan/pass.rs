@@ -87,7 +87,8 @@ impl Pass {
             {
                 Access::Read
             }
-            (_, Buffer::Colours) => Access::Read,
+            (_, Buffer::Colours | Buffer::MgIndex) => Access::Read,
+            (_, Buffer::Mg) => Access::ReadWrite,
             (
                 _,
                 Buffer::Forces
@@ -260,6 +261,8 @@ impl Pass {
                 Solve,
                 CgArgs,
                 Halt,
+                MgIndex,
+                Mg,
             ],
             Pass::SolveNewton => &[
                 Params,
@@ -275,6 +278,8 @@ impl Pass {
                 Solve,
                 CgArgs,
                 Halt,
+                MgIndex,
+                Mg,
             ],
             Pass::SolveDescent => &[
                 Params,

@@ -57,6 +57,7 @@ struct SimulationFile {
     implicit_solver: Option<String>,
     iterations: Option<i64>,
     newton_iterations: Option<i64>,
+    preconditioner: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -382,6 +383,18 @@ fn simulation(sim: SimulationFile) -> Result<(SceneBuilder, u64)> {
                     "simulation.implicit_solver",
                     format!("{name:?}"),
                     "must be \"cg\" or \"block_descent\"",
+                )
+            })?;
+    }
+    if let Some(name) = sim.preconditioner {
+        solver.preconditioner = crate::scene::Preconditioner::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| {
+                Error::invalid(
+                    "simulation.preconditioner",
+                    format!("{name:?}"),
+                    "must be \"auto\", \"multigrid\" or \"block_jacobi\"",
                 )
             })?;
     }

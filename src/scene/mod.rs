@@ -509,6 +509,44 @@ impl ImplicitSolver {
     }
 }
 
+/// What preconditions `implicit_euler`'s CG solve (`preconditioner`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Preconditioner {
+    /// Multigrid where the scene is stiff enough for it to pay, its conditioning estimate
+    /// kappa at least [`MULTIGRID_KAPPA`] ([`Scene::conditioning`]); block Jacobi below.
+    #[default]
+    Auto,
+    /// The fine level's damped block Jacobi plus a V-cycle of aggregation multigrid over the
+    /// spring graph for the coarse levels (`layout::multigrid`, `engine::cpu::multigrid`);
+    /// block Jacobi where the graph does not coarsen.
+    Multigrid,
+    /// The inverse of each particle's 3 x 3 diagonal block of the system.
+    BlockJacobi,
+}
+
+/// The conditioning from which `preconditioner = "auto"` takes multigrid: there block-Jacobi
+/// CG needs about sqrt(kappa) = 100 iterations or more per solve, and multigrid's (each
+/// 1.5-2 times the cost of a block-Jacobi iteration on the CPU) are 5-15 times fewer on the
+/// cloths measured; well below it, block Jacobi converges in as few and each costs less
+/// (docs/numerics.md, "Multigrid").
+pub const MULTIGRID_KAPPA: f64 = 1.0e4;
+
+impl Preconditioner {
+    pub const ALL: [Preconditioner; 3] = [
+        Preconditioner::Auto,
+        Preconditioner::Multigrid,
+        Preconditioner::BlockJacobi,
+    ];
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preconditioner::Auto => "auto",
+            Preconditioner::Multigrid => "multigrid",
+            Preconditioner::BlockJacobi => "block_jacobi",
+        }
+    }
+}
+
 /// The settings of `implicit_euler`'s solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solver {
@@ -528,11 +566,14 @@ pub struct Solver {
     /// that the step is backward Euler's, not only its linearisation (which gains energy
     /// where stiff springs turn: docs/numerics.md).
     pub newton: u32,
+    /// `cg`: the preconditioner (default `Auto`: multigrid on stiff scenes).
+    pub preconditioner: Preconditioner,
 }
 
 impl Default for Solver {
     fn default() -> Self {
         Solver {
+            preconditioner: Preconditioner::Auto,
             method: ImplicitSolver::Cg,
             cg_tolerance: 1e-5,
             cg_max_iterations: 0,
@@ -696,6 +737,12 @@ impl Scene {
     /// the stiff cloths, where eps sqrt(kappa) is 8e-5); below that a solve cannot be asked
     /// to go, and it is the least a stopped-short solve is taken at.
     pub fn solve_floor(&self, h: f32) -> f32 {
+        (f32::EPSILON as f64 * self.conditioning(h).sqrt()) as f32
+    }
+
+    /// The implicit system's conditioning at step `h`, by Gershgorin: the largest over free
+    /// particles of 1 + sum over its springs of (2 h^2 k_s + 2 h k_d) / (m + h k_drag).
+    pub fn conditioning(&self, h: f32) -> f64 {
         let h = h as f64;
         let kdrag = self.drag.map_or(0.0, |d| d.kd as f64);
         let mut row = vec![0.0f64; self.particles.len()];
@@ -704,14 +751,12 @@ impl Scene {
             row[s.a as usize] += k;
             row[s.b as usize] += k;
         }
-        let kappa = self
-            .particles
+        self.particles
             .iter()
             .zip(&row)
             .filter(|(p, _)| !p.pinned)
             .map(|(p, k)| 1.0 + k / (p.mass as f64 + h * kdrag))
-            .fold(1.0f64, f64::max);
-        (f32::EPSILON as f64 * kappa.sqrt()) as f32
+            .fold(1.0f64, f64::max)
     }
 
     /// `cg_max_iterations` when the scene gives none: CG's iteration bound for the scene's
@@ -725,6 +770,35 @@ impl Scene {
         let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
         let bound = kappa.sqrt() / 2.0 * (2.0 / self.solver.cg_tolerance as f64).ln();
         bound.ceil().clamp(32.0, 1000.0) as u32
+    }
+
+    /// The multigrid preconditioner's aggregation hierarchy of the spring graph (empty
+    /// where the solve keeps block Jacobi: another preconditioner or solver, or a graph that
+    /// does not coarsen).
+    pub fn multigrid(&self) -> layout::multigrid::Hierarchy {
+        let wanted = match self.solver.preconditioner {
+            Preconditioner::Multigrid => true,
+            Preconditioner::BlockJacobi => false,
+            Preconditioner::Auto => self.conditioning(self.dt) >= MULTIGRID_KAPPA,
+        };
+        if self.integrator != Integrator::ImplicitEuler
+            || self.solver.method != ImplicitSolver::Cg
+            || !wanted
+        {
+            return layout::multigrid::Hierarchy::default();
+        }
+        let (offsets, entries) = self.spring_csr();
+        // Each entry's spring: spring_csr fills rows in spring order.
+        let mut fill = offsets.clone();
+        let mut spring = vec![0u32; entries.len()];
+        for (k, s) in self.springs.iter().enumerate() {
+            for me in [s.a, s.b] {
+                spring[fill[me as usize] as usize] = k as u32;
+                fill[me as usize] += 1;
+            }
+        }
+        let other: Vec<u32> = entries.iter().map(|e| e.other).collect();
+        layout::multigrid::Hierarchy::build(&offsets, &other, &spring)
     }
 
     /// `block_descent`'s colouring of the spring graph.

@@ -10,6 +10,7 @@ pub mod descent;
 pub mod fused;
 pub mod grid;
 pub mod interaction;
+pub mod multigrid;
 pub mod passes;
 pub mod rk45;
 pub mod solve;
@@ -136,7 +137,7 @@ impl<T: Real> CpuEngine<T> {
             plan: plan.clone(),
             attractors: scene.layout_attractors().iter().map(|a| a.cast()).collect(),
             planes: scene.layout_planes().iter().map(|p| p.cast()).collect(),
-            spring_offsets,
+            spring_offsets: spring_offsets.clone(),
             spring_entries: spring_entries.iter().map(|e| e.cast()).collect(),
             particles: scene.initial_particles().iter().map(|p| p.cast()).collect(),
             next: Vec::new(),
@@ -144,7 +145,12 @@ impl<T: Real> CpuEngine<T> {
             base: vec![State::default(); n],
             accum: vec![State::default(); n],
             solve: if scene.integrator == crate::scene::Integrator::ImplicitEuler {
-                ImplicitSolve::new(n)
+                let hierarchy = if plan.multigrid.is_empty() {
+                    Default::default()
+                } else {
+                    scene.multigrid()
+                };
+                ImplicitSolve::new(n).with_multigrid(hierarchy, &spring_offsets)
             } else {
                 ImplicitSolve::default()
             },

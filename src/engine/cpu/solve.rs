@@ -22,8 +22,10 @@ use crate::plan::WORKGROUP_SIZE;
 use crate::real::{Real, V3};
 use crate::scene::Solver;
 
+use super::multigrid::{smooth, Multigrid};
 use super::passes::{force, v3, Force};
 use super::team::{self, Shared};
+use crate::layout::multigrid::Hierarchy;
 
 const REDUCE_SIZE: usize = crate::plan::REDUCE_SIZE as usize;
 
@@ -146,6 +148,11 @@ impl<T: Real> Block<T> {
         self.d += (a * n).mul_elem(n) + V3::splat(c);
         self.o += a * V3::new(n.x * n.y, n.x * n.z, n.y * n.z);
     }
+    /// self += other.
+    pub fn add(&mut self, other: Block<T>) {
+        self.d += other.d;
+        self.o += other.o;
+    }
     /// The adjugate and determinant: inverse = adjugate / det (`block_inverse` in WGSL).
     pub fn adjugate(self) -> (Block<T>, T) {
         let (xx, yy, zz) = (self.d.x, self.d.y, self.d.z);
@@ -212,6 +219,9 @@ pub struct ImplicitSolve<T: Real> {
     solves: u64,
     /// Threads for the iterations; `None`: one a rayon thread ([`team_size`]).
     members: Option<usize>,
+    /// The multigrid preconditioner, where the scene's spring graph coarsens (else block
+    /// Jacobi, `pinv`).
+    mg: Option<Multigrid<T>>,
     /// |b|^2 of the last solve.
     last_bb: T,
     /// The last Newton correction's |b|^2 over that of the solve before it, at most 1.
@@ -237,7 +247,8 @@ pub(crate) fn spring_geometry<T: Real>(
 /// Row `i` of A applied to `x`: (m_i + h k_drag) x_i + sum h k_d n (n.u) + h^2 S u with
 /// u = x_i - x_b (`apply_row` in WGSL).
 #[allow(clippy::too_many_arguments)]
-fn apply_row<T: Real>(
+#[inline]
+pub(crate) fn apply_row<T: Real>(
     h: T,
     kdrag: T,
     me: &Particle<T>,
@@ -246,12 +257,27 @@ fn apply_row<T: Real>(
     row: &[SpringEntry<T>],
     geometry: &[Option<(V3<T>, T)>],
 ) -> V3<T> {
+    apply_row_by(h, kdrag, me, i, |j| x[j], row, geometry)
+}
+
+/// [`apply_row`] with x given element by element.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn apply_row_by<T: Real>(
+    h: T,
+    kdrag: T,
+    me: &Particle<T>,
+    i: usize,
+    x: impl Fn(usize) -> V3<T>,
+    row: &[SpringEntry<T>],
+    geometry: &[Option<(V3<T>, T)>],
+) -> V3<T> {
     let h2 = h * h;
-    let xa = x[i];
+    let xa = x(i);
     let mut q = (me.mass + h * kdrag) * xa;
     for (e, g) in row.iter().zip(geometry) {
         if let Some((nrm, phi)) = *g {
-            let u = xa - x[e.other as usize];
+            let u = xa - x(e.other as usize);
             let nn = nrm.dot(u) * nrm;
             let su = nn + phi * (u - nn);
             q += (h * e.kd) * nn + (h2 * e.ks) * su;
@@ -285,9 +311,18 @@ impl<T: Real> ImplicitSolve<T> {
             geometry: Vec::new(),
             solves: 0,
             members: None,
+            mg: None,
             last_bb: T::ZERO,
             forcing2: T::ZERO,
         }
+    }
+
+    /// Preconditions by a multigrid V-cycle over `hierarchy` (none: block Jacobi), for the
+    /// spring rows `offsets`.
+    pub fn with_multigrid(mut self, hierarchy: Hierarchy, offsets: &[u32]) -> Self {
+        let n = self.dv.len();
+        self.mg = (!hierarchy.is_empty()).then(|| Multigrid::new(hierarchy, n, offsets));
+        self
     }
 
     /// Forgets the warm start (a state set from outside starts from dv = 0, as on the GPU).
@@ -397,6 +432,21 @@ impl<T: Real> ImplicitSolve<T> {
             rr = bb;
             rz = rz_b;
         }
+        self.z.resize(n, V3::zero());
+        if let Some(mg) = self.mg.as_mut() {
+            // mg_build, then the first direction from z = M(r): mg_coarse, mg_post, cg_first
+            // (r.z) and cg_direction with beta = 0.
+            mg.build(h, kdrag, particles, offsets, entries, &self.geometry);
+            mg.coarse(&self.r);
+            for i in 0..n {
+                self.z[i] = precondition(particles, i, mg, &self.r, &self.pinv);
+            }
+            let (r, z) = (&self.r, &self.z);
+            rz = tree_sum(n, |i| r[i].dot(z[i]));
+            for i in 0..n {
+                self.p[i] = self.z[i] + T::ZERO * self.p[i];
+            }
+        }
         self.solves += 1;
         let bound2 = accept_bound2(floor, bb, change);
         // A Newton correction is an inexact Newton step: solved to the accept cap, no
@@ -422,7 +472,6 @@ impl<T: Real> ImplicitSolve<T> {
         let converged = bb == T::ZERO;
         let groups = n.div_ceil(GROUP).max(1);
         let members = team_size(groups, self.members);
-        self.z.resize(n, V3::zero());
         self.partials.resize(3 * groups, T::ZERO);
         let end = {
             let barrier = team::SpinBarrier::new(members);
@@ -432,6 +481,7 @@ impl<T: Real> ImplicitSolve<T> {
             let q = Shared::new(&mut self.q);
             let z = Shared::new(&mut self.z);
             let partials = Shared::new(&mut self.partials);
+            let mg = self.mg.as_mut().map(team::Solo::new);
             let (b, pinv, geometry) = (&self.b, &self.pinv, &self.geometry);
             let max_iterations = solver.cg_max_iterations;
             let row = |i: usize, x: &[V3<T>]| {
@@ -509,22 +559,53 @@ impl<T: Real> ImplicitSolve<T> {
                                 unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
                                 unsafe { r.get(i) - alpha * q.get(i) }
                             };
-                            let zi = pinv[i].apply(ri);
-                            unsafe {
-                                r.set(i, ri);
-                                z.set(i, zi);
+                            unsafe { r.set(i, ri) };
+                            if mg.is_none() {
+                                let zi = pinv[i].apply(ri);
+                                unsafe { z.set(i, zi) };
+                                rr_g[t] = ri.dot(ri);
+                                rz_g[t] = ri.dot(zi);
                             }
-                            rr_g[t] = ri.dot(ri);
-                            rz_g[t] = ri.dot(zi);
                         }
-                        halving_tree(&mut rr_g);
-                        halving_tree(&mut rz_g);
-                        unsafe {
-                            partials.set(rr_at + g, rr_g[0]);
-                            partials.set(rz_at + g, rz_g[0]);
+                        if mg.is_none() {
+                            halving_tree(&mut rr_g);
+                            halving_tree(&mut rz_g);
+                            unsafe {
+                                partials.set(rr_at + g, rr_g[0]);
+                                partials.set(rz_at + g, rz_g[0]);
+                            }
                         }
                     }
                     barrier.wait();
+                    if let Some(mg) = &mg {
+                        // mg_coarse, by one member.
+                        if m == 0 {
+                            unsafe { mg.get_mut().coarse(r.all()) };
+                        }
+                        barrier.wait();
+                        // mg_post: z = S(r) + P x', and the partial sums of r.r and r.z.
+                        let (mg, r_all) = unsafe { (mg.get(), r.all()) };
+                        for g in mine.clone() {
+                            let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
+                            for t in 0..GROUP {
+                                let i = g * GROUP + t;
+                                if i >= n {
+                                    break;
+                                }
+                                let zi = precondition(particles, i, mg, r_all, pinv);
+                                unsafe { z.set(i, zi) };
+                                rr_g[t] = r_all[i].dot(r_all[i]);
+                                rz_g[t] = r_all[i].dot(zi);
+                            }
+                            halving_tree(&mut rr_g);
+                            halving_tree(&mut rz_g);
+                            unsafe {
+                                partials.set(rr_at + g, rr_g[0]);
+                                partials.set(rz_at + g, rz_g[0]);
+                            }
+                        }
+                        barrier.wait();
+                    }
                     let all = unsafe { partials.all() };
                     end.rr = reduce_partials(&all[rr_at..rr_at + groups]);
                     let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
@@ -579,6 +660,23 @@ impl<T: Real> ImplicitSolve<T> {
             },
         }
     }
+}
+
+/// The multigrid preconditioner's z for particle i (`mg_post_of` in WGSL), once the coarse
+/// levels have their correction from r: z = S(r) + P x', the fine level's smoothing plus
+/// the particle's aggregate's correction (zero for a pinned particle).
+#[inline]
+fn precondition<T: Real>(
+    particles: &[Particle<T>],
+    i: usize,
+    mg: &Multigrid<T>,
+    r: &[V3<T>],
+    pinv: &[Block<T>],
+) -> V3<T> {
+    if particles[i].inv_mass == T::ZERO {
+        return V3::zero();
+    }
+    smooth(pinv[i], r[i]) + mg.correction()[mg.parent(i)]
 }
 
 /// The accept bound on |r|^2 (`accept_bound2` in WGSL): the larger of the f32 floor

@@ -107,6 +107,40 @@ impl<'a, T: Copy> Shared<'a, T> {
     }
 }
 
+/// A value one member changes in a phase of its own while the others wait at the barrier,
+/// and all read after it.
+pub struct Solo<T> {
+    cell: UnsafeCell<T>,
+}
+
+// SAFETY: access follows the phase rule of [`Shared`], for the one value.
+unsafe impl<T: Send> Sync for Solo<T> {}
+
+impl<T> Solo<T> {
+    pub fn new(value: T) -> Self {
+        Solo {
+            cell: UnsafeCell::new(value),
+        }
+    }
+
+    /// The value, to change.
+    ///
+    /// # Safety
+    /// No other member reads or writes it in this phase.
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn get_mut(&self) -> &mut T {
+        unsafe { &mut *self.cell.get() }
+    }
+
+    /// The value, read-only.
+    ///
+    /// # Safety
+    /// No member writes it in this phase.
+    pub unsafe fn get(&self) -> &T {
+        unsafe { &*self.cell.get() }
+    }
+}
+
 /// Runs `member(index, members)` on `members` threads at once (the calling thread is member
 /// 0) and returns member 0's result.
 pub fn run<R: Send>(members: usize, member: impl Fn(usize, usize) -> R + Sync) -> R {

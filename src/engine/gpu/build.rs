@@ -75,6 +75,15 @@ pub(super) fn create_buffers(
             | Buffer::GridCursor => init(&zeros(), storage),
             Buffer::Halt => init(bytemuck::cast_slice(&[u32::MAX; 4]), storage),
             Buffer::Colours => init(bytemuck::cast_slice(&scene.colouring().order), storage),
+            Buffer::MgIndex => {
+                let index = if plan.multigrid.is_empty() {
+                    vec![0u32; 2]
+                } else {
+                    scene.multigrid().gpu_index(&offsets)
+                };
+                init(bytemuck::cast_slice(&index), storage)
+            }
+            Buffer::Mg => init(&zeros(), storage),
             Buffer::Deferred => init(
                 bytemuck::cast_slice(&vec![
                     0u32;

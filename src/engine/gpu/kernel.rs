@@ -60,6 +60,17 @@ pub enum Kernel {
     CgSmallIterate {
         chunk: u32,
     },
+    /// The multigrid's coarse operators at the solve's state, level by level, in one
+    /// workgroup (`solve/multigrid.wgsl`'s `mg_build_all`).
+    MgBuild,
+    /// The multigrid's coarse cycle from the residual, in one workgroup (`mg_cycle`).
+    MgCoarse,
+    /// The multigrid's fine level: z = S(r) + the aggregate's correction, and each
+    /// workgroup's partial sums of r.r and r.z in place of the update's.
+    MgPost,
+    /// With multigrid, after the first z: r.z from `MgPost`'s partial sums, beta = 0 (the
+    /// first direction p = z is `CgDirection`'s).
+    CgFirst,
     /// One thread, first in every step: copies `status.step` into the halt word
     /// ([`Buffer::Halt`]) that the step's kernels read, so that every kernel of a step sees
     /// the steps before it flagged (and none of the step's own finite-check flags, which a
@@ -143,6 +154,10 @@ impl Kernel {
         Kernel::GridSort,
     ];
 
+    /// The multigrid kernels of one CG iteration over many particles (after the update and
+    /// the replacement, before `CgBeta`): the coarse cycle, then z and the sums.
+    pub const MG_PRECONDITION: [Kernel; 2] = [Kernel::MgCoarse, Kernel::MgPost];
+
     /// The kernels of one CG iteration over many particles.
     pub const CG_ITERATION: [Kernel; 5] = [
         Kernel::CgApply,
@@ -161,9 +176,19 @@ impl Kernel {
     pub fn solve(rhs: Kernel, plan: &Plan) -> Vec<Kernel> {
         let particles = plan.particle_count;
         let max_iterations = plan.solver.cg_max_iterations.max(1);
-        let chunk = small_solve_chunk(particles, plan.fixed.longest_row).min(max_iterations);
+        let chunk = small_solve_chunk(
+            particles,
+            plan.fixed.longest_row,
+            plan.fixed.multigrid_trips,
+        )
+        .min(max_iterations);
+        let multigrid = plan.fixed.multigrid();
+        let mut out = vec![rhs];
+        if multigrid {
+            out.push(Kernel::MgBuild);
+        }
         if particles <= SMALL_SOLVE_PARTICLES && chunk > 0 {
-            let mut out = vec![rhs, Kernel::CgSmallStart];
+            out.push(Kernel::CgSmallStart);
             let chunks = max_iterations.div_ceil(chunk) as usize;
             out.extend(std::iter::repeat_n(
                 Kernel::CgSmallIterate { chunk },
@@ -172,20 +197,20 @@ impl Kernel {
             out.push(Kernel::CgFinish);
             return out;
         }
-        let mut out = vec![rhs, Kernel::CgStart, Kernel::CgCold];
+        out.extend([Kernel::CgStart, Kernel::CgCold]);
+        if multigrid {
+            out.extend(Kernel::MG_PRECONDITION);
+            out.extend([Kernel::CgFirst, Kernel::CgDirection]);
+        }
         for it in 1..=max_iterations {
+            out.extend([Kernel::CgApply, Kernel::CgAlpha, Kernel::CgUpdate]);
             if it.is_multiple_of(REPLACE_EVERY) {
-                out.extend([
-                    Kernel::CgApply,
-                    Kernel::CgAlpha,
-                    Kernel::CgUpdate,
-                    Kernel::CgReplace,
-                    Kernel::CgBeta,
-                    Kernel::CgDirection,
-                ]);
-            } else {
-                out.extend(Kernel::CG_ITERATION);
+                out.push(Kernel::CgReplace);
             }
+            if multigrid {
+                out.extend(Kernel::MG_PRECONDITION);
+            }
+            out.extend([Kernel::CgBeta, Kernel::CgDirection]);
         }
         out.push(Kernel::CgFinish);
         out
@@ -230,6 +255,10 @@ impl Kernel {
             Kernel::CgFinish => "cg_finish",
             Kernel::CgSmallStart => "cg_small_start",
             Kernel::CgSmallIterate { .. } => "cg_small_iterate",
+            Kernel::MgBuild => "mg_build",
+            Kernel::MgCoarse => "mg_coarse",
+            Kernel::MgPost => "mg_post",
+            Kernel::CgFirst => "cg_first",
             Kernel::Gate => "gate",
             Kernel::Free(f) | Kernel::Deferred(f) => Pass::Fused(f).name(),
             Kernel::DeferArgs => "defer_args",
@@ -338,12 +367,37 @@ impl Kernel {
                 Partials,
                 Solve,
             ],
-            Kernel::CgSmallStart => &[Params, Cg, Partials, Solve],
-            Kernel::CgSmallIterate { .. } => {
-                &[Params, Particles, SpringOffsets, SpringEntries, Cg, Solve]
-            }
+            // The multigrid's functions are in every solve kernel's module, so those that
+            // can call them bind its buffers with or without it (a scene without multigrid
+            // gets them at their least).
+            Kernel::CgSmallStart => &[
+                Params,
+                Particles,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Partials,
+                Solve,
+                MgIndex,
+                Mg,
+            ],
+            Kernel::CgSmallIterate { .. } => &[
+                Params,
+                Particles,
+                SpringOffsets,
+                SpringEntries,
+                Cg,
+                Solve,
+                MgIndex,
+                Mg,
+            ],
             Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
-            Kernel::CgDirection | Kernel::CgCold => &[Params, Cg, Solve],
+            Kernel::CgDirection => &[Params, Cg, Solve, MgIndex, Mg],
+            Kernel::CgCold => &[Params, Cg, Solve],
+            Kernel::MgBuild => &[Params, Particles, SpringOffsets, SpringEntries, MgIndex, Mg],
+            Kernel::MgCoarse => &[Cg, Solve, MgIndex, Mg],
+            Kernel::MgPost => &[Params, Particles, Cg, Partials, Solve, MgIndex, Mg],
+            Kernel::CgFirst => &[Params, Partials, Solve],
             Kernel::CgFinish => &[Status, StepIndex, Solve, Halt],
             Kernel::Gate => &[Status, Halt],
         };
@@ -378,6 +432,9 @@ impl Kernel {
             Kernel::CgStart
                 | Kernel::CgAlpha
                 | Kernel::CgBeta
+                | Kernel::CgFirst
+                | Kernel::MgBuild
+                | Kernel::MgCoarse
                 | Kernel::CgFinish
                 | Kernel::CgSmallStart
                 | Kernel::CgSmallIterate { .. }
@@ -399,7 +456,11 @@ impl Kernel {
     pub fn until_converged(self) -> bool {
         matches!(
             self,
-            Kernel::CgApply | Kernel::CgUpdate | Kernel::CgReplace | Kernel::CgDirection
+            Kernel::CgApply
+                | Kernel::CgUpdate
+                | Kernel::CgReplace
+                | Kernel::CgDirection
+                | Kernel::MgPost
         )
     }
 

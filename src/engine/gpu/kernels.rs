@@ -175,6 +175,18 @@ pub const FILES: &[ShaderFile] = &[
     ),
     file!("block", "solve/block.wgsl", &[]),
     file!(
+        "multigrid",
+        "solve/multigrid.wgsl",
+        &[
+            (Buffer::Particles, Read),
+            (Buffer::SpringOffsets, Read),
+            (Buffer::SpringEntries, Read),
+            (Buffer::Cg, ReadWrite),
+            (Buffer::MgIndex, Read),
+            (Buffer::Mg, ReadWrite)
+        ]
+    ),
+    file!(
         "descent_start",
         "solve/descent_start.wgsl",
         &[(Buffer::Particles, Read), (Buffer::Cg, ReadWrite)]
@@ -269,7 +281,7 @@ fn files_of(kernel: Kernel, fixed: Fixed) -> Vec<&'static str> {
         k if k.is_grid() => vec!["grid_cells", "build_grid"],
         Kernel::DescentSweep { .. } => vec!["block", "descent_sweep"],
         Kernel::DescentStart | Kernel::DescentFinish => vec![kernel.name()],
-        _ => vec!["block", "implicit_euler"],
+        _ => vec!["block", "implicit_euler", "multigrid"],
     };
     let mut seen = Vec::new();
     out.retain(|f| {
@@ -330,7 +342,9 @@ fn binding_type(b: Buffer) -> &'static str {
         | Buffer::CgArgs
         | Buffer::Halt
         | Buffer::Deferred
-        | Buffer::Colours => "array<u32>",
+        | Buffer::Colours
+        | Buffer::MgIndex => "array<u32>",
+        Buffer::Mg => "array<vec4<f32>>",
         Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
     }
@@ -400,8 +414,9 @@ pub fn module(kernel: Kernel, fixed: Fixed) -> String {
     }) {
         out.push_str(&format!(
             "\n// ---- what the scene fixes for its whole run (generated from the plan) ----\n\
-             const PINNED: bool = {};\n",
-            fixed.pinned
+             const PINNED: bool = {};\nconst MULTIGRID: bool = {};\n",
+            fixed.pinned,
+            fixed.multigrid()
         ));
     }
     if let Kernel::CgSmallIterate { chunk } = kernel {

@@ -156,24 +156,52 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
             String::new()
         }
     )?;
+    if plan.multigrid.is_empty() {
+        writeln!(f, "       preconditioned by block Jacobi")?;
+    } else {
+        let levels: Vec<String> = std::iter::once(plan.particle_count)
+            .chain(plan.multigrid.iter().copied())
+            .map(|n| n.to_string())
+            .collect();
+        writeln!(
+            f,
+            "       preconditioned by damped block Jacobi plus a multigrid V-cycle over aggregates of the spring graph: {} nodes, {} Jacobi sweeps on the coarsest",
+            levels.join(" -> "),
+            crate::plan::MG_SWEEPS
+        )?;
+    }
     let kernels = Kernel::solve(rhs, plan);
-    if let Some(&chunk @ Kernel::CgSmallIterate { chunk: iterations }) = kernels.get(2) {
-        for k in [rhs, Kernel::CgSmallStart] {
+    let first_chunk = kernels
+        .iter()
+        .position(|k| matches!(k, Kernel::CgSmallIterate { .. }));
+    if let Some(at) = first_chunk {
+        let Kernel::CgSmallIterate { chunk: iterations } = kernels[at] else {
+            unreachable!()
+        };
+        for &k in &kernels[..at] {
             kernel_line(f, groups, "-".into(), k)?;
         }
         writeln!(
             f,
             "       then {} times, {iterations} iterations each (until it stops):",
-            kernels.len() - 3
+            kernels.len() - at - 1
         )?;
-        kernel_line(f, groups, "*".into(), chunk)?;
+        kernel_line(f, groups, "*".into(), kernels[at])?;
         return kernel_line(f, groups, "-".into(), Kernel::CgFinish);
     }
-    for k in [rhs, Kernel::CgStart, Kernel::CgCold] {
+    let apply = kernels
+        .iter()
+        .position(|&k| k == Kernel::CgApply)
+        .unwrap_or(kernels.len() - 1);
+    for &k in &kernels[..apply] {
         kernel_line(f, groups, "-".into(), k)?;
     }
     writeln!(f, "       then each iteration:")?;
-    for k in Kernel::CG_ITERATION {
+    let next = kernels[apply + 1..]
+        .iter()
+        .position(|&k| k == Kernel::CgApply || k == Kernel::CgFinish)
+        .map_or(kernels.len(), |n| apply + 1 + n);
+    for &k in &kernels[apply..next] {
         kernel_line(f, groups, "*".into(), k)?;
     }
     kernel_line(f, groups, "-".into(), Kernel::CgFinish)
