@@ -230,7 +230,75 @@ fn mass_ratio_chain_hangs_by_its_weights(make: MakeEngine) {
     }
 }
 
+/// The multigrid preconditioner takes W3's slow modes: over its first 10 steps at the
+/// defaults (`preconditioner = "auto"`, multigrid at W3's kappa of 4.4e5) the solves take at
+/// most a fifth of block Jacobi's iterations (measured: 30 a solve against 220), every
+/// solve converges (none is taken under the accept bound), and the two end within the
+/// solves' slack of each other: both stop at relative residuals near 1e-2 of an impulse that
+/// moves the cloth about h |v| = 0.03 m a step, so 10 steps differ by well under 1 cm
+/// (measured: 2.8 mm on the CPU, 3.5 mm on llvmpipe).
+fn multigrid_cuts_w3s_iterations(make: MakeEngine) {
+    let scene = hard("w3_cloth.toml");
+    assert_eq!(
+        scene.solver.preconditioner,
+        motes::scene::Preconditioner::Auto
+    );
+    let plan = motes::plan::Plan::for_scene(&scene);
+    assert_eq!(plan.multigrid, vec![484, 64, 9]);
+    let mut jacobi = scene.clone();
+    jacobi.solver.preconditioner = motes::scene::Preconditioner::BlockJacobi;
+    assert!(motes::plan::Plan::for_scene(&jacobi).multigrid.is_empty());
+    let run = |s: &Scene| {
+        let mut e = make(s);
+        e.step(10).unwrap();
+        (e.solve_stats().unwrap().unwrap(), e.particles().unwrap())
+    };
+    let (mg, mg_state) = run(&scene);
+    let (bj, bj_state) = run(&jacobi);
+    assert_eq!(mg.solves, 20);
+    assert_eq!((mg.accepted, bj.accepted), (0, 0), "{mg:?} {bj:?}");
+    assert!(
+        5 * mg.total_iterations <= bj.total_iterations,
+        "multigrid {mg:?} against block Jacobi {bj:?}"
+    );
+    let apart = mg_state
+        .iter()
+        .zip(&bj_state)
+        .map(|(a, b)| (Vec3::from_array(a.position) - Vec3::from_array(b.position)).length())
+        .fold(0.0f32, f32::max);
+    assert!(
+        apart < 0.01,
+        "the two preconditioners' cloths {apart} m apart"
+    );
+    eprintln!(
+        "W3, 10 steps: multigrid {:.1} iterations a solve, block Jacobi {:.1}; {apart:e} m apart",
+        mg.mean_iterations(),
+        bj.mean_iterations()
+    );
+}
+
+/// `motes check` (the advisor) says which preconditioner the scene's solve takes.
+#[test]
+fn the_advisor_names_the_preconditioner() {
+    let w3 = hard("w3_cloth.toml");
+    let report = motes::scene::stability::advise(&w3).report(&w3, 1);
+    assert!(
+        report.contains("with multigrid over 4096 -> 484 -> 64 -> 9 nodes"),
+        "{report}"
+    );
+    let stiff = hard("stiff_cloth.toml");
+    let report = motes::scene::stability::advise(&stiff).report(&stiff, 1);
+    assert!(
+        report.contains("with block Jacobi takes at most about"),
+        "{report}"
+    );
+}
+
 mod on_cpu {
+    #[test]
+    fn multigrid_cuts_w3s_iterations() {
+        super::multigrid_cuts_w3s_iterations(super::cpu);
+    }
     #[test]
     fn axial_spring_steps_as_backward_euler() {
         super::axial_spring_steps_as_backward_euler(super::cpu);
@@ -268,6 +336,7 @@ mod on_gpu {
         };
     }
     on_gpu!(
+        multigrid_cuts_w3s_iterations,
         axial_spring_steps_as_backward_euler,
         block_descent_never_gains_energy_on_the_light_cloth,
         cg_holds_the_light_cloth_at_its_defaults,
@@ -380,8 +449,9 @@ fn gpu_holds_w3_through_its_release() {
     );
 }
 
-/// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU:
-/// its first two steps, the release, stay finite, every solve is taken, and its far edge,
+/// A 256 x 256 cloth (65,536 particles) at dt = 1/60 under CG at its defaults on the GPU,
+/// multigrid run as kernels per CG step (past the one-workgroup solve's size): its first two
+/// steps, the release, stay finite, take the CPU's solves and within 1% of its iterations, and its far edge,
 /// 5 m from the pins, falls as backward Euler's free fall does, v = -2 h g after two steps
 /// (the springs there are still at rest length): the mean within 0.5%, each particle within
 /// 1% (the solves are taken at relative residuals up to 1e-2). The whole 10 s is no CI test
@@ -402,8 +472,30 @@ fn gpu_holds_a_256_square_cloth_through_its_release() {
     assert_ne!(text, w3);
     let scene = motes::scene::file::parse(&text, "w3 at 256 x 256").unwrap();
     assert_eq!(scene.particle_count(), 65_536);
+    let plan = motes::plan::Plan::for_scene(&scene);
+    assert_eq!(
+        plan.multigrid.len(),
+        4,
+        "multigrid, as kernels: {:?}",
+        plan.multigrid
+    );
     let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
     g.step(2).unwrap();
+    let mut c = CpuEngine::new(&scene);
+    c.step(2).unwrap();
+    let (on_gpu, on_cpu) = (
+        g.solve_stats().unwrap().unwrap(),
+        motes::engine::cpu::CpuEngine::solve_stats(&c),
+    );
+    assert_eq!(on_gpu.solves, on_cpu.solves);
+    let (gi, ci) = (
+        on_gpu.total_iterations as f64,
+        on_cpu.total_iterations as f64,
+    );
+    assert!(
+        (gi - ci).abs() <= 0.01 * ci,
+        "GPU {on_gpu:?} against CPU {on_cpu:?}"
+    );
     let state = g.particles().unwrap();
     assert!(state
         .iter()

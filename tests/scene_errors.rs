@@ -685,3 +685,28 @@ mod interaction {
         assert!(matches!(scene, Err(Error::Invalid { key, .. }) if key == "interaction.stiffness"));
     }
 }
+
+/// `[simulation] preconditioner` names its three values, and parses each.
+#[test]
+fn preconditioner_names_its_values() {
+    let text = BASE.replace("dt = 0.01", "dt = 0.01\npreconditioner = \"ilu\"");
+    assert_invalid(
+        &text,
+        "simulation.preconditioner",
+        "\"ilu\"",
+        "\"auto\", \"multigrid\" or \"block_jacobi\"",
+    );
+    for p in motes::scene::Preconditioner::ALL {
+        let text = BASE.replace(
+            "dt = 0.01",
+            &format!("dt = 0.01\npreconditioner = \"{}\"", p.name()),
+        );
+        let scene = motes::scene::file::parse(&text, "ok.toml").unwrap();
+        assert_eq!(scene.solver.preconditioner, p);
+    }
+    let default = motes::scene::file::parse(BASE, "ok.toml").unwrap();
+    assert_eq!(
+        default.solver.preconditioner,
+        motes::scene::Preconditioner::Auto
+    );
+}

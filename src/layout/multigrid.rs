@@ -161,6 +161,16 @@ impl Hierarchy {
         self.levels.is_empty()
     }
 
+    /// Whether the GPU can run it over spring rows of at most `row` entries: its build and
+    /// its coarse cycle, each in one workgroup, within llvmpipe's loop trips per invocation
+    /// (`LOOP_BUDGET`, half of it for the cycle, which the one-workgroup solve runs beside its
+    /// own loops). `Scene::multigrid` keeps block Jacobi, on both engines, for one that does
+    /// not.
+    pub fn fits_one_workgroup(&self, row: u32) -> bool {
+        let budget = crate::layout::dispatch::LOOP_BUDGET;
+        self.build_trips(row) <= budget && self.cycle_trips() <= budget / 2
+    }
+
     /// The structure as the GPU reads it (`mg_index`): the header (level count, where the
     /// owners start), per level its node count and where its parent, member, entry and
     /// source arrays start in this buffer and its nodes and entries in `mg`

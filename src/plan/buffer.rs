@@ -196,22 +196,21 @@ pub struct Counts {
 impl Counts {
     pub fn of(scene: &Scene) -> Counts {
         let hierarchy = scene.multigrid();
-        let fits = super::multigrid_fits(&hierarchy, scene.longest_spring_row());
         let (offsets, _) = scene.spring_csr();
         Counts {
             particles: scene.particle_count() as u64,
             springs: scene.springs.len() as u64,
             attractors: scene.attractors.len() as u64,
             planes: scene.planes.len() as u64,
-            multigrid_index: if fits {
+            multigrid_index: if hierarchy.is_empty() {
+                0
+            } else {
                 hierarchy.gpu_index(&offsets).len() as u64
-            } else {
-                0
             },
-            multigrid_data: if fits {
-                hierarchy.gpu_data_len(scene.particle_count()) as u64
-            } else {
+            multigrid_data: if hierarchy.is_empty() {
                 0
+            } else {
+                hierarchy.gpu_data_len(scene.particle_count()) as u64
             },
         }
     }

@@ -76,14 +76,7 @@ impl Fixed {
             impact_time: scene.contact == crate::scene::Contact::ImpactTime,
             pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
             longest_row,
-            multigrid_trips: {
-                let hierarchy = scene.multigrid();
-                if multigrid_fits(&hierarchy, longest_row) {
-                    hierarchy.cycle_trips()
-                } else {
-                    0
-                }
-            },
+            multigrid_trips: scene.multigrid().cycle_trips(),
         }
     }
 
@@ -112,16 +105,6 @@ impl Default for Fixed {
             multigrid_trips: 0,
         }
     }
-}
-
-/// Whether the GPU can run the multigrid of `hierarchy` (spring rows of at most `row`
-/// entries): a build and a coarse cycle, each in one workgroup, within llvmpipe's loop trips
-/// per invocation ([`LOOP_BUDGET`], half of it for the cycle, which the one-workgroup solve
-/// runs beside its own loops). A larger hierarchy keeps block Jacobi, on both engines.
-pub fn multigrid_fits(hierarchy: &crate::layout::multigrid::Hierarchy, row: u32) -> bool {
-    !hierarchy.is_empty()
-        && hierarchy.build_trips(row) <= LOOP_BUDGET
-        && hierarchy.cycle_trips() <= LOOP_BUDGET / 2
 }
 
 /// The passes of one step, in order.
@@ -318,14 +301,7 @@ impl Plan {
             } else {
                 Vec::new()
             },
-            multigrid: {
-                let hierarchy = scene.multigrid();
-                if multigrid_fits(&hierarchy, scene.longest_spring_row()) {
-                    hierarchy.levels.iter().map(|l| l.nodes).collect()
-                } else {
-                    Vec::new()
-                }
-            },
+            multigrid: scene.multigrid().levels.iter().map(|l| l.nodes).collect(),
             kernels: Kernels::Fused,
             fixed: Fixed::of(scene),
         }

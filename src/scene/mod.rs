@@ -773,8 +773,9 @@ impl Scene {
     }
 
     /// The multigrid preconditioner's aggregation hierarchy of the spring graph (empty
-    /// where the solve keeps block Jacobi: another preconditioner or solver, or a graph that
-    /// does not coarsen).
+    /// where the solve keeps block Jacobi: another preconditioner or solver, a scene below
+    /// [`MULTIGRID_KAPPA`] under `auto`, a graph that does not coarsen, or a hierarchy too
+    /// large for the GPU's one-workgroup build and cycle, `Hierarchy::fits_one_workgroup`).
     pub fn multigrid(&self) -> layout::multigrid::Hierarchy {
         let wanted = match self.solver.preconditioner {
             Preconditioner::Multigrid => true,
@@ -798,7 +799,12 @@ impl Scene {
             }
         }
         let other: Vec<u32> = entries.iter().map(|e| e.other).collect();
-        layout::multigrid::Hierarchy::build(&offsets, &other, &spring)
+        let hierarchy = layout::multigrid::Hierarchy::build(&offsets, &other, &spring);
+        if hierarchy.fits_one_workgroup(self.longest_spring_row()) {
+            hierarchy
+        } else {
+            layout::multigrid::Hierarchy::default()
+        }
     }
 
     /// `block_descent`'s colouring of the spring graph.

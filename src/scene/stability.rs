@@ -698,9 +698,11 @@ impl Advice {
 
 /// Which of `implicit_euler`'s solvers holds the scene at sub-step `h`, and about how many
 /// iterations it takes, from kappa, the Gershgorin bound on M^-1 A's condition
-/// (`Scene::solve_floor` is eps sqrt(kappa)). CG: at most sqrt(kappa) / 2 ln(2 / tol)
-/// iterations from a cold start (the Chebyshev bound on CG's error; warm starts and the accept
-/// bound stop it sooner). Block descent: Gauss-Seidel's error falls about 1 - 1/kappa a sweep,
+/// (`Scene::solve_floor` is eps sqrt(kappa)). CG with block Jacobi: at most
+/// sqrt(kappa) / 2 ln(2 / tol) iterations from a cold start (the Chebyshev bound on CG's error; warm starts and the accept
+/// bound stop it sooner); with multigrid (`Scene::multigrid`, from kappa 1e4 by default) tens
+/// a solve, as measured on the hard cases, for the coarse levels take the slow modes that
+/// make sqrt(kappa) large. Block descent: Gauss-Seidel's error falls about 1 - 1/kappa a sweep,
 /// so it follows the motion only where kappa is small; above 1e3 its sweeps lag (measured on
 /// the light cloth and W3, kappa ~ 4e5: the cloth barely falls).
 fn implicit_solve_line(scene: &Scene, h: f64) -> String {
@@ -716,9 +718,26 @@ fn implicit_solve_line(scene: &Scene, h: f64) -> String {
             (kappa * 1e3f64.ln()).ceil()
         )
     };
+    let hierarchy = scene.multigrid();
+    let preconditioner = if hierarchy.is_empty() {
+        format!(
+            "cg (the default) with block Jacobi takes at most about {cg:.0} iterations to cg_tolerance {:e} from a cold start (sqrt(kappa)/2 ln(2/tol); warm starts fewer; cg_max_iterations = {})",
+            scene.solver.cg_tolerance, scene.solver.cg_max_iterations
+        )
+    } else {
+        let levels: Vec<String> = std::iter::once(scene.particle_count() as u32)
+            .chain(hierarchy.levels.iter().map(|l| l.nodes))
+            .map(|n| n.to_string())
+            .collect();
+        format!(
+            "cg (the default) with multigrid over {} nodes takes tens of iterations a solve, nearly independent of kappa (measured at dt = 1/60: W3 42 and the light cloth 20 a solve on average, against block Jacobi's 258 and 45, whose bound here is {cg:.0} to cg_tolerance {:e} from a cold start; cg_max_iterations = {})",
+            levels.join(" -> "),
+            scene.solver.cg_tolerance,
+            scene.solver.cg_max_iterations
+        )
+    };
     format!(
-        "    implicit solve: kappa <= {kappa:.3e} (Gershgorin on M^-1 A); cg (the default) takes at most about {cg:.0} iterations to cg_tolerance {:e} from a cold start (sqrt(kappa)/2 ln(2/tol); warm starts fewer; cg_max_iterations = {}), its f32 floor eps sqrt(kappa) = {floor:.2e}; {descent}\n",
-        scene.solver.cg_tolerance, scene.solver.cg_max_iterations
+        "    implicit solve: kappa <= {kappa:.3e} (Gershgorin on M^-1 A); {preconditioner}, its f32 floor eps sqrt(kappa) = {floor:.2e}; {descent}\n"
     )
 }
 
