@@ -37,3 +37,15 @@ fn block_mul(m: Block, r: vec3<f32>) -> vec3<f32> {
         m.o.y * r.x + m.o.z * r.y + m.d.z * r.z,
     );
 }
+
+// The inverse of m, zero where it is singular (cpu::solve::Block::inverse).
+fn block_inverse(m: Block) -> Block {
+    let adj = block_adjugate(m);
+    let det = block_det(m, adj);
+    var inv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
+    if det > 0.0 {
+        let s = 1.0 / det;
+        inv = Block(s * adj.d, s * adj.o);
+    }
+    return inv;
+}

@@ -152,13 +152,7 @@ fn pinned_rhs(i: u32) -> RhsSums {
 // The block-Jacobi preconditioner of particle i, the inverse of its diagonal block (zero
 // where singular: cpu::solve::Block::inverse), stored in cg[i] and returned.
 fn store_preconditioner(i: u32, diag: Block) -> Block {
-    let adj = block_adjugate(diag);
-    let det = block_det(diag, adj);
-    var pinv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
-    if det > 0.0 {
-        let inv = 1.0 / det;
-        pinv = Block(inv * adj.d, inv * adj.o);
-    }
+    let pinv = block_inverse(diag);
     cg[i].pinv = vec4<f32>(pinv.d, 0.0);
     cg[i].pinv_off = vec4<f32>(pinv.o, 0.0);
     return pinv;

@@ -111,14 +111,7 @@ fn store_block(a: u32, b: Block) {
 fn store_node(lv: MgLevel, c: u32, own: Block, diag: Block) {
     store_block(node_slot(lv, c, SLOT_OWN), own);
     store_block(node_slot(lv, c, SLOT_DIAG), diag);
-    let adj = block_adjugate(diag);
-    let det = block_det(diag, adj);
-    var inv = Block(vec3<f32>(0.0), vec3<f32>(0.0));
-    if det > 0.0 {
-        let s = 1.0 / det;
-        inv = Block(s * adj.d, s * adj.o);
-    }
-    store_block(node_slot(lv, c, SLOT_DINV), inv);
+    store_block(node_slot(lv, c, SLOT_DINV), block_inverse(diag));
 }
 
 // The first coarse level's row c at the solve's state (cpu::multigrid::Multigrid::build):

@@ -375,9 +375,14 @@ mod tests {
                 }
             }
         }
-        let n = (nu * nv) as usize;
+        csr((nu * nv) as usize, &springs)
+    }
+
+    /// The CSR rows of `springs` over n particles, as `Scene::spring_csr` fills them: each
+    /// entry's other end and its spring.
+    fn csr(n: usize, springs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
         let mut offsets = vec![0u32; n + 1];
-        for &(a, b) in &springs {
+        for &(a, b) in springs {
             offsets[a as usize + 1] += 1;
             offsets[b as usize + 1] += 1;
         }
@@ -447,24 +452,7 @@ mod tests {
     fn a_chain_coarsens_by_threes() {
         let n = 90u32;
         let springs: Vec<(u32, u32)> = (0..n - 1).map(|i| (i, i + 1)).collect();
-        let mut offsets = vec![0u32; n as usize + 1];
-        for &(a, b) in &springs {
-            offsets[a as usize + 1] += 1;
-            offsets[b as usize + 1] += 1;
-        }
-        for i in 0..n as usize {
-            offsets[i + 1] += offsets[i];
-        }
-        let mut fill = offsets.clone();
-        let mut other = vec![0; 2 * springs.len()];
-        let mut spring = vec![0; 2 * springs.len()];
-        for (s, &(a, b)) in springs.iter().enumerate() {
-            for (me, o) in [(a, b), (b, a)] {
-                other[fill[me as usize] as usize] = o;
-                spring[fill[me as usize] as usize] = s as u32;
-                fill[me as usize] += 1;
-            }
-        }
+        let (offsets, other, spring) = csr(n as usize, &springs);
         let h = Hierarchy::build(&offsets, &other, &spring);
         assert_eq!(h.levels[0].nodes, 30);
         assert_eq!(h.levels[0].members(0), &[0, 1]);

@@ -497,6 +497,14 @@ impl<T: Real> ImplicitSolve<T> {
                 let mine = team::share(groups, m, members);
                 let own = mine.start * GROUP..(mine.end * GROUP).min(n);
                 let (pq_at, rr_at, rz_at) = (0, groups, 2 * groups);
+                // Workgroup g's partial sums of r.r and r.z, each by its halving tree.
+                // SAFETY: g is one of this member's workgroups (`mine`).
+                let sums = |g: usize, mut rr_g: [T; GROUP], mut rz_g: [T; GROUP]| unsafe {
+                    halving_tree(&mut rr_g);
+                    halving_tree(&mut rz_g);
+                    partials.set(rr_at + g, rr_g[0]);
+                    partials.set(rz_at + g, rz_g[0]);
+                };
                 // Each member's copy of the loop's scalars, computed alike from the partials.
                 let mut end = CgEnd {
                     converged,
@@ -568,12 +576,7 @@ impl<T: Real> ImplicitSolve<T> {
                             }
                         }
                         if mg.is_none() {
-                            halving_tree(&mut rr_g);
-                            halving_tree(&mut rz_g);
-                            unsafe {
-                                partials.set(rr_at + g, rr_g[0]);
-                                partials.set(rz_at + g, rz_g[0]);
-                            }
+                            sums(g, rr_g, rz_g);
                         }
                     }
                     barrier.wait();
@@ -597,12 +600,7 @@ impl<T: Real> ImplicitSolve<T> {
                                 rr_g[t] = r_all[i].dot(r_all[i]);
                                 rz_g[t] = r_all[i].dot(zi);
                             }
-                            halving_tree(&mut rr_g);
-                            halving_tree(&mut rz_g);
-                            unsafe {
-                                partials.set(rr_at + g, rr_g[0]);
-                                partials.set(rz_at + g, rz_g[0]);
-                            }
+                            sums(g, rr_g, rz_g);
                         }
                         barrier.wait();
                     }
