@@ -281,6 +281,98 @@ fn box_run(scene: &Scene) -> &'static [(u64, Vec<Particle>)] {
     })
 }
 
+/// W3 of `../shared/peers` at real densities (`w3_cloth.toml`: 64 x 64, 0.1 g particles,
+/// k = 1e4 N/m, k h^2 / m = 2.8e4, dt = 1/60 s) at motes' defaults, 10 s. The CPU reference
+/// runs all of it: finite every 20 steps, the energy (kinetic, gravitational, spring) never
+/// above its start by more than 1e-6 of the fall's 5.06 J (f32 positions near 1 m carry
+/// 6e-8 of theirs), and at rest at the end the largest structural strain 1% or less
+/// (measured 0.55%). The GPU takes lockstep windows from the reference's states: the
+/// release, the first swing's whip at the free edge (steps 88-93) and the last steps.
+fn w3_cloth(on: On) {
+    let scene = scene("w3_cloth.toml");
+    assert_eq!(scene.steps, W3_STEPS);
+    let e0 = energy(&scene, &scene.initial_particles());
+    let fall: f64 = scene
+        .particles
+        .iter()
+        .filter(|p| !p.pinned)
+        .map(|p| p.mass as f64 * 9.81 * 1.26)
+        .sum();
+    let structural: Vec<&motes::scene::ResolvedSpring> = scene
+        .springs
+        .iter()
+        .filter(|s| (s.rest_length - 0.02).abs() < 1e-6)
+        .collect();
+    assert_eq!(structural.len(), 2 * 64 * 63);
+    let check = |step: u64, state: &[Particle]| {
+        for (i, p) in state.iter().enumerate() {
+            assert!(
+                x(p).is_finite() && v(p).is_finite(),
+                "step {step}: particle {i} is not finite"
+            );
+        }
+        let rise = energy(&scene, state) - e0;
+        assert!(
+            rise <= 1e-6 * fall,
+            "step {step}: the energy rose {rise:e} J above its start"
+        );
+    };
+    let run = w3_run(&scene);
+    match on {
+        On::Cpu => {
+            for (step, state) in run.iter().filter(|(step, _)| step % 20 == 0) {
+                check(*step, state);
+            }
+            let (_, last) = run.last().unwrap();
+            let strain = structural
+                .iter()
+                .map(|s| {
+                    let len = x(&last[s.a as usize]).distance(x(&last[s.b as usize]));
+                    (len - s.rest_length as f64).abs() / s.rest_length as f64
+                })
+                .fold(0.0f64, f64::max);
+            eprintln!("W3 at 10 s: largest structural strain {strain:.4}");
+            assert!(strain <= 0.01, "W3 at rest: strain {strain}");
+        }
+        On::Gpu => {
+            let Some(ctx) = gpu_context() else { return };
+            let mut check = check;
+            for (from, state) in run.iter().filter(|(step, _)| W3_WINDOWS.contains(step)) {
+                let mut reference = CpuEngine::new(&scene);
+                reference.set_particles(state).unwrap();
+                gpu_window(&ctx, &scene, *from, &mut reference, W3_WINDOW, &mut check);
+            }
+        }
+    }
+}
+
+const W3_STEPS: u64 = 600;
+/// W3's GPU windows: 5 lockstep steps each.
+const W3_WINDOW: u64 = 5;
+const W3_WINDOWS: [u64; 3] = [0, 88, W3_STEPS - W3_WINDOW];
+
+/// W3 on the CPU reference at its defaults, once per test binary: its state every 20 steps
+/// and at the starts of the GPU's windows.
+fn w3_run(scene: &Scene) -> &'static [(u64, Vec<Particle>)] {
+    static RUN: std::sync::OnceLock<Vec<(u64, Vec<Particle>)>> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        let mut stops: Vec<u64> = (0..=W3_STEPS / 20)
+            .map(|k| k * 20)
+            .chain(W3_WINDOWS)
+            .collect();
+        stops.sort_unstable();
+        stops.dedup();
+        let mut engine = CpuEngine::new(scene);
+        stops
+            .into_iter()
+            .map(|stop| {
+                engine.step(stop - engine.steps_done()).unwrap();
+                (stop, engine.state().to_vec())
+            })
+            .collect()
+    })
+}
+
 /// Through the attractor's centre: radial infall from rest at r = 1 (G M = 1, dt = 1e-3).
 /// With softening of at least (100 G M dt^2)^(1/3), the energy after passing the centre is
 /// within 1% of the start, for every integrator but explicit Euler (which gains about
@@ -831,4 +923,9 @@ both!(
     far_from_origin,
 );
 
-windowed!(closed_box_at_speed, long_run, restitution_never_adds_energy);
+windowed!(
+    closed_box_at_speed,
+    long_run,
+    restitution_never_adds_energy,
+    w3_cloth
+);

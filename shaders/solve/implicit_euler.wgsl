@@ -380,7 +380,8 @@ fn start_solve(total: vec4<f32>, second: vec4<f32>) -> bool {
     solve.bb = total.x;
     solve.rr = select(total.y, total.x, cold);
     solve.rz = select(total.z, total.w, cold);
-    solve.change = select(change, 0.0, solve.solves == 0u);
+    // The first solve has no last step: its truncation error taken at the cap (cpu::solve).
+    solve.change = select(change, 4.0 * ACCEPT_CAP * ACCEPT_CAP * total.x, solve.solves == 0u);
     solve.bound2 = accept_bound2(params.cg_floor, total.x, solve.change);
     solve.best_rr = total.y;
     solve.stalls = 0u;

@@ -416,8 +416,11 @@ impl<T: Real> ImplicitSolve<T> {
         let mut rr = tree_sum(n, |i| r[i].dot(r[i]));
         let mut rz = tree_sum(n, |i| r[i].dot(p[i]));
         let rz_b = tree_sum(n, |i| rz_cold[i]);
+        // The first solve of a run has no last step to measure its truncation error by: it
+        // is taken at the cap, as after a state set from outside (`forget`: b_step = 0).
         let change = if self.solves == 0 {
-            T::ZERO
+            let cap = T::from_f32(ACCEPT_CAP);
+            T::from_f32(4.0) * cap * cap * bb
         } else {
             tree_sum(n, |i| db[i])
         };
