@@ -267,18 +267,24 @@ fn box_run(scene: &Scene) -> &'static [(u64, Vec<Particle>)] {
     static RUN: std::sync::OnceLock<Vec<(u64, Vec<Particle>)>> = std::sync::OnceLock::new();
     RUN.get_or_init(|| {
         assert_eq!(scene.steps, 10_000);
-        let mut stops: Vec<u64> = (0..=10).map(|k| k * 1000).chain(BOX_WINDOWS).collect();
-        stops.sort_unstable();
-        stops.dedup();
-        let mut engine = CpuEngine::new(scene);
-        stops
-            .into_iter()
-            .map(|stop| {
-                engine.step(stop - engine.steps_done()).unwrap();
-                (stop, engine.state().to_vec())
-            })
-            .collect()
+        states_at(scene, (0..=10).map(|k| k * 1000).chain(BOX_WINDOWS))
     })
+}
+
+/// The CPU reference's states at `stops` (sorted, each once), for a long case's checks and
+/// GPU windows.
+fn states_at(scene: &Scene, stops: impl Iterator<Item = u64>) -> Vec<(u64, Vec<Particle>)> {
+    let mut stops: Vec<u64> = stops.collect();
+    stops.sort_unstable();
+    stops.dedup();
+    let mut engine = CpuEngine::new(scene);
+    stops
+        .into_iter()
+        .map(|stop| {
+            engine.step(stop - engine.steps_done()).unwrap();
+            (stop, engine.state().to_vec())
+        })
+        .collect()
 }
 
 /// W3 of `../shared/peers` at real densities (`w3_cloth.toml`: 64 x 64, 0.1 g particles,
@@ -355,22 +361,7 @@ const W3_WINDOWS: [u64; 3] = [0, 88, W3_STEPS - W3_WINDOW];
 /// and at the starts of the GPU's windows.
 fn w3_run(scene: &Scene) -> &'static [(u64, Vec<Particle>)] {
     static RUN: std::sync::OnceLock<Vec<(u64, Vec<Particle>)>> = std::sync::OnceLock::new();
-    RUN.get_or_init(|| {
-        let mut stops: Vec<u64> = (0..=W3_STEPS / 20)
-            .map(|k| k * 20)
-            .chain(W3_WINDOWS)
-            .collect();
-        stops.sort_unstable();
-        stops.dedup();
-        let mut engine = CpuEngine::new(scene);
-        stops
-            .into_iter()
-            .map(|stop| {
-                engine.step(stop - engine.steps_done()).unwrap();
-                (stop, engine.state().to_vec())
-            })
-            .collect()
-    })
+    RUN.get_or_init(|| states_at(scene, (0..=W3_STEPS / 20).map(|k| k * 20).chain(W3_WINDOWS)))
 }
 
 /// Through the attractor's centre: radial infall from rest at r = 1 (G M = 1, dt = 1e-3).
