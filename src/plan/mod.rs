@@ -70,12 +70,11 @@ pub struct Fixed {
 
 impl Fixed {
     pub fn of(scene: &Scene) -> Fixed {
-        let longest_row = scene.longest_spring_row();
         Fixed {
             planes: scene.planes.len() as u32,
             impact_time: scene.contact == crate::scene::Contact::ImpactTime,
             pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
-            longest_row,
+            longest_row: scene.longest_spring_row(),
             multigrid_trips: scene.multigrid().cycle_trips(),
         }
     }
