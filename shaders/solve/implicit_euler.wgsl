@@ -268,6 +268,15 @@ fn update_of(i: u32, alpha: f32) -> vec4<f32> {
     cg[i].dv = vec4<f32>(row.dv.xyz + alpha * row.p.xyz, 0.0);
     let r = row.r.xyz - alpha * row.q.xyz;
     cg[i].r = vec4<f32>(r, 0.0);
+    return residual_sums(i, r);
+}
+
+// (r.r, r.z) for particle i with block Jacobi's z; with multigrid z is not known yet, and
+// post_of's sums replace these (r.r alone here).
+fn residual_sums(i: u32, r: vec3<f32>) -> vec4<f32> {
+    if MULTIGRID {
+        return vec4<f32>(dot(r, r), 0.0, 0.0, 0.0);
+    }
     return vec4<f32>(dot(r, r), dot(r, precondition(i, r)), 0.0, 0.0);
 }
 
@@ -279,7 +288,7 @@ fn replace_of(i: u32) -> vec4<f32> {
         r = cg[i].b.xyz - dv_product(i, me);
     }
     cg[i].r = vec4<f32>(r, 0.0);
-    return vec4<f32>(dot(r, r), dot(r, precondition(i, r)), 0.0, 0.0);
+    return residual_sums(i, r);
 }
 
 // p = z + beta p for particle i (the first direction, p = z, is rhs_of's; with multigrid,
