@@ -6,6 +6,7 @@
 use glam::Vec3;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
+use motes::plan::lower;
 use motes::scene::{Integrator, ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
 
@@ -31,11 +32,11 @@ fn main() -> motes::Result<()> {
     let scene = builder.build()?;
 
     let mut engine: Box<dyn Engine> =
-        match GpuContext::new().and_then(|ctx| GpuEngine::new(&ctx, &scene)) {
+        match GpuContext::new().and_then(|ctx| GpuEngine::new(&ctx, &lower(&scene))) {
             Ok(gpu) => Box::new(gpu),
             Err(e) => {
                 eprintln!("{e}; using the CPU engine");
-                Box::new(CpuEngine::new(&scene))
+                Box::new(CpuEngine::new(&lower(&scene)))
             }
         };
     engine.step(2000)?;

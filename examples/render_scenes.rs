@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
+use motes::plan::lower;
 use motes::render::{render_cpu, render_gpu, RenderOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -43,8 +44,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dir = out.join(&name);
         let start = Instant::now();
         let rendered = match &ctx {
-            Some(ctx) => render_gpu(&mut GpuEngine::new(ctx, &scene)?, &scene, &opts, &dir)?,
-            None => render_cpu(&mut CpuEngine::new(&scene), &scene, &opts, &dir)?,
+            Some(ctx) => render_gpu(
+                &mut GpuEngine::new(ctx, &lower(&scene))?,
+                &scene,
+                &opts,
+                &dir,
+            )?,
+            None => render_cpu(&mut CpuEngine::new(&lower(&scene)), &scene, &opts, &dir)?,
         };
         println!(
             "{name}: {} frames, {} steps each, in {:.2} s on {}; camera {}; colour range {:?}; point size {}; sheet {:?}",

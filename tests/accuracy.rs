@@ -8,6 +8,7 @@ use std::process::Command;
 use common::TempDir;
 use glam::{DVec3, Vec3};
 use motes::engine::cpu::CpuEngine;
+use motes::plan::lower;
 use motes::scene::{Attractor, Integrator, ParticleInit};
 use motes::study::accuracy::{self, Sweep};
 use motes::{Engine, Scene};
@@ -35,7 +36,7 @@ fn drag_scene() -> (Scene, impl Fn(f64) -> DVec3) {
 }
 
 fn cpu_make(s: &Scene) -> motes::Result<Box<CpuEngine>> {
-    Ok(Box::new(CpuEngine::new(s)))
+    Ok(Box::new(CpuEngine::new(&lower(s))))
 }
 
 fn cpu_time(e: &mut CpuEngine, n: u64) -> motes::Result<(f64, &'static str)> {
@@ -102,7 +103,7 @@ fn report_error_is_the_closed_form_error() {
             run.dt,
             run.steps,
         );
-        let mut engine = CpuEngine::new(&s);
+        let mut engine = CpuEngine::new(&lower(&s));
         engine.step(run.steps).unwrap();
         let p = engine.state()[0];
         let t = run.steps as f64 * s.dt as f64;

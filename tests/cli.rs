@@ -10,6 +10,7 @@ mod common;
 use common::TempDir;
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::{Engine, Scene};
 
 fn motes(args: &[&str]) -> Output {
@@ -79,7 +80,7 @@ fn f32_field(v: &str) -> f32 {
 
 /// What the library gives for `steps` steps of `scene` on the CPU.
 fn library_state(scene: &Scene, steps: u64) -> Vec<Particle> {
-    let mut engine = CpuEngine::new(scene);
+    let mut engine = CpuEngine::new(&lower(scene));
     engine.step(steps).expect("finite simulation");
     engine.particles().expect("particles")
 }
@@ -569,7 +570,7 @@ fn plan_wgsl_prints_every_kernel_module() {
             let out = motes(&["plan", path.to_str().unwrap(), "--wgsl", "--kernels", flag]);
             assert!(out.status.success(), "{}", stderr(&out));
             let text = stdout(&out);
-            let plan = motes::Plan::for_scene(&scene).with_kernels(kernels);
+            let plan = motes::plan::lower(&scene).plan.with_kernels(kernels);
             let expected = kernel::distinct(&plan);
             let chunks: Vec<&str> = text.split("// ==== kernel ").skip(1).collect();
             assert_eq!(

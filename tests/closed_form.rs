@@ -178,7 +178,7 @@ fn one_step_updates_are_the_integrator_formulas_bit_for_bit() {
             .gravity(g)
             .build()
             .unwrap();
-        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        let mut engine = motes::engine::cpu::CpuEngine::new(&motes::plan::lower(&scene));
         engine.step(1).unwrap();
         let p = engine.state()[0];
         assert_eq!(
@@ -225,7 +225,7 @@ fn friction_opposes_the_tangential_force_at_rest_and_the_velocity_when_sliding()
             )
             .build()
             .unwrap();
-        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        let mut engine = motes::engine::cpu::CpuEngine::new(&motes::plan::lower(&scene));
         engine.step(1).unwrap();
         let v1 = Vec3::from_array(engine.particles().unwrap()[0].velocity).as_dvec3();
         let a = if v0 == DVec3::ZERO {
@@ -261,7 +261,7 @@ fn restitution_without_gravity_reflects_r_times_the_normal_speed() {
             .plane(Plane::new(Vec3::ZERO, n).with_restitution(0.5))
             .build()
             .unwrap();
-        let mut engine = motes::engine::cpu::CpuEngine::new(&scene);
+        let mut engine = motes::engine::cpu::CpuEngine::new(&motes::plan::lower(&scene));
         engine.step(1).unwrap();
         let v1 = Vec3::from_array(engine.particles().unwrap()[0].velocity);
         let (vn, vt) = (v1.dot(n), v1 - v1.dot(n) * n);
@@ -320,14 +320,15 @@ fn contact_force_is_the_closest_admissible_force() {
             b = b.plane(Plane::new(apex.as_vec3(), n.as_vec3()));
         }
         let scene = b.build().unwrap();
-        let planes = scene.layout_planes();
-        let p = scene.initial_particles()[0];
+        let setup = motes::plan::lower(&scene);
+        let planes = setup.planes.clone();
+        let p = setup.particles[0];
         let reach = motes::layout::reach(dt, p.velocity);
         if !planes.iter().all(|pl| pl.in_contact(p.position, reach)) {
             continue;
         }
         let got = contact_force(
-            &scene.params(),
+            &setup.params,
             &planes,
             &p,
             motes::real::V3::from_array(total.as_vec3().to_array()),

@@ -4,6 +4,7 @@ mod common;
 mod physics;
 
 use common::{gpu, gpu_context};
+use motes::plan::lower;
 
 physics::every_engine_check!(gpu, if gpu_context().is_some());
 
@@ -14,7 +15,7 @@ physics::every_engine_check!(gpu, if gpu_context().is_some());
 fn dispatch_folds_above_65535_workgroups() {
     use glam::Vec3;
     use motes::scene::ParticleInit;
-    use motes::{Integrator, Plan, Scene};
+    use motes::{Integrator, Scene};
     let Some(ctx) = gpu_context() else {
         return;
     };
@@ -37,7 +38,7 @@ fn dispatch_folds_above_65535_workgroups() {
             .gravity(g)
             .build()
             .unwrap();
-    let (x, y) = Plan::for_scene(&scene).workgroups();
+    let (x, y) = lower(&scene).plan.workgroups();
     assert!(y > 1 && x <= 65_535, "folded: {x} x {y}");
     let mut engine = gpu(&scene);
     engine.step(1).unwrap();

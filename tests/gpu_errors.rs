@@ -5,6 +5,7 @@ mod common;
 
 use glam::Vec3;
 use motes::engine::gpu::{check_limits, GpuContext};
+use motes::plan::lower;
 use motes::plan::Counts;
 use motes::scene::{ParticleInit, Spring};
 use motes::{Error, Plan, Scene};
@@ -27,16 +28,16 @@ fn too_large_scene_names_buffer_size_and_limit() {
     check_limits(
         &limits,
         "test adapter",
-        &Plan::for_scene(&small),
-        &Counts::of(&small),
+        &lower(&small).plan,
+        &lower(&small).counts,
     )
     .unwrap();
     let big = scene(1001);
     let err = check_limits(
         &limits,
         "test adapter",
-        &Plan::for_scene(&big),
-        &Counts::of(&big),
+        &lower(&big).plan,
+        &lower(&big).counts,
     )
     .unwrap_err();
     match &err {

@@ -8,6 +8,7 @@ use glam::Vec3;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::scene::{Integrator, Interaction, ParticleInit, Plane, Spring};
 use motes::{Engine, Scene};
 
@@ -36,7 +37,7 @@ fn two_engines_on_two_threads_share_one_gl_context() {
     let done = std::sync::atomic::AtomicBool::new(false);
     let (big_run, small_run) = std::thread::scope(|s| {
         let big = s.spawn(|| {
-            let mut engine = GpuEngine::new(&ctx, &big).unwrap();
+            let mut engine = GpuEngine::new(&ctx, &lower(&big)).unwrap();
             let started = std::time::Instant::now();
             engine.step(steps).unwrap();
             let secs = started.elapsed().as_secs_f64();
@@ -44,7 +45,7 @@ fn two_engines_on_two_threads_share_one_gl_context() {
             (engine.particles().unwrap(), secs, engine.pacing())
         });
         let small = s.spawn(|| {
-            let mut engine = GpuEngine::new(&ctx, &small).unwrap();
+            let mut engine = GpuEngine::new(&ctx, &lower(&small)).unwrap();
             let mut steps = 0u64;
             while !done.load(std::sync::atomic::Ordering::SeqCst) {
                 engine.step(1).unwrap();
@@ -76,7 +77,7 @@ fn two_engines_on_two_threads_share_one_gl_context() {
         (&big, &big_state, steps),
         (&small, &small_state, small_steps),
     ] {
-        let mut cpu = CpuEngine::new(scene);
+        let mut cpu = CpuEngine::new(&lower(scene));
         cpu.step(steps).unwrap();
         let scale = 11.0 + steps as f64 * 1e-3 * 9.81;
         let allowed = common::rounding_floor(steps, 2.0 * scale);
@@ -116,7 +117,7 @@ fn gpu_runs_are_bit_identical() {
     };
     for (name, scene) in example_scenes() {
         let run = || {
-            let mut e = GpuEngine::new(&ctx, &scene).unwrap();
+            let mut e = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
             e.step(150).unwrap();
             bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
         };
@@ -135,7 +136,7 @@ fn implicit_runs_are_bit_identical() {
         "/examples/hard/stiff_cloth.toml"
     )))
     .unwrap();
-    let n = motes::plan::SMALL_SOLVE_PARTICLES + 300;
+    let n = motes::layout::solve::SMALL_SOLVE_PARTICLES + 300;
     let mut b = Scene::builder()
         .dt(1.0 / 60.0)
         .integrator(Integrator::ImplicitEuler)
@@ -157,14 +158,14 @@ fn implicit_runs_are_bit_identical() {
         bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
     };
     for (name, scene, steps) in [("stiff cloth", &cloth, 60), ("long chain", &chain, 3)] {
-        let first = bytes(&mut CpuEngine::new(scene), steps);
+        let first = bytes(&mut CpuEngine::new(&lower(scene)), steps);
         assert!(
-            first == bytes(&mut CpuEngine::new(scene), steps),
+            first == bytes(&mut CpuEngine::new(&lower(scene)), steps),
             "{name}: two CPU runs differ"
         );
         if let Some(ctx) = gpu_context_threaded() {
-            let first = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
-            let second = bytes(&mut GpuEngine::new(&ctx, scene).unwrap(), steps);
+            let first = bytes(&mut GpuEngine::new(&ctx, &lower(scene)).unwrap(), steps);
+            let second = bytes(&mut GpuEngine::new(&ctx, &lower(scene)).unwrap(), steps);
             assert!(first == second, "{name}: two GPU runs differ");
         }
     }
@@ -198,7 +199,7 @@ fn gpu_interaction_runs_are_bit_identical() {
 }
 
 fn bits(ctx: &GpuContext, scene: &Scene, steps: u64) -> Vec<u8> {
-    let mut e = GpuEngine::new(ctx, scene).unwrap();
+    let mut e = GpuEngine::new(ctx, &lower(scene)).unwrap();
     e.step(steps).unwrap();
     bytemuck::cast_slice::<Particle, u8>(&e.particles().unwrap()).to_vec()
 }

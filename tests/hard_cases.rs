@@ -8,10 +8,11 @@ use glam::{DVec3, Vec3};
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::plan::Kernels;
 use motes::scene::file::load;
+use motes::scene::stability::{advise, Limit};
 use motes::study::parity::{self, POLICY};
-use motes::study::stability::{advise, Limit};
 use motes::{Engine, Error, Integrator, Scene};
 
 use common::{cpu, expected, gpu, gpu_context, rounding_floor, MakeEngine};
@@ -54,7 +55,7 @@ fn energy(scene: &Scene, state: &[Particle]) -> f64 {
 /// the step and particle.
 pub fn stiff_cloth(make: MakeEngine) {
     let scene = scene("stiff_cloth.toml");
-    let e0 = energy(&scene, &scene.initial_particles());
+    let e0 = energy(&scene, &lower(&scene).particles);
     let mut engine = make(&scene);
     let mut worst = f64::NEG_INFINITY;
     for _ in 0..scene.steps / 20 {
@@ -112,7 +113,7 @@ pub fn stiff_cloth(make: MakeEngine) {
 /// velocity is unchanged, and its kinetic energy did not grow; for every integrator.
 pub fn high_speed_impact(make: MakeEngine) {
     let base = scene("impact.toml");
-    let plane = base.layout_planes()[0];
+    let plane = lower(&base).planes[0];
     let n = Vec3::from_array(plane.normal).as_dvec3();
     let mut worst_ulps = 0f64;
     for integrator in Integrator::FIXED {
@@ -164,11 +165,11 @@ pub fn high_speed_impact(make: MakeEngine) {
 /// particle, up and down, without drift).
 pub fn wedge(make: MakeEngine) {
     let scene = scene("wedge.toml");
-    let planes = scene.layout_planes();
+    let planes = lower(&scene).planes;
     let mut engine = make(&scene);
     let g = 9.81f64;
     let h = scene.dt as f64;
-    let mut e_prev = energy(&scene, &scene.initial_particles());
+    let mut e_prev = energy(&scene, &lower(&scene).particles);
     let vmax = 10.0f64;
     let slack = scene.particle_count() as f64 * 0.5 * g * h * vmax;
     let (mut deepest, mut rise) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -213,7 +214,7 @@ pub fn wedge(make: MakeEngine) {
 /// steps checked the same way and compared with the reference's.
 fn closed_box_at_speed(on: On) {
     let scene = scene("box_at_speed.toml");
-    let planes = scene.layout_planes();
+    let planes = lower(&scene).planes;
     let mut deepest = f64::INFINITY;
     let mut check = |step: u64, state: &[Particle]| {
         for (i, p) in state.iter().enumerate() {
@@ -243,10 +244,11 @@ fn closed_box_at_speed(on: On) {
             // Symplectic Euler carries nothing from step to step: a state is all a window needs.
             assert!(!scene.integrator.carries_force() && !scene.integrator.adaptive());
             let Some(ctx) = gpu_context() else { return };
+            let setup = lower(&scene);
             for (from, state) in run.iter().filter(|(step, _)| BOX_WINDOWS.contains(step)) {
-                let mut reference = CpuEngine::new(&scene);
+                let mut reference = CpuEngine::new(&setup);
                 reference.set_particles(state).unwrap();
-                gpu_window(&ctx, &scene, *from, &mut reference, BOX_WINDOW, &mut check);
+                gpu_window(&ctx, &setup, *from, &mut reference, BOX_WINDOW, &mut check);
             }
         }
     }
@@ -277,7 +279,7 @@ fn states_at(scene: &Scene, stops: impl Iterator<Item = u64>) -> Vec<(u64, Vec<P
     let mut stops: Vec<u64> = stops.collect();
     stops.sort_unstable();
     stops.dedup();
-    let mut engine = CpuEngine::new(scene);
+    let mut engine = CpuEngine::new(&lower(scene));
     stops
         .into_iter()
         .map(|stop| {
@@ -297,7 +299,7 @@ fn states_at(scene: &Scene, stops: impl Iterator<Item = u64>) -> Vec<(u64, Vec<P
 fn w3_cloth(on: On) {
     let scene = scene("w3_cloth.toml");
     assert_eq!(scene.steps, W3_STEPS);
-    let e0 = energy(&scene, &scene.initial_particles());
+    let e0 = energy(&scene, &lower(&scene).particles);
     let fall: f64 = scene
         .particles
         .iter()
@@ -343,10 +345,11 @@ fn w3_cloth(on: On) {
         On::Gpu => {
             let Some(ctx) = gpu_context() else { return };
             let mut check = check;
+            let setup = lower(&scene);
             for (from, state) in run.iter().filter(|(step, _)| W3_WINDOWS.contains(step)) {
-                let mut reference = CpuEngine::new(&scene);
+                let mut reference = CpuEngine::new(&setup);
                 reference.set_particles(state).unwrap();
-                gpu_window(&ctx, &scene, *from, &mut reference, W3_WINDOW, &mut check);
+                gpu_window(&ctx, &setup, *from, &mut reference, W3_WINDOW, &mut check);
             }
         }
     }
@@ -378,7 +381,7 @@ pub fn through_the_attractors_centre(make: MakeEngine) {
     let plummer = |p: &Particle| {
         0.5 * v(p).length_squared() - gm / (x(p).length_squared() + eps * eps).sqrt()
     };
-    let e0 = plummer(&scene.initial_particles()[0]);
+    let e0 = plummer(&lower(&scene).particles[0]);
     for integrator in Integrator::FIXED {
         if integrator == Integrator::Euler {
             continue;
@@ -448,7 +451,7 @@ pub fn mass_ratios(make: MakeEngine) {
     assert!(advice.warning(&scene, 1).is_none());
     let theta = scene.dt as f64 * advice.stiffest.as_ref().expect("springs").omega;
     let band = (1.0 - theta / 2.0) / (1.0 + theta / 2.0);
-    let e0 = energy(&scene, &scene.initial_particles());
+    let e0 = energy(&scene, &lower(&scene).particles);
     let mut engine = make(&scene);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..20 {
@@ -479,7 +482,7 @@ fn long_run(on: On) {
     for integrator in [Integrator::SymplecticEuler, Integrator::Rk4] {
         let mut s = base.clone();
         s.integrator = integrator;
-        let e0 = energy(&s, &s.initial_particles());
+        let e0 = energy(&s, &lower(&s).particles);
         let error = |state: &[Particle]| (energy(&s, state) - e0) / e0;
         let rk4_loss = -(s.steps as f64) * hw.powi(6) / 72.0;
         let check_rk4 = |got: f64| {
@@ -493,10 +496,11 @@ fn long_run(on: On) {
             let last = s.steps - window;
             let (mut worst, mut end) = (0f64, None);
             let Some(ctx) = gpu_context() else { return };
-            let mut reference = CpuEngine::new(&s);
+            let setup = lower(&s);
+            let mut reference = CpuEngine::new(&setup);
             for from in [0, last / 2, last] {
                 reference.step(from - reference.steps_done()).unwrap();
-                gpu_window(&ctx, &s, from, &mut reference, window, |step, state| {
+                gpu_window(&ctx, &setup, from, &mut reference, window, |step, state| {
                     let e = error(state);
                     worst = worst.max(e.abs());
                     if step == s.steps {
@@ -579,15 +583,15 @@ fn restitution_never_adds_energy(on: On) {
             s.planes[0].normal = normal;
             s.gravity = Some(gravity);
             let label = format!("{name}, {}, {on:?}", integrator.name());
-            let mut reference = CpuEngine::new(&s);
+            let mut reference = CpuEngine::new(&lower(&s));
             let mut gpu = match on {
                 On::Cpu => None,
                 On::Gpu => {
                     let Some(ctx) = gpu_context() else { return };
-                    Some(GpuEngine::new(&ctx, &s).unwrap())
+                    Some(GpuEngine::new(&ctx, &lower(&s)).unwrap())
                 }
             };
-            let mut state = s.initial_particles()[0];
+            let mut state = lower(&s).particles[0];
             let (mut worst, mut gain, mut windows) = (f64::NEG_INFINITY, f64::NEG_INFINITY, 0);
             for b in 0..bounces {
                 let before = lead_to_crossing(&mut reference, &s, state, b)
@@ -777,7 +781,7 @@ pub fn resting_chain(make: MakeEngine) {
 pub fn far_from_origin(make: MakeEngine) {
     let base = scene("stiff_cloth.toml");
     let steps = base.steps;
-    let mut truth = motes::engine::cpu::CpuEngine::<f64>::in_precision(&base);
+    let mut truth = motes::engine::cpu::CpuEngine::<f64>::in_precision(&lower(&base));
     truth.step(steps).unwrap();
     let x0: Vec<DVec3> = base
         .particles
@@ -837,7 +841,7 @@ enum On {
 /// the reference's whole run is checked by the CPU case.
 fn gpu_window(
     ctx: &motes::engine::gpu::GpuContext,
-    scene: &Scene,
+    setup: &motes::plan::Setup,
     from: u64,
     reference: &mut CpuEngine,
     len: u64,
@@ -845,7 +849,7 @@ fn gpu_window(
 ) {
     let report = parity::lockstep(
         ctx,
-        scene,
+        setup,
         from,
         reference,
         len,
@@ -855,7 +859,7 @@ fn gpu_window(
     )
     .unwrap();
     assert!(report.passed(), "window from step {from}: {report}");
-    if expected(&ctx.info).lockstep_identical(scene.integrator) {
+    if expected(&ctx.info).lockstep_identical(setup.plan.integrator) {
         assert_eq!(
             report.identical,
             report.compared,

@@ -7,6 +7,7 @@ mod common;
 use glam::Vec3;
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::plan::Kernels;
 use motes::scene::file::load;
 use motes::scene::{ImplicitSolver, ParticleInit, Spring};
@@ -108,7 +109,7 @@ fn strain(scene: &Scene, state: &[Particle]) -> f64 {
 /// at this stiffness: docs/numerics.md, "Block descent".)
 fn block_descent_never_gains_energy_on_the_light_cloth(make: MakeEngine) {
     let scene = with_solver(hard("light_cloth.toml"), ImplicitSolver::BlockDescent);
-    let e0 = energy(&scene, &scene.initial_particles());
+    let e0 = energy(&scene, &lower(&scene).particles);
     let mut engine = make(&scene);
     let (mut worst, mut worst_strain) = (f64::NEG_INFINITY, 0.0f64);
     for _ in 0..scene.steps / 20 {
@@ -137,7 +138,7 @@ fn cg_holds_the_light_cloth_at_its_defaults(make: MakeEngine) {
     let scene = hard("light_cloth.toml");
     assert_eq!(scene.solver.method, ImplicitSolver::Cg);
     assert_eq!(scene.solver.newton, 1);
-    let e0 = energy(&scene, &scene.initial_particles());
+    let e0 = energy(&scene, &lower(&scene).particles);
     let mut engine = make(&scene);
     let (mut worst, mut worst_strain) = (f64::NEG_INFINITY, 0.0f64);
     for _ in 0..scene.steps / 10 {
@@ -243,11 +244,11 @@ fn multigrid_cuts_w3s_iterations(make: MakeEngine) {
         scene.solver.preconditioner,
         motes::scene::Preconditioner::Auto
     );
-    let plan = motes::plan::Plan::for_scene(&scene);
+    let plan = motes::plan::lower(&scene).plan;
     assert_eq!(plan.multigrid, vec![484, 64, 9]);
     let mut jacobi = scene.clone();
     jacobi.solver.preconditioner = motes::scene::Preconditioner::BlockJacobi;
-    assert!(motes::plan::Plan::for_scene(&jacobi).multigrid.is_empty());
+    assert!(motes::plan::lower(&jacobi).plan.multigrid.is_empty());
     let run = |s: &Scene| {
         let mut e = make(s);
         e.step(10).unwrap();
@@ -281,13 +282,14 @@ fn multigrid_cuts_w3s_iterations(make: MakeEngine) {
 #[test]
 fn the_advisor_names_the_preconditioner() {
     let w3 = hard("w3_cloth.toml");
-    let report = motes::scene::stability::advise(&w3).report(&w3, 1);
+    let report = motes::scene::stability::advise(&w3).report(&w3, 1, &lower(&w3).plan.multigrid);
     assert!(
         report.contains("with multigrid over 4096 -> 484 -> 64 -> 9 nodes"),
         "{report}"
     );
     let stiff = hard("stiff_cloth.toml");
-    let report = motes::scene::stability::advise(&stiff).report(&stiff, 1);
+    let report =
+        motes::scene::stability::advise(&stiff).report(&stiff, 1, &lower(&stiff).plan.multigrid);
     assert!(
         report.contains("with block Jacobi takes at most about"),
         "{report}"
@@ -361,12 +363,13 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
     scene.integrator = Integrator::ImplicitEuler;
     scene.solver.method = ImplicitSolver::BlockDescent;
     scene.solver.iterations = 10;
-    assert!(scene.colouring().colours() >= 4);
+    let setup = lower(&scene);
+    assert!(setup.colouring.colours() >= 4);
     for kernels in [Kernels::Fused, Kernels::PerPass] {
-        let mut cpu_engine = CpuEngine::with_kernels(&scene, kernels);
+        let mut cpu_engine = CpuEngine::with_kernels(&setup, kernels);
         let report = parity::lockstep(
             &ctx,
-            &scene,
+            &setup,
             0,
             &mut cpu_engine,
             20,
@@ -378,7 +381,7 @@ fn gpu_block_descent_keeps_lockstep_and_repeats_bit_for_bit() {
         assert!(report.passed(), "{kernels:?}: {report}");
     }
     let run = || {
-        let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+        let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &setup).unwrap();
         g.step(30).unwrap();
         g.particles().unwrap()
     };
@@ -406,11 +409,11 @@ fn gpu_holds_w3_through_its_release() {
     let Some(ctx) = gpu_context() else {
         return;
     };
-    let scene = hard("w3_cloth.toml");
-    let mut cpu_engine = CpuEngine::with_kernels(&scene, Kernels::Fused);
+    let setup = lower(&hard("w3_cloth.toml"));
+    let mut cpu_engine = CpuEngine::with_kernels(&setup, Kernels::Fused);
     let report = parity::lockstep(
         &ctx,
-        &scene,
+        &setup,
         0,
         &mut cpu_engine,
         1,
@@ -426,15 +429,15 @@ fn gpu_holds_w3_through_its_release() {
             .unwrap()
             .expect("an implicit scene has solve statistics")
     };
-    let on_cpu = stats(&mut CpuEngine::new(&scene));
-    let on_gpu = stats(&mut motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap());
+    let on_cpu = stats(&mut CpuEngine::new(&setup));
+    let on_gpu = stats(&mut motes::engine::gpu::GpuEngine::new(&ctx, &setup).unwrap());
     assert_eq!(on_gpu.solves, on_cpu.solves);
-    let plan = motes::plan::Plan::for_scene(&scene);
+    let plan = &setup.plan;
     assert!(
         !plan.multigrid.is_empty(),
         "W3 takes multigrid at its defaults"
     );
-    let chunk = motes::plan::small_solve_chunk(4096, 8, plan.fixed.multigrid_trips);
+    let chunk = motes::layout::solve::small_solve_chunk(4096, 8, plan.fixed.multigrid_trips);
     assert!(
         on_cpu.max_iterations > chunk,
         "W3's solves must run past one chunk of {chunk}: {on_cpu:?}"
@@ -472,16 +475,16 @@ fn gpu_holds_a_256_square_cloth_through_its_release() {
     assert_ne!(text, w3);
     let scene = motes::scene::file::parse(&text, "w3 at 256 x 256").unwrap();
     assert_eq!(scene.particle_count(), 65_536);
-    let plan = motes::plan::Plan::for_scene(&scene);
+    let plan = motes::plan::lower(&scene).plan;
     assert_eq!(
         plan.multigrid.len(),
         4,
         "multigrid, as kernels: {:?}",
         plan.multigrid
     );
-    let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+    let mut g = motes::engine::gpu::GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     g.step(2).unwrap();
-    let mut c = CpuEngine::new(&scene);
+    let mut c = CpuEngine::new(&lower(&scene));
     c.step(2).unwrap();
     let (on_gpu, on_cpu) = (
         g.solve_stats().unwrap().unwrap(),

@@ -14,10 +14,11 @@ use motes::engine::cpu::grid::distance2;
 use motes::engine::cpu::interaction::brute_force_neighbours;
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::plan::{Kernels, Pass};
 use motes::scene::file::SplitMix64;
 use motes::scene::{Integrator, Interaction, InteractionLaw, ParticleInit};
-use motes::{Engine, Plan, Scene};
+use motes::{Engine, Scene};
 
 /// A head-on pair of equal masses m closing at 2 u along x, soft spheres of diameter h.
 fn head_on(zeta: f64, integrator: Integrator) -> (Scene, f64, f64) {
@@ -44,7 +45,7 @@ fn head_on_pair_restitution_and_contact_time() {
         for zeta in [0.0, 0.1, 0.5] {
             let (scene, e, contact) = head_on(zeta, integrator);
             let h = scene.interaction.unwrap().range as f64;
-            let mut cpu = CpuEngine::new(&scene);
+            let mut cpu = CpuEngine::new(&lower(&scene));
             let gap = |p: &[Particle]| (p[1].position[0] - p[0].position[0]) as f64;
             let closing = |p: &[Particle]| (p[0].velocity[0] - p[1].velocity[0]) as f64;
             let v_in = closing(cpu.state());
@@ -109,9 +110,9 @@ fn colliding_cloud_conserves_momentum() {
         b = b.particle(p);
     }
     let scene = b.build().unwrap();
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     let (p0, _) = momentum(cpu.state());
-    let ip = scene.interaction_params().unwrap();
+    let ip = lower(&scene).interaction.unwrap();
     // Rounding: each pair force is exactly opposite, so only the sums round: each particle's
     // force sum by up to (n_i + 1) eps times the sum of its pair-force magnitudes, and each
     // velocity update by eps |v| (twice: the increment and the sum). The bound adds the
@@ -192,7 +193,7 @@ fn a_poured_pile_settles_in_its_box() {
         b = b.particle(p);
     }
     let scene = b.build().unwrap();
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     let mut peak = 0.0f64;
     let mut windows = Vec::new();
     for _ in 0..30 {
@@ -240,7 +241,7 @@ fn sph_density_is_the_kernel_sum() {
         b = b.particle(p);
     }
     let scene = b.build().unwrap();
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     cpu.run_pass(Pass::BuildGrid).unwrap();
     cpu.run_pass(Pass::SphDensity).unwrap();
     let state = cpu.state();
@@ -282,8 +283,8 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
         b = b.particle(p);
     }
     let scene = b.build().unwrap();
-    let ip = scene.interaction_params().unwrap();
-    let mut cpu = CpuEngine::new(&scene);
+    let ip = lower(&scene).interaction.unwrap();
+    let mut cpu = CpuEngine::new(&lower(&scene));
     for _ in 0..5 {
         cpu.step(200).unwrap();
         cpu.run_pass(Pass::BuildGrid).unwrap();
@@ -314,7 +315,7 @@ fn the_grid_of_a_running_scene_matches_brute_force() {
 #[test]
 fn an_sph_column_at_rest_stays_at_rest() {
     let scene = sph_column(10, 12, 10, 0.1, 0.1);
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     let mut means = Vec::new();
     for _ in 0..10 {
         cpu.step(500).unwrap();
@@ -343,7 +344,7 @@ fn an_sph_column_at_rest_stays_at_rest() {
 #[test]
 fn an_sph_dam_break_stays_in_its_tank() {
     let scene = sph_column(8, 12, 8, 0.3, 0.08);
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     let mut front = 0.0f32;
     for _ in 0..10 {
         cpu.step(500).unwrap();
@@ -413,9 +414,9 @@ fn gpu_grid_is_the_cpu_grid() {
             b = b.particle(p);
         }
         let scene = b.build().unwrap();
-        let mut cpu = CpuEngine::new(&scene);
+        let mut cpu = CpuEngine::new(&lower(&scene));
         cpu.run_pass(Pass::BuildGrid).unwrap();
-        let mut gpu = motes::engine::gpu::GpuEngine::new(&ctx, &scene).unwrap();
+        let mut gpu = motes::engine::gpu::GpuEngine::new(&ctx, &lower(&scene)).unwrap();
         gpu.run_pass(Pass::BuildGrid).unwrap();
         let grid = cpu.grid();
         let cells: Vec<[i32; 4]> = gpu.read(motes::plan::Buffer::GridCells).unwrap();
@@ -456,15 +457,16 @@ fn gpu_interaction_parity() {
                 rtol: 1e-4,
                 atol: 1e-6,
             };
-            let mut reference = CpuEngine::new(&scene);
+            let setup = lower(&scene);
+            let mut reference = CpuEngine::new(&setup);
             for from in [0u64, 300] {
                 reference.step(from - reference.steps_done()).unwrap();
                 for kernels in [motes::plan::Kernels::Fused, motes::plan::Kernels::PerPass] {
-                    let mut cpu = CpuEngine::new(&scene);
+                    let mut cpu = CpuEngine::new(&setup);
                     cpu.set_particles(reference.state()).unwrap();
                     let report = motes::study::parity::lockstep(
                         &ctx,
-                        &scene,
+                        &setup,
                         from,
                         &mut cpu,
                         10,
@@ -498,7 +500,7 @@ fn the_advisor_counts_contacts() {
         .interaction(Interaction::soft_sphere(0.02, k, c))
         .build()
         .unwrap();
-    let advice = motes::study::stability::advise(&scene);
+    let advice = motes::scene::stability::advise(&scene);
     let omega = (2.0 * 12.0 * k as f64 / m as f64).sqrt();
     let (o, rate) = advice.contact.unwrap();
     assert!((o - omega).abs() <= 1e-12 * omega, "{o} against {omega}");
@@ -506,7 +508,7 @@ fn the_advisor_counts_contacts() {
     let want = (-rate + (rate * rate + 4.0 * omega * omega).sqrt()) / (omega * omega);
     for integrator in [Integrator::SymplecticEuler, Integrator::ImplicitEuler] {
         match advice.limit(integrator) {
-            motes::study::stability::Limit::Dt(h) => {
+            motes::scene::stability::Limit::Dt(h) => {
                 assert!(
                     (h - want).abs() <= 1e-12 * want,
                     "{}: {h} against {want}",
@@ -546,7 +548,7 @@ fn example_interaction_scenes_in_lockstep() {
     // The granular column packed: the lattice's 2.2 cm shrunk to 1.9 cm about its bottom
     // centre, the bottom layer's centres on the floor (planes meet particle centres).
     let (c, bottom) = (Vec3::new(0.4, 0.1, 0.4), 0.0);
-    let packed: Vec<Particle> = CpuEngine::new(&granular)
+    let packed: Vec<Particle> = CpuEngine::new(&lower(&granular))
         .state()
         .iter()
         .map(|p| {
@@ -570,14 +572,15 @@ fn example_interaction_scenes_in_lockstep() {
                 rtol: 1e-3,
                 atol: 1e-5,
             };
-            let mut cpu = CpuEngine::new(&scene);
+            let setup = lower(&scene);
+            let mut cpu = CpuEngine::new(&setup);
             if let Some(state) = state {
                 cpu.set_particles(state).unwrap();
             }
             let started = std::time::Instant::now();
             let report = motes::study::parity::lockstep(
                 &ctx,
-                &scene,
+                &setup,
                 0,
                 &mut cpu,
                 3,
@@ -596,7 +599,7 @@ fn example_interaction_scenes_in_lockstep() {
     }
     // The packed column really presses: most spheres overlap a neighbour, the bottom layer
     // touches the floor.
-    let mut cpu = CpuEngine::new(&granular);
+    let mut cpu = CpuEngine::new(&lower(&granular));
     cpu.set_particles(&packed).unwrap();
     cpu.run_pass(Pass::BuildGrid).unwrap();
     let pairs = cpu.grid().pairs(0.02, |i| packed[i].position);
@@ -628,8 +631,8 @@ fn parallel_cpu_interaction_is_the_serial_reference() {
         for integrator in [Integrator::SymplecticEuler, Integrator::Rk4] {
             let mut scene = scene.clone();
             scene.integrator = integrator;
-            let mut serial = CpuEngine::new(&scene);
-            let mut parallel = CpuEngine::with_kernels(&scene, motes::plan::Kernels::Fused);
+            let mut serial = CpuEngine::new(&lower(&scene));
+            let mut parallel = CpuEngine::with_kernels(&lower(&scene), motes::plan::Kernels::Fused);
             serial.step(10).unwrap();
             parallel.step(10).unwrap();
             let bits = |p: &[Particle]| -> Vec<[u32; 6]> {
@@ -650,7 +653,7 @@ fn parallel_cpu_interaction_is_the_serial_reference() {
             assert!(serial
                 .state()
                 .iter()
-                .zip(CpuEngine::new(&scene).state())
+                .zip(CpuEngine::new(&lower(&scene)).state())
                 .any(|(a, b)| a.velocity != b.velocity));
         }
     }
@@ -759,11 +762,11 @@ type PassOutput = (&'static str, Vec<[f32; 4]>, Vec<[f32; 2]>);
 /// for sph, accumulate_interaction), on the serial reference and on the parallel passes of the
 /// fused kernels: each one's forces and densities, by name.
 fn interaction_passes(scene: &Scene) -> Vec<PassOutput> {
-    let sph = Plan::for_scene(scene).passes.contains(&Pass::SphDensity);
+    let sph = lower(scene).plan.passes.contains(&Pass::SphDensity);
     [Kernels::PerPass, Kernels::Fused]
         .into_iter()
         .map(|kernels| {
-            let mut cpu = CpuEngine::with_kernels(scene, kernels);
+            let mut cpu = CpuEngine::with_kernels(&lower(scene), kernels);
             cpu.run_pass(Pass::ClearForces).unwrap();
             cpu.run_pass(Pass::BuildGrid).unwrap();
             if sph {
@@ -843,13 +846,13 @@ fn sph_density_is_the_published_poly6_sum() {
     let k = Published { h: 0.1 };
     for (rest_density, stiffness, negative) in [(2500.0f32, 3.0f32, false), (2500.0, 7.0, true)] {
         let scene = sph_cluster(rest_density, stiffness, 0.0, negative);
-        let state = scene.initial_particles();
+        let state = lower(&scene).particles;
         let h2 = k.h * k.h;
         let passes = interaction_passes(&scene);
         // `density_of` (one particle's density, which the GPU parity tolerance reads) is the
         // pass's, bit for bit.
-        let ip = scene.interaction_params().unwrap();
-        let mut cpu = CpuEngine::new(&scene);
+        let ip = lower(&scene).interaction.unwrap();
+        let mut cpu = CpuEngine::new(&lower(&scene));
         cpu.run_pass(Pass::BuildGrid).unwrap();
         for i in 0..state.len() {
             let one = motes::engine::cpu::interaction::density_of(&ip, cpu.grid(), &state, i);
@@ -929,7 +932,7 @@ fn sph_forces_are_the_published_spiky_and_viscosity_terms() {
     ];
     for (case, rest_density, stiffness, viscosity, negative) in cases {
         let scene = sph_cluster(rest_density, stiffness, viscosity, negative);
-        let state = scene.initial_particles();
+        let state = lower(&scene).particles;
         for (name, forces, density) in interaction_passes(&scene) {
             let mut seen = [0.0f64; 2];
             for (i, pi) in state.iter().enumerate() {
@@ -1050,9 +1053,9 @@ fn soft_sphere_forces_are_the_published_spring_dashpot() {
         b = b.particle(ParticleInit::new(x, m).with_velocity(v));
     }
     let scene = b.build().unwrap();
-    let state = scene.initial_particles();
+    let state = lower(&scene).particles;
     let (hf, k, c) = (h as f64, stiffness as f64, damping as f64);
-    let ip = scene.interaction_params().unwrap();
+    let ip = lower(&scene).interaction.unwrap();
     let at_h = f64s(state[3].position) - f64s(state[1].position);
     assert_eq!(
         at_h.length_squared(),
@@ -1146,12 +1149,12 @@ fn pairs_just_inside_the_range_interact_and_just_outside_do_not() {
             }
         }
         let scene = b.build().unwrap();
-        let state = scene.initial_particles();
+        let state = lower(&scene).particles;
         let hf = h as f64;
         // The GPU builds its grid from the parameters' cell scale and slot count: the same
         // cells and table as the CPU's grid (which takes them from the range and the count).
-        let ip = scene.interaction_params().unwrap();
-        let mut cpu = CpuEngine::new(&scene);
+        let ip = lower(&scene).interaction.unwrap();
+        let mut cpu = CpuEngine::new(&lower(&scene));
         cpu.run_pass(Pass::BuildGrid).unwrap();
         assert_eq!(ip.cell_scale.to_bits(), cpu.grid().scale.to_bits(), "h {h}");
         assert_eq!(ip.slots, cpu.grid().mask + 1, "h {h}");
@@ -1254,14 +1257,14 @@ fn a_settled_sph_layer_is_held_up_by_its_pressure() {
         }
     }
     let scene = b.build().unwrap();
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     cpu.step(3000).unwrap();
     // The densities at this state (the last step's were its start's).
     cpu.run_pass(Pass::BuildGrid).unwrap();
     cpu.run_pass(Pass::SphDensity).unwrap();
     let state = cpu.state().to_vec();
     let density = cpu.density().to_vec();
-    let mut next = CpuEngine::new(&scene);
+    let mut next = CpuEngine::new(&lower(&scene));
     next.set_particles(&state).unwrap();
     next.step(1).unwrap();
     let top = state.iter().map(|p| p.position[1]).fold(0.0f32, f32::max);

@@ -12,9 +12,11 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use motes::engine::gpu::kernel::{dispatches, Kernel};
 use motes::engine::gpu::kernels::{self, COMMON, FILES};
-use motes::plan::{Access, Buffer, Fixed, Kernels, Stage, WORKGROUP_SIZE};
+use motes::layout::dispatch::WORKGROUP_SIZE;
+use motes::plan::lower;
+use motes::plan::{Access, Buffer, Fixed, Kernels, Stage};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
-use motes::{Integrator, Pass, Plan, Scene};
+use motes::{Integrator, Pass, Scene};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
 use naga::{AddressSpace, Module, ShaderStage, StorageAccess, TypeInner};
@@ -93,7 +95,7 @@ fn planned_kernels() -> Vec<(String, Kernel, Fixed)> {
     let mut out: Vec<(String, Kernel, Fixed)> = Vec::new();
     for (name, scene) in scenes() {
         for kernels in [Kernels::Fused, Kernels::PerPass] {
-            let plan = Plan::for_scene(&scene).with_kernels(kernels);
+            let plan = lower(&scene).plan.with_kernels(kernels);
             for pass in dispatches(&plan) {
                 if !out.iter().any(|(_, p, f)| *p == pass && *f == plan.fixed) {
                     out.push((format!("{name} {}", kernels.name()), pass, plan.fixed));
@@ -478,7 +480,7 @@ fn workgroup_size_matches() {
     assert_eq!(
         wgsl_workgroup_size(&common),
         WORKGROUP_SIZE,
-        "WGSL const WORKGROUP_SIZE != motes::plan::WORKGROUP_SIZE"
+        "WGSL const WORKGROUP_SIZE != motes::layout::dispatch::WORKGROUP_SIZE"
     );
     let mut errors = Vec::new();
     for (_, pass, fixed) in planned_kernels() {
@@ -492,7 +494,7 @@ fn workgroup_size_matches() {
         let expected = if matches!(pass, Kernel::Gate | Kernel::DeferArgs) {
             1
         } else if pass.single_workgroup() {
-            motes::plan::REDUCE_SIZE
+            motes::layout::dispatch::REDUCE_SIZE
         } else {
             WORKGROUP_SIZE
         };
@@ -770,7 +772,7 @@ fn scenes() -> Vec<(String, Scene)> {
     }
     // Past plan::SPLIT_PARTICLES the stage kernels with plane contact run as a free sweep,
     // the deferred list's arguments and the kernel over the deferred particles.
-    let n = motes::plan::SPLIT_PARTICLES as usize;
+    let n = motes::layout::dispatch::SPLIT_PARTICLES as usize;
     for integrator in Integrator::ALL {
         for planes in [1, 3] {
             let mut b = Scene::builder()
@@ -790,7 +792,7 @@ fn scenes() -> Vec<(String, Scene)> {
         }
     }
     // Past plan::SMALL_SOLVE_PARTICLES the implicit solve runs as one kernel per CG step.
-    let n = motes::plan::SMALL_SOLVE_PARTICLES + 1;
+    let n = motes::layout::solve::SMALL_SOLVE_PARTICLES + 1;
     let large = Scene::builder()
         .particles((0..n).map(|i| ParticleInit::new(Vec3::new(i as f32, 0.0, 0.0), 1.0)))
         .spring(Spring::new(0, 1, 10.0, 0.5))
@@ -840,7 +842,7 @@ fn scenes() -> Vec<(String, Scene)> {
     ] {
         let scene = motes::scene::file::parse(&text, name).unwrap();
         assert!(
-            !motes::plan::Plan::for_scene(&scene).multigrid.is_empty(),
+            !motes::plan::lower(&scene).plan.multigrid.is_empty(),
             "{name}"
         );
         out.push((name.into(), scene));
@@ -1156,7 +1158,7 @@ fn workgroup_memory_is_written_before_it_is_read() {
 fn modules_of(scene: &Scene) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for kernels in [Kernels::Fused, Kernels::PerPass] {
-        let plan = Plan::for_scene(scene).with_kernels(kernels);
+        let plan = lower(scene).plan.with_kernels(kernels);
         for k in motes::engine::gpu::kernel::distinct(&plan) {
             out.push((
                 format!("{} {}", kernels.name(), k.entry_point()),

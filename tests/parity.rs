@@ -8,10 +8,11 @@ use glam::Vec3;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::layout::{Particle, State};
+use motes::plan::lower;
 use motes::plan::{Buffer, Kernels, Pass, Stage};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::study::parity::{self, compare_step, force_scale, Slack, POLICY};
-use motes::{Engine, Plan, Scene, SceneBuilder};
+use motes::{Engine, Scene, SceneBuilder};
 
 use common::scenes::example_scenes;
 use common::{expected, gpu_context};
@@ -158,20 +159,18 @@ fn flat_states(s: &[State]) -> Vec<f32> {
 /// re-adding factor of cancelled contact forces.
 fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
     let Some(ctx) = gpu_context() else { return };
-    assert!(
-        Plan::for_scene(scene).passes.contains(&pass),
-        "{pass} is in the plan"
-    );
-    let state = scene.initial_particles();
+    let setup = lower(scene);
+    assert!(setup.plan.passes.contains(&pass), "{pass} is in the plan");
+    let state = setup.particles.clone();
     let forces = random_forces(rng);
-    let mut cpu = CpuEngine::new(scene);
-    let mut gpu = GpuEngine::with_kernels(&ctx, scene, Kernels::PerPass).unwrap();
+    let mut cpu = CpuEngine::new(&setup);
+    let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
     if scene.interaction.is_some() {
         // The pair forces read the grid and (sph) the densities: built on both, the CPU's
         // densities given to the GPU, so the pass alone sees identical input.
         cpu.run_pass(Pass::BuildGrid).unwrap();
         gpu.run_pass(Pass::BuildGrid).unwrap();
-        if Plan::for_scene(scene).passes.contains(&Pass::SphDensity) {
+        if setup.plan.passes.contains(&Pass::SphDensity) {
             cpu.run_pass(Pass::SphDensity).unwrap();
             gpu.write(Buffer::Density, cpu.density()).unwrap();
         }
@@ -181,12 +180,12 @@ fn force_pass_parity(scene: &Scene, pass: Pass, rng: &mut Lcg) {
     cpu.run_pass(pass).unwrap();
     gpu.run_pass(pass).unwrap();
     let gpu_forces: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
-    let terms = force_scale(scene, &state);
+    let terms = force_scale(&setup, &state);
     let scale: Vec<f32> = (0..N)
         .map(|i| {
             let x = Vec3::from_array(state[i].position);
-            let touching: f32 = scene
-                .layout_planes()
+            let touching: f32 = setup
+                .planes
                 .iter()
                 .filter(|p| {
                     p.touches(
@@ -285,8 +284,8 @@ fn parity_sph_density() {
             *n = negative_pressure;
         }
         let scene = interacting(&mut rng, interaction);
-        let mut cpu = CpuEngine::new(&scene);
-        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+        let mut cpu = CpuEngine::new(&lower(&scene));
+        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
         for pass in [Pass::BuildGrid, Pass::SphDensity] {
             cpu.run_pass(pass).unwrap();
             gpu.run_pass(pass).unwrap();
@@ -347,14 +346,15 @@ fn parity_accumulate_springs() {
     let scene = scene.build().unwrap();
     // The pass must cover the extra two particles too.
     let Some(ctx) = gpu_context() else { return };
-    let mut cpu = CpuEngine::new(&scene);
-    let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+    let setup = lower(&scene);
+    let mut cpu = CpuEngine::new(&setup);
+    let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ClearForces).unwrap();
     cpu.run_pass(Pass::AccumulateSprings).unwrap();
     gpu.run_pass(Pass::ClearForces).unwrap();
     gpu.run_pass(Pass::AccumulateSprings).unwrap();
     let g: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
-    let scale = force_scale(&scene, &scene.initial_particles());
+    let scale = force_scale(&setup, &setup.particles);
     compare(
         "accumulate_springs",
         3,
@@ -388,11 +388,11 @@ fn parity_integrate_every_stage() {
             let stage = Stage { integrator, index };
             let mut rng = Lcg(7 + index as u64);
             let scene = particles(&mut rng).integrator(integrator).build().unwrap();
-            let state = scene.initial_particles();
+            let state = lower(&scene).particles;
             let forces = random_forces(&mut rng);
             let (base, accum) = (random_states(&mut rng), random_states(&mut rng));
-            let mut cpu = CpuEngine::new(&scene);
-            let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+            let mut cpu = CpuEngine::new(&lower(&scene));
+            let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
             cpu.set_forces(&forces);
             gpu.write(Buffer::Forces, &forces).unwrap();
             if integrator.stages() > 1 {
@@ -464,9 +464,9 @@ fn parity_resolve_plane_collisions() {
     let Some(ctx) = gpu_context() else { return };
     let mut rng = Lcg(8);
     let scene = planes(particles(&mut rng)).build().unwrap();
-    let state = scene.initial_particles();
-    let mut cpu = CpuEngine::new(&scene);
-    let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+    let state = lower(&scene).particles;
+    let mut cpu = CpuEngine::new(&lower(&scene));
+    let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     gpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
@@ -505,11 +505,11 @@ fn parity_check_finite() {
         (200, f32::INFINITY),
         (5, f32::NEG_INFINITY),
     ] {
-        let mut state = scene.initial_particles();
+        let mut state = lower(&scene).particles;
         state[id].velocity[1] = bad;
         state[250].position[2] = f32::NAN;
-        let mut cpu = CpuEngine::new(&scene);
-        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+        let mut cpu = CpuEngine::new(&lower(&scene));
+        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
         cpu.set_particles(&state).unwrap();
         gpu.set_particles(&state).unwrap();
         let c = cpu.step(1).unwrap_err();
@@ -542,12 +542,12 @@ fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
     for p in &mut scene.particles {
         p.pinned = false;
     }
-    assert!(scene.initial_particles().iter().all(|p| p.inv_mass != 0.0));
+    assert!(lower(&scene).particles.iter().all(|p| p.inv_mass != 0.0));
     for kernels in [Kernels::Fused, Kernels::PerPass] {
-        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, kernels).unwrap();
+        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), kernels).unwrap();
         assert!(!gpu.plan().fixed.pinned);
-        let mut cpu = CpuEngine::new(&scene);
-        let mut state = scene.initial_particles();
+        let mut cpu = CpuEngine::new(&lower(&scene));
+        let mut state = lower(&scene).particles;
         for k in (0..state.len()).step_by(7) {
             state[k].inv_mass = 0.0;
             state[k].velocity = [0.0; 3];
@@ -590,22 +590,25 @@ fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
 fn gpu_split_contact_kernels_keep_lockstep() {
     let Some(ctx) = gpu_context() else { return };
     let mut rng = Lcg(77);
-    let b = cloud(&mut rng, motes::plan::SPLIT_PARTICLES as usize + 904);
+    let b = cloud(
+        &mut rng,
+        motes::layout::dispatch::SPLIT_PARTICLES as usize + 904,
+    );
     let base = planes(b).drag(0.1, Vec3::ZERO).build().unwrap();
     for integrator in Integrator::ALL {
         let mut scene = base.clone();
         scene.integrator = integrator;
-        let plan = motes::Plan::for_scene(&scene);
-        let split = motes::engine::gpu::kernel::dispatches(&plan)
+        let setup = lower(&scene);
+        let split = motes::engine::gpu::kernel::dispatches(&setup.plan)
             .iter()
             .any(|k| matches!(k, motes::engine::gpu::Kernel::Free(_)));
         // rk45 keeps its own kernels (its stages write the attempt's slots).
         let splits = !matches!(integrator, Integrator::Rk45);
         assert_eq!(split, splits, "{} splits", integrator.name());
-        let mut cpu = CpuEngine::new(&scene);
+        let mut cpu = CpuEngine::new(&setup);
         let report = parity::lockstep(
             &ctx,
-            &scene,
+            &setup,
             0,
             &mut cpu,
             10,
@@ -633,7 +636,7 @@ fn touching(scene: &Scene, state: &[Particle]) -> usize {
         .filter(|p| {
             let x = Vec3::from_array(p.position);
             scene.planes.iter().any(|pl| {
-                pl.layout()
+                motes::plan::plane(pl)
                     .touches(x.to_array(), motes::layout::reach(scene.dt, p.velocity))
                     || pl.normal.dot(x - pl.point) <= 1e-6
             })
@@ -647,7 +650,7 @@ fn touching(scene: &Scene, state: &[Particle]) -> usize {
 /// integrator's late window starts from it (an rk45 run to it on the resting cloth would take
 /// 300,000 attempts, on every test that needs it).
 fn late_window(scene: &Scene) -> (u64, Vec<Particle>) {
-    let mut cpu = CpuEngine::new(scene);
+    let mut cpu = CpuEngine::new(&lower(scene));
     cpu.step(scene.steps / 2).unwrap();
     if scene.planes.is_empty() {
         return (scene.steps / 2, cpu.state().to_vec());
@@ -680,8 +683,8 @@ fn example_windows() -> &'static [Window] {
 }
 
 /// A CPU engine for `scene` standing at `state` (the start, or a late window's state).
-fn engine_at(scene: &Scene, state: Option<&[Particle]>) -> CpuEngine {
-    let mut cpu = CpuEngine::new(scene);
+fn engine_at(setup: &motes::plan::Setup, state: Option<&[Particle]>) -> CpuEngine {
+    let mut cpu = CpuEngine::new(setup);
     if let Some(state) = state {
         cpu.set_particles(state).unwrap();
     }
@@ -709,12 +712,13 @@ fn parity_example_scenes_every_integrator_lockstep() {
             let mut scene = scene.clone();
             scene.integrator = integrator;
             let steps = window_steps(&scene, 25);
+            let setup = lower(&scene);
             // From the start, and late in the run where particles bounce, slide and rest.
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
-                let mut cpu = engine_at(&scene, at);
+                let mut cpu = engine_at(&setup, at);
                 let report = parity::lockstep(
                     &ctx,
-                    &scene,
+                    &setup,
                     from,
                     &mut cpu,
                     steps,
@@ -758,15 +762,17 @@ fn parity_example_scenes_impact_time_lockstep() {
             let mut scene = scene.clone();
             scene.integrator = integrator;
             scene.contact = motes::scene::Contact::ImpactTime;
-            let mut params = scene.params();
-            params.impact_time = 1;
-            assert_eq!(scene.params(), params, "the scene asks for impact_time");
+            let setup = lower(&scene);
+            assert_eq!(
+                setup.params.impact_time, 1,
+                "the scene asks for impact_time"
+            );
             let steps = window_steps(&scene, 25);
             for (from, at) in [(0, None), (*late, Some(&state[..]))] {
-                let mut cpu = engine_at(&scene, at);
+                let mut cpu = engine_at(&setup, at);
                 let report = parity::lockstep(
                     &ctx,
-                    &scene,
+                    &setup,
                     from,
                     &mut cpu,
                     steps,
@@ -811,11 +817,12 @@ fn late_windows_exercise_contact() {
 #[test]
 fn comparator_fails_beyond_tolerance() {
     let scene = planes(particles(&mut Lcg(10))).build().unwrap();
-    let start = scene.initial_particles();
-    let mut cpu = CpuEngine::new(&scene);
+    let setup = lower(&scene);
+    let start = setup.particles.clone();
+    let mut cpu = CpuEngine::new(&setup);
     cpu.step(1).unwrap();
     let end = cpu.state().to_vec();
-    let scale = force_scale(&scene, &start);
+    let scale = force_scale(&setup, &start);
     let check = |gpu: &[Particle]| {
         compare_step(
             POLICY,
@@ -872,7 +879,10 @@ fn comparator_fails_beyond_tolerance() {
 #[test]
 fn parity_solve_implicit() {
     let Some(ctx) = gpu_context() else { return };
-    for n in [N, motes::plan::SMALL_SOLVE_PARTICLES as usize + 700] {
+    for n in [
+        N,
+        motes::layout::solve::SMALL_SOLVE_PARTICLES as usize + 700,
+    ] {
         let mut rng = Lcg(11 + n as u64);
         let mut b = Scene::builder()
             .dt(1.0 / 60.0)
@@ -901,8 +911,8 @@ fn parity_solve_implicit() {
                 [f.x, f.y, f.z, 0.0]
             })
             .collect();
-        let mut cpu = CpuEngine::new(&scene);
-        let mut gpu = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
+        let mut cpu = CpuEngine::new(&lower(&scene));
+        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
         cpu.set_forces(&forces);
         gpu.write(Buffer::Forces, &forces).unwrap();
         cpu.run_pass(Pass::SolveImplicit).unwrap();
@@ -965,12 +975,13 @@ fn fused_and_per_pass_kernels_agree() {
         for integrator in Integrator::ALL {
             let mut scene = scene.clone();
             scene.integrator = integrator;
-            let mut fused = GpuEngine::with_kernels(&ctx, &scene, Kernels::Fused).unwrap();
-            let mut per_pass = GpuEngine::with_kernels(&ctx, &scene, Kernels::PerPass).unwrap();
-            let scales = parity::ForceScale::new(&scene);
+            let setup = lower(&scene);
+            let mut fused = GpuEngine::with_kernels(&ctx, &setup, Kernels::Fused).unwrap();
+            let mut per_pass = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
+            let scales = parity::ForceScale::new(&setup);
             let (mut identical, mut compared) = (0, 0);
             // From the start and mid-run (with contact), 20 lockstep steps each.
-            let start = CpuEngine::new(&scene).state().to_vec();
+            let start = setup.particles.clone();
             let steps = window_steps(&scene, 20);
             for (from, mut state) in [(0u64, start), (*late, late_state.clone())] {
                 for step in from..from + steps {
@@ -1110,8 +1121,8 @@ fn cpu_fast_paths_are_the_general_path_bit_for_bit() {
                 for integrator in Integrator::FIXED {
                     let mut scene = scene.clone();
                     scene.integrator = integrator;
-                    let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
-                    let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+                    let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
+                    let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
                     for _ in 0..2 {
                         serial.step(6).unwrap();
                         fused.step(6).unwrap();
@@ -1210,8 +1221,8 @@ fn cpu_resting_particles_are_copied_bit_for_bit() {
         for integrator in [Integrator::Euler, Integrator::SymplecticEuler] {
             let mut scene = scene.clone();
             scene.integrator = integrator;
-            let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
-            let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+            let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
             let same = |serial: &CpuEngine, fused: &CpuEngine, what: &str| {
                 assert!(
                     bytemuck::cast_slice::<Particle, u8>(serial.state())
@@ -1301,8 +1312,8 @@ fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
             } else {
                 200
             };
-            let mut serial = CpuEngine::with_kernels(&scene, Kernels::PerPass);
-            let mut fused = CpuEngine::with_kernels(&scene, Kernels::Fused);
+            let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
             serial.step(steps).unwrap();
             fused.step(steps).unwrap();
             assert!(
@@ -1330,14 +1341,14 @@ fn gpu_record_is_step_and_readback() {
         .unwrap()
         .1;
     for (steps, every) in [(40, 1), (300, 7), (610, 300)] {
-        let mut stepped = GpuEngine::new(&ctx, &cloth).unwrap();
+        let mut stepped = GpuEngine::new(&ctx, &lower(&cloth)).unwrap();
         let mut expected = Vec::new();
         motes::engine::record_by_steps(&mut stepped, steps, every, &mut |s, p| {
             expected.push((s, p.to_vec()));
             Ok(())
         })
         .unwrap();
-        let mut recorded = GpuEngine::new(&ctx, &cloth).unwrap();
+        let mut recorded = GpuEngine::new(&ctx, &lower(&cloth)).unwrap();
         let mut got = Vec::new();
         recorded
             .record(steps, every, &mut |s, p| {
@@ -1360,12 +1371,12 @@ fn gpu_record_is_step_and_readback() {
         .spring(Spring::new(0, 1, 0.5 * m * (100.0f32 / dt).powi(2), 0.0).with_rest_length(1.0))
         .build()
         .unwrap();
-    let failing = match GpuEngine::new(&ctx, &blows_up).unwrap().step(60) {
+    let failing = match GpuEngine::new(&ctx, &lower(&blows_up)).unwrap().step(60) {
         Err(e @ motes::Error::NonFinite { .. }) => e.to_string(),
         other => panic!("expected a non-finite step: {other:?}"),
     };
     let mut seen = Vec::new();
-    let mut engine = GpuEngine::new(&ctx, &blows_up).unwrap();
+    let mut engine = GpuEngine::new(&ctx, &lower(&blows_up)).unwrap();
     let err = engine
         .record(60, 2, &mut |s, _| {
             seen.push(s);
@@ -1422,7 +1433,7 @@ fn force_terms_sum_in_one_order_on_every_path() {
             b = b.attractor(Attractor::new(attraction.normalize(), attraction.length()));
         }
         let scene = b.build().unwrap();
-        let plan = Plan::for_scene(&scene);
+        let plan = lower(&scene).plan;
         // The plan's force passes are Terms::ORDER's, filtered to what acts.
         let term_passes: Vec<Pass> = plan
             .passes
@@ -1440,7 +1451,7 @@ fn force_terms_sum_in_one_order_on_every_path() {
             "the plan's force passes out of Terms::ORDER"
         );
         // Each term alone, as the reference's pass computes it for particle 0.
-        let mut reference = CpuEngine::with_kernels(&scene, Kernels::PerPass);
+        let mut reference = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
         let terms: Vec<Vec3> = order
             .iter()
             .map(|p| {
@@ -1466,18 +1477,18 @@ fn force_terms_sum_in_one_order_on_every_path() {
         let mut engines: Vec<(String, Box<dyn Engine>)> = vec![
             (
                 "the per-pass reference".into(),
-                Box::new(CpuEngine::with_kernels(&scene, Kernels::PerPass)),
+                Box::new(CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass)),
             ),
             (
                 "the fused CPU kernels".into(),
-                Box::new(CpuEngine::with_kernels(&scene, Kernels::Fused)),
+                Box::new(CpuEngine::with_kernels(&lower(&scene), Kernels::Fused)),
             ),
         ];
         if let Some(ctx) = &ctx {
             for kernels in [Kernels::PerPass, Kernels::Fused] {
                 engines.push((
                     format!("the GPU's {} kernels", kernels.name()),
-                    Box::new(GpuEngine::with_kernels(ctx, &scene, kernels).unwrap()),
+                    Box::new(GpuEngine::with_kernels(ctx, &lower(&scene), kernels).unwrap()),
                 ));
             }
         }

@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 use motes::engine::gpu::kernel::{dispatches, distinct, Kernel};
+use motes::plan::lower;
 use motes::plan::{Buffer, Fused, Kernels, Pass, Stage, Terms};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::{Plan, Scene, SceneBuilder};
@@ -23,7 +24,7 @@ fn gravity_only_is_clear_gravity_integrate() {
         .gravity(Vec3::NEG_Y)
         .build()
         .unwrap();
-    let plan = Plan::for_scene(&scene);
+    let plan = lower(&scene).plan;
     assert_eq!(
         plan.passes,
         vec![
@@ -93,7 +94,7 @@ fn every_effect_adds_its_pass_in_order() {
         .build()
         .unwrap();
     assert_eq!(
-        Plan::for_scene(&scene).passes,
+        lower(&scene).plan.passes,
         vec![
             Pass::ClearForces,
             Pass::AccumulateGravity,
@@ -148,7 +149,7 @@ fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
             }
         }
         expected.extend([Pass::ResolvePlaneCollisions, Pass::CheckFinite]);
-        let plan = Plan::for_scene(&scene);
+        let plan = lower(&scene).plan;
         assert_eq!(plan.passes, expected, "{}", integrator.name());
         assert_eq!(plan.prologue, prologue, "{}", integrator.name());
         let evaluations = plan
@@ -165,7 +166,7 @@ fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
 #[test]
 fn no_springs_no_spring_buffers_no_planes_no_plane_buffer() {
     let scene = two().gravity(Vec3::NEG_Y).build().unwrap();
-    let plan = Plan::for_scene(&scene);
+    let plan = lower(&scene).plan;
     for b in [
         Buffer::SpringOffsets,
         Buffer::SpringEntries,
@@ -175,7 +176,7 @@ fn no_springs_no_spring_buffers_no_planes_no_plane_buffer() {
         assert!(!plan.uses(b), "{} bound without its effect", b.name());
     }
     let springs = two().spring(Spring::new(0, 1, 1.0, 0.0)).build().unwrap();
-    let plan = Plan::for_scene(&springs);
+    let plan = lower(&springs).plan;
     assert!(plan.uses(Buffer::SpringOffsets) && plan.uses(Buffer::SpringEntries));
 }
 
@@ -183,7 +184,7 @@ fn no_springs_no_spring_buffers_no_planes_no_plane_buffer() {
 fn example_scene_plans() {
     let load = |name: &str| {
         let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
-        Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
+        lower(&motes::scene::file::load(std::path::Path::new(&path)).unwrap()).plan
     };
     let rain = load("rain.toml");
     assert_eq!(
@@ -227,7 +228,7 @@ fn example_scene_plans() {
 
 #[test]
 fn workgroups_cover_every_particle_within_dimension_limits() {
-    use motes::plan::{MAX_GROUPS_PER_DIM, WORKGROUP_SIZE};
+    use motes::layout::dispatch::{MAX_GROUPS_PER_DIM, WORKGROUP_SIZE};
     for n in [1u32, 63, 64, 65, 1_000_000, 10_000_000, 100_000_000] {
         let plan = Plan::with_passes(vec![], n);
         let (x, y) = plan.workgroups();
@@ -261,7 +262,7 @@ fn step_kernels(plan: &Plan) -> Vec<Kernel> {
 fn fused_kernels_group_each_stage() {
     let load = |name: &str| {
         let path = format!("{}/examples/scenes/{name}", env!("CARGO_MANIFEST_DIR"));
-        Plan::for_scene(&motes::scene::file::load(std::path::Path::new(&path)).unwrap())
+        lower(&motes::scene::file::load(std::path::Path::new(&path)).unwrap()).plan
     };
     let rain = load("rain.toml");
     // On the GPU one fused kernel, run as a free sweep, the deferred list's arguments and
@@ -285,7 +286,7 @@ fn fused_kernels_group_each_stage() {
     // Past it, rk4's first and last stages split (their stage functions write nothing they
     // read); the middle two add to `accum`, and run whole.
     let mut cloth = cloth;
-    cloth.particle_count = motes::plan::SPLIT_PARTICLES;
+    cloth.particle_count = motes::layout::dispatch::SPLIT_PARTICLES;
     let kernels = step_kernels(&cloth);
     let fused: Vec<Fused> = kernels
         .iter()
@@ -305,7 +306,7 @@ fn fused_kernels_group_each_stage() {
     assert!(cloth.uses(Buffer::ParticlesOut) && !cloth.uses(Buffer::Forces));
 
     let implicit = implicit_spring_on_a_plane();
-    let plan = Plan::for_scene(&implicit);
+    let plan = lower(&implicit).plan;
     let kernels = step_kernels(&plan);
     let Kernel::Pass(Pass::Fused(forces)) = kernels[0] else {
         panic!()
@@ -365,7 +366,7 @@ fn inert_sections_are_pruned() {
             "springs, all with ks = kd = 0"
         ]
     );
-    let plan = Plan::for_scene(&inert);
+    let plan = lower(&inert).plan;
     assert_eq!(
         plan.passes,
         vec![
@@ -390,7 +391,7 @@ fn inert_sections_are_pruned() {
         .build()
         .unwrap();
     assert!(acting.inert_sections().is_empty());
-    let plan = Plan::for_scene(&acting);
+    let plan = lower(&acting).plan;
     assert!(plan.passes.contains(&Pass::AccumulateSprings));
     assert!(plan.passes.contains(&Pass::AccumulateDrag));
     // The pruned run equals the run of the bare scene, bit for bit.
@@ -400,7 +401,7 @@ fn inert_sections_are_pruned() {
         .unwrap();
     use motes::Engine;
     let run = |s: &Scene| {
-        let mut e = motes::engine::cpu::CpuEngine::new(s);
+        let mut e = motes::engine::cpu::CpuEngine::new(&lower(s));
         e.step(100).unwrap();
         e.particles().unwrap()
     };
@@ -418,14 +419,13 @@ fn inert_sections_are_pruned() {
 /// decided by the 32-byte particle buffer: 4,194,304 particles.
 #[test]
 fn traffic_model_and_largest_scene() {
-    use motes::plan::Counts;
     let rain = motes::scene::file::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/examples/scenes/rain.toml"
     )))
     .unwrap();
-    let counts = Counts::of(&rain);
-    let fused = Plan::for_scene(&rain);
+    let counts = lower(&rain).counts;
+    let fused = lower(&rain).plan;
     let per_pass = fused.clone().with_kernels(Kernels::PerPass);
     // clear 16 (write), gravity, drag, contact 32 + 2 x 16 each, integrate 32 x 2 + 16,
     // resolve 32 x 2, check 32.
@@ -445,17 +445,17 @@ fn traffic_model_and_largest_scene() {
         .spring(Spring::new(1, 2, 10.0, 0.0))
         .build()
         .unwrap();
-    let t = Plan::for_scene(&chain).traffic();
+    let t = lower(&chain).plan.traffic();
     assert_eq!(
         (t.particle_read, t.particle_written, t.spring_read),
         (36, 32, 96)
     );
-    let counts = Counts::of(&chain);
+    let counts = lower(&chain).counts;
     assert_eq!(t.bytes(&counts), 3 * 68 + 2 * 96);
     // Four CSR entries of 16 B for 3 particles are 22 B per particle, under the particles'
     // 32: the particle buffers decide.
     assert_eq!(
-        Plan::for_scene(&chain).max_particles(&counts, 1 << 20),
+        lower(&chain).plan.max_particles(&counts, 1 << 20),
         ((1 << 20) / 32, Buffer::Particles)
     );
     // The W2 cloth's lattice (structural + shear, about 4 springs a particle, 8 CSR entries of
@@ -465,11 +465,11 @@ fn traffic_model_and_largest_scene() {
         "/examples/scenes/cloth.toml"
     )))
     .unwrap();
-    let counts = Counts::of(&cloth);
+    let counts = lower(&cloth).counts;
     let per_particle = (2 * counts.springs * 16).div_ceil(counts.particles);
     assert!(per_particle > 32);
     assert_eq!(
-        Plan::for_scene(&cloth).max_particles(&counts, 128 << 20),
+        lower(&cloth).plan.max_particles(&counts, 128 << 20),
         ((128 << 20) / per_particle, Buffer::SpringEntries)
     );
 }
@@ -498,7 +498,7 @@ fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
             .plane(Plane::new(Vec3::new(0.0, -1.0, 0.0), Vec3::Y))
             .build()
             .unwrap();
-        let plan = Plan::for_scene(&scene).with_kernels(Kernels::PerPass);
+        let plan = lower(&scene).plan.with_kernels(Kernels::PerPass);
         let mut expected = Vec::new();
         for index in 0..2 {
             expected.push(Pass::BuildGrid);
@@ -528,7 +528,7 @@ fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
         .gravity(Vec3::NEG_Y)
         .build()
         .unwrap();
-    let plan = Plan::for_scene(&bare).with_kernels(Kernels::PerPass);
+    let plan = lower(&bare).plan.with_kernels(Kernels::PerPass);
     for pass in [
         Pass::BuildGrid,
         Pass::SphDensity,
@@ -564,7 +564,9 @@ fn a_passs_kernels_bind_what_the_pass_names() {
                 .flat_map(|k| k.buffers())
                 .collect();
             let mut expected = named.clone();
-            if pass == Pass::SolveImplicit && particles <= motes::plan::SMALL_SOLVE_PARTICLES {
+            if pass == Pass::SolveImplicit
+                && particles <= motes::layout::solve::SMALL_SOLVE_PARTICLES
+            {
                 expected.remove(&Buffer::CgArgs);
             }
             assert_eq!(bound, expected, "{pass} with {particles} particles");
@@ -572,7 +574,7 @@ fn a_passs_kernels_bind_what_the_pass_names() {
     }
     let implicit = implicit_spring_on_a_plane();
     for kernels in [Kernels::Fused, Kernels::PerPass] {
-        let plan = Plan::for_scene(&implicit).with_kernels(kernels);
+        let plan = lower(&implicit).plan.with_kernels(kernels);
         let mut bound: Vec<Buffer> = distinct(&plan).iter().flat_map(|k| k.buffers()).collect();
         bound.sort();
         bound.dedup();
@@ -604,15 +606,16 @@ fn implicit_spring_on_a_plane() -> Scene {
 /// sends the solve to the kernels per CG step.
 #[test]
 fn the_one_workgroup_solve_runs_in_chunks_that_reach_its_iteration_cap() {
-    use motes::plan::{small_solve_chunk, LOOP_BUDGET, SMALL_SOLVE_PARTICLES};
+    use motes::layout::dispatch::LOOP_BUDGET;
+    use motes::layout::solve::{small_solve_chunk, SMALL_SOLVE_PARTICLES};
     let w3 = motes::scene::file::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/examples/hard/w3_cloth.toml"
     )))
     .unwrap();
-    assert_eq!(w3.longest_spring_row(), 8);
+    assert_eq!(lower(&w3).springs.longest_row(), 8);
     assert_eq!(small_solve_chunk(4096, 8, 0), 72);
-    let plan = Plan::for_scene(&w3);
+    let plan = lower(&w3).plan;
     assert!(plan.fixed.multigrid_trips > 0, "W3 takes multigrid");
     let chunk = small_solve_chunk(4096, 8, plan.fixed.multigrid_trips);
     assert!((1..72).contains(&chunk), "{chunk}");
@@ -654,7 +657,7 @@ fn the_one_workgroup_solve_runs_in_chunks_that_reach_its_iteration_cap() {
         }
     }
     let hub = b.build().unwrap();
-    assert_eq!(hub.longest_spring_row(), 17 * (n - 1));
-    let kernels = Kernel::of(Pass::SolveImplicit, &Plan::for_scene(&hub));
+    assert_eq!(lower(&hub).springs.longest_row(), 17 * (n - 1));
+    let kernels = Kernel::of(Pass::SolveImplicit, &lower(&hub).plan);
     assert_eq!(kernels[1], Kernel::CgStart, "{:?}", &kernels[..3]);
 }

@@ -13,6 +13,7 @@ use glam::Vec3;
 use image::RgbaImage;
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
+use motes::plan::lower;
 use motes::render::{
     captions_for, contact_sheet, draw_sheet, list_frames, parse_size, render_cpu, render_gpu,
     render_image_cpu, render_image_gpu, sheet_frames, sheet_from_dir, Camera, Captions, ColorMode,
@@ -269,7 +270,7 @@ fn cpu_image_lights_projected_points() {
     let scene = points_scene();
     for (w, h) in [(160, 120), (333, 200)] {
         let view = View::with_camera(&scene, camera(), w, h);
-        let image = render_image_cpu(&scene.initial_particles(), &scene, &view);
+        let image = render_image_cpu(&lower(&scene).particles, &scene, &view);
         check_projection(&image, &view);
     }
 }
@@ -280,7 +281,7 @@ fn gpu_image_lights_projected_points() {
         return;
     };
     let scene = points_scene();
-    let engine = GpuEngine::new(&ctx, &scene).unwrap();
+    let engine = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     let view = View::with_camera(&scene, camera(), 160, 120);
     check_projection(&render_image_gpu(&engine, &scene, &view).unwrap(), &view);
 }
@@ -294,7 +295,7 @@ fn gpu_image_with_unaligned_rows() {
     };
     assert_ne!((333 * 4) % wgpu::COPY_BYTES_PER_ROW_ALIGNMENT, 0);
     let scene = points_scene();
-    let engine = GpuEngine::new(&ctx, &scene).unwrap();
+    let engine = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     for (w, h) in [(333, 200), (1, 1), (67, 9)] {
         let view = View::with_camera(&scene, camera(), w, h);
         let image = render_image_gpu(&engine, &scene, &view).unwrap();
@@ -302,7 +303,7 @@ fn gpu_image_with_unaligned_rows() {
         if w > 100 {
             check_projection(&image, &view);
             // And it matches the CPU splatter row for row.
-            let cpu = render_image_cpu(&scene.initial_particles(), &scene, &view);
+            let cpu = render_image_cpu(&lower(&scene).particles, &scene, &view);
             assert_agree(&image, &cpu, DISCS, "333 px wide");
         }
     }
@@ -538,7 +539,7 @@ fn compare_part(layers: Layers, allowance: Allowance) {
         return;
     };
     let scene = parts_scene();
-    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut gpu = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     gpu.step(10).unwrap();
     let state = gpu.particles().unwrap();
     for (c, camera) in part_cameras().into_iter().enumerate() {
@@ -609,7 +610,7 @@ fn gpu_and_cpu_agree_on_everything() {
 #[test]
 fn comparators_reject_rotated_colours_and_moved_images() {
     let scene = parts_scene();
-    let state = scene.initial_particles();
+    let state = lower(&scene).particles;
     for (layers, allowance) in [
         (
             Layers {
@@ -655,7 +656,7 @@ fn gpu_and_cpu_light_the_same_pixels() {
         return;
     };
     let scene = sheet_scene();
-    let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut gpu = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     gpu.step(10).unwrap();
     let state = gpu.particles().unwrap();
     let mut cam = Camera::framing(
@@ -689,7 +690,7 @@ fn gpu_and_cpu_light_the_same_pixels() {
 fn cpu_render_writes_frames_and_sheet() {
     let scene = sheet_scene();
     let dir = temp_dir("cpu");
-    let mut engine = CpuEngine::new(&scene);
+    let mut engine = CpuEngine::new(&lower(&scene));
     let rendered = render_cpu(&mut engine, &scene, &small_opts(), &dir).unwrap();
     check_frames(&rendered.frames, 3, (160, 120));
     assert_eq!(engine.steps_done(), 4);
@@ -721,7 +722,7 @@ fn cpu_render_writes_frames_and_sheet() {
         sheet: false,
         ..small_opts()
     };
-    let rendered = render_cpu(&mut CpuEngine::new(&scene), &scene, &opts, &dir).unwrap();
+    let rendered = render_cpu(&mut CpuEngine::new(&lower(&scene)), &scene, &opts, &dir).unwrap();
     assert_eq!(list_frames(&dir).unwrap(), rendered.frames);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -733,7 +734,7 @@ fn gpu_render_writes_frames_and_sheet() {
     };
     let scene = sheet_scene();
     let dir = temp_dir("gpu");
-    let mut engine = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut engine = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     let opts = RenderOptions {
         width: 333,
         height: 100,
@@ -789,7 +790,7 @@ fn gpu_render_reports_a_non_finite_simulation() {
         .build()
         .unwrap();
     let dir = temp_dir("nonfinite");
-    let mut engine = GpuEngine::new(&ctx, &scene).unwrap();
+    let mut engine = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
     let opts = RenderOptions {
         frames: 5,
         steps_per_frame: Some(50),
@@ -905,7 +906,7 @@ fn default_framing_sees_the_whole_motion() {
     };
     let view = View::resolve(&scene, &opts).unwrap();
     assert_eq!(opts.steps_per_frame_for(&scene), 10);
-    let mut engine = CpuEngine::new(&scene);
+    let mut engine = CpuEngine::new(&lower(&scene));
     for _ in 0..=10 {
         let p = Vec3::from(engine.state()[0].position);
         let (x, y) = view.camera.project(p, 160, 90).unwrap();
@@ -945,7 +946,7 @@ fn animations_hold_every_frame_and_keep_the_colour_map() {
         point_size: Some(12.0),
         ..small_opts()
     };
-    let rendered = render_cpu(&mut CpuEngine::new(&scene), &scene, &opts, &dir).unwrap();
+    let rendered = render_cpu(&mut CpuEngine::new(&lower(&scene)), &scene, &opts, &dir).unwrap();
     check_frames(&rendered.frames, 5, (240, 120 + 40));
     let (gif, apng) = (
         rendered.gif.clone().unwrap(),

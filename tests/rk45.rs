@@ -7,6 +7,7 @@ mod common;
 use glam::{DVec3, Vec3};
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
+use motes::plan::lower;
 use motes::scene::{Attractor, Integrator, ParticleInit, Tolerance};
 use motes::{Engine, Scene};
 
@@ -115,7 +116,7 @@ fn rk45_gpu_is_deterministic_matches_the_cpu_and_reads_back_per_batch() {
     let (scene, _, _) = orbit(100, 1e-7);
     let mut runs = Vec::new();
     for _ in 0..2 {
-        let mut gpu = GpuEngine::new(&ctx, &scene).unwrap();
+        let mut gpu = GpuEngine::new(&ctx, &lower(&scene)).unwrap();
         let before = gpu.readbacks();
         gpu.step(scene.steps).unwrap();
         let readbacks = gpu.readbacks() - before;
@@ -133,7 +134,7 @@ fn rk45_gpu_is_deterministic_matches_the_cpu_and_reads_back_per_batch() {
     }
     assert_eq!(runs[0].0, runs[1].0, "two GPU runs differ");
     assert_eq!(runs[0].1, runs[1].1, "two GPU runs chose different steps");
-    let mut cpu = CpuEngine::new(&scene);
+    let mut cpu = CpuEngine::new(&lower(&scene));
     cpu.step(scene.steps).unwrap();
     assert_eq!(
         cpu.state(),
@@ -162,9 +163,9 @@ fn rk45_gpu_is_deterministic_matches_the_cpu_and_reads_back_per_batch() {
 #[test]
 fn rk45_samples_land_on_multiples_of_dt() {
     let (scene, _, _) = orbit(10, 1e-6);
-    let mut whole = CpuEngine::new(&scene);
+    let mut whole = CpuEngine::new(&lower(&scene));
     whole.step(10).unwrap();
-    let mut halves = CpuEngine::new(&scene);
+    let mut halves = CpuEngine::new(&lower(&scene));
     halves.step(5).unwrap();
     halves.step(5).unwrap();
     assert_eq!(whole.state(), halves.state());

@@ -13,8 +13,10 @@ use motes::engine::cpu::grid::slot_of;
 use motes::engine::cpu_roofline::{self, copy_into, gather_springs_into, Layout};
 use motes::engine::gpu::roofline::{self as gpu_roofline, Gather, GpuCopy, GpuGather};
 use motes::engine::gpu::GpuEngine;
+use motes::layout::dispatch::dispatch_groups;
 use motes::layout::{InteractionParams, Particle};
-use motes::plan::{dispatch_groups, Buffer, Counts, Traffic};
+use motes::plan::lower;
+use motes::plan::{Buffer, Setup, Traffic};
 use motes::scene::file::load;
 use motes::{Engine, Scene};
 
@@ -106,7 +108,7 @@ fn roofline_modules_validate_at_the_engines_workgroup_size() {
         assert_eq!(points[0].name, entry, "{name}");
         assert_eq!(
             points[0].workgroup_size,
-            [motes::plan::WORKGROUP_SIZE, 1, 1],
+            [motes::layout::dispatch::WORKGROUP_SIZE, 1, 1],
             "{name}"
         );
     }
@@ -172,11 +174,11 @@ fn gpu_copy_from_traffic_and_its_ceiling() {
 }
 
 /// The CPU's spring-gather sum of the scene's rows, `times` times over.
-fn cpu_springs(scene: &Scene, particles: &[Particle], times: usize) -> Vec<[f32; 4]> {
-    let (offsets, entries) = scene.spring_csr();
+fn cpu_springs(setup: &Setup, particles: &[Particle], times: usize) -> Vec<[f32; 4]> {
+    let (offsets, entries) = (&setup.springs.offsets, &setup.springs.entries);
     let mut acc = vec![[0f32; 4]; particles.len()];
     for _ in 0..times {
-        gather_springs_into(particles, &offsets, &entries, &mut acc);
+        gather_springs_into(particles, offsets, entries, &mut acc);
     }
     acc
 }
@@ -186,11 +188,11 @@ fn gpu_spring_gather_equals_the_cpu_sum_over_the_same_rows() {
     let Some(ctx) = common::gpu_context() else {
         return;
     };
-    let scene = scene("cloth.toml");
-    assert!(!scene.springs.is_empty());
-    let mut engine = GpuEngine::new(&ctx, &scene).expect("engine");
+    let setup = lower(&scene("cloth.toml"));
+    assert!(!setup.springs.entries.is_empty());
+    let mut engine = GpuEngine::new(&ctx, &setup).expect("engine");
     engine.step(1).expect("a step");
-    let gather = GpuGather::new(&engine, &Counts::of(&scene))
+    let gather = GpuGather::new(&engine, &setup.counts)
         .expect("gather kernel")
         .expect("a scene with springs has a gather");
     assert_eq!(gather.gather(), Gather::Springs);
@@ -198,7 +200,7 @@ fn gpu_spring_gather_equals_the_cpu_sum_over_the_same_rows() {
     let out = gather.output().expect("readback");
     // Over the state the gather bound: the engine's current particles.
     let particles = engine.particles().expect("particles");
-    let want = cpu_springs(&scene, &particles, 2);
+    let want = cpu_springs(&setup, &particles, 2);
     assert_eq!(out.len(), want.len());
     for (i, (a, b)) in out.iter().zip(&want).enumerate() {
         assert_eq!(
@@ -217,10 +219,11 @@ fn gpu_grid_gather_equals_the_cpu_sum_over_the_same_cells() {
         return;
     };
     let scene = common::scenes::sph_column(8, 8, 4, 0.2, 0.2);
-    let mut engine = GpuEngine::new(&ctx, &scene).expect("engine");
+    let setup = lower(&scene);
+    let mut engine = GpuEngine::new(&ctx, &setup).expect("engine");
     // The grid as the engine's last build left it.
     engine.step(1).expect("a step");
-    let gather = GpuGather::new(&engine, &Counts::of(&scene))
+    let gather = GpuGather::new(&engine, &setup.counts)
         .expect("gather kernel")
         .expect("a scene with [interaction] has a gather");
     assert_eq!(gather.gather(), Gather::Interaction);
@@ -304,13 +307,13 @@ fn cpu_ceilings_measure_the_bytes_they_say() {
     let c = cpu_roofline::cpu_copy(1000, t, 1);
     assert_eq!(c.bytes_per_step, (48.0 + 32.0) * 1000.0);
     assert!(c.secs_per_step > 0.0 && c.gbps > 0.0 && c.gbps.is_finite());
-    let scene = scene("cloth.toml");
-    let g = cpu_roofline::cpu_gather_springs(&scene, 1);
+    let setup = lower(&scene("cloth.toml"));
+    let g = cpu_roofline::cpu_gather_springs(&setup, 1);
     assert_eq!(
         g.bytes_per_step,
         motes::plan::Pass::AccumulateSprings
             .traffic()
-            .bytes(&Counts::of(&scene)) as f64
+            .bytes(&setup.counts) as f64
     );
     assert!(g.gbps > 0.0 && g.gbps.is_finite());
 }

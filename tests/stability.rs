@@ -5,7 +5,8 @@
 //! table is `motes check examples/stability/<scene>.toml --blow-up 2000`.
 
 use motes::scene::file::load;
-use motes::study::stability::{advise, blow_up_dt, blows_up, Limit};
+use motes::scene::stability::{advise, Limit};
+use motes::study::stability::{blow_up_dt, blows_up};
 use motes::{Integrator, Scene};
 
 fn scene(name: &str) -> Scene {
@@ -113,7 +114,7 @@ fn jelly_bounds() {
 /// `implicit_euler` as the fix; on the stiff curtain (springs only) it is unconditional.
 #[test]
 fn implicit_euler_takes_attractors_explicitly() {
-    use motes::study::stability::Limit;
+    use motes::scene::stability::Limit;
     use motes::Integrator;
     let hard = |name: &str| {
         motes::scene::file::load(std::path::Path::new(&format!(

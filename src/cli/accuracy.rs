@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::figure::{footer, Chart, Figure, Series, PALETTE};
-use motes::plan::Kernels;
+use motes::plan::{lower, Kernels};
 use motes::study::accuracy::{self, Report, Run, Summary, Sweep, TARGETS};
 use motes::{Engine, Integrator};
 
@@ -183,7 +183,7 @@ pub fn accuracy(o: &Options) -> Result<()> {
         let mut tick = || bar.inc(1);
         if *b == "cpu" {
             let mut make = |s: &motes::Scene| -> motes::Result<Box<CpuEngine>> {
-                Ok(Box::new(CpuEngine::with_kernels(s, Kernels::Fused)))
+                Ok(Box::new(CpuEngine::with_kernels(&lower(s), Kernels::Fused)))
             };
             let mut time = |e: &mut CpuEngine, n: u64| -> motes::Result<(f64, &'static str)> {
                 let start = std::time::Instant::now();
@@ -197,7 +197,11 @@ pub fn accuracy(o: &Options) -> Result<()> {
             let ctx = GpuContext::new()?;
             let name = format!("gpu: {}", ctx.describe());
             let mut make = |s: &motes::Scene| -> motes::Result<Box<GpuEngine>> {
-                Ok(Box::new(GpuEngine::with_kernels(&ctx, s, Kernels::Fused)?))
+                Ok(Box::new(GpuEngine::with_kernels(
+                    &ctx,
+                    &lower(s),
+                    Kernels::Fused,
+                )?))
             };
             let mut time = |e: &mut GpuEngine, n: u64| e.timed_steps(n);
             runs.extend(accuracy::measure(
@@ -248,9 +252,9 @@ pub fn accuracy(o: &Options) -> Result<()> {
 /// The reference's step: 4 times below the sweep's smallest, and within half RK4's stable
 /// step where the stability advisor bounds it.
 fn reference_step(scene: &motes::Scene, smallest: f64) -> f64 {
-    let advice = motes::study::stability::advise(scene);
+    let advice = motes::scene::stability::advise(scene);
     let mut dt = smallest / 4.0;
-    if let motes::study::stability::Limit::Dt(h) = advice.limit(Integrator::Rk4) {
+    if let motes::scene::stability::Limit::Dt(h) = advice.limit(Integrator::Rk4) {
         dt = dt.min(0.5 * h);
     }
     dt

@@ -12,8 +12,8 @@ use anyhow::Result;
 
 use motes::engine::cpu_roofline::{self, Ceiling};
 use motes::engine::gpu::{roofline, Profile};
-use motes::plan::{Counts, Pass, Traffic};
-use motes::{Engine, Plan, Scene};
+use motes::plan::{lower, Counts, Pass, Setup, Traffic};
+use motes::{Engine, Plan};
 
 use super::{cpu_engine, emit, gpu_engine, load, stability_gate, BenchBackend, KernelsChoice};
 
@@ -43,7 +43,7 @@ impl Timed {
     /// not be measured.
     pub(super) fn ceilings(
         &self,
-        scene: &Scene,
+        setup: &Setup,
         traffic: Traffic,
         counts: &Counts,
         steps: u64,
@@ -57,11 +57,11 @@ impl Timed {
                     format!("a copy over all {cores} cores"),
                     Ok(cpu_roofline::cpu_copy(counts.particles, traffic, steps)),
                 ));
-                if !scene.springs.is_empty() && counts.springs > 0 {
+                if counts.springs > 0 {
                     out.push((
                         "gather",
                         format!("a gather over the springs' CSR rows over all {cores} cores"),
-                        Ok(cpu_roofline::cpu_gather_springs(scene, steps)),
+                        Ok(cpu_roofline::cpu_gather_springs(setup, steps)),
                     ));
                 }
             }
@@ -137,18 +137,18 @@ pub fn bench(
     profile: bool,
 ) -> Result<()> {
     let scene = load(path)?;
-    stability_gate(&scene, strict)?;
+    let setup = lower(&scene).with_kernels(kernels.kernels());
+    stability_gate(&scene, &setup, strict)?;
     let steps = steps.unwrap_or(scene.steps).max(1);
     let mut engines: Vec<Timed> = Vec::new();
     if backend != BenchBackend::Gpu {
-        engines.push(Timed::Cpu(Box::new(cpu_engine(&scene, kernels))));
+        engines.push(Timed::Cpu(Box::new(cpu_engine(&setup, kernels))));
     }
     if backend != BenchBackend::Cpu {
-        engines.push(Timed::Gpu(Box::new(gpu_engine(&scene, kernels)?)));
+        engines.push(Timed::Gpu(Box::new(gpu_engine(&setup, kernels)?)));
     }
-    let plan = Plan::for_scene(&scene).with_kernels(kernels.kernels());
-    let counts = Counts::of(&scene);
-    let bytes_per_step = plan.traffic().bytes(&counts) as f64;
+    let (plan, counts) = (&setup.plan, &setup.counts);
+    let bytes_per_step = plan.traffic().bytes(counts) as f64;
     emit(format!(
         "bench: {}, {} particles, {} springs, {} integrator, {} steps after {} warm-up\n",
         path.display(),
@@ -180,7 +180,7 @@ pub fn bench(
         ))?;
         // The ceilings after the engine's steps (the GPU's grid gather reads the grid they
         // built), their kernels and buffers made before their timing starts.
-        let ceilings = timed.ceilings(&scene, plan.traffic(), &counts, steps);
+        let ceilings = timed.ceilings(&setup, plan.traffic(), counts, steps);
         let mut o = String::new();
         for (kind, what, c) in &ceilings {
             match c {
@@ -202,7 +202,7 @@ pub fn bench(
         if profile {
             let p = timed.profile(steps)?;
             let names: Vec<String> = p.kernels.iter().map(|(n, _)| n.clone()).collect();
-            let kernel_bytes = timed.kernel_bytes(&plan, &counts, &names);
+            let kernel_bytes = timed.kernel_bytes(plan, counts, &names);
             let total: f64 = p.kernels.iter().map(|(_, t)| t).sum();
             let mut o = format!(
                 "  profile of {backend} over {steps} steps ({}):\n",

@@ -5,8 +5,6 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use motes::Plan;
-
 use super::{emit, load};
 
 pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
@@ -88,10 +86,10 @@ pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
             p.friction
         )?;
     }
-    let plan = Plan::for_scene(&scene);
+    let plan = motes::plan::lower(&scene).plan;
     writeln!(o, "  passes per step: {}", plan.passes.len())?;
-    let advice = motes::study::stability::advise(&scene);
-    o.push_str(&advice.report(&scene, plan.substeps));
+    let advice = motes::scene::stability::advise(&scene);
+    o.push_str(&advice.report(&scene, plan.substeps, &plan.multigrid));
     if let Some(steps) = blow_up {
         writeln!(
             o,
@@ -110,7 +108,7 @@ pub fn check(path: &Path, blow_up: Option<u64>) -> Result<()> {
                 None => "no blow-up found within 2^20 of the start".to_string(),
             };
             let ratio = match (advice.limit(integrator), measured) {
-                (motes::study::stability::Limit::Dt(h), Some(b)) => {
+                (motes::scene::stability::Limit::Dt(h), Some(b)) => {
                     format!(" (measured / advised = {:.2})", b.unstable / h)
                 }
                 _ => String::new(),

@@ -19,7 +19,7 @@ use clap::ValueEnum;
 
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
-use motes::plan::Kernels;
+use motes::plan::{Kernels, Setup};
 use motes::{Engine, Scene};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -66,10 +66,11 @@ pub fn load(path: &Path) -> Result<Scene> {
 }
 
 /// Before stepping: the stability advisor's one warning line when the scene's dt exceeds its
-/// integrator's stable step (an error with `--strict`), and the sub-step count `auto` chose.
-pub fn stability_gate(scene: &Scene, strict: bool) -> Result<()> {
-    let plan = motes::Plan::for_scene(scene);
-    let advice = motes::study::stability::advise(scene);
+/// integrator's stable step (an error with `--strict`), and the sub-step count `auto` chose
+/// (the lowered plan's).
+pub fn stability_gate(scene: &Scene, setup: &Setup, strict: bool) -> Result<()> {
+    let plan = &setup.plan;
+    let advice = motes::scene::stability::advise(scene);
     if scene.substeps == motes::scene::Substeps::Auto {
         eprintln!(
             "motes: substeps = \"auto\": {} sub-steps of {:.3e} s per step",
@@ -108,35 +109,35 @@ impl KernelsChoice {
     }
 }
 
-pub fn gpu_engine(scene: &Scene, kernels: KernelsChoice) -> motes::Result<GpuEngine> {
-    GpuEngine::with_kernels(&GpuContext::new()?, scene, kernels.kernels())
+pub fn gpu_engine(setup: &Setup, kernels: KernelsChoice) -> motes::Result<GpuEngine> {
+    GpuEngine::with_kernels(&GpuContext::new()?, setup, kernels.kernels())
 }
 
 /// The CPU engine with its kernels grouped as asked.
-pub fn cpu_engine(scene: &Scene, kernels: KernelsChoice) -> CpuEngine {
-    CpuEngine::with_kernels(scene, kernels.kernels())
+pub fn cpu_engine(setup: &Setup, kernels: KernelsChoice) -> CpuEngine {
+    CpuEngine::with_kernels(setup, kernels.kernels())
 }
 
 pub fn make_engine(
-    scene: &Scene,
+    setup: &Setup,
     backend: BackendChoice,
     kernels: KernelsChoice,
 ) -> Result<Box<dyn Engine>> {
     match backend {
-        BackendChoice::Cpu => Ok(Box::new(cpu_engine(scene, kernels))),
-        BackendChoice::Gpu => Ok(Box::new(gpu_engine(scene, kernels)?)),
-        BackendChoice::Auto => Ok(match auto_gpu_engine(scene, kernels) {
+        BackendChoice::Cpu => Ok(Box::new(cpu_engine(setup, kernels))),
+        BackendChoice::Gpu => Ok(Box::new(gpu_engine(setup, kernels)?)),
+        BackendChoice::Auto => Ok(match auto_gpu_engine(setup, kernels) {
             Some(engine) => Box::new(engine),
-            None => Box::new(cpu_engine(scene, kernels)),
+            None => Box::new(cpu_engine(setup, kernels)),
         }),
     }
 }
 
 /// `--backend auto`: a GPU engine on a hardware adapter that the scene fits, else `None`
 /// (the CPU engine), with one line on stderr saying which adapter was passed over and why.
-pub fn auto_gpu_engine(scene: &Scene, kernels: KernelsChoice) -> Option<GpuEngine> {
+pub fn auto_gpu_engine(setup: &Setup, kernels: KernelsChoice) -> Option<GpuEngine> {
     let made = GpuContext::auto().and_then(|ctx| match ctx {
-        Some(ctx) => GpuEngine::with_kernels(&ctx, scene, kernels.kernels()).map(Some),
+        Some(ctx) => GpuEngine::with_kernels(&ctx, setup, kernels.kernels()).map(Some),
         None => Ok(None),
     });
     match made {

@@ -13,7 +13,7 @@ pub fn parity(path: &Path, from: u64, steps: u64, kernels: KernelsChoice) -> Res
     let ctx = GpuContext::new()?;
     let report = motes::study::parity::run_with(
         &ctx,
-        &scene,
+        &motes::plan::lower(&scene),
         from,
         steps,
         motes::study::parity::POLICY,

@@ -6,18 +6,16 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use motes::plan::Counts;
-use motes::Plan;
-
 use super::{emit, load, KernelsChoice};
 
 pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
     let mut o = String::new();
     let scene = load(path)?;
-    let plan = Plan::for_scene(&scene).with_kernels(kernels.kernels());
+    let setup = motes::plan::lower(&scene).with_kernels(kernels.kernels());
+    let (plan, counts) = (&setup.plan, &setup.counts);
     if wgsl {
         // Each distinct kernel's module, in first-use order, as the GPU engine compiles it.
-        for kernel in motes::engine::gpu::kernel::distinct(&plan) {
+        for kernel in motes::engine::gpu::kernel::distinct(plan) {
             writeln!(
                 o,
                 "// ==== kernel {} (entry point `{}`) ====",
@@ -32,16 +30,15 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
         }
         return emit(o);
     }
-    write!(o, "{}", motes::engine::gpu::Listing(&plan))?;
+    write!(o, "{}", motes::engine::gpu::Listing(plan))?;
     writeln!(o, "buffers:")?;
-    let counts = Counts::of(&scene);
-    for b in motes::engine::gpu::kernel::buffers(&plan) {
+    for b in motes::engine::gpu::kernel::buffers(plan) {
         writeln!(
             o,
             "  {:>2} {:<16} {} x {} bytes",
             b.binding(),
             b.name(),
-            b.element_count(&counts),
+            b.element_count(counts),
             b.element_size()
         )?;
     }
@@ -57,16 +54,16 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
         } else {
             String::new()
         },
-        t.per_particle(&counts),
-        bytes(t.bytes(&counts)),
-        min.per_particle(&counts),
-        t.per_particle(&counts) / min.per_particle(&counts)
+        t.per_particle(counts),
+        bytes(t.bytes(counts)),
+        min.per_particle(counts),
+        t.per_particle(counts) / min.per_particle(counts)
     )?;
-    if let Some(cg) = motes::engine::gpu::solve_traffic(&plan) {
+    if let Some(cg) = motes::engine::gpu::solve_traffic(plan) {
         writeln!(
             o,
             "  plus per CG iteration of the implicit solve: {:.1} B per particle",
-            cg.per_particle(&counts)
+            cg.per_particle(counts)
         )?;
     }
     match motes::engine::gpu::GpuContext::new() {
@@ -75,7 +72,7 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
                 .limits
                 .max_storage_buffer_binding_size
                 .min(ctx.limits.max_buffer_size);
-            let (n, by) = plan.max_particles(&counts, limit);
+            let (n, by) = plan.max_particles(counts, limit);
             writeln!(
                 o,
                 "largest scene like this on {}: {} particles (the `{}` buffer against a {} storage binding limit)",

@@ -21,13 +21,14 @@ pub fn render_frames(
     kernels: KernelsChoice,
 ) -> Result<()> {
     let scene = load(path)?;
-    stability_gate(&scene, strict)?;
+    let setup = motes::plan::lower(&scene);
+    stability_gate(&scene, &setup, strict)?;
     opts.validate()?;
     let start = Instant::now();
     let gpu = match backend {
         BackendChoice::Cpu => None,
-        BackendChoice::Gpu => Some(gpu_engine(&scene, kernels)?),
-        BackendChoice::Auto => auto_gpu_engine(&scene, kernels),
+        BackendChoice::Gpu => Some(gpu_engine(&setup, kernels)?),
+        BackendChoice::Auto => auto_gpu_engine(&setup, kernels),
     };
     let (rendered, name) = match gpu {
         Some(mut engine) => {
@@ -35,7 +36,7 @@ pub fn render_frames(
             (render::render_gpu(&mut engine, &scene, opts, out)?, name)
         }
         None => {
-            let mut engine = cpu_engine(&scene, kernels);
+            let mut engine = cpu_engine(&setup, kernels);
             (
                 render::render_cpu(&mut engine, &scene, opts, out)?,
                 "cpu".to_string(),

@@ -20,7 +20,8 @@ pub fn run(
     kernels: KernelsChoice,
 ) -> Result<()> {
     let scene = load(path)?;
-    stability_gate(&scene, strict)?;
+    let setup = motes::plan::lower(&scene);
+    stability_gate(&scene, &setup, strict)?;
     let steps = steps.unwrap_or(scene.steps);
     let format = out.map(Format::of).transpose()?;
     if let Some(k) = every {
@@ -49,7 +50,7 @@ pub fn run(
     for note in scene.notes() {
         eprintln!("motes: {note}");
     }
-    let mut engine = make_engine(&scene, backend, kernels)?;
+    let mut engine = make_engine(&setup, backend, kernels)?;
     let frames = output::frame_count(steps, every);
     let mut sink = match (out, format) {
         (Some(p), Some(f)) => Some(output::create(

@@ -13,9 +13,8 @@ use anyhow::Result;
 
 use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::figure::{footer, Chart, Figure, Series, PALETTE};
-use motes::plan::Counts;
+use motes::plan::lower;
 use motes::scene::file::{load_resampled, Resample};
-use motes::Plan;
 
 use super::bench::Timed;
 use super::{cpu_engine, stability_gate, BenchBackend, KernelsChoice};
@@ -91,8 +90,9 @@ pub fn scaling(
         let scene = load_resampled(path, n, how).map_err(|e| {
             anyhow::Error::new(e).context(format!("{} at --particles {n}", path.display()))
         })?;
-        stability_gate(&scene, strict)?;
-        scenes.push((n, scene));
+        let setup = lower(&scene).with_kernels(kernels.kernels());
+        stability_gate(&scene, &setup, strict)?;
+        scenes.push((n, setup));
     }
     std::fs::create_dir_all(out).map_err(|e| motes::Error::Write {
         path: out.to_path_buf(),
@@ -104,22 +104,21 @@ pub fn scaling(
         None
     };
     let mut points = Vec::new();
-    for (target, scene) in &scenes {
+    for (target, setup) in &scenes {
         let mut engines: Vec<(&'static str, std::result::Result<Timed, String>)> = Vec::new();
         if backend != BenchBackend::Gpu {
-            engines.push(("cpu", Ok(Timed::Cpu(Box::new(cpu_engine(scene, kernels))))));
+            engines.push(("cpu", Ok(Timed::Cpu(Box::new(cpu_engine(setup, kernels))))));
         }
         if let Some(ctx) = &gpu {
             engines.push((
                 "gpu",
-                GpuEngine::with_kernels(ctx, scene, kernels.kernels())
+                GpuEngine::with_kernels(ctx, setup, kernels.kernels())
                     .map(|e| Timed::Gpu(Box::new(e)))
                     .map_err(|e| e.to_string()),
             ));
         }
-        let plan = Plan::for_scene(scene).with_kernels(kernels.kernels());
-        let c = Counts::of(scene);
-        let model_bytes = plan.traffic().bytes(&c) as f64;
+        let (plan, c) = (&setup.plan, &setup.counts);
+        let model_bytes = plan.traffic().bytes(c) as f64;
         for (engine, mut timed) in engines {
             let adapter = match &mut timed {
                 Ok(t) => motes::engine::machine_label(&t.engine().backend()),
@@ -129,7 +128,7 @@ pub fn scaling(
             };
             let measured = timed.and_then(|mut t| {
                 let m = time_point(&mut t, steps, warmup).map_err(|e| e.to_string())?;
-                let ceilings = t.ceilings(scene, plan.traffic(), &c, m.0);
+                let ceilings = t.ceilings(setup, plan.traffic(), c, m.0);
                 let copy = ceilings.into_iter().next().and_then(|(_, _, c)| c.ok());
                 Ok(Measured {
                     steps: m.0,
@@ -140,8 +139,8 @@ pub fn scaling(
             });
             let p = Point {
                 target: *target,
-                particles: scene.particle_count(),
-                springs: scene.springs.len(),
+                particles: setup.particles.len(),
+                springs: c.springs as usize,
                 engine,
                 adapter,
                 measured,

@@ -8,7 +8,7 @@
 //! elements read and `writes` written per particle ([`Layout`]), each element index a stream
 //! of its own, `n` elements long, read or written front to back. For scenes with springs, a
 //! gather over the scene's CSR rows
-//! ([`Scene::spring_csr`](crate::scene::Scene::spring_csr), the rows both engines build) with
+//! ([`Setup::springs`](crate::plan::Setup::springs), the rows both engines read) with
 //! the reads and writes of `accumulate_springs`. Both go through [`std::hint::black_box`], so
 //! the compiler can drop neither the reads nor the writes.
 
@@ -18,7 +18,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::layout::{Particle, SpringEntry};
-use crate::plan::{Counts, Pass, Traffic};
+use crate::plan::{Pass, Traffic};
 
 /// Each timed trial of a ceiling lasts at least this long (its count of runs is raised to
 /// reach it), and the best of [`TRIALS`] trials is kept: 0.3 s of timing at least.
@@ -182,22 +182,22 @@ pub fn gather_springs_into(
 }
 
 /// The gather ceiling on the CPU for a scene with springs: [`gather_springs_into`] over the
-/// scene's CSR rows, timed as [`cpu_copy`]. Its bytes per step are `accumulate_springs`'s by
+/// setup's CSR rows, timed as [`cpu_copy`]. Its bytes per step are `accumulate_springs`'s by
 /// the traffic model ([`Pass::traffic`]).
-pub fn cpu_gather_springs(scene: &crate::scene::Scene, steps: u64) -> Ceiling {
-    let particles = scene.initial_particles();
-    let (offsets, entries) = scene.spring_csr();
+pub fn cpu_gather_springs(setup: &crate::plan::Setup, steps: u64) -> Ceiling {
+    let particles = &setup.particles;
+    let (offsets, entries) = (&setup.springs.offsets, &setup.springs.entries);
     let mut acc = vec![[0f32; 4]; particles.len()];
     let secs = time_runs(steps, || {
         gather_springs_into(
-            black_box(&particles),
-            black_box(&offsets),
-            black_box(&entries),
+            black_box(particles),
+            black_box(offsets),
+            black_box(entries),
             &mut acc,
         );
         black_box(&mut acc);
     });
-    let bytes = Pass::AccumulateSprings.traffic().bytes(&Counts::of(scene));
+    let bytes = Pass::AccumulateSprings.traffic().bytes(&setup.counts);
     Ceiling::new(bytes as f64, secs)
 }
 

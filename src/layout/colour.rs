@@ -16,6 +16,7 @@ impl Colouring {
     /// of each entry): particle by particle in id order, the least colour none of its
     /// neighbours holds. A particle with no spring takes colour 0.
     pub fn greedy(offsets: &[u32], other: impl Fn(usize) -> u32) -> Colouring {
+        crate::layout::builds::count(|b| b.colouring += 1);
         let n = offsets.len().saturating_sub(1);
         let mut colour = vec![u32::MAX; n];
         let mut taken: Vec<bool> = Vec::new();

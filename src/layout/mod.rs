@@ -12,11 +12,13 @@
 //! geometry ([`dispatch`]), the neighbour grid's sizes ([`grid`]) and the rk45 tableau
 //! ([`rk45`]). This is the bottom of the house: it imports nothing from motes but [`Real`].
 
+pub mod builds;
 pub mod colour;
 pub mod dispatch;
 pub mod grid;
 pub mod multigrid;
 pub mod rk45;
+pub mod solve;
 
 use bytemuck::{Pod, Zeroable};
 
@@ -325,7 +327,7 @@ pub struct Params<T = f32> {
     /// Particles that are not pinned: `rk45`'s error norm is the RMS over their components.
     pub moving: u32,
     /// `implicit_euler` (CG): the f32 floor of the relative residual, the least accept bound
-    /// (`Scene::solve_floor`).
+    /// (`scene::stability::solve_floor`).
     pub cg_floor: T,
     /// `implicit_euler` (block descent): sweeps over all colours per step.
     pub descent_iterations: u32,
@@ -334,7 +336,7 @@ pub struct Params<T = f32> {
 }
 
 /// `[interaction]` as the passes read it: the range, the law's constants, and the kernels'
-/// coefficients, each computed once in f64 and rounded (`Scene::interaction_params`).
+/// coefficients, each computed once in f64 and rounded (`plan::lower`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct InteractionParams<T = f32> {

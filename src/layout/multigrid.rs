@@ -113,6 +113,7 @@ impl Hierarchy {
     /// The hierarchy over the CSR spring rows (`offsets`, `other[k]` the other end of entry k,
     /// `spring[k]` its spring's index).
     pub fn build(offsets: &[u32], other: &[u32], spring: &[u32]) -> Hierarchy {
+        crate::layout::builds::count(|b| b.hierarchy += 1);
         let mut levels: Vec<Level> = Vec::new();
         let fine = Graph {
             starts: offsets,
@@ -164,7 +165,7 @@ impl Hierarchy {
     /// Whether the GPU can run it over spring rows of at most `row` entries: its build and
     /// its coarse cycle, each in one workgroup, within llvmpipe's loop trips per invocation
     /// (`LOOP_BUDGET`, half of it for the cycle, which the one-workgroup solve runs beside its
-    /// own loops). `Scene::multigrid` keeps block Jacobi, on both engines, for one that does
+    /// own loops). The lowering (`plan::lower`) keeps block Jacobi, on both engines, for one that does
     /// not.
     pub fn fits_one_workgroup(&self, row: u32) -> bool {
         let budget = crate::layout::dispatch::LOOP_BUDGET;
@@ -230,7 +231,7 @@ impl Hierarchy {
         let Some(top) = self.levels.first() else {
             return 0;
         };
-        let sweeps = crate::layout::dispatch::MG_SWEEPS;
+        let sweeps = crate::layout::solve::MG_SWEEPS;
         let mut total = trips(top.nodes) * (top.largest_aggregate() + 1) + 1;
         for (l, level) in self.levels.iter().enumerate() {
             let rows = trips(level.nodes) * (level.longest_row() + 1);
@@ -378,7 +379,7 @@ mod tests {
         csr((nu * nv) as usize, &springs)
     }
 
-    /// The CSR rows of `springs` over n particles, as `Scene::spring_csr` fills them: each
+    /// The CSR rows of `springs` over n particles, as `plan::Springs::of` fills them: each
     /// entry's other end and its spring.
     fn csr(n: usize, springs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
         let mut offsets = vec![0u32; n + 1];

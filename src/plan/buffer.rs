@@ -1,7 +1,6 @@
 //! The buffers passes bind: binding numbers, element sizes and counts, and how a pass binds one.
 
-use super::{dispatch_groups, STEPS_PER_SUBMIT};
-use crate::scene::Scene;
+use crate::layout::dispatch::{dispatch_groups, STEPS_PER_SUBMIT};
 
 /// A buffer a pass binds; the binding number is the same in every shader.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -181,7 +180,7 @@ impl Buffer {
     }
 }
 
-/// The sizes of a scene that buffer sizes depend on.
+/// The sizes of a scene that buffer sizes depend on (`Setup::counts`, from the lowering).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counts {
     pub particles: u64,
@@ -191,29 +190,6 @@ pub struct Counts {
     /// The multigrid's `mg_index` and `mg` lengths (0 without multigrid).
     pub multigrid_index: u64,
     pub multigrid_data: u64,
-}
-
-impl Counts {
-    pub fn of(scene: &Scene) -> Counts {
-        let hierarchy = scene.multigrid();
-        let (offsets, _) = scene.spring_csr();
-        Counts {
-            particles: scene.particle_count() as u64,
-            springs: scene.springs.len() as u64,
-            attractors: scene.attractors.len() as u64,
-            planes: scene.planes.len() as u64,
-            multigrid_index: if hierarchy.is_empty() {
-                0
-            } else {
-                hierarchy.gpu_index(&offsets).len() as u64
-            },
-            multigrid_data: if hierarchy.is_empty() {
-                0
-            } else {
-                hierarchy.gpu_data_len(scene.particle_count()) as u64
-            },
-        }
-    }
 }
 
 /// How a pass binds a buffer.

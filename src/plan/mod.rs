@@ -1,30 +1,29 @@
-//! The plan: the ordered passes of one simulation step, decided from the scene and nothing
-//! else. Both engines walk it, the GPU engine builds pipelines only for the passes in it, and
-//! `motes plan` prints it. A pass's `name()` is its shader's file stem and its CPU function.
+//! The plan: the ordered passes of one simulation step, and the data they run on, decided and
+//! derived from the scene once by the lowering stage ([`lower()`], which returns a [`Setup`]).
+//! Both engines are built from a `Setup` alone and walk its plan; the GPU engine builds
+//! pipelines only for the passes in it, and `motes plan` prints it. A pass's `name()` is its
+//! shader's file stem and its CPU function.
 //!
-//! By concern: what runs is here ([`Plan::for_scene`] and the kernel grouping); the passes'
-//! facts in [`pass`], the buffers in [`buffer`], fusion in [`fusion`] and the traffic model in
-//! [`traffic`]. The GPU expands the plan into its kernels (`engine::gpu::Kernel`), and its
-//! listing of them is what `motes plan` prints.
+//! By concern: the lowering in [`mod@lower`], the passes of a step here ([`steps_of`] and the
+//! kernel grouping); the passes' facts in [`pass`], the buffers in [`buffer`], fusion in
+//! [`fusion`] and the traffic model in [`traffic`]. The GPU expands the plan into its kernels
+//! (`engine::gpu::Kernel`), and its listing of them is what `motes plan` prints.
 
 pub mod buffer;
 pub mod fusion;
+pub mod lower;
 pub mod pass;
 pub mod traffic;
 
 pub use buffer::{Access, Buffer, Counts};
 use fusion::fuse;
 pub use fusion::{Fused, Stage, Term, Terms, TERMS};
+pub use lower::{lower, plane, rest_speed, Setup, Springs};
 pub use pass::*;
 pub use traffic::Traffic;
 
-use crate::scene::{Integrator, Scene, Solver, Substeps};
-
-pub use crate::layout::dispatch::{
-    dispatch_groups, small_solve_chunk, ACCEPT_CAP, CG_REPLACE_EVERY, LOOP_BUDGET,
-    MAX_GROUPS_PER_DIM, MG_OMEGA, MG_SWEEPS, REDUCE_SIZE, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
-    STEPS_PER_SUBMIT, WORKGROUP_SIZE,
-};
+use crate::layout::dispatch::dispatch_groups;
+use crate::scene::{Integrator, Scene, Solver};
 
 /// Which kernels the GPU runs for a plan's passes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -59,7 +58,7 @@ pub struct Fixed {
     pub impact_time: bool,
     /// Some particle is pinned (inverse mass 0): without one, the kernels carry no test for it.
     pub pinned: bool,
-    /// The most springs on one particle ([`Scene::longest_spring_row`]): how many CG
+    /// The most springs on one particle ([`Springs::longest_row`]): how many CG
     /// iterations one dispatch of the one-workgroup solve runs
     /// (`layout::dispatch::small_solve_chunk`).
     pub longest_row: u32,
@@ -69,16 +68,6 @@ pub struct Fixed {
 }
 
 impl Fixed {
-    pub fn of(scene: &Scene) -> Fixed {
-        Fixed {
-            planes: scene.planes.len() as u32,
-            impact_time: scene.contact == crate::scene::Contact::ImpactTime,
-            pinned: scene.initial_particles().iter().any(|p| p.inv_mass == 0.0),
-            longest_row: scene.longest_spring_row(),
-            multigrid_trips: scene.multigrid().cycle_trips(),
-        }
-    }
-
     pub fn multigrid(&self) -> bool {
         self.multigrid_trips > 0
     }
@@ -109,24 +98,30 @@ impl Default for Fixed {
 /// The passes of one step, in order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
+    /// The passes of one step: each sub-step's, then the finite check (for `rk45`, one
+    /// attempt's, repeated until each output interval is covered).
     pub passes: Vec<Pass>,
     /// Passes run once before the first step and after the state is replaced: verlet's first
     /// force evaluation, stored for its first kick-drift. Empty for the other integrators.
     pub prologue: Vec<Pass>,
+    /// The scene's integrator.
+    pub integrator: Integrator,
+    /// The scene's step, seconds: the output interval (for `rk45`, also its first step); each
+    /// sub-step is `dt / substeps` (`Setup::params.dt`).
+    pub dt: f32,
     pub particle_count: u32,
     /// Equal sub-steps each step is split into (`[simulation] substeps`, resolved: `auto`
     /// becomes the smallest count the stability advisor finds stable).
     pub substeps: u32,
-    /// The settings of `implicit_euler`'s solve.
+    /// The settings of `implicit_euler`'s solve, with the preconditioner decided: `Multigrid`
+    /// or `BlockJacobi`, never `Auto` (`plan::lower`).
     pub solver: Solver,
     /// `block_descent`: where each colour starts in the colour order
     /// (`layout::colour::Colouring::starts`); empty for the other solvers.
     pub colours: Vec<u32>,
-    /// `cg` with the multigrid preconditioner: the nodes of each coarse level of
-    /// `Scene::multigrid`, finest first; empty where the solve keeps block Jacobi.
+    /// `cg` with the multigrid preconditioner: the nodes of each coarse level of its
+    /// hierarchy (`Setup::multigrid`), finest first; empty where the solve keeps block Jacobi.
     pub multigrid: Vec<u32>,
-    /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
-    pub adaptive: bool,
     /// How the GPU groups the passes into kernels.
     pub kernels: Kernels,
     /// What else the scene fixes, compiled into the GPU's kernels.
@@ -134,190 +129,27 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// Exactly the work the scene's effects need: a force pass per effect present, repeated
-    /// before each integrator stage, then the collision response only when there are planes;
-    /// all of it once per sub-step, and the finite check once per step. One function, read
-    /// top to bottom in the order a step runs.
-    pub fn for_scene(scene: &Scene) -> Plan {
-        // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
-        // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
-        // (`Scene::inert_sections`).
-        // The neighbour grid (and sph's densities) of the stage's state, before its forces.
-        let mut neighbours = Vec::new();
-        if let Some(i) = scene.interaction {
-            neighbours.push(Pass::BuildGrid);
-            if matches!(i.law, crate::scene::InteractionLaw::Sph { .. }) {
-                neighbours.push(Pass::SphDensity);
-            }
-        }
-        // The force terms in `Terms::ORDER`, the one order every path sums them in (the
-        // per-pass reference, the fused CPU kernels and the generated WGSL): the ones that add,
-        // then the plane contact, which acts on their sum.
-        let acting = acting_terms(scene);
-        let mut forces = vec![Pass::ClearForces];
-        forces.extend(
-            Terms::ORDER
-                .iter()
-                .filter(|(t, _)| acting.contains(*t))
-                .map(|(_, p)| *p),
-        );
-        let additive: Vec<Pass> = forces[1..]
-            .iter()
-            .copied()
-            .filter(|p| *p != Pass::ApplyPlaneContact)
-            .collect();
-        let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
-        let contact: &[Pass] = if scene.planes.is_empty() {
-            &[]
-        } else {
-            &[Pass::ApplyPlaneContact]
-        };
-        let mut substep = Vec::new();
-        let mut prologue = Vec::new();
-        let rk45 = |index| {
-            Pass::Integrate(Stage {
-                integrator: Integrator::Rk45,
-                index,
-            })
-        };
-        if scene.integrator == Integrator::Rk45 {
-            // One attempt: k_1 from the last accepted attempt (first same as last), or
-            // evaluated afresh where the collision response may have moved the particle since;
-            // six evaluations; the controller; keeping or undoing the attempt.
-            let planes = !scene.planes.is_empty();
-            if planes {
-                substep.extend_from_slice(&forces);
-                substep.push(rk45(8));
-            } else {
-                substep.push(rk45(0));
-                prologue.extend_from_slice(&forces);
-                prologue.push(rk45(7));
-            }
-            for index in 1..crate::scene::RK45_STAGES {
-                substep.extend_from_slice(&forces);
-                substep.push(rk45(index));
-            }
-            substep.push(Pass::Rk45Control);
-            substep.push(Pass::Rk45Finish { resolve: planes });
-        }
-        if scene.integrator == Integrator::Verlet {
-            // Kick-drift with the stored force (the plane contact acts on it at the current
-            // state), then the force at the new state, stored before the contact for the
-            // next step, and the closing kick.
-            let stage = |index| {
-                Pass::Integrate(Stage {
-                    integrator: Integrator::Verlet,
-                    index,
-                })
-            };
-            substep.push(Pass::LoadForces);
-            substep.extend_from_slice(contact);
-            substep.push(stage(0));
-            substep.extend_from_slice(&neighbours);
-            substep.push(Pass::ClearForces);
-            substep.extend_from_slice(&additive);
-            substep.push(Pass::StoreForces);
-            substep.extend_from_slice(contact);
-            substep.push(stage(1));
-            prologue.extend_from_slice(&neighbours);
-            prologue.push(Pass::ClearForces);
-            prologue.extend_from_slice(&additive);
-            prologue.push(Pass::StoreForces);
-        }
-        let descent = scene.integrator == Integrator::ImplicitEuler
-            && scene.solver.method == crate::scene::ImplicitSolver::BlockDescent;
-        for index in 0..scene.integrator.stages() {
-            if matches!(scene.integrator, Integrator::Verlet | Integrator::Rk45) {
-                break;
-            }
-            if descent {
-                // Springs and drag are the solve's, inside the incremental potential.
-                substep.extend(
-                    forces
-                        .iter()
-                        .filter(|p| !matches!(p, Pass::AccumulateSprings | Pass::AccumulateDrag)),
-                );
-                substep.push(Pass::SolveDescent);
-            } else if scene.integrator == Integrator::ImplicitEuler {
-                // The linearised step (stage 1 also keeps (x0, v0) for the corrections),
-                // then each Newton correction at the state it reached (stage 2). Only with
-                // springs: they are what the step linearises (drag is linear, the other
-                // forces enter explicitly), and without them the step stays the one the
-                // closed-form tests hold implicit Euler to.
-                let newton = if scene.springs_act() {
-                    scene.solver.newton
-                } else {
-                    0
-                };
-                substep.extend_from_slice(&forces);
-                substep.push(Pass::SolveImplicit);
-                substep.push(Pass::Integrate(Stage {
-                    integrator: Integrator::ImplicitEuler,
-                    index: u32::from(newton > 0),
-                }));
-                for _ in 0..newton {
-                    substep.extend_from_slice(&forces);
-                    substep.push(Pass::SolveNewton);
-                    substep.push(Pass::Integrate(Stage {
-                        integrator: Integrator::ImplicitEuler,
-                        index: 2,
-                    }));
-                }
-                continue;
-            } else {
-                substep.extend_from_slice(&forces);
-            }
-            substep.push(Pass::Integrate(Stage {
-                integrator: scene.integrator,
-                index,
-            }));
-        }
-        if !scene.planes.is_empty() && scene.integrator != Integrator::Rk45 {
-            substep.push(Pass::ResolvePlaneCollisions);
-        }
-        let substeps = match scene.substeps {
-            Substeps::Fixed(n) => n.max(1),
-            Substeps::Auto => crate::scene::stability::advise(scene).auto_substeps(scene),
-        };
-        let mut passes = Vec::with_capacity(substep.len() * substeps as usize + 1);
-        for _ in 0..substeps {
-            passes.extend_from_slice(&substep);
-        }
-        let adaptive = scene.integrator.adaptive();
-        // rk45's finish checks the state it keeps (`rk45_finish`).
-        if !adaptive {
-            passes.push(Pass::CheckFinite);
-        }
-        Plan {
-            adaptive,
-            passes,
-            prologue,
-            particle_count: scene.particle_count() as u32,
-            substeps,
-            solver: scene.solver,
-            colours: if descent {
-                scene.colouring().starts
-            } else {
-                Vec::new()
-            },
-            multigrid: scene.multigrid().levels.iter().map(|l| l.nodes).collect(),
-            kernels: Kernels::Fused,
-            fixed: Fixed::of(scene),
-        }
-    }
-
     /// The same plan with its passes grouped into `kernels` on the GPU.
     pub fn with_kernels(mut self, kernels: Kernels) -> Plan {
         self.kernels = kernels;
         self
     }
 
-    /// A plan of exactly these passes (for tests and tools; scenes use [`Plan::for_scene`]).
+    /// A plan of exactly these passes (for tests and tools; scenes are lowered, [`lower()`]),
+    /// for the integrator of its first stage (Euler without one).
     pub fn with_passes(passes: Vec<Pass>, particle_count: u32) -> Plan {
+        let integrator = passes
+            .iter()
+            .find_map(|p| match p {
+                Pass::Integrate(s) => Some(s.integrator),
+                _ => None,
+            })
+            .unwrap_or(Integrator::Euler);
         Plan {
             passes,
             prologue: Vec::new(),
-            adaptive: false,
+            integrator,
+            dt: 1e-3,
             particle_count,
             substeps: 1,
             solver: Solver::default(),
@@ -328,16 +160,9 @@ impl Plan {
         }
     }
 
-    /// The uniform the passes see: the scene's, with the sub-step as `dt`.
-    pub fn params(&self, scene: &Scene) -> crate::layout::Params {
-        let mut params = scene.params();
-        if self.substeps > 1 {
-            params.dt = scene.dt / self.substeps as f32;
-            params.rest_speed = scene.rest_speed_for(params.dt);
-            params.velocity_lag = scene.integrator.velocity_lag() * params.dt;
-            params.cg_floor = scene.solve_floor(params.dt);
-        }
-        params
+    /// `rk45`: `passes` is one attempt, repeated until each output interval is covered.
+    pub fn adaptive(&self) -> bool {
+        self.integrator.adaptive()
     }
 
     /// The step's passes with each stage's passes grouped into one [`Fused`] kernel: its force
@@ -398,6 +223,157 @@ impl Plan {
             Kernels::Fused => self.fused_passes(),
         }
     }
+}
+
+/// The passes of one step and the prologue (`plan::lower` decides the rest): exactly the work
+/// the scene's effects need, a force pass per effect present, repeated before each integrator
+/// stage, then the collision response only when there are planes; all of it once per each of
+/// `substeps` sub-steps, and the finite check once per step; `descent`: `implicit_euler` by
+/// block descent. One function, read top to bottom in the order a step runs.
+pub(super) fn steps_of(scene: &Scene, substeps: u32, descent: bool) -> (Vec<Pass>, Vec<Pass>) {
+    // Only effects that act: a section present at zero strength (g = 0, drag kd = 0,
+    // springs all ks = kd = 0) adds nothing, so it gets no pass and no buffer
+    // (`Scene::inert_sections`).
+    // The neighbour grid (and sph's densities) of the stage's state, before its forces.
+    let mut neighbours = Vec::new();
+    if let Some(i) = scene.interaction {
+        neighbours.push(Pass::BuildGrid);
+        if matches!(i.law, crate::scene::InteractionLaw::Sph { .. }) {
+            neighbours.push(Pass::SphDensity);
+        }
+    }
+    // The force terms in `Terms::ORDER`, the one order every path sums them in (the
+    // per-pass reference, the fused CPU kernels and the generated WGSL): the ones that add,
+    // then the plane contact, which acts on their sum.
+    let acting = acting_terms(scene);
+    let mut forces = vec![Pass::ClearForces];
+    forces.extend(
+        Terms::ORDER
+            .iter()
+            .filter(|(t, _)| acting.contains(*t))
+            .map(|(_, p)| *p),
+    );
+    let additive: Vec<Pass> = forces[1..]
+        .iter()
+        .copied()
+        .filter(|p| *p != Pass::ApplyPlaneContact)
+        .collect();
+    let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
+    let contact: &[Pass] = if scene.planes.is_empty() {
+        &[]
+    } else {
+        &[Pass::ApplyPlaneContact]
+    };
+    let mut substep = Vec::new();
+    let mut prologue = Vec::new();
+    let rk45 = |index| {
+        Pass::Integrate(Stage {
+            integrator: Integrator::Rk45,
+            index,
+        })
+    };
+    if scene.integrator == Integrator::Rk45 {
+        // One attempt: k_1 from the last accepted attempt (first same as last), or
+        // evaluated afresh where the collision response may have moved the particle since;
+        // six evaluations; the controller; keeping or undoing the attempt.
+        let planes = !scene.planes.is_empty();
+        if planes {
+            substep.extend_from_slice(&forces);
+            substep.push(rk45(8));
+        } else {
+            substep.push(rk45(0));
+            prologue.extend_from_slice(&forces);
+            prologue.push(rk45(7));
+        }
+        for index in 1..crate::scene::RK45_STAGES {
+            substep.extend_from_slice(&forces);
+            substep.push(rk45(index));
+        }
+        substep.push(Pass::Rk45Control);
+        substep.push(Pass::Rk45Finish { resolve: planes });
+    }
+    if scene.integrator == Integrator::Verlet {
+        // Kick-drift with the stored force (the plane contact acts on it at the current
+        // state), then the force at the new state, stored before the contact for the
+        // next step, and the closing kick.
+        let stage = |index| {
+            Pass::Integrate(Stage {
+                integrator: Integrator::Verlet,
+                index,
+            })
+        };
+        substep.push(Pass::LoadForces);
+        substep.extend_from_slice(contact);
+        substep.push(stage(0));
+        substep.extend_from_slice(&neighbours);
+        substep.push(Pass::ClearForces);
+        substep.extend_from_slice(&additive);
+        substep.push(Pass::StoreForces);
+        substep.extend_from_slice(contact);
+        substep.push(stage(1));
+        prologue.extend_from_slice(&neighbours);
+        prologue.push(Pass::ClearForces);
+        prologue.extend_from_slice(&additive);
+        prologue.push(Pass::StoreForces);
+    }
+    for index in 0..scene.integrator.stages() {
+        if matches!(scene.integrator, Integrator::Verlet | Integrator::Rk45) {
+            break;
+        }
+        if descent {
+            // Springs and drag are the solve's, inside the incremental potential.
+            substep.extend(
+                forces
+                    .iter()
+                    .filter(|p| !matches!(p, Pass::AccumulateSprings | Pass::AccumulateDrag)),
+            );
+            substep.push(Pass::SolveDescent);
+        } else if scene.integrator == Integrator::ImplicitEuler {
+            // The linearised step (stage 1 also keeps (x0, v0) for the corrections),
+            // then each Newton correction at the state it reached (stage 2). Only with
+            // springs: they are what the step linearises (drag is linear, the other
+            // forces enter explicitly), and without them the step stays the one the
+            // closed-form tests hold implicit Euler to.
+            let newton = if scene.springs_act() {
+                scene.solver.newton
+            } else {
+                0
+            };
+            substep.extend_from_slice(&forces);
+            substep.push(Pass::SolveImplicit);
+            substep.push(Pass::Integrate(Stage {
+                integrator: Integrator::ImplicitEuler,
+                index: u32::from(newton > 0),
+            }));
+            for _ in 0..newton {
+                substep.extend_from_slice(&forces);
+                substep.push(Pass::SolveNewton);
+                substep.push(Pass::Integrate(Stage {
+                    integrator: Integrator::ImplicitEuler,
+                    index: 2,
+                }));
+            }
+            continue;
+        } else {
+            substep.extend_from_slice(&forces);
+        }
+        substep.push(Pass::Integrate(Stage {
+            integrator: scene.integrator,
+            index,
+        }));
+    }
+    if !scene.planes.is_empty() && scene.integrator != Integrator::Rk45 {
+        substep.push(Pass::ResolvePlaneCollisions);
+    }
+    let mut passes = Vec::with_capacity(substep.len() * substeps as usize + 1);
+    for _ in 0..substeps {
+        passes.extend_from_slice(&substep);
+    }
+    // rk45's finish checks the state it keeps (`rk45_finish`).
+    if !scene.integrator.adaptive() {
+        passes.push(Pass::CheckFinite);
+    }
+    (passes, prologue)
 }
 
 /// The force terms that act in `scene`: a section present at zero strength adds nothing.

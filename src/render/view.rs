@@ -302,7 +302,7 @@ pub fn preview(scene: &Scene, steps: u64) -> Envelope {
         let fit = (PREVIEW_BUDGET / per_step) as u64;
         (scene.clone(), steps.min(fit))
     };
-    let mut engine = CpuEngine::new(&sub);
+    let mut engine = CpuEngine::new(&crate::plan::lower(&sub));
     let m = sub.particle_count();
     let samples = PREVIEW_SAMPLES as usize + 1;
     // Each sample keeps an even subset plus the six particles at the extremes of each axis.

@@ -12,7 +12,6 @@ pub mod stability;
 use glam::Vec3;
 
 use crate::error::{Error, Result};
-use crate::layout;
 
 /// How the ODE y' = f(y, t), y = (x, v), f = (v, F/m) is advanced one step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
@@ -303,24 +302,6 @@ impl Plane {
         self.friction = kf;
         self
     }
-
-    /// c = N . P, in f64 and rounded once, so that a plane through the origin's neighbourhood
-    /// given by a far-away point P loses nothing to the cancellation in N . (x - P).
-    pub fn offset(&self) -> f32 {
-        self.normal.as_dvec3().dot(self.point.as_dvec3()) as f32
-    }
-
-    /// The plane as the engines store it (N . x = c).
-    pub fn layout(&self) -> layout::Plane {
-        layout::Plane {
-            normal: self.normal.to_array(),
-            offset: self.offset(),
-            restitution: self.restitution,
-            friction: self.friction,
-            pad0: 0.0,
-            pad1: 0.0,
-        }
-    }
 }
 
 /// A validated simulation.
@@ -513,7 +494,7 @@ impl ImplicitSolver {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Preconditioner {
     /// Multigrid where the scene is stiff enough for it to pay, its conditioning estimate
-    /// kappa at least [`MULTIGRID_KAPPA`] ([`Scene::conditioning`]); block Jacobi below.
+    /// kappa at least [`MULTIGRID_KAPPA`] ([`stability::conditioning`]); block Jacobi below.
     #[default]
     Auto,
     /// The fine level's damped block Jacobi plus a V-cycle of aggregation multigrid over the
@@ -555,7 +536,7 @@ pub struct Solver {
     /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
     pub cg_tolerance: f32,
     /// Iterations before a solve stops short of its tolerance, >= 1. By default (0 in the
-    /// builder) the scene's own bound, [`Scene::auto_cg_iterations`]. A solve
+    /// builder) the scene's own bound, [`stability::auto_cg_iterations`]. A solve
     /// that stops short (or stagnates) is still taken, with a counted warning, when its
     /// residual is below the accept bound (`Solver::accept_floor`, `engine::cpu::solve`).
     pub cg_max_iterations: u32,
@@ -653,24 +634,6 @@ impl Scene {
         self.particles.len()
     }
 
-    /// The particles as the engines store them: pinned ones with inverse mass 0 and zero
-    /// velocity.
-    pub fn initial_particles(&self) -> Vec<layout::Particle> {
-        self.particles
-            .iter()
-            .map(|p| layout::Particle {
-                position: p.position.to_array(),
-                inv_mass: if p.pinned { 0.0 } else { 1.0 / p.mass },
-                velocity: if p.pinned {
-                    [0.0; 3]
-                } else {
-                    p.velocity.to_array()
-                },
-                mass: p.mass,
-            })
-            .collect()
-    }
-
     /// `[gravity]` when it acts (g != 0).
     pub fn acting_gravity(&self) -> Option<Vec3> {
         self.gravity.filter(|g| *g != Vec3::ZERO)
@@ -702,15 +665,6 @@ impl Scene {
         out
     }
 
-    /// Base of the rest speed: a contact whose inward normal speed is below
-    /// `rest_speed() / (1 - min(r, 0.95))` stops instead of bouncing. Each bounce of a particle
-    /// that should be resting injects up to about 2 |g| dt (late detection, and explicit Euler's
-    /// lag), so its bounces settle at about c |g| dt / (1 - r) with c <= 4 for every integrator;
-    /// zeroing below that ends the endless micro-bounce at r |g| dt.
-    pub fn rest_speed(&self) -> f32 {
-        self.rest_speed_for(self.dt)
-    }
-
     /// One-line notes on settings the scene asked for that were adjusted (printed by `run`,
     /// `check` and `accuracy`).
     pub fn notes(&self) -> Vec<String> {
@@ -722,228 +676,6 @@ impl Scene {
             ));
         }
         out
-    }
-
-    /// [`Scene::rest_speed`] for a step of `dt` (a sub-step).
-    pub fn rest_speed_for(&self, dt: f32) -> f32 {
-        4.0 * self.gravity.map_or(0.0, |g| g.length()) * dt
-    }
-
-    /// The f32 floor of `implicit_euler`'s relative CG residual at step `h`: eps32 sqrt(kappa),
-    /// with kappa bounded by Gershgorin on M^-1 A, the largest over particles of
-    /// 1 + (2 h^2 sum k_s + 2 h sum k_d) / (m + h k_drag). Rounding the matrix-vector product
-    /// perturbs r by about eps |A| |dv|, i.e. eps kappa |b| in the worst direction, but CG's
-    /// recurrences stagnate near eps sqrt(kappa) |b| in practice (measured: 1.6e-5 to 3e-5 on
-    /// the stiff cloths, where eps sqrt(kappa) is 8e-5); below that a solve cannot be asked
-    /// to go, and it is the least a stopped-short solve is taken at.
-    pub fn solve_floor(&self, h: f32) -> f32 {
-        (f32::EPSILON as f64 * self.conditioning(h).sqrt()) as f32
-    }
-
-    /// The implicit system's conditioning at step `h`, by Gershgorin: the largest over free
-    /// particles of 1 + sum over its springs of (2 h^2 k_s + 2 h k_d) / (m + h k_drag).
-    pub fn conditioning(&self, h: f32) -> f64 {
-        let h = h as f64;
-        let kdrag = self.drag.map_or(0.0, |d| d.kd as f64);
-        let mut row = vec![0.0f64; self.particles.len()];
-        for s in &self.springs {
-            let k = 2.0 * h * h * s.ks as f64 + 2.0 * h * s.kd as f64;
-            row[s.a as usize] += k;
-            row[s.b as usize] += k;
-        }
-        self.particles
-            .iter()
-            .zip(&row)
-            .filter(|(p, _)| !p.pinned)
-            .map(|(p, k)| 1.0 + k / (p.mass as f64 + h * kdrag))
-            .fold(1.0f64, f64::max)
-    }
-
-    /// `cg_max_iterations` when the scene gives none: CG's iteration bound for the scene's
-    /// conditioning, sqrt(kappa) / 2 ln(2 / tol) (the Chebyshev bound on CG's error, kappa by
-    /// Gershgorin as in [`Scene::solve_floor`]), at least 32 and at most 1000. The GPU records
-    /// every iteration's dispatches of a step up front (those after convergence launch no
-    /// workgroups but still cost a dispatch), so a scene that converges in a few iterations
-    /// should not carry a thousand.
-    pub fn auto_cg_iterations(&self) -> u32 {
-        let floor = self.solve_floor(self.dt) as f64;
-        let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
-        let bound = kappa.sqrt() / 2.0 * (2.0 / self.solver.cg_tolerance as f64).ln();
-        bound.ceil().clamp(32.0, 1000.0) as u32
-    }
-
-    /// The multigrid preconditioner's aggregation hierarchy of the spring graph (empty
-    /// where the solve keeps block Jacobi: another preconditioner or solver, a scene below
-    /// [`MULTIGRID_KAPPA`] under `auto`, a graph that does not coarsen, or a hierarchy too
-    /// large for the GPU's one-workgroup build and cycle, `Hierarchy::fits_one_workgroup`).
-    pub fn multigrid(&self) -> layout::multigrid::Hierarchy {
-        let wanted = match self.solver.preconditioner {
-            Preconditioner::Multigrid => true,
-            Preconditioner::BlockJacobi => false,
-            Preconditioner::Auto => self.conditioning(self.dt) >= MULTIGRID_KAPPA,
-        };
-        if self.integrator != Integrator::ImplicitEuler
-            || self.solver.method != ImplicitSolver::Cg
-            || !wanted
-        {
-            return layout::multigrid::Hierarchy::default();
-        }
-        let (offsets, entries) = self.spring_csr();
-        // Each entry's spring: spring_csr fills rows in spring order.
-        let mut fill = offsets.clone();
-        let mut spring = vec![0u32; entries.len()];
-        for (k, s) in self.springs.iter().enumerate() {
-            for me in [s.a, s.b] {
-                spring[fill[me as usize] as usize] = k as u32;
-                fill[me as usize] += 1;
-            }
-        }
-        let other: Vec<u32> = entries.iter().map(|e| e.other).collect();
-        let hierarchy = layout::multigrid::Hierarchy::build(&offsets, &other, &spring);
-        if hierarchy.fits_one_workgroup(self.longest_spring_row()) {
-            hierarchy
-        } else {
-            layout::multigrid::Hierarchy::default()
-        }
-    }
-
-    /// `block_descent`'s colouring of the spring graph.
-    pub fn colouring(&self) -> layout::colour::Colouring {
-        let (offsets, entries) = self.spring_csr();
-        layout::colour::Colouring::greedy(&offsets, |k| entries[k].other)
-    }
-
-    /// The per-scene uniform.
-    pub fn params(&self) -> layout::Params {
-        let drag = self.drag.unwrap_or(Drag {
-            kd: 0.0,
-            wind: Vec3::ZERO,
-        });
-        layout::Params {
-            gravity: self.gravity.unwrap_or(Vec3::ZERO).to_array(),
-            dt: self.dt,
-            wind: drag.wind.to_array(),
-            drag_kd: drag.kd,
-            particle_count: self.particles.len() as u32,
-            attractor_count: self.attractors.len() as u32,
-            plane_count: self.planes.len() as u32,
-            rest_speed: self.rest_speed(),
-            cg_tolerance: self.solver.cg_tolerance,
-            cg_max_iterations: self.solver.cg_max_iterations,
-            cg_floor: self.solve_floor(self.dt),
-            descent_iterations: self.solver.iterations,
-            pad0: 0,
-            pad1: 0,
-            partial_count: {
-                let (x, y) = crate::layout::dispatch::dispatch_groups(self.particles.len() as u32);
-                x * y
-            },
-            velocity_lag: self.integrator.velocity_lag() * self.dt,
-            impact_time: u32::from(self.contact == Contact::ImpactTime),
-            rtol: self.tolerance.rtol,
-            atol: self.tolerance.atol,
-            moving: self.particles.iter().filter(|p| !p.pinned).count() as u32,
-        }
-    }
-
-    /// `[interaction]` as the passes read it, or `None` without one.
-    pub fn interaction_params(&self) -> Option<layout::InteractionParams> {
-        let i = self.interaction?;
-        let h = i.range as f64;
-        let pi = std::f64::consts::PI;
-        let mut p = layout::InteractionParams {
-            range: i.range,
-            range2: i.range * i.range,
-            cell_scale: crate::layout::grid::cell_scale(i.range),
-            density_coeff: (315.0 / (64.0 * pi * h.powi(9))) as f32,
-            grad_coeff: (45.0 / (pi * h.powi(6))) as f32,
-            lap_coeff: (45.0 / (pi * h.powi(6))) as f32,
-            slots: crate::layout::grid::table_size(self.particles.len()) as u32,
-            ..Default::default()
-        };
-        match i.law {
-            InteractionLaw::SoftSphere { stiffness, damping } => {
-                p.kind = layout::InteractionParams::<f32>::SOFT_SPHERE;
-                p.stiffness = stiffness;
-                p.damping = damping;
-            }
-            InteractionLaw::Sph {
-                rest_density,
-                stiffness,
-                viscosity,
-                negative_pressure,
-            } => {
-                p.kind = layout::InteractionParams::<f32>::SPH;
-                p.stiffness = stiffness;
-                p.rest_density = rest_density;
-                p.viscosity = viscosity;
-                p.negative_pressure = u32::from(negative_pressure);
-            }
-        }
-        Some(p)
-    }
-
-    pub fn layout_attractors(&self) -> Vec<layout::Attractor> {
-        self.attractors
-            .iter()
-            .map(|a| layout::Attractor {
-                center: a.center.to_array(),
-                gm: a.g_const * a.mass,
-                min_distance2: a.min_distance * a.min_distance,
-                softening2: a.softening * a.softening,
-                pad0: 0.0,
-                pad1: 0.0,
-            })
-            .collect()
-    }
-
-    pub fn layout_planes(&self) -> Vec<layout::Plane> {
-        self.planes.iter().map(Plane::layout).collect()
-    }
-
-    /// Springs as a CSR adjacency: particle i's springs are
-    /// `entries[offsets[i]..offsets[i + 1]]`, in the order the scene lists them. Each spring
-    /// appears in both of its particles' rows, so each particle gathers its own spring forces
-    /// with no atomics and a fixed summation order.
-    pub fn spring_csr(&self) -> (Vec<u32>, Vec<layout::SpringEntry>) {
-        let n = self.particles.len();
-        let mut offsets = vec![0u32; n + 1];
-        for s in &self.springs {
-            offsets[s.a as usize + 1] += 1;
-            offsets[s.b as usize + 1] += 1;
-        }
-        for i in 0..n {
-            offsets[i + 1] += offsets[i];
-        }
-        let mut fill = offsets.clone();
-        let mut entries = vec![layout::SpringEntry::default(); 2 * self.springs.len()];
-        for s in &self.springs {
-            for (me, other) in [(s.a, s.b), (s.b, s.a)] {
-                let slot = &mut fill[me as usize];
-                entries[*slot as usize] = layout::SpringEntry {
-                    other,
-                    ks: s.ks,
-                    kd: s.kd,
-                    rest_length: s.rest_length,
-                };
-                *slot += 1;
-            }
-        }
-        (offsets, entries)
-    }
-
-    /// The most springs on one particle, the longest row of [`Scene::spring_csr`] (0 without
-    /// springs).
-    pub fn longest_spring_row(&self) -> u32 {
-        if self.springs.is_empty() {
-            return 0;
-        }
-        let mut rows = vec![0u32; self.particles.len()];
-        for s in &self.springs {
-            rows[s.a as usize] += 1;
-            rows[s.b as usize] += 1;
-        }
-        rows.into_iter().max().unwrap_or(0)
     }
 
     /// The name of the group spring `index` came from.
@@ -1282,7 +1014,7 @@ impl SceneBuilder {
             },
         };
         if scene.solver.cg_max_iterations == 0 {
-            scene.solver.cg_max_iterations = scene.auto_cg_iterations();
+            scene.solver.cg_max_iterations = stability::auto_cg_iterations(&scene);
         }
         Ok(scene)
     }

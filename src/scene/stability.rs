@@ -251,6 +251,50 @@ fn attractor_rates(scene: &Scene) -> Vec<AttractorRate> {
         .collect()
 }
 
+/// The implicit system's conditioning at step `h`, by Gershgorin: the largest over free
+/// particles of 1 + sum over its springs of (2 h^2 k_s + 2 h k_d) / (m + h k_drag).
+pub fn conditioning(scene: &Scene, h: f32) -> f64 {
+    let h = h as f64;
+    let kdrag = scene.drag.map_or(0.0, |d| d.kd as f64);
+    let mut row = vec![0.0f64; scene.particles.len()];
+    for s in &scene.springs {
+        let k = 2.0 * h * h * s.ks as f64 + 2.0 * h * s.kd as f64;
+        row[s.a as usize] += k;
+        row[s.b as usize] += k;
+    }
+    scene
+        .particles
+        .iter()
+        .zip(&row)
+        .filter(|(p, _)| !p.pinned)
+        .map(|(p, k)| 1.0 + k / (p.mass as f64 + h * kdrag))
+        .fold(1.0f64, f64::max)
+}
+
+/// The f32 floor of `implicit_euler`'s relative CG residual at step `h`: eps32 sqrt(kappa),
+/// with kappa bounded by Gershgorin on M^-1 A ([`conditioning`]), the largest over particles
+/// of 1 + (2 h^2 sum k_s + 2 h sum k_d) / (m + h k_drag). Rounding the matrix-vector product
+/// perturbs r by about eps |A| |dv|, i.e. eps kappa |b| in the worst direction, but CG's
+/// recurrences stagnate near eps sqrt(kappa) |b| in practice (measured: 1.6e-5 to 3e-5 on
+/// the stiff cloths, where eps sqrt(kappa) is 8e-5); below that a solve cannot be asked to
+/// go, and it is the least a stopped-short solve is taken at.
+pub fn solve_floor(scene: &Scene, h: f32) -> f32 {
+    (f32::EPSILON as f64 * conditioning(scene, h).sqrt()) as f32
+}
+
+/// `cg_max_iterations` when the scene gives none: CG's iteration bound for the scene's
+/// conditioning, sqrt(kappa) / 2 ln(2 / tol) (the Chebyshev bound on CG's error, kappa by
+/// Gershgorin as in [`solve_floor`]), at least 32 and at most 1000. The GPU records every
+/// iteration's dispatches of a step up front (those after convergence launch no workgroups
+/// but still cost a dispatch), so a scene that converges in a few iterations should not carry
+/// a thousand.
+pub fn auto_cg_iterations(scene: &Scene) -> u32 {
+    let floor = solve_floor(scene, scene.dt) as f64;
+    let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
+    let bound = kappa.sqrt() / 2.0 * (2.0 / scene.solver.cg_tolerance as f64).ln();
+    bound.ceil().clamp(32.0, 1000.0) as u32
+}
+
 /// The advisor for `scene` (no stepping).
 pub fn advise(scene: &Scene) -> Advice {
     let w: Vec<f64> = scene
@@ -620,8 +664,10 @@ impl Advice {
         }
     }
 
-    /// The advisor's report for `motes check`.
-    pub fn report(&self, scene: &Scene, substeps: u32) -> String {
+    /// The advisor's report for `motes check`, for the plan's decisions: its `substeps`, and
+    /// `multigrid`, the nodes of each coarse level of the preconditioner's hierarchy (empty
+    /// where the solve keeps block Jacobi; `Plan::multigrid`).
+    pub fn report(&self, scene: &Scene, substeps: u32, multigrid: &[u32]) -> String {
         let h = scene.dt as f64 / substeps as f64;
         let mut out = String::new();
         out.push_str(&format!(
@@ -672,7 +718,7 @@ impl Advice {
             }
         }
         if scene.integrator == Integrator::ImplicitEuler && !scene.springs.is_empty() {
-            out.push_str(&implicit_solve_line(scene, h));
+            out.push_str(&implicit_solve_line(scene, h, multigrid));
         }
         out.push_str("    largest stable dt:");
         for integrator in Integrator::ALL {
@@ -698,15 +744,15 @@ impl Advice {
 
 /// Which of `implicit_euler`'s solvers holds the scene at sub-step `h`, and about how many
 /// iterations it takes, from kappa, the Gershgorin bound on M^-1 A's condition
-/// (`Scene::solve_floor` is eps sqrt(kappa)). CG with block Jacobi: at most
+/// ([`solve_floor`] is eps sqrt(kappa)). CG with block Jacobi: at most
 /// sqrt(kappa) / 2 ln(2 / tol) iterations from a cold start (the Chebyshev bound on CG's error; warm starts and the accept
-/// bound stop it sooner); with multigrid (`Scene::multigrid`, from kappa 1e4 by default) tens
+/// bound stop it sooner); with multigrid (`plan::lower` decides it, from kappa 1e4 by default) tens
 /// a solve, as measured on the hard cases, for the coarse levels take the slow modes that
 /// make sqrt(kappa) large. Block descent: Gauss-Seidel's error falls about 1 - 1/kappa a sweep,
 /// so it follows the motion only where kappa is small; above 1e3 its sweeps lag (measured on
 /// the light cloth and W3, kappa ~ 4e5: the cloth barely falls).
-fn implicit_solve_line(scene: &Scene, h: f64) -> String {
-    let floor = scene.solve_floor(h as f32) as f64;
+fn implicit_solve_line(scene: &Scene, h: f64, multigrid: &[u32]) -> String {
+    let floor = solve_floor(scene, h as f32) as f64;
     let kappa = (floor / f32::EPSILON as f64).powi(2).max(1.0);
     let tol = scene.solver.cg_tolerance as f64;
     let cg = (kappa.sqrt() / 2.0 * (2.0 / tol).ln()).ceil();
@@ -718,15 +764,14 @@ fn implicit_solve_line(scene: &Scene, h: f64) -> String {
             (kappa * 1e3f64.ln()).ceil()
         )
     };
-    let hierarchy = scene.multigrid();
-    let preconditioner = if hierarchy.is_empty() {
+    let preconditioner = if multigrid.is_empty() {
         format!(
             "cg (the default) with block Jacobi takes at most about {cg:.0} iterations to cg_tolerance {:e} from a cold start (sqrt(kappa)/2 ln(2/tol); warm starts fewer; cg_max_iterations = {})",
             scene.solver.cg_tolerance, scene.solver.cg_max_iterations
         )
     } else {
         let levels: Vec<String> = std::iter::once(scene.particle_count() as u32)
-            .chain(hierarchy.levels.iter().map(|l| l.nodes))
+            .chain(multigrid.iter().copied())
             .map(|n| n.to_string())
             .collect();
         format!(

@@ -344,7 +344,7 @@ pub fn reference(scene: &Scene, dt: f64) -> Result<(Reference, Scales)> {
     let n = n.div_ceil(128) * 128;
     let run = |steps: u64, samples: &mut Vec<Vec<Particle<f64>>>| -> Result<Vec<Particle<f64>>> {
         let s = with_integrator(scene, Integrator::Rk4);
-        let mut engine = CpuEngine::<f64>::in_precision(&s);
+        let mut engine = CpuEngine::<f64>::in_precision(&crate::plan::lower(&s));
         engine.set_step(end / steps as f64);
         samples.push(engine.state().to_vec());
         for _ in 0..64 {
@@ -577,7 +577,7 @@ pub fn measure<E: Engine + ?Sized>(
                 s.tolerance.rtol = (t as f32).max(crate::scene::RK45_MIN_RTOL);
                 s.requested_rtol = t as f32;
             }
-            let plan = crate::plan::Plan::for_scene(&s);
+            let plan = crate::plan::lower(&s).plan;
             let mut seconds = Vec::new();
             let mut source = "wall clock";
             let mut error = None;

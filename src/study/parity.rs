@@ -10,9 +10,9 @@ use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
-use crate::layout::{reach, Control, Particle, Plane, SpringEntry};
-use crate::plan::Kernels;
-use crate::scene::Scene;
+use crate::layout::{reach, Control, Particle};
+use crate::plan::{Kernels, Setup};
+use crate::scene::{ImplicitSolver, Integrator, Tolerance};
 
 /// The comparison policy. docs/testing.md ("CPU-vs-GPU parity policy") states these numbers; do not widen them to pass a case.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,34 +33,26 @@ pub const POLICY: Policy = Policy {
 };
 
 /// Sum of the magnitudes of every force term that goes into each particle's F, at `state`.
-pub fn force_scale(scene: &Scene, state: &[Particle]) -> Vec<f32> {
-    ForceScale::new(scene).of(state)
+pub fn force_scale(setup: &Setup, state: &[Particle]) -> Vec<f32> {
+    ForceScale::new(setup).of(state)
 }
 
-/// [`force_scale`] with the scene's spring adjacency built once, for use at every step.
+/// [`force_scale`] over a lowered scene's tables, for use at every step.
 pub struct ForceScale<'a> {
-    scene: &'a Scene,
-    offsets: Vec<u32>,
-    entries: Vec<SpringEntry>,
-    planes: Vec<Plane>,
-    interaction: Option<crate::layout::InteractionParams>,
+    setup: &'a Setup,
 }
 
 impl<'a> ForceScale<'a> {
-    pub fn new(scene: &'a Scene) -> Self {
-        let (offsets, entries) = scene.spring_csr();
-        ForceScale {
-            scene,
-            offsets,
-            entries,
-            planes: scene.layout_planes(),
-            interaction: scene.interaction_params(),
-        }
+    pub fn new(setup: &'a Setup) -> Self {
+        ForceScale { setup }
     }
 
     pub fn of(&self, state: &[Particle]) -> Vec<f32> {
-        let scene = self.scene;
-        let pairs = self.interaction.map(|ip| pair_scales(&ip, state));
+        let setup = self.setup;
+        let params = &setup.params;
+        let gravity = Vec3::from_array(params.gravity).length();
+        let wind = Vec3::from_array(params.wind).length();
+        let pairs = setup.interaction.map(|ip| pair_scales(&ip, state));
         state
             .iter()
             .enumerate()
@@ -68,19 +60,15 @@ impl<'a> ForceScale<'a> {
                 let x = Vec3::from_array(p.position);
                 let v = Vec3::from_array(p.velocity);
                 let mut s = 0.0f32;
-                if let Some(g) = scene.gravity {
-                    s += p.mass * g.length();
-                }
-                for a in &scene.attractors {
-                    let r2 = (a.center - x).length_squared() + a.softening * a.softening;
+                s += p.mass * gravity;
+                for a in &setup.attractors {
+                    let r2 = (Vec3::from_array(a.center) - x).length_squared() + a.softening2;
                     if r2 > 0.0 {
-                        s += a.g_const * a.mass * p.mass / r2;
+                        s += a.gm * p.mass / r2;
                     }
                 }
-                if let Some(d) = scene.drag {
-                    s += d.kd * (d.wind.length() + v.length());
-                }
-                for e in &self.entries[self.offsets[i] as usize..self.offsets[i + 1] as usize] {
+                s += params.drag_kd * (wind + v.length());
+                for e in setup.springs.row(i) {
                     let o = &state[e.other as usize];
                     let len = x.distance(Vec3::from_array(o.position));
                     s += e.ks * (len + e.rest_length)
@@ -91,10 +79,10 @@ impl<'a> ForceScale<'a> {
                 }
                 // Cancelling the pressing force and friction re-add up to (1 + k_f) times it per
                 // plane touched.
-                let touching: f32 = self
+                let touching: f32 = setup
                     .planes
                     .iter()
-                    .filter(|pl| pl.touches(p.position, reach(scene.dt, p.velocity)))
+                    .filter(|pl| pl.touches(p.position, reach(setup.plan.dt, p.velocity)))
                     .map(|pl| 1.0 + pl.friction)
                     .sum();
                 s * (1.0 + touching)
@@ -275,17 +263,17 @@ pub fn compare_step(
 
 /// The velocity slack of a step whose implicit solves had right-hand sides up to `b_norm`:
 /// 2 tol |b| / m_min (A's smallest eigenvalue is at least the smallest mass).
-pub fn solve_slack(scene: &Scene, b_norm: f64) -> f32 {
+pub fn solve_slack(setup: &Setup, b_norm: f64) -> f32 {
     if b_norm == 0.0 {
         return 0.0;
     }
-    let m_min = scene
+    let m_min = setup
         .particles
         .iter()
-        .filter(|p| !p.pinned)
+        .filter(|p| p.inv_mass != 0.0)
         .map(|p| p.mass)
         .fold(f32::MAX, f32::min);
-    (2.0 * scene.solver.cg_tolerance as f64 * b_norm / m_min as f64) as f32
+    (2.0 * setup.plan.solver.cg_tolerance as f64 * b_norm / m_min as f64) as f32
 }
 
 /// The velocity slack of a `block_descent` step: its velocity is a difference of positions
@@ -293,13 +281,13 @@ pub fn solve_slack(scene: &Scene, b_norm: f64) -> f32 {
 /// differently (measured on GL llvmpipe: one ulp, at a few particles in a hundred steps;
 /// Vulkan lavapipe was bit-identical) shows in v as ulp(|x|) / h. Four ulps of the largest
 /// coordinate, over the sub-step.
-pub fn descent_slack(scene: &Scene, start: &[crate::layout::Particle]) -> f32 {
-    if scene.integrator != crate::scene::Integrator::ImplicitEuler
-        || scene.solver.method != crate::scene::ImplicitSolver::BlockDescent
+pub fn descent_slack(setup: &Setup, start: &[crate::layout::Particle]) -> f32 {
+    if setup.plan.integrator != Integrator::ImplicitEuler
+        || setup.plan.solver.method != ImplicitSolver::BlockDescent
     {
         return 0.0;
     }
-    let h = crate::plan::Plan::for_scene(scene).params(scene).dt;
+    let h = setup.params.dt;
     let x = start
         .iter()
         .flat_map(|p| p.position)
@@ -405,27 +393,27 @@ impl std::fmt::Display for Report {
 /// the free-running drift of both engines over `steps` steps from the scene's start.
 pub fn run(
     ctx: &GpuContext,
-    scene: &Scene,
+    setup: &Setup,
     from: u64,
     steps: u64,
     policy: Policy,
 ) -> Result<Report> {
-    run_with(ctx, scene, from, steps, policy, Kernels::Fused)
+    run_with(ctx, setup, from, steps, policy, Kernels::Fused)
 }
 
 /// [`run`] with the GPU's passes grouped into `kernels` (the CPU side is always the serial
 /// per-pass reference).
 pub fn run_with(
     ctx: &GpuContext,
-    scene: &Scene,
+    setup: &Setup,
     from: u64,
     steps: u64,
     policy: Policy,
     kernels: Kernels,
 ) -> Result<Report> {
-    let mut cpu = CpuEngine::new(scene);
+    let mut cpu = CpuEngine::new(setup);
     cpu.step(from)?;
-    run_from(ctx, scene, from, cpu, steps, policy, kernels)
+    run_from(ctx, setup, from, cpu, steps, policy, kernels)
 }
 
 /// The lockstep window of [`run_with`] from wherever `cpu` stands (labelled step `from`),
@@ -434,7 +422,7 @@ pub fn run_with(
 /// over as many steps from the scene's start.
 pub fn run_from(
     ctx: &GpuContext,
-    scene: &Scene,
+    setup: &Setup,
     from: u64,
     cpu: CpuEngine,
     steps: u64,
@@ -444,7 +432,7 @@ pub fn run_from(
     let mut cpu = cpu;
     let mut report = lockstep(
         ctx,
-        scene,
+        setup,
         from,
         &mut cpu,
         steps,
@@ -452,14 +440,14 @@ pub fn run_from(
         kernels,
         |_, _| {},
     )?;
-    report.drift = Some(drift(ctx, scene, steps, kernels)?);
+    report.drift = Some(drift(ctx, setup, steps, kernels)?);
     Ok(report)
 }
 
 /// The drift of [`Report::drift`]: both engines run `steps` steps freely from the start.
-pub fn drift(ctx: &GpuContext, scene: &Scene, steps: u64, kernels: Kernels) -> Result<Drift> {
-    let mut free_cpu = CpuEngine::new(scene);
-    let mut free_gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
+pub fn drift(ctx: &GpuContext, setup: &Setup, steps: u64, kernels: Kernels) -> Result<Drift> {
+    let mut free_cpu = CpuEngine::new(setup);
+    let mut free_gpu = GpuEngine::with_kernels(ctx, setup, kernels)?;
     free_cpu.step(steps)?;
     free_gpu.step(steps)?;
     let g = free_gpu.particles()?;
@@ -489,7 +477,7 @@ pub fn drift(ctx: &GpuContext, scene: &Scene, steps: u64, kernels: Kernels) -> R
 #[allow(clippy::too_many_arguments)]
 pub fn lockstep(
     ctx: &GpuContext,
-    scene: &Scene,
+    setup: &Setup,
     from: u64,
     cpu: &mut CpuEngine,
     steps: u64,
@@ -497,9 +485,10 @@ pub fn lockstep(
     kernels: Kernels,
     mut inspect: impl FnMut(u64, &[Particle]),
 ) -> Result<Report> {
-    let mut gpu = GpuEngine::with_kernels(ctx, scene, kernels)?;
-    let scales = ForceScale::new(scene);
-    let moving = scene.params().moving;
+    let mut gpu = GpuEngine::with_kernels(ctx, setup, kernels)?;
+    let scales = ForceScale::new(setup);
+    let moving = setup.params.moving;
+    let integrator = setup.plan.integrator;
     let (mut worst, mut failures, mut compared, mut identical, mut diverged): (
         Option<Worst>,
         usize,
@@ -513,7 +502,7 @@ pub fn lockstep(
         // start: each step starts from the same guess on both.
         cpu.set_particles(&start)?;
         gpu.set_particles(&start)?;
-        if scene.integrator.carries_force() {
+        if integrator.carries_force() {
             cpu.prime()?;
             let (base, _) = cpu.scratch();
             gpu.set_carried(base, cpu.stages(), &cpu.control())?;
@@ -525,10 +514,10 @@ pub fn lockstep(
         let g = gpu.particles()?;
         inspect(step, &g);
         let mut slack = Slack {
-            solve: solve_slack(scene, cpu.last_solve_norm()).max(descent_slack(scene, &start)),
+            solve: solve_slack(setup, cpu.last_solve_norm()).max(descent_slack(setup, &start)),
             ..Slack::none()
         };
-        if scene.integrator.adaptive() {
+        if integrator.adaptive() {
             let (c, gc) = (cpu.control(), gpu.control()?.unwrap_or_default());
             // The controller's choices, bit for bit.
             let choices = |c: &Control| {
@@ -547,12 +536,15 @@ pub fn lockstep(
                     gc.accepted.saturating_sub(before.accepted),
                     moving,
                 );
-                slack.tolerance = scene.tolerance;
+                slack.tolerance = Tolerance {
+                    rtol: setup.params.rtol,
+                    atol: setup.params.atol,
+                };
             }
         }
         let c = compare_step(
             policy,
-            scene.dt,
+            setup.plan.dt,
             step,
             &start,
             &scale,
@@ -571,7 +563,7 @@ pub fn lockstep(
     }
     Ok(Report {
         steps,
-        particles: scene.particle_count(),
+        particles: setup.particles.len(),
         adapter: ctx.describe(),
         policy,
         worst,

@@ -1,9 +1,8 @@
 //! The stability advisor's claims against reality: the blow-up time step of a scene,
 //! measured on the CPU engine by bisection ([`blow_up_dt`]). The advisor itself, which needs
-//! only the scene, is [`crate::scene::stability`] (re-exported here).
+//! only the scene, is [`crate::scene::stability`].
 
-pub use crate::scene::stability::*;
-
+use crate::scene::stability::{advise, Limit};
 use crate::scene::{Integrator, Scene};
 
 /// What [`blow_up_dt`] measured: the largest time step that survived and the smallest that
@@ -26,7 +25,8 @@ pub fn blows_up(scene: &Scene, integrator: Integrator, dt: f64, steps: u64) -> b
     s.integrator = integrator;
     s.dt = dt as f32;
     s.substeps = crate::scene::Substeps::Fixed(1);
-    let start = s.initial_particles();
+    let setup = crate::plan::lower(&s);
+    let start = &setup.particles;
     let (lo, hi) = start.iter().fold(
         (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)),
         |(lo, hi), p| {
@@ -35,7 +35,7 @@ pub fn blows_up(scene: &Scene, integrator: Integrator, dt: f64, steps: u64) -> b
         },
     );
     let far = 100.0 * (hi - lo).length().max(1.0);
-    let mut engine = CpuEngine::with_kernels(&s, Kernels::Fused);
+    let mut engine = CpuEngine::with_kernels(&setup, Kernels::Fused);
     let chunk = 100u64;
     let mut done = 0u64;
     while done < steps {
@@ -45,7 +45,7 @@ pub fn blows_up(scene: &Scene, integrator: Integrator, dt: f64, steps: u64) -> b
         }
         done += n;
         let state = engine.particles().expect("the CPU engine reads back");
-        let escaped = state.iter().zip(&start).any(|(p, p0)| {
+        let escaped = state.iter().zip(start).any(|(p, p0)| {
             let d = glam::Vec3::from_array(p.position) - glam::Vec3::from_array(p0.position);
             let moved = d.length();
             moved.is_nan() || moved > far

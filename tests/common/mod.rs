@@ -8,6 +8,7 @@ pub mod scenes;
 
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
+use motes::plan::lower;
 use motes::{Engine, Scene};
 
 /// Runs the built `motes` binary: (success, stdout, stderr).
@@ -72,13 +73,16 @@ pub const EPS: f32 = f32::EPSILON / 2.0;
 pub type MakeEngine = fn(&Scene) -> Box<dyn Engine>;
 
 pub fn cpu(scene: &Scene) -> Box<dyn Engine> {
-    Box::new(CpuEngine::new(scene))
+    Box::new(CpuEngine::new(&lower(scene)))
 }
 
 /// The CPU engine as `motes run` makes it: fused kernels over every core, with the free-flight
 /// and lane-gathered spring paths.
 pub fn cpu_fused(scene: &Scene) -> Box<dyn Engine> {
-    Box::new(CpuEngine::with_kernels(scene, motes::plan::Kernels::Fused))
+    Box::new(CpuEngine::with_kernels(
+        &lower(scene),
+        motes::plan::Kernels::Fused,
+    ))
 }
 
 /// The worst-case f32 rounding of a run of a stable problem: each step rounds every updated
@@ -278,7 +282,7 @@ fn context(mode: Llvmpipe) -> Option<motes::engine::gpu::GpuContext> {
 /// A GPU engine factory (call only after `gpu_context()` returned `Some`).
 pub fn gpu(scene: &Scene) -> Box<dyn Engine> {
     let ctx = gpu_context().expect("gpu_context() checked first");
-    Box::new(motes::engine::gpu::GpuEngine::new(&ctx, scene).expect("GPU engine"))
+    Box::new(motes::engine::gpu::GpuEngine::new(&ctx, &lower(scene)).expect("GPU engine"))
 }
 
 /// The CPU engine on the scene with `contact = "impact_time"` (for the contact tests that must
@@ -286,7 +290,7 @@ pub fn gpu(scene: &Scene) -> Box<dyn Engine> {
 pub fn cpu_impact(scene: &Scene) -> Box<dyn Engine> {
     let mut scene = scene.clone();
     scene.contact = motes::scene::Contact::ImpactTime;
-    Box::new(CpuEngine::new(&scene))
+    Box::new(CpuEngine::new(&lower(&scene)))
 }
 
 /// The GPU engine with `contact = "impact_time"` (call only after `gpu_context()` returned

@@ -79,6 +79,7 @@ macro_rules! every_engine_check {
 pub(crate) use every_engine_check;
 
 use glam::{DVec3, Vec3};
+use motes::plan::lower;
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::{Error, Scene};
 
@@ -642,7 +643,7 @@ pub fn bounce_apex_is_r_squared_drop_height(make: MakeEngine) {
                     .plane(Plane::new(Vec3::ZERO, n * normal_scale).with_restitution(r))
                     .build()
                     .unwrap();
-                let rest = (scene.rest_speed() / (1.0 - r.min(0.95))) as f64;
+                let rest = (motes::plan::rest_speed(&scene, scene.dt) / (1.0 - r.min(0.95))) as f64;
                 let (model, v_impact, bounce, apex_step) =
                     method_bounce(integrator, dt as f64, g_n, h0, r as f64, rest);
                 let expected = (r * r) as f64 * h0;
@@ -847,7 +848,7 @@ pub fn pinned_particles_never_move(make: MakeEngine) {
         friction = 0.2
     "#;
     let scene = motes::scene::file::parse(text, "pinned.toml").unwrap();
-    let before = scene.initial_particles();
+    let before = lower(&scene).particles;
     // A pinned particle's velocity is zeroed at load, the group's velocity notwithstanding.
     for id in [0usize, 5] {
         assert_eq!(
@@ -1032,8 +1033,8 @@ fn incline_scene(incline: &Incline, integrator: Integrator, dt: f32, v0: Vec3, k
         .particle(ParticleInit::new(incline.x0, 1.0))
         .plane(plane)
         .build()
-        .unwrap()
-        .layout_planes()[0];
+        .unwrap();
+    let stored = motes::plan::plane(&stored.planes[0]);
     let n = Vec3::from_array(stored.normal).as_dvec3();
     let x = incline.x0.as_dvec3();
     let start = (x - (n.dot(x) - stored.offset as f64) * n).as_vec3();
@@ -1060,7 +1061,7 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
             engine.step(steps).unwrap();
             let p = engine.particles().unwrap()[0];
             let x = Vec3::from_array(p.position);
-            let x0 = Vec3::from_array(scene.initial_particles()[0].position);
+            let x0 = Vec3::from_array(lower(&scene).particles[0].position);
             let s = (x - x0).dot(incline.downhill());
             // x_n = a dt^2 n (n - 1) / 2 for explicit Euler's lag: 1/n = 0.2% relative at most.
             let a = 2.0 * s / (t * t);
@@ -1078,11 +1079,10 @@ pub fn incline_slide_accelerates_at_g_sin_minus_kf_cos(make: MakeEngine) {
                 integrator.name(),
                 exact * t
             );
-            let depth = scene.planes[0].layout().depth(p.position);
+            let depth = motes::plan::plane(&scene.planes[0]).depth(p.position);
             assert!(
                 depth.abs()
-                    <= scene.planes[0]
-                        .layout()
+                    <= motes::plan::plane(&scene.planes[0])
                         .band(p.position, motes::layout::reach(dt, p.velocity)),
                 "{} {}: left the plane by {depth} m",
                 incline.name,
@@ -1128,7 +1128,7 @@ pub fn friction_is_k_f_times_the_normal_force_leaving_too(make: MakeEngine) {
                     );
                     let (n64, t64) = (n.as_dvec3(), t.as_dvec3());
                     let mut before =
-                        Vec3::from_array(scene.initial_particles()[0].velocity).as_dvec3();
+                        Vec3::from_array(lower(&scene).particles[0].velocity).as_dvec3();
                     let mut engine = make(&scene);
                     for step in 1..=5 {
                         engine.step(1).unwrap();
@@ -1175,7 +1175,7 @@ pub fn incline_launch_stops_at_friction_distance(make: MakeEngine) {
             let d = incline.downhill();
             let scene = incline_scene(&incline, integrator, dt, d * v0, kf);
             let mut engine = make(&scene);
-            let x0 = Vec3::from_array(scene.initial_particles()[0].position);
+            let x0 = Vec3::from_array(lower(&scene).particles[0].position);
             let mut prev = 0f32;
             for c in 1..=chunks {
                 engine.step(chunk).unwrap();
@@ -1224,7 +1224,7 @@ pub fn incline_resting_particle_stays_put(make: MakeEngine) {
         }
         for integrator in Integrator::FIXED {
             let scene = incline_scene(&incline, integrator, dt, Vec3::ZERO, kf);
-            let start = Vec3::from_array(scene.initial_particles()[0].position);
+            let start = Vec3::from_array(lower(&scene).particles[0].position);
             let mut engine = make(&scene);
             engine.step(10_000).unwrap();
             let p = engine.particles().unwrap()[0];
@@ -1413,7 +1413,7 @@ pub fn spring_network_conserves_momentum(make: MakeEngine) {
         let mut scene = base.clone();
         scene.integrator = integrator;
         let mut engine = make(&scene);
-        let mut prev = scene.initial_particles();
+        let mut prev = lower(&scene).particles;
         let (mut worst_p, mut worst_l) = (0f64, 0f64);
         trajectory(engine.as_mut(), steps, |k, state| {
             let (p0, l0, _) = momentum(&prev);
@@ -1511,7 +1511,7 @@ pub fn restitution_cap_keeps_real_bounces(make: MakeEngine) {
                 .plane(ground(1.0, 0.0))
                 .build()
                 .unwrap();
-            let rest = scene.rest_speed() / (1.0 - 0.95);
+            let rest = motes::plan::rest_speed(&scene, scene.dt) / (1.0 - 0.95);
             assert!((rest - 0.7848).abs() < 1e-3, "rest speed {rest}");
             let mut engine = make(&scene);
             let t_fall = (2.0 * h / G).sqrt();
@@ -1695,7 +1695,7 @@ pub fn crease_holds_or_slides_along_its_line(make: MakeEngine) {
                     .unwrap();
                 let line = crease.line();
                 let a_line = crease_slide(&crease, g, kf);
-                let x0 = Vec3::from_array(scene.initial_particles()[0].position).as_dvec3();
+                let x0 = Vec3::from_array(lower(&scene).particles[0].position).as_dvec3();
                 let exact = reference::run(
                     integrator,
                     dt as f64,
@@ -1797,7 +1797,7 @@ pub fn crease_drops_never_gain_energy(make: MakeEngine) {
                     b = b.particle(*p);
                 }
                 let scene = b.build().unwrap();
-                let planes = scene.layout_planes();
+                let planes = lower(&scene).planes;
                 let a = g.as_dvec3();
                 let lag = integrator.velocity_lag() as f64 * dt as f64;
                 let x = |p: &motes::layout::Particle| Vec3::from_array(p.position).as_dvec3();
@@ -1806,7 +1806,7 @@ pub fn crease_drops_never_gain_energy(make: MakeEngine) {
                     0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p))
                 };
                 let what = format!("{}, r {r}, k_f {kf}, {}", crease.name, integrator.name());
-                let mut before = scene.initial_particles();
+                let mut before = lower(&scene).particles;
                 let mut worst_gain = f64::NEG_INFINITY;
                 let mut engine = make(&scene);
                 trajectory(engine.as_mut(), steps, |n, state| {
@@ -1920,7 +1920,7 @@ pub fn corner_bounce_reflects_each_normal(make: MakeEngine) {
             "{}: v' = {v}, expected {expected} (allowed {ulps:e})",
             integrator.name()
         );
-        for (w, plane) in scene.layout_planes().iter().enumerate() {
+        for (w, plane) in lower(&scene).planes.iter().enumerate() {
             let depth = plane.depth(p.position);
             let band = plane.band(p.position, motes::layout::reach(dt, p.velocity));
             assert!(
@@ -1965,11 +1965,12 @@ pub fn crease_bounce_is_a_wedge_billiard(make: MakeEngine) {
                     .build()
                     .unwrap();
                 let what = format!("{}, r {r0} and {r1}, {}", crease.name, integrator.name());
-                let planes = scene.layout_planes();
-                let rest_speed = scene.params().rest_speed as f64;
+                let setup = lower(&scene);
+                let planes = setup.planes;
+                let rest_speed = setup.params.rest_speed as f64;
                 // The reference billiard, 8 reflections at most (the engine makes them in its
                 // crease bounces, after those of its first pass and rounds).
-                let mut v = Vec3::from_array(scene.initial_particles()[0].velocity).as_dvec3();
+                let mut v = Vec3::from_array(lower(&scene).particles[0].velocity).as_dvec3();
                 let speed = v.length();
                 // Heading in beyond f64 rounding (a zeroed normal speed rounds to +-1e-16 |v|).
                 let heading_in = |v: DVec3, n: DVec3| n.dot(v) < -1e-12 * speed;
@@ -2059,7 +2060,7 @@ pub fn leaving_a_crease_along_a_wall_keeps_its_velocity(make: MakeEngine) {
                     .build()
                     .unwrap();
                 let what = format!("{}, along wall {wall}, {}", crease.name, integrator.name());
-                let p0 = scene.initial_particles()[0];
+                let p0 = lower(&scene).particles[0];
                 let x0 = Vec3::from_array(p0.position).as_dvec3();
                 let v0 = Vec3::from_array(p0.velocity).as_dvec3();
                 let mut engine = make(&scene);
@@ -2098,7 +2099,7 @@ pub fn walls_that_leave_no_room_end_on_one(make: MakeEngine) {
             .plane(Plane::new(Vec3::new(0.0, -1.0, 0.0), -Vec3::Y))
             .build()
             .unwrap();
-        let planes = scene.layout_planes();
+        let planes = lower(&scene).planes;
         let mut engine = make(&scene);
         for step in 1..=5 {
             engine.step(1).unwrap();
@@ -2178,7 +2179,7 @@ pub fn crease_impact_ends_on_the_line(make: MakeEngine) {
                 let [n0, n1] = crease.normals();
                 let acute = n0.dot(n1) < 0.0;
                 let mut on = 0;
-                for (w, plane) in scene.layout_planes().iter().enumerate() {
+                for (w, plane) in lower(&scene).planes.iter().enumerate() {
                     let depth = plane.depth(p.position);
                     let band = plane.band(p.position, reach_in);
                     on += usize::from(depth.abs() <= band);
@@ -2259,9 +2260,9 @@ pub fn narrow_corner_holds_every_particle(make: MakeEngine) {
                 b = b.particle(*p);
             }
             let scene = b.build().unwrap();
-            let planes = scene.layout_planes();
+            let planes = lower(&scene).planes;
             // Every start is inside the corner.
-            for p in scene.initial_particles() {
+            for p in lower(&scene).particles {
                 assert!(planes.iter().all(|pl| pl.depth(p.position) > 0.0));
             }
             let a = g.as_dvec3();
@@ -2272,7 +2273,7 @@ pub fn narrow_corner_holds_every_particle(make: MakeEngine) {
                 0.5 * v(p).length_squared() - a.dot(x(p)) + lag * a.dot(v(p))
             };
             let what = format!("tetrahedral corner, r {r}, {}", integrator.name());
-            let mut before = scene.initial_particles();
+            let mut before = lower(&scene).particles;
             let mut engine = make(&scene);
             trajectory(engine.as_mut(), steps, |n, state| {
                 for (i, (p, q)) in before.iter().zip(state).enumerate() {
@@ -2410,7 +2411,7 @@ pub fn impact_time_bounce_apexes_are_r_to_the_2k(make: MakeEngine) {
                 .build()
                 .unwrap();
             let mut engine = make(&scene);
-            let mut reference = motes::engine::cpu::CpuEngine::<f64>::in_precision(&scene);
+            let mut reference = motes::engine::cpu::CpuEngine::<f64>::in_precision(&lower(&scene));
             let n64 = n.as_dvec3();
             let steps = 3400;
             let apexes = |engine: &mut dyn motes::Engine| {
@@ -2541,7 +2542,7 @@ pub fn verlet_energy_stays_bounded_over_1e5_steps(make: MakeEngine) {
         )
     };
     // The method, in f64.
-    let mut exact = motes::engine::cpu::CpuEngine::<f64>::in_precision(&scene);
+    let mut exact = motes::engine::cpu::CpuEngine::<f64>::in_precision(&lower(&scene));
     let e0 = energy64(exact.state());
     let mut errors = Vec::new();
     for _ in 0..steps / chunk {

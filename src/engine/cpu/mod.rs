@@ -26,9 +26,9 @@ use crate::error::{Error, Result};
 use crate::layout::{
     Attractor, CastReal, Control, InteractionParams, Params, Particle, Plane, SpringEntry, State,
 };
-use crate::plan::{Kernels, Pass, Plan};
+use crate::plan::{Kernels, Pass, Plan, Setup};
 use crate::real::Real;
-use crate::scene::Scene;
+use crate::scene::Integrator;
 
 /// True for NaN and +-infinity, by the exponent bits (as the shader tests them).
 pub fn is_non_finite(x: f32) -> bool {
@@ -58,8 +58,6 @@ pub struct CpuEngine<T: Real = f32> {
     /// The largest |b| of the solves of the last `step` call.
     last_b_norm: f64,
     step: u64,
-    /// `Integrator::velocity_lag` of the scene's integrator, in steps.
-    integrator_lag: f32,
     /// The prologue as a step runs it (per pass, or fused like `sequence`).
     prologue: Vec<Pass>,
     /// The prologue has run on the current state (verlet's stored force is its force).
@@ -98,22 +96,22 @@ macro_rules! tables {
 }
 
 impl CpuEngine {
-    /// The f32 reference engine for `scene`: the plan's passes one by one, serially.
-    pub fn new(scene: &Scene) -> CpuEngine {
-        CpuEngine::<f32>::in_precision(scene)
+    /// The f32 reference engine for a lowered scene: the plan's passes one by one, serially.
+    pub fn new(setup: &Setup) -> CpuEngine {
+        CpuEngine::<f32>::in_precision(setup)
     }
 
     /// The f32 engine with the passes grouped into `kernels`: `Fused` runs each stage as one
     /// sweep spread over every core ([`fused`]), bit-identical to the per-pass reference.
-    pub fn with_kernels(scene: &Scene, kernels: Kernels) -> CpuEngine {
-        let mut engine = CpuEngine::new(scene);
+    pub fn with_kernels(setup: &Setup, kernels: Kernels) -> CpuEngine {
+        let mut engine = CpuEngine::new(setup);
         engine.plan.kernels = kernels;
         engine.sequence = match kernels {
             Kernels::PerPass => engine.plan.passes.clone(),
             Kernels::Fused => engine.plan.fused_passes(),
         };
         engine.prologue = engine.plan.prologue_listed();
-        if engine.plan.adaptive || scene.interaction.is_some() {
+        if engine.plan.adaptive() || setup.interaction.is_some() {
             // rk45's stages run per pass on the CPU (its stage buffer is not in the fused
             // CPU kernels); the GPU fuses them. So does `[interaction]`, whose two passes
             // then run over every core.
@@ -126,57 +124,48 @@ impl CpuEngine {
 }
 
 impl<T: Real> CpuEngine<T> {
-    /// The engine for `scene` computing in `T` (the scene's f32 values converted exactly).
-    pub fn in_precision(scene: &Scene) -> CpuEngine<T> {
-        let n = scene.particle_count();
-        let (spring_offsets, spring_entries) = scene.spring_csr();
-        let plan = Plan::for_scene(scene).with_kernels(Kernels::PerPass);
+    /// The engine for a lowered scene computing in `T` (its f32 values converted exactly),
+    /// from the setup alone: its plan run per pass, its tables copied.
+    pub fn in_precision(setup: &Setup) -> CpuEngine<T> {
+        let n = setup.particles.len();
+        let plan = setup.plan.clone().with_kernels(Kernels::PerPass);
+        let implicit = plan.integrator == Integrator::ImplicitEuler;
         CpuEngine {
-            params: plan.params(scene).cast(),
+            params: setup.params.cast(),
             sequence: plan.passes.clone(),
-            plan: plan.clone(),
-            attractors: scene.layout_attractors().iter().map(|a| a.cast()).collect(),
-            planes: scene.layout_planes().iter().map(|p| p.cast()).collect(),
-            spring_offsets: spring_offsets.clone(),
-            spring_entries: spring_entries.iter().map(|e| e.cast()).collect(),
-            particles: scene.initial_particles().iter().map(|p| p.cast()).collect(),
+            prologue: plan.prologue.clone(),
+            attractors: setup.attractors.iter().map(|a| a.cast()).collect(),
+            planes: setup.planes.iter().map(|p| p.cast()).collect(),
+            spring_offsets: setup.springs.offsets.clone(),
+            spring_entries: setup.springs.entries.iter().map(|e| e.cast()).collect(),
+            particles: setup.particles.iter().map(|p| p.cast()).collect(),
             next: Vec::new(),
             forces: vec![[T::ZERO; 4]; n],
             base: vec![State::default(); n],
             accum: vec![State::default(); n],
-            solve: if scene.integrator == crate::scene::Integrator::ImplicitEuler {
-                let hierarchy = if plan.multigrid.is_empty() {
-                    Default::default()
-                } else {
-                    scene.multigrid()
-                };
-                ImplicitSolve::new(n).with_multigrid(hierarchy, &spring_offsets)
+            solve: if implicit {
+                ImplicitSolve::new(n).with_multigrid(&setup.multigrid, &setup.springs.offsets)
             } else {
                 ImplicitSolve::default()
             },
-            colouring: if plan.colours.is_empty() {
-                Default::default()
-            } else {
-                scene.colouring()
-            },
+            colouring: setup.colouring.clone(),
             stats: SolveStats::default(),
             last_b_norm: 0.0,
             step: 0,
-            integrator_lag: scene.integrator.velocity_lag(),
-            prologue: plan.prologue.clone(),
             primed: false,
-            stages: if scene.integrator == crate::scene::Integrator::Rk45 {
+            stages: if plan.integrator == Integrator::Rk45 {
                 vec![State::default(); crate::scene::RK45_STAGES as usize * n]
             } else {
                 Vec::new()
             },
-            control: Control::start(scene.dt),
-            interaction: scene.interaction_params().unwrap_or_default().cast(),
+            control: setup.control,
+            interaction: setup.interaction.unwrap_or_default().cast(),
             grid: grid::Grid::build(0, 1.0, |_| [0.0; 3]),
-            density: vec![[T::ZERO; 2]; if scene.interaction.is_some() { n } else { 0 }],
+            density: vec![[T::ZERO; 2]; if setup.interaction.is_some() { n } else { 0 }],
             parallel_interaction: false,
             checked: None,
             resting: fused::Resting::default(),
+            plan,
         }
     }
 
@@ -282,9 +271,7 @@ impl<T: Real> CpuEngine<T> {
             }
             Pass::LoadForces => load_forces(&self.base, &mut self.forces),
             Pass::StoreForces => store_forces(&self.forces, &mut self.base),
-            Pass::Integrate(stage)
-                if stage.integrator == crate::scene::Integrator::ImplicitEuler =>
-            {
+            Pass::Integrate(stage) if stage.integrator == Integrator::ImplicitEuler => {
                 integrate_implicit(
                     stage.index,
                     &self.params,
@@ -293,7 +280,7 @@ impl<T: Real> CpuEngine<T> {
                     &self.solve.dv,
                 )
             }
-            Pass::Integrate(stage) if stage.integrator == crate::scene::Integrator::Rk45 => {
+            Pass::Integrate(stage) if stage.integrator == Integrator::Rk45 => {
                 self.rk45_stage(stage.index)
             }
             Pass::Rk45Control => {
@@ -564,12 +551,12 @@ impl<T: Real> CpuEngine<T> {
 
     /// Steps of `dt` seconds from now on, computed in `T` (a reference in f64 can take a step
     /// no f32 holds): the sub-step, the rest speed and the velocity lag follow it, as
-    /// [`Plan::params`] derives them from a scene's dt.
+    /// the lowering (`plan::lower`) derives them from a scene's dt.
     pub fn set_step(&mut self, dt: T) {
         let h = dt / T::from_u32(self.plan.substeps);
         let g = crate::real::V3::from_array(self.params.gravity);
         self.params.rest_speed = T::from_f32(4.0) * g.length() * h;
-        self.params.velocity_lag = T::from_f32(self.integrator_lag) * h;
+        self.params.velocity_lag = T::from_f32(self.plan.integrator.velocity_lag()) * h;
         self.params.dt = h;
         self.resting.forget();
     }
@@ -588,7 +575,7 @@ impl<T: Real> CpuEngine<T> {
     /// order a step first runs them (`motes bench --profile`); the finite check is timed as
     /// `check_finite`.
     pub fn profile(&mut self, steps: u64) -> Result<crate::engine::Profile> {
-        if self.plan.adaptive {
+        if self.plan.adaptive() {
             return Err(Error::Option {
                 option: "--profile".into(),
                 value: "integrator rk45".into(),
@@ -649,7 +636,7 @@ impl<T: Real> Engine for CpuEngine<T> {
         self.last_b_norm = 0.0;
         self.prime()?;
         for _ in 0..steps {
-            if self.plan.adaptive {
+            if self.plan.adaptive() {
                 // Attempts until the output interval is covered (the controller idles then).
                 self.control.wanted = 1;
                 self.control.intervals = 0;
@@ -662,7 +649,7 @@ impl<T: Real> Engine for CpuEngine<T> {
                 }
             }
             for i in 0..self.sequence.len() {
-                if self.plan.adaptive {
+                if self.plan.adaptive() {
                     break;
                 }
                 // The finite check runs after the step, below.
@@ -706,7 +693,7 @@ impl<T: Real> Engine for CpuEngine<T> {
     }
 
     fn adaptive_stats(&mut self) -> Result<Option<Control>> {
-        Ok(self.plan.adaptive.then_some(self.control))
+        Ok(self.plan.adaptive().then_some(self.control))
     }
 
     fn solve_stats(&mut self) -> Result<Option<SolveStats>> {

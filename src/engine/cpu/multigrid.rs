@@ -3,12 +3,12 @@
 //! hierarchy of `layout::multigrid` per application, z = V(r).
 //!
 //! On each level, with D the 3 x 3 block diagonal of that level's operator A and
-//! S(r) = omega D^-1 r (damped block Jacobi, [`OMEGA`]):
+//! S(r) = omega D^-1 r (damped block Jacobi, [`MG_OMEGA`]):
 //!
 //! ```text
 //! x = S(r)                      pre-smoothing from zero
 //! r' = P^T (r - A x)            the residual restricted: summed over each aggregate
-//! x' = V'(r')                   the next level's cycle (the coarsest: SWEEPS Jacobi sweeps)
+//! x' = V'(r')                   the next level's cycle (the coarsest: MG_SWEEPS Jacobi sweeps)
 //! y = x + P x'                  the correction: each node's aggregate's
 //! z = y + S(r - A y)            post-smoothing
 //! ```
@@ -26,12 +26,12 @@ use crate::real::{Real, V3};
 
 use super::solve::Block;
 
-pub use crate::plan::{MG_OMEGA as OMEGA, MG_SWEEPS as SWEEPS};
+use crate::layout::solve::{MG_OMEGA, MG_SWEEPS};
 
 /// The damped block-Jacobi smoother S(r) = omega D^-1 r (`mg_smooth` in WGSL).
 #[inline]
 pub fn smooth<T: Real>(dinv: Block<T>, r: V3<T>) -> V3<T> {
-    T::from_f32(OMEGA) * dinv.apply(r)
+    T::from_f32(MG_OMEGA) * dinv.apply(r)
 }
 
 /// A spring entry's block of A, a n n^T + c I with a = h k_d + h^2 k_s (1 - phi),
@@ -229,10 +229,10 @@ impl<T: Real> Multigrid<T> {
     }
 }
 
-/// A level's result: the coarsest sweeps alternate x -> t -> x ..., SWEEPS - 1 of them after
+/// A level's result: the coarsest sweeps alternate x -> t -> x ..., MG_SWEEPS - 1 of them after
 /// the first.
 fn result_of<T: Real>(state: &LevelState<T>, last: bool) -> &[V3<T>] {
-    if last && (SWEEPS - 1) % 2 == 1 {
+    if last && (MG_SWEEPS - 1) % 2 == 1 {
         &state.t
     } else {
         &state.x
@@ -250,7 +250,7 @@ fn cycle<T: Real>(levels: &[Level], states: &mut [LevelState<T>], l: usize) {
             s.x[c] = smooth(s.dinv[c], s.r[c]);
         }
         if last {
-            for sweep in 1..SWEEPS {
+            for sweep in 1..MG_SWEEPS {
                 let (from, to) = if sweep % 2 == 1 {
                     (&s.x, &mut s.t)
                 } else {
@@ -330,11 +330,12 @@ mod tests {
         f64,
     ) {
         let text = include_str!("../../../examples/hard/w3_cloth.toml");
-        let scene = crate::scene::file::parse(text, "w3_cloth.toml").unwrap();
-        let (offsets, entries) = scene.spring_csr();
-        let entries: Vec<SpringEntry<f64>> = entries.iter().map(|e| e.cast()).collect();
-        let particles: Vec<Particle<f64>> = scene
-            .initial_particles()
+        let setup = crate::plan::lower(&crate::scene::file::parse(text, "w3_cloth.toml").unwrap());
+        let offsets = setup.springs.offsets.clone();
+        let entries: Vec<SpringEntry<f64>> =
+            setup.springs.entries.iter().map(|e| e.cast()).collect();
+        let particles: Vec<Particle<f64>> = setup
+            .particles
             .iter()
             .map(|p| {
                 let mut p: Particle<f64> = p.cast();
@@ -353,8 +354,8 @@ mod tests {
                 geometry.push(spring_geometry(me, &particles[e.other as usize], e));
             }
         }
-        let h = scene.dt as f64;
-        let mut mg = Multigrid::new(scene.multigrid(), particles.len(), &offsets);
+        let h = setup.plan.dt as f64;
+        let mut mg = Multigrid::new(setup.multigrid.clone(), particles.len(), &offsets);
         mg.build(h, 0.3, &particles, &offsets, &entries, &geometry);
         (particles, offsets, entries, geometry, mg, h)
     }

@@ -17,8 +17,8 @@
 //! through f0 only. Pinned particles (w = 0) have r = z = p = 0 throughout, which takes their
 //! rows and columns out of the solve.
 
+use crate::layout::dispatch::WORKGROUP_SIZE;
 use crate::layout::{Particle, SpringEntry, State};
-use crate::plan::WORKGROUP_SIZE;
 use crate::real::{Real, V3};
 use crate::scene::Solver;
 
@@ -27,7 +27,7 @@ use super::passes::{force, v3, Force};
 use super::team::{self, Shared};
 use crate::layout::multigrid::Hierarchy;
 
-const REDUCE_SIZE: usize = crate::plan::REDUCE_SIZE as usize;
+const REDUCE_SIZE: usize = crate::layout::dispatch::REDUCE_SIZE as usize;
 
 /// The sum of `value(i)` for i in 0..n in the GPU's order: each run of 64 values is summed by
 /// a halving tree (t += t + 32, ..., t += t + 1), then thread t of one 256-wide workgroup adds
@@ -102,14 +102,12 @@ fn halving_tree<T: Real>(shared: &mut [T]) {
     }
 }
 
-pub use crate::plan::CG_REPLACE_EVERY as REPLACE_EVERY;
-
 /// Replacements in a row whose true residual, already below the accept bound, did not fall
 /// below 0.99 times the best so far before the solve counts as stagnated and stops iterating
 /// (above the bound a slow solve is not stagnation, and it goes on to its iteration limit).
 pub const STALLS: u32 = 2;
 
-pub use crate::plan::ACCEPT_CAP;
+use crate::layout::solve::{ACCEPT_CAP, CG_REPLACE_EVERY};
 
 /// How one implicit step's solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -319,9 +317,9 @@ impl<T: Real> ImplicitSolve<T> {
 
     /// Preconditions by a multigrid V-cycle over `hierarchy` (none: block Jacobi), for the
     /// spring rows `offsets`.
-    pub fn with_multigrid(mut self, hierarchy: Hierarchy, offsets: &[u32]) -> Self {
+    pub fn with_multigrid(mut self, hierarchy: &Hierarchy, offsets: &[u32]) -> Self {
         let n = self.dv.len();
-        self.mg = (!hierarchy.is_empty()).then(|| Multigrid::new(hierarchy, n, offsets));
+        self.mg = (!hierarchy.is_empty()).then(|| Multigrid::new(hierarchy.clone(), n, offsets));
         self
     }
 
@@ -548,7 +546,7 @@ impl<T: Real> ImplicitSolve<T> {
                     // cg_update (and cg_replace: the true residual, once every dv is
                     // updated), then z = P r and the partial sums of r . r and r . z.
                     end.iterations += 1;
-                    let replace = end.iterations.is_multiple_of(REPLACE_EVERY);
+                    let replace = end.iterations.is_multiple_of(CG_REPLACE_EVERY);
                     if replace {
                         for i in own.clone() {
                             unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
@@ -615,7 +613,7 @@ impl<T: Real> ImplicitSolve<T> {
                         end.converged = true;
                         break;
                     }
-                    if end.iterations.is_multiple_of(REPLACE_EVERY) {
+                    if end.iterations.is_multiple_of(CG_REPLACE_EVERY) {
                         if end.rr < T::from_f32(0.99) * best {
                             best = end.rr;
                             stalls = 0;
@@ -681,7 +679,7 @@ fn precondition<T: Real>(
 }
 
 /// The accept bound on |r|^2 (`accept_bound2` in WGSL): the larger of the f32 floor
-/// (`floor`, relative, from the conditioning: `Scene::solve_floor`) and the step's own
+/// (`floor`, relative, from the conditioning: `scene::stability::solve_floor`) and the step's own
 /// truncation error, half the right-hand side's change since the last step (|b - b_last| / 2,
 /// BE's O(h) local error relative to the impulse it applies), that capped at
 /// [`ACCEPT_CAP`] |b|.
@@ -699,7 +697,7 @@ mod tests {
     /// state for a Newton correction.
     #[allow(clippy::type_complexity)]
     fn swirling_w3() -> (
-        crate::scene::Scene,
+        crate::plan::Setup,
         Vec<u32>,
         Vec<SpringEntry<f32>>,
         Vec<Particle<f32>>,
@@ -707,9 +705,10 @@ mod tests {
         Vec<State<f32>>,
     ) {
         let text = include_str!("../../../examples/hard/w3_cloth.toml");
-        let scene = crate::scene::file::parse(text, "w3_cloth.toml").unwrap();
-        let (offsets, entries) = scene.spring_csr();
-        let mut particles = scene.initial_particles();
+        let setup = crate::plan::lower(&crate::scene::file::parse(text, "w3_cloth.toml").unwrap());
+        assert_eq!(setup.plan.substeps, 1);
+        let (offsets, entries) = (setup.springs.offsets.clone(), setup.springs.entries.clone());
+        let mut particles = setup.particles.clone();
         for (i, p) in particles.iter_mut().enumerate() {
             let (x, z) = (p.position[0] - 0.63, p.position[2] - 0.63);
             let wobble = ((i * 2_654_435_761) % 1000) as f32 * 1e-4;
@@ -726,7 +725,7 @@ mod tests {
                 ..State::default()
             })
             .collect();
-        (scene, offsets, entries, particles, forces, base)
+        (setup, offsets, entries, particles, forces, base)
     }
 
     /// Gravity and the springs' forces at `state`.
@@ -762,16 +761,16 @@ mod tests {
     /// One solve at `state` with its forces ([`forces_at`]), `base` for a correction.
     fn solve_at(
         solve: &mut ImplicitSolve<f32>,
-        scene: &crate::scene::Scene,
+        setup: &crate::plan::Setup,
         (offsets, entries): (&[u32], &[SpringEntry<f32>]),
         state: &[Particle<f32>],
         base: Option<&[State<f32>]>,
     ) -> SolveOutcome {
         let forces = forces_at(state, offsets, entries);
-        let h = scene.dt;
-        let floor = scene.solve_floor(h);
+        let h = setup.params.dt;
+        let floor = setup.params.cg_floor;
         solve.solve(
-            &scene.solver,
+            &setup.plan.solver,
             floor,
             h,
             0.0,
@@ -800,13 +799,13 @@ mod tests {
     /// iterations than the same solve held to cg_tolerance, which stagnates in f32 first.
     #[test]
     fn the_step_solve_is_as_exact_as_its_correction() {
-        let (scene, offsets, entries, particles, _, _) = swirling_w3();
-        let h = scene.dt;
+        let (setup, offsets, entries, particles, _, _) = swirling_w3();
+        let h = setup.params.dt;
         let rows = (offsets.as_slice(), entries.as_slice());
         let mut solve = ImplicitSolve::<f32>::new(particles.len());
         let mut state = particles.clone();
         let step = |solve: &mut ImplicitSolve<f32>, state: &[Particle<f32>], base| {
-            solve_at(solve, &scene, rows, state, base)
+            solve_at(solve, &setup, rows, state, base)
         };
         let first = step(&mut solve, &state, None);
         assert_eq!(solve.forcing2, 0.0, "no correction yet");
@@ -828,7 +827,7 @@ mod tests {
         tight.forcing2 = 0.0;
         let loose = step(&mut solve, &state, None);
         let held = step(&mut tight, &state, None);
-        let tol = scene.solver.cg_tolerance as f64;
+        let tol = setup.plan.solver.cg_tolerance as f64;
         let bound = (ACCEPT_CAP as f64) * ratio2.sqrt();
         assert!(loose.converged, "{loose:?}");
         assert!(
@@ -854,17 +853,19 @@ mod tests {
         let mut scene = crate::scene::file::parse(text, "stiff_cloth.toml").unwrap();
         // Short steps: the right-hand side changes by well under the cap from one to the next.
         scene.dt = 1e-5;
-        let (offsets, entries) = scene.spring_csr();
-        let particles = scene.initial_particles();
-        let h = scene.dt;
-        let floor = scene.solve_floor(h);
+        let setup = crate::plan::lower(&scene);
+        assert_eq!(setup.plan.substeps, 1);
+        let (offsets, entries) = (setup.springs.offsets.clone(), setup.springs.entries.clone());
+        let particles = setup.particles.clone();
+        let h = setup.params.dt;
+        let floor = setup.params.cg_floor;
         let rows = (offsets.as_slice(), entries.as_slice());
         let mut solve = ImplicitSolve::<f32>::new(particles.len());
         let mut state = particles.clone();
         let step = |solve: &mut ImplicitSolve<f32>,
                     state: &[Particle<f32>],
                     base: Option<&[State<f32>]>| {
-            solve_at(solve, &scene, rows, state, base)
+            solve_at(solve, &setup, rows, state, base)
         };
         let change2 =
             |a: &[V3<f32>], b: &[V3<f32>]| tree_sum(a.len(), |i| (a[i] - b[i]).dot(a[i] - b[i]));
@@ -913,9 +914,9 @@ mod tests {
     /// thread's, and the solves long enough to pass replacements and the stagnation test.
     #[test]
     fn the_team_size_changes_no_bit() {
-        let (scene, offsets, entries, particles, forces, base) = swirling_w3();
-        let h = scene.dt;
-        let floor = scene.solve_floor(h);
+        let (setup, offsets, entries, particles, forces, base) = swirling_w3();
+        let h = setup.params.dt;
+        let floor = setup.params.cg_floor;
         let run = |members: usize| {
             let mut solve = ImplicitSolve::<f32>::new(particles.len());
             solve.members = Some(members);
@@ -923,7 +924,7 @@ mod tests {
             let mut out = Vec::new();
             for newton in [None, None, Some(base.as_slice())] {
                 let outcome = solve.solve(
-                    &scene.solver,
+                    &setup.plan.solver,
                     floor,
                     h,
                     0.0,
@@ -946,7 +947,8 @@ mod tests {
         };
         let lone = run(1);
         assert!(
-            lone.iter().all(|(o, _)| o.iterations > 2 * REPLACE_EVERY),
+            lone.iter()
+                .all(|(o, _)| o.iterations > 2 * CG_REPLACE_EVERY),
             "{:?}",
             lone.iter().map(|(o, _)| o.iterations).collect::<Vec<_>>()
         );

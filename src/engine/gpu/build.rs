@@ -9,21 +9,19 @@ use std::collections::HashMap;
 use wgpu::util::DeviceExt;
 
 use super::{kernels, Kernel, Pipeline, STEPS_PER_SUBMIT};
-use crate::layout::{Control, SolveState, State, Status, StepIndex};
-use crate::plan::{Access, Buffer, Counts, Plan};
-use crate::scene::Scene;
+use crate::layout::{SolveState, State, Status, StepIndex};
+use crate::plan::{Access, Buffer, Plan, Setup};
 
 /// The plan's buffers, keyed by role, and the two particle buffers (the second only when
-/// some kernel swaps them), each initialised from the scene.
+/// some kernel swaps them), each initialised from the setup's data.
 pub(super) fn create_buffers(
     device: &wgpu::Device,
-    scene: &Scene,
+    setup: &Setup,
     plan: &Plan,
     step_stride: u64,
 ) -> (HashMap<Buffer, wgpu::Buffer>, [Option<wgpu::Buffer>; 2]) {
-    let n = scene.particle_count();
-    let counts = Counts::of(scene);
-    let (offsets, entries) = scene.spring_csr();
+    let n = setup.particles.len();
+    let counts = &setup.counts;
     let storage =
         wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
     let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
@@ -41,31 +39,28 @@ pub(super) fn create_buffers(
                 usage,
             })
         };
-        let zeros = || vec![0u8; (b.element_count(&counts) * b.element_size()) as usize];
+        let zeros = || vec![0u8; (b.element_count(counts) * b.element_size()) as usize];
         let buffer = match b {
-            Buffer::Params => init(bytemuck::bytes_of(&plan.params(scene)), storage),
+            Buffer::Params => init(bytemuck::bytes_of(&setup.params), storage),
             Buffer::Particles | Buffer::ParticlesOut => {
                 let slot = usize::from(b == Buffer::ParticlesOut);
-                particles[slot] = Some(init(
-                    bytemuck::cast_slice(&scene.initial_particles()),
-                    storage,
-                ));
+                particles[slot] = Some(init(bytemuck::cast_slice(&setup.particles), storage));
                 continue;
             }
             Buffer::Forces | Buffer::Cg | Buffer::Partials => init(&zeros(), storage),
             Buffer::Base | Buffer::Accum => {
                 init(bytemuck::cast_slice(&vec![State::default(); n]), storage)
             }
-            Buffer::Attractors => init(bytemuck::cast_slice(&scene.layout_attractors()), storage),
-            Buffer::Planes => init(bytemuck::cast_slice(&scene.layout_planes()), storage),
-            Buffer::SpringOffsets => init(bytemuck::cast_slice(&offsets), storage),
-            Buffer::SpringEntries => init(bytemuck::cast_slice(&entries), storage),
+            Buffer::Attractors => init(bytemuck::cast_slice(&setup.attractors), storage),
+            Buffer::Planes => init(bytemuck::cast_slice(&setup.planes), storage),
+            Buffer::SpringOffsets => init(bytemuck::cast_slice(&setup.springs.offsets), storage),
+            Buffer::SpringEntries => init(bytemuck::cast_slice(&setup.springs.entries), storage),
             Buffer::Status => init(bytemuck::bytes_of(&Status::CLEAR), storage),
             Buffer::Solve => init(bytemuck::bytes_of(&SolveState::default()), storage),
             Buffer::Stages => init(&zeros(), storage),
-            Buffer::Control => init(bytemuck::bytes_of(&Control::start(scene.dt)), storage),
+            Buffer::Control => init(bytemuck::bytes_of(&setup.control), storage),
             Buffer::Interaction => init(
-                bytemuck::bytes_of(&scene.interaction_params().unwrap_or_default()),
+                bytemuck::bytes_of(&setup.interaction.unwrap_or_default()),
                 storage,
             ),
             Buffer::GridCells
@@ -74,15 +69,12 @@ pub(super) fn create_buffers(
             | Buffer::Density
             | Buffer::GridCursor => init(&zeros(), storage),
             Buffer::Halt => init(bytemuck::cast_slice(&[u32::MAX; 4]), storage),
-            Buffer::Colours => init(bytemuck::cast_slice(&scene.colouring().order), storage),
-            Buffer::MgIndex => {
-                let index = if plan.multigrid.is_empty() {
-                    vec![0u32; 2]
-                } else {
-                    scene.multigrid().gpu_index(&offsets)
-                };
-                init(bytemuck::cast_slice(&index), storage)
+            Buffer::Colours => init(bytemuck::cast_slice(&setup.colouring.order), storage),
+            // The header alone (no levels) without multigrid.
+            Buffer::MgIndex if setup.multigrid_index.is_empty() => {
+                init(bytemuck::cast_slice(&[0u32; 2]), storage)
             }
+            Buffer::MgIndex => init(bytemuck::cast_slice(&setup.multigrid_index), storage),
             Buffer::Mg => init(&zeros(), storage),
             Buffer::Deferred => init(
                 bytemuck::cast_slice(&vec![

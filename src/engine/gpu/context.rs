@@ -5,8 +5,7 @@
 use std::sync::{Arc, Mutex};
 
 use crate::error::{Error, Result};
-use crate::plan::{Access, Buffer, Counts, Plan};
-use crate::scene::Scene;
+use crate::plan::{Access, Buffer, Counts, Plan, Setup};
 
 /// A headless device: adapter, device and queue, with the adapter's own limits.
 #[derive(Clone)]
@@ -194,14 +193,10 @@ impl GpuContext {
         describe_adapter(&self.info)
     }
 
-    /// Fails with [`Error::DeviceLimit`] when the scene needs more than this device allows.
-    pub fn check_fits(&self, scene: &Scene) -> Result<()> {
-        check_limits(
-            &self.limits,
-            &self.describe(),
-            &Plan::for_scene(scene),
-            &Counts::of(scene),
-        )
+    /// Fails with [`Error::DeviceLimit`] when the lowered scene needs more than this device
+    /// allows.
+    pub fn check_fits(&self, setup: &Setup) -> Result<()> {
+        check_limits(&self.limits, &self.describe(), &setup.plan, &setup.counts)
     }
 
     /// Takes the validation errors wgpu reported since the last call.

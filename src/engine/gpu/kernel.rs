@@ -4,10 +4,9 @@
 //! (`SolveImplicit`: the right-hand side, CG's kernels, the bookkeeping). The CPU runs each of
 //! those two as one pass, so these kernels are the GPU's alone.
 
-use crate::plan::{
-    dispatch_groups, small_solve_chunk, traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic,
-    CG_REPLACE_EVERY as REPLACE_EVERY, SMALL_SOLVE_PARTICLES, SPLIT_PARTICLES,
-};
+use crate::layout::dispatch::{dispatch_groups, SPLIT_PARTICLES};
+use crate::layout::solve::{small_solve_chunk, CG_REPLACE_EVERY, SMALL_SOLVE_PARTICLES};
+use crate::plan::{traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic};
 use crate::scene::Integrator;
 
 /// One GPU kernel: a compute entry point with its bindings.
@@ -38,7 +37,7 @@ pub enum Kernel {
     CgAlpha,
     /// dv += alpha p, r -= alpha q, z = r / diag(A), and partial sums of r.r and r.z.
     CgUpdate,
-    /// Every [`REPLACE_EVERY`] iterations, after the update: the true residual r = b - A dv
+    /// Every [`CG_REPLACE_EVERY`] iterations, after the update: the true residual r = b - A dv
     /// and its partial sums of r.r and r.z, in place of the update's.
     CgReplace,
     /// beta = (r.z)' / (r.z), the convergence test |r| <= tol |b|, the stagnation test at a
@@ -204,7 +203,7 @@ impl Kernel {
         }
         for it in 1..=max_iterations {
             out.extend([Kernel::CgApply, Kernel::CgAlpha, Kernel::CgUpdate]);
-            if it.is_multiple_of(REPLACE_EVERY) {
+            if it.is_multiple_of(CG_REPLACE_EVERY) {
                 out.push(Kernel::CgReplace);
             }
             if multigrid {

@@ -4,7 +4,8 @@
 use std::fmt;
 
 use super::kernel::{self, Kernel};
-use crate::plan::{Kernels, Pass, Plan, WORKGROUP_SIZE};
+use crate::layout::dispatch::WORKGROUP_SIZE;
+use crate::plan::{Kernels, Pass, Plan};
 
 /// The plan as the GPU runs it: each pass's kernel (or kernels) with its workgroups, its
 /// bindings and its traffic, as `motes plan` prints it.
@@ -86,7 +87,7 @@ fn header(plan: &Plan, f: &mut fmt::Formatter<'_>, listed: &[Pass]) -> fmt::Resu
         f,
         "plan: {} passes per {} over {} particles, workgroups {}x{} of {} threads, {}",
         plan.passes.len(),
-        if plan.adaptive {
+        if plan.adaptive() {
             "attempt (rk45 repeats attempts until each output interval dt is covered)"
         } else {
             "step"
@@ -142,7 +143,9 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
         plan.solver.cg_max_iterations,
         if rhs == Kernel::NewtonRhs {
             // An inexact Newton step, solved to the accept cap (docs/numerics.md).
-            plan.solver.cg_tolerance.max(crate::plan::ACCEPT_CAP)
+            plan.solver
+                .cg_tolerance
+                .max(crate::layout::solve::ACCEPT_CAP)
         } else {
             plan.solver.cg_tolerance
         },
@@ -150,7 +153,7 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
             // docs/numerics.md, "The step's solve is as exact as its correction".
             format!(
                 ", or {:e} times the last correction's |b| over its step's if larger",
-                crate::plan::ACCEPT_CAP
+                crate::layout::solve::ACCEPT_CAP
             )
         } else {
             String::new()
@@ -167,7 +170,7 @@ fn solve_lines(plan: &Plan, f: &mut fmt::Formatter<'_>, number: usize, rhs: Kern
             f,
             "       preconditioned by damped block Jacobi plus a multigrid V-cycle over aggregates of the spring graph: {} nodes, {} Jacobi sweeps on the coarsest",
             levels.join(" -> "),
-            crate::plan::MG_SWEEPS
+            crate::layout::solve::MG_SWEEPS
         )?;
     }
     let kernels = Kernel::solve(rhs, plan);

@@ -33,11 +33,9 @@ use std::collections::HashMap;
 
 use crate::engine::{record_by_steps, Engine};
 use crate::error::{Error, Result};
+use crate::layout::dispatch::STEPS_PER_SUBMIT;
 use crate::layout::{Control, Particle, SolveState, State, Status};
-use crate::plan::{Buffer, Counts, Kernels, Pass, Plan};
-use crate::scene::Scene;
-
-pub use crate::plan::STEPS_PER_SUBMIT;
+use crate::plan::{Buffer, Kernels, Pass, Plan, Setup};
 
 struct Pipeline {
     kernel: Kernel,
@@ -88,21 +86,21 @@ pub struct GpuEngine {
 }
 
 impl GpuEngine {
-    /// Uploads the scene and builds the plan's pipelines (fused kernels).
-    pub fn new(ctx: &GpuContext, scene: &Scene) -> Result<GpuEngine> {
-        GpuEngine::with_kernels(ctx, scene, Kernels::Fused)
+    /// Uploads a lowered scene and builds its plan's pipelines (fused kernels).
+    pub fn new(ctx: &GpuContext, setup: &Setup) -> Result<GpuEngine> {
+        GpuEngine::with_kernels(ctx, setup, Kernels::Fused)
     }
 
-    /// [`GpuEngine::new`] with the passes grouped into `kernels`.
-    pub fn with_kernels(ctx: &GpuContext, scene: &Scene, kernels: Kernels) -> Result<GpuEngine> {
-        let plan = Plan::for_scene(scene).with_kernels(kernels);
-        check_limits(&ctx.limits, &ctx.describe(), &plan, &Counts::of(scene))?;
+    /// [`GpuEngine::new`] with the passes grouped into `kernels`, from the setup alone.
+    pub fn with_kernels(ctx: &GpuContext, setup: &Setup, kernels: Kernels) -> Result<GpuEngine> {
+        let plan = setup.plan.clone().with_kernels(kernels);
+        check_limits(&ctx.limits, &ctx.describe(), &plan, &setup.counts)?;
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let n = scene.particle_count();
+        let n = setup.particles.len();
         let step_stride = (ctx.limits.min_uniform_buffer_offset_alignment as u64).max(16);
 
-        let (buffers, particles) = build::create_buffers(device, scene, &plan, step_stride);
+        let (buffers, particles) = build::create_buffers(device, setup, &plan, step_stride);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("creating the plan's buffers: {e}")));
         }
@@ -230,7 +228,7 @@ impl GpuEngine {
     /// at the start and end of each kernel's pass; without it, each kernel is submitted alone
     /// and waited for, so its time includes a submission's fixed cost.
     pub fn profile(&mut self, steps: u64) -> Result<Profile> {
-        if self.plan.adaptive {
+        if self.plan.adaptive() {
             return Err(Error::Option {
                 option: "--profile".into(),
                 value: "integrator rk45".into(),
@@ -361,7 +359,7 @@ impl GpuEngine {
     /// Vulkan nothing is waited for; on GL each submission is waited for ([`pacing`]).
     pub fn submit_steps(&mut self, steps: u64) -> Result<()> {
         self.prime();
-        if self.plan.adaptive {
+        if self.plan.adaptive() {
             // Its errors are reported by `finish`, which reads the same state.
             let _ = self.adaptive_steps(steps);
             return Ok(());
@@ -442,7 +440,7 @@ impl GpuEngine {
         let per_step = self.sequence.len() as u64;
         let n = self.plan.particle_count as u64;
         let frame = n * std::mem::size_of::<Particle>() as u64;
-        if self.plan.adaptive || per_step == 0 || frame == 0 || every == 0 {
+        if self.plan.adaptive() || per_step == 0 || frame == 0 || every == 0 {
             return record_by_steps(self, steps, every, f);
         }
         self.prime();
@@ -616,10 +614,10 @@ impl GpuEngine {
         stages: &[State],
         control: &Control,
     ) -> Result<()> {
-        if self.plan.uses(Buffer::Base) && !self.plan.adaptive {
+        if self.plan.uses(Buffer::Base) && !self.plan.adaptive() {
             self.write(Buffer::Base, base)?;
         }
-        if self.plan.adaptive {
+        if self.plan.adaptive() {
             self.write(Buffer::Stages, stages)?;
             self.write(Buffer::Control, std::slice::from_ref(control))?;
         }
@@ -638,7 +636,7 @@ impl GpuEngine {
             .device
             .features()
             .contains(wgpu::Features::TIMESTAMP_QUERY);
-        if !timestamps || self.plan.adaptive {
+        if !timestamps || self.plan.adaptive() {
             // rk45 reads its controller between batches of attempts: its time is the wall
             // time of the batches, the GPU synchronised.
             let start = std::time::Instant::now();

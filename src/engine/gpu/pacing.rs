@@ -9,7 +9,7 @@
 //! [`TARGET_SECS`], and waits for each before it records the next: no submission or wait holds
 //! the context for long, on any machine and under any load (the measurement includes the
 //! load). On Vulkan, which has no such lock, submissions of up to
-//! [`STEPS_PER_SUBMIT`](crate::plan::STEPS_PER_SUBMIT) steps are queued back to back without
+//! [`STEPS_PER_SUBMIT`](crate::layout::dispatch::STEPS_PER_SUBMIT) steps are queued back to back without
 //! waiting.
 //!
 //! A single dispatch cannot be split: a scene whose one kernel takes seconds on GL still holds
@@ -59,7 +59,7 @@ impl Pacer {
     /// `particles` is taken to cost [`PRIOR_SECS_PER_PARTICLE`] a particle (at least a
     /// workgroup's worth).
     pub fn new(paced: bool, particles: u64) -> Pacer {
-        let threads = particles.max(crate::plan::WORKGROUP_SIZE as u64);
+        let threads = particles.max(crate::layout::dispatch::WORKGROUP_SIZE as u64);
         Pacer {
             paced,
             per_dispatch: threads as f64 * PRIOR_SECS_PER_PARTICLE,

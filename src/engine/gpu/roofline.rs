@@ -33,7 +33,8 @@ use wgpu::util::DeviceExt;
 
 use super::{kernels::COMMON, pacing, GpuContext, GpuEngine};
 use crate::error::{Error, Result};
-use crate::plan::{dispatch_groups, Buffer, Counts, Pass, Traffic, STEPS_PER_SUBMIT};
+use crate::layout::dispatch::{dispatch_groups, STEPS_PER_SUBMIT};
+use crate::plan::{Buffer, Counts, Pass, Traffic};
 
 pub use crate::engine::cpu_roofline::{runs_for, Ceiling, Layout, MIN_SECS, TRIALS};
 

@@ -115,7 +115,7 @@ pub fn contact_support<T: Real>(
 }
 
 /// The inward normal speed below which a contact with `plane` rests instead of bouncing:
-/// `rest_speed` ([`Scene::rest_speed`](crate::Scene::rest_speed)) over 1 - min(r, 0.95).
+/// `rest_speed` ([`plan::lower::rest_speed`](crate::plan::lower::rest_speed)) over 1 - min(r, 0.95).
 #[inline(always)]
 pub(super) fn rest_threshold<T: Real>(rest_speed: T, plane: &Plane<T>) -> T {
     rest_speed / (T::ONE - plane.restitution.min(T::from_f32(0.95)))
@@ -139,7 +139,7 @@ pub const RESOLVE_ROUNDS: u32 = 4;
 ///   is added back after: u_n -> r u_c, v_n = r u_c + lag g_n. An elastic bounce then keeps
 ///   the energy the integrator conserves in free flight (E + lag h a.v), so the apex stays
 ///   where it was instead of sinking (symplectic Euler) or climbing (explicit Euler) by
-///   h |v_n| a bounce. Below the plane's rest speed (`Scene::rest_speed`), v_n is zeroed
+///   h |v_n| a bounce. Below the plane's rest speed (`plan::lower::rest_speed`), v_n is zeroed
 ///   instead;
 /// * it is put back onto the plane, x -= (N.x - c) N.
 ///
@@ -408,7 +408,7 @@ pub fn crease_bounces<T: Real>(
 /// part the planes allow, the closest velocity of the cone of [`contact_support`],
 /// inelastically (a projection onto a cone through zero never adds speed). With `rest`
 /// (no plane bounced it), a plane that this would have it leave slower than its rest speed
-/// ([`Scene::rest_speed`](crate::Scene::rest_speed) over 1 - r, as in `respond`) holds it
+/// ([`plan::lower::rest_speed`](crate::plan::lower::rest_speed) over 1 - r, as in `respond`) holds it
 /// too, as the rest rule zeroes such speeds against one plane: in a crease of two planes the
 /// particle keeps its velocity along their line only, at a corner none.
 #[inline(always)]
