@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::{write_error, AtomicFile, Sink};
+use super::file::{write_error, AtomicFile, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 

@@ -2,7 +2,7 @@
 
 use std::io::Write;
 
-use super::write_records;
+use super::file::write_records;
 use crate::layout::Particle;
 
 /// The `.npy` state's record: the particle's id, position, velocity and mass, little-endian,

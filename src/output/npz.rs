@@ -26,8 +26,8 @@
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
+use super::file::{write_error, AtomicFile, Sink};
 use super::npy::npy_header;
-use super::{write_error, AtomicFile, Sink};
 use crate::error::{Error, Result};
 use crate::layout::Particle;
 

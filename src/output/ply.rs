@@ -5,7 +5,7 @@
 
 use std::io::Write;
 
-use super::write_records;
+use super::file::write_records;
 use crate::layout::Particle;
 
 /// The header of `n` particles.

@@ -11,7 +11,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::{write_error, write_records, AtomicFile, Sink};
+use super::file::{write_error, write_records, AtomicFile, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 

@@ -22,16 +22,12 @@ use std::path::{Path, PathBuf};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
 
-use super::RenderOptions;
+use super::options::{RenderOptions, MAX_FPS, MIN_FPS};
 use crate::error::{Error, Result};
 use crate::output::AtomicFile;
 
 /// NeuQuant's sampling factor (1 best, 30 fastest; `image`'s default is 10).
 pub const GIF_SPEED: i32 = 10;
-/// Fastest playback: GIF's 2/100 s delay.
-pub const MAX_FPS: f64 = 50.0;
-/// Slowest default playback.
-pub const MIN_FPS: f64 = 1.0;
 
 /// `DIR/animation.gif`.
 pub fn gif_path(dir: &Path) -> PathBuf {

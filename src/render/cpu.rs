@@ -8,7 +8,10 @@
 use glam::{Vec2, Vec3, Vec4};
 use image::RgbaImage;
 
-use super::{particle_color, project_clip, Geometry, View, BACKGROUND};
+use super::camera::project_clip;
+use super::color::particle_color;
+use super::geometry::Geometry;
+use super::{View, BACKGROUND};
 use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA};
 use crate::layout::Particle;
 use crate::scene::Scene;

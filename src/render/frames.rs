@@ -1,10 +1,12 @@
-//! The frame loop of `motes render` on either engine, and frame files on disk.
+//! The frame loop of `motes render` on either engine.
 
 use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
 
-use super::{animation, contact_sheet, cpu, gpu, sheet_frames, Geometry, RenderOptions, View};
+use super::files::{frame_index, frame_path, list_frames, save_png};
+use super::geometry::Geometry;
+use super::{animation, contact_sheet, cpu, gpu, sheet_frames, RenderOptions, View};
 use super::{RenderRecord, SHEET_COLUMNS, SHEET_FRAMES};
 use crate::engine::cpu::CpuEngine;
 use crate::engine::gpu::GpuEngine;
@@ -92,48 +94,6 @@ pub fn render_cpu(
             Ok(cpu::splat(engine.state(), &geometry, &v))
         },
     )
-}
-
-/// `frame_NNNN.png` in `dir`.
-pub fn frame_path(dir: &Path, index: u32) -> PathBuf {
-    dir.join(format!("frame_{index:04}.png"))
-}
-
-/// The frame index of a `frame_NNNN.png` name.
-pub(super) fn frame_index(path: &Path) -> Option<u64> {
-    let name = path.file_name()?.to_str()?;
-    let digits = name.strip_prefix("frame_")?.strip_suffix(".png")?;
-    (digits.len() >= 4 && digits.bytes().all(|b| b.is_ascii_digit()))
-        .then(|| digits.parse().ok())
-        .flatten()
-}
-
-/// The `frame_NNNN.png` files in `dir`, in frame order.
-pub fn list_frames(dir: &Path) -> Result<Vec<PathBuf>> {
-    let read = std::fs::read_dir(dir).map_err(|e| Error::Read {
-        path: dir.to_path_buf(),
-        reason: e,
-    })?;
-    let mut frames: Vec<(u64, PathBuf)> = read
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter_map(|p| frame_index(&p).map(|i| (i, p)))
-        .collect();
-    frames.sort();
-    Ok(frames.into_iter().map(|(_, p)| p).collect())
-}
-
-pub(super) fn save_png(path: &Path, image: &RgbaImage) -> Result<()> {
-    image.save(path).map_err(|e| match e {
-        image::ImageError::IoError(reason) => Error::Write {
-            path: path.to_path_buf(),
-            reason,
-        },
-        e => Error::Image {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        },
-    })
 }
 
 fn progress_bar(opts: &RenderOptions) -> indicatif::ProgressBar {

@@ -6,7 +6,8 @@
 use image::RgbaImage;
 use wgpu::util::DeviceExt;
 
-use super::{Geometry, View, BACKGROUND, SHADER};
+use super::geometry::Geometry;
+use super::{View, BACKGROUND, SHADER};
 use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
 use crate::engine::gpu::kernels::COMMON;
 use crate::engine::gpu::{GpuContext, GpuEngine};

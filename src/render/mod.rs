@@ -43,6 +43,7 @@ pub mod animation;
 mod camera;
 mod color;
 mod cpu;
+mod files;
 mod frames;
 mod geometry;
 mod gpu;
@@ -56,7 +57,8 @@ pub use color::{
     colormap, BACKGROUND, GRID_COLOR, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR,
 };
 pub use cpu::render_image_cpu;
-pub use frames::{frame_path, list_frames, render_cpu, render_gpu, Rendered};
+pub use files::{frame_path, list_frames};
+pub use frames::{render_cpu, render_gpu, Rendered};
 pub use geometry::{grid_lines, LINE_WIDTH};
 pub use gpu::render_image_gpu;
 pub use options::{parse_size, ColorMode, RenderOptions, DEFAULT_FRAMES, DEFAULT_SIZE, MAX_SIZE};
@@ -65,11 +67,6 @@ pub use sheet::{
     RenderRecord, SheetLayout, GUTTER, RECORD_FILE, SHEET_COLUMNS, SHEET_FRAMES, SHEET_TILE_WIDTH,
 };
 pub use view::{auto_point_size, preview, Envelope, Layers, View, PREVIEW_FRAMING_POINTS};
-
-use camera::project_clip;
-use color::particle_color;
-use frames::save_png;
-use geometry::Geometry;
 
 /// The render shader, composed after `common.wgsl` like every compute pass.
 pub const SHADER: &str = include_str!("../../shaders/render/render_scene.wgsl");

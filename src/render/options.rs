@@ -4,6 +4,11 @@ use super::Camera;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 
+/// Fastest playback (`--fps`): GIF's 2/100 s delay.
+pub const MAX_FPS: f64 = 50.0;
+/// Slowest default playback.
+pub const MIN_FPS: f64 = 1.0;
+
 /// Frames rendered when `--frames` is not given.
 pub const DEFAULT_FRAMES: u32 = 60;
 /// Image size when `--size` is not given (16:9).
@@ -151,7 +156,7 @@ impl RenderOptions {
             }
         }
         if let Some(f) = self.fps {
-            if !(1.0..=super::animation::MAX_FPS).contains(&f) {
+            if !(1.0..=MAX_FPS).contains(&f) {
                 return bad(
                     "--fps",
                     f.to_string(),

@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use image::RgbaImage;
 use serde::{Deserialize, Serialize};
 
-use super::{colormap, list_frames, save_png};
+use super::colormap;
+use super::files::{frame_index, list_frames, save_png};
 use crate::error::{Error, Result};
 use crate::figure::{draw_text, line_height, Align, Canvas, Rect};
 
@@ -91,7 +92,7 @@ impl RenderRecord {
     pub fn captions(&self, frames: &[PathBuf]) -> Captions {
         let tiles = frames
             .iter()
-            .map(|f| match super::frames::frame_index(f) {
+            .map(|f| match frame_index(f) {
                 Some(i) => {
                     let t = (i * self.steps_per_frame) as f64 * self.dt;
                     format!(
@@ -345,9 +346,7 @@ pub fn captions_for(dir: &Path, frames: &[PathBuf]) -> Result<Captions> {
             }),
             tiles: frames
                 .iter()
-                .map(|f| {
-                    super::frames::frame_index(f).map_or(String::new(), |i| format!("frame {i}"))
-                })
+                .map(|f| frame_index(f).map_or(String::new(), |i| format!("frame {i}")))
                 .collect(),
             color_bar: None,
             footer: format!(

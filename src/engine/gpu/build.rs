@@ -8,9 +8,22 @@ use std::collections::HashMap;
 
 use wgpu::util::DeviceExt;
 
-use super::{kernels, Kernel, Pipeline, STEPS_PER_SUBMIT};
+use super::kernel::Kernel;
+use super::kernels;
+use crate::layout::dispatch::STEPS_PER_SUBMIT;
 use crate::layout::{SolveState, State, Status, StepIndex};
 use crate::plan::{Access, Buffer, Plan, Setup};
+
+/// One distinct kernel's compiled pipeline and its bind groups.
+pub(super) struct Pipeline {
+    pub(super) kernel: Kernel,
+    pub(super) pipeline: wgpu::ComputePipeline,
+    /// The bind groups for the current state in particle buffer 0 and in buffer 1 (the same
+    /// group twice for a kernel that binds neither role's swap).
+    pub(super) bind_groups: [wgpu::BindGroup; 2],
+    /// Whether the kernel swaps the particle buffers (reads one, writes the other).
+    pub(super) swaps: bool,
+}
 
 /// The plan's buffers, keyed by role, and the two particle buffers (the second only when
 /// some kernel swaps them), each initialised from the setup's data.
@@ -77,10 +90,7 @@ pub(super) fn create_buffers(
             Buffer::MgIndex => init(bytemuck::cast_slice(&setup.multigrid_index), storage),
             Buffer::Mg => init(&zeros(), storage),
             Buffer::Deferred => init(
-                bytemuck::cast_slice(&vec![
-                    0u32;
-                    Buffer::Deferred.element_count(&counts) as usize
-                ]),
+                bytemuck::cast_slice(&vec![0u32; Buffer::Deferred.element_count(counts) as usize]),
                 storage | wgpu::BufferUsages::INDIRECT,
             ),
             Buffer::CgArgs => {

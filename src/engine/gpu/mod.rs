@@ -27,6 +27,7 @@ pub use crate::engine::Profile;
 pub use context::*;
 pub use pacing::Pacing;
 
+use build::Pipeline;
 use pacing::Pacer;
 
 use std::collections::HashMap;
@@ -36,16 +37,6 @@ use crate::error::{Error, Result};
 use crate::layout::dispatch::STEPS_PER_SUBMIT;
 use crate::layout::{Control, Particle, SolveState, State, Status};
 use crate::plan::{Buffer, Kernels, Pass, Plan, Setup};
-
-struct Pipeline {
-    kernel: Kernel,
-    pipeline: wgpu::ComputePipeline,
-    /// The bind groups for the current state in particle buffer 0 and in buffer 1 (the same
-    /// group twice for a kernel that binds neither role's swap).
-    bind_groups: [wgpu::BindGroup; 2],
-    /// Whether the kernel swaps the particle buffers (reads one, writes the other).
-    swaps: bool,
-}
 
 /// rk45: the most attempts recorded into one submission.
 const MAX_ATTEMPTS_PER_SUBMIT: u64 = 2048;
