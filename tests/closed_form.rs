@@ -285,7 +285,7 @@ fn restitution_without_gravity_reflects_r_times_the_normal_speed() {
 #[test]
 fn contact_force_is_the_closest_admissible_force() {
     use glam::{DMat3, DVec3, Vec3};
-    use motes::engine::cpu::contact_force;
+    use motes::engine::cpu::terms::contact_force;
     use motes::scene::{ParticleInit, Plane};
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
     let mut rnd = move || {
@@ -346,9 +346,9 @@ fn contact_force_is_the_closest_admissible_force() {
         let f = Vec3::from_array(total.as_vec3().to_array()).as_dvec3();
         let scale = f.length() + lead.length();
         let feasible = |g: DVec3| {
-            ns.iter()
-                .zip(&bs)
-                .all(|(n, b)| n.dot(g) >= -b - motes::engine::cpu::CONE_SLACK as f64 * scale)
+            ns.iter().zip(&bs).all(|(n, b)| {
+                n.dot(g) >= -b - motes::engine::cpu::collide::CONE_SLACK as f64 * scale
+            })
         };
         let mut candidates = vec![f];
         for (n, b) in ns.iter().zip(&bs) {
@@ -408,7 +408,7 @@ fn contact_force_is_the_closest_admissible_force() {
 /// keep it moving along the first two walls' line. Exact: each result is a copy of v, its projection onto a line or zero.
 #[test]
 fn crease_rest_hold_acts_below_the_rest_speed_only() {
-    use motes::engine::cpu::settle_velocity;
+    use motes::engine::cpu::collide::settle_velocity;
     use motes::layout::Plane;
     use motes::real::V3;
     let plane = |n: [f32; 3]| {
@@ -455,7 +455,7 @@ fn crease_rest_hold_acts_below_the_rest_speed_only() {
 /// normal is +y and v has no y part, so only the wall (+x) reflects, v_x -> -r v_x.
 #[test]
 fn crease_bounce_skips_a_wall_it_slides_along() {
-    use motes::engine::cpu::crease_bounces;
+    use motes::engine::cpu::collide::crease_bounces;
     use motes::layout::Plane;
     use motes::real::V3;
     let plane = |n: [f32; 3]| Plane {
@@ -481,7 +481,7 @@ fn crease_bounce_skips_a_wall_it_slides_along() {
 #[test]
 fn crease_and_corner_points_lie_on_their_planes() {
     use glam::DVec3;
-    use motes::engine::cpu::{corner_point, onto_crease};
+    use motes::engine::cpu::collide::{corner_point, onto_crease};
     use motes::layout::Plane;
     use motes::real::V3;
     let mut seed = 0x51f1_5eed_0bad_cafeu64;

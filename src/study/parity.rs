@@ -96,7 +96,7 @@ impl<'a> ForceScale<'a> {
 /// viscous term's, each times (1 + the neighbour count), since the densities they divide by
 /// are themselves sums over the neighbours, rounded once per term.
 fn pair_scales(ip: &crate::layout::InteractionParams, state: &[Particle]) -> Vec<f32> {
-    use crate::engine::cpu::{grid::distance2, interaction};
+    use crate::engine::cpu::{grid::distance2, terms::interaction};
     let grid = interaction::build_grid(ip, state);
     let density: Vec<[f32; 2]> = if ip.kind == crate::layout::InteractionParams::<f32>::SPH {
         (0..state.len())

@@ -1,22 +1,6 @@
-//! The reference passes: the seed's model written to be read, one function per pass, each in
-//! the same order of operations as its WGSL twin in `shaders/**/<name>.wgsl`, over the same
-//! `layout` structs. Generic over the float type: in f32 they round as the shaders do, in f64
-//! they are the accuracy reference of the same physics. The files mirror `shaders/` by
-//! name: [`terms`] is `shaders/terms/`, [`collide`] `shaders/collide/`, [`integrate`](mod@integrate)
-//! `shaders/integrators/integrate.wgsl`; the finite check is here, as
-//! `shaders/check_finite.wgsl` is at the top. The fast twin of these functions is
-//! [`super::fused`].
-
-// The per-particle functions take what their WGSL twins take, argument for argument.
-#![allow(clippy::too_many_arguments)]
-
-pub mod collide;
-pub mod integrate;
-pub mod terms;
-
-pub use collide::*;
-pub use integrate::*;
-pub use terms::*;
+//! What every CPU pass shares, as `shaders/common.wgsl` and `shaders/check_finite.wgsl` are
+//! what every kernel shares: a force as the buffer holds it, the vector helpers, and the
+//! finite check.
 
 use crate::layout::Particle;
 use crate::real::{Real, V3};

@@ -1,24 +1,30 @@
-//! The CPU reference engine: the scene's plan walked pass by pass with the functions of
-//! [`passes`], each the twin of a WGSL pass in the same order of operations, over the same
-//! `layout` structs. It never calls into the GPU path; its value is that it is obvious.
+//! The CPU reference engine: the plan walked pass by pass, each pass a function that is the
+//! twin of a WGSL pass in the same order of operations, over the same `layout` structs. It
+//! never calls into the GPU path; its value is that it is obvious. The folders mirror
+//! `shaders/`: [`terms`] is `shaders/terms/` (with the pair forces of [`terms::interaction`]),
+//! [`collide`] `shaders/collide/`, [`integrators`] `shaders/integrators/` (with
+//! [`integrators::rk45`]), [`grid`] `shaders/grid/`, [`solve`] `shaders/solve/`, and
+//! [`common`] `shaders/common.wgsl` and `check_finite.wgsl`. [`fused`] is the fast twin of the
+//! per-pass functions, the kernels grouped as the GPU's are. In f32 the passes round as the
+//! shaders do; in f64 they are the accuracy reference of the same physics.
 //!
 //! The engine is generic over its float type: `CpuEngine` (f32) is the reference the GPU is
 //! checked against, and `CpuEngine<f64>` runs the very same passes in double precision as the
 //! accuracy reference of `motes accuracy`.
 
-pub mod descent;
+pub mod collide;
+pub mod common;
 pub mod fused;
 pub mod grid;
-pub mod interaction;
-pub mod multigrid;
-pub mod passes;
-pub mod rk45;
+pub mod integrators;
 pub mod solve;
-pub mod team;
+pub mod terms;
 
-pub use passes::*;
-
+use collide::{resolve_particle, resolve_plane_collisions};
+use common::{check_finite, force, v3, Force};
+use integrators::{integrate, integrate_implicit, rk45};
 use solve::ImplicitSolve;
+use terms::{accumulate_term, clear_forces, interaction, load_forces, store_forces, Tables};
 
 use crate::engine::Engine;
 pub use crate::engine::SolveStats;
@@ -26,7 +32,7 @@ use crate::error::{Error, Result};
 use crate::layout::{
     Attractor, CastReal, Control, InteractionParams, Params, Particle, Plane, SpringEntry, State,
 };
-use crate::plan::{Kernels, Pass, Plan, Setup};
+use crate::plan::{Kernels, Pass, Plan, Setup, Terms};
 use crate::real::Real;
 use crate::scene::Integrator;
 
@@ -230,15 +236,6 @@ impl<T: Real> CpuEngine<T> {
         }
         match pass {
             Pass::ClearForces => clear_forces(&mut self.forces),
-            Pass::AccumulateGravity
-            | Pass::AccumulateAttractors
-            | Pass::AccumulateDrag
-            | Pass::AccumulateSprings
-            | Pass::ApplyPlaneContact => {
-                let term = crate::plan::Term::of(pass).expect("a force term's row").set;
-                let tables = tables!(self);
-                accumulate_term(term, &tables, &self.particles, &mut self.forces)
-            }
             Pass::BuildGrid => {
                 self.grid = interaction::build_grid(&self.interaction, &self.particles);
             }
@@ -255,7 +252,7 @@ impl<T: Real> CpuEngine<T> {
                     &mut self.density,
                 )
             }
-            Pass::AccumulateInteraction => {
+            Pass::Term(Terms::INTERACTION) => {
                 let pass = if self.parallel_interaction {
                     interaction::accumulate_interaction_parallel
                 } else {
@@ -268,6 +265,10 @@ impl<T: Real> CpuEngine<T> {
                     &self.density,
                     &mut self.forces,
                 )
+            }
+            Pass::Term(term) => {
+                let tables = tables!(self);
+                accumulate_term(term, &tables, &self.particles, &mut self.forces)
             }
             Pass::LoadForces => load_forces(&self.base, &mut self.forces),
             Pass::StoreForces => store_forces(&self.forces, &mut self.base),

@@ -2,7 +2,10 @@
 //! (`plane_support.wgsl`) and the response after the step: restitution, rest, creases and
 //! corners (`resolve_plane_collisions.wgsl`).
 
-use super::v3;
+// The per-particle functions take what their WGSL twins take, argument for argument.
+#![allow(clippy::too_many_arguments)]
+
+use crate::engine::cpu::common::v3;
 use crate::layout::{reach, Params, Particle, Plane};
 use crate::real::{Real, V3};
 

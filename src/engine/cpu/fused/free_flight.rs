@@ -5,7 +5,16 @@
 
 #![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 
-use super::*;
+use crate::layout::{Params, Particle, State};
+use crate::plan::Fused;
+use crate::plan::Terms;
+use crate::real::{Real, V3};
+use crate::scene::Integrator;
+
+use super::general::*;
+use crate::engine::cpu::common::v3;
+use crate::engine::cpu::terms::{drag_force, gravity_force, Tables};
+use crate::layout::{band_scale, reach};
 
 /// A free-flight kernel's compile-time flags: gravity, drag, symplectic Euler (else Euler).
 pub(super) fn flight_terms(k: Fused) -> (bool, bool, bool) {
@@ -302,5 +311,46 @@ pub(super) fn particle_at<T: Real>(col: &[[T; BLOCK]; 8], j: usize) -> Particle<
         inv_mass: col[3][j],
         velocity: [col[4][j], col[5][j], col[6][j]],
         mass: col[7][j],
+    }
+}
+
+/// Which particles a free-flight kernel found at rest: one bit per particle (a word per block
+/// of 64), set where the kernel's last run left the particle exactly as it found it (position
+/// and velocity the same bits). Such a kernel is a function of the particle's own eight
+/// fields and of tables that do not change from step to step, so a particle it left unchanged
+/// it leaves unchanged again, and the next run copies it instead of computing it: exact, not
+/// the approximate sleeping of game engines. The bits belong to one kernel and one set of
+/// parameters (`key`); the engine [`forget`](Resting::forget)s them whenever anything else
+/// writes the particles or the parameters.
+#[derive(Debug, Default)]
+pub struct Resting<T: Real> {
+    key: Option<(Fused, Params<T>)>,
+    words: Vec<u64>,
+}
+
+impl<T: Real> Resting<T> {
+    /// No particle is known to rest.
+    pub fn forget(&mut self) {
+        self.key = None;
+    }
+
+    /// How many particles the last free-flight run found at rest.
+    pub fn count(&self) -> u64 {
+        match self.key {
+            Some(_) => self.words.iter().map(|w| w.count_ones() as u64).sum(),
+            None => 0,
+        }
+    }
+
+    /// The words for kernel `k` with `params` over `n` particles, cleared unless they are the
+    /// last run's of the same kernel and parameters.
+    pub(super) fn words(&mut self, k: Fused, params: &Params<T>, n: usize) -> &mut [u64] {
+        let blocks = n.div_ceil(BLOCK);
+        if self.key != Some((k, *params)) || self.words.len() != blocks {
+            self.words.clear();
+            self.words.resize(blocks, 0);
+            self.key = Some((k, *params));
+        }
+        &mut self.words
     }
 }

@@ -66,128 +66,24 @@ macro_rules! vector_builds {
 }
 
 mod free_flight;
+mod general;
 mod springs;
 
 pub(super) use free_flight::*;
+use general::*;
 use springs::*;
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
-use crate::layout::{Params, Particle, SpringEntry, State};
+use crate::layout::{Particle, State};
 use crate::plan::Fused;
-use crate::plan::Terms;
 use crate::real::{Real, V3};
 use crate::scene::Integrator;
 
-use super::passes::{
-    drag_force, gravity_force, implicit_update, integrate_particle, resolve_particle, set_force,
-    spring_force_of, term_force, v3, Force,
-};
-use crate::layout::{band_scale, reach};
-
-/// Particles per rayon task: enough work that a task's overhead does not show.
-pub(super) const CHUNK: usize = 4096;
-
-pub use super::passes::Tables;
-
-/// Which particles a free-flight kernel found at rest: one bit per particle (a word per block
-/// of 64), set where the kernel's last run left the particle exactly as it found it (position
-/// and velocity the same bits). Such a kernel is a function of the particle's own eight
-/// fields and of tables that do not change from step to step, so a particle it left unchanged
-/// it leaves unchanged again, and the next run copies it instead of computing it: exact, not
-/// the approximate sleeping of game engines. The bits belong to one kernel and one set of
-/// parameters (`key`); the engine [`forget`](Resting::forget)s them whenever anything else
-/// writes the particles or the parameters.
-#[derive(Debug, Default)]
-pub struct Resting<T: Real> {
-    key: Option<(Fused, Params<T>)>,
-    words: Vec<u64>,
-}
-
-impl<T: Real> Resting<T> {
-    /// No particle is known to rest.
-    pub fn forget(&mut self) {
-        self.key = None;
-    }
-
-    /// How many particles the last free-flight run found at rest.
-    pub fn count(&self) -> u64 {
-        match self.key {
-            Some(_) => self.words.iter().map(|w| w.count_ones() as u64).sum(),
-            None => 0,
-        }
-    }
-
-    /// The words for kernel `k` with `params` over `n` particles, cleared unless they are the
-    /// last run's of the same kernel and parameters.
-    fn words(&mut self, k: Fused, params: &Params<T>, n: usize) -> &mut [u64] {
-        let blocks = n.div_ceil(BLOCK);
-        if self.key != Some((k, *params)) || self.words.len() != blocks {
-            self.words.clear();
-            self.words.resize(blocks, 0);
-            self.key = Some((k, *params));
-        }
-        &mut self.words
-    }
-}
-
-/// The stage's force on particle i, its terms summed in plan order from zero (or from the
-/// stored force, `k.load`), the sum before the plane contact stored when `k.store`.
-#[inline(always)]
-pub(super) fn stage_force<T: Real>(
-    t: &Tables<T>,
-    k: Fused,
-    input: &[Particle<T>],
-    i: usize,
-    stored: &mut State<T>,
-) -> V3<T> {
-    stage_force_with(t, k, input, i, stored, None)
-}
-
-/// [`stage_force`], its springs, when `springs` is given, the row's spring forces computed
-/// beforehand ([`block_springs`]), added in row order as [`springs_force`] adds them.
-#[inline(always)]
-pub(super) fn stage_force_with<T: Real>(
-    t: &Tables<T>,
-    k: Fused,
-    input: &[Particle<T>],
-    i: usize,
-    stored: &mut State<T>,
-    springs: Option<&[V3<T>]>,
-) -> V3<T> {
-    let mut f = if k.load {
-        v3(stored.position)
-    } else {
-        V3::zero()
-    };
-    // The rows of plan::TERMS in order, as the per-pass reference runs them; the sum of the
-    // additive terms stored before the plane contact acts on it.
-    for row in crate::plan::TERMS {
-        if row.set == Terms::CONTACT && k.store {
-            stored.position = f.to_array();
-        }
-        if !k.terms.contains(row.set) {
-            continue;
-        }
-        f = match (row.set, springs) {
-            (Terms::SPRINGS, Some(rowed)) => add_row(f, rowed),
-            (term, _) => term_force(term, t, input, i, f),
-        };
-    }
-    f
-}
-
-/// `f` plus a row's spring forces, one by one in row order (as [`springs_force`] adds them).
-#[inline(always)]
-pub(super) fn add_row<T: Real>(f: V3<T>, row: &[V3<T>]) -> V3<T> {
-    let mut total = f;
-    for force in row {
-        total += *force;
-    }
-    total
-}
+use super::common::{set_force, Force};
+use super::terms::Tables;
 
 /// A kernel with no stage: the forces of the stage into `forces` (for the implicit solve),
 /// or with `k.store` into the stored slot of `base` only (verlet's prologue).
@@ -317,97 +213,4 @@ pub fn stage<T: Real>(
     }
     let bad = first_bad.into_inner();
     (bad != u32::MAX).then_some(bad)
-}
-
-/// The first particle of `block` not finite: a branch-free sweep that vectorizes, then the
-/// search only when it found one.
-#[inline(always)]
-pub(super) fn first_non_finite<T: Real>(block: &[Particle<T>]) -> Option<usize> {
-    let bad = block.iter().fold(false, |bad, p| {
-        p.position
-            .iter()
-            .chain(&p.velocity)
-            .fold(bad, |b, c| b | c.is_non_finite())
-    });
-    if bad {
-        block.iter().position(|p| !finite(p))
-    } else {
-        None
-    }
-}
-
-/// One particle's stage update from its force `f`: the integrator stage (or implicit
-/// Euler's dv), then the collision response when the kernel resolves.
-#[inline(always)]
-pub(super) fn update<T: Real>(
-    t: &Tables<T>,
-    k: Fused,
-    dv: &[V3<T>],
-    i: usize,
-    p: &Particle<T>,
-    f: V3<T>,
-    b: &mut State<T>,
-    a: &mut State<T>,
-) -> Particle<T> {
-    let stage = k.stage.expect("a stage kernel");
-    let mut next = *p;
-    if p.inv_mass != T::ZERO {
-        let (mut x, mut v) = if stage.integrator == Integrator::ImplicitEuler {
-            implicit_update(
-                stage.index,
-                t.params.dt,
-                v3(p.position),
-                v3(p.velocity),
-                dv[i],
-                b,
-            )
-        } else {
-            integrate_particle(
-                stage,
-                t.params.dt,
-                t.params.drag_kd,
-                p.inv_mass,
-                v3(p.position),
-                v3(p.velocity),
-                f * p.inv_mass,
-                b,
-                a,
-            )
-        };
-        if k.resolve {
-            (x, v) = resolve_particle(
-                t.params.dt,
-                t.params.rest_speed,
-                t.params.velocity_lag,
-                t.params.impact_time != 0,
-                v3(t.params.gravity),
-                t.planes,
-                x,
-                v,
-            );
-        }
-        next.position = x.to_array();
-        next.velocity = v.to_array();
-    }
-    next
-}
-
-/// Position and velocity the same bits in both (so -0 and 0 differ, as they may in what
-/// follows).
-#[inline(always)]
-pub(super) fn same_bits<T: Real>(a: &Particle<T>, b: &Particle<T>) -> bool {
-    a.position
-        .iter()
-        .chain(&a.velocity)
-        .zip(b.position.iter().chain(&b.velocity))
-        .all(|(x, y)| x.bits() == y.bits())
-}
-
-/// Position and velocity finite (the test of [`super::passes::check_finite`]).
-#[inline(always)]
-pub(super) fn finite<T: Real>(p: &Particle<T>) -> bool {
-    p.position
-        .iter()
-        .chain(&p.velocity)
-        .all(|c| !c.is_non_finite())
 }

@@ -3,7 +3,16 @@
 
 #![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 
-use super::*;
+use crate::layout::{Particle, SpringEntry, State};
+use crate::plan::Fused;
+use crate::plan::Terms;
+use crate::real::{Real, V3};
+use crate::scene::Integrator;
+
+use super::free_flight::*;
+use super::general::*;
+use crate::engine::cpu::common::v3;
+use crate::engine::cpu::terms::{spring_force_of, Tables};
 
 /// The stages the free-flight path takes with springs: a one-stage explicit method, forces
 /// from gravity, drag and springs (besides the plane contact), read from the stage's input.

@@ -1,7 +1,12 @@
 //! The integrators' stage updates (`shaders/integrators/integrate.wgsl`): each explicit
-//! stage's update of a particle, and implicit Euler's update from the solved dv.
+//! stage's update of a particle, and implicit Euler's update from the solved dv; rk45's
+//! stages, error estimate and controller are in [`rk45`] (`rk45.wgsl`).
 
-use super::{force, v3, Force};
+#![allow(clippy::too_many_arguments)]
+
+pub mod rk45;
+
+use crate::engine::cpu::common::{force, v3, Force};
 use crate::layout::{Params, Particle, State};
 use crate::plan::Stage;
 use crate::real::{Real, V3};

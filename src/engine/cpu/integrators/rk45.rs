@@ -23,8 +23,8 @@
 use crate::layout::{Control, Params, State};
 use crate::real::{Real, V3};
 
-use super::passes::v3;
-use super::solve::reduce_partials;
+use crate::engine::cpu::common::v3;
+use crate::engine::cpu::solve::reduce::reduce_partials;
 
 pub use crate::layout::rk45::{coefficient, factor, slot, A, E, FACTORS, H_FLOOR, SAFETY};
 

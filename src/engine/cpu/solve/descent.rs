@@ -43,8 +43,9 @@ use crate::layout::colour::Colouring;
 use crate::layout::{Params, Particle, SpringEntry};
 use crate::real::{Real, V3};
 
-use super::passes::{force, v3, Force};
-use super::solve::{Block, ImplicitSolve};
+use super::block::Block;
+use super::implicit_euler::ImplicitSolve;
+use crate::engine::cpu::common::{force, v3, Force};
 
 /// Halvings of a block step's length the line search tries before it keeps the particle
 /// where it is.

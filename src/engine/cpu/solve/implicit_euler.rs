@@ -17,41 +17,16 @@
 //! through f0 only. Pinned particles (w = 0) have r = z = p = 0 throughout, which takes their
 //! rows and columns out of the solve.
 
-use crate::layout::dispatch::WORKGROUP_SIZE;
+use super::block::Block;
+use super::multigrid::{smooth, Multigrid};
+use super::reduce::{group_sum, halving_tree, reduce_partials, tree_sum, GROUP};
+use super::team::{self, Shared};
+use crate::engine::cpu::common::{force, v3, Force};
+use crate::layout::multigrid::Hierarchy;
+use crate::layout::solve::{ACCEPT_CAP, CG_REPLACE_EVERY};
 use crate::layout::{Particle, SpringEntry, State};
 use crate::real::{Real, V3};
 use crate::scene::Solver;
-
-use super::multigrid::{smooth, Multigrid};
-use super::passes::{force, v3, Force};
-use super::team::{self, Shared};
-use crate::layout::multigrid::Hierarchy;
-
-const REDUCE_SIZE: usize = crate::layout::dispatch::REDUCE_SIZE as usize;
-
-/// The sum of `value(i)` for i in 0..n in the GPU's order: each run of 64 values is summed by
-/// a halving tree (t += t + 32, ..., t += t + 1), then thread t of one 256-wide workgroup adds
-/// the partial sums t, t + 256, t + 512, ... in turn, and a halving tree sums the 256.
-pub fn tree_sum<T: Real>(n: usize, value: impl Fn(usize) -> T) -> T {
-    let groups = n.div_ceil(GROUP).max(1);
-    let partial: Vec<T> = (0..groups).map(|g| group_sum(g, n, &value)).collect();
-    reduce_partials(&partial)
-}
-
-/// Workgroup `g`'s partial sum of `value(i)` for its 64 values of i (those below n): the
-/// halving tree of [`tree_sum`].
-fn group_sum<T: Real>(g: usize, n: usize, value: impl Fn(usize) -> T) -> T {
-    let mut shared = [T::ZERO; GROUP];
-    for (t, slot) in shared.iter_mut().enumerate() {
-        let i = g * GROUP + t;
-        *slot = if i < n { value(i) } else { T::ZERO };
-    }
-    halving_tree(&mut shared);
-    shared[0]
-}
-
-/// One workgroup's values in [`tree_sum`].
-const GROUP: usize = WORKGROUP_SIZE as usize;
 
 /// Workgroups of rows per member of the solve's team, at least: below that a member's phase
 /// is shorter than its barrier.
@@ -75,39 +50,10 @@ struct CgEnd<T> {
     iterations: u32,
 }
 
-/// The single-workgroup reduction of partial sums (`reduce_partials` in WGSL).
-pub fn reduce_partials<T: Real>(partials: &[T]) -> T {
-    let mut shared = vec![T::ZERO; REDUCE_SIZE];
-    for (t, slot) in shared.iter_mut().enumerate() {
-        let mut acc = T::ZERO;
-        let mut k = t;
-        while k < partials.len() {
-            acc += partials[k];
-            k += REDUCE_SIZE;
-        }
-        *slot = acc;
-    }
-    halving_tree(&mut shared);
-    shared[0]
-}
-
-fn halving_tree<T: Real>(shared: &mut [T]) {
-    let mut stride = shared.len() / 2;
-    while stride > 0 {
-        for t in 0..stride {
-            let (a, b) = (shared[t], shared[t + stride]);
-            shared[t] = a + b;
-        }
-        stride /= 2;
-    }
-}
-
 /// Replacements in a row whose true residual, already below the accept bound, did not fall
 /// below 0.99 times the best so far before the solve counts as stagnated and stops iterating
 /// (above the bound a slow solve is not stagnation, and it goes on to its iteration limit).
 pub const STALLS: u32 = 2;
-
-use crate::layout::solve::{ACCEPT_CAP, CG_REPLACE_EVERY};
 
 /// How one implicit step's solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -124,73 +70,6 @@ pub struct SolveOutcome {
     pub b_norm: f64,
     /// The accept bound this solve was judged by, as a relative residual.
     pub bound: f64,
-}
-
-/// A symmetric 3 x 3 block: xx, yy, zz, xy, xz, yz.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Block<T: Real> {
-    pub d: V3<T>,
-    pub o: V3<T>,
-}
-
-impl<T: Real> Block<T> {
-    /// s I.
-    pub fn scalar(s: T) -> Self {
-        Block {
-            d: V3::splat(s),
-            o: V3::zero(),
-        }
-    }
-    /// self += a n n^T + c I (`add_spring` in WGSL).
-    pub fn add_spring(&mut self, n: V3<T>, a: T, c: T) {
-        self.d += (a * n).mul_elem(n) + V3::splat(c);
-        self.o += a * V3::new(n.x * n.y, n.x * n.z, n.y * n.z);
-    }
-    /// self += other.
-    pub fn add(&mut self, other: Block<T>) {
-        self.d += other.d;
-        self.o += other.o;
-    }
-    /// The adjugate and determinant: inverse = adjugate / det (`block_inverse` in WGSL).
-    pub fn adjugate(self) -> (Block<T>, T) {
-        let (xx, yy, zz) = (self.d.x, self.d.y, self.d.z);
-        let (xy, xz, yz) = (self.o.x, self.o.y, self.o.z);
-        let a00 = yy * zz - yz * yz;
-        let a11 = xx * zz - xz * xz;
-        let a22 = xx * yy - xy * xy;
-        let a01 = xz * yz - xy * zz;
-        let a02 = xy * yz - xz * yy;
-        let a12 = xy * xz - xx * yz;
-        let det = xx * a00 + xy * a01 + xz * a02;
-        (
-            Block {
-                d: V3::new(a00, a11, a22),
-                o: V3::new(a01, a02, a12),
-            },
-            det,
-        )
-    }
-    /// The inverse (zero where the block is singular).
-    pub fn inverse(self) -> Block<T> {
-        let (adj, det) = self.adjugate();
-        if det > T::ZERO {
-            let inv = T::ONE / det;
-            Block {
-                d: inv * adj.d,
-                o: inv * adj.o,
-            }
-        } else {
-            Block::default()
-        }
-    }
-    /// self r.
-    pub fn apply(self, r: V3<T>) -> V3<T> {
-        V3::new(
-            self.d.x * r.x + self.o.x * r.y + self.o.y * r.z,
-            self.o.x * r.x + self.d.y * r.y + self.o.z * r.z,
-            self.o.y * r.x + self.o.z * r.y + self.d.z * r.z,
-        )
-    }
 }
 
 /// The solve's vectors, kept between steps so that no step allocates. `dv` is also the next
@@ -331,7 +210,8 @@ impl<T: Real> ImplicitSolve<T> {
     }
 
     /// Solves for dv at the state `particles` with forces `f0` (`h` the step, `kdrag` the
-    /// drag coefficient), from the last step's dv; the result is in `self.dv`.
+    /// drag coefficient), from the last step's dv; the result is in `self.dv`. The kernels of
+    /// `shaders/solve/implicit_euler.wgsl` in their order, a function each.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
@@ -345,23 +225,57 @@ impl<T: Real> ImplicitSolve<T> {
         entries: &[SpringEntry<T>],
         newton: Option<&[State<T>]>,
     ) -> SolveOutcome {
-        let n = particles.len();
-        let h2 = h * h;
-        let rows = |i: usize| offsets[i] as usize..offsets[i + 1] as usize;
+        let a = System {
+            h,
+            kdrag,
+            particles,
+            offsets,
+            entries,
+        };
+        self.measure_springs(&a);
+        let rhs = self.implicit_rhs(&a, f0, newton);
+        let mut start = self.cg_start(&rhs);
+        if start.rr >= start.bb {
+            self.cg_cold(&mut start);
+        }
+        self.z.resize(particles.len(), V3::zero());
+        if self.mg.is_some() {
+            start.rz = self.mg_first_direction(&a);
+        }
+        self.solves += 1;
+        let bound2 = accept_bound2(floor, start.bb, start.change);
+        let tol2 = self.tolerance2(solver, start.bb, newton.is_some());
+        let end = self.cg_iterate(&a, &start, solver.cg_max_iterations, tol2, bound2);
+        cg_finish(end, start.bb, bound2)
+    }
+
+    /// Each spring entry's geometry at the stage's state (the GPU recomputes it as it goes).
+    fn measure_springs(&mut self, a: &System<T>) {
         self.geometry.clear();
-        for (i, me) in particles.iter().enumerate() {
-            for e in &entries[rows(i)] {
+        for (i, me) in a.particles.iter().enumerate() {
+            for e in &a.entries[a.rows(i)] {
                 self.geometry
-                    .push(spring_geometry(me, &particles[e.other as usize], e));
+                    .push(spring_geometry(me, &a.particles[e.other as usize], e));
             }
         }
-        let geo = |i: usize| &self.geometry[rows(i)];
-        // implicit_rhs: b, the block preconditioner, r = b - A dv from the last step's dv,
-        // the first direction p = z; and |b - b_last|^2, the right-hand side's change.
+    }
+
+    /// `implicit_rhs` (or `newton_rhs` for a correction from `newton`): b, the block
+    /// preconditioner, r = b - A dv from the last step's dv, the first direction p = z; with
+    /// each particle's share of |b - b_last|^2 (the right-hand side's change) and of b.z.
+    fn implicit_rhs(
+        &mut self,
+        a: &System<T>,
+        f0: &[Force<T>],
+        newton: Option<&[State<T>]>,
+    ) -> Rhs<T> {
+        let n = a.particles.len();
+        let (h, kdrag) = (a.h, a.kdrag);
+        let h2 = h * h;
         let mut db = vec![T::ZERO; n];
         let mut rz_cold = vec![T::ZERO; n];
         for i in 0..n {
-            let me = &particles[i];
+            let me = &a.particles[i];
             if me.inv_mass == T::ZERO {
                 self.r[i] = V3::zero();
                 self.pinv[i] = Block::default();
@@ -369,6 +283,7 @@ impl<T: Real> ImplicitSolve<T> {
                 self.b[i] = V3::zero();
                 continue;
             }
+            let geo = &self.geometry[a.rows(i)];
             let va = v3(me.velocity);
             let mut b = h * force(&f0[i]);
             if let Some(base) = newton {
@@ -376,8 +291,8 @@ impl<T: Real> ImplicitSolve<T> {
                 b -= me.mass * (va - v3(base[i].velocity));
             }
             let mut diag = Block::scalar(me.mass + h * kdrag);
-            for (e, g) in entries[rows(i)].iter().zip(geo(i)) {
-                let other = &particles[e.other as usize];
+            for (e, g) in a.entries[a.rows(i)].iter().zip(geo) {
+                let other = &a.particles[e.other as usize];
                 if let Some((nrm, phi)) = *g {
                     let u = va - v3(other.velocity);
                     let nn = nrm.dot(u) * nrm;
@@ -396,7 +311,7 @@ impl<T: Real> ImplicitSolve<T> {
                 let cap = T::from_f32(ACCEPT_CAP);
                 (V3::zero(), T::from_f32(4.0) * cap * cap * b.dot(b))
             } else {
-                let w = apply_row(h, kdrag, me, i, &self.dv, &entries[rows(i)], geo(i));
+                let w = apply_row(h, kdrag, me, i, &self.dv, &a.entries[a.rows(i)], geo);
                 let change = b - self.b_step[i];
                 self.b_step[i] = b;
                 (w, change.dot(change))
@@ -408,52 +323,78 @@ impl<T: Real> ImplicitSolve<T> {
             self.p[i] = self.pinv[i].apply(self.r[i]);
             rz_cold[i] = b.dot(self.pinv[i].apply(b));
         }
-        // cg_start
+        Rhs { db, rz_cold }
+    }
+
+    /// `cg_start`: |b|^2, |r|^2, r.z, b.z (for a cold start) and the right-hand side's
+    /// change, each reduced in the GPU's order.
+    fn cg_start(&self, rhs: &Rhs<T>) -> Start<T> {
+        let n = rhs.db.len();
         let (b, r, p) = (&self.b, &self.r, &self.p);
         let bb = tree_sum(n, |i| b[i].dot(b[i]));
-        let mut rr = tree_sum(n, |i| r[i].dot(r[i]));
-        let mut rz = tree_sum(n, |i| r[i].dot(p[i]));
-        let rz_b = tree_sum(n, |i| rz_cold[i]);
+        let rr = tree_sum(n, |i| r[i].dot(r[i]));
+        let rz = tree_sum(n, |i| r[i].dot(p[i]));
+        let rz_b = tree_sum(n, |i| rhs.rz_cold[i]);
         // The first solve of a run has no last step to measure its truncation error by: it
         // is taken at the cap, as after a state set from outside (`forget`: b_step = 0).
         let change = if self.solves == 0 {
             let cap = T::from_f32(ACCEPT_CAP);
             T::from_f32(4.0) * cap * cap * bb
         } else {
-            tree_sum(n, |i| db[i])
+            tree_sum(n, |i| rhs.db[i])
         };
-        // cg_cold: the last step's dv is no better than none (a contact or a release changed
-        // the step): start from dv = 0.
-        if rr >= bb {
-            for i in 0..n {
-                self.dv[i] = V3::zero();
-                self.r[i] = self.b[i];
-                self.p[i] = self.pinv[i].apply(self.b[i]);
-            }
-            rr = bb;
-            rz = rz_b;
+        Start {
+            bb,
+            rr,
+            rz,
+            rz_b,
+            change,
         }
-        self.z.resize(n, V3::zero());
-        if let Some(mg) = self.mg.as_mut() {
-            // mg_build, then the first direction from z = M(r): mg_coarse, mg_post, cg_first
-            // (r.z) and cg_direction with beta = 0.
-            mg.build(h, kdrag, particles, offsets, entries, &self.geometry);
-            mg.coarse(&self.r);
-            for i in 0..n {
-                self.z[i] = precondition(particles, i, mg, &self.r, &self.pinv);
-            }
-            let (r, z) = (&self.r, &self.z);
-            rz = tree_sum(n, |i| r[i].dot(z[i]));
-            for i in 0..n {
-                self.p[i] = self.z[i] + T::ZERO * self.p[i];
-            }
+    }
+
+    /// `cg_cold`: the last step's dv is no better than none (a contact or a release changed
+    /// the step): start from dv = 0.
+    fn cg_cold(&mut self, start: &mut Start<T>) {
+        for i in 0..self.b.len() {
+            self.dv[i] = V3::zero();
+            self.r[i] = self.b[i];
+            self.p[i] = self.pinv[i].apply(self.b[i]);
         }
-        self.solves += 1;
-        let bound2 = accept_bound2(floor, bb, change);
-        // A Newton correction is an inexact Newton step: solved to the accept cap, no
-        // further (its forcing term; the step's own solve keeps cg_tolerance).
+        start.rr = start.bb;
+        start.rz = start.rz_b;
+    }
+
+    /// With multigrid: `mg_build`, then the first direction from z = M(r): `mg_coarse`,
+    /// `mg_post`, `cg_first` (r.z, returned) and `cg_direction` with beta = 0.
+    fn mg_first_direction(&mut self, a: &System<T>) -> T {
+        let n = a.particles.len();
+        let mg = self.mg.as_mut().expect("a multigrid solve");
+        mg.build(
+            a.h,
+            a.kdrag,
+            a.particles,
+            a.offsets,
+            a.entries,
+            &self.geometry,
+        );
+        mg.coarse(&self.r);
+        for i in 0..n {
+            self.z[i] = precondition(a.particles, i, mg, &self.r, &self.pinv);
+        }
+        let (r, z) = (&self.r, &self.z);
+        let rz = tree_sum(n, |i| r[i].dot(z[i]));
+        for i in 0..n {
+            self.p[i] = self.z[i] + T::ZERO * self.p[i];
+        }
+        rz
+    }
+
+    /// The squared relative tolerance the iterations stop at (`solve_tol2` in WGSL). A
+    /// Newton correction is an inexact Newton step: solved to the accept cap, no further (its
+    /// forcing term; the step's own solve keeps cg_tolerance).
+    fn tolerance2(&mut self, solver: &Solver, bb: T, correction: bool) -> T {
         let cap = T::from_f32(ACCEPT_CAP);
-        let tol2 = if newton.is_some() {
+        let tol2 = if correction {
             let tol = T::from_f32(solver.cg_tolerance.max(ACCEPT_CAP));
             self.forcing2 = if self.last_bb > T::ZERO {
                 (bb / self.last_bb).min(T::ONE)
@@ -466,6 +407,22 @@ impl<T: Real> ImplicitSolve<T> {
             (tol * tol).max(cap * cap * self.forcing2)
         };
         self.last_bb = bb;
+        tol2
+    }
+
+    /// The CG iterations on the team: each iteration `cg_apply`, `cg_alpha`, `cg_update` (or
+    /// `cg_replace`), with multigrid `mg_coarse` and `mg_post`, `cg_beta` and `cg_direction`,
+    /// the phases apart at the team's barriers.
+    fn cg_iterate(
+        &mut self,
+        a: &System<T>,
+        start: &Start<T>,
+        max_iterations: u32,
+        tol2: T,
+        bound2: T,
+    ) -> CgEnd<T> {
+        let n = a.particles.len();
+        let bb = start.bb;
         // At least one iteration unless b = 0: a warm start that already meets the tolerance
         // is the last step's solution, and taking it unchanged step after step lags the
         // forces by a step, an error that adds up over a contact of many steps (measured: a
@@ -474,190 +431,314 @@ impl<T: Real> ImplicitSolve<T> {
         let groups = n.div_ceil(GROUP).max(1);
         let members = team_size(groups, self.members);
         self.partials.resize(3 * groups, T::ZERO);
-        let end = {
-            let barrier = team::SpinBarrier::new(members);
-            let dv = Shared::new(&mut self.dv);
-            let r = Shared::new(&mut self.r);
-            let p = Shared::new(&mut self.p);
-            let q = Shared::new(&mut self.q);
-            let z = Shared::new(&mut self.z);
-            let partials = Shared::new(&mut self.partials);
-            let mg = self.mg.as_mut().map(team::Solo::new);
-            let (b, pinv, geometry) = (&self.b, &self.pinv, &self.geometry);
-            let max_iterations = solver.cg_max_iterations;
-            let row = |i: usize, x: &[V3<T>]| {
-                let me = &particles[i];
-                if me.inv_mass == T::ZERO {
-                    V3::zero()
-                } else {
-                    let rs = rows(i);
-                    apply_row(h, kdrag, me, i, x, &entries[rs.clone()], &geometry[rs])
-                }
-            };
-            team::run(members, |m, members| {
-                let mine = team::share(groups, m, members);
-                let own = mine.start * GROUP..(mine.end * GROUP).min(n);
-                let (pq_at, rr_at, rz_at) = (0, groups, 2 * groups);
-                // Workgroup g's partial sums of r.r and r.z, each by its halving tree.
-                // SAFETY: g is one of this member's workgroups (`mine`).
-                let sums = |g: usize, mut rr_g: [T; GROUP], mut rz_g: [T; GROUP]| unsafe {
-                    halving_tree(&mut rr_g);
-                    halving_tree(&mut rz_g);
-                    partials.set(rr_at + g, rr_g[0]);
-                    partials.set(rz_at + g, rz_g[0]);
-                };
-                // Each member's copy of the loop's scalars, computed alike from the partials.
-                let mut end = CgEnd {
-                    converged,
-                    rr,
-                    iterations: 0,
-                };
-                let mut rz = rz;
-                let mut best = rr;
-                let mut stalls = 0u32;
-                // SAFETY (every access below): a phase writes only this member's rows `own`
-                // and partials `mine`, and reads other rows only after the barrier that ends
-                // the phase writing them (team::Shared).
-                for _ in 0..max_iterations {
-                    if end.converged {
-                        break;
-                    }
-                    // cg_apply: q = A p, and the partial sums of p . q.
-                    {
-                        let p_all = unsafe { p.all() };
-                        for g in mine.clone() {
-                            let s = group_sum(g, n, |i| {
-                                let qi = row(i, p_all);
-                                unsafe { q.set(i, qi) };
-                                p_all[i].dot(qi)
-                            });
-                            unsafe { partials.set(pq_at + g, s) };
-                        }
-                    }
-                    barrier.wait();
-                    // cg_alpha
-                    let pq = reduce_partials(&unsafe { partials.all() }[pq_at..pq_at + groups]);
-                    if pq <= T::ZERO {
-                        // No direction left: r = 0 (or rounding of it).
-                        end.converged = end.rr <= tol2 * bb;
-                        break;
-                    }
-                    let alpha = rz / pq;
-                    // cg_update (and cg_replace: the true residual, once every dv is
-                    // updated), then z = P r and the partial sums of r . r and r . z.
-                    end.iterations += 1;
-                    let replace = end.iterations.is_multiple_of(CG_REPLACE_EVERY);
-                    if replace {
-                        for i in own.clone() {
-                            unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
-                        }
-                        barrier.wait();
-                    }
-                    // The neighbours' dv, read only where this phase writes none.
-                    let dv_all = replace.then(|| unsafe { dv.all() });
-                    for g in mine.clone() {
-                        let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
-                        for t in 0..GROUP {
-                            let i = g * GROUP + t;
-                            if i >= n {
-                                break;
-                            }
-                            let ri = if let Some(dv_all) = dv_all {
-                                b[i] - row(i, dv_all)
-                            } else {
-                                unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
-                                unsafe { r.get(i) - alpha * q.get(i) }
-                            };
-                            unsafe { r.set(i, ri) };
-                            if mg.is_none() {
-                                let zi = pinv[i].apply(ri);
-                                unsafe { z.set(i, zi) };
-                                rr_g[t] = ri.dot(ri);
-                                rz_g[t] = ri.dot(zi);
-                            }
-                        }
-                        if mg.is_none() {
-                            sums(g, rr_g, rz_g);
-                        }
-                    }
-                    barrier.wait();
-                    if let Some(mg) = &mg {
-                        // mg_coarse, by one member.
-                        if m == 0 {
-                            unsafe { mg.get_mut().coarse(r.all()) };
-                        }
-                        barrier.wait();
-                        // mg_post: z = S(r) + P x', and the partial sums of r.r and r.z.
-                        let (mg, r_all) = unsafe { (mg.get(), r.all()) };
-                        for g in mine.clone() {
-                            let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
-                            for t in 0..GROUP {
-                                let i = g * GROUP + t;
-                                if i >= n {
-                                    break;
-                                }
-                                let zi = precondition(particles, i, mg, r_all, pinv);
-                                unsafe { z.set(i, zi) };
-                                rr_g[t] = r_all[i].dot(r_all[i]);
-                                rz_g[t] = r_all[i].dot(zi);
-                            }
-                            sums(g, rr_g, rz_g);
-                        }
-                        barrier.wait();
-                    }
-                    let all = unsafe { partials.all() };
-                    end.rr = reduce_partials(&all[rr_at..rr_at + groups]);
-                    let rz_new = reduce_partials(&all[rz_at..rz_at + groups]);
-                    // cg_beta
-                    if end.rr <= tol2 * bb {
-                        end.converged = true;
-                        break;
-                    }
-                    if end.iterations.is_multiple_of(CG_REPLACE_EVERY) {
-                        if end.rr < T::from_f32(0.99) * best {
-                            best = end.rr;
-                            stalls = 0;
-                        } else if end.rr <= bound2 {
-                            stalls += 1;
-                            if stalls >= STALLS {
-                                break;
-                            }
-                        }
-                    }
-                    let beta = rz_new / rz;
-                    rz = rz_new;
-                    // cg_direction
-                    for i in own.clone() {
-                        unsafe { p.set(i, z.get(i) + beta * p.get(i)) };
-                    }
-                    barrier.wait();
-                }
-                end
-            })
+        let barrier = team::SpinBarrier::new(members);
+        let it = Iteration {
+            a,
+            groups,
+            dv: Shared::new(&mut self.dv),
+            r: Shared::new(&mut self.r),
+            p: Shared::new(&mut self.p),
+            q: Shared::new(&mut self.q),
+            z: Shared::new(&mut self.z),
+            partials: Shared::new(&mut self.partials),
+            mg: self.mg.as_mut().map(team::Solo::new),
+            b: &self.b,
+            pinv: &self.pinv,
+            geometry: &self.geometry,
         };
-        let CgEnd {
-            converged,
-            rr,
-            iterations,
-        } = end;
-        // cg_finish: a solve that stopped short is taken below the accept bound.
-        let accepted = !converged && rr <= bound2;
-        SolveOutcome {
-            iterations,
-            converged,
-            accepted,
-            residual: if bb > T::ZERO {
-                (rr.to_f64() / bb.to_f64()).sqrt()
-            } else {
-                0.0
-            },
-            b_norm: bb.to_f64().sqrt(),
-            bound: if bb > T::ZERO {
-                (bound2.to_f64() / bb.to_f64()).sqrt()
-            } else {
-                0.0
-            },
+        team::run(members, |m, members| {
+            let mine = team::share(groups, m, members);
+            let own = mine.start * GROUP..(mine.end * GROUP).min(n);
+            // Each member's copy of the loop's scalars, computed alike from the partials.
+            let mut end = CgEnd {
+                converged,
+                rr: start.rr,
+                iterations: 0,
+            };
+            let mut rz = start.rz;
+            let mut best = start.rr;
+            let mut stalls = 0u32;
+            // SAFETY (every phase): a phase writes only this member's rows `own` and
+            // partials `mine`, and reads other rows only after the barrier that ends the
+            // phase writing them (team::Shared).
+            for _ in 0..max_iterations {
+                if end.converged {
+                    break;
+                }
+                unsafe { it.cg_apply(mine.clone()) };
+                barrier.wait();
+                // cg_alpha
+                let pq = it.reduce(0);
+                if pq <= T::ZERO {
+                    // No direction left: r = 0 (or rounding of it).
+                    end.converged = end.rr <= tol2 * bb;
+                    break;
+                }
+                let alpha = rz / pq;
+                end.iterations += 1;
+                let replace = end.iterations.is_multiple_of(CG_REPLACE_EVERY);
+                unsafe { it.cg_update(mine.clone(), own.clone(), alpha, replace, &barrier) };
+                barrier.wait();
+                if it.mg.is_some() {
+                    unsafe { it.mg_coarse_and_post(m, mine.clone(), &barrier) };
+                    barrier.wait();
+                }
+                end.rr = it.reduce(1);
+                let rz_new = it.reduce(2);
+                // cg_beta
+                if end.rr <= tol2 * bb {
+                    end.converged = true;
+                    break;
+                }
+                if end.iterations.is_multiple_of(CG_REPLACE_EVERY) {
+                    if end.rr < T::from_f32(0.99) * best {
+                        best = end.rr;
+                        stalls = 0;
+                    } else if end.rr <= bound2 {
+                        stalls += 1;
+                        if stalls >= STALLS {
+                            break;
+                        }
+                    }
+                }
+                let beta = rz_new / rz;
+                rz = rz_new;
+                unsafe { it.cg_direction(own.clone(), beta) };
+                barrier.wait();
+            }
+            end
+        })
+    }
+}
+
+/// The system a solve works on: A's step and drag, the state and the spring rows.
+struct System<'a, T: Real> {
+    h: T,
+    kdrag: T,
+    particles: &'a [Particle<T>],
+    offsets: &'a [u32],
+    entries: &'a [SpringEntry<T>],
+}
+
+impl<T: Real> System<'_, T> {
+    /// Particle i's spring entries.
+    fn rows(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i] as usize..self.offsets[i + 1] as usize
+    }
+}
+
+/// What `implicit_rhs` leaves for `cg_start` to reduce, a value per particle.
+struct Rhs<T> {
+    /// |b - b_last|^2 (a correction: its share of the cap).
+    db: Vec<T>,
+    /// b . P b, a cold start's r.z.
+    rz_cold: Vec<T>,
+}
+
+/// `cg_start`'s sums.
+struct Start<T> {
+    bb: T,
+    rr: T,
+    rz: T,
+    rz_b: T,
+    change: T,
+}
+
+/// The iterations' shared state, each vector written a row at a time by the member that owns
+/// the row; its methods are the phases of an iteration, each a kernel of the GPU's loop.
+struct Iteration<'a, T: Real> {
+    a: &'a System<'a, T>,
+    groups: usize,
+    dv: Shared<'a, V3<T>>,
+    r: Shared<'a, V3<T>>,
+    p: Shared<'a, V3<T>>,
+    q: Shared<'a, V3<T>>,
+    z: Shared<'a, V3<T>>,
+    /// A workgroup's partial sums each of p . q, r . r and r . z, in that order.
+    partials: Shared<'a, T>,
+    mg: Option<team::Solo<&'a mut Multigrid<T>>>,
+    b: &'a [V3<T>],
+    pinv: &'a [Block<T>],
+    geometry: &'a [Option<(V3<T>, T)>],
+}
+
+impl<T: Real> Iteration<'_, T> {
+    /// Row i of A applied to `x` (zero for a pinned particle).
+    fn row(&self, i: usize, x: &[V3<T>]) -> V3<T> {
+        let me = &self.a.particles[i];
+        if me.inv_mass == T::ZERO {
+            V3::zero()
+        } else {
+            let rs = self.a.rows(i);
+            apply_row(
+                self.a.h,
+                self.a.kdrag,
+                me,
+                i,
+                x,
+                &self.a.entries[rs.clone()],
+                &self.geometry[rs],
+            )
         }
+    }
+
+    /// The reduction of the partial sums of kind `k` (0 p . q, 1 r . r, 2 r . z).
+    fn reduce(&self, k: usize) -> T {
+        let at = k * self.groups;
+        reduce_partials(&unsafe { self.partials.all() }[at..at + self.groups])
+    }
+
+    /// Workgroup g's partial sums of r.r and r.z, each by its halving tree.
+    ///
+    /// # Safety
+    /// g is one of the calling member's workgroups.
+    unsafe fn sums(&self, g: usize, mut rr_g: [T; GROUP], mut rz_g: [T; GROUP]) {
+        halving_tree(&mut rr_g);
+        halving_tree(&mut rz_g);
+        unsafe {
+            self.partials.set(self.groups + g, rr_g[0]);
+            self.partials.set(2 * self.groups + g, rz_g[0]);
+        }
+    }
+
+    /// `cg_apply`: q = A p over the member's workgroups `mine`, and their partial sums of
+    /// p . q.
+    ///
+    /// # Safety
+    /// As for every phase: the member owns `mine`, and p is not written in this phase.
+    unsafe fn cg_apply(&self, mine: std::ops::Range<usize>) {
+        let n = self.a.particles.len();
+        let p_all = unsafe { self.p.all() };
+        for g in mine {
+            let s = group_sum(g, n, |i| {
+                let qi = self.row(i, p_all);
+                unsafe { self.q.set(i, qi) };
+                p_all[i].dot(qi)
+            });
+            unsafe { self.partials.set(g, s) };
+        }
+    }
+
+    /// `cg_update` (and `cg_replace`: the true residual b - A dv, once every dv is updated,
+    /// past the barrier), then without multigrid z = P r and the partial sums of r . r and
+    /// r . z.
+    ///
+    /// # Safety
+    /// The member owns `mine` and its rows `own`.
+    unsafe fn cg_update(
+        &self,
+        mine: std::ops::Range<usize>,
+        own: std::ops::Range<usize>,
+        alpha: T,
+        replace: bool,
+        barrier: &team::SpinBarrier,
+    ) {
+        let n = self.a.particles.len();
+        let (dv, r, p, q, z) = (&self.dv, &self.r, &self.p, &self.q, &self.z);
+        if replace {
+            for i in own {
+                unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+            }
+            barrier.wait();
+        }
+        // The neighbours' dv, read only where this phase writes none.
+        let dv_all = replace.then(|| unsafe { dv.all() });
+        let block_jacobi = self.mg.is_none();
+        for g in mine {
+            let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
+            for t in 0..GROUP {
+                let i = g * GROUP + t;
+                if i >= n {
+                    break;
+                }
+                let ri = if let Some(dv_all) = dv_all {
+                    self.b[i] - self.row(i, dv_all)
+                } else {
+                    unsafe { dv.set(i, dv.get(i) + alpha * p.get(i)) };
+                    unsafe { r.get(i) - alpha * q.get(i) }
+                };
+                unsafe { r.set(i, ri) };
+                if block_jacobi {
+                    let zi = self.pinv[i].apply(ri);
+                    unsafe { z.set(i, zi) };
+                    rr_g[t] = ri.dot(ri);
+                    rz_g[t] = ri.dot(zi);
+                }
+            }
+            if block_jacobi {
+                unsafe { self.sums(g, rr_g, rz_g) };
+            }
+        }
+    }
+
+    /// `mg_coarse` by one member (m = 0), then `mg_post`: z = S(r) + P x' over `mine`, and
+    /// the partial sums of r.r and r.z.
+    ///
+    /// # Safety
+    /// The member owns `mine`; r is not written in this phase.
+    unsafe fn mg_coarse_and_post(
+        &self,
+        m: usize,
+        mine: std::ops::Range<usize>,
+        barrier: &team::SpinBarrier,
+    ) {
+        let n = self.a.particles.len();
+        let mg = self.mg.as_ref().expect("a multigrid solve");
+        if m == 0 {
+            unsafe { mg.get_mut().coarse(self.r.all()) };
+        }
+        barrier.wait();
+        let (mg, r_all) = unsafe { (mg.get(), self.r.all()) };
+        for g in mine {
+            let (mut rr_g, mut rz_g) = ([T::ZERO; GROUP], [T::ZERO; GROUP]);
+            for t in 0..GROUP {
+                let i = g * GROUP + t;
+                if i >= n {
+                    break;
+                }
+                let zi = precondition(self.a.particles, i, mg, r_all, self.pinv);
+                unsafe { self.z.set(i, zi) };
+                rr_g[t] = r_all[i].dot(r_all[i]);
+                rz_g[t] = r_all[i].dot(zi);
+            }
+            unsafe { self.sums(g, rr_g, rz_g) };
+        }
+    }
+
+    /// `cg_direction`: p = z + beta p over the member's rows.
+    ///
+    /// # Safety
+    /// The member owns the rows `own`.
+    unsafe fn cg_direction(&self, own: std::ops::Range<usize>, beta: T) {
+        for i in own {
+            unsafe { self.p.set(i, self.z.get(i) + beta * self.p.get(i)) };
+        }
+    }
+}
+
+/// `cg_finish`: the outcome, a solve that stopped short taken below the accept bound.
+fn cg_finish<T: Real>(end: CgEnd<T>, bb: T, bound2: T) -> SolveOutcome {
+    let CgEnd {
+        converged,
+        rr,
+        iterations,
+    } = end;
+    let accepted = !converged && rr <= bound2;
+    SolveOutcome {
+        iterations,
+        converged,
+        accepted,
+        residual: if bb > T::ZERO {
+            (rr.to_f64() / bb.to_f64()).sqrt()
+        } else {
+            0.0
+        },
+        b_norm: bb.to_f64().sqrt(),
+        bound: if bb > T::ZERO {
+            (bound2.to_f64() / bb.to_f64()).sqrt()
+        } else {
+            0.0
+        },
     }
 }
 
@@ -704,7 +785,7 @@ mod tests {
         Vec<Force<f32>>,
         Vec<State<f32>>,
     ) {
-        let text = include_str!("../../../examples/hard/w3_cloth.toml");
+        let text = include_str!("../../../../examples/hard/w3_cloth.toml");
         let setup = crate::plan::lower(&crate::scene::file::parse(text, "w3_cloth.toml").unwrap());
         assert_eq!(setup.plan.substeps, 1);
         let (offsets, entries) = (setup.springs.offsets.clone(), setup.springs.entries.clone());
@@ -849,7 +930,7 @@ mod tests {
     /// the cap, where |b_12 - b_correction| / 2 would have put it twice as high or more.
     #[test]
     fn the_accept_bound_compares_steps_with_steps() {
-        let text = include_str!("../../../examples/hard/stiff_cloth.toml");
+        let text = include_str!("../../../../examples/hard/stiff_cloth.toml");
         let mut scene = crate::scene::file::parse(text, "stiff_cloth.toml").unwrap();
         // Short steps: the right-hand side changes by well under the cap from one to the next.
         scene.dt = 1e-5;

@@ -24,7 +24,7 @@ use crate::layout::multigrid::{Hierarchy, Level};
 use crate::layout::{Particle, SpringEntry};
 use crate::real::{Real, V3};
 
-use super::solve::Block;
+use super::block::Block;
 
 use crate::layout::solve::{MG_OMEGA, MG_SWEEPS};
 
@@ -314,7 +314,7 @@ fn apply<T: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::cpu::solve::{apply_row, spring_geometry};
+    use crate::engine::cpu::solve::implicit_euler::{apply_row, spring_geometry};
     use crate::layout::CastReal;
 
     /// W3 in f64, every spring stretched by 1% (so that phi > 0 and the blocks are full),
@@ -329,7 +329,7 @@ mod tests {
         Multigrid<f64>,
         f64,
     ) {
-        let text = include_str!("../../../examples/hard/w3_cloth.toml");
+        let text = include_str!("../../../../examples/hard/w3_cloth.toml");
         let setup = crate::plan::lower(&crate::scene::file::parse(text, "w3_cloth.toml").unwrap());
         let offsets = setup.springs.offsets.clone();
         let entries: Vec<SpringEntry<f64>> =

@@ -17,8 +17,8 @@ use rayon::prelude::*;
 use crate::layout::{InteractionParams, Particle};
 use crate::real::{Real, V3};
 
-use super::grid::Grid;
-use super::passes::{force, set_force, v3, Force};
+use crate::engine::cpu::common::{force, set_force, v3, Force};
+use crate::engine::cpu::grid::Grid;
 
 /// soft_sphere's force on `a` from `b` (the lower id is `a` in [`pair_force`]).
 #[inline(always)]

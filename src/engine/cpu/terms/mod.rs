@@ -1,9 +1,16 @@
 //! The force terms (`shaders/terms/`): clearing, gravity, attractors, drag, springs, the
 //! stored force of verlet, and the plane contact force (friction, then the pressing force
-//! cancelled), each in its WGSL twin's order of operations.
+//! cancelled), each in its WGSL twin's order of operations; the pair forces of
+//! `[interaction]` and the SPH density are in [`interaction`]
+//! (`accumulate_interaction.wgsl`, `sph_density.wgsl`).
 
-use super::collide::*;
-use super::{force, set_force, v3, Force};
+// The per-particle functions take what their WGSL twins take, argument for argument.
+#![allow(clippy::too_many_arguments)]
+
+pub mod interaction;
+
+use crate::engine::cpu::collide::*;
+use crate::engine::cpu::common::{force, set_force, v3, Force};
 use crate::layout::{reach, Attractor, Params, Particle, Plane, SpringEntry, State};
 use crate::plan::Terms;
 use crate::real::{Real, V3};
@@ -20,7 +27,7 @@ pub struct Tables<'a, T: Real> {
 /// One particle's force term `term` (a row of `plan::TERMS`) on particle `i` of `input`, added
 /// to `f`: the term's CPU function, which the per-pass reference ([`accumulate_term`]) and the
 /// fused kernels' `stage_force` both call. `[interaction]`'s term reads the neighbour grid and
-/// is the interaction pass's own (`engine::cpu::interaction`).
+/// is the interaction pass's own (`engine::cpu::terms::interaction`).
 #[inline(always)]
 pub fn term_force<T: Real>(
     term: Terms,
