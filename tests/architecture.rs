@@ -97,8 +97,10 @@ fn crate_paths(text: &str) -> Vec<Vec<String>> {
     let mut rest = text;
     while let Some(i) = rest.find("crate::") {
         let before = rest[..i].chars().last();
+        // `pub(in crate::a)` is a visibility, not a use.
+        let visibility = rest[..i].ends_with("(in ");
         rest = &rest[i + "crate::".len()..];
-        if before.is_some_and(is_ident) {
+        if before.is_some_and(is_ident) || visibility {
             continue;
         }
         paths_from(rest, Vec::new(), &mut out);
@@ -243,4 +245,320 @@ fn no_module_imports_one_above_it() {
     );
     // The graph is real: the engines import the plan, and the plan the scene.
     assert!(graph["engine::cpu"].contains_key("plan") && graph["plan"].contains_key("scene"));
+}
+
+/// The files of `src/` (the library's), each with its module path.
+fn library_files() -> Vec<(Vec<String>, PathBuf, String)> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    files.sort();
+    files
+        .into_iter()
+        .filter_map(|file| {
+            let module = module_of(&src, &file);
+            if module.first().is_some_and(|m| m == "cli") || file.ends_with("main.rs") {
+                return None;
+            }
+            let rel = file.strip_prefix(&src).unwrap().to_path_buf();
+            let text = std::fs::read_to_string(&file).unwrap();
+            Some((module, rel, text))
+        })
+        .collect()
+}
+
+/// The text before its unit tests (`#[cfg(test)] mod tests`), which build their inputs as a
+/// user would and are not part of the module's imports.
+fn without_tests(text: &str) -> &str {
+    match text.find("#[cfg(test)]\nmod tests") {
+        Some(i) => &text[..i],
+        None => text,
+    }
+}
+
+/// The names a file re-exports (`pub use a::b::{C, d::E}`, `pub use a::*`), each with the
+/// absolute path it names; a glob is recorded under `*`.
+fn re_exports(module: &[String], text: &str) -> Vec<(String, Vec<String>)> {
+    let mut out = Vec::new();
+    for stmt in text.split(';') {
+        let stmt = stmt.trim();
+        let Some(body) = stmt
+            .strip_prefix("pub use ")
+            .or_else(|| stmt.strip_prefix("pub(crate) use "))
+            .or_else(|| stmt.strip_prefix("pub(super) use "))
+        else {
+            continue;
+        };
+        for path in absolute_paths(module, &format!("use {body};"), &child_modules(text)) {
+            if let Some(last) = path.last() {
+                out.push((last.clone(), path.clone()));
+            }
+        }
+        if body.ends_with('*') {
+            let named = format!("use {}::GLOB;", body.trim_end_matches("::*"));
+            if let Some(mut p) = absolute_paths(module, &named, &child_modules(text)).pop() {
+                p.pop();
+                out.push(("*".into(), p));
+            }
+        }
+    }
+    out
+}
+
+/// The text without its `pub use` lines: a re-export is the module's front, not a use of it.
+fn without_re_exports(text: &str) -> String {
+    let mut out = String::new();
+    for stmt in text.split_inclusive(';') {
+        let t = stmt.trim_start();
+        if !(t.starts_with("pub use ")
+            || t.starts_with("pub(crate) use ")
+            || t.starts_with("pub(super) use "))
+        {
+            out.push_str(stmt);
+        }
+    }
+    out
+}
+
+/// Whether a file defines `name` itself.
+fn defines(text: &str, name: &str) -> bool {
+    [
+        "fn ",
+        "struct ",
+        "enum ",
+        "const ",
+        "static ",
+        "type ",
+        "trait ",
+        "mod ",
+        "macro_rules! ",
+    ]
+    .iter()
+    .any(|kw| {
+        text.match_indices(&format!("{kw}{name}")).any(|(i, m)| {
+            let before = text[..i].chars().last();
+            let after = text[i + m.len()..].chars().next();
+            !before.is_some_and(is_ident) && !after.is_some_and(is_ident)
+        })
+    })
+}
+
+/// The modules a file declares (`mod x;`, `pub mod x;`, `pub(crate) mod x;`).
+fn child_modules(text: &str) -> BTreeSet<String> {
+    text.lines()
+        .filter_map(|line| {
+            let line = line.trim();
+            let rest = line
+                .strip_prefix("pub mod ")
+                .or_else(|| line.strip_prefix("mod "))
+                .or_else(|| line.strip_prefix("pub(crate) mod "))
+                .or_else(|| line.strip_prefix("pub(super) mod "))?;
+            rest.strip_suffix(';').map(str::to_string)
+        })
+        .collect()
+}
+
+/// Every module path a file names, made absolute: `crate::`, `super::` (any depth),
+/// `self::` and a path through one of its own child modules (`passes::integrate`).
+fn absolute_paths(module: &[String], text: &str, children: &BTreeSet<String>) -> Vec<Vec<String>> {
+    let mut out = crate_paths(text);
+    let mut rest = text;
+    while let Some(i) = rest.find(is_ident) {
+        let before = rest[..i].chars().last();
+        let tail = &rest[i..];
+        let word_end = tail.find(|c: char| !is_ident(c)).unwrap_or(tail.len());
+        let word = &tail[..word_end];
+        let after = &tail[word_end..];
+        rest = after;
+        if before.is_some_and(|c| is_ident(c) || c == ':') || !after.starts_with("::") {
+            continue;
+        }
+        let mut base: Vec<String> = module.to_vec();
+        let mut s = after;
+        match word {
+            "super" => {
+                base.pop();
+                while let Some(next) = s.strip_prefix("::super") {
+                    base.pop();
+                    s = next;
+                }
+            }
+            "self" => {}
+            w if children.contains(w) => base.push(w.to_string()),
+            _ => continue,
+        }
+        let mut found = Vec::new();
+        paths_from(&s[2..], base.clone(), &mut found);
+        if found.is_empty() {
+            found.push(base);
+        }
+        out.extend(found);
+    }
+    out
+}
+
+/// Files that use one another, directly or through others, form a circle; the house has
+/// none. A path is followed through re-exports to the file that defines what it names
+/// (`super::Block` re-exported by `solve/mod.rs` from `solve/block.rs` is a use of
+/// `block.rs`), and a module's own `pub use` lines are its front, not a use. So a parent
+/// module may use its children, and a child never the parent it is declared in: what both
+/// need lies in a sibling (e.g. `engine/cpu/common.rs`).
+#[test]
+fn no_file_imports_in_a_circle() {
+    let files = library_files();
+    let by_module: BTreeMap<Vec<String>, usize> = files
+        .iter()
+        .enumerate()
+        .map(|(k, (m, _, _))| (m.clone(), k))
+        .collect();
+    let texts: Vec<String> = files
+        .iter()
+        .map(|(_, _, t)| strip_comments(without_tests(t)))
+        .collect();
+    let exports: Vec<Vec<(String, Vec<String>)>> = files
+        .iter()
+        .zip(&texts)
+        .map(|((m, _, _), t)| re_exports(m, t))
+        .collect();
+    // The file that defines what `path` names: its longest module prefix that is a file,
+    // followed through that file's re-exports of the next name.
+    let resolve = |path: &[String]| -> Option<usize> {
+        let mut path = path.to_vec();
+        for _ in 0..8 {
+            let n = (0..=path.len())
+                .rev()
+                .find(|&n| by_module.contains_key(&path[..n]))?;
+            let file = by_module[&path[..n]];
+            let Some(name) = path.get(n) else {
+                return Some(file);
+            };
+            if defines(&texts[file], name) {
+                return Some(file);
+            }
+            let next = exports[file]
+                .iter()
+                .find(|(e, _)| e == name)
+                .map(|(_, p)| p.clone());
+            match next {
+                Some(p) => path = p,
+                None => {
+                    let glob = exports[file]
+                        .iter()
+                        .filter(|(e, _)| e == "*")
+                        .map(|(_, p)| p.clone())
+                        .find(|p| by_module.get(p).is_some_and(|&g| defines(&texts[g], name)));
+                    match glob {
+                        Some(mut p) => {
+                            p.push(name.clone());
+                            path = p;
+                        }
+                        None => return Some(file),
+                    }
+                }
+            }
+        }
+        None
+    };
+    // file -> the files it uses.
+    let mut edges: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); files.len()];
+    for (k, (module, _, _)) in files.iter().enumerate() {
+        let text = without_re_exports(&texts[k]);
+        for path in absolute_paths(module, &text, &child_modules(&texts[k])) {
+            if let Some(t) = resolve(&path) {
+                if t != k {
+                    if std::env::var_os("MOTES_ARCH_DEBUG").is_some() {
+                        eprintln!(
+                            "{} -> {} via {}",
+                            files[k].1.display(),
+                            files[t].1.display(),
+                            path.join("::")
+                        );
+                    }
+                    edges[k].insert(t);
+                }
+            }
+        }
+    }
+    let mut circles = BTreeSet::new();
+    for start in 0..files.len() {
+        // A walk from `start` through larger files only finds each circle once, from its
+        // smallest file.
+        let mut stack = vec![(start, vec![start])];
+        let mut seen = BTreeSet::new();
+        while let Some((at, trail)) = stack.pop() {
+            for &next in &edges[at] {
+                if next == start {
+                    let names: Vec<String> = trail
+                        .iter()
+                        .chain([&start])
+                        .map(|&f| files[f].1.display().to_string())
+                        .collect();
+                    circles.insert(names.join(" -> "));
+                } else if next > start && seen.insert(next) {
+                    let mut t = trail.clone();
+                    t.push(next);
+                    stack.push((next, t));
+                }
+            }
+        }
+    }
+    let circles: Vec<String> = circles.into_iter().collect();
+    assert!(
+        circles.is_empty(),
+        "files that use each other:\n  {}",
+        circles.join("\n  ")
+    );
+    // The walk sees real edges: the CPU engine's root uses its passes.
+    let cpu = by_module[&vec!["engine".to_string(), "cpu".to_string()]];
+    assert!(!edges[cpu].is_empty());
+}
+
+/// The engines are built from a plan and its prepared data (`plan::Setup`) alone: nothing
+/// in `engine/` names `Scene` or reaches the scene's file reader or advisor. The scene's
+/// enums and constants (`Integrator`, `RK45_STAGES`) and the solve's settings (`Solver`, a
+/// plan field) are vocabulary both share. Unit tests may parse a scene to build their
+/// inputs, as a user does.
+#[test]
+fn the_engines_never_read_a_scene() {
+    let files = library_files();
+    // What scene/ declares that the engines may name.
+    let mut shared: BTreeSet<String> = ["Solver".to_string()].into();
+    for (module, _, text) in &files {
+        if module.first().is_some_and(|m| m == "scene") {
+            for line in text.lines() {
+                let line = line.trim();
+                for kw in ["pub enum ", "pub const "] {
+                    if let Some(rest) = line.strip_prefix(kw) {
+                        let end = rest.find(|c: char| !is_ident(c)).unwrap_or(rest.len());
+                        shared.insert(rest[..end].to_string());
+                    }
+                }
+            }
+        }
+    }
+    let mut wrong = Vec::new();
+    for (module, rel, text) in &files {
+        if module.first().is_none_or(|m| m != "engine") {
+            continue;
+        }
+        let text = strip_comments(without_tests(text));
+        for path in crate_paths(&text) {
+            if path.first().is_some_and(|p| p == "scene")
+                && path.get(1).is_none_or(|item| !shared.contains(item))
+            {
+                wrong.push(format!("{}: crate::{}", rel.display(), path.join("::")));
+            }
+        }
+        for word in text.split(|c: char| !is_ident(c)) {
+            if word == "Scene" || word == "SceneBuilder" {
+                wrong.push(format!("{}: names {word}", rel.display()));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "the engines read the scene:\n  {}",
+        wrong.join("\n  ")
+    );
+    assert!(shared.contains("Integrator") && !shared.contains("Scene"));
 }

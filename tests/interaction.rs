@@ -11,11 +11,11 @@ use common::scenes::{boxed, cloud, sph_column};
 
 use glam::{DVec3, Vec3};
 use motes::engine::cpu::grid::distance2;
-use motes::engine::cpu::interaction::brute_force_neighbours;
+use motes::engine::cpu::terms::interaction::brute_force_neighbours;
 use motes::engine::cpu::CpuEngine;
 use motes::layout::Particle;
 use motes::plan::lower;
-use motes::plan::{Kernels, Pass};
+use motes::plan::{Kernels, Pass, Terms};
 use motes::scene::file::SplitMix64;
 use motes::scene::{Integrator, Interaction, InteractionLaw, ParticleInit};
 use motes::{Engine, Scene};
@@ -127,7 +127,7 @@ fn colliding_cloud_conserves_momentum() {
         for i in 0..state.len() {
             let (mut count, mut sum) = (0usize, 0.0f64);
             cpu.grid().for_each_candidate(i, |j| {
-                let f = motes::engine::cpu::interaction::pair_force(&ip, &state, &[], i, j);
+                let f = motes::engine::cpu::terms::interaction::pair_force(&ip, &state, &[], i, j);
                 if f.length() > 0.0 {
                     count += 1;
                     sum += f.length() as f64;
@@ -772,7 +772,7 @@ fn interaction_passes(scene: &Scene) -> Vec<PassOutput> {
             if sph {
                 cpu.run_pass(Pass::SphDensity).unwrap();
             }
-            cpu.run_pass(Pass::AccumulateInteraction).unwrap();
+            cpu.run_pass(Pass::Term(Terms::INTERACTION)).unwrap();
             let density = if sph {
                 cpu.density().to_vec()
             } else {
@@ -855,7 +855,8 @@ fn sph_density_is_the_published_poly6_sum() {
         let mut cpu = CpuEngine::new(&lower(&scene));
         cpu.run_pass(Pass::BuildGrid).unwrap();
         for i in 0..state.len() {
-            let one = motes::engine::cpu::interaction::density_of(&ip, cpu.grid(), &state, i);
+            let one =
+                motes::engine::cpu::terms::interaction::density_of(&ip, cpu.grid(), &state, i);
             assert_eq!(
                 one.map(f32::to_bits),
                 passes[0].2[i].map(f32::to_bits),
@@ -1086,7 +1087,8 @@ fn soft_sphere_forces_are_the_published_spring_dashpot() {
                 let dv = (f64s(pi.velocity) - f64s(pj.velocity)).length();
                 let pair_tol = spring * (8.5 * U + spiky_q_rounding(hf, d)) + c * dv * 18.0 * U;
                 // `pair_force` (one pair's force, which the momentum test's bound reads) too.
-                let one = motes::engine::cpu::interaction::pair_force(&ip, &state, &[], i, j);
+                let one =
+                    motes::engine::cpu::terms::interaction::pair_force(&ip, &state, &[], i, j);
                 let one = [one.x, one.y, one.z, 0.0];
                 assert_close(
                     &format!("pair {i} {j}"),

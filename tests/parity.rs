@@ -9,7 +9,7 @@ use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::GpuEngine;
 use motes::layout::{Particle, State};
 use motes::plan::lower;
-use motes::plan::{Buffer, Kernels, Pass, Stage};
+use motes::plan::{Buffer, Kernels, Pass, Stage, Terms};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
 use motes::study::parity::{self, compare_step, force_scale, Slack, POLICY};
 use motes::{Engine, Scene, SceneBuilder};
@@ -222,7 +222,7 @@ fn parity_accumulate_gravity() {
         .gravity(Vec3::new(0.3, -9.81, 0.1))
         .build()
         .unwrap();
-    force_pass_parity(&scene, Pass::AccumulateGravity, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::GRAVITY), &mut rng);
 }
 
 #[test]
@@ -238,7 +238,7 @@ fn parity_accumulate_attractors() {
         .attractor(hard)
         .build()
         .unwrap();
-    force_pass_parity(&scene, Pass::AccumulateAttractors, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::ATTRACTORS), &mut rng);
 }
 
 /// [`particles`] with a pair interaction of range 0.4 m (about 10 neighbours each).
@@ -253,7 +253,7 @@ fn parity_accumulate_interaction_soft_sphere() {
         &mut rng,
         motes::scene::Interaction::soft_sphere(0.4, 300.0, 2.0),
     );
-    force_pass_parity(&scene, Pass::AccumulateInteraction, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::INTERACTION), &mut rng);
 }
 
 #[test]
@@ -265,7 +265,7 @@ fn parity_accumulate_interaction_sph() {
         &mut rng,
         motes::scene::Interaction::sph(0.4, 60.0, 5.0, 0.5),
     );
-    force_pass_parity(&scene, Pass::AccumulateInteraction, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::INTERACTION), &mut rng);
 }
 
 /// sph_density alone: every particle's density and pressure, CPU against GPU, within the
@@ -322,7 +322,7 @@ fn parity_accumulate_drag() {
         .drag(0.7, Vec3::new(1.0, 0.0, -2.0))
         .build()
         .unwrap();
-    force_pass_parity(&scene, Pass::AccumulateDrag, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::DRAG), &mut rng);
 }
 
 #[test]
@@ -350,9 +350,9 @@ fn parity_accumulate_springs() {
     let mut cpu = CpuEngine::new(&setup);
     let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ClearForces).unwrap();
-    cpu.run_pass(Pass::AccumulateSprings).unwrap();
+    cpu.run_pass(Pass::Term(Terms::SPRINGS)).unwrap();
     gpu.run_pass(Pass::ClearForces).unwrap();
-    gpu.run_pass(Pass::AccumulateSprings).unwrap();
+    gpu.run_pass(Pass::Term(Terms::SPRINGS)).unwrap();
     let g: Vec<[f32; 4]> = gpu.read(Buffer::Forces).unwrap();
     let scale = force_scale(&setup, &setup.particles);
     compare(
@@ -377,7 +377,7 @@ fn parity_accumulate_springs() {
 fn parity_apply_plane_contact() {
     let mut rng = Lcg(6);
     let scene = planes(particles(&mut rng)).build().unwrap();
-    force_pass_parity(&scene, Pass::ApplyPlaneContact, &mut rng);
+    force_pass_parity(&scene, Pass::Term(Terms::CONTACT), &mut rng);
 }
 
 #[test]
@@ -1439,11 +1439,11 @@ fn force_terms_sum_in_one_order_on_every_path() {
             .passes
             .iter()
             .copied()
-            .filter(|p| motes::plan::Terms::of(*p).is_some())
+            .filter(|p| p.term().is_some())
             .collect();
-        let order: Vec<Pass> = motes::plan::Terms::ORDER
+        let order: Vec<Pass> = Terms::ORDER
             .iter()
-            .map(|(_, p)| *p)
+            .map(|t| Pass::Term(*t))
             .filter(|p| term_passes.contains(p))
             .collect();
         assert_eq!(

@@ -29,17 +29,17 @@ fn gravity_only_is_clear_gravity_integrate() {
         plan.passes,
         vec![
             Pass::ClearForces,
-            Pass::AccumulateGravity,
+            Pass::Term(Terms::GRAVITY),
             integrate(Integrator::SymplecticEuler, 0),
             Pass::CheckFinite,
         ]
     );
     for absent in [
-        Pass::AccumulateSprings,
-        Pass::AccumulateDrag,
-        Pass::ApplyPlaneContact,
+        Pass::Term(Terms::SPRINGS),
+        Pass::Term(Terms::DRAG),
+        Pass::Term(Terms::CONTACT),
         Pass::ResolvePlaneCollisions,
-        Pass::AccumulateAttractors,
+        Pass::Term(Terms::ATTRACTORS),
     ] {
         assert!(!plan.passes.contains(&absent), "{absent} dispatched");
     }
@@ -97,11 +97,11 @@ fn every_effect_adds_its_pass_in_order() {
         lower(&scene).plan.passes,
         vec![
             Pass::ClearForces,
-            Pass::AccumulateGravity,
-            Pass::AccumulateAttractors,
-            Pass::AccumulateDrag,
-            Pass::AccumulateSprings,
-            Pass::ApplyPlaneContact,
+            Pass::Term(Terms::GRAVITY),
+            Pass::Term(Terms::ATTRACTORS),
+            Pass::Term(Terms::DRAG),
+            Pass::Term(Terms::SPRINGS),
+            Pass::Term(Terms::CONTACT),
             integrate(Integrator::Euler, 0),
             Pass::ResolvePlaneCollisions,
             Pass::CheckFinite,
@@ -126,21 +126,25 @@ fn multi_stage_integrators_rerun_the_force_passes_at_each_stage() {
             // contact; the prologue evaluates the first one.
             expected.extend([
                 Pass::LoadForces,
-                Pass::ApplyPlaneContact,
+                Pass::Term(Terms::CONTACT),
                 integrate(integrator, 0),
                 Pass::ClearForces,
-                Pass::AccumulateDrag,
+                Pass::Term(Terms::DRAG),
                 Pass::StoreForces,
-                Pass::ApplyPlaneContact,
+                Pass::Term(Terms::CONTACT),
                 integrate(integrator, 1),
             ]);
-            prologue = vec![Pass::ClearForces, Pass::AccumulateDrag, Pass::StoreForces];
+            prologue = vec![
+                Pass::ClearForces,
+                Pass::Term(Terms::DRAG),
+                Pass::StoreForces,
+            ];
         } else {
             for index in 0..integrator.stages() {
                 expected.extend([
                     Pass::ClearForces,
-                    Pass::AccumulateDrag,
-                    Pass::ApplyPlaneContact,
+                    Pass::Term(Terms::DRAG),
+                    Pass::Term(Terms::CONTACT),
                 ]);
                 if integrator == Integrator::ImplicitEuler {
                     expected.push(Pass::SolveImplicit);
@@ -191,9 +195,9 @@ fn example_scene_plans() {
         rain.passes,
         vec![
             Pass::ClearForces,
-            Pass::AccumulateGravity,
-            Pass::AccumulateDrag,
-            Pass::ApplyPlaneContact,
+            Pass::Term(Terms::GRAVITY),
+            Pass::Term(Terms::DRAG),
+            Pass::Term(Terms::CONTACT),
             integrate(Integrator::SymplecticEuler, 0),
             Pass::ResolvePlaneCollisions,
             Pass::CheckFinite,
@@ -214,13 +218,13 @@ fn example_scene_plans() {
         4,
         "one fused kernel per rk4 stage"
     );
-    assert!(!orbit.passes.contains(&Pass::AccumulateGravity));
+    assert!(!orbit.passes.contains(&Pass::Term(Terms::GRAVITY)));
     let cloth = load("cloth.toml");
     assert_eq!(
         cloth
             .passes
             .iter()
-            .filter(|p| **p == Pass::AccumulateSprings)
+            .filter(|p| **p == Pass::Term(Terms::SPRINGS))
             .count(),
         4
     );
@@ -392,8 +396,8 @@ fn inert_sections_are_pruned() {
         .unwrap();
     assert!(acting.inert_sections().is_empty());
     let plan = lower(&acting).plan;
-    assert!(plan.passes.contains(&Pass::AccumulateSprings));
-    assert!(plan.passes.contains(&Pass::AccumulateDrag));
+    assert!(plan.passes.contains(&Pass::Term(Terms::SPRINGS)));
+    assert!(plan.passes.contains(&Pass::Term(Terms::DRAG)));
     // The pruned run equals the run of the bare scene, bit for bit.
     let bare = two()
         .particle(ParticleInit::new(Vec3::Y, 1.0).with_velocity(Vec3::new(0.3, 0.2, 0.1)))
@@ -507,9 +511,9 @@ fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
             }
             expected.extend([
                 Pass::ClearForces,
-                Pass::AccumulateGravity,
-                Pass::AccumulateInteraction,
-                Pass::ApplyPlaneContact,
+                Pass::Term(Terms::GRAVITY),
+                Pass::Term(Terms::INTERACTION),
+                Pass::Term(Terms::CONTACT),
                 integrate(Integrator::Midpoint, index),
             ]);
         }
@@ -532,7 +536,7 @@ fn interaction_adds_the_grid_and_its_passes_at_every_stage() {
     for pass in [
         Pass::BuildGrid,
         Pass::SphDensity,
-        Pass::AccumulateInteraction,
+        Pass::Term(Terms::INTERACTION),
     ] {
         assert!(!plan.passes.contains(&pass), "{pass} without [interaction]");
     }
@@ -553,7 +557,7 @@ fn a_passs_kernels_bind_what_the_pass_names() {
             Pass::BuildGrid,
             Pass::SolveImplicit,
             Pass::SolveDescent,
-            Pass::AccumulateSprings,
+            Pass::Term(Terms::SPRINGS),
         ] {
             let named: BTreeSet<Buffer> = pass.buffers().into_iter().collect();
             let mut plan = Plan::with_passes(vec![pass], particles);

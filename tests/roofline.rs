@@ -16,7 +16,7 @@ use motes::engine::gpu::GpuEngine;
 use motes::layout::dispatch::dispatch_groups;
 use motes::layout::{InteractionParams, Particle};
 use motes::plan::lower;
-use motes::plan::{Buffer, Setup, Traffic};
+use motes::plan::{Buffer, Setup, Terms, Traffic};
 use motes::scene::file::load;
 use motes::{Engine, Scene};
 
@@ -311,7 +311,7 @@ fn cpu_ceilings_measure_the_bytes_they_say() {
     let g = cpu_roofline::cpu_gather_springs(&setup, 1);
     assert_eq!(
         g.bytes_per_step,
-        motes::plan::Pass::AccumulateSprings
+        motes::plan::Pass::Term(Terms::SPRINGS)
             .traffic()
             .bytes(&setup.counts) as f64
     );

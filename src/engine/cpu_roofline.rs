@@ -18,7 +18,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::layout::{Particle, SpringEntry};
-use crate::plan::{Pass, Traffic};
+use crate::plan::{Pass, Terms, Traffic};
 
 /// Each timed trial of a ceiling lasts at least this long (its count of runs is raised to
 /// reach it), and the best of [`TRIALS`] trials is kept: 0.3 s of timing at least.
@@ -197,7 +197,7 @@ pub fn cpu_gather_springs(setup: &crate::plan::Setup, steps: u64) -> Ceiling {
         );
         black_box(&mut acc);
     });
-    let bytes = Pass::AccumulateSprings.traffic().bytes(&setup.counts);
+    let bytes = Pass::Term(Terms::SPRINGS).traffic().bytes(&setup.counts);
     Ceiling::new(bytes as f64, secs)
 }
 

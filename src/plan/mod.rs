@@ -13,13 +13,15 @@ pub mod buffer;
 pub mod fusion;
 pub mod lower;
 pub mod pass;
+pub mod term;
 pub mod traffic;
 
 pub use buffer::{Access, Buffer, Counts};
-use fusion::fuse;
-pub use fusion::{Fused, Stage, Term, Terms, TERMS};
+pub use fusion::{Fused, Stage};
 pub use lower::{lower, plane, rest_speed, Setup, Springs};
+use pass::fuse;
 pub use pass::*;
+pub use term::{Term, Terms, TERMS};
 pub use traffic::Traffic;
 
 use crate::layout::dispatch::dispatch_groups;
@@ -247,22 +249,17 @@ pub(super) fn steps_of(scene: &Scene, substeps: u32, descent: bool) -> (Vec<Pass
     // then the plane contact, which acts on their sum.
     let acting = acting_terms(scene);
     let mut forces = vec![Pass::ClearForces];
-    forces.extend(
-        Terms::ORDER
-            .iter()
-            .filter(|(t, _)| acting.contains(*t))
-            .map(|(_, p)| *p),
-    );
+    forces.extend(acting.each().map(Pass::Term));
     let additive: Vec<Pass> = forces[1..]
         .iter()
         .copied()
-        .filter(|p| *p != Pass::ApplyPlaneContact)
+        .filter(|p| *p != Pass::Term(Terms::CONTACT))
         .collect();
     let forces: Vec<Pass> = neighbours.iter().chain(&forces).copied().collect();
     let contact: &[Pass] = if scene.planes.is_empty() {
         &[]
     } else {
-        &[Pass::ApplyPlaneContact]
+        &[Pass::Term(Terms::CONTACT)]
     };
     let mut substep = Vec::new();
     let mut prologue = Vec::new();
@@ -325,7 +322,7 @@ pub(super) fn steps_of(scene: &Scene, substeps: u32, descent: bool) -> (Vec<Pass
             substep.extend(
                 forces
                     .iter()
-                    .filter(|p| !matches!(p, Pass::AccumulateSprings | Pass::AccumulateDrag)),
+                    .filter(|p| !matches!(p, Pass::Term(Terms::SPRINGS) | Pass::Term(Terms::DRAG))),
             );
             substep.push(Pass::SolveDescent);
         } else if scene.integrator == Integrator::ImplicitEuler {

@@ -4,26 +4,24 @@
 
 use std::fmt;
 
-use super::{Access, Buffer, Fused, Stage};
+use super::buffer::{Access, Buffer};
+use super::fusion::{Fused, Stage};
+use super::term::{Term, Terms};
 use crate::scene::Integrator;
 
 /// A compute pass over all particles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Pass {
     ClearForces,
-    AccumulateGravity,
-    AccumulateAttractors,
-    AccumulateDrag,
-    AccumulateSprings,
-    /// `[interaction]`: each particle's pair forces from its neighbours on the grid, in the
-    /// grid's fixed order (`engine::cpu::interaction`).
-    AccumulateInteraction,
+    /// One force term (a set of one [`Terms`] bit): gravity, attractors, drag, springs, the
+    /// pair forces of `[interaction]` from the neighbours on the grid, or the plane contact
+    /// (friction, then cancelling the pressing force, for particles touching a plane). Its
+    /// name, files and buffers are its row in `plan::TERMS` ([`Term`]).
+    Term(Terms),
     /// `[interaction]`: the neighbour grid of the current positions (`engine::cpu::grid`).
     BuildGrid,
     /// `sph`: every particle's density and pressure, before the force pass.
     SphDensity,
-    /// Friction, then cancelling the pressing force, for particles touching a plane.
-    ApplyPlaneContact,
     /// The force the last step stored (verlet): forces = base's stored force, in place of
     /// `ClearForces` before verlet's kick-drift.
     LoadForces,
@@ -61,6 +59,14 @@ pub enum Pass {
 }
 
 impl Pass {
+    /// The force term this pass evaluates, if it is one.
+    pub fn term(self) -> Option<Terms> {
+        match self {
+            Pass::Term(t) => Some(t),
+            _ => None,
+        }
+    }
+
     /// How this pass binds `buffer` (one of `self.buffers()`).
     pub fn access(self, buffer: Buffer) -> Access {
         match (self, buffer) {
@@ -129,17 +135,9 @@ impl Pass {
 
     /// Shader file stem, CPU function name and pipeline label suffix.
     pub fn name(self) -> &'static str {
-        if let Some(term) = super::fusion::Term::of(self) {
-            return term.name;
-        }
         match self {
             Pass::ClearForces => "clear_forces",
-            Pass::AccumulateGravity
-            | Pass::AccumulateAttractors
-            | Pass::AccumulateDrag
-            | Pass::AccumulateSprings
-            | Pass::AccumulateInteraction
-            | Pass::ApplyPlaneContact => unreachable!("a force term's name is its row's"),
+            Pass::Term(t) => Term::row(t).name,
             Pass::BuildGrid => "build_grid",
             Pass::SphDensity => "sph_density",
             Pass::LoadForces => "load_forces",
@@ -189,8 +187,8 @@ impl Pass {
         if let Pass::Fused(f) = self {
             return f.buffers();
         }
-        if let Some(term) = super::fusion::Term::of(self) {
-            return term.buffers();
+        if let Pass::Term(t) = self {
+            return Term::row(t).buffers();
         }
         self.fixed_buffers().to_vec()
     }
@@ -200,12 +198,7 @@ impl Pass {
         match self {
             Pass::Fused(_) => unreachable!("a fused kernel's buffers depend on its terms"),
             Pass::ClearForces => &[Params, Forces],
-            Pass::AccumulateGravity
-            | Pass::AccumulateAttractors
-            | Pass::AccumulateDrag
-            | Pass::AccumulateSprings
-            | Pass::AccumulateInteraction
-            | Pass::ApplyPlaneContact => unreachable!("a force term's buffers are its row's"),
+            Pass::Term(_) => unreachable!("a force term's buffers are its row's"),
             Pass::BuildGrid => &[
                 Params,
                 Particles,
@@ -298,4 +291,117 @@ impl fmt::Display for Pass {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.entry_point())
     }
+}
+
+/// What a fused kernel does, as passes.
+impl Fused {
+    /// The passes it does, in order.
+    pub fn passes(self) -> Vec<Pass> {
+        let mut out = Vec::new();
+        if self.load {
+            out.push(Pass::LoadForces);
+        } else if self
+            .stage
+            .is_none_or(|s| s.integrator != Integrator::ImplicitEuler)
+        {
+            out.push(Pass::ClearForces);
+        }
+        for t in self.terms.each() {
+            if self.store && t == Terms::CONTACT {
+                out.push(Pass::StoreForces);
+            }
+            out.push(Pass::Term(t));
+        }
+        if self.store && !self.terms.contains(Terms::CONTACT) {
+            out.push(Pass::StoreForces);
+        }
+        if let Some(s) = self.stage {
+            out.push(Pass::Integrate(s));
+        }
+        if self.resolve {
+            out.push(Pass::ResolvePlaneCollisions);
+        }
+        if self.check {
+            out.push(Pass::CheckFinite);
+        }
+        out
+    }
+
+    pub(super) fn buffers(self) -> Vec<Buffer> {
+        use Buffer::*;
+        let mut out = vec![Params, Particles];
+        for p in self.passes() {
+            for b in p.buffers() {
+                if !out.contains(&b) && b != Forces {
+                    out.push(b);
+                }
+            }
+        }
+        if self.stage.is_none() && !self.store {
+            out.push(Forces);
+        }
+        if self.ping_pong() {
+            out.push(ParticlesOut);
+        }
+        out.sort();
+        out
+    }
+}
+
+/// Passes grouped into [`Fused`] kernels: each stage's force terms and update in one, the
+/// collision response and the finite check joining the stage that precedes them;
+/// `SolveImplicit` (or `SolveDescent`) stays between its stage's forces and update; forces with no stage after
+/// them (verlet's prologue) become one forces kernel.
+pub(super) fn fuse(passes: &[Pass]) -> Vec<Pass> {
+    let mut out = Vec::with_capacity(passes.len());
+    let mut terms = Terms::default();
+    let (mut load, mut store, mut open) = (false, false, false);
+    let kernel = |terms, stage, load, store| {
+        Pass::Fused(Fused {
+            terms,
+            stage,
+            resolve: false,
+            check: false,
+            load,
+            store,
+        })
+    };
+    for p in passes {
+        match *p {
+            Pass::ClearForces | Pass::LoadForces => {
+                terms = Terms::default();
+                load = *p == Pass::LoadForces;
+                store = false;
+                open = true;
+            }
+            Pass::StoreForces => store = true,
+            Pass::SolveImplicit | Pass::SolveNewton | Pass::SolveDescent => {
+                out.push(kernel(terms, None, load, store));
+                out.push(*p);
+                terms = Terms::default();
+                (load, store, open) = (false, false, false);
+            }
+            Pass::Integrate(stage) => {
+                out.push(kernel(terms, Some(stage), load, store));
+                terms = Terms::default();
+                (load, store, open) = (false, false, false);
+            }
+            Pass::ResolvePlaneCollisions | Pass::CheckFinite => match out.last_mut() {
+                Some(Pass::Fused(f)) if f.stage.is_some() => {
+                    if *p == Pass::CheckFinite {
+                        f.check = true;
+                    } else {
+                        f.resolve = true;
+                    }
+                }
+                _ => out.push(*p),
+            },
+            Pass::Term(t) => terms = terms.with(t),
+            other => out.push(other),
+        }
+    }
+    if open {
+        out.push(kernel(terms, None, load, store));
+    }
+    out
 }

@@ -309,8 +309,8 @@ fn files_of_pass(pass: Pass, fixed: Fixed) -> Vec<&'static str> {
         Pass::Rk45Finish { resolve: false } => vec!["rk45", "check_finite"],
         // The collision response returns a `StageOut` like the stages.
         Pass::ResolvePlaneCollisions => response_files(fixed),
-        Pass::ApplyPlaneContact => contact_files(fixed),
-        p if Term::of(p).is_some() => Term::of(p).unwrap().files.to_vec(),
+        Pass::Term(Terms::CONTACT) => contact_files(fixed),
+        Pass::Term(t) => Term::row(t).files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::SphDensity => vec!["grid_cells", "sph_density"],
         Pass::BuildGrid | Pass::SolveImplicit | Pass::SolveDescent => vec![],
@@ -563,17 +563,17 @@ fn kernel_over_deferred(name: &str, body: &str) -> String {
 /// Whether a kernel evaluates the local interaction (and so walks the grid's order).
 fn walks_grid(pass: Pass) -> bool {
     match pass {
-        Pass::AccumulateInteraction | Pass::SphDensity => true,
-        Pass::Fused(f) => f.passes().contains(&Pass::AccumulateInteraction),
+        Pass::Term(Terms::INTERACTION) | Pass::SphDensity => true,
+        Pass::Fused(f) => f.passes().contains(&Pass::Term(Terms::INTERACTION)),
         _ => false,
     }
 }
 
 /// The force term call of a pass on `p` (a particle) and `f` (the force so far): its row's.
 fn term_call(pass: Pass) -> &'static str {
-    match Term::of(pass) {
-        Some(term) => term.call,
-        None => unreachable!("{pass} is not a force term"),
+    match pass {
+        Pass::Term(t) => Term::row(t).call,
+        _ => unreachable!("{pass} is not a force term"),
     }
 }
 
@@ -636,12 +636,7 @@ fn entry_point(of: Kernel, fixed: Fixed) -> Option<String> {
         Pass::ClearForces => kernel(&name, "    forces[i] = vec4<f32>(cleared_force(), 0.0);\n"),
         Pass::LoadForces => kernel(&name, "    forces[i] = vec4<f32>(stored_force(i), 0.0);\n"),
         Pass::StoreForces => kernel(&name, "    store_force(i, forces[i].xyz);\n"),
-        Pass::AccumulateGravity
-        | Pass::AccumulateAttractors
-        | Pass::AccumulateDrag
-        | Pass::AccumulateSprings
-        | Pass::AccumulateInteraction
-        | Pass::ApplyPlaneContact => kernel(&name, &term(pass)),
+        Pass::Term(_) => kernel(&name, &term(pass)),
         Pass::SphDensity => kernel(&name, "    density[i] = density_of(i, particles[i]);\n"),
         Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve, fixed)),
         Pass::Integrate(stage) => {
@@ -755,10 +750,10 @@ fn terms(b: &mut String, f: Fused, free: bool) {
     for pass in f.passes() {
         match pass {
             Pass::StoreForces => b.push_str("    store_force(i, f);\n"),
-            Pass::ApplyPlaneContact if free => b.push_str(
+            Pass::Term(Terms::CONTACT) if free => b.push_str(
                 "    if held_by_a_plane(p) {\n        defer(i);\n        return;\n    }\n",
             ),
-            p if Terms::of(p).is_some() => b.push_str(&format!("    f = {};\n", term_call(p))),
+            p @ Pass::Term(_) => b.push_str(&format!("    f = {};\n", term_call(p))),
             _ => {}
         }
     }
@@ -895,7 +890,7 @@ pub fn all_terms() -> Vec<Terms> {
     (0u8..32)
         .map(|bits| {
             let mut t = Terms::default();
-            for (k, (term, _)) in Terms::ORDER.iter().enumerate() {
+            for (k, term) in Terms::ORDER.iter().enumerate() {
                 if bits & (1 << k) != 0 {
                     t = t.with(*term);
                 }

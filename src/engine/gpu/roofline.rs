@@ -34,7 +34,7 @@ use wgpu::util::DeviceExt;
 use super::{kernels::COMMON, pacing, GpuContext, GpuEngine};
 use crate::error::{Error, Result};
 use crate::layout::dispatch::{dispatch_groups, STEPS_PER_SUBMIT};
-use crate::plan::{Buffer, Counts, Pass, Traffic};
+use crate::plan::{Buffer, Counts, Pass, Terms, Traffic};
 
 pub use crate::engine::cpu_roofline::{runs_for, Ceiling, Layout, MIN_SECS, TRIALS};
 
@@ -301,8 +301,8 @@ impl Gather {
     /// The pass whose reads and writes it has, and whose traffic it is counted by.
     pub fn pass(self) -> Pass {
         match self {
-            Gather::Springs => Pass::AccumulateSprings,
-            Gather::Interaction => Pass::AccumulateInteraction,
+            Gather::Springs => Pass::Term(Terms::SPRINGS),
+            Gather::Interaction => Pass::Term(Terms::INTERACTION),
         }
     }
 
