@@ -1,6 +1,6 @@
 // Shared definitions, first in every module. Each struct is the twin of the Rust struct of the
 // same name in src/layout.rs (tests/layout.rs proves sizes and offsets agree). The bindings are
-// not here: the kernel generator (src/engine/gpu/kernels.rs) declares each module's from the
+// not here: the kernel generator (src/engine/gpu/wgsl.rs) declares each module's from the
 // plan (`Buffer::binding`, `Pass::access`), so that the term functions below it can be
 // composed into per-pass and fused kernels alike.
 

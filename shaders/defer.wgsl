@@ -1,4 +1,4 @@
-// The deferred list of a split fused kernel (engine::gpu::Kernel::Free): the free sweep over
+// The deferred list of a split fused kernel (plan::Kernel::Free): the free sweep over
 // every particle appends the ids of those near a plane, and the fused kernel then runs over
 // them alone, dispatched with their count. Layout (u32): the indirect dispatch arguments
 // (x, y, z) at 0..3, the append counter at 3, the list's length at 4, the ids from 5. Which

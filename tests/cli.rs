@@ -554,7 +554,8 @@ fn example_scenes_run_and_stay_finite() {
 /// implicit one, whose solve is several kernels).
 #[test]
 fn plan_wgsl_prints_every_kernel_module() {
-    use motes::engine::gpu::{kernel, kernels};
+    use motes::engine::gpu::wgsl;
+    use motes::plan::kernel;
     use motes::plan::Kernels;
     let root = env!("CARGO_MANIFEST_DIR");
     let cloth = format!("{root}/examples/scenes/cloth.toml");
@@ -583,7 +584,7 @@ fn plan_wgsl_prints_every_kernel_module() {
                 assert!(head.starts_with(&k.label()), "{flag}: {head} is not {k}");
                 assert_eq!(
                     module.trim_end(),
-                    kernels::module(*k, plan.fixed).trim_end(),
+                    wgsl::module(*k, plan.fixed).trim_end(),
                     "{flag} {k}"
                 );
                 let parsed = naga::front::wgsl::parse_str(module)

@@ -10,9 +10,9 @@ use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
-use motes::engine::gpu::kernel::{dispatches, Kernel};
-use motes::engine::gpu::kernels::{self, COMMON, FILES};
+use motes::engine::gpu::wgsl::{self, COMMON, FILES};
 use motes::layout::dispatch::WORKGROUP_SIZE;
+use motes::plan::kernel::{dispatches, Kernel};
 use motes::plan::lower;
 use motes::plan::{Access, Buffer, Fixed, Kernels, Stage};
 use motes::scene::{Attractor, ParticleInit, Plane, Spring};
@@ -85,7 +85,7 @@ fn shader_files() -> Vec<(String, String, String)> {
 
 /// A pass's generated module, validated.
 fn module_of(pass: Kernel, fixed: Fixed) -> (Module, ModuleInfo) {
-    let source = kernels::module(pass, fixed);
+    let source = wgsl::module(pass, fixed);
     validate(&format!("{}.wgsl", pass.entry_point()), &source).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -569,7 +569,7 @@ fn everything_declared() -> String {
         );
     }
     out.push_str("fn halted() -> bool { return halt[0] != 0xffffffffu; }\n");
-    // What the generator declares for a scene's planes (kernels::module).
+    // What the generator declares for a scene's planes (wgsl::module).
     out.push_str(
         "const PLANE_COUNT: u32 = 3u;\nconst IMPACT_TIME: bool = true;\nconst PINNED: bool = true;\n\
          const SWEEP_FIRST: u32 = 0u;\nconst SWEEP_COUNT: u32 = 1u;\nconst SMALL_CHUNK: u32 = 32u;\n\
@@ -633,7 +633,7 @@ fn every_shader_validates() {
             // They build on the cell and slot functions.
             compose(&format!("{header}\n{cells}\n{text}"))
         } else if file == "solve/implicit_euler.wgsl" || file == "solve/multigrid.wgsl" {
-            // The solve's kernels and its multigrid call each other (kernels::module composes
+            // The solve's kernels and its multigrid call each other (wgsl::module composes
             // the two).
             let other = if file == "solve/multigrid.wgsl" {
                 "solve/implicit_euler.wgsl"
@@ -646,7 +646,7 @@ fn every_shader_validates() {
             // Its stage functions and constants are generated after it.
             compose(&format!(
                 "{header}\n{support}\n{text}\n{}",
-                kernels::rk45_functions()
+                wgsl::rk45_functions()
             ))
         } else {
             compose(&format!("{header}\n{support}\n{text}"))
@@ -661,9 +661,9 @@ fn every_shader_validates() {
             continue;
         }
         match FILES.iter().find(|f| f.path == file.as_str()) {
-            None => failures.push(format!("shaders/{file} is not in kernels::FILES")),
+            None => failures.push(format!("shaders/{file} is not in wgsl::FILES")),
             Some(f) if f.source != text => failures.push(format!(
-                "shaders/{file} differs from its text in kernels::FILES"
+                "shaders/{file} differs from its text in wgsl::FILES"
             )),
             _ => {}
         }
@@ -671,7 +671,7 @@ fn every_shader_validates() {
     for f in FILES {
         if !files.iter().any(|(file, _, _)| file == f.path) {
             failures.push(format!(
-                "kernels::FILES lists shaders/{} which does not exist",
+                "wgsl::FILES lists shaders/{} which does not exist",
                 f.path
             ));
         }
@@ -680,7 +680,7 @@ fn every_shader_validates() {
     for (scene, pass, fixed) in planned_kernels() {
         if let Err(e) = validate(
             &format!("{} ({scene})", pass.entry_point()),
-            &kernels::module(pass, fixed),
+            &wgsl::module(pass, fixed),
         ) {
             failures.push(e);
         }
@@ -1026,7 +1026,7 @@ fn broken_bindings_are_reported() {
     });
 
     // forces declared read_write where the plan binds it read-only.
-    let source = kernels::module(Kernel::Pass(euler), Fixed::default());
+    let source = wgsl::module(Kernel::Pass(euler), Fixed::default());
     let rw_forces = source.replacen(
         "var<storage, read> forces",
         "var<storage, read_write> forces",
@@ -1043,7 +1043,7 @@ fn broken_bindings_are_reported() {
     );
 
     // An entry point that reads particles although the plan does not bind them.
-    let source = kernels::module(Kernel::Pass(Pass::ClearForces), Fixed::default());
+    let source = wgsl::module(Kernel::Pass(Pass::ClearForces), Fixed::default());
     let reads_particles = source
         .replacen(
             "forces[i] = vec4<f32>(cleared_force(), 0.0);",
@@ -1070,7 +1070,7 @@ fn broken_bindings_are_reported() {
         integrator: Integrator::Midpoint,
         index: 1,
     });
-    let source = kernels::module(Kernel::Pass(midpoint_1), Fixed::default());
+    let source = wgsl::module(Kernel::Pass(midpoint_1), Fixed::default());
     let no_base = source.replacen(
         "    let b = base[i];\n    return StageOut(b.position + dt * v, b.velocity + dt * a);",
         "    return StageOut(x + dt * v, v + dt * a);",
@@ -1159,10 +1159,10 @@ fn modules_of(scene: &Scene) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for kernels in [Kernels::Fused, Kernels::PerPass] {
         let plan = lower(scene).plan.with_kernels(kernels);
-        for k in motes::engine::gpu::kernel::distinct(&plan) {
+        for k in motes::plan::kernel::distinct(&plan) {
             out.push((
                 format!("{} {}", kernels.name(), k.entry_point()),
-                kernels::module(k, plan.fixed),
+                wgsl::module(k, plan.fixed),
             ));
         }
     }

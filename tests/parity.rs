@@ -599,9 +599,9 @@ fn gpu_split_contact_kernels_keep_lockstep() {
         let mut scene = base.clone();
         scene.integrator = integrator;
         let setup = lower(&scene);
-        let split = motes::engine::gpu::kernel::dispatches(&setup.plan)
+        let split = motes::plan::kernel::dispatches(&setup.plan)
             .iter()
-            .any(|k| matches!(k, motes::engine::gpu::Kernel::Free(_)));
+            .any(|k| matches!(k, motes::plan::Kernel::Free(_)));
         // rk45 keeps its own kernels (its stages write the attempt's slots).
         let splits = !matches!(integrator, Integrator::Rk45);
         assert_eq!(split, splits, "{} splits", integrator.name());

@@ -1,7 +1,7 @@
 //! The plan holds exactly the passes a scene's effects need, in order.
 
 use glam::Vec3;
-use motes::engine::gpu::kernel::{dispatches, distinct, Kernel};
+use motes::plan::kernel::{dispatches, distinct, Kernel};
 use motes::plan::lower;
 use motes::plan::{Buffer, Fused, Kernels, Pass, Stage, Terms};
 use motes::scene::{Attractor, Integrator, ParticleInit, Plane, Spring};
@@ -582,7 +582,7 @@ fn a_passs_kernels_bind_what_the_pass_names() {
         let mut bound: Vec<Buffer> = distinct(&plan).iter().flat_map(|k| k.buffers()).collect();
         bound.sort();
         bound.dedup();
-        assert_eq!(bound, motes::engine::gpu::kernel::buffers(&plan));
+        assert_eq!(bound, motes::plan::kernel::buffers(&plan));
         let mut planned = plan.buffers();
         planned.retain(|b| *b != Buffer::CgArgs);
         // The deferred list is the GPU's, for the fused kernels it splits.

@@ -25,7 +25,7 @@ fn resolve_particle(x_in: vec3<f32>, v_in: vec3<f32>) -> StageOut {
 }
 
 // Whether resolve_particle may not return the particle as it is: its first test (a split
-// kernel's free sweep defers the particles for which it holds, engine::gpu::Kernel::Free).
+// kernel's free sweep defers the particles for which it holds, plan::Kernel::Free).
 fn touches_a_plane(x: vec3<f32>, v: vec3<f32>) -> bool {
     return plane_touches(planes[0], x, reach(params.dt, v));
 }

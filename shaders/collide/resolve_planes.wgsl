@@ -225,7 +225,7 @@ fn settle_velocity(x: vec3<f32>, r: f32, v: vec3<f32>, rest: bool) -> vec3<f32> 
 
 // Whether resolve_particle may not return the particle as it is: its first loop touches some
 // plane (x changes only once one is touched; a split kernel's free sweep defers the particles
-// for which it holds, engine::gpu::Kernel::Free).
+// for which it holds, plan::Kernel::Free).
 fn touches_a_plane(x: vec3<f32>, v: vec3<f32>) -> bool {
     let r = reach(params.dt, v);
     var touches = false;

@@ -26,7 +26,7 @@ fn contact_force(p: Particle, total: vec3<f32>) -> vec3<f32> {
 }
 
 // Whether contact_force may not return the force as it is: its first test (a split kernel's
-// free sweep defers the particles for which it holds, engine::gpu::Kernel::Free).
+// free sweep defers the particles for which it holds, plan::Kernel::Free).
 fn held_by_a_plane(p: Particle) -> bool {
     return plane_in_contact(planes[0], p.position, reach(params.dt, p.velocity));
 }

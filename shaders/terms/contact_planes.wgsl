@@ -53,7 +53,7 @@ fn contact_force(p: Particle, total: vec3<f32>) -> vec3<f32> {
 
 // Whether contact_force may not return the force as it is: its first test, some plane in
 // contact (a split kernel's free sweep defers the particles for which it holds,
-// engine::gpu::Kernel::Free).
+// plan::Kernel::Free).
 fn held_by_a_plane(p: Particle) -> bool {
     let r = reach(params.dt, p.velocity);
     var near = false;

@@ -86,7 +86,7 @@ impl Timed {
     }
 
     /// Each kernel's bytes per step by the traffic model, by its profile name: the GPU's
-    /// kernels ([`motes::engine::gpu::Kernel::traffic`]), the CPU's passes and fused passes
+    /// kernels ([`motes::plan::Kernel::traffic`]), the CPU's passes and fused passes
     /// ([`Pass::traffic`]). The CPU profile's `check_finite` row after a fused kernel that
     /// checked (one of `profiled`) only takes that kernel's finding: it has no bytes.
     fn kernel_bytes(
@@ -99,7 +99,7 @@ impl Timed {
             // Kernels with no per-particle traffic by the count (the gate, the deferred
             // list's arguments, the kernel over a varying number of deferred particles) get
             // no fraction.
-            Timed::Gpu(e) => motes::engine::gpu::kernel::distinct(e.plan())
+            Timed::Gpu(e) => motes::plan::kernel::distinct(e.plan())
                 .into_iter()
                 .map(|k| (k.entry_point(), k.traffic().bytes(counts)))
                 .filter(|(_, b)| *b > 0)

@@ -15,7 +15,7 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
     let (plan, counts) = (&setup.plan, &setup.counts);
     if wgsl {
         // Each distinct kernel's module, in first-use order, as the GPU engine compiles it.
-        for kernel in motes::engine::gpu::kernel::distinct(plan) {
+        for kernel in motes::plan::kernel::distinct(plan) {
             writeln!(
                 o,
                 "// ==== kernel {} (entry point `{}`) ====",
@@ -25,14 +25,14 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
             writeln!(
                 o,
                 "{}",
-                motes::engine::gpu::kernels::module(kernel, plan.fixed)
+                motes::engine::gpu::wgsl::module(kernel, plan.fixed)
             )?;
         }
         return emit(o);
     }
     write!(o, "{}", motes::engine::gpu::Listing(plan))?;
     writeln!(o, "buffers:")?;
-    for b in motes::engine::gpu::kernel::buffers(plan) {
+    for b in motes::plan::kernel::buffers(plan) {
         writeln!(
             o,
             "  {:>2} {:<16} {} x {} bytes",
@@ -59,7 +59,7 @@ pub fn plan(path: &Path, kernels: KernelsChoice, wgsl: bool) -> Result<()> {
         min.per_particle(counts),
         t.per_particle(counts) / min.per_particle(counts)
     )?;
-    if let Some(cg) = motes::engine::gpu::solve_traffic(plan) {
+    if let Some(cg) = motes::plan::kernel::solve_traffic(plan) {
         writeln!(
             o,
             "  plus per CG iteration of the implicit solve: {:.1} B per particle",

@@ -20,7 +20,7 @@ pub const REDUCE_SIZE: u32 = 256;
 /// what it rounds.
 pub const LOOP_BUDGET: u32 = 32_768;
 /// The fewest particles for which the GPU runs a fused stage kernel with plane contact as a
-/// free sweep and a kernel over the particles near a plane (`engine::gpu::Kernel::Free`).
+/// free sweep and a kernel over the particles near a plane (`plan::Kernel::Free`).
 /// Below it the two more dispatches cost more than the contact code they spare: on
 /// llvmpipe a dispatch costs about 27 us and the contact code about 0.09 us a particle
 /// (docs/performance.md).

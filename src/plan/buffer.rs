@@ -46,7 +46,7 @@ pub enum Buffer {
     /// The GPU grid build's per-slot counters (atomic), table size entries.
     GridCursor,
     /// The indirect dispatch arguments of the CG loop's kernels over the particles
-    /// (`engine::gpu::Kernel::until_converged`): their workgroups (x, y, 1) at 0..3 while the solve runs,
+    /// (`plan::Kernel::until_converged`): their workgroups (x, y, 1) at 0..3 while the solve runs,
     /// zeros once it has converged; the counts kept at 3..6 (u32 each).
     CgArgs,
     /// The halt word the kernels that write particles read (`halted()`): a plain copy of
@@ -57,7 +57,7 @@ pub enum Buffer {
     /// step on GL llvmpipe).
     Halt,
     /// The particles a split fused kernel's free sweep left for its contact kernel
-    /// (`engine::gpu::Kernel::Free`): the indirect dispatch arguments (x, y, z) at 0..3, the
+    /// (`plan::Kernel::Free`): the indirect dispatch arguments (x, y, z) at 0..3, the
     /// append counter at 3, the list's length at 4, then the ids (u32 each).
     Deferred,
     /// `block_descent`'s particle ids in colour order (`layout::colour::Colouring::order`).

@@ -7,10 +7,12 @@
 //! By concern: the lowering in [`mod@lower`], the passes of a step here ([`steps_of`] and the
 //! kernel grouping); the passes' facts in [`pass`], the buffers in [`buffer`], fusion in
 //! [`fusion`] and the traffic model in [`traffic`]. The GPU expands the plan into its kernels
-//! (`engine::gpu::Kernel`), and its listing of them is what `motes plan` prints.
+//! (`plan::Kernel`), and its listing of them is what `motes plan` prints.
 
+pub mod bindings;
 pub mod buffer;
 pub mod fusion;
+pub mod kernel;
 pub mod lower;
 pub mod pass;
 pub mod term;
@@ -18,6 +20,7 @@ pub mod traffic;
 
 pub use buffer::{Access, Buffer, Counts};
 pub use fusion::{Fused, Stage};
+pub use kernel::Kernel;
 pub use lower::{lower, plane, rest_speed, Setup, Springs};
 use pass::fuse;
 pub use pass::*;
@@ -48,7 +51,7 @@ impl Kernels {
 }
 
 /// What the scene fixes for its whole run beyond the passes, which the GPU compiles into its
-/// kernels as constants and as the code it generates (`engine::gpu::kernels`): with one plane
+/// kernels as constants and as the code it generates (`engine::gpu::wgsl`): with one plane
 /// the contact and the response are one plane's, with no loop over planes and none of the
 /// crease and corner handling; with none there is no contact code at all. (The passes already
 /// fix the rest: which terms act, the integrator and its stage.)

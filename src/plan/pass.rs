@@ -1,9 +1,10 @@
 //! The passes of a step, which both engines run: each one's name (its shader's file stem and
 //! its CPU function), its shader, and the buffers it binds and how. Where the GPU runs a pass
-//! as several kernels (the grid build, the implicit solve), those are `engine::gpu::Kernel`s.
+//! as several kernels (the grid build, the implicit solve), those are `plan::Kernel`s.
 
 use std::fmt;
 
+use super::bindings;
 use super::buffer::{Access, Buffer};
 use super::fusion::{Fused, Stage};
 use super::term::{Term, Terms};
@@ -35,16 +36,16 @@ pub enum Pass {
     CheckFinite,
     /// `implicit_euler`'s solve for dv, (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0), by
     /// Jacobi-preconditioned conjugate gradients. One entry in the plan; on the GPU it is the
-    /// kernels of `engine::gpu::Kernel::solve` (`shaders/solve/implicit_euler.wgsl`).
+    /// kernels of `plan::Kernel::solve` (`shaders/solve/implicit_euler.wgsl`).
     SolveImplicit,
     /// A Newton correction of `implicit_euler`'s CG step at the state the step reached:
     /// (M - h df/dv - h^2 df/dx) delta = h f(x_k, v_k) - M (v_k - v0), with (x0, v0) in `base`,
-    /// by the same CG (the kernels of `engine::gpu::Kernel::solve` from `newton_rhs`).
+    /// by the same CG (the kernels of `plan::Kernel::solve` from `newton_rhs`).
     SolveNewton,
     /// `implicit_euler`'s other solver, vertex block descent: the warm start, then
     /// `iterations` Gauss-Seidel sweeps colour by colour, each particle's 3 x 3 Newton step on
     /// the incremental potential, then dv (`engine::cpu::descent`; on the GPU the kernels of
-    /// `engine::gpu::Kernel::descent`, `shaders/solve/descent_*.wgsl`).
+    /// `plan::Kernel::descent`, `shaders/solve/descent_*.wgsl`).
     SolveDescent,
     /// One generated kernel for several passes of a stage ([`Fused`]).
     Fused(Fused),
@@ -126,7 +127,7 @@ impl Pass {
                 | Buffer::Density,
             ) => Access::Read,
             (_, Buffer::GridCursor) => Access::ReadWrite,
-            // Written by the gate and cg_finish (`engine::gpu::Kernel`), read by the passes.
+            // Written by the gate and cg_finish (`plan::Kernel`), read by the passes.
             (Pass::SolveImplicit | Pass::SolveNewton, Buffer::Halt) => Access::ReadWrite,
             (_, Buffer::Halt) => Access::Read,
             (_, Buffer::Deferred) => Access::ReadWrite,
@@ -187,10 +188,15 @@ impl Pass {
         if let Pass::Fused(f) = self {
             return f.buffers();
         }
-        if let Pass::Term(t) = self {
-            return Term::row(t).buffers();
+        match self {
+            Pass::Term(t) => Term::row(t).buffers(),
+            // The union of its kernels' rows.
+            Pass::BuildGrid => bindings::union(&bindings::GRID, &[]),
+            Pass::SolveImplicit => bindings::union(&bindings::SOLVE, &["newton_rhs"]),
+            Pass::SolveNewton => bindings::union(&bindings::SOLVE, &["implicit_rhs"]),
+            Pass::SolveDescent => bindings::union(&bindings::DESCENT, &[]),
+            _ => self.fixed_buffers().to_vec(),
         }
-        self.fixed_buffers().to_vec()
     }
 
     fn fixed_buffers(self) -> &'static [Buffer] {
@@ -199,15 +205,9 @@ impl Pass {
             Pass::Fused(_) => unreachable!("a fused kernel's buffers depend on its terms"),
             Pass::ClearForces => &[Params, Forces],
             Pass::Term(_) => unreachable!("a force term's buffers are its row's"),
-            Pass::BuildGrid => &[
-                Params,
-                Particles,
-                Interaction,
-                GridCells,
-                GridStarts,
-                GridIds,
-                GridCursor,
-            ],
+            Pass::BuildGrid | Pass::SolveImplicit | Pass::SolveNewton | Pass::SolveDescent => {
+                unreachable!("a split pass's buffers are its kernels'")
+            }
             Pass::SphDensity => &[
                 Params,
                 Particles,
@@ -240,48 +240,6 @@ impl Pass {
             }
             Pass::Rk45Finish { resolve: true } => &[
                 Params, Particles, Planes, Base, Status, Stages, Control, Halt,
-            ],
-            Pass::SolveImplicit => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Status,
-                StepIndex,
-                Cg,
-                Partials,
-                Solve,
-                CgArgs,
-                Halt,
-                MgIndex,
-                Mg,
-            ],
-            Pass::SolveNewton => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Base,
-                Status,
-                StepIndex,
-                Cg,
-                Partials,
-                Solve,
-                CgArgs,
-                Halt,
-                MgIndex,
-                Mg,
-            ],
-            Pass::SolveDescent => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Colours,
             ],
         }
     }

@@ -115,7 +115,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::CONTACT,
         name: "apply_plane_contact",
-        // With the files of the scene's planes (`engine::gpu::kernels`, by `Fixed`).
+        // With the files of the scene's planes (`engine::gpu::wgsl`, by `Fixed`).
         files: &["apply_plane_contact"],
         call: "contact_force(p, f)",
         reads: &[Buffer::Planes],

@@ -92,7 +92,7 @@ impl Pass {
 
 impl Plan {
     /// The memory traffic of one step by a simple count ([`Pass::traffic`]), without the
-    /// implicit solve (its CG iterations vary in number; `engine::gpu::solve_traffic` gives
+    /// implicit solve (its CG iterations vary in number; `plan::kernel::solve_traffic` gives
     /// one iteration's).
     pub fn traffic(&self) -> Traffic {
         self.listed()

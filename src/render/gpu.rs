@@ -9,7 +9,7 @@ use wgpu::util::DeviceExt;
 use super::geometry::Geometry;
 use super::{View, BACKGROUND, SHADER};
 use super::{GRID_COLOR, LINE_WIDTH, MARKER_COLOR, POINT_ALPHA, SPRING_ALPHA, UNIFORM_COLOR};
-use crate::engine::gpu::kernels::COMMON;
+use crate::engine::gpu::wgsl::COMMON;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::error::{Error, Result};
 use crate::scene::Scene;

@@ -8,10 +8,10 @@ use std::collections::HashMap;
 
 use wgpu::util::DeviceExt;
 
-use super::kernel::Kernel;
-use super::kernels;
+use super::wgsl;
 use crate::layout::dispatch::STEPS_PER_SUBMIT;
 use crate::layout::{SolveState, State, Status, StepIndex};
+use crate::plan::kernel::{self, Kernel};
 use crate::plan::{Access, Buffer, Plan, Setup};
 
 /// One distinct kernel's compiled pipeline and its bind groups.
@@ -40,7 +40,7 @@ pub(super) fn create_buffers(
     let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
     let mut buffers = HashMap::new();
     let mut particles = [None, None];
-    for b in super::kernel::buffers(plan) {
+    for b in kernel::buffers(plan) {
         let label = format!("motes.{}", b.name());
         // An empty table (no springs in an implicit scene) still needs a binding of one
         // element: wgpu allows no zero-sized bindings.
@@ -128,8 +128,8 @@ pub(super) fn build_pipelines(
 ) -> Vec<Pipeline> {
     let mut modules: HashMap<String, wgpu::ShaderModule> = HashMap::new();
     let mut pipelines = Vec::new();
-    for kernel in super::kernel::distinct(plan) {
-        let source = kernels::module(kernel, plan.fixed);
+    for kernel in kernel::distinct(plan) {
+        let source = wgsl::module(kernel, plan.fixed);
         let module = modules.entry(source.clone()).or_insert_with(|| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(&kernel.label()),

@@ -320,7 +320,7 @@ pub fn check_limits(
     let binding_limit = limits
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size);
-    for b in super::kernel::buffers(plan) {
+    for b in crate::plan::kernel::buffers(plan) {
         let size = b.element_count(counts) * b.element_size();
         if b != Buffer::Params && b != Buffer::StepIndex && size > binding_limit {
             return Err(too_big(

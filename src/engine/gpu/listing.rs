@@ -3,8 +3,8 @@
 
 use std::fmt;
 
-use super::kernel::{self, Kernel};
 use crate::layout::dispatch::WORKGROUP_SIZE;
+use crate::plan::kernel::{self, Kernel};
 use crate::plan::{Kernels, Pass, Plan};
 
 /// The plan as the GPU runs it: each pass's kernel (or kernels) with its workgroups, its

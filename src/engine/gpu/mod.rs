@@ -14,19 +14,18 @@
 
 mod build;
 mod context;
-pub mod kernel;
-pub mod kernels;
 pub mod listing;
 pub mod pacing;
 pub mod roofline;
+pub mod wgsl;
 
-pub use kernel::{solve_traffic, Kernel};
 pub use listing::Listing;
 
 pub use crate::engine::Profile;
 pub use context::*;
 pub use pacing::Pacing;
 
+use crate::plan::kernel::{self, Kernel};
 use build::Pipeline;
 use pacing::Pacer;
 

@@ -31,7 +31,8 @@ use std::time::Instant;
 
 use wgpu::util::DeviceExt;
 
-use super::{kernels::COMMON, pacing, GpuContext, GpuEngine};
+use super::wgsl::COMMON;
+use super::{pacing, GpuContext, GpuEngine};
 use crate::error::{Error, Result};
 use crate::layout::dispatch::{dispatch_groups, STEPS_PER_SUBMIT};
 use crate::plan::{Buffer, Counts, Pass, Terms, Traffic};

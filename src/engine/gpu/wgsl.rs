@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 
-use super::Kernel;
+use crate::plan::Kernel;
 use crate::plan::{Access, Buffer, Fixed, Fused, Pass, Stage, Term, Terms};
 use crate::scene::Integrator;
 

@@ -1,12 +1,18 @@
-//! The GPU's kernels: what the GPU engine expands a plan into. A plan pass runs as one
+//! The GPU's kernels: what the GPU engine expands a plan into (and `motes plan` lists). A plan pass runs as one
 //! kernel (`Kernel::Pass`, per pass or a fused stage), except the two whose work the GPU
 //! splits: the neighbour grid's build (`BuildGrid`: five kernels) and `implicit_euler`'s solve
 //! (`SolveImplicit`: the right-hand side, CG's kernels, the bookkeeping). The CPU runs each of
 //! those two as one pass, so these kernels are the GPU's alone.
 
+use super::bindings;
+use super::buffer::{Access, Buffer};
+use super::fusion::Fused;
+use super::pass::Pass;
+use super::term::Terms;
+use super::traffic::{self, Traffic};
+use super::Plan;
 use crate::layout::dispatch::{dispatch_groups, SPLIT_PARTICLES};
 use crate::layout::solve::{small_solve_chunk, CG_REPLACE_EVERY, SMALL_SOLVE_PARTICLES};
-use crate::plan::{traffic, Access, Buffer, Fused, Pass, Plan, Terms, Traffic};
 use crate::scene::Integrator;
 
 /// One GPU kernel: a compute entry point with its bindings.
@@ -311,94 +317,8 @@ impl Kernel {
                 return out;
             }
             Kernel::DeferArgs => &[Deferred],
-            Kernel::GridClear => &[Interaction, GridCursor],
-            Kernel::GridCount => &[Params, Particles, Interaction, GridCells, GridCursor],
-            Kernel::GridScan => &[Params, Interaction, GridStarts, GridCursor],
-            Kernel::GridScatter => &[
-                Params,
-                Interaction,
-                GridCells,
-                GridStarts,
-                GridIds,
-                GridCursor,
-            ],
-            Kernel::GridSort => &[Interaction, GridStarts, GridIds],
-            Kernel::ImplicitRhs => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Partials,
-            ],
-            Kernel::NewtonRhs => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Base,
-                Cg,
-                Partials,
-            ],
-            Kernel::CgStart | Kernel::CgAlpha | Kernel::CgBeta => {
-                &[Params, Partials, Solve, CgArgs]
-            }
-            // The first guess, a zero displacement, reads no particle.
-            Kernel::DescentStart => &[Params, Cg],
-            Kernel::DescentFinish => &[Params, Particles, Cg],
-            Kernel::DescentSweep { .. } => &[
-                Params,
-                Particles,
-                Forces,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Colours,
-            ],
-            Kernel::CgApply | Kernel::CgReplace => &[
-                Params,
-                Particles,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Partials,
-                Solve,
-            ],
-            // The multigrid's functions are in every solve kernel's module, so those that
-            // can call them bind its buffers with or without it (a scene without multigrid
-            // gets them at their least).
-            Kernel::CgSmallStart => &[
-                Params,
-                Particles,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Partials,
-                Solve,
-                MgIndex,
-                Mg,
-            ],
-            Kernel::CgSmallIterate { .. } => &[
-                Params,
-                Particles,
-                SpringOffsets,
-                SpringEntries,
-                Cg,
-                Solve,
-                MgIndex,
-                Mg,
-            ],
-            Kernel::CgUpdate => &[Params, Cg, Partials, Solve],
-            Kernel::CgDirection => &[Params, Cg, Solve, MgIndex, Mg],
-            Kernel::CgCold => &[Params, Cg, Solve],
-            Kernel::MgBuild => &[Params, Particles, SpringOffsets, SpringEntries, MgIndex, Mg],
-            Kernel::MgCoarse => &[Cg, Solve, MgIndex, Mg],
-            Kernel::MgPost => &[Params, Particles, Cg, Partials, Solve, MgIndex, Mg],
-            Kernel::CgFirst => &[Params, Partials, Solve],
-            Kernel::CgFinish => &[Status, StepIndex, Solve, Halt],
-            Kernel::Gate => &[Status, Halt],
+            // The split passes' kernels: their rows in `plan::bindings`.
+            split => bindings::of(split.name()),
         };
         fixed.to_vec()
     }
