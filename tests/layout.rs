@@ -624,14 +624,19 @@ fn every_shader_validates() {
             .find(|(file, _, _)| file == "grid/grid_cells.wgsl")
             .expect("the grid cell file")
             .2;
+        let walk = &files
+            .iter()
+            .find(|(file, _, _)| file == "grid/neighbours.wgsl")
+            .expect("the neighbour walk's file")
+            .2;
         let source = if file == "grid/grid_cells.wgsl" {
             compose(&format!("{header}\n{text}"))
-        } else if file.starts_with("grid/")
-            || file.ends_with("interaction.wgsl")
-            || file.ends_with("sph_density.wgsl")
-        {
+        } else if file.starts_with("grid/") {
             // They build on the cell and slot functions.
             compose(&format!("{header}\n{cells}\n{text}"))
+        } else if file.ends_with("interaction.wgsl") || file.ends_with("sph_density.wgsl") {
+            // And these on the neighbour walk.
+            compose(&format!("{header}\n{cells}\n{walk}\n{text}"))
         } else if file == "solve/implicit_euler.wgsl" || file == "solve/multigrid.wgsl" {
             // The solve's kernels and its multigrid call each other (wgsl::module composes
             // the two).

@@ -1,11 +1,11 @@
 // The roofline's grid gather (src/engine/gpu/roofline.rs): the reads and writes of
 // `accumulate_interaction` over the engine's own neighbour grid (built by its `build_grid`
-// kernels) with almost none of its arithmetic. Thread i visits the 27 cells around its own in
-// the engine's order, reads each slot's ids and, for each other particle of the same cell,
-// that particle's cell and state, and writes its accumulator:
-// acc_i += sum of (x_j - x_i) over the particles j != i in those cells (each cell's ids in
-// slot order). `common.wgsl` and `grid/grid_cells.wgsl` (cell_of, slot_of) are composed
-// before this file.
+// kernels) with almost none of its arithmetic. Thread i takes the engine's neighbour walk
+// (`grid/neighbours.wgsl`: the 27 cells around its own, each slot's ids, each other particle
+// of the same cell's cell and state) and writes its accumulator:
+// acc_i += sum of (x_j - x_i) over the particles j != i in those cells. `common.wgsl`,
+// `grid/grid_cells.wgsl` (cell_of, slot_of) and `grid/neighbours.wgsl` are composed before
+// this file.
 
 struct GatherArgs {
     n: u32,
@@ -30,17 +30,10 @@ fn roofline_gather_interaction(@builtin(global_invocation_id) gid: vec3<u32>, @b
     }
     let me = particles[i];
     var sum = acc[i].xyz;
-    let c = grid_cells[i].xyz;
-    for (var k = 0; k < 27; k++) {
-        let cell = c + vec3<i32>(k % 3 - 1, (k / 3) % 3 - 1, k / 9 - 1);
-        let s = slot_of(cell);
-        let end = grid_starts[s + 1u];
-        for (var m = grid_starts[s]; m < end; m++) {
-            let j = grid_ids[m];
-            if j != i && all(grid_cells[j].xyz == cell) {
-                sum += particles[j].position - me.position;
-            }
-        }
+    var walk = neighbours_of(i);
+    var j = 0u;
+    while next_neighbour(&walk, &j) {
+        sum += particles[j].position - me.position;
     }
     acc[i] = vec4<f32>(sum, 0.0);
 }

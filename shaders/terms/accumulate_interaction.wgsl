@@ -1,6 +1,6 @@
-// [interaction]'s pair forces (cpu::interaction): each particle visits the 27 cells around its
-// own in a fixed order (z, then y, then x slowest to fastest, each -1, 0, 1) and each cell's
-// ids ascending; a particle in a slot counts only for the cell it is in. Each pair force is
+// [interaction]'s pair forces (cpu::terms::interaction): each particle sums over the
+// neighbour walk (`grid/neighbours.wgsl`: the 27 cells around its own in a fixed order, each
+// cell's ids ascending, a particle in a slot counted only for the cell it is in). Each pair force is
 // computed from the lower id's side and negated on the other, so the two are exactly
 // opposite. Other particles are read from `particles`, the stage's input, which no kernel of
 // the stage writes.
@@ -53,17 +53,10 @@ fn pair_force(i: u32, j: u32) -> vec3<f32> {
 
 fn interaction_force(i: u32, me: Particle, f: vec3<f32>) -> vec3<f32> {
     var total = f;
-    let c = grid_cells[i].xyz;
-    for (var k = 0; k < 27; k++) {
-        let cell = c + vec3<i32>(k % 3 - 1, (k / 3) % 3 - 1, k / 9 - 1);
-        let s = slot_of(cell);
-        let end = grid_starts[s + 1u];
-        for (var m = grid_starts[s]; m < end; m++) {
-            let j = grid_ids[m];
-            if j != i && all(grid_cells[j].xyz == cell) {
-                total += pair_force(i, j);
-            }
-        }
+    var walk = neighbours_of(i);
+    var j = 0u;
+    while next_neighbour(&walk, &j) {
+        total += pair_force(i, j);
     }
     return total;
 }

@@ -8,21 +8,14 @@ fn poly6(d2: f32) -> f32 {
 
 fn density_of(i: u32, me: Particle) -> vec2<f32> {
     var rho = me.mass * poly6(0.0);
-    let c = grid_cells[i].xyz;
-    for (var k = 0; k < 27; k++) {
-        let cell = c + vec3<i32>(k % 3 - 1, (k / 3) % 3 - 1, k / 9 - 1);
-        let s = slot_of(cell);
-        let end = grid_starts[s + 1u];
-        for (var m = grid_starts[s]; m < end; m++) {
-            let j = grid_ids[m];
-            if j != i && all(grid_cells[j].xyz == cell) {
-                let o = particles[j];
-                let r = me.position - o.position;
-                let d2 = dot(r, r);
-                if d2 < interaction.range2 {
-                    rho += o.mass * poly6(d2);
-                }
-            }
+    var walk = neighbours_of(i);
+    var j = 0u;
+    while next_neighbour(&walk, &j) {
+        let o = particles[j];
+        let r = me.position - o.position;
+        let d2 = dot(r, r);
+        if d2 < interaction.range2 {
+            rho += o.mass * poly6(d2);
         }
     }
     var excess = rho - interaction.rest_density;

@@ -102,7 +102,7 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::INTERACTION,
         name: "accumulate_interaction",
-        files: &["grid_cells", "accumulate_interaction"],
+        files: &["grid_cells", "neighbours", "accumulate_interaction"],
         call: "interaction_force(i, p, f)",
         reads: &[
             Buffer::Interaction,

@@ -43,6 +43,7 @@ const COPY: &str = include_str!("../../../shaders/roofline/copy.wgsl");
 const GATHER_SPRINGS: &str = include_str!("../../../shaders/roofline/gather_springs.wgsl");
 const GATHER_INTERACTION: &str = include_str!("../../../shaders/roofline/gather_interaction.wgsl");
 const GRID_CELLS: &str = include_str!("../../../shaders/grid/grid_cells.wgsl");
+const NEIGHBOURS: &str = include_str!("../../../shaders/grid/neighbours.wgsl");
 
 /// The copy kernel's WGSL for `layout`: `common.wgsl`, the element counts, `copy.wgsl`.
 pub fn copy_module(layout: Layout) -> String {
@@ -57,9 +58,10 @@ pub fn gather_springs_module() -> String {
     format!("{COMMON}\n{GATHER_SPRINGS}")
 }
 
-/// The grid gather's WGSL: `common.wgsl`, `grid/grid_cells.wgsl`, `gather_interaction.wgsl`.
+/// The grid gather's WGSL: `common.wgsl`, `grid/grid_cells.wgsl`, `grid/neighbours.wgsl`
+/// (the walk the interaction kernels take), `gather_interaction.wgsl`.
 pub fn gather_interaction_module() -> String {
-    format!("{COMMON}\n{GRID_CELLS}\n{GATHER_INTERACTION}")
+    format!("{COMMON}\n{GRID_CELLS}\n{NEIGHBOURS}\n{GATHER_INTERACTION}")
 }
 
 /// A compute pipeline from `source`'s `entry`, with the engine's compilation options, and

@@ -83,6 +83,15 @@ pub const FILES: &[ShaderFile] = &[
         ]
     ),
     file!(
+        "neighbours",
+        "grid/neighbours.wgsl",
+        &[
+            (Buffer::GridCells, Read),
+            (Buffer::GridStarts, Read),
+            (Buffer::GridIds, Read)
+        ]
+    ),
+    file!(
         "accumulate_interaction",
         "terms/accumulate_interaction.wgsl",
         &[
@@ -312,7 +321,7 @@ fn files_of_pass(pass: Pass, fixed: Fixed) -> Vec<&'static str> {
         Pass::Term(Terms::CONTACT) => contact_files(fixed),
         Pass::Term(t) => Term::row(t).files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
-        Pass::SphDensity => vec!["grid_cells", "sph_density"],
+        Pass::SphDensity => vec!["grid_cells", "neighbours", "sph_density"],
         Pass::BuildGrid | Pass::SolveImplicit | Pass::SolveDescent => vec![],
         p => vec![p.shader()],
     }
