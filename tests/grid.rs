@@ -2,9 +2,8 @@
 //! several densities, particles exactly on cell boundaries, tables small enough that most
 //! cells share a slot, negative and far-from-origin coordinates, everything in one cell.
 
-use motes::engine::cpu::grid::{
-    brute_force, cell_of, cell_scale, slot_of, table_size, Grid, BLOCK_SLOTS,
-};
+use motes::engine::cpu::grid::{brute_force, cell_of, slot_of, Grid};
+use motes::layout::grid::{cell_scale, table_size, BLOCK_SLOTS};
 use motes::scene::file::SplitMix64;
 
 fn cloud(n: usize, lo: f32, hi: f32, seed: u64) -> Vec<[f32; 3]> {

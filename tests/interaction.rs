@@ -369,7 +369,7 @@ fn gpu_grid_is_the_cpu_grid() {
         return;
     };
     let h = 0.05f32;
-    let w = 1.0 / motes::engine::cpu::grid::cell_scale(h);
+    let w = 1.0 / motes::layout::grid::cell_scale(h);
     let mut cases: Vec<(&str, Vec<ParticleInit>)> = vec![
         ("cloud", cloud(3000, 0.6, 1.0, 51)),
         ("one cell", cloud(200, 0.01, 0.0, 52)),

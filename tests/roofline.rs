@@ -1,4 +1,4 @@
-//! The roofline's ceilings (`engine::gpu::roofline`, `engine::cpu_roofline`) do the work they
+//! The roofline's ceilings (`engine::gpu::roofline`, `engine::roofline`) do the work they
 //! are timed for: the GPU copy kernel's output is its input bit for bit, every element of
 //! 100,003 particles' worth in three shapes; the spring gather's sums over the engine's own
 //! CSR rows and the grid gather's over the engine's own grid equal the same f32 sums on the
@@ -10,9 +10,9 @@ mod common;
 use common::motes;
 
 use motes::engine::cpu::grid::slot_of;
-use motes::engine::cpu_roofline::{self, copy_into, gather_springs_into, Layout};
 use motes::engine::gpu::roofline::{self as gpu_roofline, Gather, GpuCopy, GpuGather};
 use motes::engine::gpu::GpuEngine;
+use motes::engine::roofline::{self, copy_into, gather_springs_into, Layout};
 use motes::layout::dispatch::dispatch_groups;
 use motes::layout::{InteractionParams, Particle};
 use motes::plan::lower;
@@ -304,11 +304,11 @@ fn cpu_ceilings_measure_the_bytes_they_say() {
         particle_written: 32,
         spring_read: 96,
     };
-    let c = cpu_roofline::cpu_copy(1000, t, 1);
+    let c = roofline::cpu_copy(1000, t, 1);
     assert_eq!(c.bytes_per_step, (48.0 + 32.0) * 1000.0);
     assert!(c.secs_per_step > 0.0 && c.gbps > 0.0 && c.gbps.is_finite());
     let setup = lower(&scene("cloth.toml"));
-    let g = cpu_roofline::cpu_gather_springs(&setup, 1);
+    let g = roofline::cpu_gather_springs(&setup, 1);
     assert_eq!(
         g.bytes_per_step,
         motes::plan::Pass::Term(Terms::SPRINGS)

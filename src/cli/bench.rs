@@ -1,5 +1,5 @@
 //! `motes bench`: time the stepping alone, in particle-steps/s, and hold it against the
-//! roofline's ceilings (`engine::gpu::roofline`, `engine::cpu_roofline`): a copy of the
+//! roofline's ceilings (`engine::gpu::roofline`, `engine::roofline`): a copy of the
 //! step's particle bytes on the same adapter (over every core for the CPU), and for scenes
 //! with springs or `[interaction]` a gather over the same rows or cells. Each engine's step
 //! is printed as a fraction of each ceiling's GB/s, both by the traffic model's count of
@@ -10,8 +10,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use motes::engine::cpu_roofline::{self, Ceiling};
-use motes::engine::gpu::{roofline, Profile};
+use motes::engine::gpu::roofline;
+use motes::engine::roofline::{self as cpu_roofline, Ceiling};
+use motes::engine::Profile;
 use motes::plan::{lower, Counts, Pass, Setup, Traffic};
 use motes::{Engine, Plan};
 

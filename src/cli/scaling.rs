@@ -66,7 +66,7 @@ struct Measured {
     steps: u64,
     secs: f64,
     model_bytes: f64,
-    copy: Option<motes::engine::cpu_roofline::Ceiling>,
+    copy: Option<motes::engine::roofline::Ceiling>,
 }
 
 #[allow(clippy::too_many_arguments)]

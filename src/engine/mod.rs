@@ -4,8 +4,8 @@
 //! other.
 
 pub mod cpu;
-pub mod cpu_roofline;
 pub mod gpu;
+pub mod roofline;
 
 use crate::error::Result;
 use crate::layout::Particle;
@@ -96,11 +96,11 @@ pub trait Engine {
 
 /// What ran, for figures' footers and tables, from [`Engine::backend`]: `GPU: <adapter>` for
 /// the GPU engine's `gpu: <adapter>`, the CPU's model and threads for `cpu`
-/// ([`cpu_roofline::cpu_description`]), anything else as it is.
+/// ([`roofline::cpu_description`]), anything else as it is.
 pub fn machine_label(backend: &str) -> String {
     match backend.strip_prefix("gpu: ") {
         Some(adapter) => format!("GPU: {adapter}"),
-        None if backend == "cpu" => cpu_roofline::cpu_description(),
+        None if backend == "cpu" => roofline::cpu_description(),
         None => backend.to_string(),
     }
 }

@@ -26,8 +26,7 @@ use integrators::{integrate, integrate_implicit, rk45};
 use solve::ImplicitSolve;
 use terms::{accumulate_term, clear_forces, interaction, load_forces, store_forces, Tables};
 
-use crate::engine::Engine;
-pub use crate::engine::SolveStats;
+use crate::engine::{Engine, SolveStats};
 use crate::error::{Error, Result};
 use crate::layout::{
     Attractor, CastReal, Control, InteractionParams, Params, Particle, Plane, SpringEntry, State,
@@ -290,7 +289,7 @@ impl<T: Real> CpuEngine<T> {
                 rk45::control(
                     self.params.dt.to_f32(),
                     self.params.moving,
-                    |i| stages[rk45::slot(6, i, n)].pad0,
+                    |i| stages[crate::layout::rk45::slot(6, i, n)].pad0,
                     n,
                     &mut self.control,
                 );
@@ -434,7 +433,7 @@ impl<T: Real> CpuEngine<T> {
             }
             let mut k = [State::default(); 7];
             for (j, slot) in k.iter_mut().enumerate() {
-                *slot = self.stages[rk45::slot(j, i, n)];
+                *slot = self.stages[crate::layout::rk45::slot(j, i, n)];
             }
             let (x, v) = rk45::stage(
                 s,
@@ -447,7 +446,7 @@ impl<T: Real> CpuEngine<T> {
                 &mut k,
             );
             for (j, slot) in k.iter().enumerate() {
-                self.stages[rk45::slot(j, i, n)] = *slot;
+                self.stages[crate::layout::rk45::slot(j, i, n)] = *slot;
             }
             self.particles[i].position = x.to_array();
             self.particles[i].velocity = v.to_array();
@@ -466,7 +465,8 @@ impl<T: Real> CpuEngine<T> {
             }
             match self.control.outcome {
                 1 => {
-                    self.stages[rk45::slot(0, i, n)] = self.stages[rk45::slot(6, i, n)];
+                    self.stages[crate::layout::rk45::slot(0, i, n)] =
+                        self.stages[crate::layout::rk45::slot(6, i, n)];
                     if resolve {
                         let (x, v) = resolve_particle(
                             self.params.dt,

@@ -21,7 +21,6 @@ pub mod wgsl;
 
 pub use listing::Listing;
 
-pub use crate::engine::Profile;
 pub use context::*;
 pub use pacing::Pacing;
 
@@ -31,7 +30,7 @@ use pacing::Pacer;
 
 use std::collections::HashMap;
 
-use crate::engine::{record_by_steps, Engine};
+use crate::engine::{record_by_steps, Engine, Profile};
 use crate::error::{Error, Result};
 use crate::layout::dispatch::STEPS_PER_SUBMIT;
 use crate::layout::{Control, Particle, SolveState, State, Status};

@@ -37,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::layout::dispatch::{dispatch_groups, STEPS_PER_SUBMIT};
 use crate::plan::{Buffer, Counts, Pass, Terms, Traffic};
 
-pub use crate::engine::cpu_roofline::{runs_for, Ceiling, Layout, MIN_SECS, TRIALS};
+use crate::engine::roofline::{runs_for, Ceiling, Layout, TRIALS};
 
 const COPY: &str = include_str!("../../../shaders/roofline/copy.wgsl");
 const GATHER_SPRINGS: &str = include_str!("../../../shaders/roofline/gather_springs.wgsl");

@@ -14,9 +14,7 @@
 //! WGSL's division is only accurate to 2.5 ulp, its multiplication is exact-rounded, so the
 //! two engines compute the same cell.
 
-pub use crate::layout::grid::{
-    cell_scale, table_size, BLOCK_BITS, BLOCK_SLOTS, CELL_MARGIN, HASH_PRIMES,
-};
+use crate::layout::grid::{cell_scale, table_size, BLOCK_BITS, HASH_PRIMES};
 
 /// The cells visited around a particle's own, in this order: z, then y, then x slowest to
 /// fastest, each -1, 0, 1.
@@ -190,6 +188,7 @@ pub fn brute_force(n: usize, h: f32, position: impl Fn(usize) -> [f32; 3]) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layout::grid::{BLOCK_SLOTS, CELL_MARGIN};
 
     #[test]
     fn offsets_cover_the_27_cells_once() {

@@ -26,7 +26,7 @@ use crate::real::{Real, V3};
 use crate::engine::cpu::common::v3;
 use crate::engine::cpu::solve::reduce::reduce_partials;
 
-pub use crate::layout::rk45::{coefficient, factor, slot, A, E, FACTORS, H_FLOOR, SAFETY};
+use crate::layout::rk45::{coefficient, factor, A, E, FACTORS, H_FLOOR};
 
 /// One particle's rk45 stage (see the module doc). `s` is 0..=6 for the attempt's stages, 7
 /// for the prologue (k_1 = f(y0), nothing moves) and 8 for a stage 0 that evaluated k_1
