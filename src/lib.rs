@@ -1,6 +1,7 @@
 //! motes: a headless particle-dynamics engine. A [`Scene`] describes particles, forces and
-//! colliders; [`Plan::for_scene`] decides the passes of one step; the CPU reference engine
-//! ([`engine::cpu::CpuEngine`]) and the GPU engine ([`engine::gpu::GpuEngine`]) walk that plan.
+//! colliders; [`plan::lower()`] makes it a plan and the data the plan runs on, once; the CPU reference engine
+//! ([`engine::cpu::CpuEngine`]) and the GPU engine ([`engine::gpu::GpuEngine`]) are built
+//! from that alone and walk the plan.
 //!
 //! * [`scene`]: the one validated description of a simulation, and its TOML file format;
 //! * [`plan`]: the passes of a step (the one place that decides what runs);

@@ -1,5 +1,5 @@
 //! The aggregation hierarchy of the spring graph that `implicit_euler`'s multigrid
-//! preconditioner coarsens by (`engine::cpu::multigrid`, `shaders/solve/multigrid.wgsl`).
+//! preconditioner coarsens by (`engine::cpu::solve::multigrid`, `shaders/solve/multigrid.wgsl`).
 //!
 //! Each level groups the nodes of the level below into aggregates, greedily and in id order: a
 //! node none of whose neighbours is taken yet becomes a root and takes them all (on a cloth

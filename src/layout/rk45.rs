@@ -1,6 +1,6 @@
 //! The rk45 tableau and controller constants both engines use, each an f32 (the GPU kernel
 //! generator writes the same bits into WGSL: `engine::gpu::wgsl::rk45_constants`); the
-//! method and its controller are described in `engine::cpu::rk45`.
+//! method and its controller are described in `engine::cpu::integrators::rk45`.
 
 /// a_(s+2, j) as (numerator, denominator), row s = 0..6 (stage states y_2 .. y_7 = y1).
 pub const A: [[(f32, f32); 6]; 6] = [

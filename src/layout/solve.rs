@@ -17,7 +17,7 @@ pub const CG_REPLACE_EVERY: u32 = 32;
 /// tolerance a Newton correction is solved to (`ACCEPT_CAP` in WGSL; `engine::cpu::solve`).
 pub const ACCEPT_CAP: f32 = 1e-2;
 /// The damping of the multigrid preconditioner's block-Jacobi smoother (`MG_OMEGA` in
-/// WGSL; `engine::cpu::multigrid`): below 1, so that it damps the highest modes (omega D^-1 A
+/// WGSL; `engine::cpu::solve::multigrid`): below 1, so that it damps the highest modes (omega D^-1 A
 /// reaches 2 omega), and measured best on W3 among 0.6-1.0.
 pub const MG_OMEGA: f32 = 0.8;
 /// Jacobi sweeps on the multigrid's coarsest level (`MG_SWEEPS` in WGSL).

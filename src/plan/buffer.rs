@@ -28,7 +28,7 @@ pub enum Buffer {
     /// `particles` (a second particle buffer; the two swap roles kernel by kernel).
     ParticlesOut,
     /// `rk45`'s stage derivatives k_1 .. k_7, seven `State`s per particle, slot-major
-    /// (`engine::cpu::rk45::slot`); the last slot's `pad0` holds the particle's error sum.
+    /// (`engine::cpu::integrators::rk45::slot`); the last slot's `pad0` holds the particle's error sum.
     Stages,
     /// `rk45`'s controller (`layout::Control`).
     Control,

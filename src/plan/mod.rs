@@ -4,10 +4,11 @@
 //! pipelines only for the passes in it, and `motes plan` prints it. A pass's `name()` is its
 //! shader's file stem and its CPU function.
 //!
-//! By concern: the lowering in [`mod@lower`], the passes of a step here ([`steps_of`] and the
-//! kernel grouping); the passes' facts in [`pass`], the buffers in [`buffer`], fusion in
-//! [`fusion`] and the traffic model in [`traffic`]. The GPU expands the plan into its kernels
-//! (`plan::Kernel`), and its listing of them is what `motes plan` prints.
+//! By concern: the lowering in [`mod@lower`], the passes of a step here (`steps_of` and the
+//! kernel grouping); the passes' facts in [`pass`], the force terms' rows in [`term`], the
+//! buffers in [`buffer`], fused kernels in [`fusion`], the GPU's kernels in [`kernel`] (a
+//! split pass's kernel rows in [`bindings`]) and the traffic model in [`traffic`]. `motes
+//! plan` prints the plan as the GPU's kernels.
 
 pub mod bindings;
 pub mod buffer;

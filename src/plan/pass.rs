@@ -44,13 +44,13 @@ pub enum Pass {
     SolveNewton,
     /// `implicit_euler`'s other solver, vertex block descent: the warm start, then
     /// `iterations` Gauss-Seidel sweeps colour by colour, each particle's 3 x 3 Newton step on
-    /// the incremental potential, then dv (`engine::cpu::descent`; on the GPU the kernels of
+    /// the incremental potential, then dv (`engine::cpu::solve::descent`; on the GPU the kernels of
     /// `plan::Kernel::descent`, `shaders/solve/descent_*.wgsl`).
     SolveDescent,
     /// One generated kernel for several passes of a stage ([`Fused`]).
     Fused(Fused),
     /// `rk45`: the attempt's error norm (its particles' error sums reduced in a fixed order),
-    /// accept or reject, and the next step size (`engine::cpu::rk45`); one workgroup.
+    /// accept or reject, and the next step size (`engine::cpu::integrators::rk45`); one workgroup.
     Rk45Control,
     /// `rk45`: keep the accepted attempt (k_1 = k_7; with planes, the collision response) and
     /// check it, or restore the state before a rejected one.

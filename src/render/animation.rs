@@ -39,7 +39,7 @@ pub fn apng_path(dir: &Path) -> PathBuf {
 }
 
 /// Frames a second: `fps`, or one frame's simulated time per frame (`frame_seconds`) held
-/// within [`MIN_FPS`]..=[`MAX_FPS`].
+/// within `MIN_FPS..=MAX_FPS` (`render::options`).
 pub fn playback_fps(fps: Option<f64>, frame_seconds: f64) -> f64 {
     fps.unwrap_or_else(|| {
         if frame_seconds > 0.0 && frame_seconds.is_finite() {

@@ -469,7 +469,7 @@ pub enum ImplicitSolver {
     Cg,
     /// Vertex block descent (Chen et al. 2024): Gauss-Seidel over a colouring of the spring
     /// graph, each particle's 3 x 3 Newton step on the incremental potential with its
-    /// neighbours held (`engine::cpu::descent`).
+    /// neighbours held (`engine::cpu::solve::descent`).
     BlockDescent,
 }
 
@@ -488,11 +488,11 @@ impl ImplicitSolver {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Preconditioner {
     /// Multigrid where the scene is stiff enough for it to pay, its conditioning estimate
-    /// kappa at least [`MULTIGRID_KAPPA`] ([`stability::conditioning`]); block Jacobi below.
+    /// kappa at least [`MULTIGRID_KAPPA`] ([`super::stability::conditioning`]); block Jacobi below.
     #[default]
     Auto,
     /// The fine level's damped block Jacobi plus a V-cycle of aggregation multigrid over the
-    /// spring graph for the coarse levels (`layout::multigrid`, `engine::cpu::multigrid`);
+    /// spring graph for the coarse levels (`layout::multigrid`, `engine::cpu::solve::multigrid`);
     /// block Jacobi where the graph does not coarsen.
     Multigrid,
     /// The inverse of each particle's 3 x 3 diagonal block of the system.
@@ -530,7 +530,7 @@ pub struct Solver {
     /// Relative residual |r| / |b| at which the solve stops, > 0 (default 1e-5).
     pub cg_tolerance: f32,
     /// Iterations before a solve stops short of its tolerance, >= 1. By default (0 in the
-    /// builder) the scene's own bound, [`stability::auto_cg_iterations`]. A solve
+    /// builder) the scene's own bound, [`super::stability::auto_cg_iterations`]. A solve
     /// that stops short (or stagnates) is still taken, with a counted warning, when its
     /// residual is below the accept bound (`Solver::accept_floor`, `engine::cpu::solve`).
     pub cg_max_iterations: u32,

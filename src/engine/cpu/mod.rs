@@ -82,7 +82,7 @@ pub struct CpuEngine<T: Real = f32> {
     /// fused stage kernel (which checks what it writes); `None` when a pass since wrote them
     /// without checking.
     checked: Option<Option<u32>>,
-    /// The particles the free-flight kernel found at rest ([`fused::Resting`]).
+    /// The particles the free-flight kernel found at rest (`fused::Resting`).
     resting: fused::Resting<T>,
 }
 
@@ -216,7 +216,7 @@ impl<T: Real> CpuEngine<T> {
     }
 
     /// How many particles the free-flight kernel found at rest on its last run, and copies
-    /// instead of computing ([`fused::Resting`]); 0 per pass or after anything else wrote the
+    /// instead of computing (`fused::Resting`); 0 per pass or after anything else wrote the
     /// particles.
     pub fn resting(&self) -> u64 {
         self.resting.count()

@@ -5,7 +5,7 @@
 //! the grid build and the implicit solve as several [`Kernel`]s each),
 //! many steps go into one submission, and data comes back only when asked for
 //! ([`Engine::particles`], a parity comparison). Pipelines are built once, only for the
-//! kernels in the plan, each from its generated module ([`kernels`]) with an explicit bind
+//! kernels in the plan, each from its generated module ([`wgsl`]) with an explicit bind
 //! group layout derived from [`Kernel::buffers`].
 //!
 //! A fused stage kernel whose terms read other particles (springs) reads the stage's input

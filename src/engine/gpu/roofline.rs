@@ -21,7 +21,7 @@
 //! particles ([`dispatch_groups`], folded into y past 65,535 workgroups, read back through
 //! `particle_index`), and is compiled with the engine's options. The pipelines, buffers and
 //! uploads are made before any timing. A timing is two untimed dispatches, then [`TRIALS`]
-//! trials of `steps` dispatches (more if they would last under [`MIN_SECS`]: [`runs_for`]),
+//! trials of `steps` dispatches (more if they would last under `MIN_SECS`: [`runs_for`]),
 //! recorded into compute passes of at most [`STEPS_PER_SUBMIT`] dispatches, submitted back to
 //! back and waited for once (on GL, each submission sized to about [`pacing::TARGET_SECS`]
 //! and waited for, as the engine's are), wall clock from the first submission to the end of
@@ -330,7 +330,7 @@ impl GpuGather {
     /// else over its neighbour grid for `[interaction]`; `None` for a scene with neither.
     /// Binds the particle buffer that holds the current state now; the grid is as the
     /// engine's last `build_grid` left it (run a step first). `counts` are the scene's
-    /// ([`Counts::of`]), for the traffic model's bytes.
+    /// (`Setup::counts`), for the traffic model's bytes.
     pub fn new(engine: &GpuEngine, counts: &Counts) -> Result<Option<GpuGather>> {
         let plan = engine.plan();
         let ctx = engine.context();

@@ -20,7 +20,7 @@ pub const PARALLEL: f32 = 1e-3;
 /// ([`Plane::in_contact`]) pushes only as hard as it must: it allows any force with
 /// n_k.F' >= -b_k, where b_k = max(n_k.(m v / dt), 0) lets go of a particle that leaves it
 /// (the plane does not hold back one moving away, which also absorbs rounding noise in
-/// n_k.v; one plane alone, this is [`plane_contact_force`](super::plane_contact_force)'s release). The force left is the
+/// n_k.v; one plane alone, this is [`plane_contact_force`](crate::engine::cpu::terms::plane_contact_force)'s release). The force left is the
 /// point of that convex set closest to F (Moreau's projection): F's projection onto one face
 /// (F itself, F with one plane's normal part set to -b_k, or F's part along the line where
 /// two planes meet with both set, [`crease_point`]), the candidate closest to F among those

@@ -1,6 +1,6 @@
 //! The CPU engine's fused kernels, spread over every core with rayon: the same grouping of a
 //! step's passes as the GPU's ([`Plan::fused_passes`]), each group one sweep over the particles
-//! that calls the very functions the per-pass reference calls ([`super::passes`]), in the same
+//! that calls the very functions the per-pass reference calls (`super::terms`, `super::integrators`, `super::collide`), in the same
 //! order, particle by particle. Only the distribution over threads differs from the serial
 //! reference, so the two agree bit for bit (`tests/parity.rs`). A kernel whose terms read other
 //! particles (springs) reads the stage's input and writes a second buffer, as on the GPU.
@@ -117,7 +117,7 @@ pub fn forces<T: Real>(
 /// response, from `input` into `output` (which may be the same particles when no term reads
 /// another particle: then `input` is `None` and `output` is updated in place). Returns the
 /// lowest id whose new position or velocity is not finite, found in the same sweep (the
-/// finite check of the step's last stage, [`super::passes::check_finite`], without a second
+/// finite check of the step's last stage, [`super::common::check_finite`], without a second
 /// pass over memory). `resting` is what the free-flight path knows of particles at rest.
 pub fn stage<T: Real>(
     t: &Tables<T>,

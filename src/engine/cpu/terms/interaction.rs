@@ -1,5 +1,5 @@
 //! The local interaction of `[interaction]`: pair forces between particles closer than the
-//! range h, gathered over the neighbour grid ([`super::grid`]) in its fixed order. Each pair
+//! range h, gathered over the neighbour grid ([`crate::engine::cpu::grid`]) in its fixed order. Each pair
 //! force is computed one way, from the lower id to the higher, and negated for the other
 //! particle, so the two are equal and opposite in floating point (as the springs are) and
 //! momentum is conserved to the rounding of the sums.
