@@ -164,8 +164,9 @@ fn implicit_runs_are_bit_identical() {
             "{name}: two CPU runs differ"
         );
         if let Some(ctx) = gpu_context_threaded() {
-            let first = bytes(&mut GpuEngine::new(&ctx, &lower(scene)).unwrap(), steps);
-            let second = bytes(&mut GpuEngine::new(&ctx, &lower(scene)).unwrap(), steps);
+            let setup = lower(scene);
+            let first = bytes(&mut GpuEngine::new(&ctx, &setup).unwrap(), steps);
+            let second = bytes(&mut GpuEngine::new(&ctx, &setup).unwrap(), steps);
             assert!(first == second, "{name}: two GPU runs differ");
         }
     }

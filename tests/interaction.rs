@@ -631,8 +631,9 @@ fn parallel_cpu_interaction_is_the_serial_reference() {
         for integrator in [Integrator::SymplecticEuler, Integrator::Rk4] {
             let mut scene = scene.clone();
             scene.integrator = integrator;
-            let mut serial = CpuEngine::new(&lower(&scene));
-            let mut parallel = CpuEngine::with_kernels(&lower(&scene), motes::plan::Kernels::Fused);
+            let setup = lower(&scene);
+            let mut serial = CpuEngine::new(&setup);
+            let mut parallel = CpuEngine::with_kernels(&setup, motes::plan::Kernels::Fused);
             serial.step(10).unwrap();
             parallel.step(10).unwrap();
             let bits = |p: &[Particle]| -> Vec<[u32; 6]> {

@@ -284,8 +284,9 @@ fn parity_sph_density() {
             *n = negative_pressure;
         }
         let scene = interacting(&mut rng, interaction);
-        let mut cpu = CpuEngine::new(&lower(&scene));
-        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
+        let setup = lower(&scene);
+        let mut cpu = CpuEngine::new(&setup);
+        let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
         for pass in [Pass::BuildGrid, Pass::SphDensity] {
             cpu.run_pass(pass).unwrap();
             gpu.run_pass(pass).unwrap();
@@ -388,11 +389,12 @@ fn parity_integrate_every_stage() {
             let stage = Stage { integrator, index };
             let mut rng = Lcg(7 + index as u64);
             let scene = particles(&mut rng).integrator(integrator).build().unwrap();
-            let state = lower(&scene).particles;
+            let setup = lower(&scene);
+            let state = setup.particles.clone();
             let forces = random_forces(&mut rng);
             let (base, accum) = (random_states(&mut rng), random_states(&mut rng));
-            let mut cpu = CpuEngine::new(&lower(&scene));
-            let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
+            let mut cpu = CpuEngine::new(&setup);
+            let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
             cpu.set_forces(&forces);
             gpu.write(Buffer::Forces, &forces).unwrap();
             if integrator.stages() > 1 {
@@ -464,9 +466,10 @@ fn parity_resolve_plane_collisions() {
     let Some(ctx) = gpu_context() else { return };
     let mut rng = Lcg(8);
     let scene = planes(particles(&mut rng)).build().unwrap();
-    let state = lower(&scene).particles;
-    let mut cpu = CpuEngine::new(&lower(&scene));
-    let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
+    let setup = lower(&scene);
+    let state = setup.particles.clone();
+    let mut cpu = CpuEngine::new(&setup);
+    let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
     cpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     gpu.run_pass(Pass::ResolvePlaneCollisions).unwrap();
     let g: Vec<Particle> = gpu.read(Buffer::Particles).unwrap();
@@ -505,11 +508,12 @@ fn parity_check_finite() {
         (200, f32::INFINITY),
         (5, f32::NEG_INFINITY),
     ] {
-        let mut state = lower(&scene).particles;
+        let setup = lower(&scene);
+        let mut state = setup.particles.clone();
         state[id].velocity[1] = bad;
         state[250].position[2] = f32::NAN;
-        let mut cpu = CpuEngine::new(&lower(&scene));
-        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
+        let mut cpu = CpuEngine::new(&setup);
+        let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
         cpu.set_particles(&state).unwrap();
         gpu.set_particles(&state).unwrap();
         let c = cpu.step(1).unwrap_err();
@@ -542,12 +546,13 @@ fn gpu_takes_a_pinned_state_into_kernels_built_without_pinning() {
     for p in &mut scene.particles {
         p.pinned = false;
     }
-    assert!(lower(&scene).particles.iter().all(|p| p.inv_mass != 0.0));
+    let setup = lower(&scene);
+    assert!(setup.particles.iter().all(|p| p.inv_mass != 0.0));
     for kernels in [Kernels::Fused, Kernels::PerPass] {
-        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), kernels).unwrap();
+        let mut gpu = GpuEngine::with_kernels(&ctx, &setup, kernels).unwrap();
         assert!(!gpu.plan().fixed.pinned);
-        let mut cpu = CpuEngine::new(&lower(&scene));
-        let mut state = lower(&scene).particles;
+        let mut cpu = CpuEngine::new(&setup);
+        let mut state = setup.particles.clone();
         for k in (0..state.len()).step_by(7) {
             state[k].inv_mass = 0.0;
             state[k].velocity = [0.0; 3];
@@ -911,8 +916,9 @@ fn parity_solve_implicit() {
                 [f.x, f.y, f.z, 0.0]
             })
             .collect();
-        let mut cpu = CpuEngine::new(&lower(&scene));
-        let mut gpu = GpuEngine::with_kernels(&ctx, &lower(&scene), Kernels::PerPass).unwrap();
+        let setup = lower(&scene);
+        let mut cpu = CpuEngine::new(&setup);
+        let mut gpu = GpuEngine::with_kernels(&ctx, &setup, Kernels::PerPass).unwrap();
         cpu.set_forces(&forces);
         gpu.write(Buffer::Forces, &forces).unwrap();
         cpu.run_pass(Pass::SolveImplicit).unwrap();
@@ -1121,8 +1127,9 @@ fn cpu_fast_paths_are_the_general_path_bit_for_bit() {
                 for integrator in Integrator::FIXED {
                     let mut scene = scene.clone();
                     scene.integrator = integrator;
-                    let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
-                    let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
+                    let setup = lower(&scene);
+                    let mut serial = CpuEngine::with_kernels(&setup, Kernels::PerPass);
+                    let mut fused = CpuEngine::with_kernels(&setup, Kernels::Fused);
                     for _ in 0..2 {
                         serial.step(6).unwrap();
                         fused.step(6).unwrap();
@@ -1221,8 +1228,9 @@ fn cpu_resting_particles_are_copied_bit_for_bit() {
         for integrator in [Integrator::Euler, Integrator::SymplecticEuler] {
             let mut scene = scene.clone();
             scene.integrator = integrator;
-            let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
-            let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
+            let setup = lower(&scene);
+            let mut serial = CpuEngine::with_kernels(&setup, Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&setup, Kernels::Fused);
             let same = |serial: &CpuEngine, fused: &CpuEngine, what: &str| {
                 assert!(
                     bytemuck::cast_slice::<Particle, u8>(serial.state())
@@ -1312,8 +1320,9 @@ fn cpu_fused_kernels_are_bit_identical_to_the_serial_reference() {
             } else {
                 200
             };
-            let mut serial = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
-            let mut fused = CpuEngine::with_kernels(&lower(&scene), Kernels::Fused);
+            let setup = lower(&scene);
+            let mut serial = CpuEngine::with_kernels(&setup, Kernels::PerPass);
+            let mut fused = CpuEngine::with_kernels(&setup, Kernels::Fused);
             serial.step(steps).unwrap();
             fused.step(steps).unwrap();
             assert!(
@@ -1433,7 +1442,8 @@ fn force_terms_sum_in_one_order_on_every_path() {
             b = b.attractor(Attractor::new(attraction.normalize(), attraction.length()));
         }
         let scene = b.build().unwrap();
-        let plan = lower(&scene).plan;
+        let setup = lower(&scene);
+        let plan = &setup.plan;
         // The plan's force passes are Terms::ORDER's, filtered to what acts.
         let term_passes: Vec<Pass> = plan
             .passes
@@ -1451,7 +1461,7 @@ fn force_terms_sum_in_one_order_on_every_path() {
             "the plan's force passes out of Terms::ORDER"
         );
         // Each term alone, as the reference's pass computes it for particle 0.
-        let mut reference = CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass);
+        let mut reference = CpuEngine::with_kernels(&setup, Kernels::PerPass);
         let terms: Vec<Vec3> = order
             .iter()
             .map(|p| {
@@ -1477,18 +1487,18 @@ fn force_terms_sum_in_one_order_on_every_path() {
         let mut engines: Vec<(String, Box<dyn Engine>)> = vec![
             (
                 "the per-pass reference".into(),
-                Box::new(CpuEngine::with_kernels(&lower(&scene), Kernels::PerPass)),
+                Box::new(CpuEngine::with_kernels(&setup, Kernels::PerPass)),
             ),
             (
                 "the fused CPU kernels".into(),
-                Box::new(CpuEngine::with_kernels(&lower(&scene), Kernels::Fused)),
+                Box::new(CpuEngine::with_kernels(&setup, Kernels::Fused)),
             ),
         ];
         if let Some(ctx) = &ctx {
             for kernels in [Kernels::PerPass, Kernels::Fused] {
                 engines.push((
                     format!("the GPU's {} kernels", kernels.name()),
-                    Box::new(GpuEngine::with_kernels(ctx, &lower(&scene), kernels).unwrap()),
+                    Box::new(GpuEngine::with_kernels(ctx, &setup, kernels).unwrap()),
                 ));
             }
         }
