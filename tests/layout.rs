@@ -511,21 +511,19 @@ fn workgroup_size_matches() {
     assert!(errors.is_empty(), "{}", errors.join("\n"));
 }
 
-/// Every buffer declared, with the access the files need, and `halted`: a module in which any
+/// Every buffer declared, at the widest access, and `halted`: a module in which any
 /// shader file's functions can be checked alone.
 fn everything_declared() -> String {
     let mut out = String::new();
-    let mut declared = BTreeMap::new();
-    for f in FILES {
-        for (b, access) in f.uses {
-            // The widest access any file needs.
-            let e = declared.entry(*b).or_insert(*access);
-            if *access == Access::ReadWrite {
-                *e = Access::ReadWrite;
-            }
-        }
-    }
-    declared.insert(Buffer::Params, Pass::ClearForces.access(Buffer::Params));
+    // Every buffer, at the widest access a kernel binds it with.
+    let declared = Buffer::ALL.map(|b| {
+        let access = match b {
+            Buffer::Params => Pass::ClearForces.access(Buffer::Params),
+            Buffer::StepIndex => Access::DynamicUniform,
+            _ => Access::ReadWrite,
+        };
+        (b, access)
+    });
     for (b, access) in declared {
         let space = match access {
             Access::Uniform | Access::DynamicUniform => "uniform".to_string(),

@@ -70,6 +70,39 @@ pub enum Buffer {
 }
 
 impl Buffer {
+    /// Every buffer, in binding order.
+    pub const ALL: [Buffer; 29] = [
+        Buffer::Params,
+        Buffer::Particles,
+        Buffer::Forces,
+        Buffer::Attractors,
+        Buffer::Planes,
+        Buffer::SpringOffsets,
+        Buffer::SpringEntries,
+        Buffer::Base,
+        Buffer::Accum,
+        Buffer::Status,
+        Buffer::StepIndex,
+        Buffer::Cg,
+        Buffer::Partials,
+        Buffer::Solve,
+        Buffer::ParticlesOut,
+        Buffer::Stages,
+        Buffer::Control,
+        Buffer::Interaction,
+        Buffer::GridCells,
+        Buffer::GridStarts,
+        Buffer::GridIds,
+        Buffer::Density,
+        Buffer::GridCursor,
+        Buffer::CgArgs,
+        Buffer::Halt,
+        Buffer::Deferred,
+        Buffer::Colours,
+        Buffer::MgIndex,
+        Buffer::Mg,
+    ];
+
     pub fn binding(self) -> u32 {
         self as u32
     }

@@ -17,7 +17,9 @@ use crate::scene::Integrator;
 /// `shaders/common.wgsl`: the shared structs and helpers, first in every module.
 pub const COMMON: &str = include_str!("../../../shaders/common.wgsl");
 
-/// A shader file of functions and the buffers those functions use, with the access they need.
+/// A shader file of functions. The buffers its functions name are not listed here: a kernel's
+/// module declares exactly the buffers the kernel binds (`Kernel::buffers`), and keeps only
+/// the functions its entry point calls.
 #[derive(Clone, Copy, Debug)]
 pub struct ShaderFile {
     /// The file stem, unique across `shaders/`.
@@ -25,215 +27,56 @@ pub struct ShaderFile {
     /// The path under `shaders/`.
     pub path: &'static str,
     pub source: &'static str,
-    pub uses: &'static [(Buffer, Access)],
 }
 
 macro_rules! file {
-    ($stem:literal, $path:literal, $uses:expr) => {
+    ($stem:literal, $path:literal) => {
         ShaderFile {
             stem: $stem,
             path: $path,
             source: include_str!(concat!("../../../shaders/", $path)),
-            uses: $uses,
         }
     };
 }
 
-use Access::{Read, ReadWrite};
-
 /// Every shader file of the compute kernels.
 pub const FILES: &[ShaderFile] = &[
-    file!("clear_forces", "terms/clear_forces.wgsl", &[]),
-    file!(
-        "stored_force",
-        "terms/stored_force.wgsl",
-        &[(Buffer::Base, ReadWrite)]
-    ),
-    file!("accumulate_gravity", "terms/accumulate_gravity.wgsl", &[]),
-    file!(
-        "accumulate_attractors",
-        "terms/accumulate_attractors.wgsl",
-        &[(Buffer::Attractors, Read)]
-    ),
-    file!("accumulate_drag", "terms/accumulate_drag.wgsl", &[]),
-    file!(
-        "accumulate_springs",
-        "terms/accumulate_springs.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::SpringOffsets, Read),
-            (Buffer::SpringEntries, Read)
-        ]
-    ),
-    file!(
-        "grid_cells",
-        "grid/grid_cells.wgsl",
-        &[(Buffer::Interaction, Read)]
-    ),
-    file!(
-        "build_grid",
-        "grid/build_grid.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::Interaction, Read),
-            (Buffer::GridCells, ReadWrite),
-            (Buffer::GridStarts, ReadWrite),
-            (Buffer::GridIds, ReadWrite),
-            (Buffer::GridCursor, ReadWrite)
-        ]
-    ),
-    file!(
-        "neighbours",
-        "grid/neighbours.wgsl",
-        &[
-            (Buffer::GridCells, Read),
-            (Buffer::GridStarts, Read),
-            (Buffer::GridIds, Read)
-        ]
-    ),
+    file!("clear_forces", "terms/clear_forces.wgsl"),
+    file!("stored_force", "terms/stored_force.wgsl"),
+    file!("accumulate_gravity", "terms/accumulate_gravity.wgsl"),
+    file!("accumulate_attractors", "terms/accumulate_attractors.wgsl"),
+    file!("accumulate_drag", "terms/accumulate_drag.wgsl"),
+    file!("accumulate_springs", "terms/accumulate_springs.wgsl"),
+    file!("grid_cells", "grid/grid_cells.wgsl"),
+    file!("build_grid", "grid/build_grid.wgsl"),
+    file!("neighbours", "grid/neighbours.wgsl"),
     file!(
         "accumulate_interaction",
-        "terms/accumulate_interaction.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::Interaction, Read),
-            (Buffer::GridCells, Read),
-            (Buffer::GridStarts, Read),
-            (Buffer::GridIds, Read),
-            (Buffer::Density, Read)
-        ]
+        "terms/accumulate_interaction.wgsl"
     ),
-    file!(
-        "sph_density",
-        "terms/sph_density.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::Interaction, Read),
-            (Buffer::GridCells, Read),
-            (Buffer::GridStarts, Read),
-            (Buffer::GridIds, Read)
-        ]
-    ),
-    file!("plane", "collide/plane.wgsl", &[]),
-    file!(
-        "apply_plane_contact",
-        "terms/apply_plane_contact.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "contact_one_plane",
-        "terms/contact_one_plane.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "plane_support",
-        "collide/plane_support.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "contact_planes",
-        "terms/contact_planes.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "integrate",
-        "integrators/integrate.wgsl",
-        &[
-            (Buffer::Base, ReadWrite),
-            (Buffer::Accum, ReadWrite),
-            (Buffer::Cg, ReadWrite)
-        ]
-    ),
-    file!(
-        "rk45",
-        "integrators/rk45.wgsl",
-        &[
-            (Buffer::Base, ReadWrite),
-            (Buffer::Stages, ReadWrite),
-            (Buffer::Control, ReadWrite)
-        ]
-    ),
+    file!("sph_density", "terms/sph_density.wgsl"),
+    file!("plane", "collide/plane.wgsl"),
+    file!("apply_plane_contact", "terms/apply_plane_contact.wgsl"),
+    file!("contact_one_plane", "terms/contact_one_plane.wgsl"),
+    file!("plane_support", "collide/plane_support.wgsl"),
+    file!("contact_planes", "terms/contact_planes.wgsl"),
+    file!("integrate", "integrators/integrate.wgsl"),
+    file!("rk45", "integrators/rk45.wgsl"),
     file!(
         "resolve_plane_collisions",
-        "collide/resolve_plane_collisions.wgsl",
-        &[(Buffer::Planes, Read)]
+        "collide/resolve_plane_collisions.wgsl"
     ),
-    file!(
-        "resolve_one_plane",
-        "collide/resolve_one_plane.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "resolve_planes",
-        "collide/resolve_planes.wgsl",
-        &[(Buffer::Planes, Read)]
-    ),
-    file!(
-        "check_finite",
-        "check_finite.wgsl",
-        &[
-            (Buffer::Status, ReadWrite),
-            (Buffer::StepIndex, Access::DynamicUniform)
-        ]
-    ),
-    file!("defer", "defer.wgsl", &[(Buffer::Deferred, ReadWrite)]),
-    file!(
-        "gate",
-        "gate.wgsl",
-        &[(Buffer::Status, ReadWrite), (Buffer::Halt, ReadWrite)]
-    ),
-    file!("block", "solve/block.wgsl", &[]),
-    file!(
-        "multigrid",
-        "solve/multigrid.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::SpringOffsets, Read),
-            (Buffer::SpringEntries, Read),
-            (Buffer::Cg, ReadWrite),
-            (Buffer::MgIndex, Read),
-            (Buffer::Mg, ReadWrite)
-        ]
-    ),
-    file!(
-        "descent_start",
-        "solve/descent_start.wgsl",
-        &[(Buffer::Particles, Read), (Buffer::Cg, ReadWrite)]
-    ),
-    file!(
-        "descent_sweep",
-        "solve/descent_sweep.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::Forces, Read),
-            (Buffer::SpringOffsets, Read),
-            (Buffer::SpringEntries, Read),
-            (Buffer::Cg, ReadWrite),
-            (Buffer::Colours, Read)
-        ]
-    ),
-    file!(
-        "descent_finish",
-        "solve/descent_finish.wgsl",
-        &[(Buffer::Particles, Read), (Buffer::Cg, ReadWrite)]
-    ),
-    file!(
-        "implicit_euler",
-        "solve/implicit_euler.wgsl",
-        &[
-            (Buffer::Particles, Read),
-            (Buffer::Forces, Read),
-            (Buffer::SpringOffsets, Read),
-            (Buffer::SpringEntries, Read),
-            (Buffer::StepIndex, Access::DynamicUniform),
-            (Buffer::Cg, ReadWrite),
-            (Buffer::Partials, ReadWrite),
-            (Buffer::Solve, ReadWrite),
-            (Buffer::Status, ReadWrite),
-            (Buffer::CgArgs, ReadWrite),
-            (Buffer::Halt, ReadWrite)
-        ]
-    ),
+    file!("resolve_one_plane", "collide/resolve_one_plane.wgsl"),
+    file!("resolve_planes", "collide/resolve_planes.wgsl"),
+    file!("check_finite", "check_finite.wgsl"),
+    file!("defer", "defer.wgsl"),
+    file!("gate", "gate.wgsl"),
+    file!("block", "solve/block.wgsl"),
+    file!("multigrid", "solve/multigrid.wgsl"),
+    file!("descent_start", "solve/descent_start.wgsl"),
+    file!("descent_sweep", "solve/descent_sweep.wgsl"),
+    file!("descent_finish", "solve/descent_finish.wgsl"),
+    file!("implicit_euler", "solve/implicit_euler.wgsl"),
 ];
 
 /// The file with this stem.
@@ -382,15 +225,10 @@ fn declaration(b: Buffer, access: Access) -> String {
 /// The composed module of a kernel, for what the scene fixes.
 pub fn module(kernel: Kernel, fixed: Fixed) -> String {
     let files = files_of(kernel, fixed);
-    // The bindings: those the pass binds, with its access, and those its files' functions
-    // name (declared with the access they need; an entry point that never calls them leaves
-    // them out of its interface).
+    // The bindings: exactly those the kernel binds, with its access. The module keeps only
+    // the functions its entry point calls (`only_what_is_called`), and those name no buffer
+    // the kernel does not bind (`tests/layout.rs` checks every planned kernel's uses).
     let mut declared: BTreeMap<Buffer, Access> = BTreeMap::new();
-    for stem in &files {
-        for (b, access) in file(stem).uses {
-            declared.insert(*b, *access);
-        }
-    }
     for b in kernel.buffers() {
         declared.insert(b, kernel.access(b));
     }
