@@ -155,19 +155,14 @@ fn paths_from(text: &str, prefix: Vec<String>, out: &mut Vec<Vec<String>>) {
 
 /// unit -> imported unit -> the files that import it.
 fn module_graph() -> BTreeMap<String, BTreeMap<String, BTreeSet<String>>> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let mut files = Vec::new();
-    rust_files(&src, &mut files);
     let mut graph: BTreeMap<String, BTreeMap<String, BTreeSet<String>>> = BTreeMap::new();
-    for file in files {
-        let module = module_of(&src, &file);
-        // The binary: main.rs and cli/ use the library as `motes::`, and `crate::` there is
-        // the binary itself.
-        if module.is_empty() || module[0] == "cli" {
+    for (module, rel, text) in library_files() {
+        // lib.rs, the root, declares the units.
+        if module.is_empty() {
             continue;
         }
         let me = unit(&module).unwrap();
-        let text = strip_comments(&std::fs::read_to_string(&file).unwrap());
+        let text = strip_comments(&text);
         for path in crate_paths(&text) {
             let Some(to) = unit(&path) else { continue };
             // Items re-exported at the crate root (`crate::Error`) are the utilities'.
@@ -179,7 +174,7 @@ fn module_graph() -> BTreeMap<String, BTreeMap<String, BTreeSet<String>>> {
                 .or_default()
                 .entry(to)
                 .or_default()
-                .insert(file.strip_prefix(&src).unwrap().display().to_string());
+                .insert(rel.display().to_string());
         }
     }
     graph
@@ -459,22 +454,14 @@ fn no_file_imports_in_a_circle() {
         }
         None
     };
-    // file -> the files it uses.
-    let mut edges: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); files.len()];
+    // file -> the files it uses, each with the first path that uses it (for the message).
+    let mut edges: Vec<BTreeMap<usize, String>> = vec![BTreeMap::new(); files.len()];
     for (k, (module, _, _)) in files.iter().enumerate() {
         let text = without_re_exports(&texts[k]);
         for path in absolute_paths(module, &text, &child_modules(&texts[k])) {
             if let Some(t) = resolve(&path) {
                 if t != k {
-                    if std::env::var_os("MOTES_ARCH_DEBUG").is_some() {
-                        eprintln!(
-                            "{} -> {} via {}",
-                            files[k].1.display(),
-                            files[t].1.display(),
-                            path.join("::")
-                        );
-                    }
-                    edges[k].insert(t);
+                    edges[k].entry(t).or_insert_with(|| path.join("::"));
                 }
             }
         }
@@ -486,14 +473,16 @@ fn no_file_imports_in_a_circle() {
         let mut stack = vec![(start, vec![start])];
         let mut seen = BTreeSet::new();
         while let Some((at, trail)) = stack.pop() {
-            for &next in &edges[at] {
+            for &next in edges[at].keys() {
                 if next == start {
-                    let names: Vec<String> = trail
-                        .iter()
-                        .chain([&start])
-                        .map(|&f| files[f].1.display().to_string())
+                    // Each file, and the path by which it uses the next.
+                    let mut hops: Vec<String> = trail
+                        .windows(2)
+                        .chain([[at, start].as_slice()])
+                        .map(|w| format!("{} ({})", files[w[0]].1.display(), edges[w[0]][&w[1]]))
                         .collect();
-                    circles.insert(names.join(" -> "));
+                    hops.push(files[start].1.display().to_string());
+                    circles.insert(hops.join(" -> "));
                 } else if next > start && seen.insert(next) {
                     let mut t = trail.clone();
                     t.push(next);
