@@ -137,7 +137,7 @@ struct InteractionParams {
     range: f32,
     range2: f32,
     cell_scale: f32,
-    // 0: soft_sphere; 1: sph.
+    // 0: soft_sphere; 1: sph; 2: wcsph.
     kind: u32,
     stiffness: f32,
     damping: f32,
@@ -148,6 +148,19 @@ struct InteractionParams {
     grad_coeff: f32,
     lap_coeff: f32,
     slots: u32,
+    // wcsph (layout::InteractionParams): c0, Tait's B, 1 / c0^2, delta h c0, alpha h c0,
+    // 4 nu, eta^2, the kernel (0: Wendland C2; 1: spiky; 2: poly6) and its gradient's
+    // coefficient.
+    sound_speed: f32,
+    tait_b: f32,
+    inv_c02: f32,
+    diffusion: f32,
+    alpha_hc: f32,
+    nu4: f32,
+    eta2: f32,
+    kernel: u32,
+    kernel_coeff: f32,
+    pad0: u32,
 }
 
 // rk45's controller (layout::Control).

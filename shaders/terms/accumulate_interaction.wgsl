@@ -45,6 +45,8 @@ fn pair_force(i: u32, j: u32) -> vec3<f32> {
     var f: vec3<f32>;
     if interaction.kind == 1u {
         f = sph_force(particles[a], particles[b], density[a], density[b]);
+    } else if interaction.kind == 2u {
+        f = fluid_pair_force(fluid_of(a), fluid_of(b));
     } else {
         f = soft_sphere_force(particles[a], particles[b]);
     }

@@ -66,6 +66,11 @@ pub trait Engine {
     fn with_particles(&mut self, f: &mut dyn FnMut(&[Particle]) -> Result<()>) -> Result<()> {
         f(&self.particles()?)
     }
+    /// Each particle's density (kg/m^3) and pressure (Pa) for `sph` and `wcsph` (a readback
+    /// on the GPU; sph's are those of the last stage's state), `None` for other scenes.
+    fn fluid(&mut self) -> Result<Option<Vec<[f32; 2]>>> {
+        Ok(None)
+    }
     /// Replaces the particle state (an upload on the GPU); same count as the scene.
     fn set_particles(&mut self, particles: &[Particle]) -> Result<()>;
     /// Steps taken so far.

@@ -15,10 +15,13 @@
 pub mod builds;
 pub mod colour;
 pub mod dispatch;
+pub mod fluid;
 pub mod grid;
 pub mod multigrid;
 pub mod rk45;
 pub mod solve;
+
+pub use fluid::TAIT_GAMMA;
 
 use bytemuck::{Pod, Zeroable};
 
@@ -364,11 +367,31 @@ pub struct InteractionParams<T = f32> {
     pub lap_coeff: T,
     /// Slots of the hash table (`grid::table_size`, a power of two).
     pub slots: u32,
+    /// wcsph: c0 (m/s), the Tait constant B = rho0 c0^2 / 7 (Pa), and 1 / c0^2.
+    pub sound_speed: T,
+    pub tait_b: T,
+    pub inv_c02: T,
+    /// wcsph: delta h c0 of the density diffusion, alpha h c0 of the artificial viscosity,
+    /// 4 nu of the laminar one, and eta^2 = 0.01 h^2 (h = range / 2, the smoothing length).
+    pub diffusion: T,
+    pub alpha_hc: T,
+    pub nu4: T,
+    pub eta2: T,
+    /// wcsph: the kernel ([`InteractionParams::WENDLAND_C2`], `SPIKY` or `POLY6`) and its
+    /// gradient's coefficient: grad_i W = kernel_coeff w(d) (x_i - x_j) with w of
+    /// `grad_factor`.
+    pub kernel: u32,
+    pub kernel_coeff: T,
+    pub pad0: u32,
 }
 
 impl<T> InteractionParams<T> {
     pub const SOFT_SPHERE: u32 = 0;
     pub const SPH: u32 = 1;
+    pub const WCSPH: u32 = 2;
+    pub const WENDLAND_C2: u32 = 0;
+    pub const SPIKY: u32 = 1;
+    pub const POLY6: u32 = 2;
 }
 
 impl<T: Real> CastReal for InteractionParams<T> {
@@ -388,6 +411,16 @@ impl<T: Real> CastReal for InteractionParams<T> {
             grad_coeff: c(self.grad_coeff),
             lap_coeff: c(self.lap_coeff),
             slots: self.slots,
+            sound_speed: c(self.sound_speed),
+            tait_b: c(self.tait_b),
+            inv_c02: c(self.inv_c02),
+            diffusion: c(self.diffusion),
+            alpha_hc: c(self.alpha_hc),
+            nu4: c(self.nu4),
+            eta2: c(self.eta2),
+            kernel: self.kernel,
+            kernel_coeff: c(self.kernel_coeff),
+            pad0: self.pad0,
         }
     }
 }

@@ -41,8 +41,10 @@ pub enum Buffer {
     GridStarts,
     /// The particle ids, slot by slot, ascending within a slot.
     GridIds,
-    /// `sph`: each particle's density and pressure (vec2).
+    /// `sph` and `wcsph`: each particle's density and pressure (vec2).
     Density,
+    /// `wcsph`: each particle's density rate d rho / dt (f32), from `wcsph_rate`.
+    DensityRate,
     /// The GPU grid build's per-slot counters (atomic), table size entries.
     GridCursor,
     /// The indirect dispatch arguments of the CG loop's kernels over the particles
@@ -71,7 +73,7 @@ pub enum Buffer {
 
 impl Buffer {
     /// Every buffer, in binding order.
-    pub const ALL: [Buffer; 29] = [
+    pub const ALL: [Buffer; 30] = [
         Buffer::Params,
         Buffer::Particles,
         Buffer::Forces,
@@ -94,6 +96,7 @@ impl Buffer {
         Buffer::GridStarts,
         Buffer::GridIds,
         Buffer::Density,
+        Buffer::DensityRate,
         Buffer::GridCursor,
         Buffer::CgArgs,
         Buffer::Halt,
@@ -130,6 +133,7 @@ impl Buffer {
             Buffer::GridCells => size_of::<[i32; 4]>(),
             Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor => size_of::<u32>(),
             Buffer::Density => size_of::<[f32; 2]>(),
+            Buffer::DensityRate => size_of::<f32>(),
             Buffer::CgArgs
             | Buffer::Halt
             | Buffer::Deferred
@@ -147,7 +151,9 @@ impl Buffer {
             | Buffer::Solve
             | Buffer::Control
             | Buffer::Interaction => 1,
-            Buffer::GridCells | Buffer::GridIds | Buffer::Density => counts.particles,
+            Buffer::GridCells | Buffer::GridIds | Buffer::Density | Buffer::DensityRate => {
+                counts.particles
+            }
             Buffer::GridStarts => {
                 crate::layout::grid::table_size(counts.particles as usize) as u64 + 1
             }
@@ -202,6 +208,7 @@ impl Buffer {
             Buffer::GridStarts => "grid_starts",
             Buffer::GridIds => "grid_ids",
             Buffer::Density => "density",
+            Buffer::DensityRate => "density_rate",
             Buffer::GridCursor => "grid_cursor",
             Buffer::CgArgs => "cg_args",
             Buffer::Halt => "halt",

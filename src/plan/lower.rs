@@ -24,6 +24,7 @@ use crate::layout::multigrid::Hierarchy;
 use crate::layout::{self, Control, InteractionParams, Params, Particle, SpringEntry};
 use crate::scene::{
     stability, Contact, Drag, ImplicitSolver, Integrator, InteractionLaw, Preconditioner, Scene,
+    SphKernel,
     Substeps, MULTIGRID_KAPPA,
 };
 
@@ -47,6 +48,10 @@ pub struct Setup {
     pub planes: Vec<layout::Plane>,
     /// `[interaction]`'s constants and kernel coefficients, `None` without one.
     pub interaction: Option<InteractionParams>,
+    /// Each particle's density and pressure at the start: `wcsph`'s state, at rest in
+    /// hydrostatic balance (`layout::fluid::initial_density`); zeros for `sph`, which
+    /// computes them at every stage; empty without `[interaction]`.
+    pub density: Vec<[f32; 2]>,
     /// The multigrid preconditioner's hierarchy: empty where the solve keeps block Jacobi
     /// (`plan.solver.preconditioner` says which).
     pub multigrid: Hierarchy,
@@ -186,11 +191,21 @@ pub fn lower(scene: &Scene) -> Setup {
             multigrid.gpu_data_len(n) as u64
         },
     };
+    let params = params(scene, h);
+    let interaction = interaction(scene);
+    let density = match interaction {
+        Some(ip) if ip.kind == InteractionParams::<f32>::WCSPH => {
+            layout::fluid::initial_density(&ip, params.gravity, &particles)
+        }
+        Some(_) => vec![[0.0; 2]; n],
+        None => Vec::new(),
+    };
     Setup {
-        params: params(scene, h),
+        params,
         attractors: attractors(scene),
         planes: scene.planes.iter().map(plane).collect(),
-        interaction: interaction(scene),
+        interaction,
+        density,
         control: Control::start(scene.dt),
         plan,
         particles,
@@ -303,6 +318,36 @@ fn interaction(scene: &Scene) -> Option<InteractionParams> {
             p.rest_density = rest_density;
             p.viscosity = viscosity;
             p.negative_pressure = u32::from(negative_pressure);
+        }
+        InteractionLaw::Wcsph(w) => {
+            let (rho0, c0) = (w.rest_density as f64, w.sound_speed as f64);
+            let hs = h / 2.0;
+            p.kind = InteractionParams::<f32>::WCSPH;
+            p.rest_density = w.rest_density;
+            p.sound_speed = w.sound_speed;
+            p.tait_b = (rho0 * c0 * c0 / layout::TAIT_GAMMA as f64) as f32;
+            p.inv_c02 = (1.0 / (c0 * c0)) as f32;
+            p.diffusion = (w.density_diffusion as f64 * hs * c0) as f32;
+            p.alpha_hc = (w.artificial_viscosity as f64 * hs * c0) as f32;
+            p.nu4 = (4.0 * w.laminar_viscosity as f64) as f32;
+            p.eta2 = (0.01 * hs * hs) as f32;
+            let (kernel, coeff) = match w.kernel {
+                // W = 21 / (16 pi hs^3) (1 - q/2)^4 (2 q + 1), q = d / hs:
+                // grad W = -105 / (16 pi hs^5) (1 - d / range)^3 r.
+                SphKernel::WendlandC2 => (
+                    InteractionParams::<f32>::WENDLAND_C2,
+                    -105.0 / (16.0 * pi * hs.powi(5)),
+                ),
+                // W = 15 / (pi h^6) (h - d)^3: grad W = -45 / (pi h^6) (h - d)^2 / d r.
+                SphKernel::Spiky => (InteractionParams::<f32>::SPIKY, -45.0 / (pi * h.powi(6))),
+                // W = 315 / (64 pi h^9) (h^2 - d^2)^3: grad W = -945 / (32 pi h^9) (h^2 - d^2)^2 r.
+                SphKernel::Poly6 => (
+                    InteractionParams::<f32>::POLY6,
+                    -945.0 / (32.0 * pi * h.powi(9)),
+                ),
+            };
+            p.kernel = kernel;
+            p.kernel_coeff = coeff as f32;
         }
     }
     Some(p)

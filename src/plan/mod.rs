@@ -366,6 +366,19 @@ pub(super) fn steps_of(scene: &Scene, substeps: u32, descent: bool) -> (Vec<Pass
     if !scene.planes.is_empty() && scene.integrator != Integrator::Rk45 {
         substep.push(Pass::ResolvePlaneCollisions);
     }
+    // wcsph: the density advances once per sub-step, from the state at its first grid
+    // (the sub-step's start, or verlet's kick-drift), before that stage's forces.
+    if matches!(
+        scene.interaction.map(|i| i.law),
+        Some(crate::scene::InteractionLaw::Wcsph(_))
+    ) {
+        let at = substep
+            .iter()
+            .position(|p| *p == Pass::BuildGrid)
+            .expect("an interaction's stages build the grid")
+            + 1;
+        substep.splice(at..at, [Pass::WcsphRate, Pass::WcsphAdvance]);
+    }
     let mut passes = Vec::with_capacity(substep.len() * substeps as usize + 1);
     for _ in 0..substeps {
         passes.extend_from_slice(&substep);
@@ -386,6 +399,14 @@ pub fn acting_terms(scene: &Scene) -> Terms {
         (Terms::DRAG, scene.acting_drag().is_some()),
         (Terms::SPRINGS, scene.springs_act()),
         (Terms::INTERACTION, scene.interaction.is_some()),
+        (
+            Terms::WALLS,
+            !scene.planes.is_empty()
+                && matches!(
+                    scene.interaction.map(|i| i.law),
+                    Some(crate::scene::InteractionLaw::Wcsph(_))
+                ),
+        ),
         (Terms::CONTACT, !scene.planes.is_empty()),
     ] {
         if acts {

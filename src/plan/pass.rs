@@ -23,6 +23,11 @@ pub enum Pass {
     BuildGrid,
     /// `sph`: every particle's density and pressure, before the force pass.
     SphDensity,
+    /// `wcsph`: every particle's density rate (the continuity equation with density
+    /// diffusion, walls included), at the first grid of a sub-step.
+    WcsphRate,
+    /// `wcsph`: rho += dt D and the Tait pressure of each particle, after `WcsphRate`.
+    WcsphAdvance,
     /// The force the last step stored (verlet): forces = base's stored force, in place of
     /// `ClearForces` before verlet's kick-drift.
     LoadForces,
@@ -113,7 +118,8 @@ impl Pass {
                 Pass::BuildGrid,
                 Buffer::GridCells | Buffer::GridStarts | Buffer::GridIds | Buffer::GridCursor,
             ) => Access::ReadWrite,
-            (Pass::SphDensity, Buffer::Density) => Access::ReadWrite,
+            (Pass::SphDensity | Pass::WcsphAdvance, Buffer::Density) => Access::ReadWrite,
+            (Pass::WcsphRate, Buffer::DensityRate) => Access::ReadWrite,
             (
                 _,
                 Buffer::Attractors
@@ -124,7 +130,8 @@ impl Pass {
                 | Buffer::GridCells
                 | Buffer::GridStarts
                 | Buffer::GridIds
-                | Buffer::Density,
+                | Buffer::Density
+                | Buffer::DensityRate,
             ) => Access::Read,
             (_, Buffer::GridCursor) => Access::ReadWrite,
             // Written by the gate and cg_finish (`plan::Kernel`), read by the passes.
@@ -141,6 +148,8 @@ impl Pass {
             Pass::Term(t) => Term::row(t).name,
             Pass::BuildGrid => "build_grid",
             Pass::SphDensity => "sph_density",
+            Pass::WcsphRate => "wcsph_rate",
+            Pass::WcsphAdvance => "wcsph_advance",
             Pass::LoadForces => "load_forces",
             Pass::StoreForces => "store_forces",
             Pass::Integrate(_) => "integrate",
@@ -217,6 +226,18 @@ impl Pass {
                 GridIds,
                 Density,
             ],
+            Pass::WcsphRate => &[
+                Params,
+                Particles,
+                Planes,
+                Interaction,
+                GridCells,
+                GridStarts,
+                GridIds,
+                Density,
+                DensityRate,
+            ],
+            Pass::WcsphAdvance => &[Params, Interaction, Density, DensityRate],
             Pass::LoadForces | Pass::StoreForces => &[Params, Forces, Base],
             // The passes that write particles read the halt word and do nothing once a step
             // has gone non-finite, so the state stays at that step (as the CPU engine's does).

@@ -17,9 +17,11 @@ impl Terms {
     pub const SPRINGS: Terms = Terms(8);
     pub const CONTACT: Terms = Terms(16);
     pub const INTERACTION: Terms = Terms(32);
+    /// `wcsph`'s force from the planes as mirrored walls.
+    pub const WALLS: Terms = Terms(64);
     /// Every term, in the order a stage evaluates them ([`TERMS`]'s order).
-    pub const ORDER: [Terms; 6] = {
-        let mut out = [Terms(0); 6];
+    pub const ORDER: [Terms; 7] = {
+        let mut out = [Terms(0); 7];
         let mut k = 0;
         while k < TERMS.len() {
             out[k] = TERMS[k].set;
@@ -28,7 +30,7 @@ impl Terms {
         out
     };
     /// The terms that read other particles' state of the same stage.
-    pub const READS_OTHERS: Terms = Terms(8 | 32);
+    pub const READS_OTHERS: Terms = Terms(8 | 32 | 64);
     pub fn contains(self, t: Terms) -> bool {
         self.0 & t.0 == t.0
     }
@@ -68,9 +70,9 @@ pub struct Term {
     pub reads: &'static [Buffer],
 }
 
-/// The force terms ([`Term`]): gravity, attractors, drag, springs, interaction, then the
-/// plane contact, which acts on the sum of the others.
-pub const TERMS: [Term; 6] = [
+/// The force terms ([`Term`]): gravity, attractors, drag, springs, interaction, the walls of
+/// `wcsph`, then the plane contact, which acts on the sum of the others.
+pub const TERMS: [Term; 7] = [
     Term {
         set: Terms::GRAVITY,
         name: "accumulate_gravity",
@@ -102,9 +104,23 @@ pub const TERMS: [Term; 6] = [
     Term {
         set: Terms::INTERACTION,
         name: "accumulate_interaction",
-        files: &["grid_cells", "neighbours", "accumulate_interaction"],
+        files: &["grid_cells", "neighbours", "wcsph", "accumulate_interaction"],
         call: "interaction_force(i, p, f)",
         reads: &[
+            Buffer::Interaction,
+            Buffer::GridCells,
+            Buffer::GridStarts,
+            Buffer::GridIds,
+            Buffer::Density,
+        ],
+    },
+    Term {
+        set: Terms::WALLS,
+        name: "accumulate_walls",
+        files: &["grid_cells", "neighbours", "plane", "wcsph", "accumulate_walls"],
+        call: "walls_force(i, p, f)",
+        reads: &[
+            Buffer::Planes,
             Buffer::Interaction,
             Buffer::GridCells,
             Buffer::GridStarts,

@@ -186,6 +186,7 @@ pub fn interaction_diameter(scene: &Scene) -> Option<f32> {
         crate::scene::InteractionLaw::Sph { rest_density, .. } => {
             (median_mass(scene) / rest_density).cbrt()
         }
+        crate::scene::InteractionLaw::Wcsph(w) => (median_mass(scene) / w.rest_density).cbrt(),
     })
 }
 

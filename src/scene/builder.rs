@@ -168,6 +168,20 @@ impl SceneBuilder {
                 "must be 1 with integrator \"rk45\", which chooses its own steps",
             ));
         }
+        if self.integrator == Integrator::Rk45
+            && matches!(
+                self.interaction.map(|i| i.law),
+                Some(crate::scene::InteractionLaw::Wcsph(_))
+            )
+        {
+            return Err(Error::invalid(
+                "simulation.integrator",
+                "\"rk45\"",
+                "cannot run interaction.kind = \"wcsph\": its density is advanced once per \
+                 step by the continuity equation, outside rk45's stages and error control; \
+                 use \"symplectic_euler\" or \"verlet\" at the advisor's acoustic step",
+            ));
+        }
         if self.solver.newton > MAX_NEWTON {
             return Err(Error::invalid(
                 "simulation.newton_iterations",

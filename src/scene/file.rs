@@ -40,6 +40,11 @@ struct InteractionFile {
     rest_density: Option<f32>,
     viscosity: Option<f32>,
     negative_pressure: Option<bool>,
+    sound_speed: Option<f32>,
+    density_diffusion: Option<f32>,
+    artificial_viscosity: Option<f32>,
+    laminar_viscosity: Option<f32>,
+    kernel: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -480,6 +485,23 @@ fn interaction(i: InteractionFile) -> Result<Interaction> {
         }
         Ok(())
     };
+    let wcsph_keys = [
+        ("sound_speed", i.sound_speed.is_some()),
+        ("density_diffusion", i.density_diffusion.is_some()),
+        ("artificial_viscosity", i.artificial_viscosity.is_some()),
+        ("laminar_viscosity", i.laminar_viscosity.is_some()),
+        ("kernel", i.kernel.is_some()),
+    ];
+    if i.kind != "wcsph" {
+        let allowed = if i.kind == "sph" {
+            "range, rest_density, stiffness, viscosity and negative_pressure"
+        } else {
+            "range, stiffness and damping"
+        };
+        for (key, present) in wcsph_keys {
+            given(key, present, allowed)?;
+        }
+    }
     let stiffness = i.stiffness.ok_or_else(|| {
         Error::invalid(
             "interaction.stiffness",
@@ -508,11 +530,50 @@ fn interaction(i: InteractionFile) -> Result<Interaction> {
                 negative_pressure: i.negative_pressure.unwrap_or(false),
             }
         }
+        "wcsph" => {
+            let allowed = "range, rest_density, sound_speed, density_diffusion, \
+                           artificial_viscosity, laminar_viscosity and kernel";
+            given("stiffness", i.stiffness.is_some(), allowed)?;
+            given("damping", i.damping.is_some(), allowed)?;
+            given("viscosity", i.viscosity.is_some(), allowed)?;
+            given("negative_pressure", i.negative_pressure.is_some(), allowed)?;
+            let sound_speed = i.sound_speed.ok_or_else(|| {
+                Error::invalid(
+                    "interaction.sound_speed",
+                    "(missing)",
+                    "is required: c0 in m/s, > 0; about 10 times the fastest flow \
+                     (for a column of height H, 10 sqrt(2 g H))",
+                )
+            })?;
+            let water = crate::scene::Wcsph::water(sound_speed);
+            let kernel = match i.kernel.as_deref() {
+                None | Some("wendland_c2") => crate::scene::SphKernel::WendlandC2,
+                Some("spiky") => crate::scene::SphKernel::Spiky,
+                Some("poly6") => crate::scene::SphKernel::Poly6,
+                Some(other) => {
+                    return Err(Error::invalid(
+                        "interaction.kernel",
+                        format!("\"{other}\""),
+                        "must be \"wendland_c2\", \"spiky\" or \"poly6\"",
+                    ))
+                }
+            };
+            InteractionLaw::Wcsph(crate::scene::Wcsph {
+                rest_density: i.rest_density.unwrap_or(water.rest_density),
+                sound_speed,
+                density_diffusion: i.density_diffusion.unwrap_or(water.density_diffusion),
+                artificial_viscosity: i
+                    .artificial_viscosity
+                    .unwrap_or(water.artificial_viscosity),
+                laminar_viscosity: i.laminar_viscosity.unwrap_or(water.laminar_viscosity),
+                kernel,
+            })
+        }
         other => {
             return Err(Error::invalid(
                 "interaction.kind",
                 format!("\"{other}\""),
-                "must be \"soft_sphere\" or \"sph\"",
+                "must be \"soft_sphere\", \"sph\" or \"wcsph\"",
             ))
         }
     };

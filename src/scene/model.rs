@@ -367,6 +367,68 @@ pub enum InteractionLaw {
         /// clumping.
         negative_pressure: bool,
     },
+    /// Weakly compressible SPH (Monaghan 1994, as DualSPHysics runs it): the density of each
+    /// particle advanced by the continuity equation with density diffusion, the Tait equation
+    /// of state, a symmetric pressure gradient, artificial and laminar viscosity, and planes
+    /// as mirrored walls (`docs/interaction.md`).
+    Wcsph(Wcsph),
+}
+
+/// `kind = "wcsph"`'s constants (`[interaction]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wcsph {
+    /// rho0, kg/m^3, > 0 (default 1000, water).
+    pub rest_density: f32,
+    /// c0, m/s, > 0 (required): the numerical speed of sound. Density varies by about
+    /// (u / c0)^2 at flow speed u, so c0 >= 10 u_max keeps it within 1 %; for a column of
+    /// height H falling, u_max = sqrt(2 g H).
+    pub sound_speed: f32,
+    /// delta of the density diffusion (Fourtakas et al. 2019), in [0, 1] (default 0.1).
+    pub density_diffusion: f32,
+    /// alpha of Monaghan's artificial viscosity, >= 0 (default 0.01).
+    pub artificial_viscosity: f32,
+    /// nu of Morris' laminar viscosity, m^2/s, >= 0 (default 1e-6, water at 20 C).
+    pub laminar_viscosity: f32,
+    /// The kernel whose gradient the sums take (default Wendland C2).
+    pub kernel: SphKernel,
+}
+
+/// The smoothing kernel of `wcsph`, each with support `range`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SphKernel {
+    /// Wendland C2 (Wendland 1995; Dehnen and Aly 2012): smooth, positive Fourier transform,
+    /// no pairing instability; smoothing length h = range / 2.
+    WendlandC2,
+    /// Mueller et al.'s spiky kernel, (range - d)^3.
+    Spiky,
+    /// Mueller et al.'s poly6 kernel, (range^2 - d^2)^3.
+    Poly6,
+}
+
+impl SphKernel {
+    /// The `kernel` key's value.
+    pub fn name(self) -> &'static str {
+        match self {
+            SphKernel::WendlandC2 => "wendland_c2",
+            SphKernel::Spiky => "spiky",
+            SphKernel::Poly6 => "poly6",
+        }
+    }
+}
+
+impl Wcsph {
+    /// Water at rest density 1000 kg/m^3 with sound speed `c0`, every other constant at its
+    /// default.
+    pub fn water(sound_speed: f32) -> Wcsph {
+        Wcsph {
+            rest_density: 1000.0,
+            sound_speed,
+            density_diffusion: 0.1,
+            artificial_viscosity: 0.01,
+            laminar_viscosity: 1e-6,
+            kernel: SphKernel::WendlandC2,
+        }
+    }
 }
 
 impl InteractionLaw {
@@ -375,6 +437,7 @@ impl InteractionLaw {
         match self {
             InteractionLaw::SoftSphere { .. } => "soft_sphere",
             InteractionLaw::Sph { .. } => "sph",
+            InteractionLaw::Wcsph(_) => "wcsph",
         }
     }
 }
@@ -384,6 +447,14 @@ impl Interaction {
         Interaction {
             range,
             law: InteractionLaw::SoftSphere { stiffness, damping },
+        }
+    }
+
+    /// `kind = "wcsph"` with these constants.
+    pub fn wcsph(range: f32, law: Wcsph) -> Interaction {
+        Interaction {
+            range,
+            law: InteractionLaw::Wcsph(law),
         }
     }
 
@@ -415,6 +486,20 @@ impl Interaction {
                 check_positive("interaction.rest_density", rest_density)?;
                 check_positive("interaction.stiffness", stiffness)?;
                 check_non_negative("interaction.viscosity", viscosity)?;
+            }
+            InteractionLaw::Wcsph(w) => {
+                check_positive("interaction.rest_density", w.rest_density)?;
+                check_positive("interaction.sound_speed", w.sound_speed)?;
+                check_non_negative("interaction.artificial_viscosity", w.artificial_viscosity)?;
+                check_non_negative("interaction.laminar_viscosity", w.laminar_viscosity)?;
+                let d = w.density_diffusion;
+                if !(0.0..=1.0).contains(&d) {
+                    return Err(crate::error::Error::invalid(
+                        "interaction.density_diffusion",
+                        d.to_string(),
+                        "must be in [0, 1] (0.1 is the usual delta)",
+                    ));
+                }
             }
         }
         Ok(())

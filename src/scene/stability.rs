@@ -129,6 +129,30 @@ pub struct Advice {
     /// `soft_sphere` contact: (omega, damping rate) of the stiffest contact mode, taken
     /// explicitly by every integrator ([`contact_rate`]).
     pub contact: Option<(f64, f64)>,
+    /// `wcsph`: the acoustic and viscous steps ([`wcsph_steps`]), seconds; every integrator
+    /// takes the pressure and the viscosity explicitly.
+    pub fluid: Option<(f64, f64)>,
+}
+
+/// `wcsph`'s time-step limits (Monaghan 1992; Morris, Fox and Zhu 1997, as DualSPHysics
+/// takes them): the acoustic CFL 0.2 h / c0 and the viscous 0.125 h^2 / nu, h = range / 2
+/// the smoothing length. At 0.2 a sound wave crosses a fifth of a smoothing length a step;
+/// the symplectic pairing of the density advance and the kick is stable to about 1.
+pub fn wcsph_steps(range: f32, sound_speed: f32, nu: f32) -> (f64, f64) {
+    let h = range as f64 / 2.0;
+    let acoustic = 0.2 * h / sound_speed as f64;
+    let viscous = if nu > 0.0 {
+        0.125 * h * h / nu as f64
+    } else {
+        f64::INFINITY
+    };
+    (acoustic, viscous)
+}
+
+/// The smaller of [`wcsph_steps`], as the f32 a scene's dt is.
+pub fn wcsph_dt(range: f32, sound_speed: f32, nu: f32) -> f32 {
+    let (a, v) = wcsph_steps(range, sound_speed, nu);
+    a.min(v) as f32
 }
 
 /// The contacts a soft sphere is assumed to have at once: the kissing number of equal spheres.
@@ -387,12 +411,19 @@ pub fn advise(scene: &Scene) -> Advice {
     if let Some((omega, c)) = contact {
         rates.push((omega, c, c));
     }
+    let fluid = scene.interaction.and_then(|i| match i.law {
+        crate::scene::InteractionLaw::Wcsph(w) => {
+            Some(wcsph_steps(i.range, w.sound_speed, w.laminar_viscosity))
+        }
+        _ => None,
+    });
     Advice {
         stiffest,
         drag_rate,
         attractors,
         rates,
         contact,
+        fluid,
     }
 }
 
@@ -550,7 +581,7 @@ impl Advice {
             } else {
                 f64::INFINITY
             };
-            let h = contact.min(attract);
+            let h = contact.min(attract).min(self.fluid_limit());
             return if h.is_finite() {
                 Limit::Dt(h)
             } else {
@@ -569,11 +600,17 @@ impl Advice {
                 }
             }
         }
+        best = best.min(self.fluid_limit());
         if best.is_finite() {
             Limit::Dt(best)
         } else {
             Limit::None
         }
+    }
+
+    /// The smaller of `wcsph`'s acoustic and viscous steps (infinite without it).
+    fn fluid_limit(&self) -> f64 {
+        self.fluid.map_or(f64::INFINITY, |(a, v)| a.min(v))
     }
 
     /// The smallest number of sub-steps that makes the scene's dt stable for its integrator
@@ -659,7 +696,12 @@ impl Advice {
                 (None, Some(r)) => {
                     format!("drag rate k_d / m = {r:.4} 1/s, h k_d / m = {:.3}", h * r)
                 }
-                (None, None) => "nothing stiff".into(),
+                (None, None) => match self.fluid {
+                    Some((a, v)) => format!(
+                        "wcsph's acoustic step 0.2 h / c0 = {a:.3e} s and viscous step 0.125 h^2 / nu = {v:.3e} s"
+                    ),
+                    None => "nothing stiff".into(),
+                },
             },
         }
     }
@@ -698,6 +740,16 @@ impl Advice {
                 "    soft-sphere contacts: omega <= {o:.4} rad/s with {MAX_CONTACTS} contacts on the lightest particle (h omega = {:.4}), damping rate {c:.4} 1/s\n",
                 h * o
             ));
+        }
+        if let (Some((acoustic, viscous)), Some(i)) = (self.fluid, scene.interaction) {
+            if let crate::scene::InteractionLaw::Wcsph(w) = i.law {
+                out.push_str(&format!(
+                    "    fluid (wcsph): acoustic step 0.2 h / c0 = {acoustic:.3e} s (h = range / 2 = {} m, c0 = {} m/s), viscous step 0.125 h^2 / nu = {viscous:.3e} s; dt is {:.3} of the smaller\n",
+                    i.range / 2.0,
+                    w.sound_speed,
+                    h / acoustic.min(viscous)
+                ));
+            }
         }
         if let Some(r) = self.drag_rate {
             out.push_str(&format!(

@@ -3,5 +3,6 @@
 //! what accuracy costs ([`accuracy`]); `crate::figure` draws their figures.
 
 pub mod accuracy;
+pub mod fluid;
 pub mod parity;
 pub mod stability;

@@ -24,7 +24,7 @@ use collide::{resolve_particle, resolve_plane_collisions};
 use common::{check_finite, force, v3, Force};
 use integrators::{integrate, integrate_implicit, rk45};
 use solve::ImplicitSolve;
-use terms::{accumulate_term, clear_forces, interaction, load_forces, store_forces, Tables};
+use terms::{accumulate_term, clear_forces, fluid, interaction, load_forces, store_forces, Tables};
 
 use crate::engine::{Engine, SolveStats};
 use crate::error::{Error, Result};
@@ -75,6 +75,8 @@ pub struct CpuEngine<T: Real = f32> {
     interaction: InteractionParams<T>,
     grid: grid::Grid,
     density: Vec<[T; 2]>,
+    /// wcsph's density rates, from the last `wcsph_rate`.
+    density_rate: Vec<T>,
     /// The interaction passes spread over every core (with fused kernels; they run per pass,
     /// bit-identical to the serial ones).
     parallel_interaction: bool,
@@ -166,7 +168,8 @@ impl<T: Real> CpuEngine<T> {
             control: setup.control,
             interaction: setup.interaction.unwrap_or_default().cast(),
             grid: grid::Grid::build(0, 1.0, |_| [0.0; 3]),
-            density: vec![[T::ZERO; 2]; if setup.interaction.is_some() { n } else { 0 }],
+            density: setup.density.iter().map(|d| d.map(T::from_f32)).collect(),
+            density_rate: vec![T::ZERO; setup.density.len()],
             parallel_interaction: false,
             checked: None,
             resting: fused::Resting::default(),
@@ -251,6 +254,30 @@ impl<T: Real> CpuEngine<T> {
                     &mut self.density,
                 )
             }
+            Pass::WcsphRate => fluid::wcsph_rate(
+                &self.interaction,
+                &self.params,
+                &self.planes,
+                &self.grid,
+                &self.particles,
+                &self.density,
+                &mut self.density_rate,
+            ),
+            Pass::WcsphAdvance => fluid::wcsph_advance(
+                &self.interaction,
+                &self.params,
+                &mut self.density,
+                &self.density_rate,
+            ),
+            Pass::Term(Terms::WALLS) => fluid::accumulate_walls(
+                &self.interaction,
+                &self.params,
+                &self.planes,
+                &self.grid,
+                &self.particles,
+                &self.density,
+                &mut self.forces,
+            ),
             Pass::Term(Terms::INTERACTION) => {
                 let pass = if self.parallel_interaction {
                     interaction::accumulate_interaction_parallel
@@ -665,6 +692,16 @@ impl<T: Real> Engine for CpuEngine<T> {
             }
         }
         Ok(())
+    }
+
+    fn fluid(&mut self) -> Result<Option<Vec<[f32; 2]>>> {
+        let fluid = self.interaction.kind != InteractionParams::<T>::SOFT_SPHERE;
+        Ok((fluid && !self.density.is_empty()).then(|| {
+            self.density
+                .iter()
+                .map(|d| [d[0].to_f32(), d[1].to_f32()])
+                .collect()
+        }))
     }
 
     fn particles(&mut self) -> Result<Vec<Particle>> {

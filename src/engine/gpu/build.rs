@@ -76,10 +76,14 @@ pub(super) fn create_buffers(
                 bytemuck::bytes_of(&setup.interaction.unwrap_or_default()),
                 storage,
             ),
+            Buffer::Density if setup.density.len() == n => {
+                init(bytemuck::cast_slice(&setup.density), storage)
+            }
             Buffer::GridCells
             | Buffer::GridStarts
             | Buffer::GridIds
             | Buffer::Density
+            | Buffer::DensityRate
             | Buffer::GridCursor => init(&zeros(), storage),
             Buffer::Halt => init(bytemuck::cast_slice(&[u32::MAX; 4]), storage),
             Buffer::Colours => init(bytemuck::cast_slice(&setup.colouring.order), storage),

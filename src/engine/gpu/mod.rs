@@ -768,6 +768,20 @@ impl Engine for GpuEngine {
         self.record_samples(steps, every, f)
     }
 
+    fn fluid(&mut self) -> Result<Option<Vec<[f32; 2]>>> {
+        let fluid = self
+            .plan
+            .passes
+            .iter()
+            .any(|p| matches!(p, Pass::SphDensity | Pass::WcsphAdvance));
+        if !fluid {
+            return Ok(None);
+        }
+        let mut all: Vec<[f32; 2]> = self.read(Buffer::Density)?;
+        all.truncate(self.plan.particle_count as usize);
+        Ok(Some(all))
+    }
+
     fn particles(&mut self) -> Result<Vec<Particle>> {
         let mut all: Vec<Particle> = self.read(Buffer::Particles)?;
         all.truncate(self.plan.particle_count as usize);

@@ -55,6 +55,10 @@ pub const FILES: &[ShaderFile] = &[
         "terms/accumulate_interaction.wgsl"
     ),
     file!("sph_density", "terms/sph_density.wgsl"),
+    file!("wcsph", "fluid/wcsph.wgsl"),
+    file!("wcsph_rate", "fluid/wcsph_rate.wgsl"),
+    file!("wcsph_advance", "fluid/wcsph_advance.wgsl"),
+    file!("accumulate_walls", "fluid/accumulate_walls.wgsl"),
     file!("plane", "collide/plane.wgsl"),
     file!("apply_plane_contact", "terms/apply_plane_contact.wgsl"),
     file!("contact_one_plane", "terms/contact_one_plane.wgsl"),
@@ -165,6 +169,8 @@ fn files_of_pass(pass: Pass, fixed: Fixed) -> Vec<&'static str> {
         Pass::Term(t) => Term::row(t).files.to_vec(),
         Pass::LoadForces | Pass::StoreForces => vec!["stored_force"],
         Pass::SphDensity => vec!["grid_cells", "neighbours", "sph_density"],
+        Pass::WcsphRate => vec!["grid_cells", "neighbours", "plane", "wcsph", "wcsph_rate"],
+        Pass::WcsphAdvance => vec!["wcsph", "wcsph_advance"],
         Pass::BuildGrid | Pass::SolveImplicit | Pass::SolveDescent => vec![],
         p => vec![p.shader()],
     }
@@ -199,6 +205,7 @@ fn binding_type(b: Buffer) -> &'static str {
         Buffer::Mg => "array<vec4<f32>>",
         Buffer::GridCursor => "array<atomic<u32>>",
         Buffer::Density => "array<vec2<f32>>",
+        Buffer::DensityRate => "array<f32>",
     }
 }
 
@@ -410,8 +417,11 @@ fn kernel_over_deferred(name: &str, body: &str) -> String {
 /// Whether a kernel evaluates the local interaction (and so walks the grid's order).
 fn walks_grid(pass: Pass) -> bool {
     match pass {
-        Pass::Term(Terms::INTERACTION) | Pass::SphDensity => true,
-        Pass::Fused(f) => f.passes().contains(&Pass::Term(Terms::INTERACTION)),
+        Pass::Term(Terms::INTERACTION)
+        | Pass::Term(Terms::WALLS)
+        | Pass::SphDensity
+        | Pass::WcsphRate => true,
+        Pass::Fused(f) => f.terms.contains(Terms::INTERACTION) || f.terms.contains(Terms::WALLS),
         _ => false,
     }
 }
@@ -485,6 +495,8 @@ fn entry_point(of: Kernel, fixed: Fixed) -> Option<String> {
         Pass::StoreForces => kernel(&name, "    store_force(i, forces[i].xyz);\n"),
         Pass::Term(_) => kernel(&name, &term(pass)),
         Pass::SphDensity => kernel(&name, "    density[i] = density_of(i, particles[i]);\n"),
+        Pass::WcsphRate => kernel(&name, "    density_rate[i] = density_rate_of(i);\n"),
+        Pass::WcsphAdvance => kernel(&name, "    density[i] = advanced_density(i);\n"),
         Pass::Rk45Finish { resolve } => kernel(&name, &rk45_finish_body(resolve, fixed)),
         Pass::Integrate(stage) => {
             let force = if stage.integrator == Integrator::ImplicitEuler {

@@ -19,6 +19,7 @@ use crate::real::{Real, V3};
 
 use crate::engine::cpu::common::{force, set_force, v3, Force};
 use crate::engine::cpu::grid::Grid;
+use crate::engine::cpu::terms::fluid;
 
 /// soft_sphere's force on `a` from `b` (the lower id is `a` in [`pair_force`]).
 #[inline(always)]
@@ -89,6 +90,8 @@ fn pair_force_of<T: Real>(
         let da = (density[a][0], density[a][1]);
         let db = (density[b][0], density[b][1]);
         sph(ip, pa, pb, da, db)
+    } else if ip.kind == InteractionParams::<T>::WCSPH {
+        fluid::pair_force(ip, &fluid::fluid(pa, density[a]), &fluid::fluid(pb, density[b]))
     } else {
         soft_sphere(ip, pa, pb)
     };

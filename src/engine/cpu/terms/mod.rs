@@ -7,6 +7,7 @@
 // The per-particle functions take what their WGSL twins take, argument for argument.
 #![allow(clippy::too_many_arguments)]
 
+pub mod fluid;
 pub mod interaction;
 
 use crate::engine::cpu::collide::*;

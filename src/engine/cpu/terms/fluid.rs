@@ -1,0 +1,264 @@
+//! `kind = "wcsph"` (`shaders/fluid/`): weakly compressible SPH as DualSPHysics runs it, each
+//! sum in the neighbour grid's order with the WGSL's order of operations.
+//!
+//! - `wcsph_rate`: the continuity equation with density diffusion,
+//!   D_i = rho_i sum_j V_j (v_i - v_j) . grad W_ij
+//!       + delta h c0 sum_j 2 (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / (d^2 + eta^2) V_j,
+//!   V_j = m_j / rho_j, with Fourtakas et al.'s (2019) hydrostatic difference
+//!   rho^H_ji = rho0 g . (x_j - x_i) / c0^2 (to first order), so a column at rest does not
+//!   diffuse;
+//! - `wcsph_advance`: rho_i += dt D_i and p_i = B ((rho_i / rho0)^7 - 1), once per sub-step;
+//! - the pair force (`accumulate_interaction`'s wcsph arm), from the lower id's side:
+//!   F_a = -m_a m_b (p_a / rho_a^2 + p_b / rho_b^2 + Pi_ab) grad W_ab
+//!       + m_a m_b 4 nu (x_ab . grad W_ab) / ((rho_a + rho_b) (d^2 + eta^2)) v_ab,
+//!   with Monaghan's Pi_ab = -alpha h c0 (v_ab . x_ab) / ((d^2 + eta^2) (rho_a + rho_b) / 2)
+//!   for approaching pairs;
+//! - `accumulate_walls`: the same force from the images of the neighbours (and of the
+//!   particle itself) across the planes near it (`layout::fluid`): free-slip velocity, the
+//!   pressure carried hydrostatically to the image, p' = max(p_j + rho_j g . (x' - x_j), 0)
+//!   (a wall pushes, never pulls), and its Tait density. The rate sums the same images.
+
+use rayon::prelude::*;
+
+use crate::engine::cpu::common::{force, set_force, v3, Force};
+use crate::engine::cpu::grid::Grid;
+use crate::layout::fluid::{
+    image, image_sets, kernel_grad, tait_pressure, walls_near, MAX_WALLS,
+};
+use crate::layout::{InteractionParams, Params, Particle, Plane};
+use crate::real::{Real, V3};
+
+/// A particle or an image as the sums read it.
+#[derive(Clone, Copy)]
+pub struct Fluid<T> {
+    pub x: V3<T>,
+    pub v: V3<T>,
+    pub m: T,
+    pub rho: T,
+    pub p: T,
+}
+
+/// Particle `i` with its density and pressure.
+#[inline(always)]
+pub fn fluid<T: Real>(p: &Particle<T>, d: [T; 2]) -> Fluid<T> {
+    Fluid {
+        x: v3(p.position),
+        v: v3(p.velocity),
+        m: p.mass,
+        rho: d[0],
+        p: d[1],
+    }
+}
+
+/// The image of `o` at (x, v): pressure carried along gravity, never below zero, and its
+/// density by the Tait equation's slope at `o`, d rho / d p = rho / (7 (p + B)) (the
+/// pressures differ by rho g times a few spacings, about 1e-4 of B: the linearisation's error
+/// is under 1e-8 of rho).
+#[inline(always)]
+fn ghost<T: Real>(ip: &InteractionParams<T>, g: V3<T>, o: &Fluid<T>, x: V3<T>, v: V3<T>) -> Fluid<T> {
+    let p = (o.p + o.rho * g.dot(x - o.x)).max(T::ZERO);
+    let rho = o.rho + o.rho * (p - o.p) / (T::from_f32(7.0) * (o.p + ip.tait_b));
+    Fluid {
+        x,
+        v,
+        m: o.m,
+        rho,
+        p,
+    }
+}
+
+/// The force on `a` from `b`.
+#[inline(always)]
+pub fn pair_force<T: Real>(ip: &InteractionParams<T>, a: &Fluid<T>, b: &Fluid<T>) -> V3<T> {
+    let r = a.x - b.x;
+    let d2 = r.dot(r);
+    if !(d2 > T::ZERO && d2 < ip.range2) {
+        return V3::zero();
+    }
+    let d = d2.sqrt();
+    let w = kernel_grad(ip, d2, d);
+    let vab = a.v - b.v;
+    let vr = vab.dot(r);
+    let rho_sum = a.rho + b.rho;
+    let soft = d2 + ip.eta2;
+    let mut pressure = a.p / (a.rho * a.rho) + b.p / (b.rho * b.rho);
+    if vr < T::ZERO {
+        pressure = pressure - ip.alpha_hc * vr / (soft * (T::from_f32(0.5) * rho_sum));
+    }
+    let mm = a.m * b.m;
+    let laminar = mm * ip.nu4 * (w * d2) / (rho_sum * soft);
+    (-(mm * pressure * w)) * r + laminar * vab
+}
+
+/// `b`'s term of `a`'s density rate.
+#[inline(always)]
+pub fn rate_term<T: Real>(ip: &InteractionParams<T>, g: V3<T>, a: &Fluid<T>, b: &Fluid<T>) -> T {
+    let r = a.x - b.x;
+    let d2 = r.dot(r);
+    if !(d2 > T::ZERO && d2 < ip.range2) {
+        return T::ZERO;
+    }
+    let d = d2.sqrt();
+    let w = kernel_grad(ip, d2, d);
+    let vol = b.m / b.rho;
+    let divergence = a.rho * vol * ((a.v - b.v).dot(r) * w);
+    let hydrostatic = ip.rest_density * g.dot(b.x - a.x) * ip.inv_c02;
+    let jump = b.rho - a.rho - hydrostatic;
+    let diffusion = ip.diffusion * (T::from_f32(2.0) * jump) * (-(w * d2)) / (d2 + ip.eta2) * vol;
+    divergence + diffusion
+}
+
+/// What a particle `me`'s sums over a neighbour `o` and its images add: `each` of `o`
+/// itself (when `real`), then of each image closer than the range, in the order of
+/// `image_sets`.
+#[inline(always)]
+fn with_images<T: Real>(
+    ip: &InteractionParams<T>,
+    g: V3<T>,
+    planes: &[Plane<T>],
+    (near, count): ([u32; MAX_WALLS], usize),
+    me: &Fluid<T>,
+    o: &Fluid<T>,
+    real: bool,
+    mut each: impl FnMut(&Fluid<T>),
+) {
+    if real {
+        each(o);
+    }
+    // An image is never nearer than the particle it mirrors (both on the fluid side of the
+    // plane, the reflection only lengthens the normal separation).
+    let r = me.x - o.x;
+    if !(r.dot(r) < ip.range2) && !std::ptr::eq(me, o) {
+        return;
+    }
+    for set in image_sets(count) {
+        if let Some((x, v)) = image(planes, &near, count, set, o.x.to_array(), o.v.to_array()) {
+            let (x, v) = (v3(x), v3(v));
+            let r = me.x - x;
+            if r.dot(r) < ip.range2 {
+                each(&ghost(ip, g, o, x, v));
+            }
+        }
+    }
+}
+
+/// One particle's density rate D_i: its neighbours and their images in the grid's order,
+/// then its own images.
+pub fn rate_of<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    i: usize,
+) -> T {
+    let g = v3(params.gravity);
+    let me = fluid(&particles[i], density[i]);
+    let near = walls_near(ip, planes, me.x.to_array());
+    let mut rate = T::ZERO;
+    grid.for_each_candidate_entry(i, |_, j| {
+        let o = fluid(&particles[j], density[j]);
+        with_images(ip, g, planes, near, &me, &o, true, |b| {
+            rate += rate_term(ip, g, &me, b)
+        });
+    });
+    with_images(ip, g, planes, near, &me, &me, false, |b| {
+        rate += rate_term(ip, g, &me, b)
+    });
+    rate
+}
+
+/// `wcsph_rate`: every particle's density rate, walked in slot order.
+pub fn wcsph_rate<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    rate: &mut [T],
+) {
+    let values: Vec<T> = grid
+        .ids
+        .par_iter()
+        .with_min_len(CHUNK)
+        .map(|&i| rate_of(ip, params, planes, grid, particles, density, i as usize))
+        .collect();
+    for (&i, v) in grid.ids.iter().zip(values) {
+        rate[i as usize] = v;
+    }
+}
+
+/// Particles per rayon task.
+const CHUNK: usize = 256;
+
+/// `wcsph_advance`: rho += dt D, and its Tait pressure.
+pub fn wcsph_advance<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    density: &mut [[T; 2]],
+    rate: &[T],
+) {
+    for (d, &r) in density.iter_mut().zip(rate) {
+        let rho = d[0] + params.dt * r;
+        *d = [rho, tait_pressure(ip, rho)];
+    }
+}
+
+/// One particle's force from the walls: the images of its neighbours in the grid's order,
+/// then its own, added to `f`.
+pub fn walls_force_of<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    i: usize,
+    f: V3<T>,
+) -> V3<T> {
+    let g = v3(params.gravity);
+    let me = fluid(&particles[i], density[i]);
+    let near = walls_near(ip, planes, me.x.to_array());
+    let mut total = f;
+    if near.1 == 0 {
+        return total;
+    }
+    grid.for_each_candidate_entry(i, |_, j| {
+        let o = fluid(&particles[j], density[j]);
+        with_images(ip, g, planes, near, &me, &o, false, |b| {
+            total += pair_force(ip, &me, b)
+        });
+    });
+    with_images(ip, g, planes, near, &me, &me, false, |b| {
+        total += pair_force(ip, &me, b)
+    });
+    total
+}
+
+/// `accumulate_walls`: F += every particle's force from the walls.
+pub fn accumulate_walls<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    forces: &mut [Force<T>],
+) {
+    let totals: Vec<V3<T>> = {
+        let forces = &*forces;
+        grid.ids
+            .par_iter()
+            .with_min_len(CHUNK)
+            .map(|&i| {
+                let i = i as usize;
+                walls_force_of(ip, params, planes, grid, particles, density, i, force(&forces[i]))
+            })
+            .collect()
+    };
+    for (&i, total) in grid.ids.iter().zip(totals) {
+        set_force(&mut forces[i as usize], total);
+    }
+}
