@@ -533,7 +533,16 @@ fn example_scenes_run_and_stay_finite() {
         ]);
         assert_ok(&o);
         let (header, rows) = read_csv(&out);
-        assert_eq!(header, "id,x,y,z,vx,vy,vz", "{name}");
+        // A fluid's density and pressure follow the velocity.
+        let fluid = scene
+            .interaction
+            .is_some_and(|i| matches!(i.law.kind(), "sph" | "wcsph"));
+        let expected = if fluid {
+            "id,x,y,z,vx,vy,vz,density,pressure"
+        } else {
+            "id,x,y,z,vx,vy,vz"
+        };
+        assert_eq!(header, expected, "{name}");
         assert_eq!(
             rows.len(),
             scene.particle_count(),

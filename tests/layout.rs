@@ -249,7 +249,17 @@ fn rust_structs() -> Vec<RustStruct> {
             density_coeff,
             grad_coeff,
             lap_coeff,
-            slots
+            slots,
+            sound_speed,
+            tait_b,
+            inv_c02,
+            diffusion,
+            alpha_hc,
+            nu4,
+            eta2,
+            kernel,
+            kernel_coeff,
+            pad0
         }),
     ]
 }
@@ -558,6 +568,7 @@ fn everything_declared() -> String {
             Buffer::Deferred => "array<atomic<u32>>",
             Buffer::GridCursor => "array<atomic<u32>>",
             Buffer::Density => "array<vec2<f32>>",
+            Buffer::DensityRate => "array<f32>",
         };
         let _ = writeln!(
             out,
@@ -632,9 +643,24 @@ fn every_shader_validates() {
         } else if file.starts_with("grid/") {
             // They build on the cell and slot functions.
             compose(&format!("{header}\n{cells}\n{text}"))
-        } else if file.ends_with("interaction.wgsl") || file.ends_with("sph_density.wgsl") {
-            // And these on the neighbour walk.
-            compose(&format!("{header}\n{cells}\n{walk}\n{text}"))
+        } else if file.ends_with("interaction.wgsl")
+            || file.ends_with("sph_density.wgsl")
+            || file.starts_with("fluid/")
+        {
+            // And these on the neighbour walk (and wcsph's on its shared functions).
+            let fluid = if file == "fluid/wcsph.wgsl" {
+                String::new()
+            } else {
+                files
+                    .iter()
+                    .find(|(f, _, _)| f == "fluid/wcsph.wgsl")
+                    .expect("wcsph's shared file")
+                    .2
+                    .clone()
+            };
+            compose(&format!(
+                "{header}\n{support}\n{cells}\n{walk}\n{fluid}\n{text}"
+            ))
         } else if file == "solve/implicit_euler.wgsl" || file == "solve/multigrid.wgsl" {
             // The solve's kernels and its multigrid call each other (wgsl::module composes
             // the two).

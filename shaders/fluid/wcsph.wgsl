@@ -3,7 +3,7 @@
 // near a particle and the images across them, and the pair terms of the force and of the
 // density rate. A particle or an image as the sums read it is a `Fluid`.
 
-const MAX_WALLS: u32 = 4u;
+const MAX_WALLS: u32 = 6u;
 
 struct Fluid {
     x: vec3<f32>,
@@ -56,7 +56,7 @@ fn kernel_grad(d2: f32, d: f32) -> f32 {
 
 // The planes closer than the range to x, at most MAX_WALLS, in plane order.
 struct Walls {
-    near: array<u32, 4>,
+    near: array<u32, 6>,
     count: u32,
 }
 
@@ -88,22 +88,22 @@ fn reflect_vector(plane: Plane, v: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(v.x - s * n.x, v.y - s * n.y, v.z - s * n.z);
 }
 
-// The image of o across the near planes of `set` (engine::cpu::terms::fluid::with_images),
+// The image of o across the near planes of `bits` (engine::cpu::terms::fluid::with_images),
 // with its pressure carried along gravity (never below zero) and its density by the Tait
 // equation's slope at o; `m` is 0 when there is no image within the range of `me` (one
 // behind not every plane of its set, or too far).
-fn ghost(w: Walls, set: u32, me: Fluid, o: Fluid) -> Fluid {
+fn ghost(w: Walls, bits: u32, me: Fluid, o: Fluid) -> Fluid {
     var x = o.x;
     var v = o.v;
     for (var k = 0u; k < w.count; k += 1u) {
-        if (set & (1u << k)) != 0u {
+        if (bits & (1u << k)) != 0u {
             let plane = planes[w.near[k]];
             x = reflect_point(plane, x);
             v = reflect_vector(plane, v);
         }
     }
     for (var k = 0u; k < w.count; k += 1u) {
-        if (set & (1u << k)) != 0u && !(plane_depth(planes[w.near[k]], x) < 0.0) {
+        if (bits & (1u << k)) != 0u && !(plane_depth(planes[w.near[k]], x) < 0.0) {
             return Fluid(x, v, 0.0, 1.0, 0.0);
         }
     }
@@ -155,8 +155,8 @@ fn fluid_rate_term(a: Fluid, b: Fluid) -> f32 {
     return divergence + diffusion;
 }
 
-// Whether `set` (bits over the near planes) is one an image is taken across: non-empty, at
+// Whether `bits` (bits over the near planes) is one an image is taken across: non-empty, at
 // most three planes, within the near ones.
-fn image_set(set: u32) -> bool {
-    return countOneBits(set) <= 3u;
+fn image_set(bits: u32) -> bool {
+    return countOneBits(bits) <= 3u;
 }

@@ -6,7 +6,8 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use motes::output::{self, Format};
+use motes::output::{self, Format, Frame, Sink};
+use motes::Engine;
 
 use super::{load, make_engine, stability_gate, BackendChoice, KernelsChoice};
 
@@ -52,6 +53,8 @@ pub fn run(
     }
     let mut engine = make_engine(&setup, backend, kernels)?;
     let frames = output::frame_count(steps, every);
+    // A fluid's frames carry each particle's density and pressure.
+    let fluid = output::is_fluid(&scene);
     let mut sink = match (out, format) {
         (Some(p), Some(f)) => Some(output::create(
             p,
@@ -59,6 +62,7 @@ pub fn run(
             scene.particle_count(),
             frames,
             every.is_some(),
+            fluid,
         )?),
         _ => None,
     };
@@ -70,10 +74,34 @@ pub fn run(
         .expect("an f32 prints as a valid f64");
     let start = Instant::now();
     match (every, sink.as_mut()) {
+        (Some(k), Some(s)) if fluid => {
+            // `record`'s callback is handed the particles alone, so a fluid steps to each
+            // sample and reads its density and pressure there, as `record_by_steps` does
+            // (on the GPU, a readback a sample instead of `record`'s batches).
+            write_frame(engine.as_mut(), s.as_mut(), 0, 0.0, fluid)?;
+            let mut done = 0;
+            while done < steps {
+                let n = k.min(steps - done);
+                engine.step(n)?;
+                done += n;
+                write_frame(
+                    engine.as_mut(),
+                    s.as_mut(),
+                    done,
+                    done as f64 * dt_decimal,
+                    fluid,
+                )?;
+            }
+        }
         (Some(k), Some(s)) => {
-            engine.with_particles(&mut |state| s.frame(0, 0.0, state))?;
-            engine.record(steps, k, &mut |done, state| {
-                s.frame(done, done as f64 * dt_decimal, state)
+            write_frame(engine.as_mut(), s.as_mut(), 0, 0.0, fluid)?;
+            engine.record(steps, k, &mut |done, particles| {
+                s.frame(Frame {
+                    step: done,
+                    t: done as f64 * dt_decimal,
+                    particles,
+                    fluid: None,
+                })
             })?;
         }
         _ => engine.step(steps)?,
@@ -83,7 +111,7 @@ pub fn run(
         let written = Instant::now();
         if every.is_none() {
             let t = steps as f64 * dt_decimal;
-            engine.with_particles(&mut |state| s.frame(steps, t, state))?;
+            write_frame(engine.as_mut(), s.as_mut(), steps, t, fluid)?;
         }
         s.finish()?;
         let bytes = std::fs::metadata(p).map_or(0, |m| m.len())
@@ -148,6 +176,26 @@ pub fn run(
         );
     }
     Ok(())
+}
+
+/// Hands `sink` the engine's current state as the frame after `step` steps, at `t` seconds,
+/// with each particle's density and pressure where the scene is a `fluid`.
+fn write_frame(
+    engine: &mut dyn Engine,
+    sink: &mut dyn Sink,
+    step: u64,
+    t: f64,
+    fluid: bool,
+) -> motes::Result<()> {
+    let densities = if fluid { engine.fluid()? } else { None };
+    engine.with_particles(&mut |particles| {
+        sink.frame(Frame {
+            step,
+            t,
+            particles,
+            fluid: densities.as_deref(),
+        })
+    })
 }
 
 /// The bytes of the files directly in `dir` (a `.pvd`'s frames).

@@ -17,8 +17,8 @@ use crate::real::Real;
 pub const TAIT_GAMMA: u32 = 7;
 
 /// The most planes whose images a particle takes (the nearest in plane order): a corner of a
-/// thin slab has four within a few spacings.
-pub const MAX_WALLS: usize = 4;
+/// thin slab has four within a few spacings, a narrow box six; more are not taken.
+pub const MAX_WALLS: usize = 6;
 
 /// p of density `rho`: B ((rho / rho0)^7 - 1).
 #[inline(always)]
@@ -102,8 +102,7 @@ pub fn reflect_vector<T: Real>(p: &Plane<T>, v: [T; 3]) -> [T; 3] {
     if p.friction > T::ZERO {
         return [-v[0], -v[1], -v[2]];
     }
-    let s = T::from_f32(2.0)
-        * (p.normal[0] * v[0] + p.normal[1] * v[1] + p.normal[2] * v[2]);
+    let s = T::from_f32(2.0) * (p.normal[0] * v[0] + p.normal[1] * v[1] + p.normal[2] * v[2]);
     [
         v[0] - s * p.normal[0],
         v[1] - s * p.normal[1],
@@ -131,7 +130,7 @@ pub fn image<T: Real>(
         }
     }
     for (k, &plane) in near.iter().enumerate().take(count) {
-        if set & (1 << k) != 0 && !(planes[plane as usize].depth(xi) < T::ZERO) {
+        if set & (1 << k) != 0 && planes[plane as usize].depth(xi) >= T::ZERO {
             return None;
         }
     }
@@ -157,7 +156,7 @@ pub fn initial_density(
 ) -> Vec<[f32; 2]> {
     let g = gravity.map(f64::from);
     let gn = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    if !(gn > 0.0) || particles.is_empty() {
+    if gn.is_nan() || gn <= 0.0 || particles.is_empty() {
         return vec![[ip.rest_density, 0.0]; particles.len()];
     }
     let height = |p: &Particle| {

@@ -8,39 +8,81 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::layout::Particle;
 
+/// One sample of a run, as a [`Sink`] takes it.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame<'a> {
+    /// Steps done.
+    pub step: u64,
+    /// Seconds simulated.
+    pub t: f64,
+    pub particles: &'a [Particle],
+    /// Each particle's `[density (kg/m^3), pressure (Pa)]` in a fluid scene (`sph`, `wcsph`:
+    /// [`crate::Engine::fluid`]), `None` in any other.
+    pub fluid: Option<&'a [[f32; 2]]>,
+}
+
 /// Where the frames of a run go: [`Sink::frame`] once per sample, in order, then
 /// [`Sink::finish`], which completes the file and renames it onto its target. Dropped
 /// unfinished (an error, a panic), a sink leaves the target as it was.
+///
+/// A sink made for a fluid scene (`output::create`'s `fluid`) writes each particle's density
+/// and pressure too, and takes only frames that carry them; any other sink takes only frames
+/// that carry none, and writes what it always has.
 pub trait Sink {
-    /// The state after `step` steps, at `t` seconds.
-    fn frame(&mut self, step: u64, t: f64, particles: &[Particle]) -> Result<()>;
+    /// The state after `frame.step` steps, at `frame.t` seconds.
+    fn frame(&mut self, frame: Frame<'_>) -> Result<()>;
     /// Completes the file: flushed and renamed onto the target.
     fn finish(self: Box<Self>) -> Result<()>;
 }
 
-/// How a state format writes its one frame.
-type WriteState = fn(&mut BufWriter<std::fs::File>, &[Particle]) -> std::io::Result<()>;
+/// The error of a frame whose fluid data does not fit the sink: `fluid` is whether the sink
+/// was made for a fluid scene.
+pub(crate) fn check_fluid(path: &Path, fluid: bool, frame: &Frame<'_>) -> Result<()> {
+    let problem = match frame.fluid {
+        Some(_) if !fluid => "density and pressure for a sink made without them".to_string(),
+        None if fluid => "no density and pressure for a fluid scene's sink".to_string(),
+        Some(d) if d.len() != frame.particles.len() => format!(
+            "density and pressure of {} particles for a frame of {}",
+            d.len(),
+            frame.particles.len()
+        ),
+        _ => return Ok(()),
+    };
+    Err(Error::Write {
+        path: path.to_path_buf(),
+        reason: std::io::Error::other(format!("frame at step {}: {problem}", frame.step)),
+    })
+}
+
+/// How a state format writes its one frame: the particles, and in a fluid scene each one's
+/// `[density, pressure]`.
+type WriteState =
+    fn(&mut BufWriter<std::fs::File>, &[Particle], Option<&[[f32; 2]]>) -> std::io::Result<()>;
 
 /// The [`Sink`] of a format that holds the final state alone (`.npy`, `.vtp`, `.ply`): its
 /// one frame by `write`, into a temporary file renamed at [`Sink::finish`].
 pub struct StateSink {
     file: AtomicFile,
     write: WriteState,
+    fluid: bool,
 }
 
 impl StateSink {
-    pub fn create(path: &Path, write: WriteState) -> Result<StateSink> {
+    /// `fluid`: whether the frame will carry density and pressure (a fluid scene).
+    pub fn create(path: &Path, write: WriteState, fluid: bool) -> Result<StateSink> {
         Ok(StateSink {
             file: AtomicFile::create(path)?,
             write,
+            fluid,
         })
     }
 }
 
 impl Sink for StateSink {
-    fn frame(&mut self, _step: u64, _t: f64, particles: &[Particle]) -> Result<()> {
+    fn frame(&mut self, frame: Frame<'_>) -> Result<()> {
         let path = self.file.target().to_path_buf();
-        (self.write)(self.file.writer(), particles).map_err(write_error(&path))
+        check_fluid(&path, self.fluid, &frame)?;
+        (self.write)(self.file.writer(), frame.particles, frame.fluid).map_err(write_error(&path))
     }
     fn finish(self: Box<Self>) -> Result<()> {
         self.file.commit()

@@ -4,10 +4,17 @@
 //! |---|---|---|
 //! | `.csv` | the final state, or with `--every` the trajectory, as text rows ([`csv`]) | anything |
 //! | `.npy` | the final state, one NumPy structured array ([`npy`]) | `numpy.load` |
-//! | `.npz` | the trajectory: positions and velocities as (frames, N, 3) arrays, `step`, `t`, `id`, `mass` ([`npz`]) | `numpy.load` |
+//! | `.npz` | the trajectory: positions and velocities as (frames, N, 3) arrays, `step`, `t`, `id`, `mass`, and a fluid's `density` and `pressure` as (frames, N) ([`npz`]) | `numpy.load` |
 //! | `.vtp` | the final state, VTK XML PolyData ([`vtk`]) | ParaView, VTK, PyVista |
 //! | `.pvd` | the trajectory, a ParaView collection of one `.vtp` a frame ([`vtk`]) | ParaView |
 //! | `.ply` | the final state, binary little-endian PLY ([`ply`]) | Blender, Houdini, meshio |
+//!
+//! A fluid scene (`[interaction]` of `kind = "sph"` or `"wcsph"`) adds each particle's
+//! density (kg/m^3) and pressure (Pa) to every format: the CSV columns `density,pressure`
+//! after the velocity, the `.npy` fields and the `.npz` arrays `density` and `pressure`, and
+//! the `.vtp` point data and `.ply` vertex properties of those names (the frame's
+//! [`Frame::fluid`], from [`crate::Engine::fluid`]). Any other scene's files are as they
+//! were, with neither.
 //!
 //! Each is written by a [`Sink`] that takes the frames one at a time and holds none of them:
 //! a trajectory streams to disk. Every file goes through a buffered writer into a temporary
@@ -29,9 +36,9 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 
-pub use csv::{write_state, write_trajectory_rows, STATE_HEADER, TRAJECTORY_HEADER};
-pub use file::{AtomicFile, Sink, StateSink};
-pub use npy::{npy_header, write_npy_state, NPY_DESCR};
+pub use csv::{write_state, write_trajectory_rows, FLUID_COLUMNS, STATE_HEADER, TRAJECTORY_HEADER};
+pub use file::{AtomicFile, Frame, Sink, StateSink};
+pub use npy::{npy_header, write_npy_state, NPY_DESCR, NPY_FLUID_DESCR};
 
 /// What `--out` writes, from its extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,25 +115,37 @@ pub fn not_a_trajectory(path: &Path) -> Error {
 
 /// A sink for `path` in `format` that will be given `frames` frames of `particles` particles,
 /// as a trajectory (`--every`: CSV then writes `step,t,...` rows, even of one frame) or as
-/// the final state. A state format takes exactly one frame and no trajectory.
+/// the final state. A state format takes exactly one frame and no trajectory. With `fluid`
+/// (a scene of `sph` or `wcsph`: [`is_fluid`]) every frame carries each particle's density
+/// and pressure, and the file holds them; without, no frame may.
 pub fn create(
     path: &Path,
     format: Format,
     particles: usize,
     frames: u64,
     trajectory: bool,
+    fluid: bool,
 ) -> Result<Box<dyn Sink>> {
     if (trajectory || frames != 1) && !format.trajectory() {
         return Err(not_a_trajectory(path));
     }
     Ok(match format {
-        Format::Csv => Box::new(csv::CsvSink::create(path, trajectory)?),
-        Format::Npy => Box::new(StateSink::create(path, npy::write_npy_state)?),
-        Format::Npz => Box::new(npz::NpzSink::create(path, particles, frames)?),
-        Format::Vtp => Box::new(StateSink::create(path, vtk::write_vtp)?),
-        Format::Pvd => Box::new(vtk::PvdSink::create(path)?),
-        Format::Ply => Box::new(StateSink::create(path, ply::write_ply_state)?),
+        Format::Csv => Box::new(csv::CsvSink::create(path, trajectory, fluid)?),
+        Format::Npy => Box::new(StateSink::create(path, npy::write_npy_state, fluid)?),
+        Format::Npz => Box::new(npz::NpzSink::create(path, particles, frames, fluid)?),
+        Format::Vtp => Box::new(StateSink::create(path, vtk::write_vtp, fluid)?),
+        Format::Pvd => Box::new(vtk::PvdSink::create(path, fluid)?),
+        Format::Ply => Box::new(StateSink::create(path, ply::write_ply_state, fluid)?),
     })
+}
+
+/// Whether `scene` is a fluid (`[interaction]` of `kind = "sph"` or `"wcsph"`), whose files
+/// hold each particle's density and pressure.
+pub fn is_fluid(scene: &crate::scene::Scene) -> bool {
+    matches!(
+        scene.interaction.as_ref().map(|i| i.law.kind()),
+        Some("sph" | "wcsph")
+    )
 }
 
 /// The frames a run of `steps` steps samples: the initial state and one every `every` steps

@@ -8,11 +8,16 @@
 //! | `t` | (frames,) | `<f8`, seconds |
 //! | `id` | (N,) | `<u4` |
 //! | `mass` | (N,) | `<f4`, kg |
+//! | `density` | (frames, N) | `<f4`, kg/m^3: fluid scenes only |
+//! | `pressure` | (frames, N) | `<f4`, Pa: fluid scenes only |
+//!
+//! `density` and `pressure` are there only for a fluid scene (`[interaction]` of
+//! `kind = "sph"` or `"wcsph"`); any other scene's `.npz` holds the six arrays above it.
 //!
 //! The frame count is known before the run (`output::frame_count`) and the members are
 //! stored uncompressed, so every member's size, and so the whole layout of the zip, is fixed
-//! before the first frame arrives. Each frame's positions and velocities are written in
-//! place into their two members (a seek apiece), and each member's CRC-32 is accumulated as
+//! before the first frame arrives. Each frame's positions and velocities (and a fluid's
+//! densities and pressures) are written in place into their members (a seek apiece), and each member's CRC-32 is accumulated as
 //! its bytes go out, in order. Nothing but the frame at hand is held in memory: a 100-frame
 //! trajectory of 1M particles (2.4 GB) streams with the engine's own state and one frame of
 //! buffers. The local headers, the small members and the central directory are written at
@@ -26,10 +31,9 @@
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
-use super::file::{write_error, AtomicFile, Sink};
+use super::file::{check_fluid, write_error, AtomicFile, Frame, Sink};
 use super::npy::npy_header;
 use crate::error::{Error, Result};
-use crate::layout::Particle;
 
 /// A zip member: its name, its `.npy` header, the bytes after the header, and where its
 /// local header starts.
@@ -73,6 +77,8 @@ const STEP: usize = 2;
 const TIME: usize = 3;
 const ID: usize = 4;
 const MASS: usize = 5;
+const DENSITY: usize = 6;
+const PRESSURE: usize = 7;
 
 /// The `.npz` [`Sink`].
 pub struct NpzSink {
@@ -80,6 +86,9 @@ pub struct NpzSink {
     members: Vec<Member>,
     particles: usize,
     frames: u64,
+    /// Whether the frames carry density and pressure (the members [`DENSITY`] and
+    /// [`PRESSURE`] are there).
+    fluid: bool,
     done: u64,
     steps: Vec<u64>,
     times: Vec<f64>,
@@ -87,7 +96,8 @@ pub struct NpzSink {
 }
 
 impl NpzSink {
-    pub fn create(path: &Path, particles: usize, frames: u64) -> Result<NpzSink> {
+    /// `fluid`: whether the frames carry density and pressure (a fluid scene).
+    pub fn create(path: &Path, particles: usize, frames: u64, fluid: bool) -> Result<NpzSink> {
         let n = particles;
         let f = frames as usize;
         // The CRC covers the member's bytes: its .npy header, then its data as it goes out.
@@ -112,6 +122,10 @@ impl NpzSink {
             member("id.npy", "'<u4'", &[n], 4),
             member("mass.npy", "'<f4'", &[n], 4),
         ];
+        if fluid {
+            members.push(member("density.npy", "'<f4'", &[f, n], 4));
+            members.push(member("pressure.npy", "'<f4'", &[f, n], 4));
+        }
         let mut at = 0;
         for m in &mut members {
             m.offset = at;
@@ -122,6 +136,7 @@ impl NpzSink {
             members,
             particles,
             frames,
+            fluid,
             done: 0,
             steps: Vec::with_capacity(f),
             times: Vec::with_capacity(f),
@@ -192,7 +207,7 @@ impl NpzSink {
             w.write_all(&h)?;
         }
         // The central directory after the last member, then the zip64 end records.
-        let last = self.members.last().expect("six members");
+        let last = self.members.last().expect("six or eight members");
         let cd_start = last.offset + last.local_len() + last.size();
         w.seek(SeekFrom::Start(cd_start))?;
         let mut cd = Vec::new();
@@ -256,8 +271,15 @@ impl NpzSink {
 }
 
 impl Sink for NpzSink {
-    fn frame(&mut self, step: u64, t: f64, particles: &[Particle]) -> Result<()> {
+    fn frame(&mut self, frame: Frame<'_>) -> Result<()> {
         let path = self.file.target().to_path_buf();
+        check_fluid(&path, self.fluid, &frame)?;
+        let Frame {
+            step,
+            t,
+            particles,
+            fluid,
+        } = frame;
         if self.done == self.frames || particles.len() != self.particles {
             return Err(Error::Write {
                 reason: std::io::Error::other(format!(
@@ -291,6 +313,12 @@ impl Sink for NpzSink {
                 .flat_map(|p| p.velocity.map(f32::to_le_bytes)),
         )
         .map_err(&io)?;
+        if let Some(f) = fluid {
+            self.put_all(DENSITY, f.iter().map(|d| d[0].to_le_bytes()))
+                .map_err(&io)?;
+            self.put_all(PRESSURE, f.iter().map(|d| d[1].to_le_bytes()))
+                .map_err(&io)?;
+        }
         self.steps.push(step);
         self.times.push(t);
         self.done += 1;

@@ -4,26 +4,48 @@
 //!
 //! A `.vtp` holds the particles as points, one vertex cell each (so the points draw in every
 //! representation), and as point data `velocity` (3 components, m/s), `speed` (m/s), `mass`
-//! (kg) and `id`. The arrays are raw little-endian binary in the appended section, each after
+//! (kg) and `id`, and in a fluid scene (`[interaction]` of `kind = "sph"` or `"wcsph"`)
+//! `density` (kg/m^3) and `pressure` (Pa), both Float32. The arrays are raw little-endian binary in the appended section, each after
 //! its byte count (`header_type="UInt64"`), so a frame is written in one pass with no base64
 //! or compression, and read back as the same bits.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::file::{write_error, write_records, AtomicFile, Sink};
+use super::file::{check_fluid, write_error, write_records, AtomicFile, Frame, Sink};
 use crate::error::Result;
 use crate::layout::Particle;
 
-/// The appended arrays of a `.vtp`, in order: name, VTK type, components, bytes a component.
-const ARRAYS: [(&str, &str, usize, usize); 7] = [
-    ("Points", "Float32", 3, 4),
-    ("velocity", "Float32", 3, 4),
-    ("speed", "Float32", 1, 4),
-    ("mass", "Float32", 1, 4),
-    ("id", "UInt32", 1, 4),
-    ("connectivity", "Int64", 1, 8),
-    ("offsets", "Int64", 1, 8),
+/// What one appended array of a `.vtp` holds.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Array {
+    Points,
+    Velocity,
+    Speed,
+    Mass,
+    Id,
+    Density,
+    Pressure,
+    Connectivity,
+    Offsets,
+}
+
+/// The appended arrays of a `.vtp`, in order: what it holds, its name, VTK type, components
+/// and bytes a component. [`FLUID_ARRAYS`] come after `id` in a fluid scene.
+const ARRAYS: [(Array, &str, &str, usize, usize); 7] = [
+    (Array::Points, "Points", "Float32", 3, 4),
+    (Array::Velocity, "velocity", "Float32", 3, 4),
+    (Array::Speed, "speed", "Float32", 1, 4),
+    (Array::Mass, "mass", "Float32", 1, 4),
+    (Array::Id, "id", "UInt32", 1, 4),
+    (Array::Connectivity, "connectivity", "Int64", 1, 8),
+    (Array::Offsets, "offsets", "Int64", 1, 8),
+];
+
+/// A fluid scene's point data beside [`ARRAYS`]': density (kg/m^3) and pressure (Pa).
+const FLUID_ARRAYS: [(Array, &str, &str, usize, usize); 2] = [
+    (Array::Density, "density", "Float32", 1, 4),
+    (Array::Pressure, "pressure", "Float32", 1, 4),
 ];
 
 /// |v| as the `.vtp` writes it: sqrt((vx² + vy²) + vz²) in f32.
@@ -31,50 +53,68 @@ pub fn speed(v: [f32; 3]) -> f32 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
-/// One state as a `.vtp` file.
-pub fn write_vtp(w: &mut impl Write, particles: &[Particle]) -> std::io::Result<()> {
+/// One state as a `.vtp` file; with `fluid` (one `[density, pressure]` a particle), the
+/// point data `density` and `pressure` too.
+pub fn write_vtp(
+    w: &mut impl Write,
+    particles: &[Particle],
+    fluid: Option<&[[f32; 2]]>,
+) -> std::io::Result<()> {
     let n = particles.len();
-    let mut offsets = [0u64; ARRAYS.len()];
+    let mut arrays = ARRAYS.to_vec();
+    if fluid.is_some() {
+        let id = arrays.iter().position(|a| a.0 == Array::Id).expect("id") + 1;
+        arrays.splice(id..id, FLUID_ARRAYS);
+    }
+    let mut offsets = Vec::with_capacity(arrays.len());
     let mut at = 0u64;
-    for (k, (_, _, comps, bytes)) in ARRAYS.iter().enumerate() {
-        offsets[k] = at;
+    for (_, _, _, comps, bytes) in &arrays {
+        offsets.push(at);
         at += 8 + (n * comps * bytes) as u64;
     }
-    let array = |k: usize| {
-        let (name, ty, comps, _) = ARRAYS[k];
+    let array = |which: Array| {
+        let k = arrays.iter().position(|a| a.0 == which).expect("an array");
+        let (_, name, ty, comps, _) = arrays[k];
         format!(
-            "<DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{comps}\" format=\"appended\" offset=\"{}\"/>",
+            "<DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{comps}\" format=\"appended\" offset=\"{}\"/>\n",
             offsets[k]
         )
     };
+    let mut point_data: String = [Array::Velocity, Array::Speed, Array::Mass, Array::Id]
+        .into_iter()
+        .map(array)
+        .collect();
+    if fluid.is_some() {
+        point_data.push_str(&array(Array::Density));
+        point_data.push_str(&array(Array::Pressure));
+    }
     write!(
         w,
         "<?xml version=\"1.0\"?>\n\
          <VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
          <PolyData>\n\
          <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{n}\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n\
-         <PointData Scalars=\"speed\" Vectors=\"velocity\">\n{}\n{}\n{}\n{}\n</PointData>\n\
-         <Points>\n{}\n</Points>\n\
-         <Verts>\n{}\n{}\n</Verts>\n\
+         <PointData Scalars=\"speed\" Vectors=\"velocity\">\n{point_data}</PointData>\n\
+         <Points>\n{}</Points>\n\
+         <Verts>\n{}{}</Verts>\n\
          </Piece>\n</PolyData>\n<AppendedData encoding=\"raw\">\n_",
-        array(1),
-        array(2),
-        array(3),
-        array(4),
-        array(0),
-        array(5),
-        array(6),
+        array(Array::Points),
+        array(Array::Connectivity),
+        array(Array::Offsets),
     )?;
-    for (k, (_, _, comps, bytes)) in ARRAYS.iter().enumerate() {
+    for (which, _, _, comps, bytes) in &arrays {
         w.write_all(&((n * comps * bytes) as u64).to_le_bytes())?;
-        write_records(w, particles, |buf, i, p| match k {
-            0 => p.position.iter().for_each(|v| buf.extend(v.to_le_bytes())),
-            1 => p.velocity.iter().for_each(|v| buf.extend(v.to_le_bytes())),
-            2 => buf.extend(speed(p.velocity).to_le_bytes()),
-            3 => buf.extend(p.mass.to_le_bytes()),
-            4 => buf.extend(i.to_le_bytes()),
-            5 => buf.extend((i as i64).to_le_bytes()),
-            _ => buf.extend((i as i64 + 1).to_le_bytes()),
+        let value = |i: u32, k: usize| fluid.expect("a fluid array has its data")[i as usize][k];
+        write_records(w, particles, |buf, i, p| match which {
+            Array::Points => p.position.iter().for_each(|v| buf.extend(v.to_le_bytes())),
+            Array::Velocity => p.velocity.iter().for_each(|v| buf.extend(v.to_le_bytes())),
+            Array::Speed => buf.extend(speed(p.velocity).to_le_bytes()),
+            Array::Mass => buf.extend(p.mass.to_le_bytes()),
+            Array::Id => buf.extend(i.to_le_bytes()),
+            Array::Density => buf.extend(value(i, 0).to_le_bytes()),
+            Array::Pressure => buf.extend(value(i, 1).to_le_bytes()),
+            Array::Connectivity => buf.extend((i as i64).to_le_bytes()),
+            Array::Offsets => buf.extend((i as i64 + 1).to_le_bytes()),
         })?;
     }
     w.write_all(b"\n</AppendedData>\n</VTKFile>\n")
@@ -89,10 +129,12 @@ pub struct PvdSink {
     stem: String,
     /// (t, the frame's path relative to the `.pvd`).
     entries: Vec<(f64, String)>,
+    fluid: bool,
 }
 
 impl PvdSink {
-    pub fn create(path: &Path) -> Result<PvdSink> {
+    /// `fluid`: whether the frames carry density and pressure (a fluid scene).
+    pub fn create(path: &Path, fluid: bool) -> Result<PvdSink> {
         let stem = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -103,12 +145,20 @@ impl PvdSink {
             dir,
             stem,
             entries: Vec::new(),
+            fluid,
         })
     }
 }
 
 impl Sink for PvdSink {
-    fn frame(&mut self, step: u64, t: f64, particles: &[Particle]) -> Result<()> {
+    fn frame(&mut self, frame: Frame<'_>) -> Result<()> {
+        check_fluid(&self.target, self.fluid, &frame)?;
+        let Frame {
+            step,
+            t,
+            particles,
+            fluid,
+        } = frame;
         if self.entries.is_empty() {
             // Made at the first frame, so a run that fails before it leaves no folder.
             std::fs::create_dir_all(&self.dir).map_err(write_error(&self.dir))?;
@@ -116,7 +166,7 @@ impl Sink for PvdSink {
         let name = format!("{}_{step:06}.vtp", self.stem);
         let path = self.dir.join(&name);
         let mut file = AtomicFile::create(&path)?;
-        write_vtp(file.writer(), particles).map_err(write_error(&path))?;
+        write_vtp(file.writer(), particles, fluid).map_err(write_error(&path))?;
         file.commit()?;
         self.entries.push((t, format!("{}/{name}", self.stem)));
         Ok(())

@@ -24,8 +24,7 @@ use crate::layout::multigrid::Hierarchy;
 use crate::layout::{self, Control, InteractionParams, Params, Particle, SpringEntry};
 use crate::scene::{
     stability, Contact, Drag, ImplicitSolver, Integrator, InteractionLaw, Preconditioner, Scene,
-    SphKernel,
-    Substeps, MULTIGRID_KAPPA,
+    SphKernel, Substeps, MULTIGRID_KAPPA,
 };
 
 /// A scene lowered: its plan and the data the plan runs on, each derived once. Both engines

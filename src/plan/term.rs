@@ -104,7 +104,12 @@ pub const TERMS: [Term; 7] = [
     Term {
         set: Terms::INTERACTION,
         name: "accumulate_interaction",
-        files: &["grid_cells", "neighbours", "wcsph", "accumulate_interaction"],
+        files: &[
+            "grid_cells",
+            "neighbours",
+            "wcsph",
+            "accumulate_interaction",
+        ],
         call: "interaction_force(i, p, f)",
         reads: &[
             Buffer::Interaction,
@@ -117,7 +122,13 @@ pub const TERMS: [Term; 7] = [
     Term {
         set: Terms::WALLS,
         name: "accumulate_walls",
-        files: &["grid_cells", "neighbours", "plane", "wcsph", "accumulate_walls"],
+        files: &[
+            "grid_cells",
+            "neighbours",
+            "plane",
+            "wcsph",
+            "accumulate_walls",
+        ],
         call: "walls_force(i, p, f)",
         reads: &[
             Buffer::Planes,

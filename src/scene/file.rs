@@ -562,9 +562,7 @@ fn interaction(i: InteractionFile) -> Result<Interaction> {
                 rest_density: i.rest_density.unwrap_or(water.rest_density),
                 sound_speed,
                 density_diffusion: i.density_diffusion.unwrap_or(water.density_diffusion),
-                artificial_viscosity: i
-                    .artificial_viscosity
-                    .unwrap_or(water.artificial_viscosity),
+                artificial_viscosity: i.artificial_viscosity.unwrap_or(water.artificial_viscosity),
                 laminar_viscosity: i.laminar_viscosity.unwrap_or(water.laminar_viscosity),
                 kernel,
             })

@@ -49,6 +49,8 @@ pub struct DamBreak {
     pub integrator: Integrator,
     /// The floor's friction: > 0 makes it a no-slip wall for the fluid.
     pub floor_friction: f32,
+    /// The fluid's constants (c0 is set from the column, [`DamBreak::sound_speed`]).
+    pub water: Wcsph,
 }
 
 impl DamBreak {
@@ -61,6 +63,7 @@ impl DamBreak {
             support: 3.0,
             integrator: Integrator::SymplecticEuler,
             floor_friction: 0.5,
+            water: Wcsph::water(0.0),
         }
     }
 
@@ -93,7 +96,10 @@ impl DamBreak {
             .gravity(Vec3::new(0.0, -G, 0.0))
             .interaction(Interaction::wcsph(
                 self.support * s,
-                Wcsph::water(self.sound_speed()),
+                Wcsph {
+                    sound_speed: self.sound_speed(),
+                    ..self.water
+                },
             ));
         b = b.steps((self.time_of(until) / self.dt() as f64).ceil() as u64);
         let thickness = self.layers as f32 * s;
@@ -193,7 +199,12 @@ impl Tank {
 /// Total energy: kinetic, gravitational (-m g . x) and the Tait internal energy
 /// m e(rho), e = (B / rho0) ((r^6 - 1) / 6 + 1 / r - 1) with r = rho / rho0 (the work of
 /// compression, p / rho^2 integrated over rho), summed in f64.
-pub fn energy(ip: &InteractionParams, gravity: [f32; 3], particles: &[Particle], density: &[[f32; 2]]) -> f64 {
+pub fn energy(
+    ip: &InteractionParams,
+    gravity: [f32; 3],
+    particles: &[Particle],
+    density: &[[f32; 2]],
+) -> f64 {
     let b = ip.tait_b as f64;
     let rho0 = ip.rest_density as f64;
     particles
@@ -202,7 +213,9 @@ pub fn energy(ip: &InteractionParams, gravity: [f32; 3], particles: &[Particle],
         .map(|(p, d)| {
             let m = p.mass as f64;
             let v2: f64 = p.velocity.iter().map(|&v| (v as f64) * (v as f64)).sum();
-            let gx: f64 = (0..3).map(|k| gravity[k] as f64 * p.position[k] as f64).sum();
+            let gx: f64 = (0..3)
+                .map(|k| gravity[k] as f64 * p.position[k] as f64)
+                .sum();
             let r = d[0] as f64 / rho0;
             let e = b / rho0 * ((r.powi(6) - 1.0) / 6.0 + 1.0 / r - 1.0);
             0.5 * m * v2 - m * gx + m * e

@@ -191,6 +191,16 @@ impl<T: Real> CpuEngine<T> {
         &self.density
     }
 
+    /// wcsph's density rates of the last `wcsph_rate`.
+    pub fn density_rate(&self) -> &[T] {
+        &self.density_rate
+    }
+
+    /// Replaces the densities and pressures (wcsph's state; sph recomputes its own).
+    pub fn set_density(&mut self, density: &[[f32; 2]]) {
+        self.density = density.iter().map(|d| d.map(T::from_f32)).collect();
+    }
+
     /// The particles as they are now (no copy).
     pub fn state(&self) -> &[Particle<T>] {
         &self.particles

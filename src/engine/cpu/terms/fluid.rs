@@ -1,30 +1,31 @@
 //! `kind = "wcsph"` (`shaders/fluid/`): weakly compressible SPH as DualSPHysics runs it, each
 //! sum in the neighbour grid's order with the WGSL's order of operations.
 //!
-//! - `wcsph_rate`: the continuity equation with density diffusion,
-//!   D_i = rho_i sum_j V_j (v_i - v_j) . grad W_ij
-//!       + delta h c0 sum_j 2 (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / (d^2 + eta^2) V_j,
-//!   V_j = m_j / rho_j, with Fourtakas et al.'s (2019) hydrostatic difference
-//!   rho^H_ji = rho0 g . (x_j - x_i) / c0^2 (to first order), so a column at rest does not
-//!   diffuse;
-//! - `wcsph_advance`: rho_i += dt D_i and p_i = B ((rho_i / rho0)^7 - 1), once per sub-step;
-//! - the pair force (`accumulate_interaction`'s wcsph arm), from the lower id's side:
-//!   F_a = -m_a m_b (p_a / rho_a^2 + p_b / rho_b^2 + Pi_ab) grad W_ab
-//!       + m_a m_b 4 nu (x_ab . grad W_ab) / ((rho_a + rho_b) (d^2 + eta^2)) v_ab,
-//!   with Monaghan's Pi_ab = -alpha h c0 (v_ab . x_ab) / ((d^2 + eta^2) (rho_a + rho_b) / 2)
-//!   for approaching pairs;
-//! - `accumulate_walls`: the same force from the images of the neighbours (and of the
-//!   particle itself) across the planes near it (`layout::fluid`): free-slip velocity, the
-//!   pressure carried hydrostatically to the image, p' = max(p_j + rho_j g . (x' - x_j), 0)
-//!   (a wall pushes, never pulls), and its Tait density. The rate sums the same images.
+//! ```text
+//! wcsph_rate:    D_i = rho_i sum_j V_j (v_i - v_j) . grad W_ij
+//!                    + delta h c0 sum_j 2 (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / (d^2 + eta^2) V_j
+//!                V_j = m_j / rho_j, rho^H_ji = rho0 g . (x_j - x_i) / c0^2
+//! wcsph_advance: rho_i += dt D_i, p_i = B ((rho_i / rho0)^7 - 1)
+//! pair force:    F_a = -m_a m_b (p_a / rho_a^2 + p_b / rho_b^2 + Pi_ab) grad W_ab
+//!                    + m_a m_b 4 nu (x_ab . grad W_ab) / ((rho_a + rho_b) (d^2 + eta^2)) v_ab
+//!                Pi_ab = -alpha h c0 (v_ab . x_ab) / ((d^2 + eta^2) (rho_a + rho_b) / 2), approaching pairs only
+//! ```
+//!
+//! The density is advanced by the continuity equation once per sub-step with Fourtakas et
+//! al.'s (2019) density diffusion (rho^H the hydrostatic difference to first order, so a column
+//! at rest does not diffuse). The pair force is computed from the lower id's side
+//! (`accumulate_interaction`'s wcsph arm). `accumulate_walls` adds the same force from the
+//! images of the neighbours (and of the particle itself) across the planes near it
+//! (`layout::fluid`): velocity mirrored (free-slip, friction 0) or reversed (no-slip,
+//! friction > 0), the pressure carried hydrostatically to the image,
+//! p' = max(p_j + rho_j g . (x' - x_j), 0) (a wall pushes, never pulls), and the density
+//! of that pressure. The rate sums the same images.
 
 use rayon::prelude::*;
 
 use crate::engine::cpu::common::{force, set_force, v3, Force};
 use crate::engine::cpu::grid::Grid;
-use crate::layout::fluid::{
-    image, image_sets, kernel_grad, tait_pressure, walls_near, MAX_WALLS,
-};
+use crate::layout::fluid::{image, image_sets, kernel_grad, tait_pressure, walls_near, MAX_WALLS};
 use crate::layout::{InteractionParams, Params, Particle, Plane};
 use crate::real::{Real, V3};
 
@@ -55,7 +56,13 @@ pub fn fluid<T: Real>(p: &Particle<T>, d: [T; 2]) -> Fluid<T> {
 /// pressures differ by rho g times a few spacings, about 1e-4 of B: the linearisation's error
 /// is under 1e-8 of rho).
 #[inline(always)]
-fn ghost<T: Real>(ip: &InteractionParams<T>, g: V3<T>, o: &Fluid<T>, x: V3<T>, v: V3<T>) -> Fluid<T> {
+fn ghost<T: Real>(
+    ip: &InteractionParams<T>,
+    g: V3<T>,
+    o: &Fluid<T>,
+    x: V3<T>,
+    v: V3<T>,
+) -> Fluid<T> {
     let p = (o.p + o.rho * g.dot(x - o.x)).max(T::ZERO);
     let rho = o.rho + o.rho * (p - o.p) / (T::from_f32(7.0) * (o.p + ip.tait_b));
     Fluid {
@@ -83,7 +90,7 @@ pub fn pair_force<T: Real>(ip: &InteractionParams<T>, a: &Fluid<T>, b: &Fluid<T>
     let soft = d2 + ip.eta2;
     let mut pressure = a.p / (a.rho * a.rho) + b.p / (b.rho * b.rho);
     if vr < T::ZERO {
-        pressure = pressure - ip.alpha_hc * vr / (soft * (T::from_f32(0.5) * rho_sum));
+        pressure -= ip.alpha_hc * vr / (soft * (T::from_f32(0.5) * rho_sum));
     }
     let mm = a.m * b.m;
     let laminar = mm * ip.nu4 * (w * d2) / (rho_sum * soft);
@@ -128,7 +135,7 @@ fn with_images<T: Real>(
     // An image is never nearer than the particle it mirrors (both on the fluid side of the
     // plane, the reflection only lengthens the normal separation).
     let r = me.x - o.x;
-    if !(r.dot(r) < ip.range2) && !std::ptr::eq(me, o) {
+    if r.dot(r) >= ip.range2 {
         return;
     }
     for set in image_sets(count) {
@@ -140,6 +147,32 @@ fn with_images<T: Real>(
             }
         }
     }
+}
+
+/// Each term of particle `i`'s sums, as `f(me, other)`: its neighbours in the grid's order
+/// (each itself when `real`, then its images), then its own images.
+pub fn visit<T: Real>(
+    ip: &InteractionParams<T>,
+    params: &Params<T>,
+    planes: &[Plane<T>],
+    grid: &Grid,
+    particles: &[Particle<T>],
+    density: &[[T; 2]],
+    i: usize,
+    real: bool,
+    mut f: impl FnMut(&Fluid<T>, &Fluid<T>),
+) {
+    let g = v3(params.gravity);
+    let me = fluid(&particles[i], density[i]);
+    let near = walls_near(ip, planes, me.x.to_array());
+    if !real && near.1 == 0 {
+        return;
+    }
+    grid.for_each_candidate_entry(i, |_, j| {
+        let o = fluid(&particles[j], density[j]);
+        with_images(ip, g, planes, near, &me, &o, real, |b| f(&me, b));
+    });
+    with_images(ip, g, planes, near, &me, &me, false, |b| f(&me, b));
 }
 
 /// One particle's density rate D_i: its neighbours and their images in the grid's order,
@@ -154,18 +187,18 @@ pub fn rate_of<T: Real>(
     i: usize,
 ) -> T {
     let g = v3(params.gravity);
-    let me = fluid(&particles[i], density[i]);
-    let near = walls_near(ip, planes, me.x.to_array());
     let mut rate = T::ZERO;
-    grid.for_each_candidate_entry(i, |_, j| {
-        let o = fluid(&particles[j], density[j]);
-        with_images(ip, g, planes, near, &me, &o, true, |b| {
-            rate += rate_term(ip, g, &me, b)
-        });
-    });
-    with_images(ip, g, planes, near, &me, &me, false, |b| {
-        rate += rate_term(ip, g, &me, b)
-    });
+    visit(
+        ip,
+        params,
+        planes,
+        grid,
+        particles,
+        density,
+        i,
+        true,
+        |me, b| rate += rate_term(ip, g, me, b),
+    );
     rate
 }
 
@@ -218,22 +251,18 @@ pub fn walls_force_of<T: Real>(
     i: usize,
     f: V3<T>,
 ) -> V3<T> {
-    let g = v3(params.gravity);
-    let me = fluid(&particles[i], density[i]);
-    let near = walls_near(ip, planes, me.x.to_array());
     let mut total = f;
-    if near.1 == 0 {
-        return total;
-    }
-    grid.for_each_candidate_entry(i, |_, j| {
-        let o = fluid(&particles[j], density[j]);
-        with_images(ip, g, planes, near, &me, &o, false, |b| {
-            total += pair_force(ip, &me, b)
-        });
-    });
-    with_images(ip, g, planes, near, &me, &me, false, |b| {
-        total += pair_force(ip, &me, b)
-    });
+    visit(
+        ip,
+        params,
+        planes,
+        grid,
+        particles,
+        density,
+        i,
+        false,
+        |me, b| total += pair_force(ip, me, b),
+    );
     total
 }
 
@@ -254,7 +283,16 @@ pub fn accumulate_walls<T: Real>(
             .with_min_len(CHUNK)
             .map(|&i| {
                 let i = i as usize;
-                walls_force_of(ip, params, planes, grid, particles, density, i, force(&forces[i]))
+                walls_force_of(
+                    ip,
+                    params,
+                    planes,
+                    grid,
+                    particles,
+                    density,
+                    i,
+                    force(&forces[i]),
+                )
             })
             .collect()
     };

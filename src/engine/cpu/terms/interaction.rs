@@ -91,7 +91,11 @@ fn pair_force_of<T: Real>(
         let db = (density[b][0], density[b][1]);
         sph(ip, pa, pb, da, db)
     } else if ip.kind == InteractionParams::<T>::WCSPH {
-        fluid::pair_force(ip, &fluid::fluid(pa, density[a]), &fluid::fluid(pb, density[b]))
+        fluid::pair_force(
+            ip,
+            &fluid::fluid(pa, density[a]),
+            &fluid::fluid(pb, density[b]),
+        )
     } else {
         soft_sphere(ip, pa, pb)
     };
