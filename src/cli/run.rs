@@ -54,7 +54,11 @@ pub fn run(
     let mut engine = make_engine(&setup, backend, kernels)?;
     let frames = output::frame_count(steps, every);
     // A fluid's frames carry each particle's density and pressure.
-    let fluid = output::is_fluid(&scene);
+    // A fluid (`sph` or `wcsph`): its files hold each particle's density and pressure.
+    let fluid = matches!(
+        scene.interaction.as_ref().map(|i| i.law.kind()),
+        Some("sph" | "wcsph")
+    );
     let mut sink = match (out, format) {
         (Some(p), Some(f)) => Some(output::create(
             p,

@@ -116,7 +116,7 @@ pub fn not_a_trajectory(path: &Path) -> Error {
 /// A sink for `path` in `format` that will be given `frames` frames of `particles` particles,
 /// as a trajectory (`--every`: CSV then writes `step,t,...` rows, even of one frame) or as
 /// the final state. A state format takes exactly one frame and no trajectory. With `fluid`
-/// (a scene of `sph` or `wcsph`: [`is_fluid`]) every frame carries each particle's density
+/// (a scene of `sph` or `wcsph`) every frame carries each particle's density
 /// and pressure, and the file holds them; without, no frame may.
 pub fn create(
     path: &Path,
@@ -137,15 +137,6 @@ pub fn create(
         Format::Pvd => Box::new(vtk::PvdSink::create(path, fluid)?),
         Format::Ply => Box::new(StateSink::create(path, ply::write_ply_state, fluid)?),
     })
-}
-
-/// Whether `scene` is a fluid (`[interaction]` of `kind = "sph"` or `"wcsph"`), whose files
-/// hold each particle's density and pressure.
-pub fn is_fluid(scene: &crate::scene::Scene) -> bool {
-    matches!(
-        scene.interaction.as_ref().map(|i| i.law.kind()),
-        Some("sph" | "wcsph")
-    )
 }
 
 /// The frames a run of `steps` steps samples: the initial state and one every `every` steps
