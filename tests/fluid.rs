@@ -230,7 +230,7 @@ fn dam_break_front_mass_and_energy_cpu() {
     let mut e = CpuEngine::with_kernels(&setup, Kernels::Fused);
     let start = energy(&ip, setup.params.gravity, &setup.particles, &setup.density);
     let mass: f64 = setup.particles.iter().map(|p| p.mass as f64).sum();
-    let f = fronts(&mut e, &d).unwrap();
+    let (f, _) = fronts(&mut e, &d, &MARTIN_MOYCE, &[]).unwrap();
     assert_front("cpu", &f);
     let ps = e.particles().unwrap();
     let end = energy(&ip, setup.params.gravity, &ps, &e.fluid().unwrap().unwrap());
@@ -256,15 +256,8 @@ fn dam_break_front_gpu() {
     let setup = lower(&scene);
     let mut e = GpuEngine::with_kernels(&ctx, &setup, Kernels::Fused).unwrap();
     let mut c = CpuEngine::with_kernels(&setup, Kernels::Fused);
-    let (mut done, mut f, mut cf) = (0u64, Vec::new(), Vec::new());
-    for (t, _) in &MARTIN_MOYCE[..3] {
-        let at = (d.time_of(*t) / d.dt() as f64).round() as u64;
-        e.step(at - done).unwrap();
-        c.step(at - done).unwrap();
-        done = at;
-        f.push(d.front(&e.particles().unwrap()));
-        cf.push(d.front(&c.particles().unwrap()));
-    }
+    let (f, _) = fronts(&mut e, &d, &MARTIN_MOYCE[..3], &[]).unwrap();
+    let (cf, _) = fronts(&mut c, &d, &MARTIN_MOYCE[..3], &[]).unwrap();
     assert_front(&e.backend(), &f);
     for (g, c) in f.iter().zip(&cf) {
         assert!((g - c).abs() <= 0.01, "{}: front {g}, cpu {c}", e.backend());
@@ -374,45 +367,28 @@ fn term_magnitudes(
     setup: &motes::plan::Setup,
     density: &[[f32; 2]],
 ) -> (Vec<(f32, f32, bool)>, Vec<u32>) {
-    use motes::engine::cpu::terms::fluid::{pair_force, rate_term, visit};
+    use motes::engine::cpu::terms::fluid::{pair_force, rate_term, Sums};
     let ip = setup.interaction.unwrap();
-    let g = Vec3::from_array(setup.params.gravity);
+    let sums = Sums::new(
+        &ip,
+        &setup.params,
+        &setup.planes,
+        cpu.grid(),
+        cpu.state(),
+        density,
+    );
     let mut scales = Vec::new();
     let mut counts = Vec::new();
     for i in 0..setup.particles.len() {
-        let (mut r, mut f, mut n, mut wall) = (0.0f32, 0.0f32, 0u32, false);
-        let mut real = 0u32;
-        visit(
-            &ip,
-            &setup.params,
-            &setup.planes,
-            cpu.grid(),
-            cpu.state(),
-            density,
-            i,
-            true,
-            |me, b| {
-                r += rate_term(&ip, motes::real::V3::from_array(g.to_array()), me, b).abs();
-                f += pair_force(&ip, me, b).abs_sum();
-                n += 1;
-                real += 1;
-            },
-        );
+        let (mut r, mut f, mut n) = (0.0f32, 0.0f32, 0u32);
+        sums.visit(i, true, |me, b| {
+            r += rate_term(&ip, sums.gravity, me, b).abs();
+            f += pair_force(&ip, me, b).abs_sum();
+            n += 1;
+        });
         let mut images = 0;
-        visit(
-            &ip,
-            &setup.params,
-            &setup.planes,
-            cpu.grid(),
-            cpu.state(),
-            density,
-            i,
-            false,
-            |_, _| images += 1,
-        );
-        wall |= images > 0;
-        let _ = real;
-        scales.push((r, f, wall));
+        sums.visit(i, false, |_, _| images += 1);
+        scales.push((r, f, images > 0));
         counts.push(n);
     }
     (scales, counts)
@@ -471,5 +447,44 @@ fn wcsph_scene_errors_name_the_key() {
             err.contains(key) && err.contains(says),
             "{extra} / {integrator}: {err}"
         );
+    }
+}
+
+/// Whole steps in lockstep, CPU against GPU, under every integrator wcsph runs with (the GPU
+/// takes the CPU's particles and densities before each step): within the parity policy, and
+/// bit-identical where the adapter's lockstep is.
+#[test]
+fn wcsph_lockstep_under_every_integrator() {
+    use motes::study::parity::{self, POLICY};
+    let Some(ctx) = gpu_context() else { return };
+    for integrator in motes::Integrator::ALL {
+        if integrator == Integrator::Rk45 {
+            continue;
+        }
+        let mut scene = stirred();
+        scene.integrator = integrator;
+        let setup = lower(&scene);
+        let mut cpu = CpuEngine::new(&setup);
+        let report = parity::lockstep(
+            &ctx,
+            &setup,
+            0,
+            &mut cpu,
+            10,
+            POLICY,
+            Kernels::Fused,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(report.passed(), "{}: {report}", integrator.name());
+        if common::expected(&ctx.info).lockstep_identical(integrator) {
+            assert_eq!(
+                report.identical,
+                report.compared,
+                "{}: not bit-identical on {}: {report}",
+                integrator.name(),
+                ctx.describe()
+            );
+        }
     }
 }

@@ -13,7 +13,7 @@
 use motes::engine::cpu::CpuEngine;
 use motes::engine::gpu::{GpuContext, GpuEngine};
 use motes::plan::{lower, Kernels};
-use motes::study::fluid::{DamBreak, MARTIN_MOYCE};
+use motes::study::fluid::{fronts, DamBreak, Frame, MARTIN_MOYCE};
 
 // Frames: T = 0, 1, 2, 3 left to right, 0.5 m wide each, blue (0 Pa) to red (rho0 g 2a).
 use motes::Engine;
@@ -56,24 +56,14 @@ fn main() -> motes::Result<()> {
         };
         let start = std::time::Instant::now();
         let last = n == *across.iter().max().unwrap();
-        let mut fronts = Vec::new();
-        let mut done = 0u64;
-        for (k, (t, _)) in MARTIN_MOYCE.iter().enumerate() {
-            // The frames at T = 0, 1, 2, 3 of the finest run, on the way.
-            for big_t in [0.0f32, 1.0, 2.0, 3.0] {
-                let prev = if k == 0 { -1.0 } else { MARTIN_MOYCE[k - 1].0 };
-                if last && figure.is_some() && big_t > prev && big_t <= *t {
-                    let at = (d.time_of(big_t) / d.dt() as f64).round() as u64;
-                    e.step(at - done)?;
-                    done = at;
-                    frames.push((big_t, e.particles()?, e.fluid()?.unwrap()));
-                }
-            }
-            let at = (d.time_of(*t) / d.dt() as f64).round() as u64;
-            e.step(at - done)?;
-            done = at;
-            fronts.push(d.front(&e.particles()?));
-        }
+        // The frames at T = 0, 1, 2, 3 of the finest run, on the way.
+        let wanted: &[f32] = if last && figure.is_some() {
+            &[0.0, 1.0, 2.0, 3.0]
+        } else {
+            &[]
+        };
+        let (fronts, states) = fronts(e.as_mut(), &d, &MARTIN_MOYCE, wanted)?;
+        frames.extend(states);
         let mut worst: f32 = 0.0;
         println!(
             "across {n}: {} particles, dt {:.3e} s, {} steps, {:.1} s on {}",
@@ -90,21 +80,7 @@ fn main() -> motes::Result<()> {
             }
         }
         println!("  largest |dZ| up to T = 3: {worst:.3}");
-        series.push((n, e.backend(), fronts.clone()));
-        if args.iter().any(|a| a == "--profile") {
-            let ps = e.particles()?;
-            let s = d.spacing();
-            let mut bins = std::collections::BTreeMap::new();
-            for p in &ps {
-                let b = (p.position[0] / s).floor() as i32;
-                let e = bins.entry(b).or_insert((0, 0.0f32));
-                e.0 += 1;
-                e.1 = e.1.max(p.position[1] / s);
-            }
-            for (b, (c, y)) in bins.iter().rev().take(12) {
-                println!("    x bin {b}: {c} particles, top {y:.2} spacings");
-            }
-        }
+        series.push((n, e.backend(), fronts));
     }
     if let Some(dir) = figure {
         let dir = std::path::Path::new(&dir);
@@ -165,9 +141,6 @@ fn draw_fronts(series: &[(u32, String, Vec<f32>)], path: &std::path::Path) -> mo
     .save(900, 600, path)?;
     Ok(())
 }
-
-/// A frame: T, the particles, their densities and pressures.
-type Frame = (f32, Vec<motes::layout::Particle>, Vec<[f32; 2]>);
 
 /// Four frames side by side: each particle's (x, y) as a dot coloured by pressure.
 fn draw_frames(frames: &[Frame], across: u32, path: &std::path::Path) -> motes::Result<()> {

@@ -223,17 +223,35 @@ pub fn energy(
         .sum()
 }
 
-/// The front Z at each of [`MARTIN_MOYCE`]'s times, running `engine` (built from
-/// `dam.scene(..)`) from its start: the step nearest each time, in order.
-pub fn fronts(engine: &mut dyn crate::Engine, dam: &DamBreak) -> Result<Vec<f32>> {
+/// A sampled state: T, the particles, their densities and pressures.
+pub type Frame = (f32, Vec<Particle>, Vec<[f32; 2]>);
+
+/// Runs `engine` (built from `dam.scene(..)`) from its start through the times of `table`
+/// (T, Z pairs such as [`MARTIN_MOYCE`]'s, in order): the front Z at the step nearest each,
+/// and the state at the step nearest each of `frames` (times of T, in order) on the way.
+pub fn fronts(
+    engine: &mut dyn crate::Engine,
+    dam: &DamBreak,
+    table: &[(f32, f32)],
+    frames: &[f32],
+) -> Result<(Vec<f32>, Vec<Frame>)> {
     let dt = dam.dt() as f64;
     let mut done = 0u64;
-    let mut out = Vec::new();
-    for (t, _) in MARTIN_MOYCE {
+    let mut times: Vec<(f32, bool)> = table.iter().map(|&(t, _)| (t, true)).collect();
+    times.extend(frames.iter().map(|&t| (t, false)));
+    times.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut out, mut states) = (Vec::new(), Vec::new());
+    for (t, front) in times {
         let at = (dam.time_of(t) / dt).round() as u64;
         engine.step(at - done)?;
         done = at;
-        out.push(dam.front(&engine.particles()?));
+        let particles = engine.particles()?;
+        if front {
+            out.push(dam.front(&particles));
+        } else {
+            let fluid = engine.fluid()?.unwrap_or_default();
+            states.push((t, particles, fluid));
+        }
     }
-    Ok(out)
+    Ok((out, states))
 }

@@ -11,7 +11,7 @@ use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::Engine;
 use crate::error::Result;
 use crate::layout::{reach, Control, Particle};
-use crate::plan::{Kernels, Setup};
+use crate::plan::{Buffer, Kernels, Pass, Setup};
 use crate::scene::{ImplicitSolver, Integrator, Tolerance};
 
 /// The comparison policy. docs/testing.md ("CPU-vs-GPU parity policy") states these numbers; do not widen them to pass a case.
@@ -48,11 +48,23 @@ impl<'a> ForceScale<'a> {
     }
 
     pub fn of(&self, state: &[Particle]) -> Vec<f32> {
+        self.of_fluid(state, &self.setup.density)
+    }
+
+    /// [`ForceScale::of`] with wcsph's densities and pressures `density` (its state, which
+    /// the particles do not carry; sph's are recomputed from the positions).
+    pub fn of_fluid(&self, state: &[Particle], density: &[[f32; 2]]) -> Vec<f32> {
         let setup = self.setup;
         let params = &setup.params;
         let gravity = Vec3::from_array(params.gravity).length();
         let wind = Vec3::from_array(params.wind).length();
-        let pairs = setup.interaction.map(|ip| pair_scales(&ip, state));
+        let pairs = setup.interaction.map(|ip| {
+            if ip.kind == crate::layout::InteractionParams::<f32>::WCSPH {
+                fluid_scales(setup, &ip, state, density)
+            } else {
+                pair_scales(&ip, state)
+            }
+        });
         state
             .iter()
             .enumerate()
@@ -95,6 +107,29 @@ impl<'a> ForceScale<'a> {
 /// k (h + d) + c |v_i - v_j| for soft spheres; for sph the pressure term's magnitude and the
 /// viscous term's, each times (1 + the neighbour count), since the densities they divide by
 /// are themselves sums over the neighbours, rounded once per term.
+/// wcsph's: each particle's sum of the magnitudes of its pair and wall terms
+/// (`engine::cpu::terms::fluid::Sums::visit`), times (1 + their count), as sph's.
+fn fluid_scales(
+    setup: &Setup,
+    ip: &crate::layout::InteractionParams,
+    state: &[Particle],
+    density: &[[f32; 2]],
+) -> Vec<f32> {
+    use crate::engine::cpu::terms::{fluid, interaction};
+    let grid = interaction::build_grid(ip, state);
+    let sums = fluid::Sums::new(ip, &setup.params, &setup.planes, &grid, state, density);
+    (0..state.len())
+        .map(|i| {
+            let (mut s, mut count) = (0.0f32, 0u32);
+            sums.visit(i, true, |me, b| {
+                s += fluid::pair_force(ip, me, b).length();
+                count += 1;
+            });
+            s * (1.0 + count as f32)
+        })
+        .collect()
+}
+
 fn pair_scales(ip: &crate::layout::InteractionParams, state: &[Particle]) -> Vec<f32> {
     use crate::engine::cpu::{grid::distance2, terms::interaction};
     let grid = interaction::build_grid(ip, state);
@@ -502,12 +537,22 @@ pub fn lockstep(
         // start: each step starts from the same guess on both.
         cpu.set_particles(&start)?;
         gpu.set_particles(&start)?;
+        // wcsph's density is state beside the particles: the GPU takes the CPU's too.
+        let density = cpu
+            .fluid()?
+            .filter(|_| setup.plan.passes.contains(&Pass::WcsphAdvance));
+        if let Some(d) = &density {
+            gpu.write(Buffer::Density, d)?;
+        }
         if integrator.carries_force() {
             cpu.prime()?;
             let (base, _) = cpu.scratch();
             gpu.set_carried(base, cpu.stages(), &cpu.control())?;
         }
-        let scale = scales.of(&start);
+        let scale = match &density {
+            Some(d) => scales.of_fluid(&start, d),
+            None => scales.of(&start),
+        };
         let before = cpu.control();
         cpu.step(1)?;
         gpu.step(1)?;

@@ -265,12 +265,14 @@ impl<T: Real> CpuEngine<T> {
                 )
             }
             Pass::WcsphRate => fluid::wcsph_rate(
-                &self.interaction,
-                &self.params,
-                &self.planes,
-                &self.grid,
-                &self.particles,
-                &self.density,
+                &fluid::Sums::new(
+                    &self.interaction,
+                    &self.params,
+                    &self.planes,
+                    &self.grid,
+                    &self.particles,
+                    &self.density,
+                ),
                 &mut self.density_rate,
             ),
             Pass::WcsphAdvance => fluid::wcsph_advance(
@@ -280,12 +282,14 @@ impl<T: Real> CpuEngine<T> {
                 &self.density_rate,
             ),
             Pass::Term(Terms::WALLS) => fluid::accumulate_walls(
-                &self.interaction,
-                &self.params,
-                &self.planes,
-                &self.grid,
-                &self.particles,
-                &self.density,
+                &fluid::Sums::new(
+                    &self.interaction,
+                    &self.params,
+                    &self.planes,
+                    &self.grid,
+                    &self.particles,
+                    &self.density,
+                ),
                 &mut self.forces,
             ),
             Pass::Term(Terms::INTERACTION) => {

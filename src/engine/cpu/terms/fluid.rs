@@ -149,82 +149,97 @@ fn with_images<T: Real>(
     }
 }
 
-/// Each term of particle `i`'s sums, as `f(me, other)`: its neighbours in the grid's order
-/// (each itself when `real`, then its images), then its own images.
-pub fn visit<T: Real>(
-    ip: &InteractionParams<T>,
-    params: &Params<T>,
-    planes: &[Plane<T>],
-    grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    i: usize,
-    real: bool,
-    mut f: impl FnMut(&Fluid<T>, &Fluid<T>),
-) {
-    let g = v3(params.gravity);
-    let me = fluid(&particles[i], density[i]);
-    let near = walls_near(ip, planes, me.x.to_array());
-    if !real && near.1 == 0 {
-        return;
+/// What wcsph's per-particle sums read: the constants, gravity, the planes, the grid of the
+/// stage's positions, the particles and their densities and pressures.
+pub struct Sums<'a, T: Real> {
+    pub ip: &'a InteractionParams<T>,
+    pub gravity: V3<T>,
+    pub planes: &'a [Plane<T>],
+    pub grid: &'a Grid,
+    pub particles: &'a [Particle<T>],
+    pub density: &'a [[T; 2]],
+}
+
+impl<'a, T: Real> Sums<'a, T> {
+    pub fn new(
+        ip: &'a InteractionParams<T>,
+        params: &Params<T>,
+        planes: &'a [Plane<T>],
+        grid: &'a Grid,
+        particles: &'a [Particle<T>],
+        density: &'a [[T; 2]],
+    ) -> Self {
+        Sums {
+            ip,
+            gravity: v3(params.gravity),
+            planes,
+            grid,
+            particles,
+            density,
+        }
     }
-    grid.for_each_candidate_entry(i, |_, j| {
-        let o = fluid(&particles[j], density[j]);
-        with_images(ip, g, planes, near, &me, &o, real, |b| f(&me, b));
-    });
-    with_images(ip, g, planes, near, &me, &me, false, |b| f(&me, b));
+
+    /// Each term of particle `i`'s sums, as `f(me, other)`: its neighbours in the grid's
+    /// order (each itself when `real`, then its images), then its own images.
+    pub fn visit(&self, i: usize, real: bool, mut f: impl FnMut(&Fluid<T>, &Fluid<T>)) {
+        let (ip, g, planes) = (self.ip, self.gravity, self.planes);
+        let me = fluid(&self.particles[i], self.density[i]);
+        let near = walls_near(ip, planes, me.x.to_array());
+        if !real && near.1 == 0 {
+            return;
+        }
+        self.grid.for_each_candidate_entry(i, |_, j| {
+            let o = fluid(&self.particles[j], self.density[j]);
+            with_images(ip, g, planes, near, &me, &o, real, |b| f(&me, b));
+        });
+        with_images(ip, g, planes, near, &me, &me, false, |b| f(&me, b));
+    }
+
+    /// One particle's density rate D_i: its neighbours and their images in the grid's
+    /// order, then its own images.
+    pub fn rate_of(&self, i: usize) -> T {
+        let mut rate = T::ZERO;
+        self.visit(i, true, |me, b| {
+            rate += rate_term(self.ip, self.gravity, me, b)
+        });
+        rate
+    }
+
+    /// One particle's force from the walls, added to `f`: the images of its neighbours in
+    /// the grid's order, then its own.
+    pub fn walls_force_of(&self, i: usize, f: V3<T>) -> V3<T> {
+        let mut total = f;
+        self.visit(i, false, |me, b| total += pair_force(self.ip, me, b));
+        total
+    }
 }
 
-/// One particle's density rate D_i: its neighbours and their images in the grid's order,
-/// then its own images.
-pub fn rate_of<T: Real>(
-    ip: &InteractionParams<T>,
-    params: &Params<T>,
-    planes: &[Plane<T>],
+/// `value(i)` of every particle, computed over every core in the grid's slot order (as the
+/// GPU's invocations walk it), then handed to `store` by id: each value is the one a serial
+/// loop computes.
+fn in_slot_order<V: Send>(
     grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    i: usize,
-) -> T {
-    let g = v3(params.gravity);
-    let mut rate = T::ZERO;
-    visit(
-        ip,
-        params,
-        planes,
-        grid,
-        particles,
-        density,
-        i,
-        true,
-        |me, b| rate += rate_term(ip, g, me, b),
-    );
-    rate
-}
-
-/// `wcsph_rate`: every particle's density rate, walked in slot order.
-pub fn wcsph_rate<T: Real>(
-    ip: &InteractionParams<T>,
-    params: &Params<T>,
-    planes: &[Plane<T>],
-    grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    rate: &mut [T],
+    value: impl Fn(usize) -> V + Sync,
+    mut store: impl FnMut(usize, V),
 ) {
-    let values: Vec<T> = grid
+    let values: Vec<V> = grid
         .ids
         .par_iter()
         .with_min_len(CHUNK)
-        .map(|&i| rate_of(ip, params, planes, grid, particles, density, i as usize))
+        .map(|&i| value(i as usize))
         .collect();
     for (&i, v) in grid.ids.iter().zip(values) {
-        rate[i as usize] = v;
+        store(i as usize, v);
     }
 }
 
 /// Particles per rayon task.
 const CHUNK: usize = 256;
+
+/// `wcsph_rate`: every particle's density rate.
+pub fn wcsph_rate<T: Real>(sums: &Sums<T>, rate: &mut [T]) {
+    in_slot_order(sums.grid, |i| sums.rate_of(i), |i, v| rate[i] = v);
+}
 
 /// `wcsph_advance`: rho += dt D, and its Tait pressure.
 pub fn wcsph_advance<T: Real>(
@@ -239,64 +254,19 @@ pub fn wcsph_advance<T: Real>(
     }
 }
 
-/// One particle's force from the walls: the images of its neighbours in the grid's order,
-/// then its own, added to `f`.
-pub fn walls_force_of<T: Real>(
-    ip: &InteractionParams<T>,
-    params: &Params<T>,
-    planes: &[Plane<T>],
-    grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    i: usize,
-    f: V3<T>,
-) -> V3<T> {
-    let mut total = f;
-    visit(
-        ip,
-        params,
-        planes,
-        grid,
-        particles,
-        density,
-        i,
-        false,
-        |me, b| total += pair_force(ip, me, b),
-    );
-    total
-}
-
 /// `accumulate_walls`: F += every particle's force from the walls.
-pub fn accumulate_walls<T: Real>(
-    ip: &InteractionParams<T>,
-    params: &Params<T>,
-    planes: &[Plane<T>],
-    grid: &Grid,
-    particles: &[Particle<T>],
-    density: &[[T; 2]],
-    forces: &mut [Force<T>],
-) {
-    let totals: Vec<V3<T>> = {
-        let forces = &*forces;
-        grid.ids
-            .par_iter()
-            .with_min_len(CHUNK)
-            .map(|&i| {
-                let i = i as usize;
-                walls_force_of(
-                    ip,
-                    params,
-                    planes,
-                    grid,
-                    particles,
-                    density,
-                    i,
-                    force(&forces[i]),
-                )
-            })
-            .collect()
+pub fn accumulate_walls<T: Real>(sums: &Sums<T>, forces: &mut [Force<T>]) {
+    let before: &[Force<T>] = forces;
+    let totals: Vec<(usize, V3<T>)> = {
+        let mut out = Vec::with_capacity(before.len());
+        in_slot_order(
+            sums.grid,
+            |i| sums.walls_force_of(i, force(&before[i])),
+            |i, v| out.push((i, v)),
+        );
+        out
     };
-    for (&i, total) in grid.ids.iter().zip(totals) {
-        set_force(&mut forces[i as usize], total);
+    for (i, total) in totals {
+        set_force(&mut forces[i], total);
     }
 }
