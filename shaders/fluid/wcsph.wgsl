@@ -1,5 +1,5 @@
 // wcsph's shared functions (layout::fluid, engine::cpu::terms::fluid), in the CPU's order of
-// operations: the Tait equation of state and its inverse, the kernel gradient, the planes
+// operations: the Tait equation of state, the kernel gradient, the planes
 // near a particle and the images across them, and the pair terms of the force and of the
 // density rate. A particle or an image as the sums read it is a `Fluid`.
 
@@ -26,19 +26,6 @@ fn tait_pressure(rho: f32) -> f32 {
     let r3 = r2 * r;
     let r7 = r3 * r3 * r;
     return interaction.tait_b * (r7 - 1.0);
-}
-
-// The density of Tait pressure p: three Newton steps on r^7 = 1 + p / B.
-fn tait_density(p: f32) -> f32 {
-    let x = 1.0 + p / interaction.tait_b;
-    var r = 1.0 + (x - 1.0) / 7.0;
-    for (var k = 0; k < 3; k += 1) {
-        let r2 = r * r;
-        let r3 = r2 * r;
-        let r6 = r3 * r3;
-        r = r - (r6 * r - x) / (7.0 * r6);
-    }
-    return interaction.rest_density * r;
 }
 
 // grad_i W_ij = kernel_grad(d2, d) (x_i - x_j).

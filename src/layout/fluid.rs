@@ -2,8 +2,8 @@
 //! twins are in `shaders/fluid/wcsph.wgsl`, in the same order of operations):
 //!
 //! - the Tait equation p = B ((rho / rho0)^7 - 1), B = rho0 c0^2 / 7, with the power taken by
-//!   multiplications, and its inverse by three Newton steps from the linearised root, so the
-//!   two engines round alike (no `pow`);
+//!   multiplications so the two engines round alike (no `pow`), and its inverse by three
+//!   Newton steps from the linearised root, for the hydrostatic start the lowering computes;
 //! - the planes near a particle (closer than the range, up to [`MAX_WALLS`] in plane order),
 //!   and the images of a neighbour across them: each non-empty set of up to three of them,
 //!   reflected in plane order, kept when the image lies behind every plane of its set (in a
