@@ -672,7 +672,7 @@ mod interaction {
             &text,
             "interaction.kind",
             "\"lennard_jones\"",
-            "\"soft_sphere\" or \"sph\"",
+            "\"soft_sphere\", \"sph\" or \"wcsph\"",
         );
     }
 
